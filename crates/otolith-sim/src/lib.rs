@@ -1,0 +1,1 @@
+//! placeholder until the simulator lands (the sim helper replaces this file).

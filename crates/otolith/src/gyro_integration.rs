@@ -1,0 +1,143 @@
+//! Gyro dead reckoning on SO(3) (paper sec. III, eq. 1–2).
+//!
+//! Model: the sensor-frame angular velocity ω (rad/s) is integrated on the unit
+//! quaternions by right multiplication, `q[k+1] = q[k] ⊗ exp(φ)`, where `exp(φ)` is the
+//! exact axis–angle quaternion `q(φ/|φ|, |φ|)` of eq. 1 for the rotation vector φ (rad)
+//! swept during the step Δt (s). The methods differ only in how φ is formed from the
+//! readings at the start (ω₀) and the end (ω₁) of the step:
+//!
+//! * [`IntegrationMethod::Euler`] — the paper's eq. 2: φ = ω₁ Δt.
+//! * [`IntegrationMethod::Trapezoidal`] — φ = ½ (ω₀ + ω₁) Δt.
+//! * [`IntegrationMethod::ConingCorrected`] — the trapezoidal rotation vector plus the
+//!   second-order coning term for a rate that varies linearly over the step,
+//!   φ = ½ (ω₀ + ω₁) Δt + (1/12) (ω₀ Δt) × (ω₁ Δt). Exact to third order in Δt.
+
+use crate::math;
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+/// How the rotation vector of one step is formed from the rates at its two ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum IntegrationMethod {
+    /// φ = ω₁ Δt (paper eq. 2).
+    Euler,
+    /// φ = ½ (ω₀ + ω₁) Δt.
+    Trapezoidal,
+    /// Trapezoidal plus the coning correction (1/12) (ω₀ Δt) × (ω₁ Δt). The default.
+    #[default]
+    ConingCorrected,
+}
+
+/// The exact exponential of a rotation vector φ (rad): the unit quaternion
+/// `(cos(|φ|/2), sin(|φ|/2) φ/|φ|)` (eq. 1), with a Taylor series for small |φ| so that the
+/// result is exact to rounding and never divides by zero.
+#[inline]
+pub fn exp(rotation_vector: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let angle_squared = rotation_vector.norm_squared();
+    // sin(θ/2)/θ and cos(θ/2) by series below 1e-4 rad, where θ⁴ terms are < 1e-17.
+    let (w, sin_half_over_angle) = if angle_squared < 1e-8 {
+        (1.0 - angle_squared / 8.0, 0.5 - angle_squared / 48.0)
+    } else {
+        let angle = math::sqrt(angle_squared);
+        let half = 0.5 * angle;
+        (math::cos(half), math::sin(half) / angle)
+    };
+    let v = rotation_vector * sin_half_over_angle;
+    let q = Quaternion::new(w, v.x, v.y, v.z);
+    // Renormalise: the series and rounding leave |q| = 1 ± 1e-16; keep it exact.
+    UnitQuaternion::new_normalize(q)
+}
+
+/// The rotation vector (rad) of a unit quaternion: the inverse of [`exp`], taking the
+/// shorter of q and −q so the angle is in [0, π].
+#[inline]
+pub fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
+    let (w, v) = if q.w < 0.0 { (-q.w, -q.vector()) } else { (q.w, q.vector().into_owned()) };
+    let sin_half = v.norm();
+    if sin_half < 1e-9 {
+        // θ ≈ 2 sin(θ/2) for small angles.
+        return v * 2.0;
+    }
+    let angle = 2.0 * math::atan2(sin_half, w);
+    v * (angle / sin_half)
+}
+
+/// The rotation vector of one step from rates ω₀, ω₁ (rad/s) over `dt_s`.
+#[inline]
+pub fn rotation_vector(
+    method: IntegrationMethod,
+    previous_rate: &Vector3<f64>,
+    rate: &Vector3<f64>,
+    dt_s: f64,
+) -> Vector3<f64> {
+    match method {
+        IntegrationMethod::Euler => rate * dt_s,
+        IntegrationMethod::Trapezoidal => (previous_rate + rate) * (0.5 * dt_s),
+        IntegrationMethod::ConingCorrected => {
+            let start = previous_rate * dt_s;
+            let end = rate * dt_s;
+            (start + end) * 0.5 + start.cross(&end) / 12.0
+        }
+    }
+}
+
+/// One integration step: `world_from_sensor ⊗ exp(φ)` (right multiplication: ω is in the
+/// sensor frame), renormalised.
+#[inline]
+pub fn step(
+    world_from_sensor: &UnitQuaternion<f64>,
+    method: IntegrationMethod,
+    previous_rate: &Vector3<f64>,
+    rate: &Vector3<f64>,
+    dt_s: f64,
+) -> UnitQuaternion<f64> {
+    let delta = exp(&rotation_vector(method, previous_rate, rate, dt_s));
+    UnitQuaternion::new_normalize(world_from_sensor.into_inner() * delta.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::f64::consts::FRAC_PI_2;
+
+    const EXACT: f64 = 1e-12;
+
+    #[test]
+    fn exp_of_quarter_turn_about_z() {
+        let q = exp(&Vector3::new(0.0, 0.0, FRAC_PI_2));
+        let expected = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), FRAC_PI_2);
+        assert!(q.angle_to(&expected) < EXACT);
+        assert!((q * Vector3::x() - Vector3::y()).norm() < EXACT);
+    }
+
+    #[test]
+    fn exp_is_safe_and_exact_near_zero() {
+        assert_eq!(exp(&Vector3::zeros()), UnitQuaternion::identity());
+        for &angle in &[1e-3, 1e-4, 0.99e-4, 1e-6, 1e-12] {
+            let v = Vector3::new(angle, -0.5 * angle, 0.25 * angle);
+            let expected = UnitQuaternion::from_scaled_axis(v);
+            assert!(exp(&v).angle_to(&expected) < EXACT, "angle {angle}");
+        }
+    }
+
+    #[test]
+    fn log_inverts_exp() {
+        let v = Vector3::new(0.3, -1.2, 2.0);
+        assert!((log(&exp(&v)) - v).norm() < EXACT);
+        let tiny = Vector3::new(1e-11, 0.0, -2e-11);
+        assert!((log(&exp(&tiny)) - tiny).norm() < 1e-20);
+    }
+
+    #[test]
+    fn constant_rate_is_exact_for_every_method() {
+        // A constant rate has no coning: every method must be exact.
+        let rate = Vector3::new(0.4, -0.2, 1.0);
+        for method in [IntegrationMethod::Euler, IntegrationMethod::Trapezoidal, IntegrationMethod::ConingCorrected] {
+            let mut q = UnitQuaternion::identity();
+            for _ in 0..1000 {
+                q = step(&q, method, &rate, &rate, 0.001);
+            }
+            let expected = UnitQuaternion::from_scaled_axis(rate * 1.0);
+            assert!(q.angle_to(&expected) < 1e-10, "{method:?}");
+        }
+    }
+}

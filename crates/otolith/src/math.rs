@@ -1,0 +1,85 @@
+//! Scalar functions that work with and without `std`.
+//!
+//! `core` has no `sqrt`, `sin`, ...; with `std` the inherent methods are used (they compile
+//! to hardware instructions where there are some), without it `libm`.
+
+macro_rules! unary {
+    ($($name:ident),*) => {$(
+        #[doc = concat!("`", stringify!($name), "(x)` for f64, with or without `std`.")]
+        #[inline(always)]
+        pub fn $name(x: f64) -> f64 {
+            #[cfg(feature = "std")]
+            { x.$name() }
+            #[cfg(not(feature = "std"))]
+            { libm::$name(x) }
+        }
+    )*};
+}
+
+unary!(sqrt, sin, cos, tan, acos, asin, atan, exp, ln);
+
+/// `atan2(y, x)` for f64, with or without `std`.
+#[inline(always)]
+pub fn atan2(y: f64, x: f64) -> f64 {
+    #[cfg(feature = "std")]
+    {
+        y.atan2(x)
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::atan2(y, x)
+    }
+}
+
+/// `x` clamped to `[-1, 1]`, for `acos`/`asin` of rounded dot products.
+#[inline(always)]
+pub fn clamp_unit(x: f64) -> f64 {
+    x.clamp(-1.0, 1.0)
+}
+
+/// Wraps an angle in rad to `(-π, π]`.
+#[inline]
+pub fn wrap_angle(angle: f64) -> f64 {
+    use core::f64::consts::{PI, TAU};
+    let mut a = angle % TAU;
+    if a > PI {
+        a -= TAU;
+    } else if a <= -PI {
+        a += TAU;
+    }
+    a
+}
+
+/// The gain `1 − exp(−Δt/τ)` of a first-order low-pass with time constant `τ` seconds,
+/// sampled at interval `Δt`: the same behaviour in seconds at any sample rate.
+#[inline]
+pub fn gain_from_time_constant(dt_s: f64, time_constant_s: f64) -> f64 {
+    if time_constant_s <= 0.0 {
+        1.0
+    } else {
+        1.0 - exp(-dt_s / time_constant_s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::f64::consts::PI;
+
+    #[test]
+    fn wrap_angle_maps_into_half_open_interval() {
+        const TOLERANCE: f64 = 1e-12;
+        assert!((wrap_angle(3.0 * PI) - PI).abs() < TOLERANCE);
+        assert!((wrap_angle(-3.0 * PI) - PI).abs() < TOLERANCE);
+        assert!((wrap_angle(0.5) - 0.5).abs() < TOLERANCE);
+        assert!((wrap_angle(-PI) - PI).abs() < TOLERANCE);
+    }
+
+    #[test]
+    fn gain_is_rate_independent() {
+        // Two steps at 1 ms must equal one step at 2 ms: (1-g1)^2 == 1-g2.
+        let g1 = gain_from_time_constant(0.001, 0.5);
+        let g2 = gain_from_time_constant(0.002, 0.5);
+        assert!(((1.0 - g1) * (1.0 - g1) - (1.0 - g2)).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,47 @@
+//! One reading of the IMU, in SI units and the sensor frame.
+
+use nalgebra::Vector3;
+
+/// One IMU sample. All vectors are in the sensor frame.
+///
+/// Any field may be bad (NaN, infinite, saturated): the tracker checks each sensor on its
+/// own, skips what is unusable and counts it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Timestamp, s, on any monotonic clock. Δt is taken from consecutive timestamps.
+    pub t_s: f64,
+    /// Angular rate, rad/s, as read by the gyro (before calibration).
+    pub gyro: Vector3<f64>,
+    /// Specific force, m/s² (reads about +9.81 along "up" at rest).
+    pub accel: Vector3<f64>,
+    /// Magnetic field, µT, as read (before calibration); `None` when this sample carries no
+    /// magnetometer reading (a magnetometer slower than the gyro is normal).
+    pub mag: Option<Vector3<f64>>,
+    /// Sensor temperature, °C, if the device reports it (drives the gyro bias table).
+    pub temperature_c: Option<f64>,
+}
+
+impl Sample {
+    /// A sample with gyro and accelerometer only.
+    pub fn new(t_s: f64, gyro: Vector3<f64>, accel: Vector3<f64>) -> Self {
+        Self { t_s, gyro, accel, mag: None, temperature_c: None }
+    }
+
+    /// The same sample with a magnetometer reading, µT.
+    pub fn with_mag(mut self, mag: Vector3<f64>) -> Self {
+        self.mag = Some(mag);
+        self
+    }
+
+    /// The same sample with a temperature, °C.
+    pub fn with_temperature_c(mut self, temperature_c: f64) -> Self {
+        self.temperature_c = Some(temperature_c);
+        self
+    }
+}
+
+/// True when every component is finite.
+#[inline]
+pub(crate) fn is_finite3(v: &Vector3<f64>) -> bool {
+    v.x.is_finite() && v.y.is_finite() && v.z.is_finite()
+}

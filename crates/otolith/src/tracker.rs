@@ -1,0 +1,551 @@
+//! The tracker: the paper's pipeline (sec. III–VI) for one IMU stream.
+//!
+//! Per sample, in order:
+//! 1. Δt from the timestamps; a sample with a non-finite time, a repeated time, or time
+//!    going backwards is skipped (time going backwards re-synchronises the clock); a Δt
+//!    above `max_dt_s` is a gap: nothing is integrated across it.
+//! 2. Gyro: checked (finite, unsaturated), the bias table fed while at rest, and calibrated,
+//!    `ω = K⁻¹(ω̃ − b(T))` (eq. 4, [`crate::gyro_calibration`]); a bad gyro reading is
+//!    replaced by the previous rate and counted.
+//! 3. Dead reckoning `q ← q ⊗ exp(φ)` (eq. 2, [`crate::gyro_integration`]).
+//! 4. Tilt correction from the accelerometer (eq. 8–10, [`crate::tilt`]).
+//! 5. Magnetometer: in-use calibration ([`crate::mag_calibration`]) and yaw correction
+//!    against reference points (eq. 11–12, [`crate::yaw`]).
+//!
+//! The estimate starts from the first usable accelerometer sample (level, heading 0 in the
+//! start frame) and, when a magnetometer reading comes with it or shortly after, its
+//! heading is aligned with magnetic north (+y). The first accepted magnetometer calibration
+//! aligns it once more, since the uncalibrated heading can be far off.
+//!
+//! `update` never fails and never returns NaN: bad sensors are skipped and counted.
+
+use crate::error::require_positive;
+use crate::frames::{rotation_about_up, UP};
+use crate::gyro_calibration::{GyroCalibration, GyroCalibrationParams};
+use crate::gyro_integration::{self, IntegrationMethod};
+use crate::mag_calibration::{AutoMagCalibrationParams, AutoMagCalibrator, MagCalibration};
+use crate::sample::{is_finite3, Sample};
+use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
+use crate::yaw::{self, YawParams, YawState, YawVerdict};
+use crate::{math, Error};
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+
+/// Every parameter of the tracker, in SI units. `Params::default()` is the tuned default.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    /// How the gyro is integrated. Default [`IntegrationMethod::ConingCorrected`].
+    pub integration: IntegrationMethod,
+    /// Correct tilt from the accelerometer (sec. V). Default true.
+    pub tilt_correction: bool,
+    /// Correct yaw from the magnetometer (sec. VI); without magnetometer readings this does
+    /// nothing (6D operation). Default true.
+    pub yaw_correction: bool,
+    /// Learn the gyro bias while at rest (sec. III). Default true.
+    pub learn_gyro_bias: bool,
+    /// Calibrate the magnetometer automatically during use (sec. VI). Default true.
+    pub auto_mag_calibration: bool,
+    /// Tilt correction parameters.
+    pub tilt: TiltParams,
+    /// Yaw correction parameters.
+    pub yaw: YawParams,
+    /// Gyro calibration: factory model and bias learning.
+    pub gyro_calibration: GyroCalibrationParams,
+    /// In-use magnetometer calibration.
+    pub mag_calibration: AutoMagCalibrationParams,
+    /// A magnetometer calibration known in advance (e.g. loaded from a file); identity when
+    /// `None`. Default `None`.
+    pub initial_mag_calibration: Option<MagCalibration>,
+    /// A Δt above this is a gap in the stream: nothing is integrated across it, s.
+    /// Default 0.1.
+    pub max_dt_s: f64,
+    /// A gyro component at or beyond this magnitude is saturated, rad/s. Default 34.9
+    /// (2000 °/s).
+    pub gyro_range_rad_s: f64,
+    /// An accelerometer component at or beyond this magnitude is saturated, m/s².
+    /// Default 156.9 (16 g).
+    pub accel_range_mps2: f64,
+    /// A magnetometer component at or beyond this magnitude is saturated, µT. Default 4900.
+    pub mag_range_ut: f64,
+    /// The first magnetometer reading may arrive this long after the first sample and still
+    /// set the initial heading, s. Default 0.5.
+    pub heading_alignment_window_s: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            integration: IntegrationMethod::default(),
+            tilt_correction: true,
+            yaw_correction: true,
+            learn_gyro_bias: true,
+            auto_mag_calibration: true,
+            tilt: TiltParams::default(),
+            yaw: YawParams::default(),
+            gyro_calibration: GyroCalibrationParams::default(),
+            mag_calibration: AutoMagCalibrationParams::default(),
+            initial_mag_calibration: None,
+            max_dt_s: 0.1,
+            gyro_range_rad_s: 2000.0_f64.to_radians_const(),
+            accel_range_mps2: 16.0 * crate::STANDARD_GRAVITY,
+            mag_range_ut: 4900.0,
+            heading_alignment_window_s: 0.5,
+        }
+    }
+}
+
+/// `to_radians` for a constant without `std`.
+trait ToRadiansConst {
+    fn to_radians_const(self) -> f64;
+}
+impl ToRadiansConst for f64 {
+    fn to_radians_const(self) -> f64 {
+        self * (core::f64::consts::PI / 180.0)
+    }
+}
+
+impl Params {
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), Error> {
+        self.tilt.validate()?;
+        self.yaw.validate()?;
+        self.gyro_calibration.validate()?;
+        self.mag_calibration.validate()?;
+        if let Some(calibration) = &self.initial_mag_calibration {
+            let finite = is_finite3(&calibration.offset) && calibration.soft_iron.iter().all(|v| v.is_finite());
+            if !finite || calibration.soft_iron.determinant().abs() < 1e-9 {
+                return Err(Error::InvalidParameter {
+                    field: "initial_mag_calibration",
+                    reason: "must be finite with an invertible soft-iron matrix",
+                });
+            }
+        }
+        require_positive("max_dt_s", self.max_dt_s)?;
+        require_positive("gyro_range_rad_s", self.gyro_range_rad_s)?;
+        require_positive("accel_range_mps2", self.accel_range_mps2)?;
+        require_positive("mag_range_ut", self.mag_range_ut)?;
+        crate::error::require_non_negative("heading_alignment_window_s", self.heading_alignment_window_s)
+    }
+}
+
+/// Running counts of what the tracker skipped or rejected, since the last reset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counts {
+    /// Samples seen.
+    pub samples: u64,
+    /// Whole samples skipped: non-finite, repeated or backwards time.
+    pub skipped_samples: u64,
+    /// Gaps: Δt above `max_dt_s`, nothing integrated across them.
+    pub gaps: u64,
+    /// Gyro readings not used (non-finite or saturated).
+    pub gyro_rejected: u64,
+    /// Accelerometer readings not used (bad values, or gated by tilt correction).
+    pub accel_rejected: u64,
+    /// Magnetometer readings not used (bad values, disturbed, weak).
+    pub mag_rejected: u64,
+    /// Magnetometer calibrations accepted.
+    pub mag_calibrations: u64,
+}
+
+/// What happened to one sample; returned by value with each output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Diagnostics {
+    /// The whole sample was skipped (bad timestamp) and the estimate is unchanged.
+    pub sample_skipped: bool,
+    /// The gyro reading was not used (bad or saturated).
+    pub gyro_rejected: bool,
+    /// The accelerometer reading was not used for tilt correction.
+    pub accel_rejected: bool,
+    /// This sample's magnetometer reading was not used for yaw correction.
+    pub mag_rejected: bool,
+    /// The device is at rest (gyro bias being learned).
+    pub at_rest: bool,
+    /// Current tilt error φ seen by tilt correction, rad.
+    pub tilt_error_rad: f64,
+    /// Current yaw error ε seen by yaw correction, rad.
+    pub yaw_error_rad: f64,
+    /// Magnetometer reference points held.
+    pub mag_reference_count: usize,
+    /// Running counts since the last reset.
+    pub counts: Counts,
+}
+
+/// One output of the tracker.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    /// The head's orientation, `world_from_sensor` (recentred world, see
+    /// [`Tracker::recenter`]).
+    pub world_from_sensor: UnitQuaternion<f64>,
+    /// Calibrated angular velocity in the (recentred) world frame, rad/s.
+    pub angular_velocity_world: Vector3<f64>,
+    /// What happened to this sample.
+    pub diagnostics: Diagnostics,
+}
+
+/// Everything the tracker remembers: can be read, stored, set back and reset.
+#[derive(Debug, Clone, PartialEq)]
+pub struct State {
+    /// The estimate `world_from_sensor` in the tracker's own world frame (ENU; +y magnetic
+    /// north once aligned). `None` until the first usable accelerometer sample.
+    pub world_from_sensor: Option<UnitQuaternion<f64>>,
+    /// Time of the last sample used, s.
+    pub last_t_s: Option<f64>,
+    /// Calibrated sensor-frame rate of the last sample, rad/s.
+    pub rate: Vector3<f64>,
+    /// Time since the estimate was initialised, s.
+    pub elapsed_s: f64,
+    /// Whether the heading has been aligned with the magnetic field.
+    pub heading_aligned: bool,
+    /// Whether the heading was aligned with a calibrated magnetometer.
+    pub heading_aligned_calibrated: bool,
+    /// Tilt correction's state.
+    pub tilt: TiltState,
+    /// Yaw correction's state (reference points).
+    pub yaw: YawState,
+    /// Gyro calibration (factory model and learned bias table).
+    pub gyro_calibration: GyroCalibration,
+    /// Magnetometer calibration in use.
+    pub mag_calibration: MagCalibration,
+    /// Whether `mag_calibration` came from a fit or the parameters (not the identity).
+    pub mag_calibrated: bool,
+    /// The in-use magnetometer calibrator.
+    pub mag_calibrator: AutoMagCalibrator,
+    /// Output frame rotation set by [`Tracker::recenter`]: `output_from_world`.
+    pub output_from_world: UnitQuaternion<f64>,
+    /// Running counts.
+    pub counts: Counts,
+}
+
+/// The head tracker. See the module documentation for the pipeline.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    params: Params,
+    state: State,
+}
+
+impl Tracker {
+    /// A tracker with validated parameters.
+    pub fn new(params: Params) -> Result<Self, Error> {
+        params.validate()?;
+        let state = Self::initial_state(&params)?;
+        Ok(Self { params, state })
+    }
+
+    fn initial_state(params: &Params) -> Result<State, Error> {
+        let mag_calibration = params.initial_mag_calibration.unwrap_or_else(MagCalibration::identity);
+        Ok(State {
+            world_from_sensor: None,
+            last_t_s: None,
+            rate: Vector3::zeros(),
+            elapsed_s: 0.0,
+            heading_aligned: false,
+            heading_aligned_calibrated: false,
+            tilt: TiltState::default(),
+            yaw: YawState::default(),
+            gyro_calibration: GyroCalibration::new(params.gyro_calibration.clone())?,
+            mag_calibration,
+            mag_calibrated: params.initial_mag_calibration.is_some(),
+            mag_calibrator: AutoMagCalibrator::new(params.mag_calibration.clone())?,
+            output_from_world: UnitQuaternion::identity(),
+            counts: Counts::default(),
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// The current state.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// Replaces the state (e.g. one saved earlier).
+    pub fn set_state(&mut self, state: State) {
+        self.state = state;
+    }
+
+    /// Back to the state of a new tracker, forgetting everything learned.
+    pub fn reset(&mut self) {
+        // Parameters were validated at construction, so this cannot fail.
+        if let Ok(state) = Self::initial_state(&self.params) {
+            self.state = state;
+        }
+    }
+
+    /// Forgets the orientation but keeps what was learned (gyro bias table, magnetometer
+    /// calibration): the next sample initialises the estimate again.
+    pub fn reset_orientation(&mut self) {
+        let s = &mut self.state;
+        s.world_from_sensor = None;
+        s.last_t_s = None;
+        s.rate = Vector3::zeros();
+        s.elapsed_s = 0.0;
+        s.heading_aligned = false;
+        s.heading_aligned_calibrated = false;
+        s.tilt = TiltState::default();
+        s.yaw.invalidate_references();
+        s.output_from_world = UnitQuaternion::identity();
+    }
+
+    /// Makes the sensor's current forward direction (+y of the sensor, projected on the
+    /// horizontal) the output's forward (+y) from now on; up stays up. Affects only the
+    /// output, not the estimation (magnetic references stay valid).
+    pub fn recenter(&mut self) {
+        if let Some(q) = self.state.world_from_sensor {
+            let forward = q * Vector3::y();
+            let heading = if forward.x.abs() + forward.y.abs() > 1e-6 {
+                math::atan2(-forward.x, forward.y)
+            } else {
+                // Looking straight up or down: use the sensor's up axis instead.
+                let up = q * Vector3::z();
+                math::atan2(-up.x, up.y)
+            };
+            self.state.output_from_world = rotation_about_up(-heading);
+        }
+    }
+
+    /// The current orientation in the output frame, if initialised.
+    pub fn orientation(&self) -> Option<UnitQuaternion<f64>> {
+        self.state.world_from_sensor.map(|q| self.state.output_from_world * q)
+    }
+
+    /// Processes one sample. Never fails; never returns NaN or a non-unit quaternion.
+    pub fn update(&mut self, sample: &Sample) -> Output {
+        let params = &self.params;
+        let state = &mut self.state;
+        state.counts.samples += 1;
+        let mut diagnostics = Diagnostics {
+            sample_skipped: false,
+            gyro_rejected: false,
+            accel_rejected: false,
+            mag_rejected: false,
+            at_rest: false,
+            tilt_error_rad: state.tilt.error_rad,
+            yaw_error_rad: state.yaw.error_rad,
+            mag_reference_count: 0,
+            counts: state.counts,
+        };
+
+        // 1. Time.
+        let dt = match (sample.t_s.is_finite(), state.last_t_s) {
+            (false, _) => None,
+            (true, None) => Some(0.0),
+            (true, Some(last)) => {
+                let dt = sample.t_s - last;
+                if dt <= 0.0 {
+                    if dt < 0.0 {
+                        // Time went backwards (a clock reset): re-synchronise on this sample.
+                        state.last_t_s = Some(sample.t_s);
+                    }
+                    None
+                } else if dt > params.max_dt_s {
+                    state.counts.gaps += 1;
+                    Some(0.0)
+                } else {
+                    Some(dt)
+                }
+            }
+        };
+        let Some(dt) = dt else {
+            state.counts.skipped_samples += 1;
+            diagnostics.sample_skipped = true;
+            return Self::output(state, diagnostics);
+        };
+        state.last_t_s = Some(sample.t_s);
+
+        // 2. Gyro.
+        let gyro_good = is_finite3(&sample.gyro) && sample.gyro.amax() < params.gyro_range_rad_s;
+        let accel_good = is_finite3(&sample.accel)
+            && sample.accel.amax() < params.accel_range_mps2
+            && sample.accel.norm() > 1e-3;
+        let temperature_c = sample.temperature_c.filter(|t| t.is_finite());
+        let previous_rate = state.rate;
+        let rate = if gyro_good {
+            if params.learn_gyro_bias && accel_good && dt > 0.0 {
+                diagnostics.at_rest =
+                    state.gyro_calibration.observe(&sample.gyro, &sample.accel, temperature_c, dt);
+            }
+            state.gyro_calibration.correct(&sample.gyro, temperature_c)
+        } else {
+            state.counts.gyro_rejected += 1;
+            diagnostics.gyro_rejected = true;
+            previous_rate
+        };
+        state.rate = rate;
+
+        // Initialise from the first usable accelerometer sample.
+        let Some(mut q) = state.world_from_sensor else {
+            if accel_good {
+                state.world_from_sensor = Some(level_from_accel(&sample.accel));
+                state.tilt = TiltState::default();
+            } else {
+                state.counts.accel_rejected += 1;
+                diagnostics.accel_rejected = true;
+            }
+            let mag_used = Self::magnetometer(params, state, sample, &mut diagnostics);
+            diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
+            return Self::output(state, diagnostics);
+        };
+        state.elapsed_s += dt;
+
+        // 3. Dead reckoning (eq. 2).
+        if dt > 0.0 {
+            q = gyro_integration::step(&q, params.integration, &previous_rate, &rate, dt);
+        }
+
+        // 4. Tilt correction (eq. 8–10).
+        if accel_good {
+            if params.tilt_correction && dt > 0.0 {
+                let (corrected, verdict) = tilt::correct(&params.tilt, &mut state.tilt, &q, &sample.accel, dt);
+                q = corrected;
+                if verdict != TiltVerdict::Used {
+                    state.counts.accel_rejected += 1;
+                    diagnostics.accel_rejected = true;
+                }
+            }
+        } else {
+            state.counts.accel_rejected += 1;
+            diagnostics.accel_rejected = true;
+        }
+        state.world_from_sensor = Some(q);
+
+        // 5. Magnetometer (eq. 11–12).
+        yaw::advance(&mut state.yaw, dt);
+        let mag_used = Self::magnetometer(params, state, sample, &mut diagnostics);
+        diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
+        if diagnostics.mag_rejected {
+            state.counts.mag_rejected += 1;
+        }
+        Self::output(state, diagnostics)
+    }
+
+    /// Calibration, heading alignment and yaw correction for this sample's magnetometer
+    /// reading; returns whether the reading was used.
+    fn magnetometer(params: &Params, state: &mut State, sample: &Sample, diagnostics: &mut Diagnostics) -> bool {
+        let Some(raw) = sample.mag else { return false };
+        if !is_finite3(&raw) || raw.amax() >= params.mag_range_ut || !params.yaw_correction {
+            return false;
+        }
+        if params.auto_mag_calibration {
+            if let Some(calibration) = state.mag_calibrator.observe(&raw) {
+                state.mag_calibration = calibration;
+                state.mag_calibrated = true;
+                state.counts.mag_calibrations += 1;
+                state.yaw.invalidate_references();
+            }
+        }
+        let Some(q) = state.world_from_sensor else { return false };
+        let mag = state.mag_calibration.correct(&raw);
+        if !is_finite3(&mag) {
+            return false;
+        }
+        // Align the heading with magnetic north at the start, and once more with the first
+        // calibrated reading (the uncalibrated heading can be far off).
+        let align = (!state.heading_aligned && state.elapsed_s <= params.heading_alignment_window_s)
+            || (state.mag_calibrated && !state.heading_aligned_calibrated);
+        if align {
+            if let Some(aligned) = align_heading(&q, &mag, params.yaw.min_horizontal_field_ut) {
+                state.world_from_sensor = Some(aligned);
+                state.heading_aligned = true;
+                state.heading_aligned_calibrated = state.mag_calibrated;
+                state.yaw.invalidate_references();
+            }
+        }
+        let q = state.world_from_sensor.unwrap_or(q);
+        let speed = state.rate.norm();
+        let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag, speed);
+        state.world_from_sensor = Some(corrected);
+        diagnostics.yaw_error_rad = state.yaw.error_rad;
+        matches!(verdict, YawVerdict::Used | YawVerdict::NewReference)
+    }
+
+    fn output(state: &State, mut diagnostics: Diagnostics) -> Output {
+        diagnostics.counts = state.counts;
+        diagnostics.tilt_error_rad = state.tilt.error_rad;
+        diagnostics.mag_reference_count = state.yaw.reference_count();
+        let world_from_sensor = state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity);
+        let output_from_sensor = state.output_from_world * world_from_sensor;
+        Output {
+            world_from_sensor: output_from_sensor,
+            angular_velocity_world: output_from_sensor * state.rate,
+            diagnostics,
+        }
+    }
+}
+
+/// The level orientation whose sensor-frame "up" is the accelerometer's direction, with
+/// no rotation about the vertical (the shortest rotation from the reading to up).
+pub fn level_from_accel(accel: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let up_in_sensor = accel.normalize();
+    UnitQuaternion::rotation_between(&up_in_sensor, &UP).unwrap_or_else(|| {
+        // Upside down: any half turn about a horizontal axis.
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), core::f64::consts::PI)
+    })
+}
+
+/// The estimate turned about the vertical so that the world-frame field's horizontal part
+/// points north (+y); `None` when the field is too close to vertical.
+pub fn align_heading(
+    world_from_sensor: &UnitQuaternion<f64>,
+    mag: &Vector3<f64>,
+    min_horizontal_field_ut: f64,
+) -> Option<UnitQuaternion<f64>> {
+    let field_world = world_from_sensor * mag;
+    let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
+    if horizontal < min_horizontal_field_ut.max(1e-9) {
+        return None;
+    }
+    let heading = math::atan2(field_world.y, field_world.x);
+    let turn = core::f64::consts::FRAC_PI_2 - heading;
+    Some(UnitQuaternion::new_normalize((rotation_about_up(turn) * world_from_sensor).into_inner()))
+}
+
+/// The orientation from one accelerometer and one magnetometer reading (both sensor frame):
+/// up from the accelerometer, north from the field's horizontal part. `None` when either
+/// is unusable or they are parallel.
+pub fn orientation_from_accel_mag(accel: &Vector3<f64>, mag: &Vector3<f64>) -> Option<UnitQuaternion<f64>> {
+    let up = accel.try_normalize(1e-9)?;
+    let east = mag.cross(&up).try_normalize(1e-9)?;
+    let north = up.cross(&east);
+    // Rows of world_from_sensor are the world axes written in the sensor frame.
+    let matrix = nalgebra::Matrix3::from_rows(&[east.transpose(), north.transpose(), up.transpose()]);
+    Some(UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(matrix)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::STANDARD_GRAVITY;
+
+    const ANGLE_TOLERANCE: f64 = 1e-9;
+
+    #[test]
+    fn level_from_accel_puts_the_reading_up() {
+        let accel = Vector3::new(1.0, -2.0, 9.0);
+        let q = level_from_accel(&accel);
+        assert!((q * accel.normalize() - UP).norm() < ANGLE_TOLERANCE);
+        let upside_down = level_from_accel(&Vector3::new(0.0, 0.0, -9.8));
+        assert!((upside_down * Vector3::new(0.0, 0.0, -1.0) - UP).norm() < ANGLE_TOLERANCE);
+    }
+
+    #[test]
+    fn accel_mag_orientation_recovers_a_known_pose() {
+        let truth = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1);
+        let field = Vector3::new(0.0, 20.0, -40.0);
+        let accel = truth.inverse() * (UP * STANDARD_GRAVITY);
+        let mag = truth.inverse() * field;
+        let q = orientation_from_accel_mag(&accel, &mag).unwrap();
+        assert!(q.angle_to(&truth) < ANGLE_TOLERANCE);
+        let aligned = align_heading(&level_from_accel(&accel), &mag, 1.0).unwrap();
+        assert!(aligned.angle_to(&truth) < ANGLE_TOLERANCE);
+    }
+
+    #[test]
+    fn invalid_parameters_are_rejected_with_the_field_name() {
+        let params = Params { max_dt_s: 0.0, ..Params::default() };
+        let error = Tracker::new(params).unwrap_err();
+        assert!(matches!(error, Error::InvalidParameter { field: "max_dt_s", .. }));
+        assert!(format!("{error}").contains("max_dt_s"));
+    }
+}
