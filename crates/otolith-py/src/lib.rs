@@ -1,1 +1,53 @@
-//! placeholder
+//! Python bindings of otolith: the module `otolith._otolith`.
+//!
+//! The only place PyO3 appears. Arrays are float64 numpy arrays; quaternions are w-first
+//! `[w, x, y, z]` `world_from_sensor`. Errors of the core map to Python exceptions:
+//! `InvalidParameterError` (a `ValueError` naming the field), `FitError`.
+
+mod params;
+mod simulate;
+mod track;
+mod tracker;
+
+use pyo3::prelude::*;
+
+pyo3::create_exception!(
+    _otolith,
+    OtolithError,
+    pyo3::exceptions::PyValueError,
+    "Base of otolith's errors."
+);
+pyo3::create_exception!(
+    _otolith,
+    InvalidParameterError,
+    OtolithError,
+    "A parameter is out of range; `.field` names it."
+);
+pyo3::create_exception!(_otolith, FitError, OtolithError, "A calibration fit failed or was rejected.");
+
+/// Maps a core error onto the Python exception that explains it.
+pub(crate) fn to_python_error(error: otolith::Error) -> PyErr {
+    match error {
+        otolith::Error::InvalidParameter { field, .. } => Python::attach(|py| {
+            let exception = InvalidParameterError::new_err(error.to_string());
+            let _ = exception.value(py).setattr("field", field);
+            exception
+        }),
+        otolith::Error::Parse { .. } => OtolithError::new_err(error.to_string()),
+        _ => FitError::new_err(error.to_string()),
+    }
+}
+
+#[pymodule]
+fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("OtolithError", py.get_type::<OtolithError>())?;
+    m.add("InvalidParameterError", py.get_type::<InvalidParameterError>())?;
+    m.add("FitError", py.get_type::<FitError>())?;
+    m.add_function(wrap_pyfunction!(params::default_params, m)?)?;
+    m.add_function(wrap_pyfunction!(track::track, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_class::<tracker::PyTracker>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -23,7 +23,9 @@ use crate::error::require_positive;
 use crate::frames::{rotation_about_up, UP};
 use crate::gyro_calibration::{GyroCalibration, GyroCalibrationParams};
 use crate::gyro_integration::{self, IntegrationMethod};
+use crate::kinematics::{PositionEstimator, PositionMethod, PositionParams};
 use crate::mag_calibration::{AutoMagCalibrationParams, AutoMagCalibrator, MagCalibration};
+use crate::prediction::{Prediction, PredictionParams, Predictor};
 use crate::sample::{is_finite3, Sample};
 use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
 use crate::yaw::{self, YawParams, YawState, YawVerdict};
@@ -52,6 +54,12 @@ pub struct Params {
     pub gyro_calibration: GyroCalibrationParams,
     /// In-use magnetometer calibration.
     pub mag_calibration: AutoMagCalibrationParams,
+    /// Predictive tracking (sec. VII).
+    pub prediction: PredictionParams,
+    /// How head position is estimated (sec. VIII), or `None` for no position. Default `None`.
+    pub position: Option<PositionMethod>,
+    /// Geometry and limits of the position models.
+    pub position_model: PositionParams,
     /// A magnetometer calibration known in advance (e.g. loaded from a file); identity when
     /// `None`. Default `None`.
     pub initial_mag_calibration: Option<MagCalibration>,
@@ -83,6 +91,9 @@ impl Default for Params {
             yaw: YawParams::default(),
             gyro_calibration: GyroCalibrationParams::default(),
             mag_calibration: AutoMagCalibrationParams::default(),
+            prediction: PredictionParams::default(),
+            position: None,
+            position_model: PositionParams::default(),
             initial_mag_calibration: None,
             max_dt_s: 0.1,
             gyro_range_rad_s: 2000.0_f64.to_radians_const(),
@@ -110,6 +121,8 @@ impl Params {
         self.yaw.validate()?;
         self.gyro_calibration.validate()?;
         self.mag_calibration.validate()?;
+        self.prediction.validate()?;
+        self.position_model.validate()?;
         if let Some(calibration) = &self.initial_mag_calibration {
             let finite = is_finite3(&calibration.offset) && calibration.soft_iron.iter().all(|v| v.is_finite());
             if !finite || calibration.soft_iron.determinant().abs() < 1e-9 {
@@ -177,6 +190,9 @@ pub struct Output {
     pub world_from_sensor: UnitQuaternion<f64>,
     /// Calibrated angular velocity in the (recentred) world frame, rad/s.
     pub angular_velocity_world: Vector3<f64>,
+    /// Head position (eyes' midpoint relative to the neutral pose), m, in the (recentred)
+    /// world frame; `None` when no position model is enabled.
+    pub position: Option<Vector3<f64>>,
     /// What happened to this sample.
     pub diagnostics: Diagnostics,
 }
@@ -209,6 +225,10 @@ pub struct State {
     pub mag_calibrated: bool,
     /// The in-use magnetometer calibrator.
     pub mag_calibrator: AutoMagCalibrator,
+    /// Recent rates for prediction.
+    pub predictor: Predictor,
+    /// Head position model, when enabled.
+    pub position: Option<PositionEstimator>,
     /// Output frame rotation set by [`Tracker::recenter`]: `output_from_world`.
     pub output_from_world: UnitQuaternion<f64>,
     /// Running counts.
@@ -245,6 +265,11 @@ impl Tracker {
             mag_calibration,
             mag_calibrated: params.initial_mag_calibration.is_some(),
             mag_calibrator: AutoMagCalibrator::new(params.mag_calibration.clone())?,
+            predictor: Predictor::new(params.prediction)?,
+            position: match params.position {
+                Some(method) => Some(PositionEstimator::new(method, params.position_model)?),
+                None => None,
+            },
             output_from_world: UnitQuaternion::identity(),
             counts: Counts::default(),
         })
@@ -285,6 +310,10 @@ impl Tracker {
         s.heading_aligned_calibrated = false;
         s.tilt = TiltState::default();
         s.yaw.invalidate_references();
+        s.predictor.reset();
+        if let Some(position) = s.position.as_mut() {
+            position.reset();
+        }
         s.output_from_world = UnitQuaternion::identity();
     }
 
@@ -303,6 +332,16 @@ impl Tracker {
             };
             self.state.output_from_world = rotation_about_up(-heading);
         }
+    }
+
+    /// Where the head will be `horizon_s` seconds after the last sample (sec. VII), in the
+    /// output frame. A negative or non-finite horizon is an error; one above a second is
+    /// allowed and flagged. Before the first sample the identity is predicted.
+    pub fn predict(&self, horizon_s: f64) -> Result<Prediction, Error> {
+        let q = self.state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity);
+        let mut prediction = self.state.predictor.predict(&q, horizon_s)?;
+        prediction.world_from_sensor = self.state.output_from_world * prediction.world_from_sensor;
+        Ok(prediction)
     }
 
     /// The current orientation in the output frame, if initialised.
@@ -409,6 +448,9 @@ impl Tracker {
             diagnostics.accel_rejected = true;
         }
         state.world_from_sensor = Some(q);
+        if gyro_good {
+            state.predictor.observe(sample.t_s, &rate);
+        }
 
         // 5. Magnetometer (eq. 11–12).
         yaw::advance(&mut state.yaw, dt);
@@ -416,6 +458,12 @@ impl Tracker {
         diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
         if diagnostics.mag_rejected {
             state.counts.mag_rejected += 1;
+        }
+
+        // 6. Position (sec. VIII).
+        if let (Some(position), Some(q)) = (state.position.as_mut(), state.world_from_sensor) {
+            let accel = accel_good.then_some(&sample.accel);
+            position.update(&q, &(q * rate), accel, dt);
         }
         Self::output(state, diagnostics)
     }
@@ -469,6 +517,7 @@ impl Tracker {
         Output {
             world_from_sensor: output_from_sensor,
             angular_velocity_world: output_from_sensor * state.rate,
+            position: state.position.as_ref().map(|p| state.output_from_world * p.position()),
             diagnostics,
         }
     }

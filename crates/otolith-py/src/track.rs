@@ -1,0 +1,210 @@
+//! The batch function `track`: a whole recording through one tracker, in Rust, without the
+//! GIL and without copying the inputs.
+
+use crate::params::params_from_dict;
+use crate::to_python_error;
+use numpy::ndarray::{Array1, Array2, ArrayView1, ArrayView2};
+use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
+use otolith::{Diagnostics, Output, Sample, Tracker, Vector3};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// Per-sample outputs of a batch, one row each.
+pub(crate) struct BatchOutput {
+    pub quaternions: Array2<f64>,
+    pub angular_velocity_world: Array2<f64>,
+    pub sample_skipped: Array1<bool>,
+    pub gyro_rejected: Array1<bool>,
+    pub accel_rejected: Array1<bool>,
+    pub mag_rejected: Array1<bool>,
+    pub at_rest: Array1<bool>,
+    pub tilt_error_rad: Array1<f64>,
+    pub yaw_error_rad: Array1<f64>,
+    pub mag_reference_count: Array1<u32>,
+    pub last: Option<Diagnostics>,
+}
+
+impl BatchOutput {
+    fn new(n: usize) -> Self {
+        Self {
+            quaternions: Array2::zeros((n, 4)),
+            angular_velocity_world: Array2::zeros((n, 3)),
+            sample_skipped: Array1::from_elem(n, false),
+            gyro_rejected: Array1::from_elem(n, false),
+            accel_rejected: Array1::from_elem(n, false),
+            mag_rejected: Array1::from_elem(n, false),
+            at_rest: Array1::from_elem(n, false),
+            tilt_error_rad: Array1::zeros(n),
+            yaw_error_rad: Array1::zeros(n),
+            mag_reference_count: Array1::zeros(n),
+            last: None,
+        }
+    }
+
+    fn set(&mut self, i: usize, output: &Output) {
+        let q = &output.world_from_sensor;
+        for (j, value) in [q.w, q.i, q.j, q.k].into_iter().enumerate() {
+            self.quaternions[(i, j)] = value;
+        }
+        for j in 0..3 {
+            self.angular_velocity_world[(i, j)] = output.angular_velocity_world[j];
+        }
+        let d = &output.diagnostics;
+        self.sample_skipped[i] = d.sample_skipped;
+        self.gyro_rejected[i] = d.gyro_rejected;
+        self.accel_rejected[i] = d.accel_rejected;
+        self.mag_rejected[i] = d.mag_rejected;
+        self.at_rest[i] = d.at_rest;
+        self.tilt_error_rad[i] = d.tilt_error_rad;
+        self.yaw_error_rad[i] = d.yaw_error_rad;
+        self.mag_reference_count[i] = d.mag_reference_count as u32;
+        self.last = Some(*d);
+    }
+
+    pub(crate) fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+        let dict = PyDict::new(py);
+        dict.set_item("quaternions", self.quaternions.into_pyarray(py))?;
+        dict.set_item("angular_velocity_world", self.angular_velocity_world.into_pyarray(py))?;
+        dict.set_item("sample_skipped", self.sample_skipped.into_pyarray(py))?;
+        dict.set_item("gyro_rejected", self.gyro_rejected.into_pyarray(py))?;
+        dict.set_item("accel_rejected", self.accel_rejected.into_pyarray(py))?;
+        dict.set_item("mag_rejected", self.mag_rejected.into_pyarray(py))?;
+        dict.set_item("at_rest", self.at_rest.into_pyarray(py))?;
+        dict.set_item("tilt_error_rad", self.tilt_error_rad.into_pyarray(py))?;
+        dict.set_item("yaw_error_rad", self.yaw_error_rad.into_pyarray(py))?;
+        dict.set_item("mag_reference_count", self.mag_reference_count.into_pyarray(py))?;
+        dict.set_item("counts", counts_dict(py, &self.last.map(|d| d.counts).unwrap_or_default())?)?;
+        Ok(dict)
+    }
+}
+
+pub(crate) fn counts_dict<'py>(py: Python<'py>, counts: &otolith::tracker::Counts) -> PyResult<Bound<'py, PyDict>> {
+    let dict = PyDict::new(py);
+    dict.set_item("samples", counts.samples)?;
+    dict.set_item("skipped_samples", counts.skipped_samples)?;
+    dict.set_item("gaps", counts.gaps)?;
+    dict.set_item("gyro_rejected", counts.gyro_rejected)?;
+    dict.set_item("accel_rejected", counts.accel_rejected)?;
+    dict.set_item("mag_rejected", counts.mag_rejected)?;
+    dict.set_item("mag_calibrations", counts.mag_calibrations)?;
+    Ok(dict)
+}
+
+/// The inputs of a batch, borrowed from numpy.
+pub(crate) struct BatchInput<'a> {
+    pub gyro: ArrayView2<'a, f64>,
+    pub accel: ArrayView2<'a, f64>,
+    pub mag: Option<ArrayView2<'a, f64>>,
+    pub t_s: Option<ArrayView1<'a, f64>>,
+    pub rate_hz: f64,
+    pub temperature_c: Option<ArrayView1<'a, f64>>,
+}
+
+impl BatchInput<'_> {
+    pub(crate) fn len(&self) -> usize {
+        self.gyro.nrows()
+    }
+
+    pub(crate) fn sample(&self, i: usize) -> Sample {
+        let row = |a: &ArrayView2<'_, f64>| Vector3::new(a[(i, 0)], a[(i, 1)], a[(i, 2)]);
+        let t_s = match &self.t_s {
+            Some(t) => t[i],
+            None => i as f64 / self.rate_hz,
+        };
+        // A NaN row means "no reading this sample"; a row with some NaN is a bad reading
+        // the tracker counts.
+        let mag = self.mag.as_ref().map(row).filter(|m| !(m.x.is_nan() && m.y.is_nan() && m.z.is_nan()));
+        Sample {
+            t_s,
+            gyro: row(&self.gyro),
+            accel: row(&self.accel),
+            mag,
+            temperature_c: self.temperature_c.as_ref().map(|t| t[i]),
+        }
+    }
+
+    /// Runs every sample through `tracker`; `each` sees every output.
+    pub(crate) fn run(&self, tracker: &mut Tracker, mut each: impl FnMut(usize, &Sample, &Output)) {
+        for i in 0..self.len() {
+            let sample = self.sample(i);
+            let output = tracker.update(&sample);
+            each(i, &sample, &output);
+        }
+    }
+}
+
+fn check_rows(name: &str, array: &ArrayView2<'_, f64>, n: usize, columns: usize) -> PyResult<()> {
+    if array.nrows() != n || array.ncols() != columns {
+        return Err(PyValueError::new_err(format!(
+            "`{name}` must have shape ({n}, {columns}), got {:?}",
+            array.shape()
+        )));
+    }
+    Ok(())
+}
+
+/// Validates shapes and the time base of a batch.
+pub(crate) fn batch_input<'a>(
+    gyro: &'a PyReadonlyArray2<'_, f64>,
+    accel: &'a PyReadonlyArray2<'_, f64>,
+    mag: Option<&'a PyReadonlyArray2<'_, f64>>,
+    t_s: Option<&'a PyReadonlyArray1<'_, f64>>,
+    rate_hz: Option<f64>,
+    temperature_c: Option<&'a PyReadonlyArray1<'_, f64>>,
+) -> PyResult<BatchInput<'a>> {
+    let gyro = gyro.as_array();
+    let n = gyro.nrows();
+    check_rows("gyro", &gyro, n, 3)?;
+    let accel = accel.as_array();
+    check_rows("accel", &accel, n, 3)?;
+    let mag = mag.map(|m| m.as_array());
+    if let Some(m) = &mag {
+        check_rows("mag", m, n, 3)?;
+    }
+    let t_s = t_s.map(|t| t.as_array());
+    if let Some(t) = &t_s {
+        if t.len() != n {
+            return Err(PyValueError::new_err(format!("`t_s` must have {n} entries, got {}", t.len())));
+        }
+    }
+    let temperature_c = temperature_c.map(|t| t.as_array());
+    if let Some(t) = &temperature_c {
+        if t.len() != n {
+            return Err(PyValueError::new_err(format!("`temperature_c` must have {n} entries, got {}", t.len())));
+        }
+    }
+    let rate_hz = match (t_s.is_some(), rate_hz) {
+        (true, None) => f64::NAN,
+        (false, Some(rate)) if rate.is_finite() && rate > 0.0 => rate,
+        (false, Some(_)) => return Err(PyValueError::new_err("`rate_hz` must be finite and > 0")),
+        (false, None) => return Err(PyValueError::new_err("give either `rate_hz` or `t_s`")),
+        (true, Some(_)) => return Err(PyValueError::new_err("give `rate_hz` or `t_s`, not both")),
+    };
+    Ok(BatchInput { gyro, accel, mag, t_s, rate_hz, temperature_c })
+}
+
+/// Tracks a whole recording. See `otolith.track` for the documentation.
+#[pyfunction]
+#[pyo3(signature = (gyro, accel, mag=None, *, rate_hz=None, t_s=None, temperature_c=None, params=None))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn track<'py>(
+    py: Python<'py>,
+    gyro: PyReadonlyArray2<'py, f64>,
+    accel: PyReadonlyArray2<'py, f64>,
+    mag: Option<PyReadonlyArray2<'py, f64>>,
+    rate_hz: Option<f64>,
+    t_s: Option<PyReadonlyArray1<'py, f64>>,
+    temperature_c: Option<PyReadonlyArray1<'py, f64>>,
+    params: Option<Bound<'py, PyDict>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let params = params_from_dict(py, params.as_ref())?;
+    let mut tracker = Tracker::new(params).map_err(to_python_error)?;
+    let input = batch_input(&gyro, &accel, mag.as_ref(), t_s.as_ref(), rate_hz, temperature_c.as_ref())?;
+    let output = py.detach(|| {
+        let mut output = BatchOutput::new(input.len());
+        input.run(&mut tracker, |i, _, o| output.set(i, o));
+        output
+    });
+    output.into_dict(py)
+}

@@ -1,0 +1,102 @@
+//! The per-sample `Tracker` class.
+
+use crate::params::{params_from_dict, params_to_dict};
+use crate::to_python_error;
+use crate::track::counts_dict;
+use otolith::{Sample, Tracker, Vector3};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// A head tracker fed one sample at a time.
+#[pyclass(name = "Tracker", module = "otolith._otolith")]
+pub(crate) struct PyTracker {
+    inner: Tracker,
+}
+
+fn vector(name: &str, values: Option<[f64; 3]>) -> PyResult<Option<Vector3<f64>>> {
+    match values {
+        None => Ok(None),
+        Some(v) => Ok(Some(Vector3::new(v[0], v[1], v[2]))),
+    }
+    .map_err(|_: PyErr| PyValueError::new_err(format!("`{name}` must be 3 numbers")))
+}
+
+#[pymethods]
+impl PyTracker {
+    #[new]
+    #[pyo3(signature = (params=None))]
+    fn new(py: Python<'_>, params: Option<Bound<'_, PyDict>>) -> PyResult<Self> {
+        let params = params_from_dict(py, params.as_ref())?;
+        Ok(Self { inner: Tracker::new(params).map_err(to_python_error)? })
+    }
+
+    /// Processes one sample; returns (quaternion [w,x,y,z], angular velocity (world,
+    /// rad/s), diagnostics dict).
+    #[pyo3(signature = (t_s, gyro, accel, mag=None, temperature_c=None))]
+    fn update<'py>(
+        &mut self,
+        py: Python<'py>,
+        t_s: f64,
+        gyro: [f64; 3],
+        accel: [f64; 3],
+        mag: Option<[f64; 3]>,
+        temperature_c: Option<f64>,
+    ) -> PyResult<([f64; 4], [f64; 3], Bound<'py, PyDict>)> {
+        let sample = Sample {
+            t_s,
+            gyro: Vector3::from(gyro),
+            accel: Vector3::from(accel),
+            mag: vector("mag", mag)?.filter(|m| !(m.x.is_nan() && m.y.is_nan() && m.z.is_nan())),
+            temperature_c,
+        };
+        let output = self.inner.update(&sample);
+        let q = output.world_from_sensor;
+        let d = output.diagnostics;
+        let diagnostics = PyDict::new(py);
+        diagnostics.set_item("sample_skipped", d.sample_skipped)?;
+        diagnostics.set_item("gyro_rejected", d.gyro_rejected)?;
+        diagnostics.set_item("accel_rejected", d.accel_rejected)?;
+        diagnostics.set_item("mag_rejected", d.mag_rejected)?;
+        diagnostics.set_item("at_rest", d.at_rest)?;
+        diagnostics.set_item("tilt_error_rad", d.tilt_error_rad)?;
+        diagnostics.set_item("yaw_error_rad", d.yaw_error_rad)?;
+        diagnostics.set_item("mag_reference_count", d.mag_reference_count)?;
+        diagnostics.set_item("counts", counts_dict(py, &d.counts)?)?;
+        let w = output.angular_velocity_world;
+        Ok(([q.w, q.i, q.j, q.k], [w.x, w.y, w.z], diagnostics))
+    }
+
+    /// The current orientation [w, x, y, z], or None before the first usable sample.
+    #[getter]
+    fn orientation(&self) -> Option<[f64; 4]> {
+        self.inner.orientation().map(|q| [q.w, q.i, q.j, q.k])
+    }
+
+    /// The parameters as a nested dict.
+    #[getter]
+    fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        params_to_dict(py, self.inner.params())
+    }
+
+    /// Running counts of skipped and rejected readings.
+    #[getter]
+    fn counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        counts_dict(py, &self.inner.state().counts)
+    }
+
+    /// Forgets everything, as a new tracker.
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// Forgets the orientation, keeps learned calibrations.
+    fn reset_orientation(&mut self) {
+        self.inner.reset_orientation();
+    }
+
+    /// Makes the current forward direction the output's forward.
+    fn recenter(&mut self) {
+        self.inner.recenter();
+    }
+}

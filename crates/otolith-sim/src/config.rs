@@ -1,0 +1,130 @@
+//! The whole simulation's parameters: session timing, motion, sensors, disturbances.
+//!
+//! Model: samples are taken at `t_s = i / rate_hz` for `i = 0 … round(duration_s · rate_hz) − 1`;
+//! the magnetometer reads at `mag_rate_hz` on the same clock (see [`crate::simulate`]).
+//! Everything random derives from `seed`.
+
+use crate::motion_config::MotionConfig;
+use crate::sensor_config::SensorConfig;
+use nalgebra::Vector3;
+use otolith::Error;
+
+/// A temporary extra magnetic field (a magnet, a steel object near the head).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MagDisturbance {
+    /// Start time, s (the field switches on as a step).
+    pub start_s: f64,
+    /// How long it lasts, s (switches off as a step at `start_s + duration_s`).
+    pub duration_s: f64,
+    /// Extra field in the world frame, µT, added to the constant world field.
+    pub field_ut: Vector3<f64>,
+}
+
+impl MagDisturbance {
+    /// True while the disturbance is on: `start_s ≤ t_s < start_s + duration_s`.
+    pub fn is_active(&self, t_s: f64) -> bool {
+        t_s >= self.start_s && t_s < self.start_s + self.duration_s
+    }
+}
+
+/// Everything that determines a simulated recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    /// Seed of every random draw: the same configuration gives bit-identical output.
+    pub seed: u64,
+    /// Session length, s.
+    pub duration_s: f64,
+    /// Gyro and accelerometer sample rate, Hz: one [`otolith::Sample`] per period.
+    pub rate_hz: f64,
+    /// Magnetometer rate, Hz (≤ `rate_hz`; 0 = no magnetometer). Samples between readings
+    /// carry `mag = None`.
+    pub mag_rate_hz: f64,
+    /// How the user moves.
+    pub motion: MotionConfig,
+    /// Sensor errors and environment.
+    pub sensors: SensorConfig,
+    /// Temporary world-frame field disturbances.
+    pub mag_disturbances: Vec<MagDisturbance>,
+}
+
+impl Default for SimConfig {
+    /// A 60 s seated session at 1000 Hz (magnetometer 220 Hz), default motion and sensors,
+    /// seed 1, no disturbances.
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            duration_s: 60.0,
+            rate_hz: 1000.0,
+            mag_rate_hz: 220.0,
+            motion: MotionConfig::default(),
+            sensors: SensorConfig::default(),
+            mag_disturbances: Vec::new(),
+        }
+    }
+}
+
+impl SimConfig {
+    /// The default session with typical slow motion ([`MotionConfig::slow`]).
+    pub fn slow() -> Self {
+        Self { motion: MotionConfig::slow(), ..Self::default() }
+    }
+
+    /// The default session with the paper's fast motion ([`MotionConfig::fast`]).
+    pub fn fast() -> Self {
+        Self { motion: MotionConfig::fast(), ..Self::default() }
+    }
+
+    /// The default session with a head that never moves ([`MotionConfig::still`]).
+    pub fn still() -> Self {
+        Self { motion: MotionConfig::still(), ..Self::default() }
+    }
+
+    /// The default session with seed `seed`.
+    pub fn with_seed(seed: u64) -> Self {
+        Self { seed, ..Self::default() }
+    }
+
+    /// This configuration with seed `seed` (builder style: `SimConfig::fast().reseeded(7)`).
+    pub fn reseeded(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+
+    /// This configuration with session length `duration_s`.
+    pub fn with_duration_s(mut self, duration_s: f64) -> Self {
+        self.duration_s = duration_s;
+        self
+    }
+
+    /// Number of samples the session produces, `round(duration_s · rate_hz)`.
+    pub fn sample_count(&self) -> usize {
+        (self.duration_s * self.rate_hz).round() as usize
+    }
+
+    /// Checks every field; `Err` names the first bad one.
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |field: &'static str, reason: &'static str| Err(Error::InvalidParameter { field, reason });
+        if !(self.duration_s.is_finite() && self.duration_s >= 0.0) {
+            return bad("duration_s", "must be finite and >= 0");
+        }
+        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
+            return bad("rate_hz", "must be finite and > 0");
+        }
+        if !(self.mag_rate_hz.is_finite() && (0.0..=self.rate_hz).contains(&self.mag_rate_hz)) {
+            return bad("mag_rate_hz", "must be in [0, rate_hz]");
+        }
+        if self.duration_s * self.rate_hz > 1e9 {
+            return bad("duration_s", "more than 1e9 samples");
+        }
+        for disturbance in &self.mag_disturbances {
+            let finite = disturbance.start_s.is_finite()
+                && disturbance.duration_s.is_finite()
+                && disturbance.field_ut.iter().all(|v| v.is_finite());
+            if !finite || disturbance.duration_s < 0.0 {
+                return bad("mag_disturbances", "must be finite with duration_s >= 0");
+            }
+        }
+        self.motion.validate()?;
+        self.sensors.validate()
+    }
+}

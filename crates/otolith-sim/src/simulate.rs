@@ -1,0 +1,126 @@
+//! The simulation loop: motion → truth → sensor readings, sample by sample.
+//!
+//! Timing: sample `i` is at `t_s = i / rate_hz`, `i = 0 … N − 1`, `N = round(duration_s ·
+//! rate_hz)`; the first sample is at exactly 0 s. Sample `i` carries a magnetometer reading
+//! when `i = 0` or `⌊i f_m / f⌋ ≠ ⌊(i − 1) f_m / f⌋` (`f_m = mag_rate_hz`, `f = rate_hz`):
+//! `f_m` readings per second on average, each of the field at that sample's instant; all
+//! other samples have `mag = None`. Every sample reports the temperature.
+//!
+//! Randomness: the motion plan, each sensor's constant errors, the environment and each
+//! sensor's noise draw from separate [`Rng::stream`]s of the seed.
+
+use crate::accel_model::AccelModel;
+use crate::config::SimConfig;
+use crate::gyro_model::GyroModel;
+use crate::mag_model::MagModel;
+use crate::magnetic_field::MagneticEnvironment;
+use crate::recording::{Recording, Truth};
+use crate::rng::Rng;
+use crate::temperature::TemperatureModel;
+use crate::trajectory::Trajectory;
+use otolith::Sample;
+
+/// Stream numbers of the independent random parts.
+mod stream {
+    pub const MOTION: u64 = 1;
+    pub const GYRO_ERRORS: u64 = 2;
+    pub const ACCEL_ERRORS: u64 = 3;
+    pub const MAG_ERRORS: u64 = 4;
+    pub const ENVIRONMENT: u64 = 5;
+    pub const GYRO_NOISE: u64 = 6;
+    pub const ACCEL_NOISE: u64 = 7;
+    pub const MAG_NOISE: u64 = 8;
+}
+
+/// True when sample `index` carries a magnetometer reading.
+pub fn has_mag_reading(index: usize, rate_hz: f64, mag_rate_hz: f64) -> bool {
+    if mag_rate_hz <= 0.0 {
+        return false;
+    }
+    if index == 0 {
+        return true;
+    }
+    let reading = |i: usize| (i as f64 * mag_rate_hz / rate_hz).floor();
+    reading(index) != reading(index - 1)
+}
+
+/// Simulates the session described by `config`.
+///
+/// # Panics
+/// If `config` is invalid ([`SimConfig::validate`] returns an error).
+pub fn simulate(config: &SimConfig) -> Recording {
+    if let Err(error) = config.validate() {
+        panic!("invalid SimConfig: {error}");
+    }
+    let seed = config.seed;
+    let trajectory = Trajectory::plan(&config.motion, config.duration_s, &mut Rng::stream(seed, stream::MOTION));
+    let gyro = GyroModel::draw(&config.sensors, config.rate_hz, &mut Rng::stream(seed, stream::GYRO_ERRORS));
+    let accel = AccelModel::draw(&config.sensors, config.rate_hz, &mut Rng::stream(seed, stream::ACCEL_ERRORS));
+    let mag = MagModel::draw(&config.sensors, &mut Rng::stream(seed, stream::MAG_ERRORS));
+    let environment = MagneticEnvironment::draw(
+        &config.sensors,
+        &config.mag_disturbances,
+        &mut Rng::stream(seed, stream::ENVIRONMENT),
+    );
+    let temperature = TemperatureModel::new(&config.sensors);
+    let mut gyro_noise = Rng::stream(seed, stream::GYRO_NOISE);
+    let mut accel_noise = Rng::stream(seed, stream::ACCEL_NOISE);
+    let mut mag_noise = Rng::stream(seed, stream::MAG_NOISE);
+
+    let count = config.sample_count();
+    let mut samples = Vec::with_capacity(count);
+    let mut truth = Vec::with_capacity(count);
+    for index in 0..count {
+        let t_s = index as f64 / config.rate_hz;
+        let state = trajectory.at(t_s);
+        let world_from_sensor = state.head.rotation;
+        let angular_velocity_sensor = state.head.angular_velocity;
+        let temperature_c = temperature.at(t_s);
+        let specific_force_sensor = accel.specific_force(&world_from_sensor, &state.eye.acceleration);
+        let magnetic_field_world = environment.at(t_s);
+
+        let mut sample = Sample::new(
+            t_s,
+            gyro.measure(&angular_velocity_sensor, temperature_c, &mut gyro_noise),
+            accel.measure(&specific_force_sensor, &mut accel_noise),
+        )
+        .with_temperature_c(temperature.reported(temperature_c));
+        if has_mag_reading(index, config.rate_hz, config.mag_rate_hz) {
+            let field_sensor = world_from_sensor.inverse_transform_vector(&magnetic_field_world);
+            sample = sample.with_mag(mag.measure(&field_sensor, &mut mag_noise));
+        }
+        samples.push(sample);
+        truth.push(Truth {
+            t_s,
+            world_from_sensor,
+            angular_velocity_sensor,
+            angular_velocity_world: state.head.angular_velocity_parent(),
+            angular_acceleration_sensor: state.head.angular_acceleration,
+            head_position: state.eye.position,
+            head_velocity: state.eye.velocity,
+            head_acceleration: state.eye.acceleration,
+            specific_force_sensor,
+            world_from_torso: state.torso.rotation,
+            torso_angular_velocity_world: state.torso.angular_velocity_parent(),
+            temperature_c,
+            gyro_bias: gyro.bias(temperature_c),
+            magnetic_field_world,
+        });
+    }
+
+    Recording {
+        samples,
+        truth,
+        config: config.clone(),
+        magnetic_field_world: environment.field_world,
+        gyro_scale: gyro.scale,
+        gyro_bias_at_reference: gyro.bias_at_reference,
+        gyro_bias_per_c: gyro.bias_per_c,
+        accel_offset: accel.offset,
+        accel_noise_sigma: accel.noise_sigma,
+        gyro_noise_sigma: gyro.noise_sigma,
+        mag_hard_iron: mag.hard_iron,
+        mag_soft_iron: mag.soft_iron,
+        moves: trajectory.moves().to_vec(),
+    }
+}

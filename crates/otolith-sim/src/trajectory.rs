@@ -1,0 +1,139 @@
+//! The true motion of the seated user: torso lean, head moves, tremor, eye position.
+//!
+//! Model (angles rad, rates rad/s, accelerations rad/s², time s):
+//!
+//! * torso `world_from_torso = Rz(heading) ⊗ Rx(−λ_f(t)) ⊗ Ry(λ_s(t))`: forward lean `λ_f`
+//!   and sideways lean `λ_s`, each one sinusoid of period `P · U(0.7, 1.3)` and random phase;
+//! * neck `torso_from_head = M(t) ⊗ Rz(τ_z(t)) ⊗ Rx(τ_x(t)) ⊗ Ry(τ_y(t))`: the planned moves
+//!   `M` ([`crate::head_moves`]) and a tremor of three sinusoids per axis in the tremor band;
+//! * head `world_from_sensor = world_from_torso ⊗ torso_from_head`;
+//! * the eyes' midpoint (and the IMU) from the two-link body ([`crate::body`]).
+//!
+//! Lean and tremor are multiplied by a smoother-step envelope that fades them in after the
+//! initial rest; moves start once it is complete. All rates and accelerations come from
+//! [`Kinematics`] composition, so they are exact derivatives of the orientation.
+//!
+//! Bounds: with `W`, `A` the bounds of the summed lean and tremor rates and accelerations
+//! (including the envelope's derivatives), moves are planned with peak rate
+//! `≤ v_max − W` and acceleration `≤ a_max − A − (v_max − W) W − W²/2`, which keeps the
+//! total `|ω| ≤ v_max` and `|α| ≤ a_max` (see [`crate::kinematics`] for the chain bound).
+//! The neck limits are shrunk by `2 √3 a_tremor + 0.25°` so that tremor and the discrete
+//! path check cannot push the neck angles past them.
+
+use crate::body::{PointMotion, TwoLinkBody};
+use crate::head_moves::{HeadMove, HeadMoves, MoveBudget};
+use crate::kinematics::Kinematics;
+use crate::motion_config::MotionConfig;
+use crate::neck_angles::NeckAngles;
+use crate::oscillation::Oscillation;
+use crate::profile::{Derivatives, Envelope};
+use crate::rng::Rng;
+use nalgebra::{Unit, UnitQuaternion, Vector3};
+
+/// Sinusoids per tremor axis.
+const TREMOR_COMPONENTS: usize = 3;
+/// Slack on the neck limits for the discrete path check, rad.
+const PATH_SLACK_RAD: f64 = 0.25 * core::f64::consts::PI / 180.0;
+
+/// Torso, head and eye-point motion at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyState {
+    /// `world_from_torso` with its body rates.
+    pub torso: Kinematics,
+    /// `world_from_sensor` with its body (sensor-frame) rates.
+    pub head: Kinematics,
+    /// The eyes' midpoint (IMU position) relative to its neutral position, world frame.
+    pub eye: PointMotion,
+}
+
+/// The planned motion of one session.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    heading: UnitQuaternion<f64>,
+    lean_forward: Oscillation,
+    lean_side: Oscillation,
+    tremor: [Oscillation; 3],
+    envelope: Envelope,
+    moves: HeadMoves,
+    body: TwoLinkBody,
+}
+
+impl Trajectory {
+    /// Plans a session of `duration_s` seconds from `config`, drawing from `rng`.
+    pub fn plan(config: &MotionConfig, duration_s: f64, rng: &mut Rng) -> Self {
+        let envelope = Envelope { start_s: config.initial_rest_s, fade_s: config.fade_in_s };
+        let lean_low_hz = 1.0 / (1.3 * config.lean_period_s);
+        let lean_high_hz = 1.0 / (0.7 * config.lean_period_s);
+        let lean_forward =
+            Oscillation::random(rng, config.lean_forward_amplitude_deg.to_radians(), 1, lean_low_hz, lean_high_hz);
+        let lean_side =
+            Oscillation::random(rng, config.lean_side_amplitude_deg.to_radians(), 1, lean_low_hz, lean_high_hz);
+        let tremor_amplitude = config.tremor_amplitude_deg.to_radians();
+        let mut tremor_axis = || {
+            Oscillation::random(rng, tremor_amplitude, TREMOR_COMPONENTS, config.tremor_min_hz, config.tremor_max_hz)
+        };
+        let tremor = [tremor_axis(), tremor_axis(), tremor_axis()];
+
+        let mut other_rate = 0.0;
+        let mut other_acceleration = 0.0;
+        for oscillation in [&lean_forward, &lean_side].into_iter().chain(tremor.iter()) {
+            let bounds = oscillation.faded_bounds(&envelope);
+            other_rate += bounds.rate;
+            other_acceleration += bounds.acceleration;
+        }
+        let peak_rate_max = (config.peak_rate_max_dps.to_radians() - other_rate).max(0.0);
+        let acceleration_max = (config.max_angular_accel_dps2.to_radians()
+            - other_acceleration
+            - peak_rate_max * other_rate
+            - 0.5 * other_rate * other_rate)
+            .max(0.0);
+        let margin = 2.0 * 3.0f64.sqrt() * tremor_amplitude + PATH_SLACK_RAD;
+        let budget = MoveBudget {
+            peak_rate_min: config.peak_rate_min_dps.to_radians().min(peak_rate_max),
+            peak_rate_max,
+            acceleration_max,
+            limits: NeckAngles {
+                yaw: (config.max_yaw_deg.to_radians() - margin).max(0.0),
+                pitch: (config.max_pitch_deg.to_radians() - margin).max(0.0),
+                roll: (config.max_roll_deg.to_radians() - margin).max(0.0),
+            },
+            min_move: config.min_move_deg.to_radians(),
+            pause_fraction: config.pause_fraction,
+        };
+        let first_move_s = config.initial_rest_s + config.fade_in_s;
+        let moves = HeadMoves::plan(&budget, first_move_s, duration_s, rng);
+        Self {
+            heading: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), config.torso_heading_deg.to_radians()),
+            lean_forward,
+            lean_side,
+            tremor,
+            envelope,
+            moves,
+            body: TwoLinkBody::new(config.torso_length_m, config.neck_to_eye_forward_m, config.neck_to_eye_up_m),
+        }
+    }
+
+    /// The planned head moves.
+    pub fn moves(&self) -> &[HeadMove] {
+        self.moves.moves()
+    }
+
+    /// The motion at `t_s`.
+    pub fn at(&self, t_s: f64) -> BodyState {
+        let axis_motion = |axis: &Unit<Vector3<f64>>, angle: Derivatives| {
+            Kinematics::about_axis(axis, angle.value, angle.rate, angle.acceleration)
+        };
+        let fade = |oscillation: &Oscillation| oscillation.faded_at(&self.envelope, t_s);
+        let torso = Kinematics::fixed(self.heading)
+            .then(&axis_motion(&Vector3::x_axis(), fade(&self.lean_forward).negated()))
+            .then(&axis_motion(&Vector3::y_axis(), fade(&self.lean_side)));
+        let neck = self
+            .moves
+            .at(t_s)
+            .then(&axis_motion(&Vector3::z_axis(), fade(&self.tremor[0])))
+            .then(&axis_motion(&Vector3::x_axis(), fade(&self.tremor[1])))
+            .then(&axis_motion(&Vector3::y_axis(), fade(&self.tremor[2])));
+        let head = torso.then(&neck);
+        BodyState { torso, head, eye: self.body.eye_point(&torso, &head) }
+    }
+}

@@ -1,0 +1,83 @@
+"""otolith — head tracking from a MEMS IMU.
+
+Orientation, prediction and position from a gyro, accelerometer and magnetometer, after
+LaValle, Yershova, Katsev and Antonov, "Head Tracking for the Oculus Rift" (ICRA 2014).
+
+Conventions: SI units (rad, rad/s, m/s², µT, s); quaternions are Hamilton, **w first**
+``[w, x, y, z]``, ``world_from_sensor``; the world frame is ENU (z up, +y magnetic north
+with a magnetometer, the start heading without one).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Optional
+
+import numpy as np
+
+from . import _otolith
+from ._otolith import FitError, InvalidParameterError, OtolithError, Tracker, default_params
+
+__all__ = [
+    "FitError",
+    "InvalidParameterError",
+    "OtolithError",
+    "Tracker",
+    "default_params",
+    "simulate",
+    "track",
+]
+__version__ = _otolith.__version__
+
+
+def _as_rows(name: str, array: Any, columns: int) -> np.ndarray:
+    a = np.ascontiguousarray(array, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != columns:
+        raise ValueError(f"`{name}` must be an (N, {columns}) array, got shape {a.shape}")
+    return a
+
+
+def track(
+    gyro: Any,
+    accel: Any,
+    mag: Any = None,
+    *,
+    rate_hz: Optional[float] = None,
+    t_s: Any = None,
+    temperature_c: Any = None,
+    params: Optional[Mapping[str, Any]] = None,
+) -> dict:
+    """Track a whole recording in Rust, with the GIL released.
+
+    Parameters
+    ----------
+    gyro : (N, 3) float64, rad/s, sensor frame, raw (before calibration).
+    accel : (N, 3) float64, m/s², sensor frame (about +9.81 along up at rest).
+    mag : (N, 3) float64, µT, or None (6D). A row of NaN means "no reading this sample".
+    rate_hz : sample rate, Hz, when ``t_s`` is not given.
+    t_s : (N,) float64 timestamps, s (variable rate allowed).
+    temperature_c : (N,) float64, °C, optional (drives the gyro bias table).
+    params : nested dict of parameters (see ``default_params()``); unknown keys and values
+        out of range raise ``InvalidParameterError`` naming the field.
+
+    Returns
+    -------
+    dict with ``quaternions`` (N, 4) w-first ``world_from_sensor``,
+    ``angular_velocity_world`` (N, 3) rad/s, per-sample diagnostics (``sample_skipped``,
+    ``gyro_rejected``, ``accel_rejected``, ``mag_rejected``, ``at_rest``,
+    ``tilt_error_rad``, ``yaw_error_rad``, ``mag_reference_count``) and final ``counts``.
+    Float64 C-contiguous inputs are used without copying.
+    """
+    gyro = _as_rows("gyro", gyro, 3)
+    accel = _as_rows("accel", accel, 3)
+    mag = None if mag is None else _as_rows("mag", mag, 3)
+    t_s = None if t_s is None else np.ascontiguousarray(t_s, dtype=np.float64)
+    temperature_c = None if temperature_c is None else np.ascontiguousarray(temperature_c, dtype=np.float64)
+    return _otolith.track(
+        gyro, accel, mag, rate_hz=rate_hz, t_s=t_s, temperature_c=temperature_c,
+        params=None if params is None else dict(params),
+    )
+
+
+def simulate(**config: Any) -> dict:
+    """A seeded head-motion session from the simulator, as numpy arrays (see ``_otolith.simulate``)."""
+    return _otolith.simulate(**config)

@@ -1,0 +1,400 @@
+"""The BROAD benchmark: otolith and peer filters on the BROAD trials.
+
+For every trial and filter the whole trial is run as one batch, timed, and
+scored with the BROAD metric (:func:`otolith.metrics.broad_errors`): RMSE in
+degrees of the total, heading and inclination error over the ``movement``
+samples. A group's value is the mean over its trials that were run. The score
+of a 9D filter (one that uses the magnetometer) is its total error, of a 6D
+filter its inclination error.
+
+Result layout (``json``-ready; missing values are ``None``)::
+
+    {
+      "trials": {trial: {filter: {"total_deg", "heading_deg", "inclination_deg",
+                                  "score_deg", "us_per_sample", "n_samples_scored",
+                                  "n_estimate_nan"}}},
+      "groups": {group: {filter: {"total_deg", "heading_deg", "inclination_deg",
+                                  "score_deg", "n_trials"}}},
+      "speed_us_per_sample": {filter: float},
+      "missing_trials": [trial, ...],          # listed in trials.json, no data file
+      "peers_not_installed": [filter, ...],    # requested, package not importable
+      "filters_unavailable": {filter: reason}, # requested but not run (incl. the above)
+      "failures": [{"trial", "filter", "error"}],
+      "empty_groups": [group, ...],            # no trial of the group was run
+      "meta": {...}
+    }
+
+The otolith filters are run through ``otolith_runner(gyro, accel, mag_or_None,
+rate_hz) -> (N, 4)`` (w first, ``world_from_sensor``, ENU); ``otolith_9d``
+gets the magnetometer, ``otolith_6d`` gets ``None``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Iterable, Optional, TextIO, Union
+
+import numpy as np
+
+from . import broad, peers
+from .metrics import broad_errors
+from .recording import atomic_write
+
+__all__ = [
+    "FILTER_KEYS",
+    "known_filters",
+    "OTOLITH_FILTERS",
+    "run_broad_bench",
+    "format_tables",
+    "write_bar_plot",
+    "write_json",
+    "default_otolith_runner",
+    "is_9d",
+]
+
+OTOLITH_FILTERS = ("otolith_9d", "otolith_6d")
+FILTER_KEYS = (*OTOLITH_FILTERS, *peers.PEERS)  # the filters known at import time
+
+
+def known_filters() -> tuple:
+    """Keys accepted by :func:`run_broad_bench`: the otolith filters and every registered peer."""
+    return (*OTOLITH_FILTERS, *peers.PEERS)
+_METRICS = ("total_deg", "heading_deg", "inclination_deg")
+
+Runner = Callable[[np.ndarray, np.ndarray, Optional[np.ndarray], float], np.ndarray]
+
+
+def is_9d(key: str) -> bool:
+    """Whether filter ``key`` uses the magnetometer (scored by total error) or not (by inclination)."""
+    if key in peers.PEERS:
+        return peers.PEERS[key].uses_mag
+    return key.endswith("_9d")
+
+
+def _score(key: str, values: dict) -> Optional[float]:
+    return values["total_deg"] if is_9d(key) else values["inclination_deg"]
+
+
+def default_otolith_runner() -> Runner:
+    """A runner calling ``otolith.track`` (needs the built binding)."""
+    import otolith
+
+    track = otolith.track
+
+    def run(gyro, accel, mag, rate_hz):
+        return np.asarray(track(gyro, accel, mag, rate_hz=rate_hz)["quaternions"], dtype=float)
+
+    return run
+
+
+# --------------------------------------------------------------------------- progress
+
+
+class _Progress:
+    def __init__(self, progress: Union[bool, TextIO, None]):
+        if progress is True:
+            self.stream = sys.stderr
+        elif progress:
+            self.stream = progress
+        else:
+            self.stream = None
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty and isatty())
+        self._open_line = False
+
+    def note(self, text: str) -> None:
+        if self.stream is None:
+            return
+        self._end_line()
+        self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def status(self, text: str) -> None:
+        """A transient line: redrawn in place on a terminal, skipped otherwise."""
+        if self.stream is None or not self.tty:
+            return
+        width = 100
+        self.stream.write("\r" + text[:width].ljust(width))
+        self.stream.flush()
+        self._open_line = True
+
+    def result(self, text: str) -> None:
+        """A per-filter result: on a terminal redrawn in place, else one line each."""
+        if self.stream is None:
+            return
+        if self.tty:
+            self.status(text)
+        else:
+            self.note(text)
+
+    def _end_line(self) -> None:
+        if self._open_line:
+            self.stream.write("\n")
+            self._open_line = False
+
+    def close(self) -> None:
+        if self.stream is not None:
+            self._end_line()
+            self.stream.flush()
+
+
+def _fmt(value: Optional[float], digits: int = 2) -> str:
+    return "-" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def _finite_or_none(value: float) -> Optional[float]:
+    return float(value) if value is not None and math.isfinite(value) else None
+
+
+# --------------------------------------------------------------------------- the run
+
+
+def _package_versions() -> dict:
+    versions = {"numpy": np.__version__, "python": platform.python_version()}
+    try:
+        from importlib.metadata import PackageNotFoundError, version
+    except ImportError:  # pragma: no cover
+        return versions
+    for name in ("vqf", "imufusion", "ahrs", "scipy", "otolith"):
+        try:
+            versions[name] = version(name)
+        except PackageNotFoundError:
+            pass
+    return versions
+
+
+def run_broad_bench(
+    data_dir,
+    filters: Iterable[str],
+    trials: Optional[Iterable[str]] = None,
+    progress: Union[bool, TextIO] = True,
+    otolith_runner: Optional[Runner] = None,
+) -> dict:
+    """Run ``filters`` on the BROAD trials found in ``data_dir``; see the module docstring.
+
+    ``trials`` restricts the run to these names (of ``trials.json``); a name
+    not in ``trials.json`` is a ``ValueError``. Listed trials without a data
+    file are reported in ``missing_trials`` and skipped. ``progress`` is
+    ``True`` (stderr), ``False`` or a text stream.
+
+    A filter that raises on a trial is recorded in ``failures`` (that trial
+    gets no value for it) and the run goes on; callers should treat a
+    non-empty ``failures`` as an error.
+    """
+    data_dir = Path(data_dir)
+    filters = list(dict.fromkeys(filters))  # unique, in the order given
+    known = known_filters()
+    unknown = [f for f in filters if f not in known]
+    if unknown:
+        raise ValueError(f"unknown filter(s) {', '.join(unknown)} (known: {', '.join(known)})")
+    if not filters:
+        raise ValueError("no filter to run")
+
+    index = broad.load_index(data_dir)
+    available, missing = broad.list_trials(data_dir)
+    if trials is not None:
+        wanted = list(dict.fromkeys(trials))
+        not_listed = [t for t in wanted if t not in index.trials]
+        if not_listed:
+            raise ValueError(f"trial(s) not in {index.path}: {', '.join(not_listed)}")
+        selected = [t for t in wanted if t in available]
+        missing = [t for t in wanted if t in missing]
+    else:
+        selected = available
+
+    out = _Progress(progress)
+
+    peer_state = peers.status()
+    not_installed = [f for f in filters if f in peers.PEERS and peer_state[f] != "installed"]
+    unavailable = {f: f"not installed (needs the Python package '{peers.PEERS[f].module}')" for f in not_installed}
+    runners: dict[str, tuple[Runner, bool]] = {}
+    wants_otolith = [f for f in filters if f in OTOLITH_FILTERS]
+    if wants_otolith and otolith_runner is None:
+        try:
+            otolith_runner = default_otolith_runner()
+        except (ImportError, AttributeError) as exc:
+            for f in wants_otolith:
+                unavailable[f] = f"otolith binding not available ({exc})"
+    for f in filters:
+        if f in unavailable:
+            continue
+        if f in OTOLITH_FILTERS:
+            runners[f] = (otolith_runner, f == "otolith_9d")
+        else:
+            runners[f] = (peers.PEERS[f].run, peers.PEERS[f].uses_mag)
+
+    if missing:
+        out.note(f"BROAD: {len(missing)} trial(s) listed in trials.json have no data file in {data_dir}: "
+                 + ", ".join(missing))
+    for f, reason in unavailable.items():
+        out.note(f"filter {f}: {reason}; skipped")
+    if not selected:
+        out.note(f"BROAD: no trial to run in {data_dir}")
+
+    trial_results: dict[str, dict] = {}
+    failures: list[dict] = []
+    seconds = {f: 0.0 for f in runners}
+    samples = {f: 0 for f in runners}
+    trial_groups: dict[str, tuple[str, ...]] = {}
+
+    for number, name in enumerate(selected, start=1):
+        prefix = f"[{number}/{len(selected)}] {name}:"
+        out.status(f"{prefix} loading")
+        trial = broad.load_trial(broad.trial_path(data_dir, name), groups=index.trials[name].groups,
+                                 description=index.trials[name].description)
+        trial_groups[name] = trial.groups
+        entry: dict[str, dict] = {}
+        for f, (runner, uses_mag) in runners.items():
+            out.status(f"{prefix} {f} ...")
+            try:
+                start = time.perf_counter()
+                quat = runner(trial.gyro, trial.accel, trial.mag if uses_mag else None, trial.rate_hz)
+                elapsed = time.perf_counter() - start
+                quat = np.asarray(quat, dtype=float)
+                if quat.shape != (trial.n_samples, 4):
+                    raise ValueError(f"returned shape {quat.shape}, expected ({trial.n_samples}, 4)")
+                errors = broad_errors(quat, trial.quat_ref, trial.movement)
+            except Exception as exc:  # recorded and reported; the run goes on
+                failures.append({"trial": name, "filter": f, "error": f"{type(exc).__name__}: {exc}"})
+                out.note(f"{prefix} {f} FAILED: {type(exc).__name__}: {exc}")
+                continue
+            seconds[f] += elapsed
+            samples[f] += trial.n_samples
+            values = {k: _finite_or_none(v) for k, v in errors.as_dict().items()}
+            values["score_deg"] = _score(f, values)
+            values["us_per_sample"] = 1e6 * elapsed / trial.n_samples
+            values["n_samples_scored"] = errors.n_used
+            values["n_estimate_nan"] = errors.n_est_nan
+            entry[f] = values
+            out.result(f"{prefix} {f} score {_fmt(values['score_deg'])}° "
+                       f"(total {_fmt(values['total_deg'])}°, inclination {_fmt(values['inclination_deg'])}°, "
+                       f"{values['us_per_sample']:.2f} µs/sample)")
+        trial_results[name] = entry
+    out.close()
+
+    groups: dict[str, dict] = {}
+    empty_groups: list[str] = []
+    for group in index.group_names():
+        members = [t for t in trial_results if group in trial_groups[t]]
+        if not members:
+            empty_groups.append(group)
+            continue
+        per_filter = {}
+        for f in runners:
+            rows = [trial_results[t][f] for t in members if f in trial_results[t]]
+            values: dict = {}
+            for metric in (*_METRICS, "score_deg"):
+                finite = [r[metric] for r in rows if r[metric] is not None]
+                values[metric] = float(np.mean(finite)) if finite and len(finite) == len(rows) else None
+            values["n_trials"] = len(rows)
+            per_filter[f] = values
+        groups[group] = per_filter
+
+    speed = {f: (1e6 * seconds[f] / samples[f] if samples[f] else None) for f in runners}
+    return {
+        "trials": trial_results,
+        "groups": groups,
+        "speed_us_per_sample": speed,
+        "missing_trials": list(missing),
+        "peers_not_installed": not_installed,
+        "filters_unavailable": unavailable,
+        "failures": failures,
+        "empty_groups": empty_groups,
+        "meta": {
+            "data_dir": str(data_dir),
+            "filters": filters,
+            "trials_run": list(trial_results),
+            "group_levels": {g.name: g.level for g in index.groups},
+            "versions": _package_versions(),
+            "platform": platform.platform(),
+        },
+    }
+
+
+# --------------------------------------------------------------------------- reports
+
+
+def _group_order(result: dict) -> list[str]:
+    return list(result["groups"])  # trials.json order: all_trials, undisturbed, its subgroups, disturbed, ...
+
+
+def format_tables(result: dict) -> str:
+    """Plain-text tables: one per group (rows = filters), then speed and what was not run."""
+    levels = result.get("meta", {}).get("group_levels", {})
+    lines: list[str] = []
+    for group in _group_order(result):
+        per_filter = result["groups"][group]
+        if not per_filter:
+            continue
+        n_trials = max(v["n_trials"] for v in per_filter.values())
+        indent = "  " * int(levels.get(group, 0))
+        lines.append(f"{indent}{group} ({n_trials} trial{'s' if n_trials != 1 else ''})")
+        width = max(len("filter"), *(len(f) for f in per_filter))
+        header = f"{'filter':<{width}}  {'dims':>4}  {'total°':>8}  {'heading°':>8}  {'inclin.°':>8}  {'score°':>8}"
+        lines.append(indent + header)
+        lines.append(indent + "-" * len(header))
+        for f, v in per_filter.items():
+            lines.append(indent + f"{f:<{width}}  {'9D' if is_9d(f) else '6D':>4}  {_fmt(v['total_deg']):>8}  "
+                         f"{_fmt(v['heading_deg']):>8}  {_fmt(v['inclination_deg']):>8}  {_fmt(v['score_deg']):>8}")
+        lines.append("")
+    lines.append("score: 9D filters by total error, 6D filters by inclination error (RMSE, degrees, mean over trials)")
+    lines.append("")
+    speed = result.get("speed_us_per_sample", {})
+    if speed:
+        width = max(len("filter"), *(len(f) for f in speed))
+        lines.append(f"{'filter':<{width}}  µs/sample (wall clock of the whole batch / samples)")
+        for f, value in speed.items():
+            lines.append(f"{f:<{width}}  {_fmt(value, 2):>9}")
+        lines.append("")
+    if result.get("missing_trials"):
+        lines.append(f"missing trials ({len(result['missing_trials'])}): " + ", ".join(result["missing_trials"]))
+    for f, reason in result.get("filters_unavailable", {}).items():
+        lines.append(f"not run: {f}: {reason}")
+    for failure in result.get("failures", []):
+        lines.append(f"FAILED: {failure['filter']} on {failure['trial']}: {failure['error']}")
+    if result.get("empty_groups"):
+        lines.append("groups without any trial run: " + ", ".join(result["empty_groups"]))
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def write_json(result: dict, path, overwrite: bool = False) -> Path:
+    """Write the result as JSON (atomically; never replaces a file unless ``overwrite``)."""
+    text = json.dumps(result, indent=2, allow_nan=False) + "\n"
+    return atomic_write(path, lambda handle: handle.write(text), overwrite=overwrite)
+
+
+def write_bar_plot(result: dict, png_path, overwrite: bool = False) -> Path:
+    """Grouped bar chart of the scores: one cluster per group, one bar per filter (Agg, no display)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    group_names = [g for g in _group_order(result) if result["groups"][g]]
+    filters = list(result.get("speed_us_per_sample") or {})
+    if not filters:
+        filters = list(dict.fromkeys(f for g in group_names for f in result["groups"][g]))
+    figure = Figure(figsize=(max(8.0, 0.75 * len(group_names) * max(1, len(filters)) / 3 + 3), 4.8), dpi=120)
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot(1, 1, 1)
+    x = np.arange(len(group_names))
+    width = 0.8 / max(1, len(filters))
+    for k, f in enumerate(filters):
+        heights = [result["groups"][g].get(f, {}).get("score_deg") for g in group_names]
+        heights = [np.nan if h is None else h for h in heights]
+        axes.bar(x - 0.4 + width * (k + 0.5), heights, width, label=f"{f} ({'9D total' if is_9d(f) else '6D incl.'})")
+    axes.set_xticks(x)
+    axes.set_xticklabels(group_names, rotation=35, ha="right")
+    axes.set_ylabel("score: RMSE (°), mean over trials")
+    axes.set_title("BROAD benchmark")
+    axes.grid(axis="y", alpha=0.3)
+    axes.legend(fontsize="small", ncol=2)
+    figure.tight_layout()
+
+    def write(handle) -> None:
+        figure.savefig(handle, format="png")
+
+    return atomic_write(png_path, write, overwrite=overwrite, binary=True)
