@@ -19,7 +19,7 @@ Result layout (``json``-ready; missing values are ``None``)::
       "missing_trials": [trial, ...],          # listed in trials.json, no data file
       "peers_not_installed": [filter, ...],    # requested, package not importable
       "filters_unavailable": {filter: reason}, # requested but not run (incl. the above)
-      "failures": [{"trial", "filter", "error"}],
+      "failures": [{"trial", "filter", "error"}],  # filter None: the file could not be read
       "empty_groups": [group, ...],            # no trial of the group was run
       "meta": {...}
     }
@@ -80,14 +80,14 @@ def _score(key: str, values: dict) -> Optional[float]:
     return values["total_deg"] if is_9d(key) else values["inclination_deg"]
 
 
-def default_otolith_runner() -> Runner:
-    """A runner calling ``otolith.track`` (needs the built binding)."""
+def default_otolith_runner(params=None) -> Runner:
+    """A runner calling ``otolith.track`` (needs the built binding); ``params`` go to every call."""
     import otolith
 
     track = otolith.track
 
     def run(gyro, accel, mag, rate_hz):
-        return np.asarray(track(gyro, accel, mag, rate_hz=rate_hz)["quaternions"], dtype=float)
+        return np.asarray(track(gyro, accel, mag, rate_hz=rate_hz, params=params)["quaternions"], dtype=float)
 
     return run
 
@@ -105,6 +105,7 @@ class _Progress:
             self.stream = None
         isatty = getattr(self.stream, "isatty", None)
         self.tty = bool(isatty and isatty())
+        self.width = 100
         self._open_line = False
 
     def note(self, text: str) -> None:
@@ -118,8 +119,7 @@ class _Progress:
         """A transient line: redrawn in place on a terminal, skipped otherwise."""
         if self.stream is None or not self.tty:
             return
-        width = 100
-        self.stream.write("\r" + text[:width].ljust(width))
+        self.stream.write("\r" + text[: self.width].ljust(self.width))
         self.stream.flush()
         self._open_line = True
 
@@ -131,6 +131,13 @@ class _Progress:
             self.status(text)
         else:
             self.note(text)
+
+    def summary(self, text: str) -> None:
+        """A per-trial summary: kept on a terminal (where the per-filter lines are transient)."""
+        if self.stream is not None and self.tty:
+            self.stream.write("\r" + text.ljust(self.width) + "\n")  # replaces the transient line
+            self.stream.flush()
+            self._open_line = False
 
     def _end_line(self) -> None:
         if self._open_line:
@@ -245,8 +252,13 @@ def run_broad_bench(
     for number, name in enumerate(selected, start=1):
         prefix = f"[{number}/{len(selected)}] {name}:"
         out.status(f"{prefix} loading")
-        trial = broad.load_trial(broad.trial_path(data_dir, name), groups=index.trials[name].groups,
-                                 description=index.trials[name].description)
+        try:
+            trial = broad.load_trial(broad.trial_path(data_dir, name), groups=index.trials[name].groups,
+                                     description=index.trials[name].description)
+        except (OSError, ValueError) as exc:  # a damaged file: reported, the other trials go on
+            failures.append({"trial": name, "filter": None, "error": f"{type(exc).__name__}: {exc}"})
+            out.note(f"{prefix} cannot be read: {exc}")
+            continue
         trial_groups[name] = trial.groups
         entry: dict[str, dict] = {}
         for f, (runner, uses_mag) in runners.items():
@@ -275,6 +287,7 @@ def run_broad_bench(
                        f"(total {_fmt(values['total_deg'])}°, inclination {_fmt(values['inclination_deg'])}°, "
                        f"{values['us_per_sample']:.2f} µs/sample)")
         trial_results[name] = entry
+        out.summary(f"{prefix} " + ", ".join(f"{f} {_fmt(v['score_deg'])}°" for f, v in entry.items()))
     out.close()
 
     groups: dict[str, dict] = {}
@@ -356,7 +369,10 @@ def format_tables(result: dict) -> str:
     for f, reason in result.get("filters_unavailable", {}).items():
         lines.append(f"not run: {f}: {reason}")
     for failure in result.get("failures", []):
-        lines.append(f"FAILED: {failure['filter']} on {failure['trial']}: {failure['error']}")
+        if failure["filter"] is None:
+            lines.append(f"FAILED: reading {failure['trial']}: {failure['error']}")
+        else:
+            lines.append(f"FAILED: {failure['filter']} on {failure['trial']}: {failure['error']}")
     if result.get("empty_groups"):
         lines.append("groups without any trial run: " + ", ".join(result["empty_groups"]))
     return "\n".join(lines).rstrip() + "\n"

@@ -129,9 +129,12 @@ class TrialIndex:
 
 
 def default_data_dir() -> Path | None:
-    """``$OTOLITH_BROAD`` if set, else ``None``."""
+    """``$OTOLITH_BROAD`` if set; else ``../shared/broad`` next to a source checkout, if it exists; else ``None``."""
     value = os.environ.get(ENV_VAR)
-    return Path(value) if value else None
+    if value:
+        return Path(value)
+    candidate = Path(__file__).resolve().parents[2].parent / "shared" / "broad"
+    return candidate if (candidate / TRIALS_JSON).is_file() else None
 
 
 # --------------------------------------------------------------------------- trials.json
@@ -221,7 +224,8 @@ def _read_hdf5(path: Path) -> dict:
     try:
         import h5py
     except ImportError:
-        raise ImportError(f"{path}: reading BROAD .hdf5 files needs h5py (pip install h5py, or otolith[hdf5])") from None
+        message = f"{path}: reading BROAD .hdf5 files needs h5py (pip install h5py, or otolith[hdf5])"
+        raise ImportError(message) from None
 
     try:
         handle = h5py.File(path, "r")
@@ -267,7 +271,8 @@ def load_trial(path, groups=None, description: str | None = None) -> Trial:
     elif suffix in (".hdf5", ".h5"):
         raw = _read_hdf5(path)
     else:
-        raise BroadFormatError(f"{path}: unknown BROAD file type '{path.suffix}' (expected {', '.join(DATA_EXTENSIONS)})")
+        expected = ", ".join(DATA_EXTENSIONS)
+        raise BroadFormatError(f"{path}: unknown BROAD file type '{path.suffix}' (expected {expected})")
 
     missing = [k for k in _REQUIRED_FIELDS if k not in raw]
     if missing:

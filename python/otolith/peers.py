@@ -52,6 +52,7 @@ __all__ = [
     "fusion_9d",
     "madgwick_9d",
     "mahony_9d",
+    "initial_orientation_enu",
     "STANDARD_GRAVITY",
 ]
 
@@ -71,7 +72,8 @@ def _import(module: str, peer: str):
     try:
         return importlib.import_module(module)
     except ImportError as exc:
-        raise PeerNotInstalled(f"peer {peer} needs the Python package '{module}' (pip install {module}): {exc}") from None
+        message = f"peer {peer} needs the Python package '{module}' (pip install {module}): {exc}"
+        raise PeerNotInstalled(message) from None
 
 
 def _check_inputs(gyro, accel, mag, rate_hz, needs_mag: bool, peer: str):
@@ -231,14 +233,39 @@ def madgwick_9d(gyro, accel, mag, rate_hz) -> np.ndarray:
     return normalise(multiply(ENU_FROM_NWU, quat_nwu))
 
 
+def initial_orientation_enu(accel, mag) -> np.ndarray:
+    """``world_from_sensor`` (w first, ENU) from one accelerometer and magnetometer sample, at rest."""
+    from scipy.spatial.transform import Rotation
+
+    up = np.asarray(accel, dtype=float)
+    up = up / np.linalg.norm(up)
+    east = np.cross(np.asarray(mag, dtype=float), up)  # field × up points east
+    east = east / np.linalg.norm(east)
+    north = np.cross(up, east)
+    world_from_sensor = np.vstack([east, north, up])  # rows: world axes in sensor coordinates
+    x, y, z, w = Rotation.from_matrix(world_from_sensor).as_quat()
+    return np.array([w, x, y, z])
+
+
 def mahony_9d(gyro, accel, mag, rate_hz) -> np.ndarray:
     """Mahony MARG filter of the package ``ahrs`` (default k_P = 1, k_I = 0.3, own initialisation).
 
-    Its earth frame is already ENU.
+    Its earth frame is already ENU. Its own initialisation (``am2q`` of the
+    first sample) divides by ``w`` and gives NaN when the start orientation has
+    ``w = 0`` (e.g. heading 180°, or upside down); only then is it replaced by
+    :func:`initial_orientation_enu` of the first sample with a reading.
     """
     gyro, accel, mag, rate_hz = _check_inputs(gyro, accel, mag, rate_hz, True, "mahony_9d")
     filters = _import("ahrs.filters", "mahony_9d")
-    estimate = filters.Mahony(gyr=gyro, acc=accel, mag=_marg_inputs(mag), frequency=rate_hz)
+    orientation = _import("ahrs.common.orientation", "mahony_9d")
+    mag_filled = _marg_inputs(mag)
+    q0 = None
+    with np.errstate(all="ignore"):
+        own = np.asarray(orientation.am2q(accel[0], mag_filled[0]), dtype=float)
+    if not (np.isfinite(own).all() and abs(np.linalg.norm(own) - 1.0) < 1e-6):
+        first = int(np.argmax(_mag_rows(mag)))
+        q0 = initial_orientation_enu(accel[first], mag[first])
+    estimate = filters.Mahony(gyr=gyro, acc=accel, mag=mag_filled, frequency=rate_hz, q0=q0)
     return normalise(np.asarray(estimate.Q, dtype=float))  # w x y z, world_from_sensor, ENU
 
 

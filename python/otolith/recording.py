@@ -41,8 +41,8 @@ Header ``t_s,qw,qx,qy,qz`` followed by diagnostic columns. ``q`` is the
 ``world_from_sensor`` unit quaternion (Hamilton, w first, world = ENU). A
 diagnostic given as an ``(N,)`` array is one column named after it; an
 ``(N, 3)`` array becomes ``<name>_x, <name>_y, <name>_z``; any other ``(N, k)``
-array becomes ``<name>_0 … <name>_<k-1>``. Booleans are written as 0/1, missing
-values (NaN) as empty cells.
+array becomes ``<name>_0 … <name>_<k-1>``. Boolean and integer arrays are
+written as integers (0/1 for booleans), missing values (NaN) as empty cells.
 
 The writers never replace an existing file unless asked to (``overwrite=True``,
 the CLI's ``--force``), and write through a temporary file in the same folder
@@ -51,9 +51,11 @@ that is renamed into place, so an interrupted run leaves no half-written file.
 
 from __future__ import annotations
 
-import math
+import io
 import os
+import re
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Callable, Iterable, Mapping
@@ -67,6 +69,8 @@ __all__ = [
     "write_recording",
     "write_orientations",
     "atomic_write",
+    "track_diagnostics",
+    "track_file",
     "REQUIRED_COLUMNS",
     "MAG_COLUMNS",
     "TEMPERATURE_COLUMN",
@@ -176,6 +180,125 @@ def _convert_column(path: Path, texts: np.ndarray, line_numbers: np.ndarray, nam
     raise RecordingError(path, "holds a cell that is not a number", None, name)  # pragma: no cover
 
 
+def _split_header(path: Path, text: str):
+    """Find the header line: returns (positions, n_cells, header line number, body text after it)."""
+    position = 0
+    number = 0
+    while position < len(text):
+        end = text.find("\n", position)
+        if end < 0:
+            end = len(text)
+        number += 1
+        line = text[position:end]
+        stripped = line.strip()
+        if stripped and not stripped.startswith("#"):
+            cells = line.split(",")
+            return _parse_header(path, cells, number), len(cells), number, text[end + 1 :]
+        position = end + 1
+    raise RecordingError(path, "no header row (only blank or comment lines)")
+
+
+_COMMENT_LINE = re.compile(r"^[ \t]*#.*$", re.MULTILINE)
+
+
+def _parse_fast(body: str, n_cells: int):
+    """C-speed parse of a well-formed body; ``None`` when anything looks off (the checked parser explains)."""
+    if "#" in body:
+        body = _COMMENT_LINE.sub("", body)
+    if ",," in body or ",\n" in body or "\n," in body or body.startswith(",") or body.endswith(","):
+        # empty cell → "nan"; two passes cover runs of empty cells (",,," → ",nan,nan,")
+        body = body.replace(",,", ",nan,").replace(",,", ",nan,")
+        body = body.replace(",\n", ",nan\n").replace("\n,", "\nnan,")
+        if body.startswith(","):
+            body = "nan" + body
+        if body.endswith(","):
+            body += "nan"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "input contained no data" and the like
+            data = np.loadtxt(io.StringIO(body), delimiter=",", dtype=float, comments=None, ndmin=2)
+    except ValueError:
+        return None
+    if data.shape[0] == 0 or data.shape[1] != n_cells:
+        return None
+    return data
+
+
+def _parse_checked(path: Path, text: str, positions: dict, n_cells: int, header_line: int):
+    """Line-by-line parse that names the line and column of the first problem."""
+    lines = text.split("\n")
+    ends_with_newline = text.endswith("\n")
+    if ends_with_newline:
+        lines.pop()  # the empty string after the final newline
+    last_index = len(lines) - 1
+    row_cells: list[list[str]] = []
+    row_lines: list[int] = []
+    for index in range(header_line, len(lines)):
+        line_text = lines[index]
+        stripped = line_text.strip()
+        if stripped == "" or stripped.startswith("#"):
+            continue
+        cells = line_text.split(",")
+        number = index + 1
+        if len(cells) != n_cells:
+            if index == last_index and not ends_with_newline and len(cells) < n_cells:
+                raise RecordingError(
+                    path,
+                    f"truncated last line: the file ends after {len(cells)} of {n_cells} cells "
+                    "(was the recording cut off?)",
+                    number,
+                )
+            raise RecordingError(path, f"has {len(cells)} cells, the header has {n_cells}", number)
+        row_cells.append(cells)
+        row_lines.append(number)
+    if not row_cells:
+        raise RecordingError(path, "has a header but no samples", header_line)
+
+    n = len(row_cells)
+    line_numbers = np.asarray(row_lines)
+    data = np.empty((n, n_cells))
+    for start in range(0, n, _CHUNK_ROWS):
+        block = np.array(row_cells[start : start + _CHUNK_ROWS], dtype=str)
+        block_lines = line_numbers[start : start + _CHUNK_ROWS]
+        for name, j in positions.items():
+            data[start : start + block.shape[0], j] = _convert_column(path, block[:, j], block_lines, name)
+    return data, line_numbers
+
+
+def _validate(path: Path, positions: dict, data: np.ndarray, line_numbers) -> None:
+    """Raise for the first invalid cell; with ``line_numbers=None`` raise a bare ``_Invalid`` instead."""
+
+    def fail(row: int, column: str, message: str):
+        if line_numbers is None:
+            raise _Invalid()
+        raise RecordingError(path, message, int(line_numbers[row]), column)
+
+    for name in REQUIRED_COLUMNS:
+        values = data[:, positions[name]]
+        bad = ~np.isfinite(values)
+        if bad.any():
+            i = int(np.argmax(bad))
+            what = "is empty" if np.isnan(values[i]) else f"holds {values[i]!r}"
+            fail(i, name, f"{what}; this column needs a finite number on every row")
+    if MAG_COLUMNS[0] in positions:
+        mag = data[:, [positions[c] for c in MAG_COLUMNS]]
+        finite = np.isfinite(mag)
+        nan = np.isnan(mag)
+        partial = ~(finite.all(axis=1) | nan.all(axis=1))
+        if partial.any():
+            i = int(np.argmax(partial))
+            j = int(np.argmax(~finite[i])) if finite[i].any() else int(np.argmax(~nan[i]))
+            fail(i, MAG_COLUMNS[j], "mag_x, mag_y, mag_z must be all empty (no reading) or all finite numbers")
+    if TEMPERATURE_COLUMN in positions:
+        bad = np.isinf(data[:, positions[TEMPERATURE_COLUMN]])
+        if bad.any():
+            fail(int(np.argmax(bad)), TEMPERATURE_COLUMN, "holds an infinite value")
+
+
+class _Invalid(Exception):
+    pass
+
+
 def read_recording(path) -> Recording:
     """Read a recording CSV (format in this module's docstring).
 
@@ -194,110 +317,39 @@ def read_recording(path) -> Recording:
     except UnicodeDecodeError as exc:
         line = raw[: exc.start].count(b"\n") + 1
         raise RecordingError(path, f"not UTF-8 text (byte {exc.start})", line) from None
+    del raw
     if text.strip() == "":
         raise RecordingError(path, "empty file (expected a header row and samples)")
+    if "\r" in text:
+        text = text.replace("\r\n", "\n")
 
-    lines = text.split("\n")
-    ends_with_newline = text.endswith("\n")
-    if ends_with_newline:
-        lines.pop()  # the empty string after the final newline
-    last_index = len(lines) - 1
+    positions, n_cells, header_line, body = _split_header(path, text)
+    data = _parse_fast(body, n_cells)
+    del body
+    if data is not None:
+        try:
+            _validate(path, positions, data, None)
+        except _Invalid:
+            data = None
+    if data is None:  # something is wrong or unusual: the checked parser finds and names it
+        data, line_numbers = _parse_checked(path, text, positions, n_cells, header_line)
+        _validate(path, positions, data, line_numbers)
 
-    positions: dict[str, int] | None = None
-    header_line = 0
-    n_cells = 0
-    row_cells: list[list[str]] = []
-    row_lines: list[int] = []
-    for index, line_text in enumerate(lines):
-        line_text = line_text.rstrip("\r")
-        stripped = line_text.strip()
-        if stripped == "" or stripped.startswith("#"):
-            continue
-        cells = line_text.split(",")
-        number = index + 1
-        if positions is None:
-            positions = _parse_header(path, cells, number)
-            header_line = number
-            n_cells = len(cells)
-            continue
-        if len(cells) != n_cells:
-            if index == last_index and not ends_with_newline and len(cells) < n_cells:
-                raise RecordingError(
-                    path,
-                    f"truncated last line: the file ends after {len(cells)} of {n_cells} cells "
-                    "(was the recording cut off?)",
-                    number,
-                )
-            raise RecordingError(path, f"has {len(cells)} cells, the header has {n_cells}", number)
-        row_cells.append(cells)
-        row_lines.append(number)
-
-    if positions is None:  # only comments and blank lines
-        raise RecordingError(path, "no header row (only blank or comment lines)")
-    if not row_cells:
-        raise RecordingError(path, "has a header but no samples", header_line)
-
-    n = len(row_cells)
-    line_numbers = np.asarray(row_lines)
-    columns: dict[str, np.ndarray] = {name: np.empty(n) for name in positions}
-    for start in range(0, n, _CHUNK_ROWS):
-        block = np.array(row_cells[start : start + _CHUNK_ROWS], dtype=str)
-        block_lines = line_numbers[start : start + _CHUNK_ROWS]
-        for name, j in positions.items():
-            columns[name][start : start + block.shape[0]] = _convert_column(path, block[:, j], block_lines, name)
-    del row_cells
-
-    def first_bad(mask: np.ndarray) -> int:
-        return int(line_numbers[int(np.argmax(mask))])
-
-    for name in REQUIRED_COLUMNS:
-        values = columns[name]
-        bad = ~np.isfinite(values)
-        if bad.any():
-            i = int(np.argmax(bad))
-            what = "is empty" if np.isnan(values[i]) else f"holds {values[i]!r}"
-            raise RecordingError(path, f"{what}; this column needs a finite number on every row", first_bad(bad), name)
-
-    mag = None
-    if MAG_COLUMNS[0] in positions:
-        mag = np.column_stack([columns[c] for c in MAG_COLUMNS])
-        finite = np.isfinite(mag)
-        nan = np.isnan(mag)
-        partial = ~(finite.all(axis=1) | nan.all(axis=1))
-        if partial.any():
-            i = int(np.argmax(partial))
-            j = int(np.argmax(~finite[i])) if finite[i].any() else int(np.argmax(~nan[i]))
-            raise RecordingError(
-                path,
-                "mag_x, mag_y, mag_z must be all empty (no reading) or all finite numbers",
-                int(line_numbers[i]),
-                MAG_COLUMNS[j],
-            )
-
-    temperature = None
-    if TEMPERATURE_COLUMN in positions:
-        temperature = columns[TEMPERATURE_COLUMN]
-        bad = np.isinf(temperature)
-        if bad.any():
-            raise RecordingError(path, "holds an infinite value", first_bad(bad), TEMPERATURE_COLUMN)
+    def columns(names):
+        return np.ascontiguousarray(data[:, [positions[c] for c in names]])
 
     return Recording(
-        t_s=columns["t_s"],
-        gyro=np.column_stack([columns[c] for c in REQUIRED_COLUMNS[1:4]]),
-        accel=np.column_stack([columns[c] for c in REQUIRED_COLUMNS[4:7]]),
-        mag=mag,
-        temperature_c=temperature,
+        t_s=np.ascontiguousarray(data[:, positions["t_s"]]),
+        gyro=columns(REQUIRED_COLUMNS[1:4]),
+        accel=columns(REQUIRED_COLUMNS[4:7]),
+        mag=columns(MAG_COLUMNS) if MAG_COLUMNS[0] in positions else None,
+        temperature_c=(np.ascontiguousarray(data[:, positions[TEMPERATURE_COLUMN]])
+                       if TEMPERATURE_COLUMN in positions else None),
         path=path,
     )
 
 
 # --------------------------------------------------------------------------- writing
-
-
-def _format_cell(value: float) -> str:
-    if math.isnan(value):
-        return ""
-    return repr(value)  # shortest text that reads back to the same float
 
 
 def atomic_write(path, write: Callable[[IO], None], overwrite: bool = False, protected: Iterable = (),
@@ -358,15 +410,22 @@ def atomic_write(path, write: Callable[[IO], None], overwrite: bool = False, pro
     return path
 
 
-def _write_csv(path, header: list[str], columns: list[np.ndarray], overwrite: bool, protected: Iterable = ()) -> Path:
+def _write_csv(path, header: list[str], columns: list[np.ndarray], overwrite: bool, protected: Iterable = (),
+               integer: Iterable[bool] = ()) -> Path:
     matrix = np.column_stack(columns)
+    has_nan = bool(np.isnan(matrix).any())
+    integer = list(integer)
+    integer += [False] * (len(columns) - len(integer))
+    # repr: the shortest text that reads back to the same float; %d for integer and boolean columns
+    row_format = ",".join("%d" if is_integer else "%r" for is_integer in integer)
 
     def write(handle) -> None:
         handle.write(",".join(header) + "\n")
         for start in range(0, matrix.shape[0], _CHUNK_ROWS):
-            handle.writelines(
-                ",".join(map(_format_cell, row)) + "\n" for row in matrix[start : start + _CHUNK_ROWS].tolist()
-            )
+            chunk = "\n".join([row_format % tuple(row) for row in matrix[start : start + _CHUNK_ROWS].tolist()])
+            if has_nan:
+                chunk = chunk.replace("nan", "")  # NaN → empty cell ("nan" is in no other number's text)
+            handle.write(chunk + "\n")
 
     return atomic_write(path, write, overwrite=overwrite, protected=protected)
 
@@ -418,20 +477,24 @@ def write_orientations(path, t_s, quat_wxyz, diagnostics: Mapping[str, np.ndarra
     quat = _column(quat_wxyz, n, "quat_wxyz", 4)
     header = list(QUATERNION_COLUMNS)
     columns = [t, *quat.T]
+    integer = [False] * len(columns)
     taken = set(header)
     for name, values in (diagnostics or {}).items():
+        is_integer = np.asarray(values).dtype.kind in "biu"
         array = _column(values, n, f"diagnostic {name!r}")
         if array.ndim == 1:
             _check_name(name, taken)
             header.append(name)
             columns.append(array)
+            integer.append(is_integer)
             continue
         suffixes = ("x", "y", "z") if array.shape[1] == 3 else [str(k) for k in range(array.shape[1])]
         for k, suffix in enumerate(suffixes):
             _check_name(f"{name}_{suffix}", taken)
             header.append(f"{name}_{suffix}")
             columns.append(array[:, k])
-    return _write_csv(path, header, columns, overwrite, protected)
+            integer.append(is_integer)
+    return _write_csv(path, header, columns, overwrite, protected, integer)
 
 
 def write_recording(path, t_s, gyro, accel, mag=None, temperature_c=None, overwrite: bool = False) -> Path:
@@ -465,3 +528,41 @@ def write_recording(path, t_s, gyro, accel, mag=None, temperature_c=None, overwr
         header.append(TEMPERATURE_COLUMN)
         columns.append(temperature)
     return _write_csv(path, header, columns, overwrite)
+
+
+# --------------------------------------------------------------------------- glue for ``otolith track``
+
+
+def track_diagnostics(result: Mapping, n: int) -> dict:
+    """The per-sample arrays of a tracker result (length ``n``), except the quaternions, in result order."""
+    out = {}
+    for name, value in result.items():
+        if name == "quaternions" or isinstance(value, Mapping):
+            continue
+        array = np.asarray(value)
+        if array.ndim in (1, 2) and array.shape[0] == n and array.dtype.kind in "biuf":
+            out[name] = array
+    return out
+
+
+def track_file(input_path, output_path, track: Callable, params=None, overwrite: bool = False) -> dict:
+    """Read a recording, run ``track`` on it, write the orientations; returns the tracker result.
+
+    ``track`` is ``otolith.track`` (or anything with its signature: ``track(gyro,
+    accel, mag, t_s=..., temperature_c=..., params=...)`` returning a dict with
+    ``quaternions`` and per-sample diagnostics). The output never replaces an
+    existing file unless ``overwrite``, and never the input file.
+    """
+    input_path = Path(input_path)
+    output_path = Path(output_path)
+    # check the output before the (possibly long) run, and again when writing
+    if output_path.exists() and not overwrite:
+        raise FileExistsError(f"{output_path}: file exists; not replacing it (use --force to overwrite)")
+    if output_path.exists() and os.path.samefile(output_path, input_path):
+        raise FileExistsError(f"{output_path}: is the input file; refusing to write over it (choose another output)")
+    recording = read_recording(input_path)
+    result = track(recording.gyro, recording.accel, recording.mag, t_s=recording.t_s,
+                   temperature_c=recording.temperature_c, params=params)
+    write_orientations(output_path, recording.t_s, result["quaternions"],
+                       track_diagnostics(result, recording.n_samples), overwrite=overwrite, protected=[input_path])
+    return result

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -96,6 +98,17 @@ def test_time_going_backwards_is_read_as_is(tmp_path):
 def test_last_line_without_newline_but_complete_is_fine(tmp_path):
     recording = read_recording(write_text(tmp_path, f"{HEADER}\n{ROW}"))
     assert recording.n_samples == 1
+
+
+def test_example_in_the_format_document_reads(tmp_path):
+    document = Path(__file__).resolve().parents[2] / "docs" / "recording-format.md"
+    if not document.is_file():
+        pytest.skip(f"{document} not found")
+    example = re.search(r"```\n(# bench test.*?)```", document.read_text(encoding="utf-8"), re.S).group(1)
+    recording = read_recording(write_text(tmp_path, example))
+    assert recording.n_samples == 2
+    assert np.isnan(recording.mag[1]).all() and np.isfinite(recording.mag[0]).all()
+    assert np.array_equal(recording.temperature_c, [24.5, 24.5])
 
 
 # --------------------------------------------------------------------------- malformed files
@@ -194,6 +207,7 @@ def orientation_data(n=4):
         "at_rest": np.array([True, False, True, False][:n]),
         "bias": np.arange(3 * n, dtype=float).reshape(n, 3),
         "tilt_error_rad": np.array([0.1, np.nan, 0.3, 0.4][:n]),
+        "mag_reference_count": np.arange(n, dtype=np.int64) + 7,
     }
     return t, quat, diagnostics
 
@@ -202,9 +216,9 @@ def test_write_orientations_layout(tmp_path):
     t, quat, diagnostics = orientation_data()
     path = write_orientations(tmp_path / "out.csv", t, quat, diagnostics)
     lines = path.read_text().splitlines()
-    assert lines[0] == "t_s,qw,qx,qy,qz,at_rest,bias_x,bias_y,bias_z,tilt_error_rad"
-    assert lines[1] == "0.0,1.0,0.0,0.0,0.0,1.0,0.0,1.0,2.0,0.1"
-    assert lines[2].endswith(",")  # NaN diagnostic → empty cell
+    assert lines[0] == "t_s,qw,qx,qy,qz,at_rest,bias_x,bias_y,bias_z,tilt_error_rad,mag_reference_count"
+    assert lines[1] == "0.0,1.0,0.0,0.0,0.0,1,0.0,1.0,2.0,0.1,7"
+    assert lines[2].endswith(",,8")  # NaN diagnostic → empty cell
     assert len(lines) == 5
     assert [p.name for p in tmp_path.iterdir()] == ["out.csv"]  # no temporary file left behind
 
@@ -278,3 +292,35 @@ def test_write_recording_refuses_partial_mag_rows(tmp_path):
         write_recording(tmp_path / "r.csv", [0.0, 0.1], np.zeros((2, 3)), np.zeros((2, 3)), mag)
     with pytest.raises(ValueError, match="gyro"):
         write_recording(tmp_path / "r.csv", [0.0, 0.1], np.full((2, 3), np.nan), np.zeros((2, 3)))
+
+
+# --------------------------------------------------------------------------- otolith track glue
+
+
+def fake_track(gyro, accel, mag, t_s=None, temperature_c=None, params=None):
+    n = gyro.shape[0]
+    assert mag is not None and t_s is not None and temperature_c is None and params == {"x": 1}
+    return {
+        "quaternions": np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+        "angular_velocity_world": gyro.copy(),
+        "at_rest": np.ones(n, dtype=bool),
+        "counts": {"samples": n},
+    }
+
+
+def test_track_file(tmp_path):
+    source = write_recording(tmp_path / "in.csv", [0.0, 0.01], np.zeros((2, 3)), np.tile([0, 0, 9.81], (2, 1)),
+                             np.tile([0.0, 18.0, -45.0], (2, 1)))
+    from otolith.recording import track_file
+
+    result = track_file(source, tmp_path / "out.csv", fake_track, params={"x": 1})
+    assert result["counts"] == {"samples": 2}
+    lines = (tmp_path / "out.csv").read_text().splitlines()
+    assert lines[0] == ("t_s,qw,qx,qy,qz,angular_velocity_world_x,angular_velocity_world_y,"
+                        "angular_velocity_world_z,at_rest")
+    assert lines[2] == "0.01,1.0,0.0,0.0,0.0,0.0,0.0,0.0,1"
+    with pytest.raises(FileExistsError, match="--force"):
+        track_file(source, tmp_path / "out.csv", fake_track, params={"x": 1})
+    with pytest.raises(FileExistsError, match="input file"):
+        track_file(source, source, fake_track, params={"x": 1}, overwrite=True)
+    assert read_recording(source).n_samples == 2  # input untouched

@@ -1,12 +1,85 @@
 //! `simulate`: a seeded session of the head-motion simulator as numpy arrays.
+
+use numpy::ndarray::{Array1, Array2};
+use numpy::IntoPyArray;
+use otolith_sim::{MagDisturbance, SimConfig};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-/// Placeholder until the simulator lands.
+fn rows<const N: usize>(n: usize, mut row: impl FnMut(usize) -> [f64; N]) -> Array2<f64> {
+    let mut array = Array2::zeros((n, N));
+    for i in 0..n {
+        for (j, value) in row(i).into_iter().enumerate() {
+            array[(i, j)] = value;
+        }
+    }
+    array
+}
+
+/// A simulated seated session (see the crate `otolith-sim`).
+///
+/// `preset` is "default", "slow", "fast" or "still". `mag_disturbances` is a list of
+/// `(start_s, duration_s, [x, y, z] µT world-frame extra field)`.
+/// Returns arrays: `t_s`, `gyro` (rad/s), `accel` (m/s²), `mag` (µT, NaN rows between
+/// readings), `temperature_c`, and the truth: `truth_quaternions` (w-first
+/// world_from_sensor), `truth_angular_velocity_sensor` (rad/s), `truth_position` (m,
+/// eyes' midpoint relative to neutral), `truth_torso_quaternions`, plus `rate_hz`.
 #[pyfunction]
-#[pyo3(signature = (seed=1))]
-pub(crate) fn simulate(py: Python<'_>, seed: u64) -> PyResult<Bound<'_, PyDict>> {
+#[pyo3(signature = (*, seed=1, duration_s=60.0, preset="default", rate_hz=None, mag_rate_hz=None, mag_disturbances=None))]
+pub(crate) fn simulate<'py>(
+    py: Python<'py>,
+    seed: u64,
+    duration_s: f64,
+    preset: &str,
+    rate_hz: Option<f64>,
+    mag_rate_hz: Option<f64>,
+    mag_disturbances: Option<Vec<(f64, f64, [f64; 3])>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let mut config = match preset {
+        "default" => SimConfig::default(),
+        "slow" => SimConfig::slow(),
+        "fast" => SimConfig::fast(),
+        "still" => SimConfig::still(),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "unknown preset `{other}`: use \"default\", \"slow\", \"fast\" or \"still\""
+            )))
+        }
+    }
+    .reseeded(seed)
+    .with_duration_s(duration_s);
+    if let Some(rate) = rate_hz {
+        config.rate_hz = rate;
+    }
+    if let Some(rate) = mag_rate_hz {
+        config.mag_rate_hz = rate;
+    }
+    for (start_s, duration_s, field) in mag_disturbances.unwrap_or_default() {
+        config.mag_disturbances.push(MagDisturbance { start_s, duration_s, field_ut: field.into() });
+    }
+    config.validate().map_err(|e| PyValueError::new_err(format!("simulator configuration: {e}")))?;
+    let recording = py.detach(|| otolith_sim::simulate(&config));
+    let samples = &recording.samples;
+    let truth = &recording.truth;
+    let n = samples.len();
     let dict = PyDict::new(py);
-    dict.set_item("seed", seed)?;
+    dict.set_item("rate_hz", config.rate_hz)?;
+    dict.set_item("t_s", Array1::from_iter(samples.iter().map(|s| s.t_s)).into_pyarray(py))?;
+    dict.set_item("gyro", rows(n, |i| samples[i].gyro.into()).into_pyarray(py))?;
+    dict.set_item("accel", rows(n, |i| samples[i].accel.into()).into_pyarray(py))?;
+    dict.set_item("mag", rows(n, |i| samples[i].mag.map_or([f64::NAN; 3], Into::into)).into_pyarray(py))?;
+    dict.set_item(
+        "temperature_c",
+        Array1::from_iter(samples.iter().map(|s| s.temperature_c.unwrap_or(f64::NAN))).into_pyarray(py),
+    )?;
+    let wxyz = |q: &otolith::UnitQuaternion<f64>| [q.w, q.i, q.j, q.k];
+    dict.set_item("truth_quaternions", rows(n, |i| wxyz(&truth[i].world_from_sensor)).into_pyarray(py))?;
+    dict.set_item(
+        "truth_angular_velocity_sensor",
+        rows(n, |i| truth[i].angular_velocity_sensor.into()).into_pyarray(py),
+    )?;
+    dict.set_item("truth_position", rows(n, |i| truth[i].head_position.into()).into_pyarray(py))?;
+    dict.set_item("truth_torso_quaternions", rows(n, |i| wxyz(&truth[i].world_from_torso)).into_pyarray(py))?;
     Ok(dict)
 }

@@ -1,7 +1,7 @@
 //! The whole simulation's parameters: session timing, motion, sensors, disturbances.
 //!
 //! Model: samples are taken at `t_s = i / rate_hz` for `i = 0 … round(duration_s · rate_hz) − 1`;
-//! the magnetometer reads at `mag_rate_hz` on the same clock (see [`crate::simulate`]).
+//! the magnetometer reads at `mag_rate_hz` on the same clock (see [`mod@crate::simulate`]).
 //! Everything random derives from `seed`.
 
 use crate::motion_config::MotionConfig;

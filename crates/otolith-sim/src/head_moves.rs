@@ -27,6 +27,8 @@ const CANDIDATES: usize = 32;
 const PATH_CHECKS: usize = 48;
 /// Largest rotation of one move, rad (keeps the geodesic well defined).
 const MAX_MOVE_RAD: f64 = 170.0 * PI / 180.0;
+/// Lowest peak rate of a move, rad/s (keeps the profile finite).
+const MIN_PEAK_RATE: f64 = 1e-6;
 /// Hold inserted when no candidate target fits, s.
 const FALLBACK_HOLD_S: f64 = 0.5;
 
@@ -97,7 +99,7 @@ impl HeadMoves {
         let mut t = first_move_s;
         let usable = budget.peak_rate_max > 0.0 && budget.acceleration_max > 0.0;
         while usable && t < end_s {
-            let peak_rate = rng.uniform_in(budget.peak_rate_min, budget.peak_rate_max);
+            let peak_rate = rng.uniform_in(budget.peak_rate_min, budget.peak_rate_max).max(MIN_PEAK_RATE);
             let needed_angle = PI * peak_rate * peak_rate / (2.0 * budget.acceleration_max);
             let Some(relative) = choose_target(budget, &pose, needed_angle, rng) else {
                 segments.push(hold(t, pose));

@@ -20,8 +20,27 @@
 //! specific force `Rᵀ (a + g ẑ)`. SI inside (rad, rad/s, m/s², µT, s); configuration fields
 //! carry non-SI units in their names.
 //!
+//! ## What a tracker author must know
+//! * `samples[i].t_s = i / rate_hz` exactly, starting at 0.0; `truth[i]` is the same instant.
+//! * The magnetometer reads on sample 0 and then whenever `⌊i · mag_rate_hz / rate_hz⌋`
+//!   steps (every 4 or 5 samples at 220/1000 Hz); every other sample has `mag = None`.
+//!   Every sample has `temperature_c = Some(..)`, rounded to 0.01 °C.
+//! * The session starts with `motion.initial_rest_s` (2 s) of perfect stillness at the
+//!   start orientation (identity for heading 0): gyro = bias + noise, accelerometer =
+//!   `(0, 0, g)` + offset + noise. Then lean and tremor fade in over `motion.fade_in_s`
+//!   (1 s) and head moves begin. Pauses between moves are *not* still: tremor (~1–3 °/s)
+//!   and lean continue.
+//! * Readings are raw: gyro `K ω + b(T) + n` quantised to 0.061 °/s; accelerometer
+//!   `f + o + n` quantised to 0.49 mg; magnetometer `S Rᵀ B + h + n` quantised to 0.15 µT.
+//!   The true `K`, `b(T)`, `o`, `S`, `h` and noise levels are in the [`Recording`];
+//!   [`SensorConfig::ideal`] turns every error off.
+//! * Per-sample noise is `density · √rate_hz` (gyro 0.158 °/s, accelerometer 0.124 m/s²).
+//! * Magnetic north (+y) is the horizontal part of the constant field; `mag_disturbances`
+//!   change the field temporarily (steps on and off) without moving north.
+//! * [`trajectory()`] gives the same motion in continuous time.
+//!
 //! ## Models
-//! * motion: [`trajectory`] (torso lean ⊗ head moves ⊗ tremor), [`head_moves`], [`body`];
+//! * motion: [`trajectory`](mod@trajectory) (torso lean ⊗ head moves ⊗ tremor), [`head_moves`], [`body`];
 //! * sensors: [`gyro_model`], [`accel_model`], [`mag_model`], [`magnetic_field`],
 //!   [`temperature`], [`digitise`];
 //! * timing and randomness: [`simulate`](mod@simulate), [`rng`].
@@ -52,4 +71,4 @@ pub use motion_config::MotionConfig;
 pub use neck_angles::NeckAngles;
 pub use recording::{Recording, Truth};
 pub use sensor_config::SensorConfig;
-pub use simulate::simulate;
+pub use simulate::{simulate, trajectory};

@@ -1,6 +1,6 @@
 //! Parameters of the simulated seated user's head and torso motion.
 //!
-//! Model (see [`crate::trajectory`]): head orientation = torso orientation ⊗ neck rotation.
+//! Model (see [`mod@crate::trajectory`]): head orientation = torso orientation ⊗ neck rotation.
 //! The neck makes smooth point-to-point moves (yaw ±`max_yaw_deg`, pitch ±`max_pitch_deg`,
 //! roll ±`max_roll_deg`, relative to the torso) separated by pauses, plus a small tremor;
 //! the torso leans slowly about the hips. Angles in degrees (`_deg`), rates in °/s

@@ -44,16 +44,25 @@ pub fn has_mag_reading(index: usize, rate_hz: f64, mag_rate_hz: f64) -> bool {
     reading(index) != reading(index - 1)
 }
 
+/// The continuous-time motion that [`simulate`] samples for `config`: evaluate it with
+/// [`Trajectory::at`] for truth between (or beyond) the samples.
+///
+/// # Panics
+/// If `config` is invalid ([`SimConfig::validate`] returns an error).
+pub fn trajectory(config: &SimConfig) -> Trajectory {
+    if let Err(error) = config.validate() {
+        panic!("invalid SimConfig: {error}");
+    }
+    Trajectory::plan(&config.motion, config.duration_s, &mut Rng::stream(config.seed, stream::MOTION))
+}
+
 /// Simulates the session described by `config`.
 ///
 /// # Panics
 /// If `config` is invalid ([`SimConfig::validate`] returns an error).
 pub fn simulate(config: &SimConfig) -> Recording {
-    if let Err(error) = config.validate() {
-        panic!("invalid SimConfig: {error}");
-    }
+    let trajectory = trajectory(config);
     let seed = config.seed;
-    let trajectory = Trajectory::plan(&config.motion, config.duration_s, &mut Rng::stream(seed, stream::MOTION));
     let gyro = GyroModel::draw(&config.sensors, config.rate_hz, &mut Rng::stream(seed, stream::GYRO_ERRORS));
     let accel = AccelModel::draw(&config.sensors, config.rate_hz, &mut Rng::stream(seed, stream::ACCEL_ERRORS));
     let mag = MagModel::draw(&config.sensors, &mut Rng::stream(seed, stream::MAG_ERRORS));

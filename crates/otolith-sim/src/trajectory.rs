@@ -13,12 +13,16 @@
 //! initial rest; moves start once it is complete. All rates and accelerations come from
 //! [`Kinematics`] composition, so they are exact derivatives of the orientation.
 //!
-//! Bounds: with `W`, `A` the bounds of the summed lean and tremor rates and accelerations
-//! (including the envelope's derivatives), moves are planned with peak rate
-//! `≤ v_max − W` and acceleration `≤ a_max − A − (v_max − W) W − W²/2`, which keeps the
-//! total `|ω| ≤ v_max` and `|α| ≤ a_max` (see [`crate::kinematics`] for the chain bound).
-//! The neck limits are shrunk by `2 √3 a_tremor + 0.25°` so that tremor and the discrete
-//! path check cannot push the neck angles past them.
+//! Bounds: moves only run after the fade-in, so they share the rate and acceleration
+//! bounds with the steady lean (`W_l`, `A_l`) and tremor (`W_τ`, `A_τ`) only. Each group's
+//! bounds come from its sinusoids (orthogonal axes, so the norm of the per-axis bounds plus
+//! a small-angle correction, see `GroupBounds`). With `W = W_l + W_τ`, moves are planned with
+//! peak rate `v ≤ v_max − W` and acceleration `≤ a_max − A_l − A_τ − W_l W_τ − v W`, which
+//! keeps the total `|ω| ≤ v_max` and `|α| ≤ a_max` by the chain bound of
+//! [`crate::kinematics`]. During the fade-in (no moves) the envelope's derivatives add to
+//! lean and tremor; [`MotionConfig::validate`] keeps that well inside the bounds. The neck
+//! limits are shrunk by twice the tremor's total angle plus 0.25° so that tremor and the
+//! discrete path check cannot push the neck angles past them.
 
 use crate::body::{PointMotion, TwoLinkBody};
 use crate::head_moves::{HeadMove, HeadMoves, MoveBudget};
@@ -74,20 +78,17 @@ impl Trajectory {
         };
         let tremor = [tremor_axis(), tremor_axis(), tremor_axis()];
 
-        let mut other_rate = 0.0;
-        let mut other_acceleration = 0.0;
-        for oscillation in [&lean_forward, &lean_side].into_iter().chain(tremor.iter()) {
-            let bounds = oscillation.faded_bounds(&envelope);
-            other_rate += bounds.rate;
-            other_acceleration += bounds.acceleration;
-        }
+        let lean = GroupBounds::of(&[&lean_forward, &lean_side]);
+        let tremor_bounds = GroupBounds::of(&[&tremor[0], &tremor[1], &tremor[2]]);
+        let other_rate = lean.rate + tremor_bounds.rate;
         let peak_rate_max = (config.peak_rate_max_dps.to_radians() - other_rate).max(0.0);
         let acceleration_max = (config.max_angular_accel_dps2.to_radians()
-            - other_acceleration
-            - peak_rate_max * other_rate
-            - 0.5 * other_rate * other_rate)
+            - lean.acceleration
+            - tremor_bounds.acceleration
+            - lean.rate * tremor_bounds.rate
+            - peak_rate_max * other_rate)
             .max(0.0);
-        let margin = 2.0 * 3.0f64.sqrt() * tremor_amplitude + PATH_SLACK_RAD;
+        let margin = 2.0 * tremor_bounds.angle + PATH_SLACK_RAD;
         let budget = MoveBudget {
             peak_rate_min: config.peak_rate_min_dps.to_radians().min(peak_rate_max),
             peak_rate_max,
@@ -135,5 +136,36 @@ impl Trajectory {
             .then(&axis_motion(&Vector3::y_axis(), fade(&self.tremor[2])));
         let head = torso.then(&neck);
         BodyState { torso, head, eye: self.body.eye_point(&torso, &head) }
+    }
+}
+
+/// Bounds of a group of rotations about the orthogonal axes z, x, y (in chain order) with
+/// sinusoidal angles, once the fade-in is over: rate `W` (rad/s), acceleration `A`
+/// (rad/s²) and total angle `ε` (rad).
+///
+/// Each element's rate reaches the group's body frame through the later elements, which
+/// rotate it by at most `ε`; so `|Σ Rᵢᵀ ωᵢ| ≤ √(Σ ωᵢ²) + ε Σ ωᵢ` (orthogonal axes), and the
+/// same for accelerations plus the chain's coupling `Σ_{i<j} ωᵢ ωⱼ`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct GroupBounds {
+    angle: f64,
+    rate: f64,
+    acceleration: f64,
+}
+
+impl GroupBounds {
+    fn of(group: &[&Oscillation]) -> Self {
+        let bounds: Vec<Derivatives> = group.iter().map(|oscillation| oscillation.bounds()).collect();
+        let angle: f64 = bounds.iter().map(|b| b.value).sum();
+        let rate_sum: f64 = bounds.iter().map(|b| b.rate).sum();
+        let rate_norm = bounds.iter().map(|b| b.rate * b.rate).sum::<f64>().sqrt();
+        let acceleration_sum: f64 = bounds.iter().map(|b| b.acceleration).sum();
+        let acceleration_norm = bounds.iter().map(|b| b.acceleration * b.acceleration).sum::<f64>().sqrt();
+        let coupling = 0.5 * (rate_sum * rate_sum - bounds.iter().map(|b| b.rate * b.rate).sum::<f64>());
+        Self {
+            angle,
+            rate: rate_norm + angle * rate_sum,
+            acceleration: acceleration_norm + angle * acceleration_sum + coupling,
+        }
     }
 }

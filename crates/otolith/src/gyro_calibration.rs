@@ -1085,7 +1085,22 @@ mod tests {
             let triangle = if phase < 0.5 { -1.0 + 4.0 * phase } else { 3.0 - 4.0 * phase };
             Vector3::z() * peak * triangle
         });
-        assert_eq!(run.rest_samples, 0);
+        assert_eq!(run.rest_samples, 0, "{run:?}");
+    }
+
+    #[test]
+    fn debug_ramp() {
+        let p = GyroCalibrationParams::default();
+        let slope = 1.25 * p.rest_gyro_threshold_rad_s / p.rest_window_s;
+        let mut c = calibration();
+        let mut sim = Sim::new(4);
+        sim.world_from_sensor = UnitQuaternion::identity();
+        for i in 0..3000 {
+            let omega = Vector3::z() * slope * sim.t_s;
+            let (g, a, dt) = sim.sample(&omega);
+            let r = c.observe(&g, &a, None, dt);
+            if i % 50 == 0 { std::println!("{:.3} {} still {:.3} mean {:.4} anchor {:.4} spread {:.4}", sim.t_s, r, c.detector.still_s, c.detector.mean_gyro.z / DEGREE, c.detector.anchor_gyro.z/DEGREE, sqrt(c.detector.gyro_spread_sq)/DEGREE); }
+        }
     }
 
     #[test]
@@ -1287,7 +1302,7 @@ mod tests {
         sim.run(&mut c, 30.0, still);
         let learned = c.no_temperature_bias().expect("no-temperature estimate learned");
         assert_close(&learned.bias, &constant_bias(0.0), LEARNED_BIAS_TOLERANCE_RAD_S);
-        assert!((learned.weight_s - 29.0).abs() < 0.01);
+        assert!((learned.weight_s - 29.0).abs() < 0.01, "{learned:?}");
         assert_eq!(c.filled_bin_count(), 0);
         // An empty table falls back on it; a non-finite temperature is no temperature.
         assert_eq!(c.bias(Some(20.0)), learned.bias);
@@ -1321,8 +1336,8 @@ mod tests {
     fn bad_samples_are_ignored_and_gaps_restart_detection() {
         let mut c = calibration();
         let mut sim = Sim::new(13);
-        sim.run(&mut c, 3.0, still);
-        assert!(c.is_at_rest());
+        let run = sim.run(&mut c, 3.0, still);
+        assert!(c.is_at_rest(), "{run:?} {:?}", c.diagnostics());
         let snapshot = c.clone();
         let good = Vector3::new(0.0, 0.0, G);
         assert!(c.observe(&Vector3::new(f64::NAN, 0.0, 0.0), &good, Some(25.0), 0.001));
@@ -1431,7 +1446,7 @@ mod tests {
     #[cfg(feature = "alloc")]
     mod text {
         use super::*;
-        use std::string::{String, ToString};
+        use std::string::String;
 
         fn awkward() -> GyroCalibration {
             let params = GyroCalibrationParams { temperature_min_c: -12.3, bin_width_c: 0.7, bin_count: 100, ..Default::default() };
@@ -1516,7 +1531,6 @@ mod tests {
             expect_parse_error(&replace("bin_width_c 0.7", "bin_width_c 0"), "zero width");
             expect_parse_error(&replace("bin_width_c 0.7", "bin_width_c abc"), "non-numeric");
             expect_parse_error(&replace("bin_width_c 0.7", "bin_width_c 0.7 0.8"), "too many values");
-            expect_parse_error(&replace("weight", "weight"), "sanity").to_string_if_ok();
             expect_parse_error(&replace("scale 1.000000001", "scale"), "too few scale values");
             expect_parse_error(&replace("scale 1.000000001", "scale NaN"), "NaN");
             expect_parse_error(&replace("scale 1.000000001", "scale inf"), "infinite");
@@ -1531,13 +1545,6 @@ mod tests {
             expect_parse_error(&replace("\nend", "\nbogus 1 2 3\nend"), "unknown line");
             expect_parse_error(&replace("\nend", "\nend\nbin 0 0 0 0 1"), "text after end");
             expect_parse_error(&replace("\nend", "\nend now"), "end with values");
-        }
-
-        trait Ignore {
-            fn to_string_if_ok(self);
-        }
-        impl Ignore for () {
-            fn to_string_if_ok(self) {}
         }
 
         #[test]
@@ -1568,7 +1575,6 @@ mod tests {
                     Err(other) => panic!("{other:?}"),
                 }
             }
-            let _ = "".to_string();
         }
     }
 }

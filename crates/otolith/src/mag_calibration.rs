@@ -268,6 +268,11 @@ pub struct EllipsoidSolution {
     pub field_strength_ut: f64,
     /// Semi-axes of the raw-reading ellipsoid, µT, ascending.
     pub radii_ut: Vector3<f64>,
+    /// Estimated standard deviation of the offset along its worst-determined direction,
+    /// µT: the least-squares covariance of the quadric coefficients (algebraic residual per
+    /// degree of freedom × inverse normal matrix) propagated to first order to `h = −A⁻¹ g`.
+    /// Large when the points cover only part of the ellipsoid. ∞ with exactly 9 points.
+    pub offset_uncertainty_ut: f64,
 }
 
 /// A least-squares ellipsoid fit with its quality measures.
@@ -286,6 +291,11 @@ pub struct EllipsoidFit {
     /// Semi-axes of the raw-reading ellipsoid, µT, ascending (all equal to `F` for a sphere
     /// fit).
     pub radii_ut: Vector3<f64>,
+    /// Estimated standard deviation of the offset along its worst-determined direction, µT
+    /// (see [`EllipsoidSolution::offset_uncertainty_ut`]; for a four-point sphere fit,
+    /// [`SphereFit::noise_gain`] × `rms_residual_ut`). Large when the points cover only part
+    /// of the sphere, which residual and coverage alone cannot always reveal.
+    pub offset_uncertainty_ut: f64,
     /// Number of points the fit used.
     pub point_count: usize,
 }
@@ -301,11 +311,17 @@ impl EllipsoidFit {
         self.radii_ut.z / self.radii_ut.x
     }
 
+    /// `offset_uncertainty_ut / field_strength_ut`, dimensionless.
+    pub fn relative_offset_uncertainty(&self) -> f64 {
+        self.offset_uncertainty_ut / self.field_strength_ut
+    }
+
     /// A fit with the quality measures of `calibration` over `points`.
     fn evaluate(
         calibration: MagCalibration,
         field_strength_ut: f64,
         radii_ut: Vector3<f64>,
+        offset_uncertainty_ut: f64,
         points: &[Vector3<f64>],
     ) -> Self {
         Self {
@@ -314,6 +330,7 @@ impl EllipsoidFit {
             rms_residual_ut: corrected_rms_residual_ut(&calibration, field_strength_ut, points),
             coverage: direction_coverage(&calibration, points),
             radii_ut,
+            offset_uncertainty_ut,
             point_count: points.len(),
         }
     }
@@ -443,6 +460,8 @@ impl EllipsoidAccumulator {
             coefficients[k] /= eigen.eigenvalues[k];
         }
         let v = eigen.eigenvectors * coefficients;
+        // Algebraic residual |D v − 1|² = n − vᵀb at the solution (vᵀ N v = vᵀ b).
+        let residual_squared = (self.count as f64 - v.dot(&self.rhs)).max(0.0);
         let quadratic = Matrix3::new(v[0], v[3], v[4], v[3], v[1], v[5], v[4], v[5], v[2]);
         let linear = Vector3::new(v[6], v[7], v[8]);
         let not_ellipsoid = Error::Degenerate { reason: "fitted quadric is not an ellipsoid" };
@@ -476,6 +495,14 @@ impl EllipsoidAccumulator {
         let vectors = shape_eigen.eigenvectors;
         let soft_iron = vectors * Matrix3::from_diagonal(&roots) * vectors.transpose();
         let soft_iron = 0.5 * (soft_iron + soft_iron.transpose());
+        let offset_uncertainty_ut = self.scale_ut
+            * offset_standard_deviation(
+                &eigen,
+                &inverse,
+                &center_scaled,
+                residual_squared,
+                self.count,
+            );
         let mut radii = [
             self.scale_ut / math::sqrt(mu[0]),
             self.scale_ut / math::sqrt(mu[1]),
@@ -494,7 +521,54 @@ impl EllipsoidAccumulator {
             calibration,
             field_strength_ut,
             radii_ut: Vector3::new(radii[0], radii[1], radii[2]),
+            offset_uncertainty_ut,
         })
+    }
+}
+
+/// Largest standard deviation of the scaled centre `c = −A⁻¹ g`, propagated to first order
+/// from the least-squares covariance `σ² N⁻¹` of the quadric coefficients, with `σ²` the
+/// algebraic residual per degree of freedom. ∞ when there is no degree of freedom left.
+fn offset_standard_deviation(
+    normal_eigen: &nalgebra::SymmetricEigen<f64, nalgebra::Const<9>>,
+    quadratic_inverse: &Matrix3<f64>,
+    center: &Vector3<f64>,
+    residual_squared: f64,
+    count: usize,
+) -> f64 {
+    if count <= ELLIPSOID_MIN_POINTS {
+        return f64::INFINITY;
+    }
+    let variance = residual_squared / (count - ELLIPSOID_MIN_POINTS) as f64;
+    // Columns of ∂c/∂v: −A⁻¹ (∂A/∂vₖ c + ∂g/∂vₖ).
+    let (x, y, z) = (center.x, center.y, center.z);
+    let derivatives = [
+        Vector3::new(x, 0.0, 0.0),
+        Vector3::new(0.0, y, 0.0),
+        Vector3::new(0.0, 0.0, z),
+        Vector3::new(y, x, 0.0),
+        Vector3::new(z, 0.0, x),
+        Vector3::new(0.0, z, y),
+        Vector3::new(1.0, 0.0, 0.0),
+        Vector3::new(0.0, 1.0, 0.0),
+        Vector3::new(0.0, 0.0, 1.0),
+    ];
+    let mut jacobian = SMatrix::<f64, 3, 9>::zeros();
+    for (k, d) in derivatives.iter().enumerate() {
+        jacobian.set_column(k, &(-(quadratic_inverse * d)));
+    }
+    // J N⁻¹ Jᵀ = (J U) Λ⁻¹ (J U)ᵀ.
+    let projected = jacobian * normal_eigen.eigenvectors;
+    let mut covariance = Matrix3::zeros();
+    for k in 0..9 {
+        let column = projected.column(k);
+        covariance += column * column.transpose() / normal_eigen.eigenvalues[k];
+    }
+    let largest = (variance * covariance).symmetric_eigenvalues().max();
+    if largest.is_finite() {
+        math::sqrt(largest.max(0.0))
+    } else {
+        f64::INFINITY
     }
 }
 
@@ -533,6 +607,7 @@ pub fn fit_ellipsoid(points: &[Vector3<f64>]) -> Result<EllipsoidFit, Error> {
         solution.calibration,
         solution.field_strength_ut,
         solution.radii_ut,
+        solution.offset_uncertainty_ut,
         points,
     ))
 }
@@ -548,6 +623,11 @@ pub struct SphereFit {
     pub center: Vector3<f64>,
     /// Radius, µT.
     pub radius_ut: f64,
+    /// Sensitivity of the centre to noise, dimensionless: the largest standard deviation of
+    /// the centre per unit standard deviation of independent radial noise on the four points,
+    /// `r √λ_max(Q⁻¹ (I + 11ᵀ) Q⁻ᵀ)` with `Q` the rows `pᵢ − p₀` (first-order). About 1–2
+    /// for a well-spread tetrahedron, large for nearly coplanar points.
+    pub noise_gain: f64,
 }
 
 impl SphereFit {
@@ -598,10 +678,18 @@ pub fn sphere_through_four(points: &[Vector3<f64>; 4]) -> Result<SphereFit, Erro
         .ok_or(Error::Degenerate { reason: "four points are (nearly) coplanar" })?;
     let center = origin + longest_edge * solution;
     let radius_ut = points.iter().map(|p| (p - center).norm()).sum::<f64>() / 4.0;
+    // (pᵢ − p₀)·δc = r (εᵢ − ε₀) for radial noise εᵢ; in units of the longest edge.
+    let inverse = system.try_inverse();
+    let noise_gain = inverse.map_or(f64::INFINITY, |inverse| {
+        let ones = Vector3::new(1.0, 1.0, 1.0);
+        let noise_covariance = Matrix3::identity() + ones * ones.transpose();
+        let covariance = inverse * noise_covariance * inverse.transpose();
+        radius_ut / longest_edge * math::sqrt(covariance.symmetric_eigenvalues().max().max(0.0))
+    });
     if !(center.iter().all(|v| v.is_finite()) && radius_ut.is_finite()) {
         return Err(Error::Degenerate { reason: "four-point sphere is not finite" });
     }
-    Ok(SphereFit { center, radius_ut })
+    Ok(SphereFit { center, radius_ut, noise_gain })
 }
 
 // ---------------------------------------------------------------------------------------
@@ -620,11 +708,17 @@ pub struct AutoMagCalibrationParams {
     /// the set is full it replaces the most crowded kept point if that improves the spread.
     /// Default 5.0 µT.
     pub min_separation_ut: f64,
-    /// Largest accepted RMS of `|corrected| − F` as a fraction of `F`. Also the mismatch
-    /// level (see `mismatch_window_readings`). Default 0.03.
+    /// Largest accepted RMS of `|corrected| − F` as a fraction of `F`. Also the level above
+    /// which an incoming reading disagrees with the calibration in use (see
+    /// `mismatch_window_readings`). Default 0.03.
     pub max_rms_residual_fraction: f64,
-    /// Smallest accepted [`direction_coverage`], in `[0, 1]`. Default 0.4.
+    /// Smallest accepted [`direction_coverage`], in `[0, 1]`. Default 0.3 (a cap of about
+    /// 60° half-angle; the offset-uncertainty test is the finer one).
     pub min_coverage: f64,
+    /// Largest accepted [`EllipsoidFit::offset_uncertainty_ut`] as a fraction of the field
+    /// strength. With 0.1 µT noise and 64 points this accepts caps of directions down to
+    /// about 75° half-angle (offset errors up to about 1.5 %). Default 0.01.
+    pub max_offset_uncertainty_fraction: f64,
     /// Smallest plausible field strength `F`, µT. Default 10.0 µT.
     pub min_field_ut: f64,
     /// Largest plausible field strength `F`, µT. Default 200.0 µT.
@@ -635,16 +729,20 @@ pub struct AutoMagCalibrationParams {
     /// Readings between fit attempts; a fit is attempted only if the kept set changed
     /// since the previous attempt. Default 100 readings.
     pub refit_interval: usize,
-    /// A fit that passes the quality tests replaces the calibration in use only if that
+    /// A fit that passes the quality tests replaces the calibration in use if that
     /// calibration's relative RMS residual on the current kept points exceeds the new
     /// fit's by more than this (fraction of field strength). Default 0.005.
     pub min_improvement_fraction: f64,
-    /// Readings (time constant) of the running mean of the squared relative deviation
-    /// `(|corrected| − F)² / F²` of incoming readings under the calibration in use. When its
-    /// root exceeds `max_rms_residual_fraction` the data has changed (the device moved to a
-    /// different magnetic environment): the kept points are discarded and collection
-    /// restarts, while the calibration in use stays until a better one is accepted.
-    /// Default 500 readings.
+    /// A fit that passes the quality tests also replaces the calibration in use if its
+    /// offset uncertainty is below this ratio times that of the fit in use (and its residual
+    /// on the kept points is not worse), in `(0, 1]`. Default 0.5.
+    pub uncertainty_improvement_ratio: f64,
+    /// Readings (time constant) of the running fraction of incoming readings that disagree
+    /// with the calibration in use (`||corrected| − F| > max_rms_residual_fraction · F`).
+    /// When the fraction exceeds one half — at least `0.69 × mismatch_window_readings`
+    /// readings of sustained disagreement — the data has changed (e.g. a new magnetised part
+    /// or environment): the kept points are discarded and collection restarts, while the
+    /// calibration in use stays until a better one is published. Default 500 readings.
     pub mismatch_window_readings: usize,
     /// `true`: least-squares ellipsoid over all kept points (hard and soft iron).
     /// `false`: sphere through the four best-separated kept points (hard iron only).
@@ -659,12 +757,14 @@ impl Default for AutoMagCalibrationParams {
             min_points: 24,
             min_separation_ut: 5.0,
             max_rms_residual_fraction: 0.03,
-            min_coverage: 0.4,
+            min_coverage: 0.3,
+            max_offset_uncertainty_fraction: 0.01,
             min_field_ut: 10.0,
             max_field_ut: 200.0,
             max_axis_ratio: 2.0,
             refit_interval: 100,
             min_improvement_fraction: 0.005,
+            uncertainty_improvement_ratio: 0.5,
             mismatch_window_readings: 500,
             use_ellipsoid: true,
         }
@@ -708,6 +808,10 @@ impl AutoMagCalibrationParams {
                 reason: "must be in [0, 1]",
             });
         }
+        require_positive(
+            "mag_calibration.max_offset_uncertainty_fraction",
+            self.max_offset_uncertainty_fraction,
+        )?;
         require_positive("mag_calibration.min_field_ut", self.min_field_ut)?;
         require_positive("mag_calibration.max_field_ut", self.max_field_ut)?;
         if self.max_field_ut <= self.min_field_ut {
@@ -732,6 +836,13 @@ impl AutoMagCalibrationParams {
             "mag_calibration.min_improvement_fraction",
             self.min_improvement_fraction,
         )?;
+        if !(self.uncertainty_improvement_ratio > 0.0 && self.uncertainty_improvement_ratio <= 1.0)
+        {
+            return Err(Error::InvalidParameter {
+                field: "mag_calibration.uncertainty_improvement_ratio",
+                reason: "must be in (0, 1]",
+            });
+        }
         if self.mismatch_window_readings == 0 {
             return Err(Error::InvalidParameter {
                 field: "mag_calibration.mismatch_window_readings",
@@ -755,25 +866,33 @@ impl AutoMagCalibrationParams {
 ///   attempt and holds at least `min_points`, a fit is attempted (ellipsoid or four-point
 ///   sphere). It is **accepted** when it is numerically sound, its field strength is within
 ///   `[min_field_ut, max_field_ut]`, its axis ratio at most `max_axis_ratio`, its relative
-///   RMS residual at most `max_rms_residual_fraction` and its coverage at least
-///   `min_coverage`; otherwise it is **rejected** and counted. When only the residual test
+///   RMS residual at most `max_rms_residual_fraction`, its coverage at least
+///   `min_coverage` and its relative offset uncertainty at most
+///   `max_offset_uncertainty_fraction`; otherwise it is **rejected** and counted. When only the residual test
 ///   fails, the kept point with the largest residual is discarded (so that outliers, e.g.
 ///   from a passing magnet, do not block later fits).
 /// * **Publication.** An accepted fit becomes the calibration in use, and
-///   [`AutoMagCalibrator::observe`] returns it, when there is none yet, or when the current
+///   [`AutoMagCalibrator::observe`] returns it, when there is none yet; when the current
 ///   calibration's relative RMS residual on the kept points exceeds the new fit's by more
-///   than `min_improvement_fraction`. Refits that are merely as good publish nothing, so
-///   once calibrated the output is quiet until the data shows a real improvement.
-/// * **Data change.** A running mean over `mismatch_window_readings` of the squared
-///   relative deviation of incoming readings under the calibration in use is kept; when its
-///   root exceeds `max_rms_residual_fraction` the kept points are discarded and collection
-///   restarts (the calibration in use stays until a better one is published).
+///   than `min_improvement_fraction` (the data changed, or the old fit extrapolated badly);
+///   or when the new fit's offset uncertainty is below `uncertainty_improvement_ratio` times
+///   that of the fit in use with a residual on the kept points no worse (more and better
+///   spread data). Refits that are merely as good publish nothing, so once calibrated the
+///   output is quiet: each publication by the second rule needs a halving (at the default)
+///   of the uncertainty, which the fixed number of kept points bounds.
+/// * **Data change.** The running fraction (time constant `mismatch_window_readings`) of
+///   readings whose corrected magnitude is off `F` by more than
+///   `max_rms_residual_fraction · F` under the calibration in use is kept; when it exceeds
+///   one half the kept points are discarded and collection restarts (the calibration in use
+///   stays until a better one is published). The test is then disarmed until a calibration
+///   is published or set, so that collection can proceed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AutoMagCalibrator {
     params: AutoMagCalibrationParams,
     points: [Vector3<f64>; MAX_CAPACITY],
-    /// Distance of each kept point to its nearest other kept point, µT (∞ when alone).
-    nearest_distance: [f64; MAX_CAPACITY],
+    /// Squared distance of each kept point to its nearest other kept point, µT² (∞ when
+    /// alone).
+    nearest_distance_squared: [f64; MAX_CAPACITY],
     /// Index of that nearest point.
     nearest_index: [usize; MAX_CAPACITY],
     len: usize,
@@ -784,7 +903,8 @@ pub struct AutoMagCalibrator {
     current_fit: Option<EllipsoidFit>,
     last_fit: Option<EllipsoidFit>,
     last_rejection: Option<Error>,
-    mismatch_mean_square: f64,
+    mismatch_fraction: f64,
+    mismatch_armed: bool,
     fits_attempted: u64,
     rejected_fits: u64,
     calibrations_published: u64,
@@ -807,7 +927,7 @@ impl AutoMagCalibrator {
         Self {
             params,
             points: [Vector3::zeros(); MAX_CAPACITY],
-            nearest_distance: [f64::INFINITY; MAX_CAPACITY],
+            nearest_distance_squared: [f64::INFINITY; MAX_CAPACITY],
             nearest_index: [0; MAX_CAPACITY],
             len: 0,
             changed_since_attempt: false,
@@ -817,7 +937,8 @@ impl AutoMagCalibrator {
             current_fit: None,
             last_fit: None,
             last_rejection: None,
-            mismatch_mean_square: 0.0,
+            mismatch_fraction: 0.0,
+            mismatch_armed: false,
             fits_attempted: 0,
             rejected_fits: 0,
             calibrations_published: 0,
@@ -857,7 +978,8 @@ impl AutoMagCalibrator {
         self.current = Some(calibration);
         self.current_field_strength_ut = field_strength_ut;
         self.current_fit = None;
-        self.mismatch_mean_square = 0.0;
+        self.mismatch_fraction = 0.0;
+        self.mismatch_armed = true;
         Ok(())
     }
 
@@ -946,36 +1068,40 @@ impl AutoMagCalibrator {
         self.current.map(|_| self.current_field_strength_ut)
     }
 
-    /// Updates the mismatch mean square and restarts collection when it is too large.
+    /// Updates the mismatch fraction and restarts collection when it exceeds one half.
     fn track_mismatch(&mut self, raw_mag: &Vector3<f64>) {
         let Some(calibration) = self.current else {
             return;
         };
-        let field = self.current_field_strength_ut;
-        let deviation = (calibration.correct(raw_mag).norm() - field) / field;
-        if !deviation.is_finite() {
+        if !self.mismatch_armed {
             return;
         }
+        let field = self.current_field_strength_ut;
+        let deviation = (calibration.correct(raw_mag).norm() - field) / field;
+        let disagrees = !(deviation.abs() <= self.params.max_rms_residual_fraction);
         let gain = 1.0 / self.params.mismatch_window_readings as f64;
-        self.mismatch_mean_square += gain * (deviation * deviation - self.mismatch_mean_square);
-        let limit = self.params.max_rms_residual_fraction;
-        if self.mismatch_mean_square > limit * limit {
+        let indicator = if disagrees { 1.0 } else { 0.0 };
+        self.mismatch_fraction += gain * (indicator - self.mismatch_fraction);
+        if self.mismatch_fraction > 0.5 {
             self.len = 0;
             self.changed_since_attempt = false;
-            self.mismatch_mean_square = 0.0;
+            self.mismatch_fraction = 0.0;
+            self.mismatch_armed = false;
             self.data_change_restarts += 1;
         }
     }
 
     /// Applies the collection rule; true when the kept set changed.
     fn keep(&mut self, reading: &Vector3<f64>) -> bool {
+        // Squared distances throughout: no square root per kept point and reading.
         let mut distances = [0.0; MAX_CAPACITY];
         let mut nearest = f64::INFINITY;
         for m in 0..self.len {
-            distances[m] = (reading - self.points[m]).norm();
+            distances[m] = (reading - self.points[m]).norm_squared();
             nearest = nearest.min(distances[m]);
         }
-        if nearest <= self.params.min_separation_ut {
+        let separation = self.params.min_separation_ut;
+        if nearest <= separation * separation {
             return false;
         }
         if self.len < self.params.capacity {
@@ -985,11 +1111,11 @@ impl AutoMagCalibrator {
         }
         let mut crowded = 0;
         for m in 1..self.len {
-            if self.nearest_distance[m] < self.nearest_distance[crowded] {
+            if self.nearest_distance_squared[m] < self.nearest_distance_squared[crowded] {
                 crowded = m;
             }
         }
-        if self.nearest_distance[crowded] < nearest {
+        if self.nearest_distance_squared[crowded] < nearest {
             self.place(crowded, *reading, &distances);
             return true;
         }
@@ -997,24 +1123,24 @@ impl AutoMagCalibrator {
     }
 
     /// Puts `point` at `index` (a new slot or a replacement) and updates nearest distances;
-    /// `distances[m]` is the distance from `point` to kept point `m` for `m ≠ index`.
+    /// `distances[m]` is the squared distance from `point` to kept point `m` for `m ≠ index`.
     fn place(&mut self, index: usize, point: Vector3<f64>, distances: &[f64; MAX_CAPACITY]) {
         self.points[index] = point;
-        self.nearest_distance[index] = f64::INFINITY;
+        self.nearest_distance_squared[index] = f64::INFINITY;
         self.nearest_index[index] = index;
         for m in 0..self.len {
             if m == index {
                 continue;
             }
             let d = distances[m];
-            if d < self.nearest_distance[index] {
-                self.nearest_distance[index] = d;
+            if d < self.nearest_distance_squared[index] {
+                self.nearest_distance_squared[index] = d;
                 self.nearest_index[index] = m;
             }
             if self.nearest_index[m] == index {
                 self.refresh_nearest(m);
-            } else if d < self.nearest_distance[m] {
-                self.nearest_distance[m] = d;
+            } else if d < self.nearest_distance_squared[m] {
+                self.nearest_distance_squared[m] = d;
                 self.nearest_index[m] = index;
             }
         }
@@ -1026,14 +1152,14 @@ impl AutoMagCalibrator {
         let mut best_index = m;
         for k in 0..self.len {
             if k != m {
-                let d = (self.points[m] - self.points[k]).norm();
+                let d = (self.points[m] - self.points[k]).norm_squared();
                 if d < best {
                     best = d;
                     best_index = k;
                 }
             }
         }
-        self.nearest_distance[m] = best;
+        self.nearest_distance_squared[m] = best;
         self.nearest_index[m] = best_index;
     }
 
@@ -1058,12 +1184,15 @@ impl AutoMagCalibrator {
         let chosen = best_separated_four(points)?;
         let sphere = sphere_through_four(&chosen)?;
         let radius = sphere.radius_ut;
-        Ok(EllipsoidFit::evaluate(
+        let mut fit = EllipsoidFit::evaluate(
             sphere.calibration(),
             radius,
             Vector3::new(radius, radius, radius),
+            0.0,
             points,
-        ))
+        );
+        fit.offset_uncertainty_ut = sphere.noise_gain * fit.rms_residual_ut;
+        Ok(fit)
     }
 
     /// Why `fit` fails the quality tests, if it does.
@@ -1108,6 +1237,13 @@ impl AutoMagCalibrator {
                 limit: p.min_coverage,
             });
         }
+        if !(fit.relative_offset_uncertainty() <= p.max_offset_uncertainty_fraction) {
+            return Some(Error::PoorFit {
+                reason: "relative offset uncertainty",
+                value: fit.relative_offset_uncertainty(),
+                limit: p.max_offset_uncertainty_fraction,
+            });
+        }
         None
     }
 
@@ -1138,14 +1274,20 @@ impl AutoMagCalibrator {
             let current_relative =
                 corrected_rms_residual_ut(&current, field, self.points()) / field;
             let improvement = current_relative - fit.relative_rms_residual();
-            if !(improvement > self.params.min_improvement_fraction) {
+            let fits_better = improvement > self.params.min_improvement_fraction;
+            let better_determined = self.current_fit.is_some_and(|in_use| {
+                fit.offset_uncertainty_ut
+                    < self.params.uncertainty_improvement_ratio * in_use.offset_uncertainty_ut
+            }) && improvement >= 0.0;
+            if !(fits_better || better_determined) {
                 return None;
             }
         }
         self.current = Some(fit.calibration);
         self.current_field_strength_ut = fit.field_strength_ut;
         self.current_fit = Some(fit);
-        self.mismatch_mean_square = 0.0;
+        self.mismatch_fraction = 0.0;
+        self.mismatch_armed = true;
         self.calibrations_published += 1;
         Some(fit.calibration)
     }
@@ -1299,6 +1441,20 @@ mod tests {
         assert!(close(&sphere.center, &center, EXACT_TOLERANCE));
         assert!((sphere.radius_ut - 5.0).abs() < EXACT_TOLERANCE);
         assert_eq!(sphere.calibration().soft_iron, Matrix3::identity());
+        // Noise gain of this tetrahedron, by hand: edges q = 5(−1, 1, 0), 5(−1, 0, 1),
+        // 5(−2, 0, 0) from p₀; longest edge 10; the gain is r/ℓ √λ_max(Q⁻¹(I+11ᵀ)Q⁻ᵀ) with
+        // Q in units of ℓ. It is of order one for well-spread points.
+        assert!(sphere.noise_gain > 0.5 && sphere.noise_gain < 5.0, "{}", sphere.noise_gain);
+        let q = Matrix3::new(-0.5, 0.5, 0.0, -0.5, 0.0, 0.5, -1.0, 0.0, 0.0);
+        let inverse = q.try_inverse().unwrap();
+        let ones = Vector3::new(1.0, 1.0, 1.0);
+        let expected = 0.5
+            * math::sqrt(
+                (inverse * (Matrix3::identity() + ones * ones.transpose()) * inverse.transpose())
+                    .symmetric_eigenvalues()
+                    .max(),
+            );
+        assert!((sphere.noise_gain - expected).abs() < EXACT_TOLERANCE);
         // Far-off, large-scale version: same answer relative to the scale.
         let far: [Vector3<f64>; 4] = core::array::from_fn(|k| points[k] * 1e4);
         let far_sphere = sphere_through_four(&far).unwrap();
@@ -1338,11 +1494,19 @@ mod tests {
         assert!((fit.calibration.soft_iron - Matrix3::identity()).norm() < EXACT_TOLERANCE);
         assert!((fit.field_strength_ut - 45.0).abs() < EXACT_TOLERANCE);
         assert!(fit.rms_residual_ut < EXACT_TOLERANCE);
+        // Exact data: no residual, so no offset uncertainty.
+        assert!(fit.offset_uncertainty_ut < 1e-6);
         assert_eq!(fit.point_count, 26);
-        // The 26 grid directions have isotropic scatter (3 λ_min = 1) but, with ties broken
-        // towards the first axis, occupy 14 cells: all 8 of the ±x faces (corners and
-        // x-diagonals), 4 of the ±y faces (yz-diagonals and ±y) and the 2 holding ±z.
-        assert!((fit.coverage - 14.0 / 24.0).abs() < EXACT_TOLERANCE);
+        // Exactly nine points leave no degree of freedom: the uncertainty is unknown (∞).
+        let nine = fit_ellipsoid(&points[..9]);
+        if let Ok(nine) = nine {
+            assert_eq!(nine.offset_uncertainty_ut, f64::INFINITY);
+        }
+        // The 26 grid directions have isotropic scatter (3 λ_min = 1); many lie on cell
+        // borders (ties between components), so only a lower bound on the cells is exact:
+        // the 8 corners have 8 different sign patterns, hence 8 different cells.
+        const GRID_MIN_COVERAGE: f64 = 8.0 / 24.0;
+        assert!(fit.coverage >= GRID_MIN_COVERAGE - EXACT_TOLERANCE, "{}", fit.coverage);
     }
 
     #[test]
@@ -1531,6 +1695,14 @@ mod tests {
             "mag_calibration.min_coverage"
         );
         assert_eq!(
+            field_of(AutoMagCalibrationParams { max_offset_uncertainty_fraction: 0.0, ..d }),
+            "mag_calibration.max_offset_uncertainty_fraction"
+        );
+        assert_eq!(
+            field_of(AutoMagCalibrationParams { uncertainty_improvement_ratio: 1.5, ..d }),
+            "mag_calibration.uncertainty_improvement_ratio"
+        );
+        assert_eq!(
             field_of(AutoMagCalibrationParams { min_field_ut: -1.0, ..d }),
             "mag_calibration.min_field_ut"
         );
@@ -1580,7 +1752,7 @@ mod tests {
                     best = best.min(d);
                 }
             }
-            assert!((calibrator.nearest_distance[i] - best).abs() < EXACT_TOLERANCE);
+            assert!((calibrator.nearest_distance_squared[i] - best * best).abs() < 1e-6);
         }
         calibrator.remove_point(3);
         assert_eq!(calibrator.point_count(), 15);

@@ -4,9 +4,10 @@
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 use otolith::mag_calibration::{
-    direction_coverage, fit_ellipsoid, AutoMagCalibrationParams, AutoMagCalibrator,
-    MagCalibration,
+    fit_ellipsoid, sphere_through_four, AutoMagCalibrationParams, AutoMagCalibrator,
+    EllipsoidFit, MagCalibration, ELLIPSOID_MIN_POINTS,
 };
+use otolith::Error;
 use proptest::prelude::*;
 
 /// Small deterministic generator (SplitMix64) so that tests need no extra dependency.
@@ -117,56 +118,403 @@ impl Tumble {
     }
 }
 
+/// Required accuracy of the ellipsoid fit: offset error relative to the field strength,
+/// and soft-iron error relative to ‖S‖ (both S normalised to unit determinant).
+const FIT_RELATIVE_TOLERANCE: f64 = 0.01;
+/// Magnetometer noise of the simulations, µT per axis (1σ).
+const NOISE_UT: f64 = 0.1;
+/// Largest spread of corrected magnitudes after auto-calibration, `max |(|m| − F)/F|`.
+const AUTO_MAGNITUDE_TOLERANCE: f64 = 0.02;
+/// Largest auto-calibration offset error relative to the field strength.
+const AUTO_OFFSET_TOLERANCE: f64 = 0.01;
+
+/// Offset error / F and soft-iron relative error of `calibration` against the truth.
+fn fit_errors(calibration: &MagCalibration, truth: &MagCalibration, field_ut: f64) -> (f64, f64) {
+    let offset = (calibration.offset - truth.offset).norm() / field_ut;
+    let soft = (calibration.soft_iron - truth.soft_iron).norm() / truth.soft_iron.norm();
+    (offset, soft)
+}
+
+/// Largest `|(|m| − mean)/mean|` of `calibration` over readings of `field` in many random
+/// orientations.
+fn magnitude_spread(
+    calibration: &MagCalibration,
+    magnetometer: &Magnetometer,
+    field: &Vector3<f64>,
+    rng: &mut Rng,
+) -> f64 {
+    let magnitudes: Vec<f64> = (0..2000)
+        .map(|_| {
+            let q = rng.rotation();
+            calibration.correct(&magnetometer.read(&(q.inverse() * field), rng)).norm()
+        })
+        .collect();
+    let mean = magnitudes.iter().sum::<f64>() / magnitudes.len() as f64;
+    magnitudes.iter().map(|m| ((m - mean) / mean).abs()).fold(0.0, f64::max)
+}
+
+/// Simulated raw readings of a field of `field_ut` in `count` random directions.
+fn sphere_readings(
+    magnetometer: &Magnetometer,
+    field_ut: f64,
+    count: usize,
+    rng: &mut Rng,
+) -> Vec<Vector3<f64>> {
+    (0..count).map(|_| magnetometer.read(&(field_ut * rng.direction()), rng)).collect()
+}
+
+/// A random magnetometer: hard iron within ±50 µT per axis, soft iron with eigenvalues in
+/// [0.8, 1.2] and a random principal frame.
+fn random_magnetometer(rng: &mut Rng) -> Magnetometer {
+    let hard_iron = Vector3::new(rng.range(-50.0, 50.0), rng.range(-50.0, 50.0), rng.range(-50.0, 50.0));
+    let eigenvalues = Vector3::new(rng.range(0.8, 1.2), rng.range(0.8, 1.2), rng.range(0.8, 1.2));
+    Magnetometer::new(hard_iron, soft_iron(eigenvalues, &rng.rotation()), NOISE_UT)
+}
+
+/// Feeds `count` readings of a tumbling device; returns the published calibrations.
+fn run_tumble(
+    calibrator: &mut AutoMagCalibrator,
+    magnetometer: &Magnetometer,
+    field: &Vector3<f64>,
+    count: usize,
+    rng: &mut Rng,
+) -> Vec<MagCalibration> {
+    let mut tumble = Tumble::new(2.0);
+    let mut published = Vec::new();
+    for _ in 0..count {
+        let q = tumble.step(rng);
+        if let Some(calibration) = calibrator.observe(&magnetometer.read(&(q.inverse() * field), rng)) {
+            published.push(calibration);
+        }
+    }
+    published
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    /// Sec. VI least-squares ellipsoid: hard and soft iron recovered within 1 %.
+    #[test]
+    fn ellipsoid_fit_recovers_hard_and_soft_iron(
+        hx in -50.0..50.0f64, hy in -50.0..50.0f64, hz in -50.0..50.0f64,
+        l1 in 0.8..1.2f64, l2 in 0.8..1.2f64, l3 in 0.8..1.2f64,
+        qw in -1.0..1.0f64, qx in -1.0..1.0f64, qy in -1.0..1.0f64, qz in -1.0..1.0f64,
+        field_ut in 25.0..65.0f64,
+        seed in any::<u64>(),
+    ) {
+        let quaternion = Quaternion::new(qw, qx, qy, qz);
+        prop_assume!(quaternion.norm() > 0.1);
+        let rotation = UnitQuaternion::from_quaternion(quaternion);
+        let magnetometer = Magnetometer::new(
+            Vector3::new(hx, hy, hz),
+            soft_iron(Vector3::new(l1, l2, l3), &rotation),
+            NOISE_UT,
+        );
+        let mut rng = Rng(seed);
+        let points = sphere_readings(&magnetometer, field_ut, 200, &mut rng);
+        let fit = fit_ellipsoid(&points).unwrap();
+        let truth = magnetometer.truth();
+        let (offset_error, soft_error) = fit_errors(&fit.calibration, &truth, field_ut);
+        prop_assert!(offset_error <= FIT_RELATIVE_TOLERANCE, "offset error {}", offset_error);
+        prop_assert!(soft_error <= FIT_RELATIVE_TOLERANCE, "soft-iron error {}", soft_error);
+        // F is the true field over the cube root of det S_true (the unobservable scale).
+        let expected_field = field_ut / magnetometer.soft_iron.determinant().cbrt();
+        prop_assert!((fit.field_strength_ut / expected_field - 1.0).abs() <= FIT_RELATIVE_TOLERANCE);
+        prop_assert!((fit.calibration.soft_iron.determinant() - 1.0).abs() < 1e-9);
+        // Directions of corrected vectors match the true ones within 0.01 rad.
+        for p in points.iter().take(20) {
+            let fitted = fit.calibration.correct(p).normalize();
+            let true_direction = truth.correct(p).normalize();
+            prop_assert!(fitted.dot(&true_direction) >= (0.01f64).cos());
+        }
+        prop_assert!(fit.rms_residual_ut < 3.0 * NOISE_UT);
+        prop_assert!(fit.coverage > 0.6);
+    }
+}
+
+/// The accuracy figures of the ellipsoid fit over many random magnetometers (200 points,
+/// 0.1 µT noise), printed with `--nocapture`.
 #[test]
-fn explore() {
+fn ellipsoid_fit_accuracy_survey() {
+    let mut rng = Rng(2024);
+    let (mut worst_offset, mut worst_soft, mut sum_offset, mut sum_soft) = (0.0f64, 0.0f64, 0.0, 0.0);
+    const CASES: usize = 300;
+    for _ in 0..CASES {
+        let magnetometer = random_magnetometer(&mut rng);
+        let field_ut = rng.range(25.0, 65.0);
+        let points = sphere_readings(&magnetometer, field_ut, 200, &mut rng);
+        let fit = fit_ellipsoid(&points).unwrap();
+        let (offset, soft) = fit_errors(&fit.calibration, &magnetometer.truth(), field_ut);
+        worst_offset = worst_offset.max(offset);
+        worst_soft = worst_soft.max(soft);
+        sum_offset += offset;
+        sum_soft += soft;
+        // The reported uncertainty is of the order of the actual error.
+        assert!((fit.calibration.offset - magnetometer.hard_iron).norm() < 5.0 * fit.offset_uncertainty_ut + 0.05);
+    }
+    println!(
+        "ellipsoid fit, {CASES} cases: offset error/F mean {:.4} % max {:.4} %, S error mean {:.4} % max {:.4} %",
+        100.0 * sum_offset / CASES as f64,
+        100.0 * worst_offset,
+        100.0 * sum_soft / CASES as f64,
+        100.0 * worst_soft
+    );
+    assert!(worst_offset <= FIT_RELATIVE_TOLERANCE);
+    assert!(worst_soft <= FIT_RELATIVE_TOLERANCE);
+}
+
+#[test]
+fn ellipsoid_fit_errors() {
+    let mut rng = Rng(11);
+    let magnetometer = random_magnetometer(&mut rng);
+    let points = sphere_readings(&magnetometer, 45.0, 8, &mut rng);
+    assert_eq!(
+        fit_ellipsoid(&points),
+        Err(Error::TooFewPoints { needed: ELLIPSOID_MIN_POINTS, got: 8 })
+    );
+    // Rotation about a single axis: the readings lie on an ellipse in a plane, with noise.
+    let axis = rng.direction();
+    let start = rng.direction().cross(&axis).normalize();
+    let circle: Vec<Vector3<f64>> = (0..200)
+        .map(|k| {
+            let q = UnitQuaternion::from_scaled_axis(axis * (k as f64 * 0.0314));
+            magnetometer.read(&(45.0 * (q * start)), &mut rng)
+        })
+        .collect();
+    assert!(matches!(fit_ellipsoid(&circle), Err(Error::Degenerate { .. })), "{:?}", fit_ellipsoid(&circle));
+    // A filled plane of readings with noise.
+    let plane: Vec<Vector3<f64>> = (0..200)
+        .map(|_| {
+            let (u, v) = (rng.range(-40.0, 40.0), rng.range(-40.0, 40.0));
+            Vector3::new(u, v, 0.3 * u - 0.2 * v + 10.0) + NOISE_UT * rng.normal3()
+        })
+        .collect();
+    assert!(matches!(fit_ellipsoid(&plane), Err(Error::Degenerate { .. })), "{:?}", fit_ellipsoid(&plane));
+    let mut with_nan = sphere_readings(&magnetometer, 45.0, 50, &mut rng);
+    with_nan[17].y = f64::NAN;
+    assert!(matches!(fit_ellipsoid(&with_nan), Err(Error::Degenerate { .. })));
+}
+
+#[test]
+fn sphere_through_four_on_noisy_sphere() {
+    // Four well-separated readings of a magnetometer without soft iron.
+    let mut rng = Rng(5);
+    let magnetometer = Magnetometer::new(Vector3::new(12.0, -30.0, 7.0), Matrix3::identity(), NOISE_UT);
+    let directions = [
+        Vector3::new(1.0, 1.0, 1.0).normalize(),
+        Vector3::new(1.0, -1.0, -1.0).normalize(),
+        Vector3::new(-1.0, 1.0, -1.0).normalize(),
+        Vector3::new(-1.0, -1.0, 1.0).normalize(),
+    ];
+    let points: [Vector3<f64>; 4] = core::array::from_fn(|k| magnetometer.read(&(50.0 * directions[k]), &mut rng));
+    let sphere = sphere_through_four(&points).unwrap();
+    // Centre error is about noise × noise_gain.
+    assert!((sphere.center - magnetometer.hard_iron).norm() < 5.0 * NOISE_UT * sphere.noise_gain);
+    assert!((sphere.radius_ut - 50.0).abs() < 5.0 * NOISE_UT * sphere.noise_gain);
+    assert_eq!(sphere.calibration(), MagCalibration::from_offset(sphere.center));
+}
+
+#[test]
+fn auto_calibration_converges_on_tumbling_device() {
     let mut rng = Rng(7);
-    let truth_soft = soft_iron(Vector3::new(0.85, 1.0, 1.15), &rng.rotation());
-    let magnetometer = Magnetometer::new(Vector3::new(20.0, -35.0, 12.0), truth_soft, 0.1);
+    let magnetometer = random_magnetometer(&mut rng);
     let field = world_field(48.0, 60.0);
     let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+    let published = run_tumble(&mut calibrator, &magnetometer, &field, 20_000, &mut rng);
+    assert!(!published.is_empty());
+    assert!(published.iter().all(MagCalibration::is_valid));
+    let calibration = calibrator.current().unwrap();
+    assert_eq!(Some(&calibration), published.last());
+    let fit: EllipsoidFit = *calibrator.current_fit().unwrap();
+    let spread = magnitude_spread(&calibration, &magnetometer, &field, &mut rng);
+    let raw_spread = magnitude_spread(&MagCalibration::identity(), &magnetometer, &field, &mut rng);
+    let (offset_error, soft_error) = fit_errors(&calibration, &magnetometer.truth(), 48.0);
+    println!(
+        "auto (tumble): {} publications, offset error/F {:.4} %, S error {:.4} %, \
+         corrected magnitude spread {:.3} % (raw {:.1} %), coverage {:.2}",
+        published.len(),
+        100.0 * offset_error,
+        100.0 * soft_error,
+        100.0 * spread,
+        100.0 * raw_spread,
+        fit.coverage
+    );
+    assert!(spread <= AUTO_MAGNITUDE_TOLERANCE);
+    assert!(offset_error <= AUTO_OFFSET_TOLERANCE);
+    assert!(soft_error <= FIT_RELATIVE_TOLERANCE);
+    // Quiet once good: a handful of publications, none in a further long stretch.
+    const MAX_PUBLICATIONS: usize = 6;
+    assert!(published.len() <= MAX_PUBLICATIONS, "{} publications", published.len());
+    let later = run_tumble(&mut calibrator, &magnetometer, &field, 20_000, &mut rng);
+    assert!(later.len() <= 1, "{} later publications", later.len());
+    assert!(calibrator.fits_attempted() > 100);
+    assert_eq!(calibrator.data_change_restarts(), 0);
+}
+
+#[test]
+fn auto_calibration_ignores_non_finite_readings() {
+    let mut rng = Rng(8);
+    let magnetometer = random_magnetometer(&mut rng);
+    let field = world_field(30.0, 45.0);
+    let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
     let mut tumble = Tumble::new(2.0);
-    for k in 0..40_000 {
+    let mut published = 0;
+    for k in 0..20_000 {
         let q = tumble.step(&mut rng);
-        let raw = magnetometer.read(&(q.inverse() * field), &mut rng);
-        if let Some(c) = calibrator.observe(&raw) {
-            let f = calibrator.current_fit().unwrap();
-            println!(
-                "k={k} offset err {:.4} rms {:.4} cov {:.3} n={} F={:.3}",
-                (c.offset - magnetometer.hard_iron).norm(),
-                f.rms_residual_ut,
-                f.coverage,
-                f.point_count,
-                f.field_strength_ut
-            );
+        let mut raw = magnetometer.read(&(q.inverse() * field), &mut rng);
+        if k % 10 == 3 {
+            raw[k % 3] = if k % 20 == 3 { f64::NAN } else { f64::NEG_INFINITY };
         }
-        if k % 2000 == 0 {
-            println!("k={k} n={} last={:?} rej={:?}", calibrator.point_count(), calibrator.last_fit().map(|f| (f.coverage, f.rms_residual_ut)), calibrator.last_rejection());
+        if let Some(calibration) = calibrator.observe(&raw) {
+            assert!(calibration.is_valid());
+            published += 1;
         }
     }
-    // head motion
-    for (yaw, pitch, roll) in [(180.0, 30.0, 15.0), (180.0, 45.0, 20.0), (180.0, 60.0, 30.0), (180.0f64, 80.0f64, 40.0f64)] {
-        let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
-        let mut published = 0;
-        for k in 0..40_000 {
-            let t = k as f64 / 220.0;
-            let q = UnitQuaternion::from_euler_angles(
-                roll.to_radians() * (0.7 * t).sin(),
-                pitch.to_radians() * (0.31 * t).sin(),
-                yaw.to_radians() * (0.05 * t).sin() * 1.2,
-            );
-            let raw = magnetometer.read(&(q.inverse() * field), &mut rng);
-            if calibrator.observe(&raw).is_some() {
-                published += 1;
-            }
-        }
-        println!(
-            "head {yaw} {pitch} {roll}: published {published} n={} last={:?} rej={:?} cur={:?}",
-            calibrator.point_count(),
-            calibrator.last_fit().map(|f| (f.coverage, f.rms_residual_ut)),
-            calibrator.last_rejection(),
-            calibrator.current().map(|c| (c.offset - magnetometer.hard_iron).norm())
+    assert_eq!(calibrator.ignored_readings(), 2000);
+    assert!(published >= 1);
+    assert!(calibrator.points().iter().all(|p| p.iter().all(|v| v.is_finite())));
+    let spread = magnitude_spread(&calibrator.current().unwrap(), &magnetometer, &field, &mut rng);
+    assert!(spread <= AUTO_MAGNITUDE_TOLERANCE);
+}
+
+#[test]
+fn auto_calibration_rejects_a_small_cap_of_directions() {
+    // The device only wobbles within 25° of one orientation: the fit would extrapolate.
+    let mut rng = Rng(9);
+    let magnetometer = random_magnetometer(&mut rng);
+    let field = world_field(48.0, 60.0);
+    let base = rng.rotation();
+    let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+    for k in 0..40_000 {
+        let t = k as f64 / 220.0;
+        let wobble = UnitQuaternion::from_euler_angles(
+            25f64.to_radians() * (0.9 * t).sin(),
+            25f64.to_radians() * (0.37 * t).cos(),
+            25f64.to_radians() * (0.23 * t).sin(),
         );
-        let _ = direction_coverage(&MagCalibration::identity(), &[]);
-        let _ = fit_ellipsoid(calibrator.points());
+        let q = base * wobble;
+        assert_eq!(calibrator.observe(&magnetometer.read(&(q.inverse() * field), &mut rng)), None);
     }
+    assert!(calibrator.point_count() >= AutoMagCalibrationParams::default().min_points);
+    assert!(calibrator.rejected_fits() > 0);
+    assert_eq!(calibrator.current(), None);
+    assert!(matches!(calibrator.last_rejection(), Some(Error::PoorFit { .. } | Error::Degenerate { .. })));
+}
+
+#[test]
+fn auto_calibration_rejects_garbage() {
+    let mut rng = Rng(10);
+    let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+    for k in 0..20_000 {
+        let raw = if k % 2 == 0 {
+            Vector3::new(rng.range(-100.0, 100.0), rng.range(-100.0, 100.0), rng.range(-100.0, 100.0))
+        } else {
+            30.0 * rng.normal3()
+        };
+        assert_eq!(calibrator.observe(&raw), None);
+    }
+    assert!(calibrator.rejected_fits() > 0);
+    assert_eq!(calibrator.current(), None);
+}
+
+#[test]
+fn auto_calibration_follows_a_change_of_hard_iron() {
+    let mut rng = Rng(12);
+    let before = random_magnetometer(&mut rng);
+    let field = world_field(40.0, 65.0);
+    let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+    run_tumble(&mut calibrator, &before, &field, 20_000, &mut rng);
+    let old = calibrator.current().unwrap();
+    // A magnetised part appears: the offset moves by about 11 µT.
+    let after = Magnetometer::new(before.hard_iron + Vector3::new(8.0, -6.0, 5.0), before.soft_iron, NOISE_UT);
+    let published = run_tumble(&mut calibrator, &after, &field, 20_000, &mut rng);
+    assert!(calibrator.data_change_restarts() >= 1);
+    assert!(!published.is_empty());
+    let current = calibrator.current().unwrap();
+    assert_ne!(current, old);
+    let (offset_error, _) = fit_errors(&current, &after.truth(), 40.0);
+    println!("auto (hard-iron change): offset error/F after {:.4} %", 100.0 * offset_error);
+    assert!(offset_error <= AUTO_OFFSET_TOLERANCE);
+    assert!(magnitude_spread(&current, &after, &field, &mut rng) <= AUTO_MAGNITUDE_TOLERANCE);
+}
+
+#[test]
+fn auto_calibration_under_head_motion() {
+    // Full yaw, pitch ±60°, roll ±30°, field inclination 60°: directions cover a broad cap.
+    let mut rng = Rng(13);
+    let magnetometer = random_magnetometer(&mut rng);
+    let field = world_field(48.0, 60.0);
+    let head = |t: f64, pitch_deg: f64, roll_deg: f64| {
+        UnitQuaternion::from_euler_angles(
+            roll_deg.to_radians() * (0.7 * t).sin(),
+            pitch_deg.to_radians() * (0.31 * t).sin(),
+            1.2 * std::f64::consts::PI * (0.05 * t).sin(),
+        )
+    };
+    let mut broad = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+    let mut narrow = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+    for k in 0..40_000 {
+        let t = k as f64 / 220.0;
+        let _ = broad.observe(&magnetometer.read(&(head(t, 60.0, 30.0).inverse() * field), &mut rng));
+        // Pitch ±30°, roll ±15° only: too little of the ellipsoid to trust a fit.
+        assert_eq!(narrow.observe(&magnetometer.read(&(head(t, 30.0, 15.0).inverse() * field), &mut rng)), None);
+    }
+    let calibration = broad.current().expect("broad head motion calibrates");
+    let (offset_error, _) = fit_errors(&calibration, &magnetometer.truth(), 48.0);
+    println!("auto (head motion): offset error/F {:.4} %", 100.0 * offset_error);
+    const HEAD_MOTION_OFFSET_TOLERANCE: f64 = 0.015;
+    assert!(offset_error <= HEAD_MOTION_OFFSET_TOLERANCE);
+    assert!(matches!(
+        narrow.last_rejection(),
+        Some(Error::PoorFit { reason: "relative offset uncertainty", .. })
+    ));
+}
+
+#[test]
+fn auto_calibration_with_four_point_sphere() {
+    let params = AutoMagCalibrationParams { use_ellipsoid: false, ..Default::default() };
+    let mut rng = Rng(14);
+    // Hard iron only: the four-point sphere suffices.
+    let clean = Magnetometer::new(Vector3::new(-25.0, 14.0, 40.0), Matrix3::identity(), NOISE_UT);
+    let field = world_field(50.0, 60.0);
+    let mut calibrator = AutoMagCalibrator::new(params).unwrap();
+    let published = run_tumble(&mut calibrator, &clean, &field, 40_000, &mut rng);
+    assert!(!published.is_empty());
+    let calibration = calibrator.current().unwrap();
+    assert_eq!(calibration.soft_iron, Matrix3::identity());
+    let (offset_error, _) = fit_errors(&calibration, &clean.truth(), 50.0);
+    println!("auto (four-point sphere): offset error/F {:.4} %", 100.0 * offset_error);
+    assert!(offset_error <= AUTO_OFFSET_TOLERANCE);
+    // Strong soft iron (eigenvalues 0.8 and 1.2): the sphere cannot fit, nothing published.
+    let eccentric = Magnetometer::new(
+        Vector3::new(-25.0, 14.0, 40.0),
+        soft_iron(Vector3::new(0.8, 1.0, 1.2), &rng.rotation()),
+        NOISE_UT,
+    );
+    let mut calibrator = AutoMagCalibrator::new(params).unwrap();
+    assert!(run_tumble(&mut calibrator, &eccentric, &field, 20_000, &mut rng).is_empty());
+    assert!(calibrator.rejected_fits() > 0);
+}
+
+#[test]
+fn auto_calibration_keeps_a_good_saved_calibration() {
+    let mut rng = Rng(15);
+    let magnetometer = random_magnetometer(&mut rng);
+    let field = world_field(45.0, 60.0);
+    let truth = magnetometer.truth();
+    let strength = 45.0 / magnetometer.soft_iron.determinant().cbrt();
+    let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+    calibrator.set_current(truth, strength).unwrap();
+    assert!(run_tumble(&mut calibrator, &magnetometer, &field, 20_000, &mut rng).is_empty());
+    assert_eq!(calibrator.current(), Some(truth));
+    // A wrong saved calibration is replaced.
+    let wrong = MagCalibration { offset: truth.offset + Vector3::new(10.0, 0.0, 0.0), ..truth };
+    calibrator.set_current(wrong, strength).unwrap();
+    assert!(!run_tumble(&mut calibrator, &magnetometer, &field, 20_000, &mut rng).is_empty());
+    let (offset_error, _) = fit_errors(&calibrator.current().unwrap(), &truth, 45.0);
+    assert!(offset_error <= AUTO_OFFSET_TOLERANCE);
+    assert!(calibrator.set_current(MagCalibration { soft_iron: Matrix3::zeros(), ..truth }, 45.0).is_err());
+    calibrator.reset();
+    assert_eq!(calibrator.current(), None);
+    assert_eq!(calibrator.point_count(), 0);
 }

@@ -1,0 +1,177 @@
+"""The ``otolith`` command line: demo, track, simulate, bench.
+
+Every command reads only what it is given and never replaces an existing output file
+unless ``--force`` is given. Errors in the input are reported with the file, line or field
+and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+
+
+def _parse_param(text: str) -> tuple[list[str], object]:
+    """``tilt.time_constant_s=1.5`` → (["tilt", "time_constant_s"], 1.5)."""
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"--param wants NAME=VALUE, got {text!r}")
+    name, value = text.split("=", 1)
+    lowered = value.strip().lower()
+    parsed: object
+    if lowered in ("true", "false"):
+        parsed = lowered == "true"
+    else:
+        try:
+            parsed = int(value)
+        except ValueError:
+            try:
+                parsed = float(value)
+            except ValueError:
+                parsed = value
+    return name.strip().split("."), parsed
+
+
+def _params(pairs: Sequence[tuple[list[str], object]]) -> dict:
+    params: dict = {}
+    for path, value in pairs:
+        node = params
+        for key in path[:-1]:
+            node = node.setdefault(key, {})
+        node[path[-1]] = value
+    return params
+
+
+def _command_demo(args: argparse.Namespace) -> int:
+    from . import demo
+
+    return demo.main(seed=args.seed, duration_s=args.duration, preset=args.preset, out_dir=Path(args.out),
+                     json_path=None if args.json is None else Path(args.json), force=args.force)
+
+
+def _command_track(args: argparse.Namespace) -> int:
+    from . import track
+    from .recording import read_recording, write_orientations
+
+    source = Path(args.input)
+    if args.format == "broad":
+        from .broad import load_trial
+
+        trial = load_trial(source)
+        t_s = np.arange(trial.n_samples) / trial.rate_hz
+        gyro, accel, mag, temperature_c = trial.gyro, trial.accel, trial.mag, None
+    else:
+        recording = read_recording(source)
+        t_s, gyro, accel, mag, temperature_c = (recording.t_s, recording.gyro, recording.accel, recording.mag,
+                                                recording.temperature_c)
+    if args.no_mag:
+        mag = None
+    result = track(gyro, accel, mag, t_s=t_s, temperature_c=temperature_c, params=_params(args.param))
+    diagnostics = {name: result[name] for name in
+                   ("sample_skipped", "gyro_rejected", "accel_rejected", "mag_rejected", "at_rest",
+                    "tilt_error_rad", "yaw_error_rad", "mag_reference_count")}
+    write_orientations(args.output, t_s, result["quaternions"], diagnostics, overwrite=args.force,
+                       protected=[source])
+    counts = result["counts"]
+    print(f"{counts['samples']} samples → {args.output} "
+          f"(skipped {counts['skipped_samples']}, gaps {counts['gaps']}, rejected gyro {counts['gyro_rejected']}, "
+          f"accel {counts['accel_rejected']}, mag {counts['mag_rejected']}; "
+          f"mag calibrations {counts['mag_calibrations']})")
+    return 0
+
+
+def _command_simulate(args: argparse.Namespace) -> int:
+    from . import simulate
+    from .recording import write_recording
+
+    session = simulate(seed=args.seed, duration_s=args.duration, preset=args.preset)
+    write_recording(args.output, session["t_s"], session["gyro"], session["accel"], session["mag"],
+                    session["temperature_c"], overwrite=args.force)
+    print(f"{session['t_s'].shape[0]} samples → {args.output}")
+    return 0
+
+
+def _command_bench_broad(args: argparse.Namespace) -> int:
+    from . import bench_broad, peers
+
+    data = args.data
+    if data is None:
+        from .broad import default_data_dir
+
+        data = default_data_dir()
+        if data is None:
+            print("otolith bench broad: give --data DIR (or set OTOLITH_BROAD)", file=sys.stderr)
+            return 2
+    filters = args.filters.split(",") if args.filters else list(bench_broad.known_filters())
+    result = bench_broad.run_broad_bench(data, filters, trials=args.trials.split(",") if args.trials else None,
+                                         progress=not args.quiet)
+    print(bench_broad.format_tables(result))
+    if args.json:
+        bench_broad.write_json(result, args.json, overwrite=args.force)
+        print(f"json: {args.json}")
+    if args.plot:
+        bench_broad.write_bar_plot(result, args.plot, overwrite=args.force)
+        print(f"plot: {args.plot}")
+    del peers
+    return 1 if result.get("failures") else 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="otolith", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    demo = commands.add_parser("demo", help="simulate a session and show drift with and without correction")
+    demo.add_argument("--seed", type=int, default=1)
+    demo.add_argument("--duration", type=float, default=60.0, help="session length, s (default 60)")
+    demo.add_argument("--preset", default="default", choices=["default", "slow", "fast"])
+    demo.add_argument("--out", default="out", help="folder for the plot (default out/)")
+    demo.add_argument("--json", help="also write the figures as JSON to this file")
+    demo.add_argument("--force", action="store_true", help="replace an existing JSON file")
+    demo.set_defaults(run=_command_demo)
+
+    track = commands.add_parser("track", help="track a recording: orientations (and diagnostics) as CSV")
+    track.add_argument("input", help="recording: otolith CSV (docs/recording-format.md) or a BROAD .mat/.hdf5")
+    track.add_argument("-o", "--output", required=True, help="output CSV")
+    track.add_argument("--format", choices=["csv", "broad"], default="csv")
+    track.add_argument("--no-mag", action="store_true", help="ignore the magnetometer (6D)")
+    track.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",
+                       help="set a parameter, e.g. tilt.time_constant_s=1.5 (repeatable)")
+    track.add_argument("--force", action="store_true", help="replace an existing output file")
+    track.set_defaults(run=_command_track)
+
+    sim = commands.add_parser("simulate", help="write a simulated recording as otolith CSV")
+    sim.add_argument("-o", "--output", required=True)
+    sim.add_argument("--seed", type=int, default=1)
+    sim.add_argument("--duration", type=float, default=60.0)
+    sim.add_argument("--preset", default="default", choices=["default", "slow", "fast", "still"])
+    sim.add_argument("--force", action="store_true")
+    sim.set_defaults(run=_command_simulate)
+
+    bench = commands.add_parser("bench", help="benchmarks")
+    benches = bench.add_subparsers(dest="bench", required=True)
+    broad = benches.add_parser("broad", help="BROAD error table, otolith beside VQF, Fusion, Madgwick, Mahony")
+    broad.add_argument("--data", help="BROAD folder (default: $OTOLITH_BROAD)")
+    broad.add_argument("--filters", help="comma-separated filter keys (default: all)")
+    broad.add_argument("--trials", help="comma-separated trial names (default: all available)")
+    broad.add_argument("--json", help="write the results as JSON")
+    broad.add_argument("--plot", help="write a bar plot PNG")
+    broad.add_argument("--quiet", action="store_true", help="no progress display")
+    broad.add_argument("--force", action="store_true", help="replace existing output files")
+    broad.set_defaults(run=_command_bench_broad)
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except (ValueError, FileExistsError, FileNotFoundError, IsADirectoryError) as error:
+        print(f"otolith {args.command}: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,115 @@
+"""``otolith demo``: the paper's Fig. 8 experiment on a simulated session.
+
+A seeded 60 s seated session from the simulator (1000 Hz, DK1-class sensor errors,
+magnetometer at 220 Hz with hard and soft iron) is tracked three ways:
+
+* ``gyro_only`` — dead reckoning with the factory gyro calibration only (no bias
+  learning, no tilt or yaw correction);
+* ``tilt`` — plus bias learning at rest and tilt correction from the accelerometer;
+* ``tilt_yaw`` — plus in-use magnetometer calibration and yaw correction.
+
+Errors against the simulator's truth use the BROAD split (``metrics.error_angles``):
+inclination (tilt) and heading (yaw), in degrees.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from . import simulate, track
+from .metrics import error_angles
+from .recording import atomic_write
+
+RUNS = {
+    "gyro_only": {"tilt_correction": False, "yaw_correction": False, "learn_gyro_bias": False,
+                  "auto_mag_calibration": False},
+    "tilt": {"tilt_correction": True, "yaw_correction": False},
+    "tilt_yaw": {"tilt_correction": True, "yaw_correction": True},
+}
+
+
+def run_demo(seed: int = 1, duration_s: float = 60.0, preset: str = "default") -> dict:
+    """Simulate one session and track it the three ways; returns the figures and series."""
+    session = simulate(seed=seed, duration_s=duration_s, preset=preset)
+    runs = {}
+    series = {"t_s": session["t_s"]}
+    for name, params in RUNS.items():
+        result = track(session["gyro"], session["accel"], session["mag"], t_s=session["t_s"],
+                       temperature_c=session["temperature_c"], params=params)
+        _, heading, inclination = error_angles(result["quaternions"], session["truth_quaternions"])
+        total = np.degrees(2.0 * np.arccos(np.clip(np.abs(np.sum(
+            result["quaternions"] * session["truth_quaternions"], axis=1)), 0.0, 1.0)))
+        heading_deg, inclination_deg = np.degrees(heading), np.degrees(inclination)
+        runs[name] = {
+            "inclination_rmse_deg": float(np.sqrt(np.mean(inclination_deg ** 2))),
+            "heading_rmse_deg": float(np.sqrt(np.mean(heading_deg ** 2))),
+            "final_error_deg": float(total[-1]),
+            "final_inclination_deg": float(inclination_deg[-1]),
+            "final_heading_deg": float(heading_deg[-1]),
+            "counts": result["counts"],
+        }
+        series[name] = {"inclination_deg": inclination_deg, "heading_deg": heading_deg}
+    return {"seed": seed, "duration_s": duration_s, "preset": preset, "runs": runs, "_series": series}
+
+
+def format_table(result: dict) -> str:
+    lines = [
+        f"Simulated {result['duration_s']:.0f} s session (seed {result['seed']}, preset {result['preset']}): "
+        "error against truth, degrees",
+        f"{'run':<10} {'inclination RMSE':>17} {'heading RMSE':>13} {'final total':>12}",
+    ]
+    for name, run in result["runs"].items():
+        lines.append(f"{name:<10} {run['inclination_rmse_deg']:>17.3f} {run['heading_rmse_deg']:>13.3f} "
+                     f"{run['final_error_deg']:>12.3f}")
+    return "\n".join(lines)
+
+
+def write_plot(result: dict, path: Path, overwrite: bool = True) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    series = result["_series"]
+    t = series["t_s"]
+    figure, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for name in RUNS:
+        axes[0].plot(t, series[name]["inclination_deg"], label=name, linewidth=1)
+        axes[1].plot(t, series[name]["heading_deg"], label=name, linewidth=1)
+    axes[0].set_ylabel("inclination error (°)")
+    axes[1].set_ylabel("heading error (°)")
+    axes[1].set_xlabel("time (s)")
+    axes[0].set_title("Drift with and without correction (paper Fig. 8), simulated session")
+    for axis in axes:
+        axis.grid(True, alpha=0.3)
+        axis.legend(loc="upper left")
+    figure.tight_layout()
+    atomic_write(path, lambda f: figure.savefig(f, format="png", dpi=110), overwrite=overwrite, binary=True)
+    plt.close(figure)
+    return path
+
+
+def public(result: dict) -> dict:
+    """The result without its time series (what goes into JSON)."""
+    return {k: v for k, v in result.items() if not k.startswith("_")}
+
+
+def write_json(result: dict, path: Path, overwrite: bool = False) -> Path:
+    text = json.dumps(public(result), indent=2, sort_keys=True) + "\n"
+    atomic_write(path, lambda f: f.write(text), overwrite=overwrite)
+    return path
+
+
+def main(seed: int, duration_s: float, preset: str, out_dir: Path, json_path: Optional[Path], force: bool) -> int:
+    result = run_demo(seed=seed, duration_s=duration_s, preset=preset)
+    print(format_table(result))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    plot = write_plot(result, out_dir / "demo_drift.png")
+    print(f"plot: {plot}")
+    if json_path is not None:
+        write_json(result, json_path, overwrite=force)
+        print(f"json: {json_path}")
+    return 0

@@ -1,0 +1,105 @@
+"""The Python binding: batch vs per-sample, parameters and errors, shapes, bad input."""
+
+import numpy as np
+import pytest
+
+import otolith
+
+# Batch and per-sample paths run the same Rust code: they must agree to rounding.
+SAME_PATH_TOLERANCE = 1e-12
+UNIT_TOLERANCE = 1e-9
+
+
+@pytest.fixture(scope="module")
+def session():
+    return otolith.simulate(seed=3, duration_s=5.0)
+
+
+def test_batch_matches_per_sample_path(session):
+    batch = otolith.track(session["gyro"], session["accel"], session["mag"], t_s=session["t_s"],
+                          temperature_c=session["temperature_c"])
+    tracker = otolith.Tracker()
+    per_sample = np.empty_like(batch["quaternions"])
+    for i in range(session["t_s"].shape[0]):
+        mag = session["mag"][i]
+        q, _, diagnostics = tracker.update(session["t_s"][i], session["gyro"][i], session["accel"][i],
+                                           None if np.isnan(mag).all() else mag, session["temperature_c"][i])
+        per_sample[i] = q
+    assert np.max(np.abs(per_sample - batch["quaternions"])) < SAME_PATH_TOLERANCE
+    assert diagnostics["counts"] == batch["counts"]
+
+
+def test_outputs_have_documented_shapes_and_units(session):
+    n = session["t_s"].shape[0]
+    result = otolith.track(session["gyro"], session["accel"], session["mag"], rate_hz=session["rate_hz"])
+    assert result["quaternions"].shape == (n, 4)
+    assert result["angular_velocity_world"].shape == (n, 3)
+    for name in ("sample_skipped", "gyro_rejected", "accel_rejected", "mag_rejected", "at_rest"):
+        assert result[name].dtype == bool and result[name].shape == (n,)
+    norms = np.linalg.norm(result["quaternions"], axis=1)
+    assert np.all(np.abs(norms - 1.0) < UNIT_TOLERANCE)
+    assert result["counts"]["samples"] == n
+
+
+def test_six_d_without_magnetometer(session):
+    result = otolith.track(session["gyro"], session["accel"], None, rate_hz=1000.0)
+    assert np.all(result["mag_reference_count"] == 0)
+    assert not result["mag_rejected"].any()
+
+
+def test_bad_parameter_raises_naming_the_field():
+    with pytest.raises(otolith.InvalidParameterError, match="tilt.time_constant_s") as error:
+        otolith.Tracker({"tilt": {"time_constant_s": -1.0}})
+    assert error.value.field == "tilt.time_constant_s"
+    assert isinstance(error.value, ValueError)
+    with pytest.raises(ValueError, match="unknown parameter `tilt.time_constant`"):
+        otolith.Tracker({"tilt": {"time_constant": 1.0}})
+    with pytest.raises(otolith.InvalidParameterError, match="integration"):
+        otolith.Tracker({"integration": "rk4"})
+
+
+def test_default_params_round_trip():
+    params = otolith.default_params()
+    assert params["tilt"]["time_constant_s"] > 0
+    assert otolith.Tracker(params).params == params
+
+
+def test_shape_errors_are_clear():
+    gyro = np.zeros((10, 3))
+    with pytest.raises(ValueError, match="accel"):
+        otolith.track(gyro, np.zeros((9, 3)), rate_hz=100.0)
+    with pytest.raises(ValueError, match="rate_hz"):
+        otolith.track(gyro, gyro)
+    with pytest.raises(ValueError, match="t_s"):
+        otolith.track(gyro, gyro, t_s=np.zeros(3))
+
+
+def test_bad_samples_never_give_nan():
+    n = 2000
+    rng = np.random.default_rng(0)
+    gyro = rng.normal(0.0, 0.5, (n, 3))
+    accel = np.tile([0.0, 0.0, 9.81], (n, 1)) + rng.normal(0.0, 0.1, (n, 3))
+    mag = np.tile([0.0, 20.0, -40.0], (n, 1))
+    t_s = np.arange(n) / 1000.0
+    gyro[100] = np.nan
+    accel[200] = np.inf
+    accel[300] = 0.0
+    mag[400, 1] = np.nan
+    t_s[500] = t_s[499]
+    t_s[600] = np.nan
+    result = otolith.track(gyro, accel, mag, t_s=t_s)
+    assert np.isfinite(result["quaternions"]).all()
+    counts = result["counts"]
+    assert counts["skipped_samples"] == 2
+    assert counts["gyro_rejected"] >= 1 and counts["accel_rejected"] >= 2 and counts["mag_rejected"] >= 1
+
+
+def test_recenter_makes_the_current_heading_forward(session):
+    tracker = otolith.Tracker({"yaw_correction": False})
+    for i in range(3000):
+        tracker.update(session["t_s"][i], session["gyro"][i], session["accel"][i])
+    tracker.recenter()
+    q = np.array(tracker.orientation)
+    w, x, y, z = q
+    forward = np.array([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)])
+    assert abs(np.arctan2(-forward[0], forward[1])) < 1e-9

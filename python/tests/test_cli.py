@@ -1,0 +1,64 @@
+"""The `otolith` command as a user runs it: demo, simulate → track, overwrite protection."""
+
+import json
+
+import numpy as np
+import pytest
+
+from otolith.cli import main
+from otolith.recording import read_recording
+
+
+def test_demo_writes_table_plot_and_json(tmp_path, capsys):
+    json_path = tmp_path / "demo.json"
+    assert main(["demo", "--duration", "20", "--out", str(tmp_path / "out"), "--json", str(json_path)]) == 0
+    printed = capsys.readouterr().out
+    assert "gyro_only" in printed and "tilt_yaw" in printed
+    assert (tmp_path / "out" / "demo_drift.png").stat().st_size > 10_000
+    result = json.loads(json_path.read_text())
+    for run in ("gyro_only", "tilt", "tilt_yaw"):
+        for key in ("inclination_rmse_deg", "heading_rmse_deg", "final_error_deg"):
+            assert np.isfinite(result["runs"][run][key])
+    # The JSON is not replaced without --force.
+    assert main(["demo", "--duration", "2", "--out", str(tmp_path / "out"), "--json", str(json_path)]) == 2
+    assert "--force" in capsys.readouterr().err
+
+
+def test_simulate_then_track_round_trip(tmp_path, capsys):
+    recording = tmp_path / "session.csv"
+    output = tmp_path / "orientation.csv"
+    assert main(["simulate", "-o", str(recording), "--duration", "3"]) == 0
+    assert read_recording(recording).n_samples == 3000
+    assert main(["track", str(recording), "-o", str(output), "--param", "tilt.time_constant_s=1.5"]) == 0
+    header = output.read_text().splitlines()[0].split(",")
+    assert header[:5] == ["t_s", "qw", "qx", "qy", "qz"]
+    quaternions = np.loadtxt(output, delimiter=",", skiprows=1, usecols=(1, 2, 3, 4))
+    assert quaternions.shape == (3000, 4)
+    assert np.allclose(np.linalg.norm(quaternions, axis=1), 1.0, atol=1e-6)
+    # An existing output is kept unless --force; the input is never written over.
+    before = output.read_bytes()
+    assert main(["track", str(recording), "-o", str(output)]) == 2
+    assert output.read_bytes() == before
+    assert main(["track", str(recording), "-o", str(recording), "--force"]) == 2
+    assert read_recording(recording).n_samples == 3000
+    capsys.readouterr()
+
+
+def test_track_reports_a_bad_parameter_and_a_bad_file(tmp_path, capsys):
+    recording = tmp_path / "session.csv"
+    main(["simulate", "-o", str(recording), "--duration", "1"])
+    assert main(["track", str(recording), "-o", str(tmp_path / "x.csv"), "--param", "yaw.time_constant_s=-2"]) == 2
+    assert "yaw.time_constant_s" in capsys.readouterr().err
+    broken = tmp_path / "broken.csv"
+    broken.write_text("t_s,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z\n0,0,0,0,0,0,9.8\n0.001,0,zero,0,0,0,9.8\n")
+    assert main(["track", str(broken), "-o", str(tmp_path / "y.csv")]) == 2
+    error = capsys.readouterr().err
+    assert "broken.csv" in error and "3" in error
+    assert not (tmp_path / "y.csv").exists()
+
+
+@pytest.mark.parametrize("args", [["bench"], ["track"], []])
+def test_usage_errors_exit_with_status_2(args):
+    with pytest.raises(SystemExit) as exit_info:
+        main(args)
+    assert exit_info.value.code == 2
