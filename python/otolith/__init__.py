@@ -10,7 +10,7 @@ with a magnetometer, the start heading without one).
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Optional
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -45,6 +45,9 @@ def track(
     t_s: Any = None,
     temperature_c: Any = None,
     params: Optional[Mapping[str, Any]] = None,
+    predict_s: Optional[float] = None,
+    predict_methods: Optional[Sequence[str]] = None,
+    position: Optional[str] = None,
 ) -> dict:
     """Track a whole recording in Rust, with the GIL released.
 
@@ -58,13 +61,21 @@ def track(
     temperature_c : (N,) float64, °C, optional (drives the gyro bias table).
     params : nested dict of parameters (see ``default_params()``); unknown keys and values
         out of range raise ``InvalidParameterError`` naming the field.
+    predict_s : prediction horizon, s (>= 0): also return, for every sample, where the head
+        will be ``predict_s`` after it (paper sec. VII).
+    predict_methods : names among ``none``, ``constant_rate``, ``constant_acceleration``,
+        ``adaptive`` (default: the configured method, under the key ``default``).
+    position : ``"neck"``, ``"torso"`` or ``"integrate"``: also return head position
+        (paper sec. VIII).
 
     Returns
     -------
     dict with ``quaternions`` (N, 4) w-first ``world_from_sensor``,
     ``angular_velocity_world`` (N, 3) rad/s, per-sample diagnostics (``sample_skipped``,
     ``gyro_rejected``, ``accel_rejected``, ``mag_rejected``, ``at_rest``,
-    ``tilt_error_rad``, ``yaw_error_rad``, ``mag_reference_count``) and final ``counts``.
+    ``tilt_error_rad``, ``yaw_error_rad``, ``mag_reference_count``), final ``counts`` and
+    ``t_s``; with ``predict_s``, ``predicted`` = {method: (N, 4)}; with ``position``,
+    ``position`` (N, 3), m, world frame, relative to the neutral pose.
     Float64 C-contiguous inputs are used without copying.
     """
     gyro = _as_rows("gyro", gyro, 3)
@@ -74,7 +85,8 @@ def track(
     temperature_c = None if temperature_c is None else np.ascontiguousarray(temperature_c, dtype=np.float64)
     return _otolith.track(
         gyro, accel, mag, rate_hz=rate_hz, t_s=t_s, temperature_c=temperature_c,
-        params=None if params is None else dict(params),
+        params=None if params is None else dict(params), predict_s=predict_s,
+        predict_methods=None if predict_methods is None else list(predict_methods), position=position,
     )
 
 

@@ -393,7 +393,7 @@ def write_bar_plot(result: dict, png_path, overwrite: bool = False) -> Path:
     filters = list(result.get("speed_us_per_sample") or {})
     if not filters:
         filters = list(dict.fromkeys(f for g in group_names for f in result["groups"][g]))
-    figure = Figure(figsize=(max(8.0, 0.75 * len(group_names) * max(1, len(filters)) / 3 + 3), 4.8), dpi=120)
+    figure = Figure(figsize=(min(16.0, max(8.0, 0.8 * len(group_names) + 2.0)), 5.0), dpi=120)
     FigureCanvasAgg(figure)
     axes = figure.add_subplot(1, 1, 1)
     x = np.arange(len(group_names))

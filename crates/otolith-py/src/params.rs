@@ -30,7 +30,9 @@ macro_rules! fields {
 macro_rules! all_fields {
     ($mode:ident, $dict:expr, $params:expr, $py:expr) => {{
         fields!($dict, $params, "", $mode, [
-            tilt_correction, yaw_correction, learn_gyro_bias, auto_mag_calibration,
+            tilt_correction, yaw_correction, learn_gyro_bias, motion_bias_time_constant_s,
+            max_motion_bias_rad_s, max_rate_for_motion_bias_rad_s, motion_bias_from_yaw,
+            auto_mag_calibration,
             max_dt_s, gyro_range_rad_s, accel_range_mps2, mag_range_ut,
             heading_alignment_window_s,
         ]);
@@ -66,6 +68,8 @@ macro_rules! nested {
 
 const TOP_LEVEL: &[&str] = &[
     "integration", "tilt_correction", "yaw_correction", "learn_gyro_bias",
+    "motion_bias_time_constant_s", "max_motion_bias_rad_s", "max_rate_for_motion_bias_rad_s",
+    "motion_bias_from_yaw",
     "auto_mag_calibration", "max_dt_s", "gyro_range_rad_s", "accel_range_mps2",
     "mag_range_ut", "heading_alignment_window_s", "tilt", "yaw",
 ];

@@ -5,6 +5,8 @@ use crate::params::params_from_dict;
 use crate::to_python_error;
 use numpy::ndarray::{Array1, Array2, ArrayView1, ArrayView2};
 use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
+use otolith::kinematics::PositionMethod;
+use otolith::prediction::PredictionMethod;
 use otolith::{Diagnostics, Output, Sample, Tracker, Vector3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -123,15 +125,6 @@ impl BatchInput<'_> {
             temperature_c: self.temperature_c.as_ref().map(|t| t[i]),
         }
     }
-
-    /// Runs every sample through `tracker`; `each` sees every output.
-    pub(crate) fn run(&self, tracker: &mut Tracker, mut each: impl FnMut(usize, &Sample, &Output)) {
-        for i in 0..self.len() {
-            let sample = self.sample(i);
-            let output = tracker.update(&sample);
-            each(i, &sample, &output);
-        }
-    }
 }
 
 fn check_rows(name: &str, array: &ArrayView2<'_, f64>, n: usize, columns: usize) -> PyResult<()> {
@@ -184,9 +177,38 @@ pub(crate) fn batch_input<'a>(
     Ok(BatchInput { gyro, accel, mag, t_s, rate_hz, temperature_c })
 }
 
+/// A prediction method by its Python name.
+pub(crate) fn prediction_method(name: &str) -> PyResult<PredictionMethod> {
+    Ok(match name {
+        "none" => PredictionMethod::None,
+        "constant_rate" => PredictionMethod::ConstantRate,
+        "constant_acceleration" => PredictionMethod::ConstantAcceleration,
+        "adaptive" => PredictionMethod::Adaptive,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "unknown prediction method `{other}`: use none, constant_rate, constant_acceleration or adaptive"
+            )))
+        }
+    })
+}
+
+/// A position model by its Python name.
+pub(crate) fn position_method(name: &str) -> PyResult<PositionMethod> {
+    Ok(match name {
+        "neck" => PositionMethod::Neck,
+        "torso" => PositionMethod::Torso,
+        "integrate" => PositionMethod::Integrate,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "unknown position model `{other}`: use \"neck\", \"torso\" or \"integrate\""
+            )))
+        }
+    })
+}
+
 /// Tracks a whole recording. See `otolith.track` for the documentation.
 #[pyfunction]
-#[pyo3(signature = (gyro, accel, mag=None, *, rate_hz=None, t_s=None, temperature_c=None, params=None))]
+#[pyo3(signature = (gyro, accel, mag=None, *, rate_hz=None, t_s=None, temperature_c=None, params=None, predict_s=None, predict_methods=None, position=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn track<'py>(
     py: Python<'py>,
@@ -197,14 +219,73 @@ pub(crate) fn track<'py>(
     t_s: Option<PyReadonlyArray1<'py, f64>>,
     temperature_c: Option<PyReadonlyArray1<'py, f64>>,
     params: Option<Bound<'py, PyDict>>,
+    predict_s: Option<f64>,
+    predict_methods: Option<Vec<String>>,
+    position: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let params = params_from_dict(py, params.as_ref())?;
+    let mut params = params_from_dict(py, params.as_ref())?;
+    if let Some(name) = position {
+        params.position = Some(position_method(name)?);
+    }
+    let mut methods: Vec<(String, PredictionMethod)> = Vec::new();
+    if let Some(horizon) = predict_s {
+        // Checked once here, so that the per-sample predictions below cannot fail.
+        if !(horizon.is_finite() && horizon >= 0.0) {
+            return Err(to_python_error(otolith::Error::InvalidParameter {
+                field: "horizon_s",
+                reason: "must be finite and >= 0",
+            }));
+        }
+        let names = predict_methods.unwrap_or_else(|| vec!["default".to_owned()]);
+        for name in names {
+            let method = if name == "default" { params.prediction.method } else { prediction_method(&name)? };
+            methods.push((name, method));
+        }
+    } else if predict_methods.is_some() {
+        return Err(PyValueError::new_err("`predict_methods` needs `predict_s`"));
+    }
+    let with_position = params.position.is_some();
     let mut tracker = Tracker::new(params).map_err(to_python_error)?;
     let input = batch_input(&gyro, &accel, mag.as_ref(), t_s.as_ref(), rate_hz, temperature_c.as_ref())?;
-    let output = py.detach(|| {
-        let mut output = BatchOutput::new(input.len());
-        input.run(&mut tracker, |i, _, o| output.set(i, o));
-        output
+    let n = input.len();
+    let (output, predicted, positions) = py.detach(|| {
+        let mut output = BatchOutput::new(n);
+        let mut predicted: Vec<Array2<f64>> = methods.iter().map(|_| Array2::zeros((n, 4))).collect();
+        let mut positions = Array2::<f64>::zeros((if with_position { n } else { 0 }, 3));
+        let horizon = predict_s.unwrap_or(0.0);
+        for i in 0..n {
+            let o = tracker.update(&input.sample(i));
+            output.set(i, &o);
+            for ((_, method), array) in methods.iter().zip(predicted.iter_mut()) {
+                let q = tracker.predict_with(*method, horizon).map_or(o.world_from_sensor, |p| p.world_from_sensor);
+                for (j, value) in [q.w, q.i, q.j, q.k].into_iter().enumerate() {
+                    array[(i, j)] = value;
+                }
+            }
+            if let Some(p) = o.position {
+                for j in 0..3 {
+                    positions[(i, j)] = p[j];
+                }
+            }
+        }
+        (output, predicted, positions)
     });
-    output.into_dict(py)
+    let t = match &input.t_s {
+        Some(t) => t.to_owned(),
+        None => Array1::from_iter((0..n).map(|i| i as f64 / input.rate_hz)),
+    };
+    let dict = output.into_dict(py)?;
+    dict.set_item("t_s", t.into_pyarray(py))?;
+    if predict_s.is_some() {
+        let by_method = PyDict::new(py);
+        for ((name, _), array) in methods.iter().zip(predicted) {
+            by_method.set_item(name, array.into_pyarray(py))?;
+        }
+        dict.set_item("predicted", by_method)?;
+        dict.set_item("predict_s", predict_s)?;
+    }
+    if with_position {
+        dict.set_item("position", positions.into_pyarray(py))?;
+    }
+    Ok(dict)
 }

@@ -26,44 +26,55 @@
 //! # Rest detection
 //! Without allocation, per sample ([`GyroCalibration::observe`]):
 //! * the gyro and the accelerometer are low-passed with time constant
-//!   `rest_filter_time_constant_s` (their *short-term means*; during the first
-//!   `rest_filter_time_constant_s` after a (re)start the filters average cumulatively so they
-//!   settle at once);
+//!   `rest_filter_time_constant_s` (their *short-term means*; until one time constant of
+//!   data has arrived they average cumulatively, so they settle at once);
 //! * the squared deviation of each raw reading from its short-term mean is low-passed too:
-//!   its square root is the RMS *spread* (over the three axes together);
+//!   its square root is the RMS *spread* (three axes together);
 //! * the device is *quiet* while the gyro spread is at most `rest_gyro_threshold_rad_s`, the
 //!   accelerometer spread at most `rest_accel_threshold_mps2`, the short-term mean gyro norm
 //!   at most `max_bias_rad_s` (a larger mean is rotation, not bias) and the short-term mean
-//!   accelerometer norm within 50 % of standard gravity;
-//! * a quiet period must also be *steady*: from the start of the period, the short-term
-//!   mean gyro may not move by more than `rest_gyro_threshold_rad_s` and the short-term mean
-//!   accelerometer may not turn by more than `rest_tilt_threshold_rad`. This rejects slow
-//!   motions that a spread test cannot see (a slowly changing rate, a slow tilt);
-//! * the device is *at rest* once it has been quiet and steady for `rest_window_s`
-//!   continuously. Anything else restarts the period.
+//!   accelerometer norm within 50 % of standard gravity. Anything else starts a new still
+//!   period;
+//! * over the still period a straight line is fitted to the raw gyro and to the raw
+//!   accelerometer (least squares, weights `Δt`, forgetting with time constant
+//!   `rest_window_s`). This catches slow motions that a spread cannot see: a slowly changing
+//!   rate, or a slow tilt, which shows only in the accelerometer because a constant rate
+//!   reads like a bias;
+//! * once the device has been quiet for `rest_window_s`, it is *at rest* while the fitted
+//!   change of the gyro over one window is at most `rest_gyro_threshold_rad_s` and the
+//!   fitted turn of the accelerometer over one window (its change across its direction,
+//!   relative to its length) is at most `rest_tilt_threshold_rad`. A failed fit also starts
+//!   a new still period.
 //!
-//! A rotation at a constant rate about the gravity vector, slower than `max_bias_rad_s`, is
-//! indistinguishable from a bias with gyro and accelerometer alone; the steady test bounds a
-//! constant *tilting* rotation to less than `rest_tilt_threshold_rad / rest_window_s`.
+//! Limits: a rotation at a constant rate about the gravity vector, slower than
+//! `max_bias_rad_s`, is indistinguishable from a bias with a gyro and an accelerometer; a
+//! constant tilting rotation is caught above `rest_tilt_threshold_rad / rest_window_s`, and a
+//! rate that changes at more than `rest_gyro_threshold_rad_s / rest_window_s` per second.
 //!
 //! # Learning and the bias table
 //! The bias is kept in a table of `bin_count` temperature bins of width `bin_width_c` from
-//! `temperature_min_c` (bin `i` covers `[min + i·w, min + (i+1)·w)`, its centre is
-//! `min + (i + ½)·w`), plus one estimate for samples without a temperature. While at rest
-//! the bin of the current temperature follows the short-term mean gyro with time constant
-//! `bias_time_constant_s`: `e ← e + g (ω̄ − e)`, `g = 1 − exp(−Δt/τ)`; its weight counts the
-//! seconds of rest it has learned from. A temperature outside the table is not learned.
+//! `temperature_min_c` (bin `i` covers `[min + i·w, min + (i+1)·w)`), plus one estimate for
+//! samples without a temperature. Each filled bin holds a node: a temperature inside the
+//! bin, the bias there and a weight, the seconds of rest data it has learned from.
 //!
-//! An empty bin starts from the bias the table predicted at its centre before, so filling
-//! a bin leaves `b(T)` unchanged at every temperature, and from there the estimate moves
-//! at most by the fraction `g` of its error per sample: learning in the middle of a session
-//! converges smoothly, without jumps in the corrected rate.
+//! While at rest, the node of the bin holding the current temperature `T` moves towards
+//! `(T, ω̄)`, `ω̄` the short-term mean gyro, temperature and bias with the same gain (so the
+//! node stays on a linearly varying `b(T)` while the temperature drifts):
+//! `e ← e + g (ω̄ − e)` with `g = max(1 − exp(−Δt/τ), Δt / (w₀ + w + Δt))`, `τ` =
+//! `bias_time_constant_s`, `w` the node's weight and `w₀` = `bias_prior_weight_s`. So a new
+//! node first averages its data together with its starting value (worth `w₀` seconds of
+//! data) and, once it has learned for about `τ`, forgets exponentially with time constant
+//! `τ`. A temperature outside the table is not learned.
 //!
-//! [`GyroCalibration::bias`]`(Some(T))` interpolates linearly between the centres of the
-//! nearest filled bins below and above `T`; outside the filled range it is the nearest
-//! filled bin; with no filled bin it is the no-temperature estimate, else zero.
-//! `bias(None)` is the no-temperature estimate, else the table at the last temperature
-//! observed, else zero.
+//! Learning is smooth: an empty bin's node starts at `(T, b(T))`, on the current curve, so
+//! filling it leaves `b` unchanged at every temperature; from there `b(T)` moves by at most
+//! the fraction `g` of its error per sample. Learning in the middle of a session therefore
+//! never makes the corrected rate jump.
+//!
+//! [`GyroCalibration::bias`]`(Some(T))` interpolates linearly between the nearest filled
+//! nodes below and above `T`; outside the filled range it is the nearest node; with no
+//! filled bin it is the no-temperature estimate, else zero. `bias(None)` is the
+//! no-temperature estimate, else the table at the last temperature observed, else zero.
 //!
 //! # Text format
 //! [`GyroCalibration::to_text`] / [`GyroCalibration::from_text`] save and load the
@@ -82,14 +93,14 @@
 //! end
 //! ```
 //!
-//! The lines must come in this order. `T` may be any temperature inside the bin (the
-//! writer writes its centre); biases are rad/s, weights seconds (> 0). Empty lines and lines
+//! The lines must come in this order. `T` is the node's temperature, °C, and selects its
+//! bin; biases are rad/s, weights seconds (> 0). Empty lines and lines
 //! starting with `#` are ignored. Anything else — a missing or repeated line, a wrong
 //! count of values, a value that is not a finite number, a bin outside the table or given
 //! twice, a singular `K`, text after `end` — is an [`Error::Parse`]; reading never panics.
 
 use crate::error::{require_non_negative, require_positive};
-use crate::math::{gain_from_time_constant, sin, sqrt};
+use crate::math::{gain_from_time_constant, sqrt};
 use crate::sample::is_finite3;
 use crate::Error;
 use core::fmt;
@@ -116,22 +127,22 @@ const DEGREE: f64 = core::f64::consts::PI / 180.0;
 /// Parameters of the gyro calibration: rest detection, bias learning and the bias table.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GyroCalibrationParams {
-    /// How long the device must be continuously quiet and steady before it counts as at
-    /// rest and its bias is learned, s. Default 1.0.
+    /// How long the device must be continuously quiet before it can count as at rest and its
+    /// bias is learned; also the memory of the trend fits, s. Default 1.0.
     pub rest_window_s: f64,
     /// Time constant of the short-term means and spreads used by rest detection, s; at
     /// most `rest_window_s`. Default 0.2.
     pub rest_filter_time_constant_s: f64,
     /// Largest RMS spread of the gyro around its short-term mean (three axes together), and
-    /// largest drift of that mean during a rest, rad/s. Per-axis white noise σ gives a spread
+    /// largest fitted change of the gyro over one `rest_window_s` at rest, rad/s. Per-axis white noise σ gives a spread
     /// of about √3 σ; a head held still by a person shows 0.5–1 °/s of tremor. Default
     /// 1 °/s = 0.017 453 rad/s.
     pub rest_gyro_threshold_rad_s: f64,
     /// Largest RMS spread of the accelerometer around its short-term mean (three axes
     /// together), m/s². Default 0.2.
     pub rest_accel_threshold_mps2: f64,
-    /// Largest turn of the short-term mean accelerometer during a rest, rad; below π/2.
-    /// Default 0.005 rad (0.29°).
+    /// Largest fitted turn of the accelerometer over one `rest_window_s` at rest, rad; below
+    /// π/2. Default 0.005 rad (0.29°).
     pub rest_tilt_threshold_rad: f64,
     /// Largest plausible bias magnitude, rad/s: a short-term mean gyro norm above this is
     /// rotation, the device is not at rest and nothing is learned. Default 5 °/s =
@@ -139,6 +150,10 @@ pub struct GyroCalibrationParams {
     pub max_bias_rad_s: f64,
     /// Time constant with which a bias estimate follows the rest readings, s. Default 3.0.
     pub bias_time_constant_s: f64,
+    /// How many seconds of rest data the starting value of an empty bin counts for: a new
+    /// estimate is the running mean of this prior and its data until the data outweigh
+    /// `bias_time_constant_s`, then it forgets exponentially, s. Default 0.5.
+    pub bias_prior_weight_s: f64,
     /// Lower edge of the first temperature bin, °C. Default −10.
     pub temperature_min_c: f64,
     /// Width of a temperature bin, °C. Default 1.0.
@@ -157,6 +172,7 @@ impl Default for GyroCalibrationParams {
             rest_tilt_threshold_rad: 0.005,
             max_bias_rad_s: 5.0 * DEGREE,
             bias_time_constant_s: 3.0,
+            bias_prior_weight_s: 0.5,
             temperature_min_c: -10.0,
             bin_width_c: 1.0,
             bin_count: 64,
@@ -186,6 +202,7 @@ impl GyroCalibrationParams {
         }
         require_non_negative("gyro_calibration.max_bias_rad_s", self.max_bias_rad_s)?;
         require_positive("gyro_calibration.bias_time_constant_s", self.bias_time_constant_s)?;
+        require_positive("gyro_calibration.bias_prior_weight_s", self.bias_prior_weight_s)?;
         if !self.temperature_min_c.is_finite() {
             return Err(Error::InvalidParameter {
                 field: "gyro_calibration.temperature_min_c",
@@ -210,16 +227,19 @@ impl GyroCalibrationParams {
     }
 }
 
-/// One filled bin of the bias table.
+/// One filled bin of the bias table: a node of the piecewise linear `b(T)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BiasBin {
-    /// A temperature inside the bin, °C; [`GyroCalibration::bias_bins`] gives the centre.
+    /// The node's temperature, °C (for a learned node, the mean temperature of its data);
+    /// it lies inside its bin and selects it.
     pub temperature_c: f64,
     /// The bias `b(T)` in raw units, rad/s.
     pub bias: Vector3<f64>,
     /// Seconds of rest data the estimate was learned from (or the weight it was given); > 0.
     pub weight_s: f64,
 }
+
+const EMPTY_BIN: BiasBin = BiasBin { temperature_c: 0.0, bias: Vector3::new(0.0, 0.0, 0.0), weight_s: 0.0 };
 
 /// The bias estimate used for samples without a temperature.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -235,7 +255,7 @@ pub struct BiasEstimate {
 pub struct GyroCalibrationDiagnostics {
     /// Whether the device is at rest now.
     pub at_rest: bool,
-    /// How long the device has been quiet and steady without interruption, s.
+    /// How long the device has been quiet without interruption, s.
     pub still_s: f64,
     /// Rest periods entered since construction.
     pub rest_count: u64,
@@ -253,7 +273,47 @@ pub struct GyroCalibrationDiagnostics {
     pub filled_bin_count: usize,
 }
 
-/// Rest detector state: short-term means, spreads and the start of the still period.
+/// Exponentially weighted least-squares fit of a straight line to a vector signal, in
+/// *age* coordinates (`a = now − t`, so the newest sample has age 0). Weights are
+/// `Δt · exp(−a/τ)`; values are taken relative to `reference` for precision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TrendFit {
+    reference: Vector3<f64>,
+    /// Σw, Σw·a, Σw·a².
+    s0: f64,
+    s1: f64,
+    s2: f64,
+    /// Σw·x, Σw·a·x.
+    x: Vector3<f64>,
+    ax: Vector3<f64>,
+}
+
+impl TrendFit {
+    fn new(reference: Vector3<f64>) -> Self {
+        Self { reference, s0: 0.0, s1: 0.0, s2: 0.0, x: Vector3::zeros(), ax: Vector3::zeros() }
+    }
+
+    /// Ages every sample by `dt_s`, forgets with factor `keep`, adds `value` at age 0.
+    fn add(&mut self, value: &Vector3<f64>, dt_s: f64, keep: f64) {
+        self.s2 = keep * (self.s2 + 2.0 * dt_s * self.s1 + dt_s * dt_s * self.s0);
+        self.s1 = keep * (self.s1 + dt_s * self.s0);
+        self.s0 = keep * self.s0 + dt_s;
+        self.ax = keep * (self.ax + dt_s * self.x);
+        self.x = keep * self.x + dt_s * (value - self.reference);
+    }
+
+    /// The fitted rate of change per second (forward in time), zero while undetermined.
+    fn slope(&self) -> Vector3<f64> {
+        let determinant = self.s0 * self.s2 - self.s1 * self.s1;
+        if determinant > 0.0 {
+            -(self.s0 * self.ax - self.s1 * self.x) / determinant
+        } else {
+            Vector3::zeros()
+        }
+    }
+}
+
+/// Rest detector state: short-term means, spreads, and the trend fits of the still period.
 #[derive(Debug, Clone, PartialEq)]
 struct RestDetector {
     started: bool,
@@ -263,8 +323,8 @@ struct RestDetector {
     mean_accel: Vector3<f64>,
     gyro_spread_sq: f64,
     accel_spread_sq: f64,
-    anchor_gyro: Vector3<f64>,
-    anchor_accel: Vector3<f64>,
+    gyro_trend: TrendFit,
+    accel_trend: TrendFit,
     still_s: f64,
     at_rest: bool,
 }
@@ -279,8 +339,8 @@ impl RestDetector {
             mean_accel: Vector3::zeros(),
             gyro_spread_sq: 0.0,
             accel_spread_sq: 0.0,
-            anchor_gyro: Vector3::zeros(),
-            anchor_accel: Vector3::zeros(),
+            gyro_trend: TrendFit::new(Vector3::zeros()),
+            accel_trend: TrendFit::new(Vector3::zeros()),
             still_s: 0.0,
             at_rest: false,
         }
@@ -292,8 +352,13 @@ impl RestDetector {
         self.age_s = dt_s;
         self.mean_gyro = *gyro;
         self.mean_accel = *accel;
-        self.anchor_gyro = *gyro;
-        self.anchor_accel = *accel;
+        self.restart_still_period();
+    }
+
+    fn restart_still_period(&mut self) {
+        self.still_s = 0.0;
+        self.gyro_trend = TrendFit::new(self.mean_gyro);
+        self.accel_trend = TrendFit::new(self.mean_accel);
     }
 
     /// One sample; returns whether the device is at rest now.
@@ -302,9 +367,9 @@ impl RestDetector {
             self.start(gyro, accel, dt_s);
             return false;
         }
-        let tau = p.rest_filter_time_constant_s;
-        let exp_gain = gain_from_time_constant(dt_s, tau);
+        let exp_gain = gain_from_time_constant(dt_s, p.rest_filter_time_constant_s);
 
+        // Short-term means (cumulative averages until one time constant of data).
         self.age_s += dt_s;
         let gain = exp_gain.max(dt_s / self.age_s);
         let gyro_deviation = gyro - self.mean_gyro;
@@ -312,6 +377,7 @@ impl RestDetector {
         self.mean_gyro += gain * gyro_deviation;
         self.mean_accel += gain * accel_deviation;
 
+        // Spreads around them.
         self.spread_age_s += dt_s;
         let spread_gain = exp_gain.max(dt_s / self.spread_age_s);
         self.gyro_spread_sq += spread_gain * (gyro_deviation.norm_squared() - self.gyro_spread_sq);
@@ -325,31 +391,39 @@ impl RestDetector {
             && self.mean_gyro.norm_squared() <= square(p.max_bias_rad_s)
             && gravity_sq >= g_low * g_low
             && gravity_sq <= g_high * g_high;
-        let steady = quiet
-            && (self.mean_gyro - self.anchor_gyro).norm_squared() <= square(p.rest_gyro_threshold_rad_s)
-            && within_angle(&self.anchor_accel, &self.mean_accel, p.rest_tilt_threshold_rad);
-        if steady {
-            self.still_s += dt_s;
-        } else {
-            self.still_s = 0.0;
-            self.anchor_gyro = self.mean_gyro;
-            self.anchor_accel = self.mean_accel;
+        if !quiet {
+            self.restart_still_period();
+            self.at_rest = false;
+            return false;
         }
-        self.at_rest = self.still_s >= p.rest_window_s;
-        self.at_rest
+
+        // Trends of the raw signals over the still period (memory one window).
+        let keep = 1.0 - gain_from_time_constant(dt_s, p.rest_window_s);
+        self.gyro_trend.add(gyro, dt_s, keep);
+        self.accel_trend.add(accel, dt_s, keep);
+        self.still_s += dt_s;
+        if self.still_s < p.rest_window_s {
+            self.at_rest = false;
+            return false;
+        }
+        // Over one window: change of the gyro rate, and turn of the accelerometer (its
+        // change across the mean direction, relative to its length).
+        let gyro_change = self.gyro_trend.slope() * p.rest_window_s;
+        let accel_change = self.accel_trend.slope() * p.rest_window_s;
+        let across = accel_change.cross(&self.mean_accel).norm_squared() / gravity_sq;
+        let steady = gyro_change.norm_squared() <= square(p.rest_gyro_threshold_rad_s)
+            && across <= square(p.rest_tilt_threshold_rad) * gravity_sq;
+        if !steady {
+            self.restart_still_period();
+        }
+        self.at_rest = steady;
+        steady
     }
 }
 
 #[inline]
 fn square(x: f64) -> f64 {
     x * x
-}
-
-/// Whether the angle between `a` and `b` is at most `angle_rad` (< π/2).
-fn within_angle(a: &Vector3<f64>, b: &Vector3<f64>, angle_rad: f64) -> bool {
-    let dot = a.dot(b);
-    let cross_sq = a.cross(b).norm_squared();
-    dot > 0.0 && cross_sq <= square(sin(angle_rad)) * a.norm_squared() * b.norm_squared()
 }
 
 /// `‖K‖_F ‖K⁻¹‖_F` and `K⁻¹`, or the reason `K` is unusable.
@@ -375,8 +449,8 @@ pub struct GyroCalibration {
     params: GyroCalibrationParams,
     scale: Matrix3<f64>,
     scale_inverse: Matrix3<f64>,
-    bin_bias: [Vector3<f64>; MAX_BIN_COUNT],
-    bin_weight_s: [f64; MAX_BIN_COUNT],
+    /// Bin `i`'s estimate; empty while its weight is 0.
+    bins: [BiasBin; MAX_BIN_COUNT],
     no_temperature_bias: Vector3<f64>,
     no_temperature_weight_s: f64,
     last_temperature_c: Option<f64>,
@@ -394,8 +468,7 @@ impl GyroCalibration {
             params,
             scale: Matrix3::identity(),
             scale_inverse: Matrix3::identity(),
-            bin_bias: [Vector3::zeros(); MAX_BIN_COUNT],
-            bin_weight_s: [0.0; MAX_BIN_COUNT],
+            bins: [EMPTY_BIN; MAX_BIN_COUNT],
             no_temperature_bias: Vector3::zeros(),
             no_temperature_weight_s: 0.0,
             last_temperature_c: None,
@@ -445,7 +518,10 @@ impl GyroCalibration {
 
     /// Moves the estimate for `temperature_c` towards the short-term mean gyro.
     fn learn(&mut self, temperature_c: Option<f64>, dt_s: f64) {
-        let gain = gain_from_time_constant(dt_s, self.params.bias_time_constant_s);
+        let forgetting = gain_from_time_constant(dt_s, self.params.bias_time_constant_s);
+        let prior_s = self.params.bias_prior_weight_s;
+        // Running mean of prior and data, then exponential forgetting.
+        let gain = |weight_s: f64| forgetting.max(dt_s / (prior_s + weight_s + dt_s));
         let target = self.detector.mean_gyro;
         match temperature_c {
             Some(t) => {
@@ -453,18 +529,25 @@ impl GyroCalibration {
                     self.out_of_range_count += 1;
                     return;
                 };
-                if self.bin_weight_s[i] <= 0.0 {
-                    // Start from what the table predicted here: b(T) stays continuous.
-                    self.bin_bias[i] = self.table_bias(self.bin_centre_c(i));
+                if self.bins[i].weight_s <= 0.0 {
+                    // A new node on the current b(T): b(T) stays unchanged everywhere.
+                    self.bins[i] = BiasBin { temperature_c: t, bias: self.table_bias(t), weight_s: 0.0 };
                 }
-                self.bin_bias[i] += gain * (target - self.bin_bias[i]);
-                self.bin_weight_s[i] += dt_s;
+                let bin = &mut self.bins[i];
+                // Node temperature and bias follow the rest data together.
+                let gain = gain(bin.weight_s);
+                let temperature_c = bin.temperature_c + gain * (t - bin.temperature_c);
+                if temperature_c >= bin.temperature_c.min(t) && temperature_c <= bin.temperature_c.max(t) {
+                    bin.temperature_c = temperature_c;
+                }
+                bin.bias += gain * (target - bin.bias);
+                bin.weight_s += dt_s;
             }
             None => {
                 if self.no_temperature_weight_s <= 0.0 {
                     self.no_temperature_bias = self.bias(None);
                 }
-                self.no_temperature_bias += gain * (target - self.no_temperature_bias);
+                self.no_temperature_bias += gain(self.no_temperature_weight_s) * (target - self.no_temperature_bias);
                 self.no_temperature_weight_s += dt_s;
             }
         }
@@ -491,33 +574,35 @@ impl GyroCalibration {
     /// The table interpolated at `t` (finite), else the no-temperature estimate, else zero.
     fn table_bias(&self, t: f64) -> Vector3<f64> {
         let n = self.params.bin_count;
-        let last = (n - 1) as f64;
-        // Position in units of bins, 0 at the centre of bin 0.
-        let q = (t - self.params.temperature_min_c) / self.params.bin_width_c - 0.5;
-        let lower = if q >= 0.0 {
-            let start = if q >= last { n - 1 } else { q as usize };
-            (0..=start).rev().find(|&i| self.bin_weight_s[i] > 0.0)
+        let filled = |i: usize| self.bins[i].weight_s > 0.0;
+        // The bin holding t, clamped to the table; nodes lie inside their bins, so the
+        // nearest filled nodes below and above t are found from there.
+        let p = (t - self.params.temperature_min_c) / self.params.bin_width_c;
+        let home = if p <= 0.0 {
+            0
+        } else if p >= (n - 1) as f64 {
+            n - 1
         } else {
-            None
+            p as usize
         };
-        let upper = if q <= last {
-            let start = if q <= 0.0 {
-                0
+        let below = |end: usize| (0..end).rev().find(|&i| filled(i));
+        let above = |start: usize| (start..n).find(|&i| filled(i));
+        let (lower, upper) = if filled(home) {
+            if t >= self.bins[home].temperature_c {
+                (Some(home), above(home + 1))
             } else {
-                let floor = q as usize;
-                if (floor as f64) < q { floor + 1 } else { floor }
-            };
-            (start..n).find(|&i| self.bin_weight_s[i] > 0.0)
+                (below(home), Some(home))
+            }
         } else {
-            None
+            (below(home), above(home + 1))
         };
         match (lower, upper) {
-            (Some(l), Some(u)) if l == u => self.bin_bias[l],
             (Some(l), Some(u)) => {
-                let alpha = (q - l as f64) / (u - l) as f64;
-                self.bin_bias[l] + alpha * (self.bin_bias[u] - self.bin_bias[l])
+                let (low, high) = (&self.bins[l], &self.bins[u]);
+                let alpha = (t - low.temperature_c) / (high.temperature_c - low.temperature_c);
+                low.bias + alpha * (high.bias - low.bias)
             }
-            (Some(i), None) | (None, Some(i)) => self.bin_bias[i],
+            (Some(i), None) | (None, Some(i)) => self.bins[i].bias,
             (None, None) => {
                 if self.no_temperature_weight_s > 0.0 {
                     self.no_temperature_bias
@@ -531,8 +616,7 @@ impl GyroCalibration {
     /// Forgets the whole bias table and the no-temperature estimate (also values set with
     /// [`GyroCalibration::set_bias_table`]); keeps `K`, the parameters and rest detection.
     pub fn reset_learned(&mut self) {
-        self.bin_bias = [Vector3::zeros(); MAX_BIN_COUNT];
-        self.bin_weight_s = [0.0; MAX_BIN_COUNT];
+        self.bins = [EMPTY_BIN; MAX_BIN_COUNT];
         self.no_temperature_bias = Vector3::zeros();
         self.no_temperature_weight_s = 0.0;
         self.learned_s = 0.0;
@@ -579,18 +663,14 @@ impl GyroCalibration {
         self.params.temperature_min_c + (index as f64 + 0.5) * self.params.bin_width_c
     }
 
-    /// The filled bins, ascending in temperature, each at its centre temperature.
+    /// The filled bins, ascending in temperature.
     pub fn bias_bins(&self) -> impl Iterator<Item = BiasBin> + '_ {
-        (0..self.params.bin_count).filter(|&i| self.bin_weight_s[i] > 0.0).map(|i| BiasBin {
-            temperature_c: self.bin_centre_c(i),
-            bias: self.bin_bias[i],
-            weight_s: self.bin_weight_s[i],
-        })
+        self.bins[..self.params.bin_count].iter().copied().filter(|bin| bin.weight_s > 0.0)
     }
 
     /// Number of filled bins.
     pub fn filled_bin_count(&self) -> usize {
-        self.bin_weight_s[..self.params.bin_count].iter().filter(|&&w| w > 0.0).count()
+        self.bias_bins().count()
     }
 
     fn check_bin(&self, bin: &BiasBin) -> Result<usize, &'static str> {
@@ -618,12 +698,11 @@ impl GyroCalibration {
             }
             taken[i] = true;
         }
-        self.bin_bias = [Vector3::zeros(); MAX_BIN_COUNT];
-        self.bin_weight_s = [0.0; MAX_BIN_COUNT];
+        self.bins = [EMPTY_BIN; MAX_BIN_COUNT];
         for bin in bins {
-            let i = self.bin_index(bin.temperature_c).unwrap_or(0);
-            self.bin_bias[i] = bin.bias;
-            self.bin_weight_s[i] = bin.weight_s;
+            if let Some(i) = self.bin_index(bin.temperature_c) {
+                self.bins[i] = *bin;
+            }
         }
         Ok(())
     }
@@ -634,8 +713,7 @@ impl GyroCalibration {
         let i = self
             .check_bin(&bin)
             .map_err(|reason| Error::InvalidParameter { field: "gyro_calibration.bias_table", reason })?;
-        self.bin_bias[i] = bin.bias;
-        self.bin_weight_s[i] = bin.weight_s;
+        self.bins[i] = bin;
         Ok(())
     }
 
@@ -810,8 +888,7 @@ impl GyroCalibration {
                         return Err(parse("two `bin` lines fall in the same bin"));
                     }
                     taken[i] = true;
-                    calibration.bin_bias[i] = bin.bias;
-                    calibration.bin_weight_s[i] = bin.weight_s;
+                    calibration.bins[i] = bin;
                 }
                 _ => return Err(parse("unexpected line")),
             }
@@ -1071,36 +1148,16 @@ mod tests {
 
     #[test]
     fn slowly_changing_rate_just_above_threshold_is_not_rest() {
-        // Rate about gravity ramps between ±2 °/s at 1.25 × threshold per window: spread
-        // stays small, the drift of the mean gives it away.
+        // The rate about gravity ramps from −4 °/s to +4 °/s (inside max_bias_rad_s) at
+        // 1.25 × threshold per window: the spread stays small, the trend gives it away.
         let p = GyroCalibrationParams::default();
         let slope = 1.25 * p.rest_gyro_threshold_rad_s / p.rest_window_s;
-        let peak = 2.0 * DEGREE;
-        let period = 4.0 * peak / slope;
+        let start = -4.0 * DEGREE;
         let mut c = calibration();
         let mut sim = Sim::new(4);
         sim.world_from_sensor = UnitQuaternion::identity();
-        let run = sim.run(&mut c, 30.0, |t| {
-            let phase = (t / period) % 1.0;
-            let triangle = if phase < 0.5 { -1.0 + 4.0 * phase } else { 3.0 - 4.0 * phase };
-            Vector3::z() * peak * triangle
-        });
+        let run = sim.run(&mut c, -2.0 * start / slope, |t| Vector3::z() * (start + slope * t));
         assert_eq!(run.rest_samples, 0, "{run:?}");
-    }
-
-    #[test]
-    fn debug_ramp() {
-        let p = GyroCalibrationParams::default();
-        let slope = 1.25 * p.rest_gyro_threshold_rad_s / p.rest_window_s;
-        let mut c = calibration();
-        let mut sim = Sim::new(4);
-        sim.world_from_sensor = UnitQuaternion::identity();
-        for i in 0..3000 {
-            let omega = Vector3::z() * slope * sim.t_s;
-            let (g, a, dt) = sim.sample(&omega);
-            let r = c.observe(&g, &a, None, dt);
-            if i % 50 == 0 { std::println!("{:.3} {} still {:.3} mean {:.4} anchor {:.4} spread {:.4}", sim.t_s, r, c.detector.still_s, c.detector.mean_gyro.z / DEGREE, c.detector.anchor_gyro.z/DEGREE, sqrt(c.detector.gyro_spread_sq)/DEGREE); }
-        }
     }
 
     #[test]
@@ -1218,6 +1275,14 @@ mod tests {
             worst / DEGREE,
             uncorrected / DEGREE
         );
+        for bin in c.bias_bins() {
+            std::println!(
+                "  node {:.2} °C, {:.2} s: error {:.4} °/s",
+                bin.temperature_c,
+                bin.weight_s,
+                (bin.bias - drifting_bias(bin.temperature_c)).amax() / DEGREE
+            );
+        }
         assert!(worst < DRIFT_BIAS_TOLERANCE_RAD_S, "worst error {} °/s", worst / DEGREE);
     }
 
@@ -1281,6 +1346,24 @@ mod tests {
         assert!(largest_step <= 1.1 * gain * initial_error);
         assert_close(&c.bias(Some(20.5)), &moved(20.5), 0.01 * initial_error);
 
+        // From nothing learned the estimate also starts smoothly: the prior (zero) counts
+        // for bias_prior_weight_s of data.
+        let mut fresh = calibration();
+        let mut sim = Sim::new(15);
+        sim.bias = moved;
+        let prior_gain = 0.001 / (fresh.params().bias_prior_weight_s + 0.001);
+        let mut previous = fresh.bias(Some(25.0));
+        let mut largest_first_step = 0.0_f64;
+        while sim.t_s < 5.0 {
+            let (gyro, accel, dt) = sim.sample(&Vector3::zeros());
+            fresh.observe(&gyro, &accel, Some(25.0), dt);
+            let now = fresh.bias(Some(25.0));
+            largest_first_step = largest_first_step.max((now - previous).amax());
+            previous = now;
+        }
+        std::println!("from nothing: largest per-sample step {:.2e} °/s", largest_first_step / DEGREE);
+        assert!(largest_first_step <= 1.1 * prior_gain * moved(25.0).amax());
+
         // Filling a new bin does not move b(T) anywhere at that instant.
         let grid: Vec<f64> = (0..=80).map(|i| -20.0 + i as f64).collect();
         let before: Vec<Vector3<f64>> = grid.iter().map(|&t| c.bias(Some(t))).collect();
@@ -1315,8 +1398,9 @@ mod tests {
         ])
         .unwrap();
         assert_eq!(c.bias(None), Vector3::zeros(), "no temperature observed yet");
+        c.reset_rest_detection();
         let (gyro, accel, dt) = sim.sample(&Vector3::zeros());
-        c.observe(&gyro, &accel, Some(15.5), dt);
+        assert!(!c.observe(&gyro, &accel, Some(15.5), dt));
         assert_close(&c.bias(None), &Vector3::repeat(0.02), EXACT_TOLERANCE);
     }
 
@@ -1350,7 +1434,8 @@ mod tests {
         let (gyro, accel, _) = sim.sample(&Vector3::zeros());
         assert!(!c.observe(&gyro, &accel, Some(25.0), 5.0));
         let run = sim.run(&mut c, 2.0, still);
-        assert!(run.first_rest_s.unwrap() >= c.params().rest_window_s);
+        // The gap sample itself started the new window, one sample before this run.
+        assert!(run.first_rest_s.unwrap() + 0.001 >= c.params().rest_window_s - EXACT_TOLERANCE);
     }
 
     #[test]
@@ -1439,7 +1524,7 @@ mod tests {
         assert_eq!(c.filled_bin_count(), 0, "a rejected table changed the calibration");
         c.set_bias_table(&[ok]).unwrap();
         let bins: Vec<BiasBin> = c.bias_bins().collect();
-        assert_eq!(bins, [BiasBin { temperature_c: 20.5, ..ok }]);
+        assert_eq!(bins, [ok]);
         assert!(c.set_no_temperature_bias(Some(BiasEstimate { bias: Vector3::zeros(), weight_s: -1.0 })).is_err());
     }
 

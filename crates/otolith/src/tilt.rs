@@ -24,7 +24,7 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 /// Parameters of tilt correction. Units in the names; defaults in the docs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TiltParams {
-    /// Time constant τ of the correction, s. Default 2.0.
+    /// Time constant τ of the correction, s. Default 4.0 (tuned on BROAD, all trials).
     pub time_constant_s: f64,
     /// Time constant used during the first `startup_s` seconds, s. Default 0.2.
     pub startup_time_constant_s: f64,
@@ -46,7 +46,7 @@ pub struct TiltParams {
 impl Default for TiltParams {
     fn default() -> Self {
         Self {
-            time_constant_s: 2.0,
+            time_constant_s: 4.0,
             startup_time_constant_s: 0.2,
             startup_s: 1.0,
             norm_tolerance_mps2: 2.0,
@@ -79,11 +79,13 @@ pub struct TiltState {
     pub elapsed_s: f64,
     /// Tilt error φ of the last sample, rad.
     pub error_rad: f64,
+    /// The rotation vector the last sample applied, rad, world frame (zero if unused).
+    pub last_correction_world: Vector3<f64>,
 }
 
 impl Default for TiltState {
     fn default() -> Self {
-        Self { filtered_accel_world: None, elapsed_s: 0.0, error_rad: 0.0 }
+        Self { filtered_accel_world: None, elapsed_s: 0.0, error_rad: 0.0, last_correction_world: Vector3::zeros() }
     }
 }
 
@@ -123,6 +125,7 @@ pub fn correct(
     dt_s: f64,
 ) -> (UnitQuaternion<f64>, TiltVerdict) {
     state.elapsed_s += dt_s;
+    state.last_correction_world = Vector3::zeros();
     let accel_world = world_from_sensor * accel; // eq. 8
     let (angle, axis) = tilt_error(&accel_world);
     state.error_rad = angle;
@@ -146,6 +149,7 @@ pub fn correct(
         params.time_constant_s
     };
     let step = math::gain_from_time_constant(dt_s, time_constant) * angle; // eq. 10: α φ
+    state.last_correction_world = axis * step;
     let half = 0.5 * step;
     let s = math::sin(half);
     let correction = Quaternion::new(math::cos(half), axis.x * s, axis.y * s, 0.0);

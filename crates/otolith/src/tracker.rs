@@ -25,7 +25,7 @@ use crate::gyro_calibration::{GyroCalibration, GyroCalibrationParams};
 use crate::gyro_integration::{self, IntegrationMethod};
 use crate::kinematics::{PositionEstimator, PositionMethod, PositionParams};
 use crate::mag_calibration::{AutoMagCalibrationParams, AutoMagCalibrator, MagCalibration};
-use crate::prediction::{Prediction, PredictionParams, Predictor};
+use crate::prediction::{Prediction, PredictionMethod, PredictionParams, Predictor};
 use crate::sample::{is_finite3, Sample};
 use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
 use crate::yaw::{self, YawParams, YawState, YawVerdict};
@@ -44,6 +44,18 @@ pub struct Params {
     pub yaw_correction: bool,
     /// Learn the gyro bias while at rest (sec. III). Default true.
     pub learn_gyro_bias: bool,
+    /// Also estimate the gyro bias during motion from the tilt and yaw corrections (an
+    /// integral term: the correction a drifting gyro keeps needing is its bias; beyond the
+    /// paper). Time constant of that estimate, s; `None` disables it. Default `Some(20.0)`.
+    pub motion_bias_time_constant_s: Option<f64>,
+    /// Largest gyro bias the motion estimate may reach, rad/s. Default 0.035 (2 °/s).
+    pub max_motion_bias_rad_s: f64,
+    /// The motion estimate learns only while the angular rate is below this, rad/s: during
+    /// fast turns the corrections mostly answer scale errors and linear acceleration.
+    /// Default 0.2 (tuned on BROAD, all trials).
+    pub max_rate_for_motion_bias_rad_s: f64,
+    /// Whether yaw corrections also feed the motion bias estimate. Default false.
+    pub motion_bias_from_yaw: bool,
     /// Calibrate the magnetometer automatically during use (sec. VI). Default true.
     pub auto_mag_calibration: bool,
     /// Tilt correction parameters.
@@ -86,6 +98,10 @@ impl Default for Params {
             tilt_correction: true,
             yaw_correction: true,
             learn_gyro_bias: true,
+            motion_bias_time_constant_s: Some(20.0),
+            max_motion_bias_rad_s: 0.035,
+            max_rate_for_motion_bias_rad_s: 0.2,
+            motion_bias_from_yaw: false,
             auto_mag_calibration: true,
             tilt: TiltParams::default(),
             yaw: YawParams::default(),
@@ -132,6 +148,11 @@ impl Params {
                 });
             }
         }
+        if let Some(tau) = self.motion_bias_time_constant_s {
+            require_positive("motion_bias_time_constant_s", tau)?;
+        }
+        crate::error::require_non_negative("max_motion_bias_rad_s", self.max_motion_bias_rad_s)?;
+        require_positive("max_rate_for_motion_bias_rad_s", self.max_rate_for_motion_bias_rad_s)?;
         require_positive("max_dt_s", self.max_dt_s)?;
         require_positive("gyro_range_rad_s", self.gyro_range_rad_s)?;
         require_positive("accel_range_mps2", self.accel_range_mps2)?;
@@ -207,6 +228,9 @@ pub struct State {
     pub last_t_s: Option<f64>,
     /// Calibrated sensor-frame rate of the last sample, rad/s.
     pub rate: Vector3<f64>,
+    /// Gyro bias estimated during motion from the corrections, rad/s, sensor frame; it is
+    /// subtracted after the calibration of `gyro_calibration`.
+    pub motion_bias: Vector3<f64>,
     /// Time since the estimate was initialised, s.
     pub elapsed_s: f64,
     /// Whether the heading has been aligned with the magnetic field.
@@ -256,6 +280,7 @@ impl Tracker {
             world_from_sensor: None,
             last_t_s: None,
             rate: Vector3::zeros(),
+            motion_bias: Vector3::zeros(),
             elapsed_s: 0.0,
             heading_aligned: false,
             heading_aligned_calibrated: false,
@@ -305,6 +330,7 @@ impl Tracker {
         s.world_from_sensor = None;
         s.last_t_s = None;
         s.rate = Vector3::zeros();
+        s.motion_bias = Vector3::zeros();
         s.elapsed_s = 0.0;
         s.heading_aligned = false;
         s.heading_aligned_calibrated = false;
@@ -338,8 +364,13 @@ impl Tracker {
     /// output frame. A negative or non-finite horizon is an error; one above a second is
     /// allowed and flagged. Before the first sample the identity is predicted.
     pub fn predict(&self, horizon_s: f64) -> Result<Prediction, Error> {
+        self.predict_with(self.params.prediction.method, horizon_s)
+    }
+
+    /// [`Tracker::predict`] with a given method instead of the configured one.
+    pub fn predict_with(&self, method: PredictionMethod, horizon_s: f64) -> Result<Prediction, Error> {
         let q = self.state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity);
-        let mut prediction = self.state.predictor.predict(&q, horizon_s)?;
+        let mut prediction = self.state.predictor.predict_with(method, &q, horizon_s)?;
         prediction.world_from_sensor = self.state.output_from_world * prediction.world_from_sensor;
         Ok(prediction)
     }
@@ -405,7 +436,7 @@ impl Tracker {
                 diagnostics.at_rest =
                     state.gyro_calibration.observe(&sample.gyro, &sample.accel, temperature_c, dt);
             }
-            state.gyro_calibration.correct(&sample.gyro, temperature_c)
+            state.gyro_calibration.correct(&sample.gyro, temperature_c) - state.motion_bias
         } else {
             state.counts.gyro_rejected += 1;
             diagnostics.gyro_rejected = true;
@@ -448,6 +479,10 @@ impl Tracker {
             diagnostics.accel_rejected = true;
         }
         state.world_from_sensor = Some(q);
+        if params.tilt_correction && accel_good {
+            let correction = q.inverse() * state.tilt.last_correction_world;
+            Self::learn_motion_bias(params, state, &correction);
+        }
         if gyro_good {
             state.predictor.observe(sample.t_s, &rate);
         }
@@ -504,8 +539,25 @@ impl Tracker {
         let speed = state.rate.norm();
         let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag, speed);
         state.world_from_sensor = Some(corrected);
+        if verdict == YawVerdict::Used && params.motion_bias_from_yaw {
+            let correction = corrected.inverse() * (UP * state.yaw.last_correction_rad);
+            Self::learn_motion_bias(params, state, &correction);
+        }
         diagnostics.yaw_error_rad = state.yaw.error_rad;
         matches!(verdict, YawVerdict::Used | YawVerdict::NewReference)
+    }
+
+    /// The integral term: a correction `c` (rad, sensor frame) undoes a drift the gyro bias
+    /// caused, so the bias estimate moves by `−c/τ`, which makes the drift it explains
+    /// decay with time constant τ. Bounded by `max_motion_bias_rad_s`.
+    fn learn_motion_bias(params: &Params, state: &mut State, correction_sensor: &Vector3<f64>) {
+        let Some(tau) = params.motion_bias_time_constant_s else { return };
+        if state.elapsed_s < params.tilt.startup_s || state.rate.norm() > params.max_rate_for_motion_bias_rad_s {
+            return; // start-up corrections remove the initial error; fast turns mislead
+        }
+        let bias = state.motion_bias - correction_sensor / tau;
+        let norm = bias.norm();
+        state.motion_bias = if norm > params.max_motion_bias_rad_s { bias * (params.max_motion_bias_rad_s / norm) } else { bias };
     }
 
     fn output(state: &State, mut diagnostics: Diagnostics) -> Output {

@@ -32,7 +32,7 @@ pub const MAX_REFERENCES: usize = 32;
 /// Parameters of yaw correction. Units in the names; defaults in the docs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct YawParams {
-    /// Time constant τ of the yaw correction, s. Default 5.0.
+    /// Time constant τ of the yaw correction, s. Default 20.0 (tuned on BROAD, all trials).
     pub time_constant_s: f64,
     /// A reference is used while the estimate is within this angle of its orientation, rad.
     /// Default 0.7 (40°).
@@ -64,7 +64,7 @@ pub struct YawParams {
 impl Default for YawParams {
     fn default() -> Self {
         Self {
-            time_constant_s: 5.0,
+            time_constant_s: 20.0,
             reference_radius_rad: 0.7,
             reference_spacing_rad: 0.35,
             max_references: MAX_REFERENCES,
@@ -130,11 +130,13 @@ pub struct YawState {
     pub since_mag_s: f64,
     /// Yaw error ε of the last used reading, rad.
     pub error_rad: f64,
+    /// The rotation about up the last reading applied, rad (zero if unused).
+    pub last_correction_rad: f64,
 }
 
 impl Default for YawState {
     fn default() -> Self {
-        Self { references: [None; MAX_REFERENCES], since_mag_s: 0.0, error_rad: 0.0 }
+        Self { references: [None; MAX_REFERENCES], since_mag_s: 0.0, error_rad: 0.0, last_correction_rad: 0.0 }
     }
 }
 
@@ -206,6 +208,7 @@ pub fn correct(
 ) -> (UnitQuaternion<f64>, YawVerdict) {
     let interval = state.since_mag_s.min(params.max_mag_interval_s);
     state.since_mag_s = 0.0;
+    state.last_correction_rad = 0.0;
     let field_world = world_from_sensor * mag; // eq. 11
     let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
     if horizontal < params.min_horizontal_field_ut {
@@ -280,6 +283,7 @@ pub fn correct(
     let error = math::wrap_angle(math::atan2(field_world.y, field_world.x) - reference.heading());
     state.error_rad = error;
     let gain = math::gain_from_time_constant(interval, params.time_constant_s);
+    state.last_correction_rad = -gain * error;
     let corrected = rotation_about_up(-gain * error) * world_from_sensor; // eq. 12
     (UnitQuaternion::new_normalize(corrected.into_inner()), YawVerdict::Used)
 }

@@ -1,0 +1,122 @@
+//! Position error of the three position methods on simulated seated sessions: the
+//! paper's Fig. 11 comparison (sec. VIII: after a minute double integration is off by more
+//! than 500 m, the kinematic model by less than 1.1 m).
+//!
+//! ```text
+//! cargo run --release -p otolith --example position_eval -- [SEEDS] [DURATION_S] [--truth]
+//!     [--set FIELD=VALUE]...
+//! ```
+//! * `SEEDS` — comma-separated seeds or ranges, e.g. `1,2,7` or `1-5` (default `1-5`);
+//! * `DURATION_S` — session length, s (default 60);
+//! * `--truth` — feed the position models the true orientation and rate instead of the
+//!   tracker's estimate (isolates the position model);
+//! * `--set FIELD=VALUE` — override a `PositionParams` field (e.g.
+//!   `--set velocity_decay_time_constant_s=1.0`; `inf` disables a time constant).
+//!
+//! Prints, per seed and method, `|p_est − p_true|` (m) at 10 s and at the end of the
+//! session, its RMS and maximum over the session, then the worst case over the seeds.
+
+#[path = "../tests/position_support/mod.rs"]
+mod position_support;
+
+use otolith::kinematics::{PositionMethod, PositionParams};
+use position_support::{run_all, session, OrientationSource};
+
+fn parse_seeds(text: &str) -> Vec<u64> {
+    let mut seeds = Vec::new();
+    for part in text.split(',').filter(|p| !p.is_empty()) {
+        match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b): (u64, u64) = (a.parse().expect("seed"), b.parse().expect("seed"));
+                seeds.extend(a..=b);
+            }
+            None => seeds.push(part.parse().expect("seed")),
+        }
+    }
+    seeds
+}
+
+fn set_field(params: &mut PositionParams, assignment: &str) {
+    let (name, value) = assignment.split_once('=').expect("--set FIELD=VALUE");
+    let value: f64 = value.parse().expect("a number");
+    let field = match name {
+        "neck_vertical_m" => &mut params.neck_vertical_m,
+        "neck_forward_m" => &mut params.neck_forward_m,
+        "torso_length_m" => &mut params.torso_length_m,
+        "max_torso_lean_rad" => &mut params.max_torso_lean_rad,
+        "velocity_decay_time_constant_s" => &mut params.velocity_decay_time_constant_s,
+        "torso_return_time_constant_s" => &mut params.torso_return_time_constant_s,
+        "accel_bias_time_constant_s" => &mut params.accel_bias_time_constant_s,
+        "gravity_mps2" => &mut params.gravity_mps2,
+        other => panic!("unknown PositionParams field `{other}`"),
+    };
+    *field = value;
+}
+
+fn main() {
+    let mut positional = Vec::new();
+    let mut source = OrientationSource::Tracker;
+    let mut model = PositionParams::default();
+    let mut args = std::env::args().skip(1);
+    while let Some(arg) = args.next() {
+        match arg.as_str() {
+            "--truth" => source = OrientationSource::Truth,
+            "--set" => set_field(&mut model, &args.next().expect("--set FIELD=VALUE")),
+            _ => positional.push(arg),
+        }
+    }
+    let seeds = parse_seeds(positional.first().map_or("1-5", String::as_str));
+    let duration_s: f64 = positional.get(1).map_or(60.0, |d| d.parse().expect("duration in s"));
+    if let Err(error) = model.validate() {
+        eprintln!("{error}");
+        std::process::exit(2);
+    }
+    let early_s = 10.0_f64.min(duration_s);
+    println!(
+        "position error |p_est - p_true|, m — {} orientation, {duration_s} s sessions, seeds {seeds:?}",
+        match source {
+            OrientationSource::Tracker => "tracker",
+            OrientationSource::Truth => "true",
+        }
+    );
+    println!("{model:?}");
+    println!(
+        "{:>6} {:>10} {:>12} {:>12} {:>10} {:>10}",
+        "seed",
+        "method",
+        format!("@{early_s:.0}s"),
+        format!("@{duration_s:.0}s"),
+        "rms",
+        "max"
+    );
+    let mut worst = [[0.0_f64; 4]; 3];
+    for &seed in &seeds {
+        let recording = session(seed, duration_s);
+        for (index, trace) in run_all(&recording, model, source).iter().enumerate() {
+            let row = [trace.error_at(early_s), trace.error_at(duration_s), trace.rms(), trace.max()];
+            println!(
+                "{seed:>6} {:>10} {:>12.4} {:>12.4} {:>10.4} {:>10.4}",
+                trace.method.name(),
+                row[0],
+                row[1],
+                row[2],
+                row[3]
+            );
+            for (w, r) in worst[index].iter_mut().zip(row) {
+                *w = w.max(r);
+            }
+        }
+    }
+    println!("worst over seeds:");
+    for (method, row) in PositionMethod::ALL.iter().zip(worst) {
+        println!(
+            "{:>6} {:>10} {:>12.4} {:>12.4} {:>10.4} {:>10.4}",
+            "all",
+            method.name(),
+            row[0],
+            row[1],
+            row[2],
+            row[3]
+        );
+    }
+}

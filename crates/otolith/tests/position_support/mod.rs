@@ -1,0 +1,102 @@
+//! Position evaluation on simulated sessions (the paper's Fig. 11 comparison), shared by
+//! the `position` integration test and the `position_eval` example.
+//!
+//! For each seed a seated session is simulated (`otolith_sim::SimConfig::default()`:
+//! DK1-class IMU, accelerometer noise 400 µg/√Hz and offsets up to ±50 mg, torso lean) and
+//! the full [`Tracker`] is run once per [`PositionMethod`] with its own estimated
+//! orientation. The error is `|p_est − p_true|`, m, with `p_true = Truth::head_position`
+//! (the eyes' midpoint relative to its neutral position, world frame).
+#![allow(dead_code)]
+
+use otolith::kinematics::{PositionEstimator, PositionMethod, PositionParams};
+use otolith::{Params, Tracker, Vector3};
+use otolith_sim::{Recording, SimConfig};
+
+/// Where the orientation fed to the position model comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OrientationSource {
+    /// The full tracker (realistic): its own estimate and calibrated rate.
+    Tracker,
+    /// The simulator's true orientation and rate (isolates the position model).
+    Truth,
+}
+
+/// Position error over one session for one method.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ErrorTrace {
+    /// The method.
+    pub method: PositionMethod,
+    /// Sample times, s.
+    pub t_s: Vec<f64>,
+    /// `|p_est − p_true|` at each sample, m.
+    pub error_m: Vec<f64>,
+}
+
+impl ErrorTrace {
+    /// The error at the last sample with `t_s ≤ time_s` (the last sample if the session is
+    /// shorter), m.
+    pub fn error_at(&self, time_s: f64) -> f64 {
+        let index = self.t_s.partition_point(|&t| t <= time_s + 1e-9);
+        self.error_m[index.saturating_sub(1).min(self.error_m.len() - 1)]
+    }
+
+    /// Root mean square of the error over the whole session, m.
+    pub fn rms(&self) -> f64 {
+        (self.error_m.iter().map(|e| e * e).sum::<f64>() / self.error_m.len() as f64).sqrt()
+    }
+
+    /// Largest error over the session, m.
+    pub fn max(&self) -> f64 {
+        self.error_m.iter().cloned().fold(0.0, f64::max)
+    }
+}
+
+/// The simulated session of `seed` lasting `duration_s` (default sensors and motion).
+pub fn session(seed: u64, duration_s: f64) -> Recording {
+    otolith_sim::simulate(&SimConfig::with_seed(seed).with_duration_s(duration_s))
+}
+
+/// Runs `method` with `model` over `recording`, orientation from `source`.
+pub fn run(
+    recording: &Recording,
+    method: PositionMethod,
+    model: PositionParams,
+    source: OrientationSource,
+) -> ErrorTrace {
+    let mut t_s = Vec::with_capacity(recording.len());
+    let mut error_m = Vec::with_capacity(recording.len());
+    match source {
+        OrientationSource::Tracker => {
+            let params = Params { position: Some(method), position_model: model, ..Params::default() };
+            let mut tracker = Tracker::new(params).expect("valid parameters");
+            for (sample, truth) in recording.iter() {
+                let output = tracker.update(sample);
+                let estimate = output.position.unwrap_or_else(Vector3::zeros);
+                t_s.push(truth.t_s);
+                error_m.push((estimate - truth.head_position).norm());
+            }
+        }
+        OrientationSource::Truth => {
+            let mut estimator = PositionEstimator::new(method, model).expect("valid parameters");
+            let mut last_t: Option<f64> = None;
+            for (sample, truth) in recording.iter() {
+                let dt = last_t.map_or(0.0, |last| truth.t_s - last);
+                last_t = Some(truth.t_s);
+                let estimate = estimator.update(
+                    &truth.world_from_sensor,
+                    &truth.angular_velocity_world,
+                    Some(&sample.accel),
+                    dt,
+                );
+                t_s.push(truth.t_s);
+                error_m.push((estimate - truth.head_position).norm());
+            }
+        }
+    }
+    ErrorTrace { method, t_s, error_m }
+}
+
+/// All three methods over `recording`.
+pub fn run_all(recording: &Recording, model: PositionParams, source: OrientationSource) -> Vec<ErrorTrace> {
+    PositionMethod::ALL.iter().map(|&method| run(recording, method, model, source)).collect()
+}
