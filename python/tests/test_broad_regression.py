@@ -1,0 +1,33 @@
+"""otolith on three BROAD trials must not get worse than it measures today.
+
+Bounds are the figures measured with the default parameters (`otolith bench broad
+--trials ...`, 2026-12-13) plus 10 %. A change that improves them should lower the
+bounds here.
+"""
+
+import pytest
+
+from otolith import bench_broad
+
+REGRESSION_MARGIN = 1.10
+# Measured: trial → filter → score in degrees (9D: total RMSE, 6D: inclination RMSE).
+MEASURED_DEG = {
+    "01_undisturbed_slow_rotation_A": {"otolith_9d": 4.02, "otolith_6d": 0.73},
+    "06_undisturbed_fast_rotation_A": {"otolith_9d": 1.70, "otolith_6d": 1.41},
+    "28_disturbed_stationary_magnet_A": {"otolith_9d": 10.93, "otolith_6d": 6.64},
+}
+
+
+@pytest.fixture(scope="module")
+def result(broad_dir):
+    return bench_broad.run_broad_bench(broad_dir, ["otolith_9d", "otolith_6d"], trials=list(MEASURED_DEG),
+                                       progress=False)
+
+
+@pytest.mark.parametrize("trial", list(MEASURED_DEG))
+@pytest.mark.parametrize("filter_key", ["otolith_9d", "otolith_6d"])
+def test_error_does_not_regress(result, trial, filter_key):
+    values = result["trials"][trial][filter_key]
+    score = values["total_deg"] if filter_key.endswith("9d") else values["inclination_deg"]
+    bound = MEASURED_DEG[trial][filter_key] * REGRESSION_MARGIN
+    assert score <= bound, f"{trial} {filter_key}: {score:.3f}° > bound {bound:.3f}°"
