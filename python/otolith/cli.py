@@ -95,7 +95,7 @@ def _command_simulate(args: argparse.Namespace) -> int:
 
 
 def _command_bench_broad(args: argparse.Namespace) -> int:
-    from . import bench_broad, peers
+    from . import bench_broad
 
     data = args.data
     if data is None:
@@ -105,6 +105,10 @@ def _command_bench_broad(args: argparse.Namespace) -> int:
         if data is None:
             print("otolith bench broad: give --data DIR (or set OTOLITH_BROAD)", file=sys.stderr)
             return 2
+    for output in (args.json, args.plot):
+        # Checked before a run of minutes, not after it.
+        if output and Path(output).exists() and not args.force:
+            raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)")
     filters = args.filters.split(",") if args.filters else list(bench_broad.known_filters())
     result = bench_broad.run_broad_bench(data, filters, trials=args.trials.split(",") if args.trials else None,
                                          progress=not args.quiet)
@@ -115,7 +119,6 @@ def _command_bench_broad(args: argparse.Namespace) -> int:
     if args.plot:
         bench_broad.write_bar_plot(result, args.plot, overwrite=args.force)
         print(f"plot: {args.plot}")
-    del peers
     return 1 if result.get("failures") else 0
 
 

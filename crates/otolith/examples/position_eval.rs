@@ -14,7 +14,7 @@
 //!   `--set velocity_decay_time_constant_s=1.0`; `inf` disables a time constant).
 //!
 //! Prints, per seed and method, `|p_est − p_true|` (m) at 10 s and at the end of the
-//! session, its RMS and maximum over the session, then the worst case over the seeds.
+//! session, its RMS and maximum over the session, then the mean and the worst case over the seeds.
 
 #[path = "../tests/position_support/mod.rs"]
 mod position_support;
@@ -90,6 +90,7 @@ fn main() {
         "max"
     );
     let mut worst = [[0.0_f64; 4]; 3];
+    let mut mean = [[0.0_f64; 4]; 3];
     for &seed in &seeds {
         let recording = session(seed, duration_s);
         for (index, trace) in run_all(&recording, model, source).iter().enumerate() {
@@ -102,21 +103,22 @@ fn main() {
                 row[2],
                 row[3]
             );
-            for (w, r) in worst[index].iter_mut().zip(row) {
+            for ((w, m), r) in worst[index].iter_mut().zip(mean[index].iter_mut()).zip(row) {
                 *w = w.max(r);
+                *m += r / seeds.len() as f64;
             }
         }
     }
-    println!("worst over seeds:");
-    for (method, row) in PositionMethod::ALL.iter().zip(worst) {
-        println!(
-            "{:>6} {:>10} {:>12.4} {:>12.4} {:>10.4} {:>10.4}",
-            "all",
-            method.name(),
-            row[0],
-            row[1],
-            row[2],
-            row[3]
-        );
+    for (label, table) in [("mean", mean), ("worst", worst)] {
+        for (method, row) in PositionMethod::ALL.iter().zip(table) {
+            println!(
+                "{label:>6} {:>10} {:>12.4} {:>12.4} {:>10.4} {:>10.4}",
+                method.name(),
+                row[0],
+                row[1],
+                row[2],
+                row[3]
+            );
+        }
     }
 }

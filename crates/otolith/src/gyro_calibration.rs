@@ -184,16 +184,28 @@ impl GyroCalibrationParams {
     /// Checks every field; the error names it as `gyro_calibration.<field>`.
     pub fn validate(&self) -> Result<(), Error> {
         require_positive("gyro_calibration.rest_window_s", self.rest_window_s)?;
-        require_positive("gyro_calibration.rest_filter_time_constant_s", self.rest_filter_time_constant_s)?;
+        require_positive(
+            "gyro_calibration.rest_filter_time_constant_s",
+            self.rest_filter_time_constant_s,
+        )?;
         if self.rest_filter_time_constant_s > self.rest_window_s {
             return Err(Error::InvalidParameter {
                 field: "gyro_calibration.rest_filter_time_constant_s",
                 reason: "must be <= rest_window_s",
             });
         }
-        require_positive("gyro_calibration.rest_gyro_threshold_rad_s", self.rest_gyro_threshold_rad_s)?;
-        require_positive("gyro_calibration.rest_accel_threshold_mps2", self.rest_accel_threshold_mps2)?;
-        require_positive("gyro_calibration.rest_tilt_threshold_rad", self.rest_tilt_threshold_rad)?;
+        require_positive(
+            "gyro_calibration.rest_gyro_threshold_rad_s",
+            self.rest_gyro_threshold_rad_s,
+        )?;
+        require_positive(
+            "gyro_calibration.rest_accel_threshold_mps2",
+            self.rest_accel_threshold_mps2,
+        )?;
+        require_positive(
+            "gyro_calibration.rest_tilt_threshold_rad",
+            self.rest_tilt_threshold_rad,
+        )?;
         if self.rest_tilt_threshold_rad >= core::f64::consts::FRAC_PI_2 {
             return Err(Error::InvalidParameter {
                 field: "gyro_calibration.rest_tilt_threshold_rad",
@@ -201,8 +213,14 @@ impl GyroCalibrationParams {
             });
         }
         require_non_negative("gyro_calibration.max_bias_rad_s", self.max_bias_rad_s)?;
-        require_positive("gyro_calibration.bias_time_constant_s", self.bias_time_constant_s)?;
-        require_positive("gyro_calibration.bias_prior_weight_s", self.bias_prior_weight_s)?;
+        require_positive(
+            "gyro_calibration.bias_time_constant_s",
+            self.bias_time_constant_s,
+        )?;
+        require_positive(
+            "gyro_calibration.bias_prior_weight_s",
+            self.bias_prior_weight_s,
+        )?;
         if !self.temperature_min_c.is_finite() {
             return Err(Error::InvalidParameter {
                 field: "gyro_calibration.temperature_min_c",
@@ -239,7 +257,11 @@ pub struct BiasBin {
     pub weight_s: f64,
 }
 
-const EMPTY_BIN: BiasBin = BiasBin { temperature_c: 0.0, bias: Vector3::new(0.0, 0.0, 0.0), weight_s: 0.0 };
+const EMPTY_BIN: BiasBin = BiasBin {
+    temperature_c: 0.0,
+    bias: Vector3::new(0.0, 0.0, 0.0),
+    weight_s: 0.0,
+};
 
 /// The bias estimate used for samples without a temperature.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -290,7 +312,14 @@ struct TrendFit {
 
 impl TrendFit {
     fn new(reference: Vector3<f64>) -> Self {
-        Self { reference, s0: 0.0, s1: 0.0, s2: 0.0, x: Vector3::zeros(), ax: Vector3::zeros() }
+        Self {
+            reference,
+            s0: 0.0,
+            s1: 0.0,
+            s2: 0.0,
+            x: Vector3::zeros(),
+            ax: Vector3::zeros(),
+        }
     }
 
     /// Ages every sample by `dt_s`, forgets with factor `keep`, adds `value` at age 0.
@@ -362,7 +391,13 @@ impl RestDetector {
     }
 
     /// One sample; returns whether the device is at rest now.
-    fn update(&mut self, p: &GyroCalibrationParams, gyro: &Vector3<f64>, accel: &Vector3<f64>, dt_s: f64) -> bool {
+    fn update(
+        &mut self,
+        p: &GyroCalibrationParams,
+        gyro: &Vector3<f64>,
+        accel: &Vector3<f64>,
+        dt_s: f64,
+    ) -> bool {
         if !self.started || dt_s > p.rest_window_s {
             self.start(gyro, accel, dt_s);
             return false;
@@ -381,7 +416,8 @@ impl RestDetector {
         self.spread_age_s += dt_s;
         let spread_gain = exp_gain.max(dt_s / self.spread_age_s);
         self.gyro_spread_sq += spread_gain * (gyro_deviation.norm_squared() - self.gyro_spread_sq);
-        self.accel_spread_sq += spread_gain * (accel_deviation.norm_squared() - self.accel_spread_sq);
+        self.accel_spread_sq +=
+            spread_gain * (accel_deviation.norm_squared() - self.accel_spread_sq);
 
         let gravity_sq = self.mean_accel.norm_squared();
         let g_low = (1.0 - REST_GRAVITY_TOLERANCE) * crate::STANDARD_GRAVITY;
@@ -437,7 +473,9 @@ fn checked_inverse(k: &Matrix3<f64>) -> Result<Matrix3<f64>, &'static str> {
     }
     let condition = sqrt(k.norm_squared()) * sqrt(inverse.norm_squared());
     if condition.is_nan() || condition > MAX_SCALE_CONDITION {
-        return Err("is ill-conditioned (Frobenius condition number above MAX_SCALE_CONDITION = 100)");
+        return Err(
+            "is ill-conditioned (Frobenius condition number above MAX_SCALE_CONDITION = 100)",
+        );
     }
     Ok(inverse)
 }
@@ -497,7 +535,13 @@ impl GyroCalibration {
     /// `temperature_c` is learned. A sample with a non-finite vector or a `dt_s` that is not
     /// finite and > 0 is ignored (the previous answer is returned); a `dt_s` longer than
     /// `rest_window_s` is a gap and restarts rest detection.
-    pub fn observe(&mut self, raw_gyro: &Vector3<f64>, accel: &Vector3<f64>, temperature_c: Option<f64>, dt_s: f64) -> bool {
+    pub fn observe(
+        &mut self,
+        raw_gyro: &Vector3<f64>,
+        accel: &Vector3<f64>,
+        temperature_c: Option<f64>,
+        dt_s: f64,
+    ) -> bool {
         if !(is_finite3(raw_gyro) && is_finite3(accel) && dt_s.is_finite() && dt_s > 0.0) {
             return self.detector.at_rest;
         }
@@ -531,13 +575,19 @@ impl GyroCalibration {
                 };
                 if self.bins[i].weight_s <= 0.0 {
                     // A new node on the current b(T): b(T) stays unchanged everywhere.
-                    self.bins[i] = BiasBin { temperature_c: t, bias: self.table_bias(t), weight_s: 0.0 };
+                    self.bins[i] = BiasBin {
+                        temperature_c: t,
+                        bias: self.table_bias(t),
+                        weight_s: 0.0,
+                    };
                 }
                 let bin = &mut self.bins[i];
                 // Node temperature and bias follow the rest data together.
                 let gain = gain(bin.weight_s);
                 let temperature_c = bin.temperature_c + gain * (t - bin.temperature_c);
-                if temperature_c >= bin.temperature_c.min(t) && temperature_c <= bin.temperature_c.max(t) {
+                if temperature_c >= bin.temperature_c.min(t)
+                    && temperature_c <= bin.temperature_c.max(t)
+                {
                     bin.temperature_c = temperature_c;
                 }
                 bin.bias += gain * (target - bin.bias);
@@ -547,7 +597,8 @@ impl GyroCalibration {
                 if self.no_temperature_weight_s <= 0.0 {
                     self.no_temperature_bias = self.bias(None);
                 }
-                self.no_temperature_bias += gain(self.no_temperature_weight_s) * (target - self.no_temperature_bias);
+                self.no_temperature_bias +=
+                    gain(self.no_temperature_weight_s) * (target - self.no_temperature_bias);
                 self.no_temperature_weight_s += dt_s;
             }
         }
@@ -631,8 +682,10 @@ impl GyroCalibration {
     /// ill-conditioned `K` (Frobenius condition number above [`MAX_SCALE_CONDITION`]) with
     /// [`Error::InvalidParameter`] naming `gyro_calibration.scale`; nothing changes then.
     pub fn set_scale(&mut self, k: Matrix3<f64>) -> Result<(), Error> {
-        let inverse = checked_inverse(&k)
-            .map_err(|reason| Error::InvalidParameter { field: "gyro_calibration.scale", reason })?;
+        let inverse = checked_inverse(&k).map_err(|reason| Error::InvalidParameter {
+            field: "gyro_calibration.scale",
+            reason,
+        })?;
         self.scale = k;
         self.scale_inverse = inverse;
         Ok(())
@@ -665,7 +718,10 @@ impl GyroCalibration {
 
     /// The filled bins, ascending in temperature.
     pub fn bias_bins(&self) -> impl Iterator<Item = BiasBin> + '_ {
-        self.bins[..self.params.bin_count].iter().copied().filter(|bin| bin.weight_s > 0.0)
+        self.bins[..self.params.bin_count]
+            .iter()
+            .copied()
+            .filter(|bin| bin.weight_s > 0.0)
     }
 
     /// Number of filled bins.
@@ -674,7 +730,9 @@ impl GyroCalibration {
     }
 
     fn check_bin(&self, bin: &BiasBin) -> Result<usize, &'static str> {
-        let i = self.bin_index(bin.temperature_c).ok_or("temperature outside the table")?;
+        let i = self
+            .bin_index(bin.temperature_c)
+            .ok_or("temperature outside the table")?;
         if !is_finite3(&bin.bias) {
             return Err("bias must be finite");
         }
@@ -689,7 +747,10 @@ impl GyroCalibration {
     /// no two may fall in the same bin; otherwise [`Error::InvalidParameter`] naming
     /// `gyro_calibration.bias_table` and nothing changes. The no-temperature estimate is kept.
     pub fn set_bias_table(&mut self, bins: &[BiasBin]) -> Result<(), Error> {
-        let invalid = |reason| Error::InvalidParameter { field: "gyro_calibration.bias_table", reason };
+        let invalid = |reason| Error::InvalidParameter {
+            field: "gyro_calibration.bias_table",
+            reason,
+        };
         let mut taken = [false; MAX_BIN_COUNT];
         for bin in bins {
             let i = self.check_bin(bin).map_err(invalid)?;
@@ -712,15 +773,20 @@ impl GyroCalibration {
     pub fn set_bias_bin(&mut self, bin: BiasBin) -> Result<(), Error> {
         let i = self
             .check_bin(&bin)
-            .map_err(|reason| Error::InvalidParameter { field: "gyro_calibration.bias_table", reason })?;
+            .map_err(|reason| Error::InvalidParameter {
+                field: "gyro_calibration.bias_table",
+                reason,
+            })?;
         self.bins[i] = bin;
         Ok(())
     }
 
     /// The estimate used without a temperature, if one was learned or set.
     pub fn no_temperature_bias(&self) -> Option<BiasEstimate> {
-        (self.no_temperature_weight_s > 0.0)
-            .then_some(BiasEstimate { bias: self.no_temperature_bias, weight_s: self.no_temperature_weight_s })
+        (self.no_temperature_weight_s > 0.0).then_some(BiasEstimate {
+            bias: self.no_temperature_bias,
+            weight_s: self.no_temperature_weight_s,
+        })
     }
 
     /// Sets or (`None`) clears the estimate used without a temperature. A non-finite bias or
@@ -795,7 +861,11 @@ impl GyroCalibration {
         writeln!(out, "bin_width_c {:?}", self.params.bin_width_c)?;
         writeln!(out, "bin_count {}", self.params.bin_count)?;
         if let Some(e) = self.no_temperature_bias() {
-            writeln!(out, "no_temperature {:?} {:?} {:?} {:?}", e.bias.x, e.bias.y, e.bias.z, e.weight_s)?;
+            writeln!(
+                out,
+                "no_temperature {:?} {:?} {:?} {:?}",
+                e.bias.x, e.bias.y, e.bias.z, e.weight_s
+            )?;
         }
         for bin in self.bias_bins() {
             writeln!(
@@ -849,8 +919,15 @@ impl GyroCalibration {
         let [temperature_min_c] = keyed_numbers(lines.next(), "temperature_min_c")?;
         let [bin_width_c] = keyed_numbers(lines.next(), "bin_width_c")?;
         let bin_count = keyed_count(lines.next(), "bin_count")?;
-        let params = GyroCalibrationParams { temperature_min_c, bin_width_c, bin_count, ..params };
-        params.validate().map_err(|_| parse("invalid table layout"))?;
+        let params = GyroCalibrationParams {
+            temperature_min_c,
+            bin_width_c,
+            bin_count,
+            ..params
+        };
+        params
+            .validate()
+            .map_err(|_| parse("invalid table layout"))?;
         let mut calibration = Self::new(params)?;
         calibration
             .set_scale(Matrix3::from_row_slice(&k))
@@ -860,7 +937,9 @@ impl GyroCalibration {
         let mut seen_no_temperature = false;
         let mut seen_bin = false;
         loop {
-            let line = lines.next().ok_or(parse("missing `end` line (truncated?)"))?;
+            let line = lines
+                .next()
+                .ok_or(parse("missing `end` line (truncated?)"))?;
             let key = line.split_ascii_whitespace().next().unwrap_or("");
             match key {
                 "end" => {
@@ -876,13 +955,20 @@ impl GyroCalibration {
                     seen_no_temperature = true;
                     let [x, y, z, weight_s] = keyed_numbers(Some(line), "no_temperature")?;
                     calibration
-                        .set_no_temperature_bias(Some(BiasEstimate { bias: Vector3::new(x, y, z), weight_s }))
+                        .set_no_temperature_bias(Some(BiasEstimate {
+                            bias: Vector3::new(x, y, z),
+                            weight_s,
+                        }))
                         .map_err(|_| parse("no_temperature weight must be > 0"))?;
                 }
                 "bin" => {
                     seen_bin = true;
                     let [temperature_c, x, y, z, weight_s] = keyed_numbers(Some(line), "bin")?;
-                    let bin = BiasBin { temperature_c, bias: Vector3::new(x, y, z), weight_s };
+                    let bin = BiasBin {
+                        temperature_c,
+                        bias: Vector3::new(x, y, z),
+                        weight_s,
+                    };
                     let i = calibration.check_bin(&bin).map_err(parse)?;
                     if taken[i] {
                         return Err(parse("two `bin` lines fall in the same bin"));
@@ -911,7 +997,9 @@ fn keyed_numbers<const N: usize>(line: Option<&str>, key: &'static str) -> Resul
     let mut values = [0.0; N];
     for value in values.iter_mut() {
         let word = words.next().ok_or(parse("too few values on a line"))?;
-        *value = word.parse::<f64>().map_err(|_| parse("value is not a number"))?;
+        *value = word
+            .parse::<f64>()
+            .map_err(|_| parse("value is not a number"))?;
         if !value.is_finite() {
             return Err(parse("value is not finite"));
         }
@@ -1036,16 +1124,28 @@ mod tests {
             let dt = self.dt();
             self.world_from_sensor *= UnitQuaternion::from_scaled_axis(omega * dt);
             self.t_s += dt;
-            let accel = self.world_from_sensor.inverse_transform_vector(&Vector3::new(0.0, 0.0, G))
+            let accel = self
+                .world_from_sensor
+                .inverse_transform_vector(&Vector3::new(0.0, 0.0, G))
                 + self.rng.noise3(self.accel_noise);
             let gyro = omega + (self.bias)(self.temperature_c) + self.rng.noise3(self.gyro_noise);
             (gyro, accel, dt)
         }
 
         /// Runs for `duration_s` with sensor-frame rate `omega(t since start)`.
-        fn run(&mut self, calibration: &mut GyroCalibration, duration_s: f64, omega: impl Fn(f64) -> Vector3<f64>) -> Run {
+        fn run(
+            &mut self,
+            calibration: &mut GyroCalibration,
+            duration_s: f64,
+            omega: impl Fn(f64) -> Vector3<f64>,
+        ) -> Run {
             let start = self.t_s;
-            let mut run = Run { first_rest_s: None, rest_samples: 0, dropouts: 0, samples: 0 };
+            let mut run = Run {
+                first_rest_s: None,
+                rest_samples: 0,
+                dropouts: 0,
+                samples: 0,
+            };
             while self.t_s - start < duration_s {
                 let (gyro, accel, dt) = self.sample(&omega(self.t_s - start));
                 let temperature = self.report_temperature.then_some(self.temperature_c);
@@ -1072,7 +1172,11 @@ mod tests {
     }
 
     fn assert_close(a: &Vector3<f64>, b: &Vector3<f64>, tolerance: f64) {
-        assert!((a - b).amax() <= tolerance, "{a:?} vs {b:?}: {} > {tolerance}", (a - b).amax());
+        assert!(
+            (a - b).amax() <= tolerance,
+            "{a:?} vs {b:?}: {} > {tolerance}",
+            (a - b).amax()
+        );
     }
 
     #[test]
@@ -1087,14 +1191,31 @@ mod tests {
         let k = Matrix3::new(2.0, 1.0, 0.0, 0.0, 4.0, 0.0, 0.0, 0.0, 0.5);
         c.set_scale(k).unwrap();
         let b = Vector3::new(0.1, 0.2, 0.3);
-        c.set_bias_table(&[BiasBin { temperature_c: 20.5, bias: b, weight_s: 1.0 }]).unwrap();
+        c.set_bias_table(&[BiasBin {
+            temperature_c: 20.5,
+            bias: b,
+            weight_s: 1.0,
+        }])
+        .unwrap();
         // raw − b = (3, 4, 1)  =>  ω = (0.5·3 − 0.125·4, 0.25·4, 2·1) = (1, 1, 2).
         let raw = b + Vector3::new(3.0, 4.0, 1.0);
-        assert_close(&c.correct(&raw, Some(20.5)), &Vector3::new(1.0, 1.0, 2.0), EXACT_TOLERANCE);
+        assert_close(
+            &c.correct(&raw, Some(20.5)),
+            &Vector3::new(1.0, 1.0, 2.0),
+            EXACT_TOLERANCE,
+        );
         // K ω reproduces raw − b (eq. 4).
-        assert_close(&(k * c.correct(&raw, Some(20.5)) + b), &raw, EXACT_TOLERANCE);
+        assert_close(
+            &(k * c.correct(&raw, Some(20.5)) + b),
+            &raw,
+            EXACT_TOLERANCE,
+        );
         // Without a temperature and nothing else known: no bias.
-        assert_close(&c.correct(&raw, None), &(c.scale_inverse() * raw), EXACT_TOLERANCE);
+        assert_close(
+            &c.correct(&raw, None),
+            &(c.scale_inverse() * raw),
+            EXACT_TOLERANCE,
+        );
     }
 
     #[test]
@@ -1106,12 +1227,22 @@ mod tests {
         let first = run.first_rest_s.expect("never at rest");
         let window = c.params().rest_window_s;
         std::println!("stationary 1 kHz: at rest after {first:.4} s");
-        assert!(first >= window, "at rest after {first} s, before the window");
-        assert!(first <= window + REST_LATENCY_TOLERANCE_S, "at rest only after {first} s");
+        assert!(
+            first >= window,
+            "at rest after {first} s, before the window"
+        );
+        assert!(
+            first <= window + REST_LATENCY_TOLERANCE_S,
+            "at rest only after {first} s"
+        );
         assert_eq!(run.dropouts, 0, "rest flickered off");
         assert_eq!(c.rest_count(), 1);
         let d = c.diagnostics();
-        std::println!("gyro spread {:.4} °/s, accel spread {:.4} m/s²", d.gyro_spread_rad_s / DEGREE, d.accel_spread_mps2);
+        std::println!(
+            "gyro spread {:.4} °/s, accel spread {:.4} m/s²",
+            d.gyro_spread_rad_s / DEGREE,
+            d.accel_spread_mps2
+        );
         // About √3 σ.
         assert!((d.gyro_spread_rad_s / (sqrt(3.0) * GYRO_NOISE_RAD_S) - 1.0).abs() < 0.2);
     }
@@ -1120,7 +1251,12 @@ mod tests {
     fn moving_head_is_never_at_rest() {
         let amplitude = 30.0 * DEGREE;
         for frequency_hz in [0.05, 0.2, 1.0, 5.0] {
-            for axis in [Vector3::x(), Vector3::y(), Vector3::z(), Vector3::new(1.0, 1.0, 1.0).normalize()] {
+            for axis in [
+                Vector3::x(),
+                Vector3::y(),
+                Vector3::z(),
+                Vector3::new(1.0, 1.0, 1.0).normalize(),
+            ] {
                 let mut c = calibration();
                 let mut sim = Sim::new(2);
                 // Level sensor: a z rotation turns about gravity and leaves the accelerometer still.
@@ -1128,7 +1264,10 @@ mod tests {
                 let run = sim.run(&mut c, 40.0, |t| {
                     axis * amplitude * crate::math::sin(core::f64::consts::TAU * frequency_hz * t)
                 });
-                assert_eq!(run.rest_samples, 0, "{frequency_hz} Hz about {axis:?}: at rest");
+                assert_eq!(
+                    run.rest_samples, 0,
+                    "{frequency_hz} Hz about {axis:?}: at rest"
+                );
                 assert_eq!(c.filled_bin_count(), 0);
             }
         }
@@ -1142,7 +1281,11 @@ mod tests {
             let mut sim = Sim::new(3);
             sim.gyro_noise = factor * threshold / sqrt(3.0);
             let run = sim.run(&mut c, 20.0, still);
-            assert_eq!(run.rest_samples > 0, expect_rest, "noise {factor} × threshold");
+            assert_eq!(
+                run.rest_samples > 0,
+                expect_rest,
+                "noise {factor} × threshold"
+            );
         }
     }
 
@@ -1156,7 +1299,9 @@ mod tests {
         let mut c = calibration();
         let mut sim = Sim::new(4);
         sim.world_from_sensor = UnitQuaternion::identity();
-        let run = sim.run(&mut c, -2.0 * start / slope, |t| Vector3::z() * (start + slope * t));
+        let run = sim.run(&mut c, -2.0 * start / slope, |t| {
+            Vector3::z() * (start + slope * t)
+        });
         assert_eq!(run.rest_samples, 0, "{run:?}");
     }
 
@@ -1176,7 +1321,11 @@ mod tests {
     #[test]
     fn bias_learned_at_two_temperatures_is_interpolated_linearly() {
         fn two_level(t: f64) -> Vector3<f64> {
-            if t < 25.0 { Vector3::new(0.3, -0.2, 0.1) * DEGREE } else { Vector3::new(0.6, 0.1, -0.3) * DEGREE }
+            if t < 25.0 {
+                Vector3::new(0.3, -0.2, 0.1) * DEGREE
+            } else {
+                Vector3::new(0.6, 0.1, -0.3) * DEGREE
+            }
         }
         let (b1, b2) = (two_level(20.5), two_level(30.5));
         let mut c = calibration();
@@ -1184,7 +1333,9 @@ mod tests {
         sim.bias = two_level;
         sim.temperature_c = 20.5;
         sim.run(&mut c, 30.0, still);
-        sim.run(&mut c, 2.0, |t| Vector3::new(1.0, 0.5, 0.0) * crate::math::sin(3.0 * t));
+        sim.run(&mut c, 2.0, |t| {
+            Vector3::new(1.0, 0.5, 0.0) * crate::math::sin(3.0 * t)
+        });
         sim.temperature_c = 30.5;
         sim.run(&mut c, 30.0, still);
         assert_eq!(c.filled_bin_count(), 2);
@@ -1194,7 +1345,11 @@ mod tests {
         // Linear between the bin centres, from the learned values themselves.
         let (e1, e2) = (c.bias(Some(20.5)), c.bias(Some(30.5)));
         assert_close(&c.bias(Some(25.5)), &((e1 + e2) / 2.0), EXACT_TOLERANCE);
-        assert_close(&c.bias(Some(23.0)), &(e1 + 0.25 * (e2 - e1)), EXACT_TOLERANCE);
+        assert_close(
+            &c.bias(Some(23.0)),
+            &(e1 + 0.25 * (e2 - e1)),
+            EXACT_TOLERANCE,
+        );
         // Constant outside the filled range.
         assert_eq!(c.bias(Some(-40.0)), e1);
         assert_eq!(c.bias(Some(10.0)), e1);
@@ -1209,7 +1364,9 @@ mod tests {
 
     fn drifting_bias(t: f64) -> Vector3<f64> {
         let d = t - 25.0;
-        (Vector3::new(0.4, -0.3, 0.2) + Vector3::new(0.02, -0.015, 0.01) * d + Vector3::new(5e-4, 3e-4, -4e-4) * d * d)
+        (Vector3::new(0.4, -0.3, 0.2)
+            + Vector3::new(0.02, -0.015, 0.01) * d
+            + Vector3::new(5e-4, 3e-4, -4e-4) * d * d)
             * DEGREE
     }
 
@@ -1243,7 +1400,10 @@ mod tests {
                     crate::math::cos(2.3 * t),
                 ) * (30.0 * DEGREE);
                 let (gyro, accel, dt) = sim.sample(&omega);
-                assert!(!c.observe(&gyro, &accel, Some(sim.temperature_c), dt), "moving, yet at rest");
+                assert!(
+                    !c.observe(&gyro, &accel, Some(sim.temperature_c), dt),
+                    "moving, yet at rest"
+                );
             }
         }
         (c, low, high)
@@ -1283,7 +1443,11 @@ mod tests {
                 (bin.bias - drifting_bias(bin.temperature_c)).amax() / DEGREE
             );
         }
-        assert!(worst < DRIFT_BIAS_TOLERANCE_RAD_S, "worst error {} °/s", worst / DEGREE);
+        assert!(
+            worst < DRIFT_BIAS_TOLERANCE_RAD_S,
+            "worst error {} °/s",
+            worst / DEGREE
+        );
     }
 
     #[test]
@@ -1296,21 +1460,37 @@ mod tests {
         sim_variable.dt_range_s = (0.0005, 0.002);
         let run_fixed = sim_fixed.run(&mut fixed, 20.0, still);
         let run_variable = sim_variable.run(&mut variable, 20.0, still);
-        let (a, b) = (run_fixed.first_rest_s.unwrap(), run_variable.first_rest_s.unwrap());
+        let (a, b) = (
+            run_fixed.first_rest_s.unwrap(),
+            run_variable.first_rest_s.unwrap(),
+        );
         std::println!("at rest after {a:.4} s (1 ms) and {b:.4} s (0.5–2 ms)");
         assert!(b >= 1.0 && (a - b).abs() <= REST_LATENCY_TOLERANCE_S);
         assert_eq!(run_variable.dropouts, 0);
         // Same bias learned.
-        assert_close(&fixed.bias(Some(25.0)), &variable.bias(Some(25.0)), LEARNED_BIAS_TOLERANCE_RAD_S);
-        assert_close(&variable.bias(Some(25.0)), &constant_bias(25.0), LEARNED_BIAS_TOLERANCE_RAD_S);
+        assert_close(
+            &fixed.bias(Some(25.0)),
+            &variable.bias(Some(25.0)),
+            LEARNED_BIAS_TOLERANCE_RAD_S,
+        );
+        assert_close(
+            &variable.bias(Some(25.0)),
+            &constant_bias(25.0),
+            LEARNED_BIAS_TOLERANCE_RAD_S,
+        );
         // Moving is still never rest.
         let mut c = calibration();
-        let run = sim_variable.run(&mut c, 20.0, |t| Vector3::y() * 30.0 * DEGREE * crate::math::sin(2.0 * t));
+        let run = sim_variable.run(&mut c, 20.0, |t| {
+            Vector3::y() * 30.0 * DEGREE * crate::math::sin(2.0 * t)
+        });
         assert_eq!(run.rest_samples, 0);
         // The warm-up session.
         let (c, low, high) = warm_up_session((0.0005, 0.002), 9);
         let worst = worst_error(&c, low, high);
-        std::println!("warm-up with 0.5–2 ms: worst error {:.4} °/s", worst / DEGREE);
+        std::println!(
+            "warm-up with 0.5–2 ms: worst error {:.4} °/s",
+            worst / DEGREE
+        );
         assert!(worst < DRIFT_BIAS_TOLERANCE_RAD_S);
     }
 
@@ -1319,7 +1499,12 @@ mod tests {
         // The table knows the bias at 20.5 °C; the device's bias has moved by 0.5 °/s.
         let mut c = calibration();
         let old = Vector3::new(0.2, 0.2, 0.2) * DEGREE;
-        c.set_bias_table(&[BiasBin { temperature_c: 20.5, bias: old, weight_s: 10.0 }]).unwrap();
+        c.set_bias_table(&[BiasBin {
+            temperature_c: 20.5,
+            bias: old,
+            weight_s: 10.0,
+        }])
+        .unwrap();
         fn moved(_t: f64) -> Vector3<f64> {
             Vector3::new(0.7, -0.3, 0.2) * DEGREE
         }
@@ -1361,7 +1546,10 @@ mod tests {
             largest_first_step = largest_first_step.max((now - previous).amax());
             previous = now;
         }
-        std::println!("from nothing: largest per-sample step {:.2e} °/s", largest_first_step / DEGREE);
+        std::println!(
+            "from nothing: largest per-sample step {:.2e} °/s",
+            largest_first_step / DEGREE
+        );
         assert!(largest_first_step <= 1.1 * prior_gain * moved(25.0).amax());
 
         // Filling a new bin does not move b(T) anywhere at that instant.
@@ -1371,7 +1559,10 @@ mod tests {
         assert!(c.observe(&gyro, &accel, Some(35.2), dt));
         assert_eq!(c.filled_bin_count(), 2);
         for (t, b) in grid.iter().zip(&before) {
-            assert!((c.bias(Some(*t)) - b).amax() <= 2.0 * gain * GYRO_NOISE_RAD_S, "jump at {t} °C");
+            assert!(
+                (c.bias(Some(*t)) - b).amax() <= 2.0 * gain * GYRO_NOISE_RAD_S,
+                "jump at {t} °C"
+            );
         }
     }
 
@@ -1383,8 +1574,14 @@ mod tests {
         let mut sim = Sim::new(11);
         sim.report_temperature = false;
         sim.run(&mut c, 30.0, still);
-        let learned = c.no_temperature_bias().expect("no-temperature estimate learned");
-        assert_close(&learned.bias, &constant_bias(0.0), LEARNED_BIAS_TOLERANCE_RAD_S);
+        let learned = c
+            .no_temperature_bias()
+            .expect("no-temperature estimate learned");
+        assert_close(
+            &learned.bias,
+            &constant_bias(0.0),
+            LEARNED_BIAS_TOLERANCE_RAD_S,
+        );
         assert!((learned.weight_s - 29.0).abs() < 0.01, "{learned:?}");
         assert_eq!(c.filled_bin_count(), 0);
         // An empty table falls back on it; a non-finite temperature is no temperature.
@@ -1393,11 +1590,23 @@ mod tests {
         // Without it, bias(None) is the table at the last temperature observed.
         c.set_no_temperature_bias(None).unwrap();
         c.set_bias_table(&[
-            BiasBin { temperature_c: 10.5, bias: Vector3::repeat(0.01), weight_s: 1.0 },
-            BiasBin { temperature_c: 20.5, bias: Vector3::repeat(0.03), weight_s: 1.0 },
+            BiasBin {
+                temperature_c: 10.5,
+                bias: Vector3::repeat(0.01),
+                weight_s: 1.0,
+            },
+            BiasBin {
+                temperature_c: 20.5,
+                bias: Vector3::repeat(0.03),
+                weight_s: 1.0,
+            },
         ])
         .unwrap();
-        assert_eq!(c.bias(None), Vector3::zeros(), "no temperature observed yet");
+        assert_eq!(
+            c.bias(None),
+            Vector3::zeros(),
+            "no temperature observed yet"
+        );
         c.reset_rest_detection();
         let (gyro, accel, dt) = sim.sample(&Vector3::zeros());
         assert!(!c.observe(&gyro, &accel, Some(15.5), dt));
@@ -1425,7 +1634,12 @@ mod tests {
         let snapshot = c.clone();
         let good = Vector3::new(0.0, 0.0, G);
         assert!(c.observe(&Vector3::new(f64::NAN, 0.0, 0.0), &good, Some(25.0), 0.001));
-        assert!(c.observe(&Vector3::zeros(), &Vector3::new(0.0, f64::INFINITY, 0.0), Some(25.0), 0.001));
+        assert!(c.observe(
+            &Vector3::zeros(),
+            &Vector3::new(0.0, f64::INFINITY, 0.0),
+            Some(25.0),
+            0.001
+        ));
         assert!(c.observe(&Vector3::zeros(), &good, Some(25.0), 0.0));
         assert!(c.observe(&Vector3::zeros(), &good, Some(25.0), -1.0));
         assert!(c.observe(&Vector3::zeros(), &good, Some(25.0), f64::NAN));
@@ -1462,14 +1676,30 @@ mod tests {
             other => panic!("unexpected {other:?}"),
         };
         let singular = Matrix3::new(1.0, 2.0, 3.0, 2.0, 4.0, 6.0, 0.0, 0.0, 1.0);
-        assert_eq!(field(c.set_scale(singular).unwrap_err()), "gyro_calibration.scale");
-        assert_eq!(field(c.set_scale(Matrix3::zeros()).unwrap_err()), "gyro_calibration.scale");
+        assert_eq!(
+            field(c.set_scale(singular).unwrap_err()),
+            "gyro_calibration.scale"
+        );
+        assert_eq!(
+            field(c.set_scale(Matrix3::zeros()).unwrap_err()),
+            "gyro_calibration.scale"
+        );
         let ill = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1e-3));
-        assert_eq!(field(c.set_scale(ill).unwrap_err()), "gyro_calibration.scale");
+        assert_eq!(
+            field(c.set_scale(ill).unwrap_err()),
+            "gyro_calibration.scale"
+        );
         let mut nan = Matrix3::identity();
         nan[(1, 2)] = f64::NAN;
-        assert_eq!(field(c.set_scale(nan).unwrap_err()), "gyro_calibration.scale");
-        assert_eq!(c.scale(), Matrix3::identity(), "a rejected K changed the calibration");
+        assert_eq!(
+            field(c.set_scale(nan).unwrap_err()),
+            "gyro_calibration.scale"
+        );
+        assert_eq!(
+            c.scale(),
+            Matrix3::identity(),
+            "a rejected K changed the calibration"
+        );
         let realistic = Matrix3::new(1.02, 0.01, -0.005, 0.003, 0.98, 0.02, -0.01, 0.004, 1.01);
         c.set_scale(realistic).unwrap();
         assert!((c.scale() * c.scale_inverse() - Matrix3::identity()).amax() < EXACT_TOLERANCE);
@@ -1479,24 +1709,110 @@ mod tests {
     fn invalid_params_name_the_field() {
         let d = GyroCalibrationParams::default;
         let cases: [(GyroCalibrationParams, &str); 14] = [
-            (GyroCalibrationParams { rest_window_s: 0.0, ..d() }, "gyro_calibration.rest_window_s"),
-            (GyroCalibrationParams { rest_window_s: f64::NAN, ..d() }, "gyro_calibration.rest_window_s"),
-            (GyroCalibrationParams { rest_filter_time_constant_s: -1.0, ..d() }, "gyro_calibration.rest_filter_time_constant_s"),
-            (GyroCalibrationParams { rest_filter_time_constant_s: 2.0, ..d() }, "gyro_calibration.rest_filter_time_constant_s"),
-            (GyroCalibrationParams { rest_gyro_threshold_rad_s: 0.0, ..d() }, "gyro_calibration.rest_gyro_threshold_rad_s"),
-            (GyroCalibrationParams { rest_accel_threshold_mps2: f64::INFINITY, ..d() }, "gyro_calibration.rest_accel_threshold_mps2"),
-            (GyroCalibrationParams { rest_tilt_threshold_rad: 2.0, ..d() }, "gyro_calibration.rest_tilt_threshold_rad"),
-            (GyroCalibrationParams { max_bias_rad_s: -0.1, ..d() }, "gyro_calibration.max_bias_rad_s"),
-            (GyroCalibrationParams { bias_time_constant_s: 0.0, ..d() }, "gyro_calibration.bias_time_constant_s"),
-            (GyroCalibrationParams { temperature_min_c: f64::NEG_INFINITY, ..d() }, "gyro_calibration.temperature_min_c"),
-            (GyroCalibrationParams { bin_width_c: 0.0, ..d() }, "gyro_calibration.bin_width_c"),
-            (GyroCalibrationParams { bin_width_c: 1e307, ..d() }, "gyro_calibration.bin_width_c"),
-            (GyroCalibrationParams { bin_count: 0, ..d() }, "gyro_calibration.bin_count"),
-            (GyroCalibrationParams { bin_count: MAX_BIN_COUNT + 1, ..d() }, "gyro_calibration.bin_count"),
+            (
+                GyroCalibrationParams {
+                    rest_window_s: 0.0,
+                    ..d()
+                },
+                "gyro_calibration.rest_window_s",
+            ),
+            (
+                GyroCalibrationParams {
+                    rest_window_s: f64::NAN,
+                    ..d()
+                },
+                "gyro_calibration.rest_window_s",
+            ),
+            (
+                GyroCalibrationParams {
+                    rest_filter_time_constant_s: -1.0,
+                    ..d()
+                },
+                "gyro_calibration.rest_filter_time_constant_s",
+            ),
+            (
+                GyroCalibrationParams {
+                    rest_filter_time_constant_s: 2.0,
+                    ..d()
+                },
+                "gyro_calibration.rest_filter_time_constant_s",
+            ),
+            (
+                GyroCalibrationParams {
+                    rest_gyro_threshold_rad_s: 0.0,
+                    ..d()
+                },
+                "gyro_calibration.rest_gyro_threshold_rad_s",
+            ),
+            (
+                GyroCalibrationParams {
+                    rest_accel_threshold_mps2: f64::INFINITY,
+                    ..d()
+                },
+                "gyro_calibration.rest_accel_threshold_mps2",
+            ),
+            (
+                GyroCalibrationParams {
+                    rest_tilt_threshold_rad: 2.0,
+                    ..d()
+                },
+                "gyro_calibration.rest_tilt_threshold_rad",
+            ),
+            (
+                GyroCalibrationParams {
+                    max_bias_rad_s: -0.1,
+                    ..d()
+                },
+                "gyro_calibration.max_bias_rad_s",
+            ),
+            (
+                GyroCalibrationParams {
+                    bias_time_constant_s: 0.0,
+                    ..d()
+                },
+                "gyro_calibration.bias_time_constant_s",
+            ),
+            (
+                GyroCalibrationParams {
+                    temperature_min_c: f64::NEG_INFINITY,
+                    ..d()
+                },
+                "gyro_calibration.temperature_min_c",
+            ),
+            (
+                GyroCalibrationParams {
+                    bin_width_c: 0.0,
+                    ..d()
+                },
+                "gyro_calibration.bin_width_c",
+            ),
+            (
+                GyroCalibrationParams {
+                    bin_width_c: 1e307,
+                    ..d()
+                },
+                "gyro_calibration.bin_width_c",
+            ),
+            (
+                GyroCalibrationParams {
+                    bin_count: 0,
+                    ..d()
+                },
+                "gyro_calibration.bin_count",
+            ),
+            (
+                GyroCalibrationParams {
+                    bin_count: MAX_BIN_COUNT + 1,
+                    ..d()
+                },
+                "gyro_calibration.bin_count",
+            ),
         ];
         for (params, expected) in cases {
             match GyroCalibration::new(params.clone()) {
-                Err(Error::InvalidParameter { field, .. }) => assert_eq!(field, expected, "{params:?}"),
+                Err(Error::InvalidParameter { field, .. }) => {
+                    assert_eq!(field, expected, "{params:?}")
+                }
                 other => panic!("{params:?}: {other:?}"),
             }
         }
@@ -1505,27 +1821,63 @@ mod tests {
     #[test]
     fn bias_table_setters_validate() {
         let mut c = calibration();
-        let ok = BiasBin { temperature_c: 20.0, bias: Vector3::repeat(0.001), weight_s: 1.0 };
+        let ok = BiasBin {
+            temperature_c: 20.0,
+            bias: Vector3::repeat(0.001),
+            weight_s: 1.0,
+        };
         let bad = [
-            BiasBin { temperature_c: 60.0, ..ok },
-            BiasBin { temperature_c: f64::NAN, ..ok },
-            BiasBin { bias: Vector3::new(f64::NAN, 0.0, 0.0), ..ok },
-            BiasBin { weight_s: 0.0, ..ok },
+            BiasBin {
+                temperature_c: 60.0,
+                ..ok
+            },
+            BiasBin {
+                temperature_c: f64::NAN,
+                ..ok
+            },
+            BiasBin {
+                bias: Vector3::new(f64::NAN, 0.0, 0.0),
+                ..ok
+            },
+            BiasBin {
+                weight_s: 0.0,
+                ..ok
+            },
         ];
         for bin in bad {
             assert!(matches!(
                 c.set_bias_table(&[ok, bin]),
-                Err(Error::InvalidParameter { field: "gyro_calibration.bias_table", .. })
+                Err(Error::InvalidParameter {
+                    field: "gyro_calibration.bias_table",
+                    ..
+                })
             ));
             assert!(c.set_bias_bin(bin).is_err());
         }
         // Two entries in one bin.
-        assert!(c.set_bias_table(&[ok, BiasBin { temperature_c: 20.9, ..ok }]).is_err());
-        assert_eq!(c.filled_bin_count(), 0, "a rejected table changed the calibration");
+        assert!(c
+            .set_bias_table(&[
+                ok,
+                BiasBin {
+                    temperature_c: 20.9,
+                    ..ok
+                }
+            ])
+            .is_err());
+        assert_eq!(
+            c.filled_bin_count(),
+            0,
+            "a rejected table changed the calibration"
+        );
         c.set_bias_table(&[ok]).unwrap();
         let bins: Vec<BiasBin> = c.bias_bins().collect();
         assert_eq!(bins, [ok]);
-        assert!(c.set_no_temperature_bias(Some(BiasEstimate { bias: Vector3::zeros(), weight_s: -1.0 })).is_err());
+        assert!(c
+            .set_no_temperature_bias(Some(BiasEstimate {
+                bias: Vector3::zeros(),
+                weight_s: -1.0
+            }))
+            .is_err());
     }
 
     #[cfg(feature = "alloc")]
@@ -1534,16 +1886,48 @@ mod tests {
         use std::string::String;
 
         fn awkward() -> GyroCalibration {
-            let params = GyroCalibrationParams { temperature_min_c: -12.3, bin_width_c: 0.7, bin_count: 100, ..Default::default() };
+            let params = GyroCalibrationParams {
+                temperature_min_c: -12.3,
+                bin_width_c: 0.7,
+                bin_count: 100,
+                ..Default::default()
+            };
             let mut c = GyroCalibration::new(params).unwrap();
-            c.set_scale(Matrix3::new(1.0 + 1e-9, 0.1 + 0.2, -1.0 / 3.0, 1e-300, 0.98, -0.0, 2.5e-17, 0.0, 1.0 / 0.9)).unwrap();
+            c.set_scale(Matrix3::new(
+                1.0 + 1e-9,
+                0.1 + 0.2,
+                -1.0 / 3.0,
+                1e-300,
+                0.98,
+                -0.0,
+                2.5e-17,
+                0.0,
+                1.0 / 0.9,
+            ))
+            .unwrap();
             c.set_bias_table(&[
-                BiasBin { temperature_c: -12.0, bias: Vector3::new(0.1 + 0.2, -1e-7, 1.0 / 7.0), weight_s: 1e-3 },
-                BiasBin { temperature_c: 25.0, bias: Vector3::new(core::f64::consts::PI / 180.0, 0.0, -5e-324), weight_s: 12345.678 },
-                BiasBin { temperature_c: 57.6, bias: Vector3::new(1e-20, 2.0, -3.0), weight_s: 0.1 },
+                BiasBin {
+                    temperature_c: -12.0,
+                    bias: Vector3::new(0.1 + 0.2, -1e-7, 1.0 / 7.0),
+                    weight_s: 1e-3,
+                },
+                BiasBin {
+                    temperature_c: 25.0,
+                    bias: Vector3::new(core::f64::consts::PI / 180.0, 0.0, -5e-324),
+                    weight_s: 12345.678,
+                },
+                BiasBin {
+                    temperature_c: 57.6,
+                    bias: Vector3::new(1e-20, 2.0, -3.0),
+                    weight_s: 0.1,
+                },
             ])
             .unwrap();
-            c.set_no_temperature_bias(Some(BiasEstimate { bias: Vector3::new(0.001, 0.002, 1.0 / 3.0), weight_s: 7.0 })).unwrap();
+            c.set_no_temperature_bias(Some(BiasEstimate {
+                bias: Vector3::new(0.001, 0.002, 1.0 / 3.0),
+                weight_s: 7.0,
+            }))
+            .unwrap();
             c
         }
 
@@ -1568,7 +1952,11 @@ mod tests {
             assert!(back.bias_bins().eq(learned.bias_bins()));
             assert_eq!(back.params(), learned.params());
             // With other rest parameters the layout comes from the text.
-            let params = GyroCalibrationParams { rest_window_s: 2.0, bin_count: 3, ..Default::default() };
+            let params = GyroCalibrationParams {
+                rest_window_s: 2.0,
+                bin_count: 3,
+                ..Default::default()
+            };
             let other = GyroCalibration::from_text_with_params(&text, params).unwrap();
             assert_eq!(other.params().rest_window_s, 2.0);
             assert_eq!(other.params().bin_count, 100);
@@ -1598,7 +1986,10 @@ mod tests {
                 expect_parse_error(&lines[..n].join("\n"), "truncated at a line");
             }
             for cut in 1..text.len() - 4 {
-                if text.is_char_boundary(cut) && !text[..cut].ends_with('\n') && !text[..cut].ends_with("end") {
+                if text.is_char_boundary(cut)
+                    && !text[..cut].ends_with('\n')
+                    && !text[..cut].ends_with("end")
+                {
                     let truncated = &text[..cut];
                     // Cutting a number short can leave a valid but different number; the
                     // missing `end` still makes it an error.
@@ -1607,26 +1998,68 @@ mod tests {
             }
             let replace = |from: &str, to: &str| text.replacen(from, to, 1);
             expect_parse_error("", "empty");
-            expect_parse_error(&replace("otolith-gyro-calibration 1", "otolith-mag-calibration 1"), "wrong header");
-            expect_parse_error(&replace("otolith-gyro-calibration 1", "otolith-gyro-calibration 2"), "wrong version");
-            expect_parse_error(&replace("otolith-gyro-calibration 1", "otolith-gyro-calibration"), "no version");
-            expect_parse_error(&replace("bin_count 100", "bin_count many"), "non-numeric count");
+            expect_parse_error(
+                &replace("otolith-gyro-calibration 1", "otolith-mag-calibration 1"),
+                "wrong header",
+            );
+            expect_parse_error(
+                &replace("otolith-gyro-calibration 1", "otolith-gyro-calibration 2"),
+                "wrong version",
+            );
+            expect_parse_error(
+                &replace("otolith-gyro-calibration 1", "otolith-gyro-calibration"),
+                "no version",
+            );
+            expect_parse_error(
+                &replace("bin_count 100", "bin_count many"),
+                "non-numeric count",
+            );
             expect_parse_error(&replace("bin_count 100", "bin_count -1"), "negative count");
-            expect_parse_error(&replace("bin_count 100", "bin_count 1000"), "count too large");
+            expect_parse_error(
+                &replace("bin_count 100", "bin_count 1000"),
+                "count too large",
+            );
             expect_parse_error(&replace("bin_width_c 0.7", "bin_width_c 0"), "zero width");
-            expect_parse_error(&replace("bin_width_c 0.7", "bin_width_c abc"), "non-numeric");
-            expect_parse_error(&replace("bin_width_c 0.7", "bin_width_c 0.7 0.8"), "too many values");
-            expect_parse_error(&replace("scale 1.000000001", "scale"), "too few scale values");
+            expect_parse_error(
+                &replace("bin_width_c 0.7", "bin_width_c abc"),
+                "non-numeric",
+            );
+            expect_parse_error(
+                &replace("bin_width_c 0.7", "bin_width_c 0.7 0.8"),
+                "too many values",
+            );
+            expect_parse_error(
+                &replace("scale 1.000000001", "scale"),
+                "too few scale values",
+            );
             expect_parse_error(&replace("scale 1.000000001", "scale NaN"), "NaN");
             expect_parse_error(&replace("scale 1.000000001", "scale inf"), "infinite");
-            expect_parse_error(&replace("scale 1.000000001", "scale 0"), "still invertible?");
-            expect_parse_error(&text.replace("temperature_min_c -12.3\nbin_width_c 0.7", "bin_width_c 0.7\ntemperature_min_c -12.3"), "out of order");
-            expect_parse_error(&replace("\nend", "\nbin 200 0 0 0 1\nend"), "bin outside the table");
-            expect_parse_error(&replace("\nend", "\nbin 25.1 0 0 0 1\nend"), "duplicate bin");
+            expect_parse_error(
+                &replace("scale 1.000000001", "scale 0"),
+                "still invertible?",
+            );
+            expect_parse_error(
+                &text.replace(
+                    "temperature_min_c -12.3\nbin_width_c 0.7",
+                    "bin_width_c 0.7\ntemperature_min_c -12.3",
+                ),
+                "out of order",
+            );
+            expect_parse_error(
+                &replace("\nend", "\nbin 200 0 0 0 1\nend"),
+                "bin outside the table",
+            );
+            expect_parse_error(
+                &replace("\nend", "\nbin 25.1 0 0 0 1\nend"),
+                "duplicate bin",
+            );
             expect_parse_error(&replace("\nend", "\nbin 0 0 0 0 0\nend"), "zero weight");
             expect_parse_error(&replace("\nend", "\nbin 0 0 0 0\nend"), "wrong count");
             expect_parse_error(&replace("\nend", "\nbin 0 0 0 NaN 1\nend"), "NaN bias");
-            expect_parse_error(&replace("\nend", "\nno_temperature 0 0 0 1\nend"), "no_temperature after bins");
+            expect_parse_error(
+                &replace("\nend", "\nno_temperature 0 0 0 1\nend"),
+                "no_temperature after bins",
+            );
             expect_parse_error(&replace("\nend", "\nbogus 1 2 3\nend"), "unknown line");
             expect_parse_error(&replace("\nend", "\nend\nbin 0 0 0 0 1"), "text after end");
             expect_parse_error(&replace("\nend", "\nend now"), "end with values");
@@ -1647,10 +2080,14 @@ mod tests {
                         1 => {
                             mutated.remove(i);
                         }
-                        _ => mutated.insert(i, alphabet[(rng.next_u64() as usize) % alphabet.len()]),
+                        _ => {
+                            mutated.insert(i, alphabet[(rng.next_u64() as usize) % alphabet.len()])
+                        }
                     }
                 }
-                let Ok(s) = core::str::from_utf8(&mutated) else { continue };
+                let Ok(s) = core::str::from_utf8(&mutated) else {
+                    continue;
+                };
                 match GyroCalibration::from_text(s) {
                     Ok(c) => {
                         // Whatever was accepted is valid and reads back exactly.

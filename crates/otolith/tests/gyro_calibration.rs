@@ -31,7 +31,13 @@ fn true_bias(temperature_c: f64) -> Vector3<f64> {
 }
 
 /// Feeds `seconds` of a still, level device at 1 kHz through the scale matrix `k`.
-fn feed_still(calibration: &mut GyroCalibration, k: &Matrix3<f64>, temperature_c: f64, seconds: f64, noise: &mut Noise) {
+fn feed_still(
+    calibration: &mut GyroCalibration,
+    k: &Matrix3<f64>,
+    temperature_c: f64,
+    seconds: f64,
+    noise: &mut Noise,
+) {
     let samples = (seconds * 1000.0) as usize;
     for _ in 0..samples {
         // At rest ω = 0, so the reading is b(T) + noise whatever K is.
@@ -79,7 +85,11 @@ fn a_factory_table_is_used_until_learning_refines_it() {
     let mut calibration = GyroCalibration::new(GyroCalibrationParams::default()).unwrap();
     let factory: Vec<BiasBin> = [0.0, 20.0, 40.0]
         .iter()
-        .map(|&t| BiasBin { temperature_c: t, bias: true_bias(t), weight_s: 60.0 })
+        .map(|&t| BiasBin {
+            temperature_c: t,
+            bias: true_bias(t),
+            weight_s: 60.0,
+        })
         .collect();
     calibration.set_bias_table(&factory).unwrap();
     // Linear truth, linear interpolation: exact between the factory points.
@@ -94,17 +104,29 @@ fn a_factory_table_is_used_until_learning_refines_it() {
 
 #[test]
 fn errors_are_typed() {
-    let too_many = GyroCalibrationParams { bin_count: MAX_BIN_COUNT + 1, ..Default::default() };
+    let too_many = GyroCalibrationParams {
+        bin_count: MAX_BIN_COUNT + 1,
+        ..Default::default()
+    };
     assert!(matches!(
         GyroCalibration::new(too_many),
-        Err(Error::InvalidParameter { field: "gyro_calibration.bin_count", .. })
+        Err(Error::InvalidParameter {
+            field: "gyro_calibration.bin_count",
+            ..
+        })
     ));
     let mut calibration = GyroCalibration::new(GyroCalibrationParams::default()).unwrap();
     assert!(matches!(
         calibration.set_scale(Matrix3::zeros()),
-        Err(Error::InvalidParameter { field: "gyro_calibration.scale", .. })
+        Err(Error::InvalidParameter {
+            field: "gyro_calibration.scale",
+            ..
+        })
     ));
-    assert!(matches!(GyroCalibration::from_text("hello"), Err(Error::Parse { .. })));
+    assert!(matches!(
+        GyroCalibration::from_text("hello"),
+        Err(Error::Parse { .. })
+    ));
 }
 
 proptest! {
