@@ -3,8 +3,12 @@
 A seeded 60 s seated session from the simulator (1000 Hz, DK1-class sensor errors,
 magnetometer at 220 Hz with hard and soft iron) is tracked three ways:
 
-* ``gyro_only`` — dead reckoning with the factory gyro calibration only (no bias
-  learning, no tilt or yaw correction);
+* ``gyro_only`` — dead reckoning with the factory gyro calibration only (the simulated
+  scale and cross-axis matrix K is given, as a factory calibration would; the residual
+  bias and its temperature drift are not; likewise the accelerometer offset), no bias learning, no tilt or yaw correction;
+  the simulated factory magnetometer calibration (hard and soft iron) is given too: a
+  seated head does not look in enough directions for the in-use calibration to accept a
+  fit (it stays on and would refine it);
 * ``tilt`` — plus bias learning at rest and tilt correction from the accelerometer;
 * ``tilt_yaw`` — plus in-use magnetometer calibration and yaw correction.
 
@@ -38,6 +42,9 @@ def run_demo(seed: int = 1, duration_s: float = 60.0, preset: str = "default") -
     runs = {}
     series = {"t_s": session["t_s"]}
     for name, params in RUNS.items():
+        params = {**params, "gyro_scale": session["gyro_scale"],
+                  "accel_offset_mps2": session["accel_offset"],
+                  "initial_mag_calibration": session["mag_calibration"]}
         result = track(session["gyro"], session["accel"], session["mag"], t_s=session["t_s"],
                        temperature_c=session["temperature_c"], params=params)
         _, heading, inclination = error_angles(result["quaternions"], session["truth_quaternions"])

@@ -2,7 +2,7 @@
 
 use crate::to_python_error;
 use otolith::gyro_integration::IntegrationMethod;
-use otolith::Params;
+use otolith::{Matrix3, Params};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -47,6 +47,19 @@ macro_rules! all_fields {
             dip_tolerance_rad, magnitude_tolerance, min_horizontal_field_ut,
             reference_timeout_s, max_rate_for_reference_rad_s, max_mag_interval_s,
         ]);
+        let gyro_calibration = nested!($mode, $dict, "gyro_calibration", $py);
+        fields!(gyro_calibration, $params.gyro_calibration, "gyro_calibration.", $mode, [
+            rest_window_s, rest_filter_time_constant_s, rest_gyro_threshold_rad_s,
+            rest_accel_threshold_mps2, rest_tilt_threshold_rad, max_bias_rad_s,
+            bias_time_constant_s, bias_prior_weight_s, temperature_min_c, bin_width_c, bin_count,
+        ]);
+        let mag_calibration = nested!($mode, $dict, "mag_calibration", $py);
+        fields!(mag_calibration, $params.mag_calibration, "mag_calibration.", $mode, [
+            capacity, min_points, min_separation_ut, max_rms_residual_fraction, min_coverage,
+            max_offset_uncertainty_fraction, min_field_ut, max_field_ut, max_axis_ratio,
+            refit_interval, min_improvement_fraction, uncertainty_improvement_ratio,
+            mismatch_window_readings, use_ellipsoid,
+        ]);
     }};
 }
 
@@ -71,7 +84,8 @@ const TOP_LEVEL: &[&str] = &[
     "motion_bias_time_constant_s", "max_motion_bias_rad_s", "max_rate_for_motion_bias_rad_s",
     "motion_bias_from_yaw",
     "auto_mag_calibration", "max_dt_s", "gyro_range_rad_s", "accel_range_mps2",
-    "mag_range_ut", "heading_alignment_window_s", "tilt", "yaw",
+    "mag_range_ut", "heading_alignment_window_s", "tilt", "yaw", "gyro_calibration", "gyro_scale",
+    "mag_calibration", "initial_mag_calibration", "accel_offset_mps2",
 ];
 
 /// `Params` from a nested dict; unknown keys are an error naming them.
@@ -95,6 +109,33 @@ pub(crate) fn params_from_dict(py: Python<'_>, dict: Option<&Bound<'_, PyDict>>)
         };
     }
     all_fields!(read, dict, params, py);
+    if let Some(offset) = dict.get_item("accel_offset_mps2")? {
+        let offset: [f64; 3] = offset
+            .extract()
+            .map_err(|_| PyValueError::new_err("parameter `accel_offset_mps2` must be 3 numbers"))?;
+        params.accel_offset_mps2 = offset.into();
+    }
+    if let Some(scale) = dict.get_item("gyro_scale")? {
+        if !scale.is_none() {
+            let rows: [[f64; 3]; 3] = scale
+                .extract()
+                .map_err(|_| PyValueError::new_err("parameter `gyro_scale` must be a 3x3 matrix (rows) or None"))?;
+            params.gyro_scale = Some(Matrix3::from_fn(|i, j| rows[i][j]));
+        }
+    }
+    if let Some(calibration) = dict.get_item("initial_mag_calibration")? {
+        if !calibration.is_none() {
+            let (offset, rows): ([f64; 3], [[f64; 3]; 3]) = calibration.extract().map_err(|_| {
+                PyValueError::new_err(
+                    "parameter `initial_mag_calibration` must be (offset [3] µT, soft_iron 3x3 rows) or None",
+                )
+            })?;
+            params.initial_mag_calibration = Some(otolith::mag_calibration::MagCalibration {
+                offset: offset.into(),
+                soft_iron: Matrix3::from_fn(|i, j| rows[i][j]),
+            });
+        }
+    }
     params.validate().map_err(to_python_error)?;
     Ok(params)
 }
@@ -123,6 +164,14 @@ pub(crate) fn params_to_dict<'py>(py: Python<'py>, params: &Params) -> PyResult<
     };
     dict.set_item("integration", method)?;
     all_fields!(write, dict, params, py);
+    let scale = params.gyro_scale.map(|k| [0, 1, 2].map(|i| [k[(i, 0)], k[(i, 1)], k[(i, 2)]]));
+    dict.set_item("gyro_scale", scale)?;
+    dict.set_item("accel_offset_mps2", <[f64; 3]>::from(params.accel_offset_mps2))?;
+    let mag = params.initial_mag_calibration.map(|c| {
+        let s = c.soft_iron;
+        (<[f64; 3]>::from(c.offset), [0, 1, 2].map(|i| [s[(i, 0)], s[(i, 1)], s[(i, 2)]]))
+    });
+    dict.set_item("initial_mag_calibration", mag)?;
     Ok(dict)
 }
 

@@ -65,6 +65,18 @@ pub(crate) fn simulate<'py>(
     let n = samples.len();
     let dict = PyDict::new(py);
     dict.set_item("rate_hz", config.rate_hz)?;
+    let k = recording.gyro_scale;
+    dict.set_item("gyro_scale", [0, 1, 2].map(|i| [k[(i, 0)], k[(i, 1)], k[(i, 2)]]))?;
+    dict.set_item("accel_offset", <[f64; 3]>::from(recording.accel_offset))?;
+    // The calibration that undoes m̃ = S Rᵀ B + h: corrected = S⁻¹ (m̃ − h).
+    let soft_iron_inverse = recording.mag_soft_iron.try_inverse().unwrap_or_else(otolith::Matrix3::identity);
+    dict.set_item(
+        "mag_calibration",
+        (
+            <[f64; 3]>::from(recording.mag_hard_iron),
+            [0, 1, 2].map(|i| [soft_iron_inverse[(i, 0)], soft_iron_inverse[(i, 1)], soft_iron_inverse[(i, 2)]]),
+        ),
+    )?;
     dict.set_item("t_s", Array1::from_iter(samples.iter().map(|s| s.t_s)).into_pyarray(py))?;
     dict.set_item("gyro", rows(n, |i| samples[i].gyro.into()).into_pyarray(py))?;
     dict.set_item("accel", rows(n, |i| samples[i].accel.into()).into_pyarray(py))?;

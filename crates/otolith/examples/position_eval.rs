@@ -10,6 +10,11 @@
 //! * `DURATION_S` — session length, s (default 60);
 //! * `--truth` — feed the position models the true orientation and rate instead of the
 //!   tracker's estimate (isolates the position model);
+//! * `--lean DEG,PERIOD_S` — sessions whose torso leans by up to `DEG` degrees forward
+//!   (half sideways) with a typical period `PERIOD_S` (default: the simulator's slow 3°,
+//!   25 s lean);
+//! * `--ideal` — ideal sensors (no noise, offsets, bias or quantisation);
+//! * `--every S` — also print each seed's error trace every `S` seconds;
 //! * `--set FIELD=VALUE` — override a `PositionParams` field (e.g.
 //!   `--set velocity_decay_time_constant_s=1.0`; `inf` disables a time constant).
 //!
@@ -20,7 +25,7 @@
 mod position_support;
 
 use otolith::kinematics::{PositionMethod, PositionParams};
-use position_support::{run_all, session, OrientationSource};
+use position_support::{run_all, session_with, OrientationSource};
 
 fn parse_seeds(text: &str) -> Vec<u64> {
     let mut seeds = Vec::new();
@@ -47,6 +52,8 @@ fn set_field(params: &mut PositionParams, assignment: &str) {
         "velocity_decay_time_constant_s" => &mut params.velocity_decay_time_constant_s,
         "torso_return_time_constant_s" => &mut params.torso_return_time_constant_s,
         "accel_bias_time_constant_s" => &mut params.accel_bias_time_constant_s,
+        "accel_offset_time_constant_s" => &mut params.accel_offset_time_constant_s,
+        "radial_velocity_time_constant_s" => &mut params.radial_velocity_time_constant_s,
         "gravity_mps2" => &mut params.gravity_mps2,
         other => panic!("unknown PositionParams field `{other}`"),
     };
@@ -57,10 +64,20 @@ fn main() {
     let mut positional = Vec::new();
     let mut source = OrientationSource::Tracker;
     let mut model = PositionParams::default();
+    let mut lean: Option<(f64, f64)> = None;
+    let mut ideal_sensors = false;
+    let mut every_s: Option<f64> = None;
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "--truth" => source = OrientationSource::Truth,
+            "--ideal" => ideal_sensors = true,
+            "--every" => every_s = Some(args.next().expect("--every S").parse().expect("seconds")),
+            "--lean" => {
+                let text = args.next().expect("--lean DEG,PERIOD_S");
+                let (deg, period) = text.split_once(',').expect("--lean DEG,PERIOD_S");
+                lean = Some((deg.parse().expect("degrees"), period.parse().expect("seconds")));
+            }
             "--set" => set_field(&mut model, &args.next().expect("--set FIELD=VALUE")),
             _ => positional.push(arg),
         }
@@ -79,6 +96,12 @@ fn main() {
             OrientationSource::Truth => "true",
         }
     );
+    if let Some((deg, period_s)) = lean {
+        println!("torso lean up to {deg}° forward, {:.1}° sideways, period ~{period_s} s", 0.5 * deg);
+    }
+    if ideal_sensors {
+        println!("ideal sensors");
+    }
     println!("{model:?}");
     println!(
         "{:>6} {:>10} {:>12} {:>12} {:>10} {:>10}",
@@ -92,8 +115,18 @@ fn main() {
     let mut worst = [[0.0_f64; 4]; 3];
     let mut mean = [[0.0_f64; 4]; 3];
     for &seed in &seeds {
-        let recording = session(seed, duration_s);
-        for (index, trace) in run_all(&recording, model, source).iter().enumerate() {
+        let recording = session_with(seed, duration_s, lean, ideal_sensors);
+        let traces = run_all(&recording, model, source);
+        if let Some(every_s) = every_s {
+            println!("{:>8} {:>12} {:>12} {:>12}", "t_s", "neck", "torso", "integrate");
+            let mut t = 0.0;
+            while t <= duration_s + 1e-9 {
+                let e: Vec<f64> = traces.iter().map(|trace| trace.error_at(t)).collect();
+                println!("{t:>8.2} {:>12.4} {:>12.4} {:>12.4}", e[0], e[1], e[2]);
+                t += every_s;
+            }
+        }
+        for (index, trace) in traces.iter().enumerate() {
             let row = [trace.error_at(early_s), trace.error_at(duration_s), trace.rms(), trace.max()];
             println!(
                 "{seed:>6} {:>10} {:>12.4} {:>12.4} {:>10.4} {:>10.4}",

@@ -94,12 +94,14 @@
 //! ```
 //!
 //! The lines must come in this order. `T` is the node's temperature, °C, and selects its
-//! bin; biases are rad/s, weights seconds (> 0). Empty lines and lines
-//! starting with `#` are ignored. Anything else — a missing or repeated line, a wrong
+//! bin; biases are rad/s, weights seconds (> 0). Empty lines and lines starting with `#`
+//! are ignored. Anything else — a missing or repeated line, a wrong
 //! count of values, a value that is not a finite number, a bin outside the table or given
 //! twice, a singular `K`, text after `end` — is an [`Error::Parse`]; reading never panics.
+//! Reading ([`GyroCalibration::from_text`]) and writing into any [`core::fmt::Write`]
+//! ([`GyroCalibration::write_text`]) work without `alloc`; `to_text` needs it.
 
-use crate::error::{require_non_negative, require_positive};
+use crate::error::require_positive;
 use crate::math::{gain_from_time_constant, sqrt};
 use crate::sample::is_finite3;
 use crate::Error;
@@ -134,9 +136,9 @@ pub struct GyroCalibrationParams {
     /// most `rest_window_s`. Default 0.2.
     pub rest_filter_time_constant_s: f64,
     /// Largest RMS spread of the gyro around its short-term mean (three axes together), and
-    /// largest fitted change of the gyro over one `rest_window_s` at rest, rad/s. Per-axis white noise σ gives a spread
-    /// of about √3 σ; a head held still by a person shows 0.5–1 °/s of tremor. Default
-    /// 1 °/s = 0.017 453 rad/s.
+    /// largest fitted change of the gyro over one `rest_window_s` at rest, rad/s. Per-axis
+    /// white noise σ gives a spread of about √3 σ; a head held still by a person shows
+    /// 0.5–1 °/s of tremor. Default 1 °/s = 0.017 453 rad/s.
     pub rest_gyro_threshold_rad_s: f64,
     /// Largest RMS spread of the accelerometer around its short-term mean (three axes
     /// together), m/s². Default 0.2.
@@ -212,7 +214,7 @@ impl GyroCalibrationParams {
                 reason: "must be < pi/2",
             });
         }
-        require_non_negative("gyro_calibration.max_bias_rad_s", self.max_bias_rad_s)?;
+        require_positive("gyro_calibration.max_bias_rad_s", self.max_bias_rad_s)?;
         require_positive(
             "gyro_calibration.bias_time_constant_s",
             self.bias_time_constant_s,
@@ -528,7 +530,8 @@ impl GyroCalibration {
         self.scale_inverse * (raw_gyro - self.bias(temperature_c))
     }
 
-    /// Feeds rest detection and the bias table with one finite, unsaturated sample; returns whether the device is at rest now.
+    /// Feeds rest detection and the bias table with one finite, unsaturated sample; returns
+    /// whether the device is at rest now.
     ///
     /// `raw_gyro` in rad/s, `accel` in m/s², `temperature_c` in °C (a non-finite value counts
     /// as `None`), `dt_s` the time since the previous sample, s. While at rest the bias for

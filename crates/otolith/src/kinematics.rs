@@ -129,6 +129,11 @@ pub struct PositionParams {
     /// Time constant `τ_β` of the learned world-frame acceleration bias, s; > 0,
     /// `INFINITY` for no bias learning (the paper's plain method). Default 2.0.
     pub accel_bias_time_constant_s: f64,
+    /// Time constant `τ_o` of the learned sensor-frame accelerometer offset `ô`, s; > 0,
+    /// `INFINITY` for no offset learning. Default 10.0.
+    pub accel_offset_time_constant_s: f64,
+    /// Radial velocity time constant, s.
+    pub radial_velocity_time_constant_s: f64,
     /// Gravity subtracted from the rotated accelerometer reading, m/s². Finite and > 0.
     /// Default 9.80665.
     pub gravity_mps2: f64,
@@ -144,6 +149,8 @@ impl Default for PositionParams {
             velocity_decay_time_constant_s: 0.5,
             torso_return_time_constant_s: 2.0,
             accel_bias_time_constant_s: 2.0,
+            accel_offset_time_constant_s: 10.0,
+            radial_velocity_time_constant_s: 1e-9,
             gravity_mps2: STANDARD_GRAVITY,
         }
     }
@@ -179,6 +186,7 @@ impl PositionParams {
         require_time_constant("position_model.velocity_decay_time_constant_s", self.velocity_decay_time_constant_s)?;
         require_time_constant("position_model.torso_return_time_constant_s", self.torso_return_time_constant_s)?;
         require_time_constant("position_model.accel_bias_time_constant_s", self.accel_bias_time_constant_s)?;
+        require_time_constant("position_model.accel_offset_time_constant_s", self.accel_offset_time_constant_s)?;
         require_positive("position_model.gravity_mps2", self.gravity_mps2)
     }
 
@@ -215,6 +223,8 @@ pub fn torso_rate_least_norm(r1: &Vector3<f64>, b: &Vector3<f64>) -> (Vector3<f6
     (rate, rate.cross(r1))
 }
 
+const TRANSPORT: bool = false;
+
 /// Per-sample gains `1 − e^{−Δt/τ}` for the last Δt, cached so that a constant rate costs
 /// no `exp` per sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -226,6 +236,10 @@ struct Gains {
     torso_return: f64,
     /// Bias learning gain `1 − e^{−Δt/τ_β}`.
     bias: f64,
+    /// Offset learning gain `1 − e^{−Δt/τ_o}`.
+    offset: f64,
+    /// Radial velocity keep factor.
+    radial_keep: f64,
 }
 
 impl Gains {
@@ -235,6 +249,8 @@ impl Gains {
             velocity_keep: 1.0 - math::gain_from_time_constant(dt_s, params.velocity_decay_time_constant_s),
             torso_return: math::gain_from_time_constant(dt_s, params.torso_return_time_constant_s),
             bias: math::gain_from_time_constant(dt_s, params.accel_bias_time_constant_s),
+            offset: math::gain_from_time_constant(dt_s, params.accel_offset_time_constant_s),
+            radial_keep: 1.0 - math::gain_from_time_constant(dt_s, params.radial_velocity_time_constant_s),
         }
     }
 }
@@ -254,6 +270,8 @@ pub struct PositionEstimator {
     torso_rate: Vector3<f64>,
     /// Learned world-frame acceleration bias `β`, m/s².
     accel_bias: Vector3<f64>,
+    /// Learned sensor-frame accelerometer offset `ô`, m/s².
+    accel_offset: Vector3<f64>,
     /// Head-link velocity `ω × r` of the previous sample, m/s (for `d(ω × r)/dt`).
     previous_head_velocity: Option<Vector3<f64>>,
     /// Whether a first sample has set the starting state.
@@ -273,6 +291,7 @@ impl PositionEstimator {
             torso_direction: UP,
             torso_rate: Vector3::zeros(),
             accel_bias: Vector3::zeros(),
+            accel_offset: Vector3::zeros(),
             previous_head_velocity: None,
             started: false,
             gains: Gains::new(&params, 0.0),
@@ -320,7 +339,11 @@ impl PositionEstimator {
             PositionMethod::Integrate => self.integrate(q, accel, dt),
             PositionMethod::Torso => self.torso(q, &rate, accel, dt),
         }
-        if !(finite3(&self.position) && finite3(&self.velocity) && finite3(&self.accel_bias)) {
+        let finite = finite3(&self.position)
+            && finite3(&self.velocity)
+            && finite3(&self.accel_bias)
+            && finite3(&self.accel_offset);
+        if !finite {
             self.reset();
             self.position = neck_position(q, &neck);
         }
@@ -367,17 +390,22 @@ impl PositionEstimator {
         if let Some(a) = accel {
             let linear = self.linear_acceleration(q, a);
             if let Some(previous) = self.previous_head_velocity {
-                // What the torso would have to do: ã_l − d(ω × r)/dt.
+                // What the torso would have to do, ã_l − d(ω × r)/dt, is read as error:
+                // a sensor-frame offset plus a world-frame bias.
                 let torso_acceleration = linear - (head_velocity - previous) / dt;
-                self.accel_bias += (torso_acceleration - self.accel_bias) * gains.bias;
+                let residual = torso_acceleration - q * self.accel_offset - self.accel_bias;
+                self.accel_offset += q.inverse_transform_vector(&residual) * gains.offset;
+                self.accel_bias += residual * gains.bias;
             }
-            self.velocity += (linear - self.accel_bias) * dt;
+            self.velocity += (linear - q * self.accel_offset - self.accel_bias) * dt;
         }
         self.previous_head_velocity = Some(head_velocity);
 
         // Eq. 15–16: project onto what the two links can produce.
         let torso_link = self.torso_direction * length;
-        let (torso_rate, _) = torso_rate_least_norm(&torso_link, &(self.velocity - head_velocity));
+        let residual_velocity = self.velocity - head_velocity;
+        let (torso_rate, tangential) = torso_rate_least_norm(&torso_link, &residual_velocity);
+        let radial = (residual_velocity - tangential) * gains.radial_keep;
         let torso_rate = torso_rate * gains.velocity_keep;
 
         // Turn the torso (world-frame rate: left multiplication), then pull it toward upright.
@@ -394,7 +422,10 @@ impl PositionEstimator {
         }
         self.torso_direction = direction;
         self.torso_rate = (direction * length).cross(&torso_velocity) / (length * length);
-        self.velocity = torso_velocity + head_velocity;
+        self.velocity = if TRANSPORT { torso_velocity + radial + head_velocity } else {
+            let keep = if outward.is_some() { torso_velocity } else { tangential * gains.velocity_keep };
+            keep + radial + head_velocity
+        };
         self.position = direction * length + head_link - self.params.torso_vector() - neck;
     }
 
@@ -446,6 +477,7 @@ impl PositionEstimator {
         self.torso_direction = UP;
         self.torso_rate = Vector3::zeros();
         self.accel_bias = Vector3::zeros();
+        self.accel_offset = Vector3::zeros();
         self.previous_head_velocity = None;
         self.started = false;
     }

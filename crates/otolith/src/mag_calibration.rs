@@ -25,10 +25,11 @@
 //!
 //! ## Fits
 //! * [`fit_ellipsoid`] — least squares over many readings ("spin the Rift in many
-//!   directions"): the general quadric `a x² + b y² + c z² + 2d xy + 2e xz + 2f yz + 2g x +
-//!   2h y + 2i z = 1` is fitted to centred and scaled points through accumulated 9×9 normal
-//!   equations ([`EllipsoidAccumulator`]); `h = −A⁻¹ g`, and `S` is the symmetric square root
-//!   of the normalised shape matrix.
+//!   directions … a least-squares fit of an ellipsoid to the raw data"): the general quadric
+//!   `xᵀ A x + 2 gᵀ x = 1` (nine coefficients: the six of the symmetric `A`, the three of
+//!   `g`) is fitted to centred and scaled points through accumulated 9×9 normal equations
+//!   ([`EllipsoidAccumulator`]). Then `h = −A⁻¹ g`, `(m̃ − h)ᵀ M (m̃ − h) = 1` with
+//!   `M = A / (1 + hᵀ A h)`, and `S = F M^½` (symmetric square root).
 //! * [`sphere_through_four`] — the unique sphere through four well-separated readings; it
 //!   gives only `h` (`S = I`), which "often works well … if the eccentricity due to soft iron
 //!   bias is small".
@@ -38,14 +39,17 @@
 //!
 //! Fits never return a wrong answer silently: coplanar, collinear, repeated or non-finite
 //! points, and quadrics that are not (reasonably shaped) ellipsoids, give
-//! [`Error::Degenerate`]. Quality (residual, coverage) is reported in [`EllipsoidFit`] and
-//! judged by the caller or the auto-calibrator.
+//! [`Error::Degenerate`]. A fit to a small cap of directions can fit its points well and
+//! still be far off; its quality measures say so — RMS residual, [`direction_coverage`] and
+//! the estimated offset uncertainty in [`EllipsoidFit`] — and the caller or the
+//! auto-calibrator judges them.
 //!
 //! Nothing here allocates: points are taken as slices and kept in fixed-size arrays.
 
 use crate::error::{require_non_negative, require_positive};
 use crate::math;
 use crate::Error;
+use core::cmp::Ordering;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// Points an ellipsoid fit needs at least: the quadric has nine parameters.
@@ -486,7 +490,8 @@ impl EllipsoidAccumulator {
             });
         }
         // Geometric-mean radius G = (μ₁μ₂μ₃)^(−1/6); S = G M^½ has det S = 1.
-        let geometric_radius = math::exp(-(math::ln(mu[0]) + math::ln(mu[1]) + math::ln(mu[2])) / 6.0);
+        let geometric_radius =
+            math::exp(-(math::ln(mu[0]) + math::ln(mu[1]) + math::ln(mu[2])) / 6.0);
         let roots = Vector3::new(
             geometric_radius * math::sqrt(mu[0]),
             geometric_radius * math::sqrt(mu[1]),
@@ -509,10 +514,8 @@ impl EllipsoidAccumulator {
             self.scale_ut / math::sqrt(mu[2]),
         ];
         radii.sort_unstable_by(|a, b| a.total_cmp(b));
-        let calibration = MagCalibration {
-            offset: self.reference + self.scale_ut * center_scaled,
-            soft_iron,
-        };
+        let calibration =
+            MagCalibration { offset: self.reference + self.scale_ut * center_scaled, soft_iron };
         let field_strength_ut = self.scale_ut * geometric_radius;
         if !(calibration.is_valid() && field_strength_ut.is_finite()) {
             return Err(not_ellipsoid);
@@ -668,7 +671,7 @@ pub fn sphere_through_four(points: &[Vector3<f64>; 4]) -> Result<SphereFit, Erro
     ];
     let system = Matrix3::from_rows(&[q[0].transpose(), q[1].transpose(), q[2].transpose()]);
     let normalized_volume = system.determinant().abs();
-    if !(normalized_volume >= FOUR_POINT_MIN_NORMALIZED_VOLUME) {
+    if !at_least(normalized_volume, FOUR_POINT_MIN_NORMALIZED_VOLUME) {
         return Err(Error::Degenerate { reason: "four points are (nearly) coplanar" });
     }
     let rhs = 0.5 * Vector3::new(q[0].norm_squared(), q[1].norm_squared(), q[2].norm_squared());
@@ -697,12 +700,13 @@ pub fn sphere_through_four(points: &[Vector3<f64>; 4]) -> Result<SphereFit, Erro
 // ---------------------------------------------------------------------------------------
 
 /// Parameters of [`AutoMagCalibrator`]. Field paths in errors are `mag_calibration.<name>`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct AutoMagCalibrationParams {
     /// Points kept for fitting, at most [`MAX_CAPACITY`]. Default 64.
     pub capacity: usize,
-    /// Kept points needed before a fit is attempted; at least 9 for the ellipsoid fit, 4
-    /// for the sphere. Default 24.
+    /// Kept points needed before a fit is attempted; at least 10 for the ellipsoid fit (with
+    /// 9 its offset uncertainty is unknown and it could never be accepted), 4 for the
+    /// sphere. Default 24.
     pub min_points: usize,
     /// µT. A reading is kept only if it is farther than this from every kept point; when
     /// the set is full it replaces the most crowded kept point if that improves the spread.
@@ -784,11 +788,11 @@ impl AutoMagCalibrationParams {
                 reason: "must be in 1..=MAX_CAPACITY (64)",
             });
         }
-        let fewest = if self.use_ellipsoid { ELLIPSOID_MIN_POINTS } else { 4 };
+        let fewest = if self.use_ellipsoid { ELLIPSOID_MIN_POINTS + 1 } else { 4 };
         if self.min_points < fewest {
             return Err(Error::InvalidParameter {
                 field: "mag_calibration.min_points",
-                reason: "must be at least 9 for the ellipsoid fit, 4 for the sphere",
+                reason: "must be at least 10 for the ellipsoid fit, 4 for the sphere",
             });
         }
         if self.min_points > self.capacity {
@@ -868,9 +872,9 @@ impl AutoMagCalibrationParams {
 ///   `[min_field_ut, max_field_ut]`, its axis ratio at most `max_axis_ratio`, its relative
 ///   RMS residual at most `max_rms_residual_fraction`, its coverage at least
 ///   `min_coverage` and its relative offset uncertainty at most
-///   `max_offset_uncertainty_fraction`; otherwise it is **rejected** and counted. When only the residual test
-///   fails, the kept point with the largest residual is discarded (so that outliers, e.g.
-///   from a passing magnet, do not block later fits).
+///   `max_offset_uncertainty_fraction`; otherwise it is **rejected** and counted. When the
+///   residual test fails, the kept point with the largest residual is discarded (so that
+///   outliers, e.g. from a passing magnet, do not block later fits).
 /// * **Publication.** An accepted fit becomes the calibration in use, and
 ///   [`AutoMagCalibrator::observe`] returns it, when there is none yet; when the current
 ///   calibration's relative RMS residual on the kept points exceeds the new fit's by more
@@ -878,8 +882,8 @@ impl AutoMagCalibrationParams {
 ///   or when the new fit's offset uncertainty is below `uncertainty_improvement_ratio` times
 ///   that of the fit in use with a residual on the kept points no worse (more and better
 ///   spread data). Refits that are merely as good publish nothing, so once calibrated the
-///   output is quiet: each publication by the second rule needs a halving (at the default)
-///   of the uncertainty, which the fixed number of kept points bounds.
+///   output is quiet: each publication by the uncertainty rule needs a halving (at the
+///   default) of the uncertainty, which the fixed number of kept points bounds.
 /// * **Data change.** The running fraction (time constant `mismatch_window_readings`) of
 ///   readings whose corrected magnitude is off `F` by more than
 ///   `max_rms_residual_fraction · F` under the calibration in use is kept; when it exceeds
@@ -954,7 +958,7 @@ impl AutoMagCalibrator {
 
     /// Forgets everything: kept points, calibration in use, fits and counters.
     pub fn reset(&mut self) {
-        *self = Self::fresh(self.params);
+        *self = Self::fresh(self.params.clone());
     }
 
     /// Starts from a known calibration (e.g. a saved one) whose corrected field strength is
@@ -1078,7 +1082,7 @@ impl AutoMagCalibrator {
         }
         let field = self.current_field_strength_ut;
         let deviation = (calibration.correct(raw_mag).norm() - field) / field;
-        let disagrees = !(deviation.abs() <= self.params.max_rms_residual_fraction);
+        let disagrees = !at_most(deviation.abs(), self.params.max_rms_residual_fraction);
         let gain = 1.0 / self.params.mismatch_window_readings as f64;
         let indicator = if disagrees { 1.0 } else { 0.0 };
         self.mismatch_fraction += gain * (indicator - self.mismatch_fraction);
@@ -1216,28 +1220,28 @@ impl AutoMagCalibrator {
                 limit: p.max_field_ut,
             });
         }
-        if !(fit.axis_ratio() <= p.max_axis_ratio) {
+        if !at_most(fit.axis_ratio(), p.max_axis_ratio) {
             return Some(Error::PoorFit {
                 reason: "ellipsoid axis ratio",
                 value: fit.axis_ratio(),
                 limit: p.max_axis_ratio,
             });
         }
-        if !(fit.relative_rms_residual() <= p.max_rms_residual_fraction) {
+        if !at_most(fit.relative_rms_residual(), p.max_rms_residual_fraction) {
             return Some(Error::PoorFit {
                 reason: "relative RMS residual",
                 value: fit.relative_rms_residual(),
                 limit: p.max_rms_residual_fraction,
             });
         }
-        if !(fit.coverage >= p.min_coverage) {
+        if !at_least(fit.coverage, p.min_coverage) {
             return Some(Error::PoorFit {
                 reason: "direction coverage",
                 value: fit.coverage,
                 limit: p.min_coverage,
             });
         }
-        if !(fit.relative_offset_uncertainty() <= p.max_offset_uncertainty_fraction) {
+        if !at_most(fit.relative_offset_uncertainty(), p.max_offset_uncertainty_fraction) {
             return Some(Error::PoorFit {
                 reason: "relative offset uncertainty",
                 value: fit.relative_offset_uncertainty(),
@@ -1261,7 +1265,7 @@ impl AutoMagCalibrator {
         self.last_fit = Some(fit);
         if let Some(failure) = self.quality_failure(&fit) {
             let residual_failed = fit.calibration.is_valid()
-                && !(fit.relative_rms_residual() <= self.params.max_rms_residual_fraction);
+                && !at_most(fit.relative_rms_residual(), self.params.max_rms_residual_fraction);
             if residual_failed {
                 self.discard_worst(&fit);
             }
@@ -1331,6 +1335,16 @@ fn best_separated_four(points: &[Vector3<f64>]) -> Result<[Vector3<f64>; 4], Err
     let normal = axis.cross(&(points[third] - points[first]));
     let fourth = argmax(points, |p| (p - points[first]).dot(&normal).abs());
     Ok([points[first], points[second], points[third], points[fourth]])
+}
+
+/// `value ≤ limit`, false when either is NaN.
+fn at_most(value: f64, limit: f64) -> bool {
+    matches!(value.partial_cmp(&limit), Some(Ordering::Less | Ordering::Equal))
+}
+
+/// `value ≥ limit`, false when either is NaN.
+fn at_least(value: f64, limit: f64) -> bool {
+    matches!(value.partial_cmp(&limit), Some(Ordering::Greater | Ordering::Equal))
 }
 
 /// Index of the point maximising `score`.
@@ -1405,7 +1419,8 @@ mod tests {
         };
         assert!(!singular.is_valid());
         // Invertibility is scale invariant: a tiny but well-conditioned S is valid.
-        let tiny = MagCalibration { offset: Vector3::zeros(), soft_iron: Matrix3::identity() * 1e-6 };
+        let tiny =
+            MagCalibration { offset: Vector3::zeros(), soft_iron: Matrix3::identity() * 1e-6 };
         assert!(tiny.is_valid());
     }
 
@@ -1547,8 +1562,9 @@ mod tests {
         });
         assert!(matches!(fit_ellipsoid(&circle), Err(Error::Degenerate { .. })));
         // A plane filled with points.
-        let plane: [Vector3<f64>; 25] =
-            core::array::from_fn(|k| Vector3::new((k % 5) as f64 * 10.0, (k / 5) as f64 * 7.0, 1.0));
+        let plane: [Vector3<f64>; 25] = core::array::from_fn(|k| {
+            Vector3::new((k % 5) as f64 * 10.0, (k / 5) as f64 * 7.0, 1.0)
+        });
         assert!(matches!(fit_ellipsoid(&plane), Err(Error::Degenerate { .. })));
         // Collinear.
         let line: [Vector3<f64>; 12] =
@@ -1602,7 +1618,11 @@ mod tests {
             accumulator.remove(p).unwrap();
         }
         let again = accumulator.solve().unwrap();
-        assert!(close(&again.calibration.offset, &reference.calibration.offset, ROUNDING_TOLERANCE));
+        assert!(close(
+            &again.calibration.offset,
+            &reference.calibration.offset,
+            ROUNDING_TOLERANCE
+        ));
         assert!((again.field_strength_ut - 50.0).abs() < ROUNDING_TOLERANCE);
         assert!(accumulator.add(&Vector3::new(f64::NAN, 0.0, 0.0)).is_err());
         assert_eq!(accumulator.count(), n);
@@ -1631,14 +1651,8 @@ mod tests {
     fn coverage_cells_and_spread() {
         let identity = MagCalibration::identity();
         // The six axis directions: six cells of 24, isotropic scatter.
-        let axes = [
-            Vector3::x(),
-            -Vector3::x(),
-            Vector3::y(),
-            -Vector3::y(),
-            Vector3::z(),
-            -Vector3::z(),
-        ];
+        let axes =
+            [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y(), Vector3::z(), -Vector3::z()];
         assert!((direction_coverage(&identity, &axes) - 6.0 / 24.0).abs() < EXACT_TOLERANCE);
         // Directions in one plane: no spread out of it.
         let planar = [Vector3::x(), Vector3::y(), -Vector3::x(), -Vector3::y()];
@@ -1671,9 +1685,18 @@ mod tests {
             other => panic!("expected InvalidParameter, got {other:?}"),
         };
         let d = defaults;
-        assert_eq!(field_of(AutoMagCalibrationParams { capacity: 65, ..d }), "mag_calibration.capacity");
-        assert_eq!(field_of(AutoMagCalibrationParams { capacity: 0, ..d }), "mag_calibration.capacity");
-        assert_eq!(field_of(AutoMagCalibrationParams { min_points: 8, ..d }), "mag_calibration.min_points");
+        assert_eq!(
+            field_of(AutoMagCalibrationParams { capacity: 65, ..d }),
+            "mag_calibration.capacity"
+        );
+        assert_eq!(
+            field_of(AutoMagCalibrationParams { capacity: 0, ..d }),
+            "mag_calibration.capacity"
+        );
+        assert_eq!(
+            field_of(AutoMagCalibrationParams { min_points: 9, ..d }),
+            "mag_calibration.min_points"
+        );
         assert_eq!(
             field_of(AutoMagCalibrationParams { capacity: 20, ..d }),
             "mag_calibration.min_points"
@@ -1731,8 +1754,9 @@ mod tests {
 
     #[test]
     fn kept_points_stay_separated_and_nearest_distances_consistent() {
-        let params = AutoMagCalibrationParams { capacity: 16, min_points: 9, ..Default::default() };
-        let mut calibrator = AutoMagCalibrator::new(params).unwrap();
+        let params =
+            AutoMagCalibrationParams { capacity: 16, min_points: 10, ..Default::default() };
+        let mut calibrator = AutoMagCalibrator::new(params.clone()).unwrap();
         // A deterministic spiral over a sphere of radius 40, many more readings than room.
         for k in 0..2000 {
             let t = k as f64 * 0.01;
@@ -1772,7 +1796,8 @@ mod tests {
 
     #[test]
     fn four_point_selection_picks_a_spread_tetrahedron() {
-        let (points, n) = ellipsoid_grid(Vector3::new(1.0, 2.0, 3.0), Vector3::new(30.0, 30.0, 30.0));
+        let (points, n) =
+            ellipsoid_grid(Vector3::new(1.0, 2.0, 3.0), Vector3::new(30.0, 30.0, 30.0));
         let chosen = best_separated_four(&points[..n]).unwrap();
         let sphere = sphere_through_four(&chosen).unwrap();
         assert!(close(&sphere.center, &Vector3::new(1.0, 2.0, 3.0), EXACT_TOLERANCE));

@@ -16,7 +16,20 @@ macro_rules! unary {
     )*};
 }
 
-unary!(sqrt, sin, cos, tan, acos, asin, atan, exp, ln);
+unary!(sqrt, sin, cos, tan, acos, asin, atan, exp);
+
+/// The natural logarithm for f64, with or without `std` (libm calls it `log`).
+#[inline(always)]
+pub fn ln(x: f64) -> f64 {
+    #[cfg(feature = "std")]
+    {
+        x.ln()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::log(x)
+    }
+}
 
 /// `atan2(y, x)` for f64, with or without `std`.
 #[inline(always)]

@@ -1,26 +1,1035 @@
-//! STUB — being written by a helper. API contract only.
-#![allow(missing_docs, unused_variables)]
-use crate::Error;
-use nalgebra::{UnitQuaternion, Vector3};
+//! Predictive tracking (paper sec. VII): where the head will be `h` seconds from now.
+//!
+//! # Model
+//! The orientation is `q(t) = world_from_sensor`; the gyro gives the sensor-frame angular
+//! velocity ω (rad/s), which integrates by right multiplication, `q̇ = ½ q ⊗ ω`. A prediction
+//! for the horizon `h` (s) assumes a rate profile `ω(τ)`, `0 ≤ τ ≤ h`, and returns
+//! `q(t + h) = q(t) ⊗ Δ(h)` with `Δ` the exact solution of `Δ̇ = ½ Δ ⊗ ω(τ)` for that profile,
+//! computed by sub-steps of the coning-corrected rule (see [`integrate_rate_profile`]).
+//!
+//! The methods ([`PredictionMethod`]) differ in the profile:
+//! * `None` — no prediction (the paper's method 1): `Δ = 1`.
+//! * `ConstantRate` — method 2: `ω(τ) = ω̂`, so `Δ = exp(ω̂ h)`.
+//! * `ConstantAcceleration` — method 3: `ω(τ) = ω̂ + α̂ τ`; to third order this is the
+//!   Magnus expansion `φ = ω̂h + ½α̂h² + (1/12)(ω̂h)×(α̂h²)`, the sub-steps make it exact
+//!   to rounding for large angles too.
+//! * `Adaptive` — this module's own method (not in the paper), described below.
+//!
+//! # Estimating ω̂ and α̂ (Savitzky–Golay)
+//! The current rate ω̂ (rad/s) and angular acceleration α̂ (rad/s²) come from a causal
+//! Savitzky–Golay filter: a least-squares polynomial of order `p ≤ 3` fitted, per axis, to
+//! the rates `(t_j, ω_j)` of the samples whose age `t_now − t_j` is below the window `W`
+//! (s), evaluated (value and first derivative) at the newest time. The normal equations are
+//! formed for the actual sample times, so a variable sample rate is handled exactly. With
+//! fewer than `p + 1` samples the order is lowered. At most [`HISTORY_CAPACITY`] samples are
+//! kept (a fixed ring buffer: no allocation per sample).
+//!
+//! # Shortening the horizon for slow rotations
+//! Noise in ω̂ and α̂ makes the predicted view shake when the head is nearly still. As in the
+//! paper, the horizon can be shortened for slow rotations: with `slow_rate_rad_s = r_s > 0`,
+//! the horizon used is `h · s(|ω̂|/r_s)` with the smooth ramp `s(x) = 3x² − 2x³` for
+//! `x < 1` and `1` above. Off (`r_s = 0`) by default, since it costs accuracy.
+//!
+//! # The adaptive method
+//! Three ideas, each measured on recorded and simulated head motion
+//! (`examples/prediction_eval.rs`):
+//!
+//! 1. **Heads decelerate.** Extrapolating the current acceleration over 50–100 ms
+//!    overshoots: the acceleration of a head (or a hand) reverses within a few tens of
+//!    milliseconds. The adaptive profile lets the acceleration decay,
+//!    `α(τ) = α̂ e^{−τ/T}`, i.e. `ω(τ) = ω̂ + α̂ T (1 − e^{−τ/T})`, whose integral is
+//!    `ω̂ τ + α̂ G(τ)`, `G(τ) = T (τ − T(1 − e^{−τ/T}))` (→ `τ²/2` as `T → ∞`). The time
+//!    constant `T` (s) is the correlation time of the measured acceleration, estimated
+//!    online from its autocorrelation at the lag `L = damping_lag_s`: with exponentially
+//!    averaged moments `S₀ = ⟨α·α⟩`, `S₁ = ⟨α(t)·α(t − L)⟩` (time constant
+//!    `damping_time_constant_s`), `ρ = (S₁ + F² e^{−L/T₀}) / (S₀ + F²)` and
+//!    `T = −L / ln ρ`, clamped to `[damping_min_s, damping_max_s]`. The prior `T₀ =
+//!    damping_prior_s` with weight `F = damping_accel_floor_rad_s2` keeps `T` sensible
+//!    while the head is still (tremor alone would make `T` very short just before a move).
+//! 2. **The best smoothing window depends on noise and motion.** Several experts fit
+//!    quadratics over windows spaced geometrically between `adaptive_window_min_s` and
+//!    `adaptive_window_max_s` ([`ADAPTIVE_WINDOWS`] of them). Each expert's prediction
+//!    for the horizon `h_s = score_horizon_s` is scored against what then happens (the
+//!    rotation integrated from the gyro over the same interval): an exponential average
+//!    (time constant `score_time_constant_s`) of its angular error. The expert with the
+//!    lowest score predicts. Smooth, noisy 1000 Hz head motion picks long windows; fast,
+//!    clean hand motion picks short ones.
+//! 3. **A learned linear predictor.** One more expert predicts the rotation vector over
+//!    the horizon as a linear combination `φ = Σ c_k x_k` of the features
+//!    `x = (ω̂_s h, α̂_s G(h), ω̂_l h, α̂_l G(h))` of a short (`s`, the second shortest)
+//!    and the longest (`l`) window. The dimensionless gains `c` are learned online, per
+//!    anchor horizon in [`LEARNED_HORIZONS_S`], by exponentially weighted least squares
+//!    (time constant `learn_time_constant_s`) on the realised rotations, with a ridge
+//!    penalty `μ |c − c₀|²` toward the physical model `c₀ = (1, 1, 0, 0)` (damped constant
+//!    acceleration from the short window), `μ = learn_ridge · tr(R)/4`. Gains for other
+//!    horizons are interpolated linearly between anchors (held beyond the ends). The
+//!    gains act on the first-order part; the prediction is integrated on SO(3) from the
+//!    equivalent profile `ω_e + α_e T(1 − e^{−τ/T})`, `ω_e = c₁ω̂_s + c₃ω̂_l`,
+//!    `α_e = c₂α̂_s + c₄α̂_l`, so that coning is accounted for.
+//!
+//! Everything is causal and uses fixed-size buffers; `observe` costs O(samples in the
+//! longest window) and `predict` O(1) plus the sub-steps of the integration.
+//!
+//! # Inputs and failure modes
+//! [`Predictor::observe`] takes the calibrated sensor-frame rate of a good sample with its
+//! time; a sample with a non-finite value or a time not after the previous one is ignored,
+//! and a gap longer than `max_gap_s` clears the history. [`Predictor::predict`] rejects a
+//! negative or non-finite horizon (`Error::InvalidParameter { field: "horizon_s", .. }`),
+//! flags a horizon above [`LONG_HORIZON_S`] as `long_horizon`, and always returns a unit
+//! quaternion: with no sample observed yet it returns the current orientation.
 
+use crate::error::{require_non_negative, require_positive};
+use crate::gyro_integration;
+use crate::{math, Error};
+use nalgebra::{Matrix4, UnitQuaternion, Vector3, Vector4};
+
+/// Samples kept for the fits and the online scoring/learning (a fixed ring buffer).
+/// Windows and learned horizons longer than this many samples are truncated to it.
+pub const HISTORY_CAPACITY: usize = 128;
+/// Number of Savitzky–Golay window experts of the adaptive method.
+pub const ADAPTIVE_WINDOWS: usize = 5;
+/// Number of experts of the adaptive method: the window experts and the learned one.
+pub const ADAPTIVE_EXPERTS: usize = ADAPTIVE_WINDOWS + 1;
+/// Anchor horizons, s, at which the learned expert's gains are fitted.
+pub const LEARNED_HORIZONS_S: [f64; 4] = [0.02, 0.04, 0.07, 0.1];
+/// A horizon above this (s) is allowed but flagged as `long_horizon`.
+pub const LONG_HORIZON_S: f64 = 1.0;
+/// Largest polynomial order of the Savitzky–Golay fits.
+pub const MAX_ORDER: usize = 3;
+
+const ANCHORS: usize = LEARNED_HORIZONS_S.len();
+const FEATURES: usize = 4;
+/// Index of the short window whose fit feeds the learned expert and the damping estimate.
+const SHORT_WINDOW: usize = 1;
+/// Index of the long window whose fit feeds the learned expert.
+const LONG_WINDOW: usize = ADAPTIVE_WINDOWS - 1;
+/// Expert used until the scores say otherwise (the middle window).
+const DEFAULT_EXPERT: usize = ADAPTIVE_WINDOWS / 2;
+/// Largest rotation of one sub-step of [`integrate_rate_profile`], rad.
+const SUB_STEP_ANGLE_RAD: f64 = 0.02;
+/// Most sub-steps of one prediction.
+const MAX_SUB_STEPS: usize = 256;
+/// Below this `τ/T` the damped-profile functions use their series.
+const DAMPING_SERIES_BELOW: f64 = 1e-4;
+
+/// How the future orientation is predicted (sec. VII).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum PredictionMethod { None, ConstantRate, ConstantAcceleration, #[default] Adaptive }
+pub enum PredictionMethod {
+    /// The paper's method 1: the current orientation.
+    None,
+    /// The paper's method 2: the current (smoothed) rate held over the horizon.
+    ConstantRate,
+    /// The paper's method 3: rate changing linearly with the estimated acceleration.
+    ConstantAcceleration,
+    /// This module's method: damped acceleration, online-scored smoothing windows and an
+    /// online-learned linear expert (see the module documentation). The default.
+    #[default]
+    Adaptive,
+}
+
+impl PredictionMethod {
+    /// Every method, in the paper's order, the adaptive one last.
+    pub const ALL: [PredictionMethod; 4] = [
+        PredictionMethod::None,
+        PredictionMethod::ConstantRate,
+        PredictionMethod::ConstantAcceleration,
+        PredictionMethod::Adaptive,
+    ];
+
+    /// The snake-case name (`"none"`, `"constant_rate"`, `"constant_acceleration"`,
+    /// `"adaptive"`), as used by the bindings.
+    pub fn name(self) -> &'static str {
+        match self {
+            PredictionMethod::None => "none",
+            PredictionMethod::ConstantRate => "constant_rate",
+            PredictionMethod::ConstantAcceleration => "constant_acceleration",
+            PredictionMethod::Adaptive => "adaptive",
+        }
+    }
+
+    /// The method named `name` (see [`PredictionMethod::name`]).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.name() == name)
+    }
+}
+
+/// Parameters of the predictor. Times in s, rates in rad/s, accelerations in rad/s².
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PredictionParams { pub method: PredictionMethod }
-impl Default for PredictionParams { fn default() -> Self { Self { method: PredictionMethod::default() } } }
-impl PredictionParams { pub fn validate(&self) -> Result<(), Error> { Ok(()) } }
+pub struct PredictionParams {
+    /// Method used by [`Predictor::predict`]. Default [`PredictionMethod::Adaptive`].
+    pub method: PredictionMethod,
+    /// Savitzky–Golay window of `ConstantRate` and `ConstantAcceleration`, s. Default 0.02.
+    pub window_s: f64,
+    /// Polynomial order of that fit, 0…3 (`ConstantAcceleration` needs ≥ 1 for a non-zero
+    /// acceleration). Default 2.
+    pub order: usize,
+    /// Below this rate the horizon is shortened by a smooth ramp, rad/s; 0 turns it off.
+    /// Default 0 (off).
+    pub slow_rate_rad_s: f64,
+    /// A gap between samples longer than this clears the history, s. Default 0.1.
+    pub max_gap_s: f64,
+    /// Shortest window of the adaptive method's experts, s. Default 0.01.
+    pub adaptive_window_min_s: f64,
+    /// Longest window of the adaptive method's experts, s (≥ the shortest). Default 0.05.
+    pub adaptive_window_max_s: f64,
+    /// Horizon at which the experts are scored, s. Default 0.02.
+    pub score_horizon_s: f64,
+    /// Time constant of the experts' error averages, s. Default 0.5.
+    pub score_time_constant_s: f64,
+    /// Lag of the acceleration autocorrelation that sets the damping time, s. Default 0.02.
+    pub damping_lag_s: f64,
+    /// Time constant of the autocorrelation averages, s. Default 2.
+    pub damping_time_constant_s: f64,
+    /// Prior damping time, used while the head is still, s. Default 0.3.
+    pub damping_prior_s: f64,
+    /// Weight of the prior: the acceleration level at which data and prior count equally,
+    /// rad/s². Default 8 (≈ 460 °/s²).
+    pub damping_accel_floor_rad_s2: f64,
+    /// Shortest damping time, s. Default 0.01.
+    pub damping_min_s: f64,
+    /// Longest damping time, s. Default 2.
+    pub damping_max_s: f64,
+    /// Time constant of the learned expert's least-squares averages, s. Default 5.
+    pub learn_time_constant_s: f64,
+    /// Relative ridge weight pulling the learned gains toward the physical model
+    /// (dimensionless, ≥ 0). Default 0.01.
+    pub learn_ridge: f64,
+}
+
+impl Default for PredictionParams {
+    fn default() -> Self {
+        Self {
+            method: PredictionMethod::default(),
+            window_s: 0.02,
+            order: 2,
+            slow_rate_rad_s: 0.0,
+            max_gap_s: 0.1,
+            adaptive_window_min_s: 0.01,
+            adaptive_window_max_s: 0.05,
+            score_horizon_s: 0.02,
+            score_time_constant_s: 0.5,
+            damping_lag_s: 0.02,
+            damping_time_constant_s: 2.0,
+            damping_prior_s: 0.3,
+            damping_accel_floor_rad_s2: 8.0,
+            damping_min_s: 0.01,
+            damping_max_s: 2.0,
+            learn_time_constant_s: 5.0,
+            learn_ridge: 0.01,
+        }
+    }
+}
+
+impl PredictionParams {
+    /// Checks every field; the error names the first bad one (`prediction.<field>`).
+    pub fn validate(&self) -> Result<(), Error> {
+        require_positive("prediction.window_s", self.window_s)?;
+        if self.order > MAX_ORDER {
+            return Err(Error::InvalidParameter { field: "prediction.order", reason: "must be 0, 1, 2 or 3" });
+        }
+        require_non_negative("prediction.slow_rate_rad_s", self.slow_rate_rad_s)?;
+        require_positive("prediction.max_gap_s", self.max_gap_s)?;
+        require_positive("prediction.adaptive_window_min_s", self.adaptive_window_min_s)?;
+        require_positive("prediction.adaptive_window_max_s", self.adaptive_window_max_s)?;
+        if self.adaptive_window_max_s < self.adaptive_window_min_s {
+            return Err(Error::InvalidParameter {
+                field: "prediction.adaptive_window_max_s",
+                reason: "must be >= adaptive_window_min_s",
+            });
+        }
+        require_positive("prediction.score_horizon_s", self.score_horizon_s)?;
+        require_positive("prediction.score_time_constant_s", self.score_time_constant_s)?;
+        require_positive("prediction.damping_lag_s", self.damping_lag_s)?;
+        require_positive("prediction.damping_time_constant_s", self.damping_time_constant_s)?;
+        require_positive("prediction.damping_prior_s", self.damping_prior_s)?;
+        require_non_negative("prediction.damping_accel_floor_rad_s2", self.damping_accel_floor_rad_s2)?;
+        require_positive("prediction.damping_min_s", self.damping_min_s)?;
+        require_positive("prediction.damping_max_s", self.damping_max_s)?;
+        if self.damping_max_s < self.damping_min_s {
+            return Err(Error::InvalidParameter {
+                field: "prediction.damping_max_s",
+                reason: "must be >= damping_min_s",
+            });
+        }
+        require_positive("prediction.learn_time_constant_s", self.learn_time_constant_s)?;
+        require_non_negative("prediction.learn_ridge", self.learn_ridge)
+    }
+
+    /// The windows of the adaptive method's experts, s: geometric from
+    /// `adaptive_window_min_s` to `adaptive_window_max_s`.
+    pub fn adaptive_windows_s(&self) -> [f64; ADAPTIVE_WINDOWS] {
+        let mut windows = [self.adaptive_window_min_s; ADAPTIVE_WINDOWS];
+        let ratio = self.adaptive_window_max_s / self.adaptive_window_min_s;
+        for (k, window) in windows.iter_mut().enumerate() {
+            let fraction = k as f64 / (ADAPTIVE_WINDOWS - 1) as f64;
+            *window = self.adaptive_window_min_s * math::exp(fraction * math::ln(ratio));
+        }
+        windows
+    }
+}
+
+/// A predicted orientation.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Prediction { pub world_from_sensor: UnitQuaternion<f64>, pub horizon_s: f64, pub long_horizon: bool }
+pub struct Prediction {
+    /// Predicted `world_from_sensor` at the end of the horizon (unit quaternion).
+    pub world_from_sensor: UnitQuaternion<f64>,
+    /// The horizon asked for, s (before any shortening for slow rotations).
+    pub horizon_s: f64,
+    /// True when the horizon is above [`LONG_HORIZON_S`]: allowed, but far beyond what
+    /// motion prediction can do.
+    pub long_horizon: bool,
+}
+
+/// The rate profile a method assumes over the horizon:
+/// `ω(τ) = rate + acceleration · g(τ)` with `g(τ) = T(1 − e^{−τ/T})`, or `g(τ) = τ` when
+/// `damping_s` is `None` (constant acceleration).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MotionEstimate {
+    /// Current angular velocity, rad/s, sensor frame.
+    pub rate: Vector3<f64>,
+    /// Current angular acceleration, rad/s², sensor frame.
+    pub acceleration: Vector3<f64>,
+    /// Decay time of the acceleration, s; `None` for no decay.
+    pub damping_s: Option<f64>,
+}
+
+impl MotionEstimate {
+    /// The rate `ω(τ)` of the profile `τ` seconds ahead, rad/s.
+    pub fn rate_at(&self, tau_s: f64) -> Vector3<f64> {
+        self.rate + self.acceleration * damped_g(tau_s, self.damping_s)
+    }
+
+    /// The first-order rotation vector `∫₀^τ ω = rate τ + acceleration G(τ)`, rad.
+    pub fn integral(&self, tau_s: f64) -> Vector3<f64> {
+        self.rate * tau_s + self.acceleration * damped_big_g(tau_s, self.damping_s)
+    }
+
+    /// The rotation vector over `h` s with the leading coning term,
+    /// `∫ω + (1/6)(ω̂h) × (α̂ G(h))` (exact to third order for constant acceleration).
+    fn rotation_vector_approx(&self, h: f64) -> Vector3<f64> {
+        let first = self.rate * h;
+        let second = self.acceleration * damped_big_g(h, self.damping_s);
+        first + second + first.cross(&second) / 6.0
+    }
+}
+
+/// `g(τ) = T(1 − e^{−τ/T})` (s), `τ` for `T = None`.
+fn damped_g(tau: f64, damping_s: Option<f64>) -> f64 {
+    match damping_s {
+        None => tau,
+        Some(t) => {
+            let x = tau / t;
+            if x < DAMPING_SERIES_BELOW {
+                tau * (1.0 - 0.5 * x + x * x / 6.0)
+            } else {
+                t * (1.0 - math::exp(-x))
+            }
+        }
+    }
+}
+
+/// `G(τ) = ∫₀^τ g = T(τ − T(1 − e^{−τ/T}))` (s²), `τ²/2` for `T = None`.
+fn damped_big_g(tau: f64, damping_s: Option<f64>) -> f64 {
+    match damping_s {
+        None => 0.5 * tau * tau,
+        Some(t) => {
+            let x = tau / t;
+            if x < DAMPING_SERIES_BELOW {
+                0.5 * tau * tau * (1.0 - x / 3.0 + x * x / 12.0)
+            } else {
+                t * (tau - t * (1.0 - math::exp(-x)))
+            }
+        }
+    }
+}
+
+/// `ceil(x)` for `x ≥ 0` without `std`, saturated at `usize::MAX`.
+fn ceil_usize(x: f64) -> usize {
+    if !(x > 0.0) {
+        return 0;
+    }
+    if x >= usize::MAX as f64 {
+        return usize::MAX;
+    }
+    let n = x as usize;
+    if (n as f64) < x {
+        n + 1
+    } else {
+        n
+    }
+}
+
+/// The rotation `Δ(h)` over `h` seconds of the rate profile `estimate`: the solution of
+/// `Δ̇ = ½ Δ ⊗ ω(τ)`, `Δ(0) = 1`, by sub-steps `[τ_a, τ_b]` each contributing
+/// `exp(∫_{τ_a}^{τ_b} ω + (1/12)(ω(τ_a)δ) × (ω(τ_b)δ))` (`δ = τ_b − τ_a`, the coning-corrected
+/// rule, exact to third order per step for a linearly changing rate). The step count grows
+/// with the swept angle (at most 0.02 rad per step, 256 steps at most).
+pub fn integrate_rate_profile(estimate: &MotionEstimate, horizon_s: f64) -> UnitQuaternion<f64> {
+    if !(horizon_s > 0.0) {
+        return UnitQuaternion::identity();
+    }
+    let end_rate = estimate.rate_at(horizon_s);
+    let swept = (estimate.rate.norm() + end_rate.norm() + estimate.acceleration.norm() * horizon_s) * horizon_s;
+    let steps = ceil_usize(swept / SUB_STEP_ANGLE_RAD).clamp(1, MAX_SUB_STEPS);
+    let step_s = horizon_s / steps as f64;
+    let mut delta = UnitQuaternion::identity();
+    let mut tau_a = 0.0;
+    let mut rate_a = estimate.rate;
+    let mut integral_a = Vector3::zeros();
+    for k in 1..=steps {
+        let tau_b = if k == steps { horizon_s } else { k as f64 * step_s };
+        let rate_b = estimate.rate_at(tau_b);
+        let integral_b = estimate.integral(tau_b);
+        let dt = tau_b - tau_a;
+        let phi = (integral_b - integral_a) + (rate_a * dt).cross(&(rate_b * dt)) / 12.0;
+        delta = UnitQuaternion::new_normalize(delta.into_inner() * gyro_integration::exp(&phi).into_inner());
+        tau_a = tau_b;
+        rate_a = rate_b;
+        integral_a = integral_b;
+    }
+    delta
+}
+
+/// Causal least-squares polynomial fit (Savitzky–Golay for the actual sample times):
+/// value and first derivative at `t_now` of the order-`order` polynomial fitted to the
+/// `(t_j, ω_j)` with `t_now − t_j < window_s`, newest first in `samples`.
+fn fit_polynomial<'a, I>(samples: I, t_now: f64, window_s: f64, order: usize) -> (Vector3<f64>, Vector3<f64>, usize)
+where
+    I: Iterator<Item = (f64, &'a Vector3<f64>)>,
+{
+    // u = (t_j − t_now)/window ∈ (−1, 0]: conditions the normal equations.
+    let mut moments = [0.0; 2 * MAX_ORDER + 1];
+    let mut rhs = [[0.0; 3]; MAX_ORDER + 1];
+    let mut count = 0usize;
+    for (t, rate) in samples {
+        let age = t_now - t;
+        if age >= window_s && count > 0 {
+            break;
+        }
+        let u = -age / window_s;
+        let mut power = 1.0;
+        for m in moments.iter_mut() {
+            *m += power;
+            power *= u;
+        }
+        let mut power = 1.0;
+        for row in rhs.iter_mut() {
+            for axis in 0..3 {
+                row[axis] += power * rate[axis];
+            }
+            power *= u;
+        }
+        count += 1;
+    }
+    if count == 0 {
+        return (Vector3::zeros(), Vector3::zeros(), 0);
+    }
+    let mut order = order.min(count - 1);
+    loop {
+        if let Some(coefficients) = solve_normal_equations(&moments, &rhs, order) {
+            let value = Vector3::new(coefficients[0][0], coefficients[0][1], coefficients[0][2]);
+            let slope = if order >= 1 {
+                Vector3::new(coefficients[1][0], coefficients[1][1], coefficients[1][2]) / window_s
+            } else {
+                Vector3::zeros()
+            };
+            return (value, slope, count);
+        }
+        if order == 0 {
+            return (Vector3::zeros(), Vector3::zeros(), count);
+        }
+        order -= 1;
+    }
+}
+
+/// Solves the `(order+1)²` normal equations `Σ u^{i+j} c_j = Σ u^i ω` for the three axes
+/// by Gaussian elimination with partial pivoting; `None` when (nearly) singular.
+fn solve_normal_equations(
+    moments: &[f64; 2 * MAX_ORDER + 1],
+    rhs: &[[f64; 3]; MAX_ORDER + 1],
+    order: usize,
+) -> Option<[[f64; 3]; MAX_ORDER + 1]> {
+    let n = order + 1;
+    let mut a = [[0.0; MAX_ORDER + 1]; MAX_ORDER + 1];
+    let mut b = [[0.0; 3]; MAX_ORDER + 1];
+    for i in 0..n {
+        for j in 0..n {
+            a[i][j] = moments[i + j];
+        }
+        b[i] = rhs[i];
+    }
+    let scale = moments[0];
+    for col in 0..n {
+        let mut pivot = col;
+        for row in col + 1..n {
+            if a[row][col].abs() > a[pivot][col].abs() {
+                pivot = row;
+            }
+        }
+        // Relative to the sample count: a singular design (repeated times) fails here.
+        if a[pivot][col].abs() <= 1e-12 * scale {
+            return None;
+        }
+        a.swap(col, pivot);
+        b.swap(col, pivot);
+        for row in col + 1..n {
+            let factor = a[row][col] / a[col][col];
+            for k in col..n {
+                a[row][k] -= factor * a[col][k];
+            }
+            for axis in 0..3 {
+                b[row][axis] -= factor * b[col][axis];
+            }
+        }
+    }
+    let mut x = [[0.0; 3]; MAX_ORDER + 1];
+    for row in (0..n).rev() {
+        for axis in 0..3 {
+            let mut sum = b[row][axis];
+            for k in row + 1..n {
+                sum -= a[row][k] * x[k][axis];
+            }
+            x[row][axis] = sum / a[row][row];
+        }
+    }
+    if x[..n].iter().flatten().all(|v| v.is_finite()) {
+        Some(x)
+    } else {
+        None
+    }
+}
+
+/// One observed sample with what the predictor knew at its time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Entry {
+    /// Sample time, s.
+    t_s: f64,
+    /// Calibrated rate, rad/s.
+    rate: Vector3<f64>,
+    /// Gyro-integrated orientation since the history started (local frame): the realised
+    /// rotation between two entries is `attitude_a⁻¹ attitude_b`.
+    attitude: UnitQuaternion<f64>,
+    /// Rate and acceleration of each window expert at this time.
+    experts: [(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS],
+    /// Damping time at this time, s.
+    damping_s: f64,
+    /// Sequence number (counts every entry ever stored).
+    sequence: u64,
+}
+
+const EMPTY_ENTRY: Entry = Entry {
+    t_s: 0.0,
+    rate: Vector3::new(0.0, 0.0, 0.0),
+    attitude: UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(1.0, 0.0, 0.0, 0.0)),
+    experts: [(Vector3::new(0.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 0.0)); ADAPTIVE_WINDOWS],
+    damping_s: 1.0,
+    sequence: 0,
+};
+
+/// Exponentially weighted least squares of the learned expert at one anchor horizon.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LearnedAnchor {
+    /// `⟨x xᵀ⟩` (rad²).
+    normal: Matrix4<f64>,
+    /// `⟨x y⟩` (rad²).
+    moment: Vector4<f64>,
+    /// Current gains.
+    gains: Vector4<f64>,
+    /// Next entry (sequence number) to learn from.
+    next_sequence: u64,
+}
+
+/// The physical prior of the learned gains: damped constant acceleration, short window.
+const PRIOR_GAINS: Vector4<f64> = Vector4::new(1.0, 1.0, 0.0, 0.0);
+
+/// Recent rates and what the adaptive method has learned about the motion.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Predictor { params: PredictionParams }
+pub struct Predictor {
+    params: PredictionParams,
+    windows_s: [f64; ADAPTIVE_WINDOWS],
+    history: [Entry; HISTORY_CAPACITY],
+    /// Index of the newest entry.
+    head: usize,
+    /// Entries stored (≤ capacity).
+    len: usize,
+    next_sequence: u64,
+    /// `ConstantRate`/`ConstantAcceleration` fit at the newest sample.
+    fit: (Vector3<f64>, Vector3<f64>),
+    /// Exponentially averaged `α·α` and `α(t)·α(t−L)` (rad²/s⁴) and their lag (s).
+    accel_power: f64,
+    accel_lagged: f64,
+    lag_s: f64,
+    /// Averaged angular error of each expert at the score horizon, rad.
+    scores: [f64; ADAPTIVE_EXPERTS],
+    next_score_sequence: u64,
+    anchors: [LearnedAnchor; ANCHORS],
+}
+
 impl Predictor {
-    pub fn new(params: PredictionParams) -> Result<Self, Error> { Ok(Self { params }) }
-    pub fn observe(&mut self, t_s: f64, rate: &Vector3<f64>) {}
-    pub fn reset(&mut self) {}
+    /// A predictor with validated parameters and no history.
+    pub fn new(params: PredictionParams) -> Result<Self, Error> {
+        params.validate()?;
+        let mut scores = [1.0; ADAPTIVE_EXPERTS];
+        scores[DEFAULT_EXPERT] = 0.999;
+        let anchor = LearnedAnchor {
+            normal: Matrix4::zeros(),
+            moment: Vector4::zeros(),
+            gains: PRIOR_GAINS,
+            next_sequence: 0,
+        };
+        Ok(Self {
+            params,
+            windows_s: params.adaptive_windows_s(),
+            history: [EMPTY_ENTRY; HISTORY_CAPACITY],
+            head: 0,
+            len: 0,
+            next_sequence: 0,
+            fit: (Vector3::zeros(), Vector3::zeros()),
+            accel_power: 0.0,
+            accel_lagged: 0.0,
+            lag_s: params.damping_lag_s,
+            scores,
+            next_score_sequence: 0,
+            anchors: [anchor; ANCHORS],
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &PredictionParams {
+        &self.params
+    }
+
+    /// Forgets the sample history (e.g. after a gap or a re-initialisation) but keeps what
+    /// the adaptive method learned about the motion (scores, damping, learned gains).
+    pub fn reset(&mut self) {
+        self.len = 0;
+        self.fit = (Vector3::zeros(), Vector3::zeros());
+        for anchor in self.anchors.iter_mut() {
+            anchor.next_sequence = self.next_sequence;
+        }
+        self.next_score_sequence = self.next_sequence;
+    }
+
+    /// Forgets everything: as new.
+    pub fn reset_learning(&mut self) {
+        if let Ok(fresh) = Self::new(self.params) {
+            *self = fresh;
+        }
+    }
+
+    /// Number of samples in the history.
+    pub fn history_len(&self) -> usize {
+        self.len
+    }
+
+    /// Time of the newest observed sample, s.
+    pub fn last_time_s(&self) -> Option<f64> {
+        (self.len > 0).then(|| self.history[self.head].t_s)
+    }
+
+    /// The entries newest first.
+    fn entries(&self) -> impl Iterator<Item = &Entry> + '_ {
+        (0..self.len).map(move |k| &self.history[(self.head + HISTORY_CAPACITY - k) % HISTORY_CAPACITY])
+    }
+
+    /// Feeds one calibrated sensor-frame rate (rad/s) at time `t_s` (s). Samples with a
+    /// non-finite value or a time not after the previous sample are ignored; a gap above
+    /// `max_gap_s` clears the history first.
+    pub fn observe(&mut self, t_s: f64, rate: &Vector3<f64>) {
+        if !t_s.is_finite() || !rate.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let mut attitude = UnitQuaternion::identity();
+        let mut dt = 0.0;
+        if let Some(last) = self.last_time_s() {
+            dt = t_s - last;
+            if dt <= 0.0 {
+                return;
+            }
+            if dt > self.params.max_gap_s {
+                self.reset();
+                dt = 0.0;
+            } else {
+                let previous = &self.history[self.head];
+                attitude = gyro_integration::step(
+                    &previous.attitude,
+                    gyro_integration::IntegrationMethod::ConingCorrected,
+                    &previous.rate,
+                    rate,
+                    dt,
+                );
+            }
+        }
+
+        // Store the sample, then fit on the history including it.
+        self.head = if self.len == 0 { 0 } else { (self.head + 1) % HISTORY_CAPACITY };
+        self.len = (self.len + 1).min(HISTORY_CAPACITY);
+        let sequence = self.next_sequence;
+        self.next_sequence += 1;
+        self.history[self.head] = Entry { t_s, rate: *rate, attitude, experts: EMPTY_ENTRY.experts, damping_s: 1.0, sequence };
+
+        let (value, slope, _) = fit_polynomial(self.rate_samples(), t_s, self.params.window_s, self.params.order);
+        self.fit = (value, slope);
+        let mut experts = EMPTY_ENTRY.experts;
+        for (k, window) in self.windows_s.iter().enumerate() {
+            let (value, slope, _) = fit_polynomial(self.rate_samples(), t_s, *window, 2);
+            experts[k] = (value, slope);
+        }
+        self.history[self.head].experts = experts;
+
+        if dt > 0.0 {
+            self.update_damping(dt);
+        }
+        self.history[self.head].damping_s = self.damping_s();
+        if dt > 0.0 {
+            self.score_experts();
+            self.learn(dt);
+        }
+    }
+
+    fn rate_samples(&self) -> impl Iterator<Item = (f64, &Vector3<f64>)> + '_ {
+        self.entries().map(|e| (e.t_s, &e.rate))
+    }
+
+    /// Updates the autocorrelation moments of the short-window acceleration.
+    fn update_damping(&mut self, dt: f64) {
+        let now = self.history[self.head];
+        let acceleration = now.experts[SHORT_WINDOW].1;
+        // The newest entry at least `damping_lag_s` old.
+        let Some(lagged) = self.entries().find(|e| now.t_s - e.t_s >= self.params.damping_lag_s).copied() else {
+            return;
+        };
+        let lag = now.t_s - lagged.t_s;
+        let gain = math::gain_from_time_constant(dt, self.params.damping_time_constant_s);
+        self.accel_power += gain * (acceleration.norm_squared() - self.accel_power);
+        self.accel_lagged += gain * (acceleration.dot(&lagged.experts[SHORT_WINDOW].1) - self.accel_lagged);
+        self.lag_s += gain * (lag - self.lag_s);
+    }
+
+    /// The current damping time of the adaptive method, s.
+    pub fn damping_s(&self) -> f64 {
+        let p = &self.params;
+        let floor = p.damping_accel_floor_rad_s2 * p.damping_accel_floor_rad_s2;
+        let prior = math::exp(-self.lag_s / p.damping_prior_s);
+        let denominator = self.accel_power + floor;
+        let rho = if denominator > 0.0 { (self.accel_lagged + floor * prior) / denominator } else { prior };
+        let rho_min = math::exp(-self.lag_s / p.damping_min_s);
+        let rho_max = math::exp(-self.lag_s / p.damping_max_s);
+        if !(rho > rho_min) {
+            return p.damping_min_s;
+        }
+        if rho >= rho_max {
+            return p.damping_max_s;
+        }
+        (-self.lag_s / math::ln(rho)).clamp(p.damping_min_s, p.damping_max_s)
+    }
+
+    /// The entry with sequence number `sequence`, if still in the history.
+    fn entry_by_sequence(&self, sequence: u64) -> Option<&Entry> {
+        let newest = self.history[self.head].sequence;
+        if self.len == 0 || sequence > newest {
+            return None;
+        }
+        let back = (newest - sequence) as usize;
+        (back < self.len).then(|| &self.history[(self.head + HISTORY_CAPACITY - back) % HISTORY_CAPACITY])
+    }
+
+    /// The oldest sequence number still in the history.
+    fn oldest_sequence(&self) -> u64 {
+        self.history[self.head].sequence + 1 - self.len as u64
+    }
+
+    /// Scores every expert on the predictions that have now reached the score horizon.
+    fn score_experts(&mut self) {
+        let now = self.history[self.head];
+        self.next_score_sequence = self.next_score_sequence.max(self.oldest_sequence());
+        while let Some(entry) = self.entry_by_sequence(self.next_score_sequence).copied() {
+            let horizon = now.t_s - entry.t_s;
+            if horizon < self.params.score_horizon_s {
+                break;
+            }
+            let realised = entry.attitude.inverse() * now.attitude;
+            // Each scored prediction stands for the time to the next entry.
+            let spacing = self
+                .entry_by_sequence(self.next_score_sequence + 1)
+                .map_or(0.0, |next| next.t_s - entry.t_s);
+            let gain = math::gain_from_time_constant(spacing, self.params.score_time_constant_s);
+            for k in 0..ADAPTIVE_EXPERTS {
+                let estimate = self.expert_estimate(&entry, k, horizon);
+                let predicted = gyro_integration::exp(&estimate.rotation_vector_approx(horizon));
+                let error = predicted.angle_to(&realised);
+                self.scores[k] += gain * (error - self.scores[k]);
+            }
+            self.next_score_sequence += 1;
+        }
+    }
+
+    /// Learns the gains of the learned expert at each anchor horizon.
+    fn learn(&mut self, _dt: f64) {
+        let now = self.history[self.head];
+        let oldest = self.oldest_sequence();
+        for m in 0..ANCHORS {
+            let anchor_s = LEARNED_HORIZONS_S[m];
+            let mut anchor = self.anchors[m];
+            anchor.next_sequence = anchor.next_sequence.max(oldest);
+            let mut learned = false;
+            while let Some(entry) = self.entry_by_sequence(anchor.next_sequence).copied() {
+                let horizon = now.t_s - entry.t_s;
+                if horizon < anchor_s {
+                    break;
+                }
+                // Each learning pair stands for the time between successive entries.
+                let spacing = self
+                    .entry_by_sequence(anchor.next_sequence + 1)
+                    .map_or(0.0, |next| next.t_s - entry.t_s);
+                let gain = math::gain_from_time_constant(spacing, self.params.learn_time_constant_s);
+                let realised = gyro_integration::log(&(entry.attitude.inverse() * now.attitude));
+                let (rate_s, accel_s) = entry.experts[SHORT_WINDOW];
+                let damping = Some(entry.damping_s);
+                let big_g = damped_big_g(horizon, damping);
+                // Remove the leading coning term: the gains model the first-order part.
+                let target = realised - (rate_s * horizon).cross(&(accel_s * big_g)) / 6.0;
+                let mut normal = Matrix4::zeros();
+                let mut moment = Vector4::zeros();
+                for axis in 0..3 {
+                    let x = features(&entry, axis, horizon, big_g);
+                    normal += x * x.transpose();
+                    moment += x * target[axis];
+                }
+                anchor.normal += (normal - anchor.normal) * gain;
+                anchor.moment += (moment - anchor.moment) * gain;
+                anchor.next_sequence += 1;
+                learned = true;
+            }
+            if learned {
+                anchor.gains = solve_gains(&anchor.normal, &anchor.moment, self.params.learn_ridge);
+            }
+            self.anchors[m] = anchor;
+        }
+    }
+
+    /// The learned gains for horizon `h`: interpolated between anchors, held beyond.
+    fn learned_gains(&self, horizon_s: f64) -> Vector4<f64> {
+        if horizon_s <= LEARNED_HORIZONS_S[0] {
+            return self.anchors[0].gains;
+        }
+        for m in 1..ANCHORS {
+            if horizon_s <= LEARNED_HORIZONS_S[m] {
+                let a = LEARNED_HORIZONS_S[m - 1];
+                let b = LEARNED_HORIZONS_S[m];
+                let f = (horizon_s - a) / (b - a);
+                return self.anchors[m - 1].gains * (1.0 - f) + self.anchors[m].gains * f;
+            }
+        }
+        self.anchors[ANCHORS - 1].gains
+    }
+
+    /// The profile of adaptive expert `k` at `entry` for horizon `h`.
+    fn expert_estimate(&self, entry: &Entry, k: usize, horizon_s: f64) -> MotionEstimate {
+        let damping_s = Some(entry.damping_s);
+        if k < ADAPTIVE_WINDOWS {
+            let (rate, acceleration) = entry.experts[k];
+            return MotionEstimate { rate, acceleration, damping_s };
+        }
+        let c = self.learned_gains(horizon_s);
+        let (rate_s, accel_s) = entry.experts[SHORT_WINDOW];
+        let (rate_l, accel_l) = entry.experts[LONG_WINDOW];
+        MotionEstimate {
+            rate: rate_s * c[0] + rate_l * c[2],
+            acceleration: accel_s * c[1] + accel_l * c[3],
+            damping_s,
+        }
+    }
+
+    /// Index of the adaptive expert that predicts now: `0 … ADAPTIVE_WINDOWS − 1` are the
+    /// window experts (shortest first), `ADAPTIVE_WINDOWS` the learned one.
+    pub fn selected_expert(&self) -> usize {
+        let mut best = DEFAULT_EXPERT;
+        for k in 0..ADAPTIVE_EXPERTS {
+            if self.scores[k] < self.scores[best] {
+                best = k;
+            }
+        }
+        best
+    }
+
+    /// The experts' averaged errors at the score horizon, rad (see [`Self::selected_expert`]).
+    pub fn expert_scores_rad(&self) -> [f64; ADAPTIVE_EXPERTS] {
+        self.scores
+    }
+
+    /// The learned expert's gains at each of [`LEARNED_HORIZONS_S`].
+    pub fn learned_gains_at_anchors(&self) -> [[f64; FEATURES]; ANCHORS] {
+        let mut out = [[0.0; FEATURES]; ANCHORS];
+        for (o, a) in out.iter_mut().zip(&self.anchors) {
+            *o = [a.gains[0], a.gains[1], a.gains[2], a.gains[3]];
+        }
+        out
+    }
+
+    /// The rate profile `method` assumes now for a horizon of `horizon_s` (the learned
+    /// expert's gains depend on the horizon); `None` before the first sample.
+    pub fn estimate(&self, method: PredictionMethod, horizon_s: f64) -> Option<MotionEstimate> {
+        if self.len == 0 {
+            return None;
+        }
+        let (rate, acceleration) = self.fit;
+        Some(match method {
+            PredictionMethod::None => MotionEstimate::default(),
+            PredictionMethod::ConstantRate => MotionEstimate { rate, acceleration: Vector3::zeros(), damping_s: None },
+            PredictionMethod::ConstantAcceleration => MotionEstimate { rate, acceleration, damping_s: None },
+            PredictionMethod::Adaptive => {
+                self.expert_estimate(&self.history[self.head], self.selected_expert(), horizon_s)
+            }
+        })
+    }
+
+    /// Predicts with the configured method (see [`Self::predict_with`]).
     pub fn predict(&self, world_from_sensor: &UnitQuaternion<f64>, horizon_s: f64) -> Result<Prediction, Error> {
         self.predict_with(self.params.method, world_from_sensor, horizon_s)
     }
-    pub fn predict_with(&self, method: PredictionMethod, world_from_sensor: &UnitQuaternion<f64>, horizon_s: f64) -> Result<Prediction, Error> {
-        Ok(Prediction { world_from_sensor: *world_from_sensor, horizon_s, long_horizon: horizon_s > 1.0 })
+
+    /// The orientation `horizon_s` seconds after the newest sample, from the orientation
+    /// `world_from_sensor` at that sample, by `method`. A negative or non-finite horizon
+    /// is an error; above [`LONG_HORIZON_S`] the result is flagged. Always a unit
+    /// quaternion; before any sample it is `world_from_sensor`.
+    pub fn predict_with(
+        &self,
+        method: PredictionMethod,
+        world_from_sensor: &UnitQuaternion<f64>,
+        horizon_s: f64,
+    ) -> Result<Prediction, Error> {
+        if !(horizon_s.is_finite() && horizon_s >= 0.0) {
+            return Err(Error::InvalidParameter { field: "horizon_s", reason: "must be finite and >= 0" });
+        }
+        let long_horizon = horizon_s > LONG_HORIZON_S;
+        let mut predicted = *world_from_sensor;
+        if let Some(estimate) = self.estimate(method, horizon_s) {
+            let horizon = horizon_s * self.slow_rate_factor(&estimate.rate);
+            if method != PredictionMethod::None && horizon > 0.0 {
+                let delta = integrate_rate_profile(&estimate, horizon);
+                let q = UnitQuaternion::new_normalize(world_from_sensor.into_inner() * delta.into_inner());
+                if q.coords.iter().all(|v| v.is_finite()) {
+                    predicted = q;
+                }
+            }
+        }
+        Ok(Prediction { world_from_sensor: predicted, horizon_s, long_horizon })
+    }
+
+    /// The horizon factor `s(|ω|/slow_rate_rad_s)` (1 when the ramp is off).
+    fn slow_rate_factor(&self, rate: &Vector3<f64>) -> f64 {
+        let slow = self.params.slow_rate_rad_s;
+        if slow <= 0.0 {
+            return 1.0;
+        }
+        let x = rate.norm() / slow;
+        if x >= 1.0 {
+            1.0
+        } else {
+            x * x * (3.0 - 2.0 * x)
+        }
+    }
+}
+
+/// The learned expert's features for one axis: `(ω_s h, α_s G, ω_l h, α_l G)`, rad.
+fn features(entry: &Entry, axis: usize, horizon_s: f64, big_g: f64) -> Vector4<f64> {
+    let (rate_s, accel_s) = entry.experts[SHORT_WINDOW];
+    let (rate_l, accel_l) = entry.experts[LONG_WINDOW];
+    Vector4::new(rate_s[axis] * horizon_s, accel_s[axis] * big_g, rate_l[axis] * horizon_s, accel_l[axis] * big_g)
+}
+
+/// Ridge-regularised least squares `(R + μI) c = r + μ c₀`, `μ = ridge · tr(R)/4`.
+fn solve_gains(normal: &Matrix4<f64>, moment: &Vector4<f64>, ridge: f64) -> Vector4<f64> {
+    let mu = ridge * normal.trace() / FEATURES as f64 + 1e-30;
+    let a = normal + Matrix4::identity() * mu;
+    let b = moment + PRIOR_GAINS * mu;
+    match a.cholesky() {
+        Some(cholesky) => {
+            let c = cholesky.solve(&b);
+            if c.iter().all(|v| v.is_finite()) {
+                c
+            } else {
+                PRIOR_GAINS
+            }
+        }
+        None => PRIOR_GAINS,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const EXACT: f64 = 1e-9;
+
+    fn feed(predictor: &mut Predictor, rate_hz: f64, seconds: f64, rate: impl Fn(f64) -> Vector3<f64>) {
+        let n = (seconds * rate_hz) as usize;
+        for i in 0..n {
+            let t = i as f64 / rate_hz;
+            predictor.observe(t, &rate(t));
+        }
+    }
+
+    #[test]
+    fn the_fit_is_exact_for_a_polynomial_at_variable_rate() {
+        // ω = a + b t + c t² is reproduced exactly by the order-2 fit at any sample times.
+        let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+        let mut t = 0.0;
+        let omega = |t: f64| Vector3::new(0.3 + 2.0 * t - 4.0 * t * t, -1.0 + 0.5 * t, 0.2 * t * t);
+        for i in 0..200 {
+            t += 0.0005 + 0.0015 * ((i * 7919) % 13) as f64 / 13.0;
+            predictor.observe(t, &omega(t));
+        }
+        let (value, slope) = predictor.fit;
+        let expected_slope = Vector3::new(2.0 - 8.0 * t, 0.5, 0.4 * t);
+        assert!((value - omega(t)).norm() < EXACT);
+        assert!((slope - expected_slope).norm() < 1e-7);
+    }
+
+    #[test]
+    fn damped_functions_meet_their_series() {
+        for &t in &[1e-6, 1e-3, 0.05, 10.0] {
+            for &tau in &[1e-5, 0.01, 0.1] {
+                let g = damped_g(tau, Some(t));
+                let big_g = damped_big_g(tau, Some(t));
+                let x = tau / t;
+                let g_exact = t * -libm::expm1(-x);
+                let big_g_exact = t * (tau + t * libm::expm1(-x));
+                assert!((g - g_exact).abs() <= 1e-12 * tau, "g {t} {tau}");
+                assert!((big_g - big_g_exact).abs() <= 1e-9 * tau * tau, "G {t} {tau}");
+            }
+        }
+    }
+
+    #[test]
+    fn without_samples_the_prediction_is_the_current_orientation() {
+        let predictor = Predictor::new(PredictionParams::default()).unwrap();
+        let q = UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3);
+        for method in PredictionMethod::ALL {
+            let p = predictor.predict_with(method, &q, 0.05).unwrap();
+            assert_eq!(p.world_from_sensor, q);
+        }
+    }
+
+    #[test]
+    fn a_constant_rate_is_predicted_exactly_by_every_moving_method() {
+        let rate = Vector3::new(1.0, -2.0, 0.5);
+        let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+        feed(&mut predictor, 1000.0, 3.0, |_| rate);
+        let q = UnitQuaternion::identity();
+        let expected = UnitQuaternion::from_scaled_axis(rate * 0.04);
+        for method in [PredictionMethod::ConstantRate, PredictionMethod::ConstantAcceleration, PredictionMethod::Adaptive] {
+            let p = predictor.predict_with(method, &q, 0.04).unwrap();
+            assert!(p.world_from_sensor.angle_to(&expected) < 1e-7, "{method:?}");
+        }
+    }
+
+    #[test]
+    fn names_round_trip() {
+        for method in PredictionMethod::ALL {
+            assert_eq!(PredictionMethod::from_name(method.name()), Some(method));
+        }
+        assert_eq!(PredictionMethod::from_name("kalman"), None);
     }
 }

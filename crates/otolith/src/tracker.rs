@@ -62,8 +62,14 @@ pub struct Params {
     pub tilt: TiltParams,
     /// Yaw correction parameters.
     pub yaw: YawParams,
-    /// Gyro calibration: factory model and bias learning.
+    /// Gyro calibration: rest detection and bias learning.
     pub gyro_calibration: GyroCalibrationParams,
+    /// The factory accelerometer offset, m/s², sensor frame, subtracted from every reading
+    /// (an offset of 50 mg tilts the estimate by 2.9°). Default zero.
+    pub accel_offset_mps2: Vector3<f64>,
+    /// The factory scale and cross-axis matrix `K` of `ω̃ = K ω + b` (eq. 4); identity when
+    /// `None`. Default `None`.
+    pub gyro_scale: Option<nalgebra::Matrix3<f64>>,
     /// In-use magnetometer calibration.
     pub mag_calibration: AutoMagCalibrationParams,
     /// Predictive tracking (sec. VII).
@@ -106,6 +112,8 @@ impl Default for Params {
             tilt: TiltParams::default(),
             yaw: YawParams::default(),
             gyro_calibration: GyroCalibrationParams::default(),
+            gyro_scale: None,
+            accel_offset_mps2: Vector3::zeros(),
             mag_calibration: AutoMagCalibrationParams::default(),
             prediction: PredictionParams::default(),
             position: None,
@@ -136,12 +144,14 @@ impl Params {
         self.tilt.validate()?;
         self.yaw.validate()?;
         self.gyro_calibration.validate()?;
+        if let Some(scale) = self.gyro_scale {
+            GyroCalibration::new(self.gyro_calibration.clone())?.set_scale(scale)?;
+        }
         self.mag_calibration.validate()?;
         self.prediction.validate()?;
         self.position_model.validate()?;
         if let Some(calibration) = &self.initial_mag_calibration {
-            let finite = is_finite3(&calibration.offset) && calibration.soft_iron.iter().all(|v| v.is_finite());
-            if !finite || calibration.soft_iron.determinant().abs() < 1e-9 {
+            if !calibration.is_valid() {
                 return Err(Error::InvalidParameter {
                     field: "initial_mag_calibration",
                     reason: "must be finite with an invertible soft-iron matrix",
@@ -153,6 +163,9 @@ impl Params {
         }
         crate::error::require_non_negative("max_motion_bias_rad_s", self.max_motion_bias_rad_s)?;
         require_positive("max_rate_for_motion_bias_rad_s", self.max_rate_for_motion_bias_rad_s)?;
+        if !is_finite3(&self.accel_offset_mps2) {
+            return Err(Error::InvalidParameter { field: "accel_offset_mps2", reason: "must be finite" });
+        }
         require_positive("max_dt_s", self.max_dt_s)?;
         require_positive("gyro_range_rad_s", self.gyro_range_rad_s)?;
         require_positive("accel_range_mps2", self.accel_range_mps2)?;
@@ -276,6 +289,10 @@ impl Tracker {
 
     fn initial_state(params: &Params) -> Result<State, Error> {
         let mag_calibration = params.initial_mag_calibration.unwrap_or_else(MagCalibration::identity);
+        let mut gyro_calibration = GyroCalibration::new(params.gyro_calibration.clone())?;
+        if let Some(scale) = params.gyro_scale {
+            gyro_calibration.set_scale(scale)?;
+        }
         Ok(State {
             world_from_sensor: None,
             last_t_s: None,
@@ -286,7 +303,7 @@ impl Tracker {
             heading_aligned_calibrated: false,
             tilt: TiltState::default(),
             yaw: YawState::default(),
-            gyro_calibration: GyroCalibration::new(params.gyro_calibration.clone())?,
+            gyro_calibration,
             mag_calibration,
             mag_calibrated: params.initial_mag_calibration.is_some(),
             mag_calibrator: AutoMagCalibrator::new(params.mag_calibration.clone())?,
@@ -383,6 +400,7 @@ impl Tracker {
     /// Processes one sample. Never fails; never returns NaN or a non-unit quaternion.
     pub fn update(&mut self, sample: &Sample) -> Output {
         let params = &self.params;
+        let sample = &Sample { accel: sample.accel - params.accel_offset_mps2, ..*sample };
         let state = &mut self.state;
         state.counts.samples += 1;
         let mut diagnostics = Diagnostics {
@@ -411,6 +429,8 @@ impl Tracker {
                     None
                 } else if dt > params.max_dt_s {
                     state.counts.gaps += 1;
+                    // Stillness cannot be judged across a gap.
+                    state.gyro_calibration.reset_rest_detection();
                     Some(0.0)
                 } else {
                     Some(dt)

@@ -56,6 +56,32 @@ pub fn session(seed: u64, duration_s: f64) -> Recording {
     otolith_sim::simulate(&SimConfig::with_seed(seed).with_duration_s(duration_s))
 }
 
+/// A session of `seed` whose torso leans forward by up to `lean_deg` degrees (and sideways
+/// by half of that) with a typical period of `lean_period_s` seconds: motion the torso
+/// model can see, unlike the default slow 3° lean. Lean and tremor fade in over 3 s (after
+/// the 2 s rest).
+pub fn leaning_session(seed: u64, duration_s: f64, lean_deg: f64, lean_period_s: f64) -> Recording {
+    session_with(seed, duration_s, Some((lean_deg, lean_period_s)), false)
+}
+
+/// A session of `seed`: default motion, or the lean `(degrees, period_s)` of
+/// [`leaning_session`]; default DK1-class sensors, or ideal ones (no noise, offset, bias,
+/// quantisation) when `ideal_sensors`.
+pub fn session_with(seed: u64, duration_s: f64, lean: Option<(f64, f64)>, ideal_sensors: bool) -> Recording {
+    let mut config = SimConfig::with_seed(seed).with_duration_s(duration_s);
+    if let Some((lean_deg, lean_period_s)) = lean {
+        config.motion.lean_forward_amplitude_deg = lean_deg;
+        config.motion.lean_side_amplitude_deg = 0.5 * lean_deg;
+        config.motion.lean_period_s = lean_period_s;
+        // A slower fade-in keeps the lean's start within the simulator's rate bounds.
+        config.motion.fade_in_s = 3.0;
+    }
+    if ideal_sensors {
+        config.sensors = otolith_sim::SensorConfig::ideal();
+    }
+    otolith_sim::simulate(&config)
+}
+
 /// Runs `method` with `model` over `recording`, orientation from `source`.
 pub fn run(
     recording: &Recording,
