@@ -122,6 +122,39 @@ def _command_bench_broad(args: argparse.Namespace) -> int:
     return 1 if result.get("failures") else 0
 
 
+def _command_bench_predict(args: argparse.Namespace) -> int:
+    from . import bench_predict, simulate
+
+    for output in (args.json, args.plot):
+        if output and Path(output).exists() and not args.force:
+            raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)")
+    try:
+        horizons = [float(h) for h in args.horizon.split(",")]
+    except ValueError:
+        raise ValueError(f"--horizon wants seconds separated by commas, got {args.horizon!r}") from None
+    if any(not (h >= 0.0 and h < float("inf")) for h in horizons):
+        raise ValueError("--horizon: every horizon must be a finite number of seconds >= 0")
+    datasets: dict = {}
+    for preset in args.sim or (["fast"] if args.data is None else []):
+        datasets[f"sim_{preset}_seed{args.seed}"] = simulate(seed=args.seed, duration_s=args.duration, preset=preset)
+    if args.data is not None:
+        found, missing = bench_predict.broad_rotation_datasets(args.data)
+        for name in missing:
+            print(f"BROAD trial not in {args.data}: {name}", file=sys.stderr)
+        datasets.update(found)
+    result = bench_predict.run_predict_bench(datasets, horizons)
+    for reference in ("estimate", "truth_motion"):
+        print(bench_predict.format_table(result, reference))
+        print()
+    if args.json:
+        bench_predict.write_json(result, args.json, overwrite=args.force)
+        print(f"json: {args.json}")
+    if args.plot:
+        bench_predict.write_window_plot(next(iter(datasets.values())), args.plot, horizon_s=horizons[0])
+        print(f"plot: {args.plot}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="otolith", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
@@ -164,6 +197,17 @@ def build_parser() -> argparse.ArgumentParser:
     broad.add_argument("--quiet", action="store_true", help="no progress display")
     broad.add_argument("--force", action="store_true", help="replace existing output files")
     broad.set_defaults(run=_command_bench_broad)
+    predict = benches.add_parser("predict", help="prediction error per method and horizon (paper sec. VII)")
+    predict.add_argument("--data", help="BROAD folder: add its rotation trials")
+    predict.add_argument("--sim", action="append", choices=["default", "slow", "fast"],
+                         help="simulator preset (repeatable; default fast when --data is not given)")
+    predict.add_argument("--seed", type=int, default=1)
+    predict.add_argument("--duration", type=float, default=60.0, help="simulated session length, s")
+    predict.add_argument("--horizon", default="0.02,0.04,0.06,0.1", help="horizons, s, comma-separated")
+    predict.add_argument("--json", help="write the results as JSON")
+    predict.add_argument("--plot", help="write the paper's Fig. 9 (3 s window) for the first dataset")
+    predict.add_argument("--force", action="store_true", help="replace existing output files")
+    predict.set_defaults(run=_command_bench_predict)
     return parser
 
 

@@ -14,6 +14,10 @@ magnetometer at 220 Hz with hard and soft iron) is tracked three ways:
 
 Errors against the simulator's truth use the BROAD split (``metrics.error_angles``):
 inclination (tilt) and heading (yaw), in degrees.
+
+Position (paper sec. VIII, Fig. 11): the same session with the full tracker and each
+position model (``neck``, ``torso``, ``integrate``), error of the eyes' midpoint against
+truth at 10 s and 60 s, metres.
 """
 
 from __future__ import annotations
@@ -60,7 +64,37 @@ def run_demo(seed: int = 1, duration_s: float = 60.0, preset: str = "default") -
             "counts": result["counts"],
         }
         series[name] = {"inclination_deg": inclination_deg, "heading_deg": heading_deg}
-    return {"seed": seed, "duration_s": duration_s, "preset": preset, "runs": runs, "_series": series}
+    position = {}
+    full = {**RUNS["tilt_yaw"], "gyro_scale": session["gyro_scale"], "accel_offset_mps2": session["accel_offset"],
+            "initial_mag_calibration": session["mag_calibration"]}
+    for method in POSITION_METHODS:
+        result = track(session["gyro"], session["accel"], session["mag"], t_s=session["t_s"],
+                       temperature_c=session["temperature_c"], params=full, position=method)
+        error = np.linalg.norm(result["position"] - session["truth_position"], axis=1)
+        position[method] = {f"error_{int(at)}s_m": _at(session["t_s"], error, at) for at in POSITION_TIMES_S}
+        series[f"position_{method}"] = error
+    from .bench_predict import run_predict_bench
+
+    predicted = run_predict_bench({"session": session}, [PREDICTION_HORIZON_S], params=full)
+    prediction = next(iter(predicted["results"]["session"].values()))
+    return {"seed": seed, "duration_s": duration_s, "preset": preset, "runs": runs, "position": position,
+            "prediction_20ms": prediction, "_series": series}
+
+
+PREDICTION_HORIZON_S = 0.02
+
+
+POSITION_METHODS = ("neck", "torso", "integrate")
+POSITION_TIMES_S = (10.0, 60.0)
+
+
+def _at(t_s: np.ndarray, values: np.ndarray, at_s: float) -> Optional[float]:
+    """The value at the last sample not after ``at_s`` (a session of N samples at rate f ends
+    at (N−1)/f, so "at 60 s" of a 60 s session is its last sample); None when shorter."""
+    period = float(np.median(np.diff(t_s))) if t_s.size > 1 else 0.0
+    if t_s[-1] < at_s - period - 1e-9:
+        return None
+    return float(values[np.searchsorted(t_s, at_s + 1e-9) - 1])
 
 
 def format_table(result: dict) -> str:
@@ -72,6 +106,15 @@ def format_table(result: dict) -> str:
     for name, run in result["runs"].items():
         lines.append(f"{name:<10} {run['inclination_rmse_deg']:>17.3f} {run['heading_rmse_deg']:>13.3f} "
                      f"{run['final_error_deg']:>12.3f}")
+    lines += ["", "Prediction 20 ms ahead vs the tracker's own estimate then, degrees (paper sec. VII)",
+              f"{'method':<22} {'average':>8} {'worst':>8}"]
+    for method, errors in result["prediction_20ms"].items():
+        lines.append(f"{method:<22} {errors['mean_deg']:>8.3f} {errors['max_deg']:>8.3f}")
+    lines += ["", "Head position error against truth, metres (paper Fig. 11)",
+              f"{'model':<10} {'at 10 s':>10} {'at 60 s':>10}"]
+    for method, errors in result["position"].items():
+        cells = ["—" if v is None else f"{v:.3f}" for v in (errors["error_10s_m"], errors["error_60s_m"])]
+        lines.append(f"{method:<10} {cells[0]:>10} {cells[1]:>10}")
     return "\n".join(lines)
 
 
@@ -99,6 +142,26 @@ def write_plot(result: dict, path: Path, overwrite: bool = True) -> Path:
     return path
 
 
+def write_position_plot(result: dict, path: Path, overwrite: bool = True) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    series = result["_series"]
+    figure, axis = plt.subplots(figsize=(9, 4))
+    for method in POSITION_METHODS:
+        axis.semilogy(series["t_s"], np.maximum(series[f"position_{method}"], 1e-4), label=method, linewidth=1)
+    axis.set_xlabel("time (s)")
+    axis.set_ylabel("position error (m)")
+    axis.set_title("Head position error: neck, torso–head model, double integration (paper Fig. 11)")
+    axis.grid(True, which="both", alpha=0.3)
+    axis.legend(loc="upper left")
+    figure.tight_layout()
+    atomic_write(path, lambda f: figure.savefig(f, format="png", dpi=110), overwrite=overwrite, binary=True)
+    plt.close(figure)
+    return path
+
+
 def public(result: dict) -> dict:
     """The result without its time series (what goes into JSON)."""
     return {k: v for k, v in result.items() if not k.startswith("_")}
@@ -114,8 +177,9 @@ def main(seed: int, duration_s: float, preset: str, out_dir: Path, json_path: Op
     result = run_demo(seed=seed, duration_s=duration_s, preset=preset)
     print(format_table(result))
     out_dir.mkdir(parents=True, exist_ok=True)
-    plot = write_plot(result, out_dir / "demo_drift.png")
-    print(f"plot: {plot}")
+    for plot in (write_plot(result, out_dir / "demo_drift.png"),
+                 write_position_plot(result, out_dir / "demo_position.png")):
+        print(f"plot: {plot}")
     if json_path is not None:
         write_json(result, json_path, overwrite=force)
         print(f"json: {json_path}")

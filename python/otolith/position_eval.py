@@ -188,7 +188,7 @@ def write_position_plot(result: Mapping[str, Any], png: Any) -> Any:
     axes.grid(True, which="both", alpha=0.3)
     seeds = result.get("seeds", [])
     axes.set_title(f"Position error, {len(seeds)} simulated seated session(s) (cf. paper Fig. 11)")
-    axes.legend(loc="upper left")
+    axes.legend(loc="lower right", fontsize="small")
     figure.tight_layout()
     figure.savefig(png)
     plt.close(figure)

@@ -108,7 +108,8 @@ def test_rms_and_curves_match_the_closed_form():
     assert summary["rms_m"] == pytest.approx(expected_rms, rel=1e-12)
     # Curves are sampled at the plotting times (the last sample at or before each).
     plot_t = result["t_s"]
-    assert summary["error_m"][0] == pytest.approx(error_of("integrate", np.floor(plot_t * RATE_HZ + 1e-6) / RATE_HZ, 2))
+    sample_index = np.minimum(np.floor(plot_t * RATE_HZ + 1e-6), len(t) - 1)
+    assert summary["error_m"][0] == pytest.approx(error_of("integrate", sample_index / RATE_HZ, 2), abs=EXACT_M)
     # A session shorter than 60 s reports its last sample as the "60 s" error.
     assert summary["error_60s_m"] == pytest.approx(error_of("integrate", t[-1], 2), abs=EXACT_M)
 

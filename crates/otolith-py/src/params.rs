@@ -34,12 +34,12 @@ macro_rules! all_fields {
             max_motion_bias_rad_s, max_rate_for_motion_bias_rad_s, motion_bias_from_yaw,
             auto_mag_calibration,
             max_dt_s, gyro_range_rad_s, accel_range_mps2, mag_range_ut,
-            heading_alignment_window_s,
+            heading_alignment_window_s, mag_calibration_interval_s,
         ]);
         let tilt = nested!($mode, $dict, "tilt", $py);
         fields!(tilt, $params.tilt, "tilt.", $mode, [
             time_constant_s, startup_time_constant_s, startup_s, norm_tolerance_mps2,
-            change_threshold_mps2, change_time_constant_s, gravity_mps2,
+            change_threshold_mps2, change_time_constant_s, gravity_mps2, average_time_constant_s,
         ]);
         let yaw = nested!($mode, $dict, "yaw", $py);
         fields!(yaw, $params.yaw, "yaw.", $mode, [
@@ -60,7 +60,35 @@ macro_rules! all_fields {
             refit_interval, min_improvement_fraction, uncertainty_improvement_ratio,
             mismatch_window_readings, use_ellipsoid,
         ]);
+        let prediction = nested!($mode, $dict, "prediction", $py);
+        fields!(prediction, $params.prediction, "prediction.", $mode, [
+            window_s, order, slow_rate_rad_s, max_gap_s, adaptive_window_min_s,
+            adaptive_window_max_s, score_horizon_s, score_time_constant_s, damping_lag_s,
+            damping_time_constant_s, damping_prior_s, damping_accel_floor_rad_s2, damping_min_s,
+            damping_max_s, learn_time_constant_s, learn_ridge, selection_power,
+        ]);
+        prediction_method!($mode, prediction, $params);
+        let position_model = nested!($mode, $dict, "position_model", $py);
+        fields!(position_model, $params.position_model, "position_model.", $mode, [
+            neck_vertical_m, neck_forward_m, torso_length_m, max_torso_lean_rad,
+            velocity_decay_time_constant_s, torso_return_time_constant_s,
+            accel_bias_time_constant_s, accel_offset_time_constant_s,
+            radial_velocity_time_constant_s, gravity_mps2,
+        ]);
     }};
+}
+
+/// `prediction.method` by name ("none", "constant_rate", "constant_acceleration", "adaptive").
+macro_rules! prediction_method {
+    (read, $dict:expr, $params:expr) => {
+        if let Some(name) = $dict.get_item("method")? {
+            let name: String = name.extract()?;
+            $params.prediction.method = crate::track::prediction_method(&name)?;
+        }
+    };
+    (write, $dict:expr, $params:expr) => {
+        $dict.set_item("method", $params.prediction.method.name())?;
+    };
 }
 
 macro_rules! nested {
@@ -84,8 +112,8 @@ const TOP_LEVEL: &[&str] = &[
     "motion_bias_time_constant_s", "max_motion_bias_rad_s", "max_rate_for_motion_bias_rad_s",
     "motion_bias_from_yaw",
     "auto_mag_calibration", "max_dt_s", "gyro_range_rad_s", "accel_range_mps2",
-    "mag_range_ut", "heading_alignment_window_s", "tilt", "yaw", "gyro_calibration", "gyro_scale",
-    "mag_calibration", "initial_mag_calibration", "accel_offset_mps2",
+    "mag_range_ut", "heading_alignment_window_s", "mag_calibration_interval_s", "tilt", "yaw", "gyro_calibration", "gyro_scale",
+    "mag_calibration", "initial_mag_calibration", "accel_offset_mps2", "position_model", "prediction",
 ];
 
 /// `Params` from a nested dict; unknown keys are an error naming them.

@@ -13,6 +13,8 @@
 //! * `--lean DEG,PERIOD_S` — sessions whose torso leans by up to `DEG` degrees forward
 //!   (half sideways) with a typical period `PERIOD_S` (default: the simulator's slow 3°,
 //!   25 s lean);
+//! * `--factory-offset` — give the tracker the session's true accelerometer offset (as a
+//!   factory calibration would);
 //! * `--ideal` — ideal sensors (no noise, offsets, bias or quantisation);
 //! * `--every S` — also print each seed's error trace every `S` seconds;
 //! * `--set FIELD=VALUE` — override a `PositionParams` field (e.g.
@@ -72,6 +74,7 @@ fn main() {
         match arg.as_str() {
             "--truth" => source = OrientationSource::Truth,
             "--ideal" => ideal_sensors = true,
+            "--factory-offset" => source = OrientationSource::TrackerWithFactoryOffset,
             "--every" => every_s = Some(args.next().expect("--every S").parse().expect("seconds")),
             "--lean" => {
                 let text = args.next().expect("--lean DEG,PERIOD_S");
@@ -93,6 +96,7 @@ fn main() {
         "position error |p_est - p_true|, m — {} orientation, {duration_s} s sessions, seeds {seeds:?}",
         match source {
             OrientationSource::Tracker => "tracker",
+            OrientationSource::TrackerWithFactoryOffset => "tracker (factory accelerometer offset)",
             OrientationSource::Truth => "true",
         }
     );
@@ -104,7 +108,7 @@ fn main() {
     }
     println!("{model:?}");
     println!(
-        "{:>6} {:>10} {:>12} {:>12} {:>10} {:>10}",
+        "{:>6} {:>10} {:>12} {:>12} {:>10} {:>10}   orientation error @{early_s:.0}s, @{duration_s:.0}s",
         "seed",
         "method",
         format!("@{early_s:.0}s"),
@@ -128,13 +132,19 @@ fn main() {
         }
         for (index, trace) in traces.iter().enumerate() {
             let row = [trace.error_at(early_s), trace.error_at(duration_s), trace.rms(), trace.max()];
+            let (heading_early, tilt_early) = trace.orientation_error_at(early_s);
+            let (heading_end, tilt_end) = trace.orientation_error_at(duration_s);
             println!(
-                "{seed:>6} {:>10} {:>12.4} {:>12.4} {:>10.4} {:>10.4}",
+                "{seed:>6} {:>10} {:>12.4} {:>12.4} {:>10.4} {:>10.4}   heading {:.1}°, {:.1}°; tilt {:.2}°, {:.2}°",
                 trace.method.name(),
                 row[0],
                 row[1],
                 row[2],
-                row[3]
+                row[3],
+                heading_early.to_degrees(),
+                heading_end.to_degrees(),
+                tilt_early.to_degrees(),
+                tilt_end.to_degrees(),
             );
             for ((w, m), r) in worst[index].iter_mut().zip(mean[index].iter_mut()).zip(row) {
                 *w = w.max(r);

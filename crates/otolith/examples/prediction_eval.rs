@@ -5,6 +5,8 @@
 //! cargo run -p otolith --example prediction_eval -- --sim fast|slow|default [SEED] [DURATION_S]
 //! ```
 //!
+//! `--dump=PATH` (after `--set`, for one file) writes the per-sample errors against the
+//! estimate of every method and horizon, counted samples only, as CSV.
 //! `--set=FIELD=VALUE` (repeatable, first) sets a field of `PredictionParams`, e.g.
 //! `--set=window_s=0.03`. `--gyro-only` next (before the files) turns the tracker's tilt and yaw corrections off,
 //! so that the estimate is pure dead reckoning and the table shows the prediction error
@@ -153,7 +155,7 @@ const REFERENCES: [&str; 3] = ["estimate", "truth", "truth_motion"];
 /// stats[reference][horizon][method]
 type Table = [[[Stat; 4]; 4]; 3];
 
-fn evaluate(recording: &Recording, params: &Params) -> Table {
+fn evaluate(recording: &Recording, params: &Params, dump: Option<&str>) -> Table {
     let mut tracker = Tracker::new(params.clone()).expect("parameters are valid");
     let n = recording.samples.len();
     let times: Vec<f64> = recording.samples.iter().map(|s| s.t_s).collect();
@@ -175,10 +177,24 @@ fn evaluate(recording: &Recording, params: &Params) -> Table {
         }
         predictions.push(row);
     }
+    let predictor = &tracker.state().predictor;
+    let gains = predictor.learned_gains_at_anchors();
+    println!(
+        "\n{}: adaptive at the end: expert {} selected, scores {:?} deg, damping {:.3} s, learned gains {:?}",
+        recording.name,
+        predictor.selected_expert(),
+        predictor.expert_scores_rad().map(|s| (s.to_degrees() * 1e4).round() / 1e4),
+        predictor.damping_s(),
+        gains.map(|g| g.map(|c| (c * 1e3).round() / 1e3)),
+    );
     let mut table: Table = [[[Stat::default(); 4]; 4]; 3];
+    let mut dump_rows = String::new();
     for i in 0..n {
         if !recording.movement[i] {
             continue;
+        }
+        if dump.is_some() {
+            dump_rows += &format!("{}", times[i]);
         }
         let Some(now) = estimates[i] else { continue };
         for (hi, &h) in HORIZONS_S.iter().enumerate() {
@@ -190,6 +206,11 @@ fn evaluate(recording: &Recording, params: &Params) -> Table {
                 let Some(predicted) = predictions[i][hi][mi] else { continue };
                 if let Some(r) = reference {
                     table[0][hi][mi].add(predicted.angle_to(&r).to_degrees());
+                    if dump.is_some() {
+                        dump_rows += &format!(",{}", predicted.angle_to(&r).to_degrees());
+                    }
+                } else if dump.is_some() {
+                    dump_rows += ",nan";
                 }
                 if let Some(r) = truth_then {
                     table[1][hi][mi].add(predicted.angle_to(&r).to_degrees());
@@ -200,6 +221,20 @@ fn evaluate(recording: &Recording, params: &Params) -> Table {
                     }
                 }
             }
+        }
+        if dump.is_some() {
+            dump_rows.push('\n');
+        }
+    }
+    if let Some(path) = dump {
+        let mut header = String::from("t_s");
+        for h in HORIZONS_S {
+            for method in PredictionMethod::ALL {
+                header += &format!(",{}_{:.0}ms", method.name(), h * 1000.0);
+            }
+        }
+        if let Err(e) = std::fs::write(path, header + "\n" + &dump_rows) {
+            eprintln!("{path}: {e}");
         }
     }
     table
@@ -261,6 +296,7 @@ fn set_prediction_param(p: &mut otolith::prediction::PredictionParams, name: &st
         "damping_max_s" => p.damping_max_s = number()?,
         "learn_time_constant_s" => p.learn_time_constant_s = number()?,
         "learn_ridge" => p.learn_ridge = number()?,
+        "selection_power" => p.selection_power = number()?,
         _ => return Err(format!("unknown prediction parameter {name}")),
     }
     p.validate().map_err(|e| e.to_string())
@@ -280,13 +316,18 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     }
+    let mut dump = None;
+    if let Some(path) = args.first().and_then(|a| a.strip_prefix("--dump=")) {
+        dump = Some(path.to_string());
+        args.remove(0);
+    }
     if args.first().map(String::as_str) == Some("--gyro-only") {
         args.remove(0);
         params.tilt_correction = false;
         params.yaw_correction = false;
     }
     if args.is_empty() {
-        eprintln!("usage: prediction_eval [--set=FIELD=VALUE ...] [--gyro-only] FILE.csv [FILE.csv ...] | --sim fast|slow|default [SEED] [DURATION_S]");
+        eprintln!("usage: prediction_eval [--set=FIELD=VALUE ...] [--dump=PATH] [--gyro-only] FILE.csv [FILE.csv ...] | --sim fast|slow|default [SEED] [DURATION_S]");
         return ExitCode::FAILURE;
     }
     let recordings: Vec<Recording> = if args[0] == "--sim" {
@@ -309,7 +350,7 @@ fn main() -> ExitCode {
     };
     let mut all = Vec::new();
     for recording in &recordings {
-        let table = evaluate(recording, &params);
+        let table = evaluate(recording, &params, dump.as_deref());
         let summary = summarise(&table);
         let counted = table[0][0][0].count;
         print_table(&format!("{} — {} samples counted", recording.name, counted), &summary, recording.truth.is_some());

@@ -45,10 +45,22 @@
 //!   of `v̂`);
 //! * a lean limit: the torso never leans more than `max_torso_lean_rad` from vertical; at
 //!   the limit the outward part of its velocity is removed;
-//! * a world-frame bias `β` of the torso's acceleration, learned by a low-pass filter
-//!   (time constant `τ_β`) of `ã_l − d(ω × r)/dt` (what the torso would have to do) and
-//!   subtracted from `ã_l` before integration. Accelerometer offsets and tilt errors of a
-//!   few tens of mg are otherwise read as a constant push of the torso.
+//! * learned accelerometer errors: what the torso would have to do, `ã_l − d(ω × r)/dt`,
+//!   is read as error and split by two low-pass filters sharing one residual into a
+//!   sensor-frame offset `ô` (time constant `τ_o`, rotates with the head) and a world-frame
+//!   bias `β` (`τ_β`, e.g. a tilt error); `ã_l − q ô q* − β` is integrated. Accelerometer
+//!   offsets and tilt errors of a few tens of mg are otherwise read as a push of the torso;
+//! * optionally ([`PositionParams::radial_velocity_time_constant_s`]) keeping, for a while,
+//!   the part of `b` along `r₁` that eq. 16 discards: with ideal sensors the hard projection
+//!   is unstable while the torso turns, keeping it is exact.
+//!
+//! ## What to expect (otolith-sim, DK1-class IMU, `examples/position_eval.rs`)
+//! With accelerometer offsets up to ±50 mg, double integration is off by 60–720 m after a
+//! minute while the kinematic model stays within 0.2 m (the paper: > 500 m and < 1.1 m).
+//! The accelerometer's information about a seated torso is below these errors, so the
+//! default time constants are short: the kinematic model then follows only quick leans
+//! (about a third of a 10° lean made in 0.5 s) and is as accurate as the neck model over a
+//! session. With better accelerometers, longer time constants let it follow slower leans.
 //!
 //! The torso's rotation about its own axis (yaw) is unobservable and irrelevant to `p`: the
 //! torso is kept as the direction `r̂₁` only, and [`PositionEstimator::torso_orientation`]
@@ -121,18 +133,23 @@ pub struct PositionParams {
     /// Largest lean of the torso from vertical, rad, in (0, π/2]. Default 0.5236 (30°).
     pub max_torso_lean_rad: f64,
     /// Time constant `τ_v` of the decay of the torso's velocity, s; > 0, `INFINITY` for no
-    /// decay. Default 0.5.
+    /// decay. Default 0.3.
     pub velocity_decay_time_constant_s: f64,
     /// Time constant `τ_r` of the torso's return toward upright, s; > 0, `INFINITY` for no
-    /// return. Default 2.0.
+    /// return. Default 1.0.
     pub torso_return_time_constant_s: f64,
-    /// Time constant `τ_β` of the learned world-frame acceleration bias, s; > 0,
-    /// `INFINITY` for no bias learning (the paper's plain method). Default 2.0.
+    /// Time constant `τ_β` of the learned world-frame acceleration bias `β`, s (positive;
+    /// `INFINITY` for no bias learning). Default 1.0.
     pub accel_bias_time_constant_s: f64,
-    /// Time constant `τ_o` of the learned sensor-frame accelerometer offset `ô`, s; > 0,
-    /// `INFINITY` for no offset learning. Default 10.0.
+    /// Time constant `τ_o` of the learned sensor-frame accelerometer offset `ô`, s
+    /// (positive; `INFINITY` for no offset learning). Default 10.0.
     pub accel_offset_time_constant_s: f64,
-    /// Radial velocity time constant, s.
+    /// Time constant of the part of `b = v̂ − ω × r` along the torso, which the two links
+    /// cannot produce, s; ≥ 0. 0 discards it at once, as eq. 16 does (`v̂ = b_A + ω × r`).
+    /// Keeping it for a while (> 0) makes the projection stable when the torso turns: the
+    /// hard projection loses the velocity's radial part relative to the *estimated* torso,
+    /// and when that is off by `ε` the centripetal acceleration of a torso turning at `ω₁`
+    /// pushes the error further at the rate `|ω₁|`. Default 0.
     pub radial_velocity_time_constant_s: f64,
     /// Gravity subtracted from the rotated accelerometer reading, m/s². Finite and > 0.
     /// Default 9.80665.
@@ -146,11 +163,11 @@ impl Default for PositionParams {
             neck_forward_m: 0.08,
             torso_length_m: 0.6,
             max_torso_lean_rad: 30.0 * (core::f64::consts::PI / 180.0),
-            velocity_decay_time_constant_s: 0.5,
-            torso_return_time_constant_s: 2.0,
-            accel_bias_time_constant_s: 2.0,
+            velocity_decay_time_constant_s: 0.3,
+            torso_return_time_constant_s: 1.0,
+            accel_bias_time_constant_s: 1.0,
             accel_offset_time_constant_s: 10.0,
-            radial_velocity_time_constant_s: 1e-9,
+            radial_velocity_time_constant_s: 0.0,
             gravity_mps2: STANDARD_GRAVITY,
         }
     }
@@ -187,6 +204,13 @@ impl PositionParams {
         require_time_constant("position_model.torso_return_time_constant_s", self.torso_return_time_constant_s)?;
         require_time_constant("position_model.accel_bias_time_constant_s", self.accel_bias_time_constant_s)?;
         require_time_constant("position_model.accel_offset_time_constant_s", self.accel_offset_time_constant_s)?;
+        let radial = self.radial_velocity_time_constant_s;
+        if radial.is_nan() || radial < 0.0 {
+            return Err(Error::InvalidParameter {
+                field: "position_model.radial_velocity_time_constant_s",
+                reason: "must be >= 0 (0 = eq. 16, INFINITY = keep)",
+            });
+        }
         require_positive("position_model.gravity_mps2", self.gravity_mps2)
     }
 
@@ -216,14 +240,12 @@ pub fn neck_position(world_from_sensor: &UnitQuaternion<f64>, neck_vector: &Vect
 /// gives zeros.
 pub fn torso_rate_least_norm(r1: &Vector3<f64>, b: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
     let length_squared = r1.norm_squared();
-    if !(length_squared > 0.0) {
+    if length_squared.is_nan() || length_squared <= 0.0 {
         return (Vector3::zeros(), Vector3::zeros());
     }
     let rate = r1.cross(b) / length_squared;
     (rate, rate.cross(r1))
 }
-
-const TRANSPORT: bool = false;
 
 /// Per-sample gains `1 − e^{−Δt/τ}` for the last Δt, cached so that a constant rate costs
 /// no `exp` per sample.
@@ -238,7 +260,7 @@ struct Gains {
     bias: f64,
     /// Offset learning gain `1 − e^{−Δt/τ_o}`.
     offset: f64,
-    /// Radial velocity keep factor.
+    /// Keep factor `e^{−Δt/τ}` of the radial part of `b`.
     radial_keep: f64,
 }
 
@@ -401,19 +423,19 @@ impl PositionEstimator {
         }
         self.previous_head_velocity = Some(head_velocity);
 
-        // Eq. 15–16: project onto what the two links can produce.
+        // Eq. 15–16: project b = v̂ − ω × r onto what the torso can produce, A ω̂₁ = b_A.
         let torso_link = self.torso_direction * length;
-        let residual_velocity = self.velocity - head_velocity;
-        let (torso_rate, tangential) = torso_rate_least_norm(&torso_link, &residual_velocity);
-        let radial = (residual_velocity - tangential) * gains.radial_keep;
+        let residual = self.velocity - head_velocity;
+        let (torso_rate, projected) = torso_rate_least_norm(&torso_link, &residual);
+        let radial = (residual - projected) * gains.radial_keep;
         let torso_rate = torso_rate * gains.velocity_keep;
+        let mut torso_velocity = projected * gains.velocity_keep;
 
-        // Turn the torso (world-frame rate: left multiplication), then pull it toward upright.
-        let mut direction = gyro_integration::exp(&(torso_rate * dt)) * self.torso_direction;
-        direction = rotate_toward_up(&direction, gains.torso_return);
-        let direction = direction.try_normalize(1e-12).unwrap_or(UP);
-        let (direction, outward) = limit_lean(&direction, self.params.max_torso_lean_rad);
-        let mut torso_velocity = torso_rate.cross(&(direction * length));
+        // Turn the torso (world-frame rate: left multiplication), pull it toward upright,
+        // and keep it within the lean limit, where its outward velocity stops.
+        let turned = gyro_integration::exp(&(torso_rate * dt)) * self.torso_direction;
+        let returned = rotate_toward_up(&turned, gains.torso_return).try_normalize(1e-12).unwrap_or(UP);
+        let (direction, outward) = limit_lean(&returned, self.params.max_torso_lean_rad);
         if let Some(outward) = outward {
             let push = torso_velocity.dot(&outward);
             if push > 0.0 {
@@ -421,11 +443,9 @@ impl PositionEstimator {
             }
         }
         self.torso_direction = direction;
-        self.torso_rate = (direction * length).cross(&torso_velocity) / (length * length);
-        self.velocity = if TRANSPORT { torso_velocity + radial + head_velocity } else {
-            let keep = if outward.is_some() { torso_velocity } else { tangential * gains.velocity_keep };
-            keep + radial + head_velocity
-        };
+        self.torso_rate = torso_link.cross(&torso_velocity) / (length * length);
+        // Eq. 16: v̂ = b_A + ω × r (plus what is kept of the radial part, see the params).
+        self.velocity = torso_velocity + radial + head_velocity;
         self.position = direction * length + head_link - self.params.torso_vector() - neck;
     }
 
@@ -438,6 +458,19 @@ impl PositionEstimator {
     /// frame. Zero before the first sample.
     pub fn position(&self) -> Vector3<f64> {
         self.position
+    }
+
+    /// The position relative to the neutral pose of a rotated output frame (e.g. the
+    /// tracker's recentred frame), m: `R (p + p₀) − p₀` with `R = output_from_world` and
+    /// `p₀` the neutral position of the eyes' midpoint relative to the pivot (`n`, plus
+    /// `(0, 0, ℓt)` for Torso). Unlike `R p`, this is zero when the head is in the neutral
+    /// pose of the output frame.
+    pub fn position_in(&self, output_from_world: &UnitQuaternion<f64>) -> Vector3<f64> {
+        let mut neutral = self.params.neck_vector();
+        if self.method == PositionMethod::Torso {
+            neutral += self.params.torso_vector();
+        }
+        output_from_world * (self.position + neutral) - neutral
     }
 
     /// The estimated velocity of the eyes' midpoint, m/s, world frame: the integrated one
@@ -468,6 +501,11 @@ impl PositionEstimator {
     /// The learned world-frame acceleration bias `β`, m/s² (Torso method; 0 otherwise).
     pub fn accel_bias(&self) -> Vector3<f64> {
         self.accel_bias
+    }
+
+    /// The learned sensor-frame accelerometer offset `ô`, m/s² (Torso method; 0 otherwise).
+    pub fn accel_offset(&self) -> Vector3<f64> {
+        self.accel_offset
     }
 
     /// Back to the neutral pose at rest: zero position, velocity and bias, torso upright.
@@ -554,6 +592,22 @@ mod tests {
     }
 
     #[test]
+    fn position_in_a_recentred_frame_is_zero_in_its_neutral_pose() {
+        // The head turned 70° left; recentring makes that the output's forward.
+        let heading = 70.0 * PI / 180.0;
+        let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), heading);
+        let output_from_world = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -heading);
+        for method in PositionMethod::ALL {
+            let mut e = estimator(method);
+            e.update(&q, &Vector3::zeros(), Some(&at_rest()), 0.0);
+            e.update(&q, &Vector3::zeros(), Some(&at_rest()), DT_S);
+            assert!(e.position().norm() > 0.05, "{method:?}: off the world's neutral pose");
+            assert!(e.position_in(&output_from_world).norm() < EXACT, "{method:?}");
+            assert!((e.position_in(&UnitQuaternion::identity()) - e.position()).norm() < EXACT);
+        }
+    }
+
+    #[test]
     fn least_norm_solution_is_perpendicular_and_reproduces_the_projection() {
         let r1 = Vector3::new(0.1, -0.2, 0.55);
         let b = Vector3::new(0.3, 0.7, -0.4);
@@ -626,20 +680,18 @@ mod tests {
         }
     }
 
-    #[test]
-    fn torso_follows_a_lean_it_can_see() {
-        // The torso leans forward by 10° over 1 s (smooth), head rigid on it; ideal sensors.
-        // The estimate must lean the same way (a positive y displacement).
-        const LEAN_RAD: f64 = 10.0 * PI / 180.0;
-        const MIN_FRACTION: f64 = 0.3;
-        let params = PositionParams { torso_return_time_constant_s: f64::INFINITY, ..PositionParams::default() };
+    /// A torso leaning forward smoothly by `lean_rad` over `duration_s`, the head rigid on
+    /// it, ideal sensors: returns (estimated, true) position at the end, m.
+    fn lean(params: PositionParams, lean_rad: f64, duration_s: f64) -> (Vector3<f64>, Vector3<f64>) {
         let mut e = PositionEstimator::new(PositionMethod::Torso, params).unwrap();
         let neck = params.neck_vector();
-        let angle = |t: f64| LEAN_RAD * 0.5 * (1.0 - (PI * t).cos());
-        let rate = |t: f64| LEAN_RAD * 0.5 * PI * (PI * t).sin();
-        let acceleration = |t: f64| LEAN_RAD * 0.5 * PI * PI * (PI * t).cos();
+        let speed = PI / duration_s;
+        let angle = |t: f64| lean_rad * 0.5 * (1.0 - (speed * t).cos());
+        let rate = |t: f64| lean_rad * 0.5 * speed * (speed * t).sin();
+        let acceleration = |t: f64| lean_rad * 0.5 * speed * speed * (speed * t).cos();
+        let steps = (duration_s / DT_S).round() as usize;
         let mut truth = Vector3::zeros();
-        for i in 0..=1000 {
+        for i in 0..=steps {
             let t = i as f64 * DT_S;
             // Leaning forward = rotating about −x.
             let q = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -angle(t));
@@ -651,8 +703,35 @@ mod tests {
             e.update(&q, &w, Some(&accel), if i == 0 { 0.0 } else { DT_S });
             truth = r - params.torso_vector() - neck;
         }
-        assert!(truth.y > 0.1);
-        assert!(e.position().y > MIN_FRACTION * truth.y, "{:?} vs {truth:?}", e.position());
+        (e.position(), truth)
+    }
+
+    #[test]
+    fn the_undamped_torso_follows_a_lean_exactly() {
+        const LEAN_RAD: f64 = 20.0 * PI / 180.0;
+        const TOLERANCE_M: f64 = 1e-3;
+        let params = PositionParams {
+            velocity_decay_time_constant_s: f64::INFINITY,
+            torso_return_time_constant_s: f64::INFINITY,
+            accel_bias_time_constant_s: f64::INFINITY,
+            accel_offset_time_constant_s: f64::INFINITY,
+            radial_velocity_time_constant_s: f64::INFINITY,
+            ..PositionParams::default()
+        };
+        let (estimate, truth) = lean(params, LEAN_RAD, 1.0);
+        assert!(truth.y > 0.2);
+        assert!((estimate - truth).norm() < TOLERANCE_M, "{estimate:?} vs {truth:?}");
+    }
+
+    #[test]
+    fn the_default_torso_sees_part_of_a_quick_lean() {
+        // Decay and return are tuned for DK1-class accelerometer errors: the default model
+        // follows only the quick part of a lean (measured 32 % of a 10° lean in 0.5 s).
+        const LEAN_RAD: f64 = 10.0 * PI / 180.0;
+        const MIN_FRACTION: f64 = 0.2;
+        let (estimate, truth) = lean(PositionParams::default(), LEAN_RAD, 0.5);
+        assert!(estimate.y > MIN_FRACTION * truth.y, "{estimate:?} vs {truth:?}");
+        assert!(estimate.y < truth.y);
     }
 
     #[test]
@@ -701,6 +780,15 @@ mod tests {
             "position_model.accel_bias_time_constant_s"
         );
         assert_eq!(bad(PositionParams { gravity_mps2: 0.0, ..d }), "position_model.gravity_mps2");
+        assert_eq!(
+            bad(PositionParams { accel_offset_time_constant_s: 0.0, ..d }),
+            "position_model.accel_offset_time_constant_s"
+        );
+        assert_eq!(
+            bad(PositionParams { radial_velocity_time_constant_s: -0.1, ..d }),
+            "position_model.radial_velocity_time_constant_s"
+        );
+        assert!(PositionParams { radial_velocity_time_constant_s: f64::INFINITY, ..d }.validate().is_ok());
         assert!(PositionParams { velocity_decay_time_constant_s: f64::INFINITY, ..d }.validate().is_ok());
         assert!(PositionEstimator::new(PositionMethod::Torso, PositionParams { torso_length_m: -1.0, ..d }).is_err());
         for method in PositionMethod::ALL {

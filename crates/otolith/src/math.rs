@@ -63,14 +63,33 @@ pub fn wrap_angle(angle: f64) -> f64 {
     a
 }
 
-/// The gain `1 − exp(−Δt/τ)` of a first-order low-pass with time constant `τ` seconds,
+/// The gain `1 − exp(−Δt/τ)` (computed without cancellation) of a first-order low-pass with time constant `τ` seconds,
 /// sampled at interval `Δt`: the same behaviour in seconds at any sample rate.
 #[inline]
 pub fn gain_from_time_constant(dt_s: f64, time_constant_s: f64) -> f64 {
     if time_constant_s <= 0.0 {
-        1.0
+        return 1.0;
+    }
+    let x = dt_s / time_constant_s;
+    if x < 1e-3 {
+        // 1 − e⁻ˣ by its series (every sample calls this): the first omitted term, x⁶/720,
+        // is below 1e-17 of the result here.
+        x * (1.0 - 0.5 * x * (1.0 - x / 3.0 * (1.0 - 0.25 * x * (1.0 - 0.2 * x))))
     } else {
-        1.0 - exp(-dt_s / time_constant_s)
+        -exp_m1(-x)
+    }
+}
+
+/// `eˣ − 1` for f64 without the cancellation of `exp(x) − 1` near 0, with or without `std`.
+#[inline(always)]
+pub fn exp_m1(x: f64) -> f64 {
+    #[cfg(feature = "std")]
+    {
+        x.exp_m1()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::expm1(x)
     }
 }
 
@@ -86,6 +105,16 @@ mod tests {
         assert!((wrap_angle(-3.0 * PI) - PI).abs() < TOLERANCE);
         assert!((wrap_angle(0.5) - 0.5).abs() < TOLERANCE);
         assert!((wrap_angle(-PI) - PI).abs() < TOLERANCE);
+    }
+
+    #[test]
+    fn gain_series_matches_the_exponential() {
+        const RELATIVE_TOLERANCE: f64 = 1e-15;
+        for &x in &[1e-9, 1e-6, 1e-4, 0.99e-3, 1e-3, 0.01, 0.5] {
+            // −expm1(−x): the exact value without the cancellation of 1 − exp(−x).
+            let exact = -libm::expm1(-x);
+            assert!((gain_from_time_constant(x, 1.0) - exact).abs() <= RELATIVE_TOLERANCE * exact, "x = {x}");
+        }
     }
 
     #[test]

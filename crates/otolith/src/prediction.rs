@@ -51,9 +51,10 @@
 //!    `adaptive_window_max_s` ([`ADAPTIVE_WINDOWS`] of them). Each expert's prediction
 //!    for the horizon `h_s = score_horizon_s` is scored against what then happens (the
 //!    rotation integrated from the gyro over the same interval): an exponential average
-//!    (time constant `score_time_constant_s`) of its angular error. The expert with the
-//!    lowest score predicts. Smooth, noisy 1000 Hz head motion picks long windows; fast,
-//!    clean hand motion picks short ones.
+//!    (time constant `score_time_constant_s`) of its angular error. The prediction uses the
+//!    experts' profiles averaged with weights `score^−p` (`p = selection_power`; `p = ∞`
+//!    takes the best alone). Smooth, noisy 1000 Hz head motion favours long windows; fast,
+//!    clean hand motion short ones.
 //! 3. **A learned linear predictor.** One more expert predicts the rotation vector over
 //!    the horizon as a linear combination `φ = Σ c_k x_k` of the features
 //!    `x = (ω̂_s h, α̂_s G(h), ω̂_l h, α̂_l G(h))` of a short (`s`, the second shortest)
@@ -68,7 +69,15 @@
 //!    `α_e = c₂α̂_s + c₄α̂_l`, so that coning is accounted for.
 //!
 //! Everything is causal and uses fixed-size buffers; `observe` costs O(samples in the
-//! longest window) and `predict` O(1) plus the sub-steps of the integration.
+//! longest window) (about 2 µs per sample at 1000 Hz) and `predict` O(1) plus the
+//! sub-steps of the integration (well under 1 µs).
+//!
+//! Measured (`examples/prediction_eval.rs`, the paper's protocol against the tracker's own
+//! estimate, gyro-only tracker so that only the prediction error remains): on seven BROAD
+//! rotation trials (285.7 Hz, hand motion up to ~1450 °/s) the average error at
+//! 20/40/60/100 ms is 0.152/0.834/2.13/5.79° against 0.209/1.28/3.63/12.2° for constant
+//! acceleration; on the simulator's fast preset (1000 Hz) 0.007/0.037/0.112/0.470° against
+//! 0.011/0.046/0.125/0.494°.
 //!
 //! # Inputs and failure modes
 //! [`Predictor::observe`] takes the calibrated sensor-frame rate of a good sample with its
@@ -168,9 +177,9 @@ pub struct PredictionParams {
     pub slow_rate_rad_s: f64,
     /// A gap between samples longer than this clears the history, s. Default 0.1.
     pub max_gap_s: f64,
-    /// Shortest window of the adaptive method's experts, s. Default 0.01.
+    /// Shortest window of the adaptive method's experts, s. Default 0.008.
     pub adaptive_window_min_s: f64,
-    /// Longest window of the adaptive method's experts, s (≥ the shortest). Default 0.05.
+    /// Longest window of the adaptive method's experts, s (≥ the shortest). Default 0.07.
     pub adaptive_window_max_s: f64,
     /// Horizon at which the experts are scored, s. Default 0.02.
     pub score_horizon_s: f64,
@@ -192,8 +201,12 @@ pub struct PredictionParams {
     /// Time constant of the learned expert's least-squares averages, s. Default 5.
     pub learn_time_constant_s: f64,
     /// Relative ridge weight pulling the learned gains toward the physical model
-    /// (dimensionless, ≥ 0). Default 0.01.
+    /// (dimensionless, ≥ 0). Default 0.03.
     pub learn_ridge: f64,
+    /// How sharply the experts are selected: the profile is the average of the experts'
+    /// profiles weighted by `score^−p`; `f64::INFINITY` takes the best expert alone.
+    /// Default 8.
+    pub selection_power: f64,
 }
 
 impl Default for PredictionParams {
@@ -204,8 +217,8 @@ impl Default for PredictionParams {
             order: 2,
             slow_rate_rad_s: 0.0,
             max_gap_s: 0.1,
-            adaptive_window_min_s: 0.01,
-            adaptive_window_max_s: 0.05,
+            adaptive_window_min_s: 0.008,
+            adaptive_window_max_s: 0.07,
             score_horizon_s: 0.02,
             score_time_constant_s: 0.5,
             damping_lag_s: 0.02,
@@ -215,7 +228,8 @@ impl Default for PredictionParams {
             damping_min_s: 0.01,
             damping_max_s: 2.0,
             learn_time_constant_s: 5.0,
-            learn_ridge: 0.01,
+            learn_ridge: 0.03,
+            selection_power: 8.0,
         }
     }
 }
@@ -252,7 +266,12 @@ impl PredictionParams {
             });
         }
         require_positive("prediction.learn_time_constant_s", self.learn_time_constant_s)?;
-        require_non_negative("prediction.learn_ridge", self.learn_ridge)
+        require_non_negative("prediction.learn_ridge", self.learn_ridge)?;
+        if self.selection_power.is_nan() || self.selection_power <= 0.0 {
+            return Err(Error::InvalidParameter { field: "prediction.selection_power", reason: "must be > 0 (may be infinite)" });
+        }
+
+        Ok(())
     }
 
     /// The windows of the adaptive method's experts, s: geometric from
@@ -345,7 +364,7 @@ fn damped_big_g(tau: f64, damping_s: Option<f64>) -> f64 {
 
 /// `ceil(x)` for `x ≥ 0` without `std`, saturated at `usize::MAX`.
 fn ceil_usize(x: f64) -> usize {
-    if !(x > 0.0) {
+    if x.is_nan() || x <= 0.0 {
         return 0;
     }
     if x >= usize::MAX as f64 {
@@ -365,7 +384,7 @@ fn ceil_usize(x: f64) -> usize {
 /// rule, exact to third order per step for a linearly changing rate). The step count grows
 /// with the swept angle (at most 0.02 rad per step, 256 steps at most).
 pub fn integrate_rate_profile(estimate: &MotionEstimate, horizon_s: f64) -> UnitQuaternion<f64> {
-    if !(horizon_s > 0.0) {
+    if horizon_s.is_nan() || horizon_s <= 0.0 {
         return UnitQuaternion::identity();
     }
     let end_rate = estimate.rate_at(horizon_s);
@@ -390,56 +409,83 @@ pub fn integrate_rate_profile(estimate: &MotionEstimate, horizon_s: f64) -> Unit
     delta
 }
 
-/// Causal least-squares polynomial fit (Savitzky–Golay for the actual sample times):
-/// value and first derivative at `t_now` of the order-`order` polynomial fitted to the
-/// `(t_j, ω_j)` with `t_now − t_j < window_s`, newest first in `samples`.
-fn fit_polynomial<'a, I>(samples: I, t_now: f64, window_s: f64, order: usize) -> (Vector3<f64>, Vector3<f64>, usize)
-where
-    I: Iterator<Item = (f64, &'a Vector3<f64>)>,
-{
-    // u = (t_j − t_now)/window ∈ (−1, 0]: conditions the normal equations.
-    let mut moments = [0.0; 2 * MAX_ORDER + 1];
-    let mut rhs = [[0.0; 3]; MAX_ORDER + 1];
-    let mut count = 0usize;
-    for (t, rate) in samples {
-        let age = t_now - t;
-        if age >= window_s && count > 0 {
-            break;
-        }
-        let u = -age / window_s;
+/// Sums of the normal equations of a polynomial fit in `u = (t_j − t_now)/scale`.
+#[derive(Clone, Copy)]
+struct FitSums {
+    moments: [f64; 2 * MAX_ORDER + 1],
+    rhs: [[f64; 3]; MAX_ORDER + 1],
+    count: usize,
+}
+
+impl FitSums {
+    const EMPTY: FitSums = FitSums { moments: [0.0; 2 * MAX_ORDER + 1], rhs: [[0.0; 3]; MAX_ORDER + 1], count: 0 };
+
+    fn add(&mut self, u: f64, rate: &Vector3<f64>) {
         let mut power = 1.0;
-        for m in moments.iter_mut() {
+        for m in self.moments.iter_mut() {
             *m += power;
             power *= u;
         }
         let mut power = 1.0;
-        for row in rhs.iter_mut() {
+        for row in self.rhs.iter_mut() {
             for axis in 0..3 {
                 row[axis] += power * rate[axis];
             }
             power *= u;
         }
-        count += 1;
+        self.count += 1;
     }
-    if count == 0 {
-        return (Vector3::zeros(), Vector3::zeros(), 0);
-    }
-    let mut order = order.min(count - 1);
-    loop {
-        if let Some(coefficients) = solve_normal_equations(&moments, &rhs, order) {
-            let value = Vector3::new(coefficients[0][0], coefficients[0][1], coefficients[0][2]);
-            let slope = if order >= 1 {
-                Vector3::new(coefficients[1][0], coefficients[1][1], coefficients[1][2]) / window_s
-            } else {
-                Vector3::zeros()
-            };
-            return (value, slope, count);
+
+    /// Value and derivative (per second) at `u = 0`, lowering the order when the samples
+    /// do not determine it.
+    fn solve(&self, order: usize, scale_s: f64) -> (Vector3<f64>, Vector3<f64>) {
+        if self.count == 0 {
+            return (Vector3::zeros(), Vector3::zeros());
         }
-        if order == 0 {
-            return (Vector3::zeros(), Vector3::zeros(), count);
+        let mut order = order.min(self.count - 1);
+        loop {
+            if let Some(c) = solve_normal_equations(&self.moments, &self.rhs, order) {
+                let value = Vector3::new(c[0][0], c[0][1], c[0][2]);
+                let slope = if order >= 1 { Vector3::new(c[1][0], c[1][1], c[1][2]) / scale_s } else { Vector3::zeros() };
+                return (value, slope);
+            }
+            if order == 0 {
+                return (Vector3::zeros(), Vector3::zeros());
+            }
+            order -= 1;
         }
-        order -= 1;
     }
+}
+
+/// Causal least-squares polynomial fits (Savitzky–Golay for the actual sample times) over
+/// nested windows: for each `windows_s[k]` (ascending), value and first derivative at
+/// `t_now` of the order-`order` polynomial fitted to the `(t_j, ω_j)` with
+/// `t_now − t_j < windows_s[k]` (the newest sample always counts); `samples` newest first.
+fn fit_nested<'a, I, const N: usize>(samples: I, t_now: f64, windows_s: &[f64; N], order: usize) -> [(Vector3<f64>, Vector3<f64>); N]
+where
+    I: Iterator<Item = (f64, &'a Vector3<f64>)>,
+{
+    // One pass with u = (t_j − t_now)/W_max ∈ (−1, 0], which also conditions the sums.
+    let scale = windows_s[N - 1];
+    let mut out = [(Vector3::zeros(), Vector3::zeros()); N];
+    let mut sums = FitSums::EMPTY;
+    let mut k = 0;
+    for (t, rate) in samples {
+        let age = t_now - t;
+        while k < N && age >= windows_s[k] && sums.count > 0 {
+            out[k] = sums.solve(order, scale);
+            k += 1;
+        }
+        if k == N {
+            return out;
+        }
+        sums.add(-age / scale, rate);
+    }
+    while k < N {
+        out[k] = sums.solve(order, scale);
+        k += 1;
+    }
+    out
 }
 
 /// Solves the `(order+1)²` normal equations `Σ u^{i+j} c_j = Σ u^i ω` for the three axes
@@ -453,9 +499,7 @@ fn solve_normal_equations(
     let mut a = [[0.0; MAX_ORDER + 1]; MAX_ORDER + 1];
     let mut b = [[0.0; 3]; MAX_ORDER + 1];
     for i in 0..n {
-        for j in 0..n {
-            a[i][j] = moments[i + j];
-        }
+        a[i][..n].copy_from_slice(&moments[i..i + n]);
         b[i] = rhs[i];
     }
     let scale = moments[0];
@@ -668,13 +712,9 @@ impl Predictor {
         self.next_sequence += 1;
         self.history[self.head] = Entry { t_s, rate: *rate, attitude, experts: EMPTY_ENTRY.experts, damping_s: 1.0, sequence };
 
-        let (value, slope, _) = fit_polynomial(self.rate_samples(), t_s, self.params.window_s, self.params.order);
-        self.fit = (value, slope);
-        let mut experts = EMPTY_ENTRY.experts;
-        for (k, window) in self.windows_s.iter().enumerate() {
-            let (value, slope, _) = fit_polynomial(self.rate_samples(), t_s, *window, 2);
-            experts[k] = (value, slope);
-        }
+        let [fit] = fit_nested(self.rate_samples(), t_s, &[self.params.window_s], self.params.order);
+        self.fit = fit;
+        let experts = fit_nested(self.rate_samples(), t_s, &self.windows_s, 2);
         self.history[self.head].experts = experts;
 
         if dt > 0.0 {
@@ -715,7 +755,7 @@ impl Predictor {
         let rho = if denominator > 0.0 { (self.accel_lagged + floor * prior) / denominator } else { prior };
         let rho_min = math::exp(-self.lag_s / p.damping_min_s);
         let rho_max = math::exp(-self.lag_s / p.damping_max_s);
-        if !(rho > rho_min) {
+        if rho.is_nan() || rho <= rho_min {
             return p.damping_min_s;
         }
         if rho >= rho_max {
@@ -841,6 +881,37 @@ impl Predictor {
         }
     }
 
+    /// The adaptive method's profile now: the best expert's, or the score-weighted blend.
+    fn adaptive_estimate(&self, horizon_s: f64) -> MotionEstimate {
+        let entry = &self.history[self.head];
+        let best = self.selected_expert();
+        let power = self.params.selection_power;
+        if power == f64::INFINITY {
+            return self.expert_estimate(entry, best, horizon_s);
+        }
+        // Weights relative to the best score, so that the powers cannot overflow.
+        let mut blend = MotionEstimate { damping_s: Some(entry.damping_s), ..MotionEstimate::default() };
+        let mut total = 0.0;
+        for k in 0..ADAPTIVE_EXPERTS {
+            let ratio = self.scores[best] / self.scores[k].max(f64::MIN_POSITIVE);
+            let weight = if ratio > 0.0 { math::exp(power * math::ln(ratio)) } else { 0.0 };
+            if weight.is_nan() || weight <= 0.0 {
+                continue;
+            }
+            let estimate = self.expert_estimate(entry, k, horizon_s);
+            blend.rate += estimate.rate * weight;
+            blend.acceleration += estimate.acceleration * weight;
+            total += weight;
+        }
+        if total > 0.0 {
+            blend.rate /= total;
+            blend.acceleration /= total;
+            blend
+        } else {
+            self.expert_estimate(entry, best, horizon_s)
+        }
+    }
+
     /// Index of the adaptive expert that predicts now: `0 … ADAPTIVE_WINDOWS − 1` are the
     /// window experts (shortest first), `ADAPTIVE_WINDOWS` the learned one.
     pub fn selected_expert(&self) -> usize {
@@ -878,9 +949,7 @@ impl Predictor {
             PredictionMethod::None => MotionEstimate::default(),
             PredictionMethod::ConstantRate => MotionEstimate { rate, acceleration: Vector3::zeros(), damping_s: None },
             PredictionMethod::ConstantAcceleration => MotionEstimate { rate, acceleration, damping_s: None },
-            PredictionMethod::Adaptive => {
-                self.expert_estimate(&self.history[self.head], self.selected_expert(), horizon_s)
-            }
+            PredictionMethod::Adaptive => self.adaptive_estimate(horizon_s),
         })
     }
 

@@ -24,35 +24,42 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 /// Parameters of tilt correction. Units in the names; defaults in the docs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TiltParams {
-    /// Time constant τ of the correction, s. Default 4.0 (tuned on BROAD, all trials).
+    /// Time constant τ of the correction, s. Default 1.0 (tuned on BROAD, all trials).
     pub time_constant_s: f64,
     /// Time constant used during the first `startup_s` seconds, s. Default 0.2.
     pub startup_time_constant_s: f64,
     /// Duration of the fast start-up phase, s. Default 1.0.
     pub startup_s: f64,
     /// A sample whose norm differs from `gravity_mps2` by more than this is not used, m/s².
-    /// Default 2.0.
+    /// Default 20.0: with the world-frame average, linear acceleration averages out instead
+    /// of being rejected, and only gross readings (impacts) are dropped.
     pub norm_tolerance_mps2: f64,
     /// A sample that differs from the low-passed world-frame accelerometer by more than this
     /// is not used, m/s² (the paper's "differ significantly from the previous
-    /// measurements"). Default 2.0.
+    /// measurements"). Default 20.0 (see `norm_tolerance_mps2`).
     pub change_threshold_mps2: f64,
     /// Time constant of the low-pass the change test compares against, s. Default 0.1.
     pub change_time_constant_s: f64,
     /// Expected magnitude of gravity, m/s². Default 9.80665.
     pub gravity_mps2: f64,
+    /// Time constant of the world-frame average of the accelerometer that the tilt error is
+    /// measured on, s; 0 measures it on each sample as the paper's eq. 10 does. Linear
+    /// acceleration averages out in the world frame (eq. 9), so the average stays close to
+    /// gravity through fast motion (beyond the paper). Default 3.0 (tuned on BROAD).
+    pub average_time_constant_s: f64,
 }
 
 impl Default for TiltParams {
     fn default() -> Self {
         Self {
-            time_constant_s: 4.0,
+            time_constant_s: 1.0,
             startup_time_constant_s: 0.2,
             startup_s: 1.0,
-            norm_tolerance_mps2: 2.0,
-            change_threshold_mps2: 2.0,
+            norm_tolerance_mps2: 20.0,
+            change_threshold_mps2: 20.0,
             change_time_constant_s: 0.1,
             gravity_mps2: STANDARD_GRAVITY,
+            average_time_constant_s: 3.0,
         }
     }
 }
@@ -66,7 +73,8 @@ impl TiltParams {
         require_positive("tilt.norm_tolerance_mps2", self.norm_tolerance_mps2)?;
         require_positive("tilt.change_threshold_mps2", self.change_threshold_mps2)?;
         require_positive("tilt.change_time_constant_s", self.change_time_constant_s)?;
-        require_positive("tilt.gravity_mps2", self.gravity_mps2)
+        require_positive("tilt.gravity_mps2", self.gravity_mps2)?;
+        require_non_negative("tilt.average_time_constant_s", self.average_time_constant_s)
     }
 }
 
@@ -81,11 +89,13 @@ pub struct TiltState {
     pub error_rad: f64,
     /// The rotation vector the last sample applied, rad, world frame (zero if unused).
     pub last_correction_world: Vector3<f64>,
+    /// World-frame average of the accelerometer, m/s² (see `average_time_constant_s`).
+    pub averaged_accel_world: Option<Vector3<f64>>,
 }
 
 impl Default for TiltState {
     fn default() -> Self {
-        Self { filtered_accel_world: None, elapsed_s: 0.0, error_rad: 0.0, last_correction_world: Vector3::zeros() }
+        Self { filtered_accel_world: None, elapsed_s: 0.0, error_rad: 0.0, last_correction_world: Vector3::zeros(), averaged_accel_world: None }
     }
 }
 
@@ -127,7 +137,14 @@ pub fn correct(
     state.elapsed_s += dt_s;
     state.last_correction_world = Vector3::zeros();
     let accel_world = world_from_sensor * accel; // eq. 8
-    let (angle, axis) = tilt_error(&accel_world);
+    let measured = if params.average_time_constant_s > 0.0 {
+        let average = state.averaged_accel_world.get_or_insert(accel_world);
+        *average += (accel_world - *average) * math::gain_from_time_constant(dt_s, params.average_time_constant_s);
+        *average
+    } else {
+        accel_world
+    };
+    let (angle, axis) = tilt_error(&measured);
     state.error_rad = angle;
 
     let filtered = state.filtered_accel_world.get_or_insert(accel_world);
@@ -152,8 +169,12 @@ pub fn correct(
     state.last_correction_world = axis * step;
     let half = 0.5 * step;
     let s = math::sin(half);
-    let correction = Quaternion::new(math::cos(half), axis.x * s, axis.y * s, 0.0);
-    (UnitQuaternion::new_normalize(correction * world_from_sensor.into_inner()), TiltVerdict::Used)
+    let correction = UnitQuaternion::new_normalize(Quaternion::new(math::cos(half), axis.x * s, axis.y * s, 0.0));
+    // The average is expressed in the estimated world frame, which the correction turns.
+    if let Some(average) = state.averaged_accel_world.as_mut() {
+        *average = correction * *average;
+    }
+    (UnitQuaternion::new_normalize((correction * world_from_sensor).into_inner()), TiltVerdict::Used)
 }
 
 #[cfg(test)]
@@ -195,7 +216,7 @@ mod tests {
 
     #[test]
     fn gating_rejects_a_spike() {
-        let params = TiltParams::default();
+        let params = TiltParams { norm_tolerance_mps2: 2.0, change_threshold_mps2: 2.0, ..TiltParams::default() };
         let mut state = TiltState::default();
         let q = UnitQuaternion::identity();
         let rest = Vector3::new(0.0, 0.0, STANDARD_GRAVITY);

@@ -46,7 +46,9 @@ pub struct Params {
     pub learn_gyro_bias: bool,
     /// Also estimate the gyro bias during motion from the tilt and yaw corrections (an
     /// integral term: the correction a drifting gyro keeps needing is its bias; beyond the
-    /// paper). Time constant of that estimate, s; `None` disables it. Default `Some(20.0)`.
+    /// paper). Time constant of that estimate, s; `None` disables it. Default `None`: with
+    /// the world-frame accelerometer average it did not measure better on BROAD (total
+    /// 2.56° with 20 s, 2.51° without).
     pub motion_bias_time_constant_s: Option<f64>,
     /// Largest gyro bias the motion estimate may reach, rad/s. Default 0.035 (2 °/s).
     pub max_motion_bias_rad_s: f64,
@@ -92,6 +94,9 @@ pub struct Params {
     pub accel_range_mps2: f64,
     /// A magnetometer component at or beyond this magnitude is saturated, µT. Default 4900.
     pub mag_range_ut: f64,
+    /// The in-use magnetometer calibration is fed at most one reading per this interval, s:
+    /// neighbouring readings at 220 Hz add cost, not information. Default 0.05.
+    pub mag_calibration_interval_s: f64,
     /// The first magnetometer reading may arrive this long after the first sample and still
     /// set the initial heading, s. Default 0.5.
     pub heading_alignment_window_s: f64,
@@ -104,7 +109,7 @@ impl Default for Params {
             tilt_correction: true,
             yaw_correction: true,
             learn_gyro_bias: true,
-            motion_bias_time_constant_s: Some(20.0),
+            motion_bias_time_constant_s: None,
             max_motion_bias_rad_s: 0.035,
             max_rate_for_motion_bias_rad_s: 0.2,
             motion_bias_from_yaw: false,
@@ -124,6 +129,7 @@ impl Default for Params {
             accel_range_mps2: 16.0 * crate::STANDARD_GRAVITY,
             mag_range_ut: 4900.0,
             heading_alignment_window_s: 0.5,
+            mag_calibration_interval_s: 0.05,
         }
     }
 }
@@ -170,6 +176,7 @@ impl Params {
         require_positive("gyro_range_rad_s", self.gyro_range_rad_s)?;
         require_positive("accel_range_mps2", self.accel_range_mps2)?;
         require_positive("mag_range_ut", self.mag_range_ut)?;
+        crate::error::require_non_negative("mag_calibration_interval_s", self.mag_calibration_interval_s)?;
         crate::error::require_non_negative("heading_alignment_window_s", self.heading_alignment_window_s)
     }
 }
@@ -262,6 +269,8 @@ pub struct State {
     pub mag_calibrated: bool,
     /// The in-use magnetometer calibrator.
     pub mag_calibrator: AutoMagCalibrator,
+    /// Time since the calibrator was last fed a reading, s.
+    pub since_mag_calibration_s: f64,
     /// Recent rates for prediction.
     pub predictor: Predictor,
     /// Head position model, when enabled.
@@ -307,6 +316,7 @@ impl Tracker {
             mag_calibration,
             mag_calibrated: params.initial_mag_calibration.is_some(),
             mag_calibrator: AutoMagCalibrator::new(params.mag_calibration.clone())?,
+            since_mag_calibration_s: f64::INFINITY,
             predictor: Predictor::new(params.prediction)?,
             position: match params.position {
                 Some(method) => Some(PositionEstimator::new(method, params.position_model)?),
@@ -509,6 +519,7 @@ impl Tracker {
 
         // 5. Magnetometer (eq. 11–12).
         yaw::advance(&mut state.yaw, dt);
+        state.since_mag_calibration_s += dt;
         let mag_used = Self::magnetometer(params, state, sample, &mut diagnostics);
         diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
         if diagnostics.mag_rejected {
@@ -530,7 +541,8 @@ impl Tracker {
         if !is_finite3(&raw) || raw.amax() >= params.mag_range_ut || !params.yaw_correction {
             return false;
         }
-        if params.auto_mag_calibration {
+        if params.auto_mag_calibration && state.since_mag_calibration_s >= params.mag_calibration_interval_s {
+            state.since_mag_calibration_s = 0.0;
             if let Some(calibration) = state.mag_calibrator.observe(&raw) {
                 state.mag_calibration = calibration;
                 state.mag_calibrated = true;
@@ -589,7 +601,7 @@ impl Tracker {
         Output {
             world_from_sensor: output_from_sensor,
             angular_velocity_world: output_from_sensor * state.rate,
-            position: state.position.as_ref().map(|p| state.output_from_world * p.position()),
+            position: state.position.as_ref().map(|p| p.position_in(&state.output_from_world)),
             diagnostics,
         }
     }

@@ -215,7 +215,8 @@ pub fn correct(
         return (*world_from_sensor, YawVerdict::WeakField);
     }
 
-    // The nearest reference, and the farthest (the one to replace when full).
+    // The nearest reference, and the farthest (the one to replace when full). Closeness is
+    // ranked by |q · q_ref| = cos(angle/2), which needs no trigonometry per reference.
     let capacity = params.max_references.min(MAX_REFERENCES);
     let mut nearest: Option<(usize, f64)> = None;
     let mut farthest: Option<(usize, f64)> = None;
@@ -223,12 +224,12 @@ pub fn correct(
     for (index, slot) in state.references[..capacity].iter().enumerate() {
         match slot {
             Some(reference) => {
-                let distance = world_from_sensor.angle_to(&reference.world_from_sensor);
-                if nearest.is_none_or(|(_, d)| distance < d) {
-                    nearest = Some((index, distance));
+                let closeness = world_from_sensor.coords.dot(&reference.world_from_sensor.coords).abs();
+                if nearest.is_none_or(|(_, c)| closeness > c) {
+                    nearest = Some((index, closeness));
                 }
-                if farthest.is_none_or(|(_, d)| distance > d) {
-                    farthest = Some((index, distance));
+                if farthest.is_none_or(|(_, c)| closeness < c) {
+                    farthest = Some((index, closeness));
                 }
             }
             None => {
@@ -254,9 +255,10 @@ pub fn correct(
         }
     };
 
-    let Some((index, distance)) = nearest else {
+    let Some((index, closeness)) = nearest else {
         return (*world_from_sensor, make_reference(state));
     };
+    let distance = 2.0 * math::acos(math::clamp_unit(closeness));
     if distance > params.reference_spacing_rad {
         let verdict = make_reference(state);
         if verdict == YawVerdict::NewReference || distance > params.reference_radius_rad {

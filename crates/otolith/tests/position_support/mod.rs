@@ -8,6 +8,7 @@
 //! (the eyes' midpoint relative to its neutral position, world frame).
 #![allow(dead_code)]
 
+use otolith::frames::error_angles;
 use otolith::kinematics::{PositionEstimator, PositionMethod, PositionParams};
 use otolith::{Params, Tracker, Vector3};
 use otolith_sim::{Recording, SimConfig};
@@ -17,6 +18,9 @@ use otolith_sim::{Recording, SimConfig};
 pub enum OrientationSource {
     /// The full tracker (realistic): its own estimate and calibrated rate.
     Tracker,
+    /// The full tracker told the session's true accelerometer offset (a factory
+    /// calibration, `Params::accel_offset_mps2`).
+    TrackerWithFactoryOffset,
     /// The simulator's true orientation and rate (isolates the position model).
     Truth,
 }
@@ -30,6 +34,9 @@ pub struct ErrorTrace {
     pub t_s: Vec<f64>,
     /// `|p_est − p_true|` at each sample, m.
     pub error_m: Vec<f64>,
+    /// Heading and inclination error of the orientation used, rad, at each sample (zero
+    /// with the true orientation).
+    pub orientation_error_rad: Vec<(f64, f64)>,
 }
 
 impl ErrorTrace {
@@ -38,6 +45,13 @@ impl ErrorTrace {
     pub fn error_at(&self, time_s: f64) -> f64 {
         let index = self.t_s.partition_point(|&t| t <= time_s + 1e-9);
         self.error_m[index.saturating_sub(1).min(self.error_m.len() - 1)]
+    }
+
+    /// Heading and inclination error (rad) of the orientation at the last sample with
+    /// `t_s ≤ time_s`.
+    pub fn orientation_error_at(&self, time_s: f64) -> (f64, f64) {
+        let index = self.t_s.partition_point(|&t| t <= time_s + 1e-9);
+        self.orientation_error_rad[index.saturating_sub(1).min(self.orientation_error_rad.len() - 1)]
     }
 
     /// Root mean square of the error over the whole session, m.
@@ -91,15 +105,21 @@ pub fn run(
 ) -> ErrorTrace {
     let mut t_s = Vec::with_capacity(recording.len());
     let mut error_m = Vec::with_capacity(recording.len());
+    let mut orientation_error_rad = Vec::with_capacity(recording.len());
     match source {
-        OrientationSource::Tracker => {
-            let params = Params { position: Some(method), position_model: model, ..Params::default() };
+        OrientationSource::Tracker | OrientationSource::TrackerWithFactoryOffset => {
+            let mut params = Params { position: Some(method), position_model: model, ..Params::default() };
+            if source == OrientationSource::TrackerWithFactoryOffset {
+                params.accel_offset_mps2 = recording.accel_offset;
+            }
             let mut tracker = Tracker::new(params).expect("valid parameters");
             for (sample, truth) in recording.iter() {
                 let output = tracker.update(sample);
                 let estimate = output.position.unwrap_or_else(Vector3::zeros);
                 t_s.push(truth.t_s);
                 error_m.push((estimate - truth.head_position).norm());
+                let angles = error_angles(&output.world_from_sensor, &truth.world_from_sensor);
+                orientation_error_rad.push((angles.heading_rad, angles.inclination_rad));
             }
         }
         OrientationSource::Truth => {
@@ -108,18 +128,15 @@ pub fn run(
             for (sample, truth) in recording.iter() {
                 let dt = last_t.map_or(0.0, |last| truth.t_s - last);
                 last_t = Some(truth.t_s);
-                let estimate = estimator.update(
-                    &truth.world_from_sensor,
-                    &truth.angular_velocity_world,
-                    Some(&sample.accel),
-                    dt,
-                );
+                let estimate =
+                    estimator.update(&truth.world_from_sensor, &truth.angular_velocity_world, Some(&sample.accel), dt);
                 t_s.push(truth.t_s);
                 error_m.push((estimate - truth.head_position).norm());
+                orientation_error_rad.push((0.0, 0.0));
             }
         }
     }
-    ErrorTrace { method, t_s, error_m }
+    ErrorTrace { method, t_s, error_m, orientation_error_rad }
 }
 
 /// All three methods over `recording`.

@@ -1,0 +1,447 @@
+"""Prediction benchmark in the paper's protocol (LaValle et al. 2014, sec. VII).
+
+A prediction made at sample ``i`` (time ``t_i``) for ``t_i + h`` is compared with
+
+* the tracker's own estimate at ``t_i + h`` (slerped between the neighbouring samples):
+  the paper's evaluation, reported as ``mean_deg`` / ``max_deg``;
+* the ground truth at ``t_i + h`` when the dataset has one (``mean_deg_truth`` /
+  ``max_deg_truth``); this includes the tracker's own absolute error;
+* the true motion over the horizon, ``q_true(t)⁻¹ q_true(t + h)`` against the predicted
+  motion ``q̂(t)⁻¹ q_pred`` (``mean_deg_truth_motion`` / ``max_deg_truth_motion``): the
+  prediction error without the tracker's absolute error.
+
+Errors are angles in degrees, averaged (and maximised) over the *motion samples*: the
+dataset's ``movement`` flag when it has one (BROAD), else a true rate (or, without truth,
+a gyro rate) above ``motion_threshold_dps``.
+
+A dataset is a mapping of arrays: ``t_s`` (N,) s, ``gyro`` (N, 3) rad/s, ``accel`` (N, 3)
+m/s², optional ``mag`` (N, 3) µT (NaN rows = no reading), ``truth_quaternions`` (N, 4)
+w-first ``world_from_sensor`` (NaN rows allowed), ``movement`` (N,) bool,
+``truth_angular_velocity_sensor`` (N, 3) rad/s. ``otolith.simulate(...)`` returns such a
+mapping; :func:`broad_dataset` makes one from a BROAD trial.
+
+Result layout (``json``-ready; missing values are ``None``)::
+
+    {
+      "results": {dataset: {"20ms": {method: {"mean_deg", "max_deg",
+                                              "mean_deg_truth", "max_deg_truth",
+                                              "mean_deg_truth_motion", "max_deg_truth_motion",
+                                              "n_samples"}}}},
+      "summary": {"20ms": {method: {...same keys: average of the datasets' means,
+                                     worst of their worsts...}}},
+      "meta": {"horizons_s", "methods", "motion_threshold_dps", "params"}
+    }
+
+The predictions come from ``track(gyro, accel, mag, t_s=..., params=..., predict_s=h,
+predict_methods=[...])`` (by default :func:`otolith.track`), which returns
+``quaternions`` (N, 4) and ``predicted`` = {method: (N, 4)}, the prediction made at each
+sample for ``h`` later.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
+
+import numpy as np
+
+__all__ = [
+    "METHODS",
+    "HORIZONS_S",
+    "run_predict_bench",
+    "prediction_errors",
+    "format_table",
+    "write_window_plot",
+    "write_json",
+    "broad_dataset",
+    "broad_rotation_datasets",
+    "horizon_key",
+]
+
+METHODS = ("none", "constant_rate", "constant_acceleration", "adaptive")
+HORIZONS_S = (0.02, 0.04, 0.06, 0.1)
+MOTION_THRESHOLD_DPS = 10.0
+_VARIANTS = ("", "_truth", "_truth_motion")
+
+TrackFn = Callable[..., Mapping[str, Any]]
+
+
+def horizon_key(horizon_s: float) -> str:
+    """``0.02`` → ``"20ms"``."""
+    return f"{round(horizon_s * 1000.0):d}ms"
+
+
+# --------------------------------------------------------------------------- quaternions
+
+
+def _normalise(q: np.ndarray) -> np.ndarray:
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def _multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    pw, px, py, pz = np.moveaxis(p, -1, 0)
+    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ],
+        axis=-1,
+    )
+
+
+def _conjugate(q: np.ndarray) -> np.ndarray:
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def _angle_deg(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Angle between orientations, degrees (NaN where either is NaN)."""
+    # 2 atan2(|v|, |w|) of the relative rotation: accurate for small angles too.
+    relative = _multiply(_conjugate(_normalise(p)), _normalise(q))
+    return np.degrees(2.0 * np.arctan2(np.linalg.norm(relative[..., 1:], axis=-1), np.abs(relative[..., 0])))
+
+
+def _slerp(a: np.ndarray, b: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Row-wise slerp from ``a`` to ``b`` by fractions ``f`` (shorter arc)."""
+    dot = np.sum(a * b, axis=-1)
+    b = np.where(dot[:, None] < 0.0, -b, b)
+    dot = np.abs(dot)
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    small = theta < 1e-9
+    s = np.sin(np.where(small, 1.0, theta))
+    wa = np.where(small, 1.0 - f, np.sin((1.0 - f) * theta) / s)
+    wb = np.where(small, f, np.sin(f * theta) / s)
+    return _normalise(wa[:, None] * a + wb[:, None] * b)
+
+
+def _at_times(times: np.ndarray, q: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Orientations of the series ``q`` at times ``t``, slerped; NaN outside or next to NaN."""
+    k = np.searchsorted(times, t, side="right")
+    out = np.full((len(t), 4), np.nan)
+    inside = (k >= 1) & (k < len(times))
+    exact_last = (k == len(times)) & np.isclose(t, times[-1], rtol=0.0, atol=1e-12)
+    if exact_last.any():
+        out[exact_last] = q[-1]
+    i = np.nonzero(inside)[0]
+    if len(i):
+        lo, hi = k[i] - 1, k[i]
+        f = (t[i] - times[lo]) / (times[hi] - times[lo])
+        out[i] = _slerp(q[lo], q[hi], f)
+    return out
+
+
+# --------------------------------------------------------------------------- datasets
+
+
+def _rows(name: str, value: Any, columns: int, n: Optional[int]) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.ndim != 2 or a.shape[1] != columns or (n is not None and a.shape[0] != n):
+        want = f"({n if n is not None else 'N'}, {columns})"
+        raise ValueError(f"dataset field `{name}` must have shape {want}, got {a.shape}")
+    return np.ascontiguousarray(a)
+
+
+def _prepare(name: str, dataset: Mapping[str, Any], motion_threshold_dps: float) -> dict:
+    for key in ("gyro", "accel"):
+        if key not in dataset:
+            raise ValueError(f"dataset {name!r} has no `{key}`")
+    gyro = _rows("gyro", dataset["gyro"], 3, None)
+    n = gyro.shape[0]
+    accel = _rows("accel", dataset["accel"], 3, n)
+    mag = None if dataset.get("mag") is None else _rows("mag", dataset["mag"], 3, n)
+    if dataset.get("t_s") is not None:
+        t_s = np.ascontiguousarray(dataset["t_s"], dtype=float).reshape(-1)
+    elif dataset.get("rate_hz"):
+        t_s = np.arange(n) / float(dataset["rate_hz"])
+    else:
+        raise ValueError(f"dataset {name!r} needs `t_s` or `rate_hz`")
+    if len(t_s) != n or not np.all(np.diff(t_s) > 0):
+        raise ValueError(f"dataset {name!r}: `t_s` must have N strictly increasing values")
+    truth = None if dataset.get("truth_quaternions") is None else _rows("truth_quaternions", dataset["truth_quaternions"], 4, n)
+    if dataset.get("movement") is not None:
+        movement = np.asarray(dataset["movement"]).reshape(-1).astype(bool)
+        if len(movement) != n:
+            raise ValueError(f"dataset {name!r}: `movement` must have N entries")
+    else:
+        rate = dataset.get("truth_angular_velocity_sensor")
+        rate = gyro if rate is None else _rows("truth_angular_velocity_sensor", rate, 3, n)
+        movement = np.degrees(np.linalg.norm(rate, axis=1)) > motion_threshold_dps
+    return {"t_s": t_s, "gyro": gyro, "accel": accel, "mag": mag, "truth": truth, "movement": movement}
+
+
+def broad_dataset(trial) -> dict:
+    """A dataset mapping from an :class:`otolith.broad.Trial`."""
+    n = trial.n_samples
+    return {
+        "t_s": np.arange(n) / trial.rate_hz,
+        "gyro": trial.gyro,
+        "accel": trial.accel,
+        "mag": trial.mag,
+        "truth_quaternions": trial.quat_ref,
+        "movement": trial.movement,
+    }
+
+
+def broad_rotation_datasets(data_dir, group: str = "rotation") -> tuple[dict, list]:
+    """The BROAD trials of ``group`` found in ``data_dir`` as datasets, and the missing ones."""
+    from . import broad
+
+    available, missing = broad.list_trials(data_dir)
+    index = broad.load_index(data_dir)
+    members = index.members(group)
+    datasets = {}
+    for name in members:
+        if name in available:
+            datasets[name] = broad_dataset(broad.load_trial(broad.trial_path(data_dir, name)))
+    return datasets, [name for name in members if name in missing]
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+def _default_track() -> TrackFn:
+    from . import track
+
+    return track
+
+
+def prediction_errors(
+    dataset: Mapping[str, Any],
+    horizon_s: float,
+    methods: Sequence[str] = METHODS,
+    *,
+    track: Optional[TrackFn] = None,
+    params: Optional[Mapping[str, Any]] = None,
+    motion_threshold_dps: float = MOTION_THRESHOLD_DPS,
+    name: str = "dataset",
+) -> dict:
+    """Per-sample errors (degrees) of each method at one horizon.
+
+    Returns ``{"t_s", "movement", "estimate": {method: (N,)}, "truth": {...} or None,
+    "truth_motion": {...} or None}``; NaN where no reference exists (the end of the
+    recording, missing truth, an uninitialised estimate).
+    """
+    if not (math.isfinite(horizon_s) and horizon_s >= 0.0):
+        raise ValueError(f"horizon {horizon_s!r} s must be finite and >= 0")
+    d = _prepare(name, dataset, motion_threshold_dps)
+    track = track or _default_track()
+    out = track(
+        d["gyro"], d["accel"], d["mag"], t_s=d["t_s"], params=None if params is None else dict(params),
+        predict_s=horizon_s, predict_methods=list(methods),
+    )
+    estimates = np.asarray(out["quaternions"], dtype=float)
+    predicted = {m: np.asarray(out["predicted"][m], dtype=float) for m in methods}
+    t_s = d["t_s"]
+    target = t_s + horizon_s
+    reference = _at_times(t_s, estimates, target)
+    result = {"t_s": t_s, "movement": d["movement"], "estimate": {}, "truth": None, "truth_motion": None}
+    for m in methods:
+        result["estimate"][m] = _angle_deg(predicted[m], reference)
+    if d["truth"] is not None:
+        truth_then = _at_times(t_s, d["truth"], target)
+        true_motion = _multiply(_conjugate(d["truth"]), truth_then)
+        result["truth"], result["truth_motion"] = {}, {}
+        for m in methods:
+            result["truth"][m] = _angle_deg(predicted[m], truth_then)
+            predicted_motion = _multiply(_conjugate(estimates), predicted[m])
+            result["truth_motion"][m] = _angle_deg(predicted_motion, true_motion)
+    return result
+
+
+def _stats(errors: np.ndarray, counted: np.ndarray) -> tuple[Optional[float], Optional[float]]:
+    e = errors[counted & np.isfinite(errors)]
+    if e.size == 0:
+        return None, None
+    return float(e.mean()), float(e.max())
+
+
+def run_predict_bench(
+    datasets: Mapping[str, Mapping[str, Any]],
+    horizons_s: Iterable[float] = HORIZONS_S,
+    methods: Sequence[str] = METHODS,
+    *,
+    track: Optional[TrackFn] = None,
+    params: Optional[Mapping[str, Any]] = None,
+    motion_threshold_dps: float = MOTION_THRESHOLD_DPS,
+) -> dict:
+    """Average and worst prediction error per dataset, horizon and method (see the module doc)."""
+    horizons_s = [float(h) for h in horizons_s]
+    methods = list(methods)
+    results: dict = {}
+    for name, dataset in datasets.items():
+        per_horizon = {}
+        for h in horizons_s:
+            errors = prediction_errors(
+                dataset, h, methods, track=track, params=params,
+                motion_threshold_dps=motion_threshold_dps, name=name,
+            )
+            counted = errors["movement"]
+            row = {}
+            for m in methods:
+                entry = {"n_samples": int(np.sum(counted & np.isfinite(errors["estimate"][m])))}
+                for variant, key in zip(_VARIANTS, ("estimate", "truth", "truth_motion")):
+                    values = errors[key]
+                    mean, worst = (None, None) if values is None else _stats(values[m], counted)
+                    entry[f"mean_deg{variant}"] = mean
+                    entry[f"max_deg{variant}"] = worst
+                row[m] = entry
+            per_horizon[horizon_key(h)] = row
+        results[name] = per_horizon
+
+    summary: dict = {}
+    for h in horizons_s:
+        hk = horizon_key(h)
+        summary[hk] = {}
+        for m in methods:
+            entry = {"n_datasets": len(results)}
+            for variant in _VARIANTS:
+                means = [r[hk][m][f"mean_deg{variant}"] for r in results.values() if r[hk][m][f"mean_deg{variant}"] is not None]
+                worsts = [r[hk][m][f"max_deg{variant}"] for r in results.values() if r[hk][m][f"max_deg{variant}"] is not None]
+                entry[f"mean_deg{variant}"] = float(np.mean(means)) if means else None
+                entry[f"max_deg{variant}"] = float(np.max(worsts)) if worsts else None
+            summary[hk][m] = entry
+    return {
+        "results": results,
+        "summary": summary,
+        "meta": {
+            "horizons_s": horizons_s,
+            "methods": methods,
+            "motion_threshold_dps": motion_threshold_dps,
+            "params": None if params is None else json.loads(json.dumps(params, default=str)),
+        },
+    }
+
+
+# --------------------------------------------------------------------------- output
+
+
+def _fmt(mean, worst) -> str:
+    if mean is None:
+        return "—"
+    return f"{mean:.3f} / {worst:.3f}"
+
+
+def format_table(result: Mapping[str, Any], reference: str = "estimate", include_summary: bool = True) -> str:
+    """The paper's table (method, average and worst error in degrees) for every horizon.
+
+    ``reference`` is ``"estimate"`` (the paper's protocol), ``"truth"`` or ``"truth_motion"``.
+    """
+    variant = {"estimate": "", "truth": "_truth", "truth_motion": "_truth_motion"}[reference]
+    methods = result["meta"]["methods"]
+    horizons = [horizon_key(h) for h in result["meta"]["horizons_s"]]
+    blocks = []
+    tables = list(result["results"].items())
+    if include_summary and len(tables) > 1:
+        tables.append(("all datasets (average of averages, worst of worst)", result["summary"]))
+    for name, per_horizon in tables:
+        lines = [f"{name} — vs {reference}: average / worst error, degrees"]
+        lines.append(f"{'method':<24}" + "".join(f"{h:>20}" for h in horizons))
+        for m in methods:
+            cells = [_fmt(per_horizon[h][m][f"mean_deg{variant}"], per_horizon[h][m][f"max_deg{variant}"]) for h in horizons]
+            lines.append(f"{m:<24}" + "".join(f"{c:>20}" for c in cells))
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks)
+
+
+def write_json(result: Mapping[str, Any], path, overwrite: bool = False) -> Path:
+    """Writes ``result`` as indented JSON (atomically; an existing file only with ``overwrite``)."""
+    from .recording import atomic_write
+
+    text = json.dumps(result, indent=2) + "\n"
+    return atomic_write(path, lambda handle: handle.write(text), overwrite=overwrite)
+
+
+def write_window_plot(
+    dataset: Mapping[str, Any],
+    path,
+    *,
+    horizon_s: float = 0.02,
+    window_s: float = 3.0,
+    start_s: Optional[float] = None,
+    methods: Sequence[str] = METHODS,
+    track: Optional[TrackFn] = None,
+    params: Optional[Mapping[str, Any]] = None,
+    title: Optional[str] = None,
+) -> Path:
+    """The paper's Fig. 9: error over a ``window_s`` window for each method at ``horizon_s``.
+
+    Without ``start_s`` the window with the most motion (largest mean gyro rate) is shown.
+    Writes a PNG (matplotlib, Agg backend) and returns its path.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    errors = prediction_errors(dataset, horizon_s, methods, track=track, params=params)
+    t = errors["t_s"]
+    if start_s is None:
+        gyro = np.asarray(dataset["gyro"], dtype=float)
+        speed = np.nan_to_num(np.linalg.norm(gyro, axis=1))
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+        width = max(1, int(round(window_s / dt)))
+        if len(speed) > width:
+            cumulative = np.concatenate([[0.0], np.cumsum(speed)])
+            mean_speed = cumulative[width:] - cumulative[:-width]
+            start_s = float(t[int(np.argmax(mean_speed))])
+        else:
+            start_s = float(t[0])
+    shown = (t >= start_s) & (t <= start_s + window_s)
+    fig, ax = plt.subplots(figsize=(8, 3.5), dpi=120)
+    for m in methods:
+        ax.plot(t[shown] - start_s, errors["estimate"][m][shown], label=m, linewidth=1.0)
+    ax.set_xlabel(f"time from {start_s:.2f} s, s")
+    ax.set_ylabel("prediction error, degrees")
+    ax.set_title(title or f"prediction error, {horizon_s * 1000:.0f} ms horizon")
+    ax.set_yscale("log")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``python -m otolith.bench_predict [--broad DIR] [--sim PRESET] [--out FILE.json] [--plot FILE.png]``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m otolith.bench_predict", description=__doc__.splitlines()[0])
+    parser.add_argument("--broad", help="BROAD data folder (rotation trials)")
+    parser.add_argument("--sim", action="append", default=[], help="simulator preset (fast, slow, default); repeatable")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--out", help="write the result as JSON here")
+    parser.add_argument("--plot", help="write the 3 s window plot of the first dataset here")
+    args = parser.parse_args(argv)
+    datasets: dict = {}
+    if args.broad:
+        found, missing = broad_rotation_datasets(args.broad)
+        datasets.update(found)
+        for name in missing:
+            print(f"missing BROAD trial: {name}")
+    for preset in args.sim:
+        from . import simulate
+
+        datasets[f"sim_{preset}_{args.seed}"] = simulate(seed=args.seed, duration_s=args.duration, preset=preset)
+    if not datasets:
+        parser.error("nothing to run: give --broad and/or --sim")
+    result = run_predict_bench(datasets)
+    for reference in ("estimate", "truth_motion"):
+        print(format_table(result, reference))
+        print()
+    if args.out:
+        write_json(result, args.out, overwrite=True)
+    if args.plot:
+        write_window_plot(next(iter(datasets.values())), args.plot)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,175 @@
+"""The prediction benchmark on hand-made motion, with a pure-numpy stand-in for the tracker.
+
+The stand-in integrates the gyro (exact exponential per sample) and predicts with a held
+rate (``constant_rate``), a rate changing with the finite-difference acceleration
+(``constant_acceleration`` and ``adaptive``) or not at all (``none``): the benchmark's
+bookkeeping is then checked against closed-form answers. A last test runs the real
+binding when it can predict (skipped otherwise).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from otolith import bench_predict as bp
+
+EXACT_DEG = 1e-6  # closed-form cases: rounding and slerp only
+RATE_HZ = 200.0
+SPIN_RAD_S = 1.0  # constant spin of the test motion
+
+
+def _exp(v):
+    angle = np.linalg.norm(v, axis=-1, keepdims=True)
+    safe = np.where(angle > 1e-12, angle, 1.0)
+    return np.concatenate([np.cos(angle / 2), v * np.where(angle > 1e-12, np.sin(angle / 2) / safe, 0.5)], axis=-1)
+
+
+def stand_in_track(gyro, accel, mag=None, *, t_s, params=None, predict_s, predict_methods):
+    """Same call and result shape as ``otolith.track`` with ``predict_s``."""
+    n = len(gyro)
+    q = np.zeros((n, 4))
+    q[0] = [1.0, 0.0, 0.0, 0.0]
+    for i in range(1, n):
+        q[i] = bp._normalise(bp._multiply(q[i - 1], _exp(gyro[i] * (t_s[i] - t_s[i - 1]))))
+    dt = np.diff(t_s, prepend=t_s[0] - (t_s[1] - t_s[0]))
+    accel_est = np.vstack([np.zeros(3), np.diff(gyro, axis=0) / dt[1:, None]])
+    h = predict_s
+    predicted = {}
+    for m in predict_methods:
+        if m == "none":
+            phi = np.zeros_like(gyro)
+        elif m == "constant_rate":
+            phi = gyro * h
+        else:
+            phi = gyro * h + 0.5 * accel_est * h * h
+        predicted[m] = bp._normalise(bp._multiply(q, _exp(phi)))
+    return {"quaternions": q, "predicted": predicted, "t_s": t_s}
+
+
+def spin_dataset(seconds=2.0, with_truth=True):
+    """A constant spin about z (the truth is exact), all samples moving."""
+    n = int(seconds * RATE_HZ)
+    t = np.arange(n) / RATE_HZ
+    gyro = np.tile([0.0, 0.0, SPIN_RAD_S], (n, 1))
+    data = {"t_s": t, "gyro": gyro, "accel": np.tile([0.0, 0.0, 9.81], (n, 1))}
+    if with_truth:
+        data["truth_quaternions"] = _exp(np.outer(SPIN_RAD_S * t, [0.0, 0.0, 1.0]))
+    return data
+
+
+def test_result_layout_is_json_ready_with_every_method_and_horizon():
+    result = bp.run_predict_bench({"spin": spin_dataset()}, track=stand_in_track)
+    json.dumps(result)
+    assert set(result["results"]["spin"]) == {"20ms", "40ms", "60ms", "100ms"}
+    for horizon in ("20ms", "100ms"):
+        row = result["results"]["spin"][horizon]
+        assert set(row) == set(bp.METHODS)
+        for entry in row.values():
+            assert {"mean_deg", "max_deg", "mean_deg_truth", "max_deg_truth",
+                    "mean_deg_truth_motion", "max_deg_truth_motion", "n_samples"} <= set(entry)
+    assert result["summary"]["20ms"]["adaptive"]["n_datasets"] == 1
+
+
+def test_errors_against_the_estimate_are_exact_for_a_constant_spin():
+    result = bp.run_predict_bench({"spin": spin_dataset()}, track=stand_in_track)
+    for h in bp.HORIZONS_S:
+        row = result["results"]["spin"][bp.horizon_key(h)]
+        # No prediction lags by the angle turned during the horizon.
+        assert row["none"]["mean_deg"] == pytest.approx(np.degrees(SPIN_RAD_S * h), abs=EXACT_DEG)
+        assert row["none"]["max_deg"] == pytest.approx(np.degrees(SPIN_RAD_S * h), abs=EXACT_DEG)
+        for m in ("constant_rate", "constant_acceleration", "adaptive"):
+            assert row[m]["mean_deg"] == pytest.approx(0.0, abs=EXACT_DEG)
+            assert row[m]["max_deg_truth"] == pytest.approx(0.0, abs=EXACT_DEG)
+            assert row[m]["max_deg_truth_motion"] == pytest.approx(0.0, abs=EXACT_DEG)
+        # Samples within h of the end have no reference and are not counted.
+        n = len(spin_dataset()["t_s"])
+        assert row["none"]["n_samples"] == n - int(np.floor(h * RATE_HZ + 1e-9))
+
+
+def test_slerp_reference_between_samples():
+    # 30 ms at 200 Hz falls halfway between samples: still exact for a constant spin.
+    result = bp.run_predict_bench({"spin": spin_dataset()}, horizons_s=[0.0325], track=stand_in_track)
+    assert result["results"]["spin"]["32ms"]["none"]["mean_deg"] == pytest.approx(np.degrees(0.0325), abs=EXACT_DEG)
+    assert result["results"]["spin"]["32ms"]["constant_rate"]["max_deg"] == pytest.approx(0.0, abs=EXACT_DEG)
+
+
+def test_no_truth_gives_none_and_movement_selects_the_counted_samples():
+    data = spin_dataset(with_truth=False)
+    data["movement"] = np.zeros(len(data["t_s"]), dtype=bool)
+    data["movement"][:100] = True
+    result = bp.run_predict_bench({"spin": data}, horizons_s=[0.02], track=stand_in_track)
+    entry = result["results"]["spin"]["20ms"]["none"]
+    assert entry["mean_deg_truth"] is None and entry["max_deg_truth_motion"] is None
+    assert entry["n_samples"] == 100
+
+
+def test_gyro_threshold_counts_only_moving_samples():
+    data = spin_dataset(with_truth=False)
+    data["gyro"] = data["gyro"].copy()
+    data["gyro"][:200] = 0.0  # still for the first second
+    result = bp.run_predict_bench({"s": data}, horizons_s=[0.02], track=stand_in_track)
+    assert result["results"]["s"]["20ms"]["none"]["n_samples"] == len(data["t_s"]) - 200 - 4
+
+
+def test_summary_averages_means_and_takes_the_worst_worst():
+    slow = spin_dataset()
+    fast = spin_dataset()
+    fast["gyro"] = fast["gyro"] * 3.0
+    fast.pop("truth_quaternions")
+    result = bp.run_predict_bench({"slow": slow, "fast": fast}, horizons_s=[0.02], track=stand_in_track)
+    s = result["summary"]["20ms"]["none"]
+    assert s["mean_deg"] == pytest.approx(np.degrees(0.02) * 2.0, abs=EXACT_DEG)
+    assert s["max_deg"] == pytest.approx(np.degrees(0.06), abs=EXACT_DEG)
+    assert s["mean_deg_truth"] == pytest.approx(np.degrees(0.02), abs=EXACT_DEG)  # only `slow` has truth
+
+
+def test_format_table_lists_methods_and_horizons():
+    result = bp.run_predict_bench({"a": spin_dataset(), "b": spin_dataset()}, track=stand_in_track)
+    text = bp.format_table(result)
+    for word in ("method", "20ms", "100ms", "constant_acceleration", "adaptive", "all datasets"):
+        assert word in text
+    assert "0.000 / 0.000" in bp.format_table(result, "truth_motion")
+
+
+def test_window_plot_is_written(tmp_path):
+    path = bp.write_window_plot(spin_dataset(5.0), tmp_path / "fig9.png", track=stand_in_track)
+    assert path.is_file() and path.stat().st_size > 1000
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_input_is_rejected():
+    with pytest.raises(ValueError, match="horizon"):
+        bp.prediction_errors(spin_dataset(), -0.01, track=stand_in_track)
+    bad = spin_dataset()
+    bad["accel"] = bad["accel"][:-1]
+    with pytest.raises(ValueError, match="accel"):
+        bp.run_predict_bench({"bad": bad}, track=stand_in_track)
+    bad = spin_dataset()
+    bad["t_s"] = bad["t_s"][::-1]
+    with pytest.raises(ValueError, match="t_s"):
+        bp.run_predict_bench({"bad": bad}, track=stand_in_track)
+
+
+def _binding_predicts() -> bool:
+    try:
+        import otolith
+
+        data = spin_dataset(0.2, with_truth=False)
+        otolith.track(data["gyro"], data["accel"], t_s=data["t_s"], predict_s=0.02, predict_methods=["adaptive"])
+        return True
+    except Exception:  # an older binding without prediction outputs
+        return False
+
+
+@pytest.mark.skipif(not _binding_predicts(), reason="the binding cannot predict yet")
+def test_real_binding_on_the_simulator_ranks_the_methods():
+    import otolith
+
+    sim = otolith.simulate(seed=1, duration_s=12.0, preset="fast")
+    result = bp.run_predict_bench({"sim": sim}, horizons_s=[0.02, 0.1])
+    row = result["results"]["sim"]["20ms"]
+    assert row["none"]["mean_deg"] > row["constant_rate"]["mean_deg"] > row["constant_acceleration"]["mean_deg"]
+    assert row["adaptive"]["mean_deg"] <= row["constant_acceleration"]["mean_deg"] * 1.05
