@@ -109,7 +109,8 @@ def format_table(result: dict) -> str:
     lines += ["", "Prediction 20 ms ahead vs the tracker's own estimate then, degrees (paper sec. VII)",
               f"{'method':<22} {'average':>8} {'worst':>8}"]
     for method, errors in result["prediction_20ms"].items():
-        lines.append(f"{method:<22} {errors['mean_deg']:>8.3f} {errors['max_deg']:>8.3f}")
+        cells = ["—" if v is None else f"{v:.3f}" for v in (errors["mean_deg"], errors["max_deg"])]
+        lines.append(f"{method:<22} {cells[0]:>8} {cells[1]:>8}")
     lines += ["", "Head position error against truth, metres (paper Fig. 11)",
               f"{'model':<10} {'at 10 s':>10} {'at 60 s':>10}"]
     for method, errors in result["position"].items():

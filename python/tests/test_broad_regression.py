@@ -11,10 +11,13 @@ from otolith import bench_broad
 
 REGRESSION_MARGIN = 1.10
 # Measured: trial → filter → score in degrees (9D: total RMSE, 6D: inclination RMSE).
+# Trial 06 (9D) rose from 1.70° when the magnetometer calibrator was fed at 20 Hz (its first
+# calibration, and the heading alignment with it, comes later); over all 21 trials that
+# default measures better (total 2.54° against 2.73° without it), so it stays.
 MEASURED_DEG = {
-    "01_undisturbed_slow_rotation_A": {"otolith_9d": 4.02, "otolith_6d": 0.73},
-    "06_undisturbed_fast_rotation_A": {"otolith_9d": 1.70, "otolith_6d": 1.41},
-    "28_disturbed_stationary_magnet_A": {"otolith_9d": 10.93, "otolith_6d": 6.64},
+    "01_undisturbed_slow_rotation_A": {"otolith_9d": 2.67, "otolith_6d": 0.70},
+    "06_undisturbed_fast_rotation_A": {"otolith_9d": 3.34, "otolith_6d": 1.26},
+    "28_disturbed_stationary_magnet_A": {"otolith_9d": 2.59, "otolith_6d": 1.57},
 }
 
 

@@ -19,6 +19,12 @@ def test_demo_writes_table_plot_and_json(tmp_path, capsys):
     for run in ("gyro_only", "tilt", "tilt_yaw"):
         for key in ("inclination_rmse_deg", "heading_rmse_deg", "final_error_deg"):
             assert np.isfinite(result["runs"][run][key])
+    for method in ("neck", "torso", "integrate"):
+        assert np.isfinite(result["position"][method]["error_10s_m"])
+        assert result["position"][method]["error_60s_m"] is None  # a 20 s session has no 60 s figure
+    for method in ("none", "constant_rate", "constant_acceleration", "adaptive"):
+        assert np.isfinite(result["prediction_20ms"][method]["mean_deg"])
+    assert (tmp_path / "out" / "demo_position.png").stat().st_size > 10_000
     # The JSON is not replaced without --force.
     assert main(["demo", "--duration", "2", "--out", str(tmp_path / "out"), "--json", str(json_path)]) == 2
     assert "--force" in capsys.readouterr().err
@@ -62,3 +68,19 @@ def test_usage_errors_exit_with_status_2(args):
     with pytest.raises(SystemExit) as exit_info:
         main(args)
     assert exit_info.value.code == 2
+
+
+def test_bench_predict_writes_the_documented_json(tmp_path, capsys):
+    json_path = tmp_path / "predict.json"
+    assert main(["bench", "predict", "--sim", "fast", "--duration", "5", "--horizon", "0.02,0.04",
+                 "--json", str(json_path), "--plot", str(tmp_path / "fig9.png")]) == 0
+    assert "constant_acceleration" in capsys.readouterr().out
+    results = json.loads(json_path.read_text())["results"]
+    (dataset,) = results
+    for horizon in ("20ms", "40ms"):
+        for method in ("none", "constant_rate", "constant_acceleration", "adaptive"):
+            entry = results[dataset][horizon][method]
+            assert entry["mean_deg"] <= entry["max_deg"]
+    assert (tmp_path / "fig9.png").stat().st_size > 10_000
+    assert main(["bench", "predict", "--sim", "fast", "--duration", "1", "--horizon", "-0.1"]) == 2
+    assert "horizon" in capsys.readouterr().err

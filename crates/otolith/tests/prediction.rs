@@ -295,3 +295,36 @@ fn on_the_simulator_each_method_beats_the_previous_one() {
     assert!(table[0][acceleration].0 < 0.076 && table[0][acceleration].1 < 0.359);
     assert!(table[0][adaptive].0 < 0.9 * table[0][acceleration].0);
 }
+
+// --- Cost ------------------------------------------------------------------------------
+
+/// Average cost of `Predictor::observe` at 1000 Hz on simulated fast head motion, and of
+/// one `predict` per 11 samples (≈ 90 Hz frames). Timing only, no assertion:
+/// `cargo test --release -p otolith --test prediction -- --ignored --nocapture cost`.
+#[test]
+#[ignore]
+fn cost_of_observe_and_predict() {
+    use std::hint::black_box;
+    use std::time::Instant;
+    let recording = otolith_sim::simulate(&otolith_sim::SimConfig::fast().with_duration_s(20.0));
+    let rates: Vec<(f64, Vector3<f64>)> = recording.samples.iter().map(|s| (s.t_s, s.gyro)).collect();
+    let q = UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3);
+    let mut best_observe = f64::INFINITY;
+    let mut best_predict = f64::INFINITY;
+    for _ in 0..5 {
+        let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+        let start = Instant::now();
+        for (t, rate) in &rates {
+            predictor.observe(black_box(*t), black_box(rate));
+        }
+        best_observe = best_observe.min(start.elapsed().as_secs_f64() / rates.len() as f64);
+        let mut frames = 0usize;
+        let start = Instant::now();
+        for _ in 0..20_000 {
+            black_box(predictor.predict(black_box(&q), black_box(0.04)).unwrap());
+            frames += 1;
+        }
+        best_predict = best_predict.min(start.elapsed().as_secs_f64() / frames as f64);
+    }
+    println!("observe: {:.0} ns per sample (1000 Hz); predict (adaptive, 40 ms): {:.0} ns", best_observe * 1e9, best_predict * 1e9);
+}

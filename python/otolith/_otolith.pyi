@@ -1,0 +1,71 @@
+"""Type stubs of the Rust extension module ``otolith._otolith``.
+
+Units: rad, rad/s, m/s², µT, s, °C. Quaternions are w-first ``[w, x, y, z]``
+``world_from_sensor`` (world ENU).
+"""
+
+from typing import Any, Optional, Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+class OtolithError(ValueError): ...
+
+class InvalidParameterError(OtolithError):
+    field: str
+
+class FitError(OtolithError): ...
+
+def default_params() -> dict[str, Any]:
+    """Every tracker parameter as a nested dict, SI units in the names."""
+
+def track(
+    gyro: npt.NDArray[np.float64],
+    accel: npt.NDArray[np.float64],
+    mag: Optional[npt.NDArray[np.float64]] = None,
+    *,
+    rate_hz: Optional[float] = None,
+    t_s: Optional[npt.NDArray[np.float64]] = None,
+    temperature_c: Optional[npt.NDArray[np.float64]] = None,
+    params: Optional[dict[str, Any]] = None,
+    predict_s: Optional[float] = None,
+    predict_methods: Optional[Sequence[str]] = None,
+    position: Optional[str] = None,
+) -> dict[str, Any]:
+    """Tracks a recording (see ``otolith.track``)."""
+
+def simulate(
+    *,
+    seed: int = 1,
+    duration_s: float = 60.0,
+    preset: str = "default",
+    rate_hz: Optional[float] = None,
+    mag_rate_hz: Optional[float] = None,
+    mag_disturbances: Optional[Sequence[tuple[float, float, Sequence[float]]]] = None,
+) -> dict[str, Any]:
+    """A seeded simulated session with ground truth (see ``otolith.simulate``)."""
+
+class Tracker:
+    """A head tracker fed one sample at a time."""
+
+    def __init__(self, params: Optional[dict[str, Any]] = None) -> None: ...
+    def update(
+        self,
+        t_s: float,
+        gyro: Sequence[float],
+        accel: Sequence[float],
+        mag: Optional[Sequence[float]] = None,
+        temperature_c: Optional[float] = None,
+    ) -> tuple[list[float], list[float], dict[str, Any]]:
+        """(quaternion [w,x,y,z], angular velocity world rad/s, diagnostics)."""
+    @property
+    def orientation(self) -> Optional[list[float]]: ...
+    @property
+    def params(self) -> dict[str, Any]: ...
+    @property
+    def counts(self) -> dict[str, int]: ...
+    def reset(self) -> None: ...
+    def reset_orientation(self) -> None: ...
+    def recenter(self) -> None: ...
