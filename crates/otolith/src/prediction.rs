@@ -543,32 +543,100 @@ fn solve_normal_equations(
     }
 }
 
-/// One observed sample with what the predictor knew at its time.
+/// One observed sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Entry {
+struct Stored {
     /// Sample time, s.
     t_s: f64,
     /// Calibrated rate, rad/s.
     rate: Vector3<f64>,
     /// Gyro-integrated orientation since the history started (local frame): the realised
-    /// rotation between two entries is `attitude_a⁻¹ attitude_b`.
+    /// rotation between two samples is `attitude_a⁻¹ attitude_b`.
+    attitude: UnitQuaternion<f64>,
+}
+
+const IDENTITY: UnitQuaternion<f64> = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(1.0, 0.0, 0.0, 0.0));
+
+const EMPTY_SAMPLE: Stored = Stored { t_s: 0.0, rate: Vector3::new(0.0, 0.0, 0.0), attitude: IDENTITY };
+
+/// What the adaptive method knew at one of its checkpoints (see `score_interval_s`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Checkpoint {
+    /// Time of the sample the checkpoint was taken at, s.
+    t_s: f64,
+    /// The gyro-integrated orientation at that sample (see [`Stored::attitude`]).
     attitude: UnitQuaternion<f64>,
     /// Rate and acceleration of each window expert at this time.
     experts: [(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS],
     /// Damping time at this time, s.
     damping_s: f64,
-    /// Sequence number (counts every entry ever stored).
-    sequence: u64,
 }
 
-const EMPTY_ENTRY: Entry = Entry {
+const EMPTY_CHECKPOINT: Checkpoint = Checkpoint {
     t_s: 0.0,
-    rate: Vector3::new(0.0, 0.0, 0.0),
-    attitude: UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(1.0, 0.0, 0.0, 0.0)),
+    attitude: IDENTITY,
     experts: [(Vector3::new(0.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 0.0)); ADAPTIVE_WINDOWS],
     damping_s: 1.0,
-    sequence: 0,
 };
+
+/// A fixed ring buffer of the newest `N` items, numbered by a sequence that counts every
+/// push (so that an item can be found again while it is kept).
+#[derive(Debug, Clone, PartialEq)]
+struct Ring<T, const N: usize> {
+    items: [T; N],
+    /// Index of the newest item.
+    head: usize,
+    /// Items kept (≤ N).
+    len: usize,
+    /// Sequence number of the next push.
+    pushed: u64,
+}
+
+impl<T: Copy, const N: usize> Ring<T, N> {
+    const fn new(fill: T) -> Self {
+        Self { items: [fill; N], head: N - 1, len: 0, pushed: 0 }
+    }
+
+    fn push(&mut self, item: T) {
+        self.head = (self.head + 1) % N;
+        self.items[self.head] = item;
+        self.len = (self.len + 1).min(N);
+        self.pushed += 1;
+    }
+
+    /// Forgets the items; the sequence goes on.
+    fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    fn newest(&self) -> Option<&T> {
+        (self.len > 0).then(|| &self.items[self.head])
+    }
+
+    /// The item `back` pushes before the newest (`back < len`).
+    fn back(&self, back: usize) -> &T {
+        &self.items[(self.head + N - back) % N]
+    }
+
+    /// The items newest first.
+    fn iter(&self) -> impl Iterator<Item = &T> + '_ {
+        (0..self.len).map(move |k| self.back(k))
+    }
+
+    /// Sequence number of the oldest item kept (`pushed` when empty).
+    fn oldest_sequence(&self) -> u64 {
+        self.pushed - self.len as u64
+    }
+
+    /// The item with sequence number `sequence`, if still kept.
+    fn get(&self, sequence: u64) -> Option<&T> {
+        if sequence >= self.pushed {
+            return None;
+        }
+        let back = self.pushed - 1 - sequence;
+        (back < self.len as u64).then(|| self.back(back as usize))
+    }
+}
 
 /// Exponentially weighted least squares of the learned expert at one anchor horizon.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -577,34 +645,58 @@ struct LearnedAnchor {
     normal: Matrix4<f64>,
     /// `⟨x y⟩` (rad²).
     moment: Vector4<f64>,
-    /// Current gains.
+    /// The gains solved from `normal` and `moment`, valid when `solved`.
     gains: Vector4<f64>,
-    /// Next entry (sequence number) to learn from.
+    /// Whether `gains` is up to date (the solve is done when the gains are needed).
+    solved: bool,
+    /// Next checkpoint (sequence number) to learn from.
     next_sequence: u64,
+}
+
+impl LearnedAnchor {
+    fn gains(&self, ridge: f64) -> Vector4<f64> {
+        if self.solved {
+            self.gains
+        } else {
+            solve_gains(&self.normal, &self.moment, ridge)
+        }
+    }
 }
 
 /// The physical prior of the learned gains: damped constant acceleration, short window.
 const PRIOR_GAINS: Vector4<f64> = Vector4::new(1.0, 1.0, 0.0, 0.0);
+
+/// The anchors bracketing horizon `h` and the interpolation fraction toward the second.
+fn anchor_bracket(horizon_s: f64) -> (usize, usize, f64) {
+    if horizon_s <= LEARNED_HORIZONS_S[0] {
+        return (0, 0, 0.0);
+    }
+    for m in 1..ANCHORS {
+        if horizon_s <= LEARNED_HORIZONS_S[m] {
+            let a = LEARNED_HORIZONS_S[m - 1];
+            let b = LEARNED_HORIZONS_S[m];
+            return (m - 1, m, (horizon_s - a) / (b - a));
+        }
+    }
+    (ANCHORS - 1, ANCHORS - 1, 0.0)
+}
 
 /// Recent rates and what the adaptive method has learned about the motion.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Predictor {
     params: PredictionParams,
     windows_s: [f64; ADAPTIVE_WINDOWS],
-    history: [Entry; HISTORY_CAPACITY],
-    /// Index of the newest entry.
-    head: usize,
-    /// Entries stored (≤ capacity).
-    len: usize,
-    next_sequence: u64,
-    /// `ConstantRate`/`ConstantAcceleration` fit at the newest sample.
-    fit: (Vector3<f64>, Vector3<f64>),
+    samples: Ring<Stored, HISTORY_CAPACITY>,
+    checkpoints: Ring<Checkpoint, HISTORY_CAPACITY>,
+    /// Time from which the next checkpoint is due, s.
+    next_checkpoint_s: f64,
     /// Exponentially averaged `α·α` and `α(t)·α(t−L)` (rad²/s⁴) and their lag (s).
     accel_power: f64,
     accel_lagged: f64,
     lag_s: f64,
     /// Averaged angular error of each expert at the score horizon, rad.
     scores: [f64; ADAPTIVE_EXPERTS],
+    /// Next checkpoint (sequence number) to score.
     next_score_sequence: u64,
     anchors: [LearnedAnchor; ANCHORS],
 }
@@ -619,16 +711,15 @@ impl Predictor {
             normal: Matrix4::zeros(),
             moment: Vector4::zeros(),
             gains: PRIOR_GAINS,
+            solved: true,
             next_sequence: 0,
         };
         Ok(Self {
             params,
             windows_s: params.adaptive_windows_s(),
-            history: [EMPTY_ENTRY; HISTORY_CAPACITY],
-            head: 0,
-            len: 0,
-            next_sequence: 0,
-            fit: (Vector3::zeros(), Vector3::zeros()),
+            samples: Ring::new(EMPTY_SAMPLE),
+            checkpoints: Ring::new(EMPTY_CHECKPOINT),
+            next_checkpoint_s: f64::NEG_INFINITY,
             accel_power: 0.0,
             accel_lagged: 0.0,
             lag_s: params.damping_lag_s,
@@ -646,12 +737,14 @@ impl Predictor {
     /// Forgets the sample history (e.g. after a gap or a re-initialisation) but keeps what
     /// the adaptive method learned about the motion (scores, damping, learned gains).
     pub fn reset(&mut self) {
-        self.len = 0;
-        self.fit = (Vector3::zeros(), Vector3::zeros());
+        self.samples.clear();
+        self.checkpoints.clear();
+        let next = self.checkpoints.pushed;
         for anchor in self.anchors.iter_mut() {
-            anchor.next_sequence = self.next_sequence;
+            anchor.next_sequence = next;
         }
-        self.next_score_sequence = self.next_sequence;
+        self.next_score_sequence = next;
+        self.next_checkpoint_s = f64::NEG_INFINITY;
     }
 
     /// Forgets everything: as new.
@@ -663,17 +756,12 @@ impl Predictor {
 
     /// Number of samples in the history.
     pub fn history_len(&self) -> usize {
-        self.len
+        self.samples.len
     }
 
     /// Time of the newest observed sample, s.
     pub fn last_time_s(&self) -> Option<f64> {
-        (self.len > 0).then(|| self.history[self.head].t_s)
-    }
-
-    /// The entries newest first.
-    fn entries(&self) -> impl Iterator<Item = &Entry> + '_ {
-        (0..self.len).map(move |k| &self.history[(self.head + HISTORY_CAPACITY - k) % HISTORY_CAPACITY])
+        self.samples.newest().map(|s| s.t_s)
     }
 
     /// Feeds one calibrated sensor-frame rate (rad/s) at time `t_s` (s). Samples with a
@@ -683,66 +771,68 @@ impl Predictor {
         if !t_s.is_finite() || !rate.iter().all(|v| v.is_finite()) {
             return;
         }
-        let mut attitude = UnitQuaternion::identity();
-        let mut dt = 0.0;
-        if let Some(last) = self.last_time_s() {
-            dt = t_s - last;
+        let mut attitude = IDENTITY;
+        if let Some(last) = self.samples.newest().copied() {
+            let dt = t_s - last.t_s;
             if dt <= 0.0 {
                 return;
             }
             if dt > self.params.max_gap_s {
                 self.reset();
-                dt = 0.0;
             } else {
-                let previous = &self.history[self.head];
                 attitude = gyro_integration::step(
-                    &previous.attitude,
+                    &last.attitude,
                     gyro_integration::IntegrationMethod::ConingCorrected,
-                    &previous.rate,
+                    &last.rate,
                     rate,
                     dt,
                 );
             }
         }
+        self.samples.push(Stored { t_s, rate: *rate, attitude });
 
-        // Store the sample, then fit on the history including it.
-        self.head = if self.len == 0 { 0 } else { (self.head + 1) % HISTORY_CAPACITY };
-        self.len = (self.len + 1).min(HISTORY_CAPACITY);
-        let sequence = self.next_sequence;
-        self.next_sequence += 1;
-        self.history[self.head] = Entry { t_s, rate: *rate, attitude, experts: EMPTY_ENTRY.experts, damping_s: 1.0, sequence };
-
-        let [fit] = fit_nested(self.rate_samples(), t_s, &[self.params.window_s], self.params.order);
-        self.fit = fit;
-        let experts = fit_nested(self.rate_samples(), t_s, &self.windows_s, 2);
-        self.history[self.head].experts = experts;
-
-        if dt > 0.0 {
-            self.update_damping(dt);
+        // The first sample of a history is a checkpoint, then one every `score_interval_s`.
+        let tolerance = CHECKPOINT_TOLERANCE * self.params.score_interval_s;
+        if self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance {
+            self.checkpoint(t_s, attitude);
         }
-        self.history[self.head].damping_s = self.damping_s();
-        if dt > 0.0 {
-            self.score_experts();
-            self.learn(dt);
-        }
+        self.score_experts(t_s, &attitude);
+        self.learn(t_s, &attitude);
     }
 
     fn rate_samples(&self) -> impl Iterator<Item = (f64, &Vector3<f64>)> + '_ {
-        self.entries().map(|e| (e.t_s, &e.rate))
+        self.samples.iter().map(|s| (s.t_s, &s.rate))
     }
 
-    /// Updates the autocorrelation moments of the short-window acceleration.
-    fn update_damping(&mut self, dt: f64) {
-        let now = self.history[self.head];
-        let acceleration = now.experts[SHORT_WINDOW].1;
-        // The newest entry at least `damping_lag_s` old.
-        let Some(lagged) = self.entries().find(|e| now.t_s - e.t_s >= self.params.damping_lag_s).copied() else {
+    /// Records the experts' fits and the damping at the newest sample, the starting point of
+    /// predictions scored and learned from later.
+    fn checkpoint(&mut self, t_s: f64, attitude: UnitQuaternion<f64>) {
+        let experts = fit_nested(self.rate_samples(), t_s, &self.windows_s, 2);
+        if let Some(previous_s) = self.checkpoints.newest().map(|c| c.t_s) {
+            self.update_damping(t_s - previous_s, t_s, &experts[SHORT_WINDOW].1);
+        }
+        let damping_s = self.damping_s();
+        self.checkpoints.push(Checkpoint { t_s, attitude, experts, damping_s });
+        // Keep to the schedule (its rate does not depend on the sample rate), but never
+        // let it fall behind the samples.
+        let interval = self.params.score_interval_s;
+        let due = self.next_checkpoint_s + interval;
+        self.next_checkpoint_s = if due > t_s { due } else { t_s + interval };
+    }
+
+    /// Updates the autocorrelation moments of the short-window acceleration, `dt` after the
+    /// previous checkpoint.
+    fn update_damping(&mut self, dt: f64, t_s: f64, acceleration: &Vector3<f64>) {
+        // The newest checkpoint at least `damping_lag_s` old.
+        let lag_s = self.params.damping_lag_s;
+        let Some(lagged) = self.checkpoints.iter().find(|c| t_s - c.t_s >= lag_s) else {
             return;
         };
-        let lag = now.t_s - lagged.t_s;
+        let lag = t_s - lagged.t_s;
+        let lagged_product = acceleration.dot(&lagged.experts[SHORT_WINDOW].1);
         let gain = math::gain_from_time_constant(dt, self.params.damping_time_constant_s);
         self.accel_power += gain * (acceleration.norm_squared() - self.accel_power);
-        self.accel_lagged += gain * (acceleration.dot(&lagged.experts[SHORT_WINDOW].1) - self.accel_lagged);
+        self.accel_lagged += gain * (lagged_product - self.accel_lagged);
         self.lag_s += gain * (lag - self.lag_s);
     }
 
@@ -764,38 +854,28 @@ impl Predictor {
         (-self.lag_s / math::ln(rho)).clamp(p.damping_min_s, p.damping_max_s)
     }
 
-    /// The entry with sequence number `sequence`, if still in the history.
-    fn entry_by_sequence(&self, sequence: u64) -> Option<&Entry> {
-        let newest = self.history[self.head].sequence;
-        if self.len == 0 || sequence > newest {
-            return None;
-        }
-        let back = (newest - sequence) as usize;
-        (back < self.len).then(|| &self.history[(self.head + HISTORY_CAPACITY - back) % HISTORY_CAPACITY])
+    /// The time a learning or scoring pair from checkpoint `sequence` stands for: the time
+    /// to the next checkpoint (the schedule's interval while there is none yet).
+    fn checkpoint_spacing(&self, sequence: u64, t_s: f64) -> f64 {
+        self.checkpoints.get(sequence + 1).map_or(self.params.score_interval_s, |next| next.t_s - t_s)
     }
 
-    /// The oldest sequence number still in the history.
-    fn oldest_sequence(&self) -> u64 {
-        self.history[self.head].sequence + 1 - self.len as u64
-    }
-
-    /// Scores every expert on the predictions that have now reached the score horizon.
-    fn score_experts(&mut self) {
-        let now = self.history[self.head];
-        self.next_score_sequence = self.next_score_sequence.max(self.oldest_sequence());
-        while let Some(entry) = self.entry_by_sequence(self.next_score_sequence).copied() {
-            let horizon = now.t_s - entry.t_s;
+    /// Scores every expert on the checkpoints' predictions that have now reached the score
+    /// horizon (`t_s`, `attitude`: the newest sample).
+    fn score_experts(&mut self, t_s: f64, attitude: &UnitQuaternion<f64>) {
+        self.next_score_sequence = self.next_score_sequence.max(self.checkpoints.oldest_sequence());
+        while let Some(entry) = self.checkpoints.get(self.next_score_sequence) {
+            let horizon = t_s - entry.t_s;
             if horizon < self.params.score_horizon_s {
                 break;
             }
-            let realised = entry.attitude.inverse() * now.attitude;
-            // Each scored prediction stands for the time to the next entry.
-            let spacing = self
-                .entry_by_sequence(self.next_score_sequence + 1)
-                .map_or(0.0, |next| next.t_s - entry.t_s);
+            let entry = *entry;
+            let realised = entry.attitude.inverse() * attitude;
+            let spacing = self.checkpoint_spacing(self.next_score_sequence, entry.t_s);
             let gain = math::gain_from_time_constant(spacing, self.params.score_time_constant_s);
+            let gains = self.solved_learned_gains(horizon);
             for k in 0..ADAPTIVE_EXPERTS {
-                let estimate = self.expert_estimate(&entry, k, horizon);
+                let estimate = expert_profile(&entry.experts, entry.damping_s, k, &gains);
                 let predicted = gyro_integration::exp(&estimate.rotation_vector_approx(horizon));
                 let error = predicted.angle_to(&realised);
                 self.scores[k] += gain * (error - self.scores[k]);
@@ -804,93 +884,97 @@ impl Predictor {
         }
     }
 
-    /// Learns the gains of the learned expert at each anchor horizon.
-    fn learn(&mut self, _dt: f64) {
-        let now = self.history[self.head];
-        let oldest = self.oldest_sequence();
+    /// Learns the gains of the learned expert at each anchor horizon from the checkpoints
+    /// that have now reached it (`t_s`, `attitude`: the newest sample).
+    fn learn(&mut self, t_s: f64, attitude: &UnitQuaternion<f64>) {
+        let oldest = self.checkpoints.oldest_sequence();
         for m in 0..ANCHORS {
             let anchor_s = LEARNED_HORIZONS_S[m];
-            let mut anchor = self.anchors[m];
-            anchor.next_sequence = anchor.next_sequence.max(oldest);
-            let mut learned = false;
-            while let Some(entry) = self.entry_by_sequence(anchor.next_sequence).copied() {
-                let horizon = now.t_s - entry.t_s;
+            self.anchors[m].next_sequence = self.anchors[m].next_sequence.max(oldest);
+            while let Some(entry) = self.checkpoints.get(self.anchors[m].next_sequence) {
+                let horizon = t_s - entry.t_s;
                 if horizon < anchor_s {
                     break;
                 }
-                // Each learning pair stands for the time between successive entries.
-                let spacing = self
-                    .entry_by_sequence(anchor.next_sequence + 1)
-                    .map_or(0.0, |next| next.t_s - entry.t_s);
+                let sequence = self.anchors[m].next_sequence;
+                let spacing = self.checkpoint_spacing(sequence, entry.t_s);
                 let gain = math::gain_from_time_constant(spacing, self.params.learn_time_constant_s);
-                let realised = gyro_integration::log(&(entry.attitude.inverse() * now.attitude));
+                let realised = gyro_integration::log(&(entry.attitude.inverse() * attitude));
                 let (rate_s, accel_s) = entry.experts[SHORT_WINDOW];
-                let damping = Some(entry.damping_s);
-                let big_g = damped_big_g(horizon, damping);
+                let big_g = damped_big_g(horizon, Some(entry.damping_s));
                 // Remove the leading coning term: the gains model the first-order part.
                 let target = realised - (rate_s * horizon).cross(&(accel_s * big_g)) / 6.0;
                 let mut normal = Matrix4::zeros();
                 let mut moment = Vector4::zeros();
                 for axis in 0..3 {
-                    let x = features(&entry, axis, horizon, big_g);
+                    let x = features(&entry.experts, axis, horizon, big_g);
                     normal += x * x.transpose();
                     moment += x * target[axis];
                 }
+                let anchor = &mut self.anchors[m];
                 anchor.normal += (normal - anchor.normal) * gain;
                 anchor.moment += (moment - anchor.moment) * gain;
-                anchor.next_sequence += 1;
-                learned = true;
+                anchor.solved = false;
+                anchor.next_sequence = sequence + 1;
             }
-            if learned {
-                anchor.gains = solve_gains(&anchor.normal, &anchor.moment, self.params.learn_ridge);
-            }
-            self.anchors[m] = anchor;
         }
+    }
+
+    /// Solves (and keeps) the gains of the anchors that horizon `h` needs, then returns the
+    /// interpolated gains.
+    fn solved_learned_gains(&mut self, horizon_s: f64) -> Vector4<f64> {
+        let (a, b, _) = anchor_bracket(horizon_s);
+        for m in [a, b] {
+            let anchor = &mut self.anchors[m];
+            if !anchor.solved {
+                anchor.gains = solve_gains(&anchor.normal, &anchor.moment, self.params.learn_ridge);
+                anchor.solved = true;
+            }
+        }
+        self.learned_gains(horizon_s)
     }
 
     /// The learned gains for horizon `h`: interpolated between anchors, held beyond.
     fn learned_gains(&self, horizon_s: f64) -> Vector4<f64> {
-        if horizon_s <= LEARNED_HORIZONS_S[0] {
-            return self.anchors[0].gains;
+        let ridge = self.params.learn_ridge;
+        match anchor_bracket(horizon_s) {
+            (a, b, f) if a != b => self.anchors[a].gains(ridge) * (1.0 - f) + self.anchors[b].gains(ridge) * f,
+            (a, _, _) => self.anchors[a].gains(ridge),
         }
-        for m in 1..ANCHORS {
-            if horizon_s <= LEARNED_HORIZONS_S[m] {
-                let a = LEARNED_HORIZONS_S[m - 1];
-                let b = LEARNED_HORIZONS_S[m];
-                let f = (horizon_s - a) / (b - a);
-                return self.anchors[m - 1].gains * (1.0 - f) + self.anchors[m].gains * f;
-            }
-        }
-        self.anchors[ANCHORS - 1].gains
     }
 
-    /// The profile of adaptive expert `k` at `entry` for horizon `h`.
-    fn expert_estimate(&self, entry: &Entry, k: usize, horizon_s: f64) -> MotionEstimate {
-        let damping_s = Some(entry.damping_s);
-        if k < ADAPTIVE_WINDOWS {
-            let (rate, acceleration) = entry.experts[k];
-            return MotionEstimate { rate, acceleration, damping_s };
+    /// The window experts' fits at the newest sample (zero before any sample).
+    fn current_experts(&self) -> [(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS] {
+        match self.last_time_s() {
+            Some(t_s) => fit_nested(self.rate_samples(), t_s, &self.windows_s, 2),
+            None => EMPTY_CHECKPOINT.experts,
         }
-        let c = self.learned_gains(horizon_s);
-        let (rate_s, accel_s) = entry.experts[SHORT_WINDOW];
-        let (rate_l, accel_l) = entry.experts[LONG_WINDOW];
-        MotionEstimate {
-            rate: rate_s * c[0] + rate_l * c[2],
-            acceleration: accel_s * c[1] + accel_l * c[3],
-            damping_s,
+    }
+
+    /// The `ConstantRate`/`ConstantAcceleration` fit (rate, acceleration) at the newest
+    /// sample (zero before any sample).
+    fn main_fit(&self) -> (Vector3<f64>, Vector3<f64>) {
+        match self.last_time_s() {
+            Some(t_s) => {
+                let [fit] = fit_nested(self.rate_samples(), t_s, &[self.params.window_s], self.params.order);
+                fit
+            }
+            None => (Vector3::zeros(), Vector3::zeros()),
         }
     }
 
     /// The adaptive method's profile now: the best expert's, or the score-weighted blend.
     fn adaptive_estimate(&self, horizon_s: f64) -> MotionEstimate {
-        let entry = &self.history[self.head];
+        let experts = self.current_experts();
+        let damping_s = self.damping_s();
+        let gains = self.learned_gains(horizon_s);
         let best = self.selected_expert();
         let power = self.params.selection_power;
         if power == f64::INFINITY {
-            return self.expert_estimate(entry, best, horizon_s);
+            return expert_profile(&experts, damping_s, best, &gains);
         }
         // Weights relative to the best score, so that the powers cannot overflow.
-        let mut blend = MotionEstimate { damping_s: Some(entry.damping_s), ..MotionEstimate::default() };
+        let mut blend = MotionEstimate { damping_s: Some(damping_s), ..MotionEstimate::default() };
         let mut total = 0.0;
         for k in 0..ADAPTIVE_EXPERTS {
             let ratio = self.scores[best] / self.scores[k].max(f64::MIN_POSITIVE);
@@ -898,7 +982,7 @@ impl Predictor {
             if weight.is_nan() || weight <= 0.0 {
                 continue;
             }
-            let estimate = self.expert_estimate(entry, k, horizon_s);
+            let estimate = expert_profile(&experts, damping_s, k, &gains);
             blend.rate += estimate.rate * weight;
             blend.acceleration += estimate.acceleration * weight;
             total += weight;
@@ -908,7 +992,7 @@ impl Predictor {
             blend.acceleration /= total;
             blend
         } else {
-            self.expert_estimate(entry, best, horizon_s)
+            expert_profile(&experts, damping_s, best, &gains)
         }
     }
 
@@ -933,22 +1017,29 @@ impl Predictor {
     pub fn learned_gains_at_anchors(&self) -> [[f64; FEATURES]; ANCHORS] {
         let mut out = [[0.0; FEATURES]; ANCHORS];
         for (o, a) in out.iter_mut().zip(&self.anchors) {
-            *o = [a.gains[0], a.gains[1], a.gains[2], a.gains[3]];
+            let g = a.gains(self.params.learn_ridge);
+            *o = [g[0], g[1], g[2], g[3]];
         }
         out
     }
 
     /// The rate profile `method` assumes now for a horizon of `horizon_s` (the learned
-    /// expert's gains depend on the horizon); `None` before the first sample.
+    /// expert's gains depend on the horizon); `None` before the first sample. The fits are
+    /// made here, from the stored samples.
     pub fn estimate(&self, method: PredictionMethod, horizon_s: f64) -> Option<MotionEstimate> {
-        if self.len == 0 {
+        if self.samples.len == 0 {
             return None;
         }
-        let (rate, acceleration) = self.fit;
         Some(match method {
             PredictionMethod::None => MotionEstimate::default(),
-            PredictionMethod::ConstantRate => MotionEstimate { rate, acceleration: Vector3::zeros(), damping_s: None },
-            PredictionMethod::ConstantAcceleration => MotionEstimate { rate, acceleration, damping_s: None },
+            PredictionMethod::ConstantRate => {
+                let (rate, _) = self.main_fit();
+                MotionEstimate { rate, acceleration: Vector3::zeros(), damping_s: None }
+            }
+            PredictionMethod::ConstantAcceleration => {
+                let (rate, acceleration) = self.main_fit();
+                MotionEstimate { rate, acceleration, damping_s: None }
+            }
             PredictionMethod::Adaptive => self.adaptive_estimate(horizon_s),
         })
     }
@@ -973,13 +1064,15 @@ impl Predictor {
         }
         let long_horizon = horizon_s > LONG_HORIZON_S;
         let mut predicted = *world_from_sensor;
-        if let Some(estimate) = self.estimate(method, horizon_s) {
-            let horizon = horizon_s * self.slow_rate_factor(&estimate.rate);
-            if method != PredictionMethod::None && horizon > 0.0 {
-                let delta = integrate_rate_profile(&estimate, horizon);
-                let q = UnitQuaternion::new_normalize(world_from_sensor.into_inner() * delta.into_inner());
-                if q.coords.iter().all(|v| v.is_finite()) {
-                    predicted = q;
+        if method != PredictionMethod::None {
+            if let Some(estimate) = self.estimate(method, horizon_s) {
+                let horizon = horizon_s * self.slow_rate_factor(&estimate.rate);
+                if horizon > 0.0 {
+                    let delta = integrate_rate_profile(&estimate, horizon);
+                    let q = UnitQuaternion::new_normalize(world_from_sensor.into_inner() * delta.into_inner());
+                    if q.coords.iter().all(|v| v.is_finite()) {
+                        predicted = q;
+                    }
                 }
             }
         }
@@ -1001,10 +1094,29 @@ impl Predictor {
     }
 }
 
+/// The profile of adaptive expert `k` from the window fits `experts` and the damping time:
+/// a window's fit, or for `k = ADAPTIVE_WINDOWS` the learned combination with `gains`.
+fn expert_profile(
+    experts: &[(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS],
+    damping_s: f64,
+    k: usize,
+    gains: &Vector4<f64>,
+) -> MotionEstimate {
+    let damping_s = Some(damping_s);
+    if k < ADAPTIVE_WINDOWS {
+        let (rate, acceleration) = experts[k];
+        return MotionEstimate { rate, acceleration, damping_s };
+    }
+    let c = gains;
+    let (rate_s, accel_s) = experts[SHORT_WINDOW];
+    let (rate_l, accel_l) = experts[LONG_WINDOW];
+    MotionEstimate { rate: rate_s * c[0] + rate_l * c[2], acceleration: accel_s * c[1] + accel_l * c[3], damping_s }
+}
+
 /// The learned expert's features for one axis: `(ω_s h, α_s G, ω_l h, α_l G)`, rad.
-fn features(entry: &Entry, axis: usize, horizon_s: f64, big_g: f64) -> Vector4<f64> {
-    let (rate_s, accel_s) = entry.experts[SHORT_WINDOW];
-    let (rate_l, accel_l) = entry.experts[LONG_WINDOW];
+fn features(experts: &[(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS], axis: usize, horizon_s: f64, big_g: f64) -> Vector4<f64> {
+    let (rate_s, accel_s) = experts[SHORT_WINDOW];
+    let (rate_l, accel_l) = experts[LONG_WINDOW];
     Vector4::new(rate_s[axis] * horizon_s, accel_s[axis] * big_g, rate_l[axis] * horizon_s, accel_l[axis] * big_g)
 }
 
@@ -1050,7 +1162,7 @@ mod tests {
             t += 0.0005 + 0.0015 * ((i * 7919) % 13) as f64 / 13.0;
             predictor.observe(t, &omega(t));
         }
-        let (value, slope) = predictor.fit;
+        let (value, slope) = predictor.main_fit();
         let expected_slope = Vector3::new(2.0 - 8.0 * t, 0.5, 0.4 * t);
         assert!((value - omega(t)).norm() < EXACT);
         assert!((slope - expected_slope).norm() < 1e-7);
