@@ -47,6 +47,8 @@ from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 
 import numpy as np
 
+from .metrics import conjugate, multiply, normalise
+
 __all__ = [
     "METHODS",
     "HORIZONS_S",
@@ -76,32 +78,10 @@ def horizon_key(horizon_s: float) -> str:
 # --------------------------------------------------------------------------- quaternions
 
 
-def _normalise(q: np.ndarray) -> np.ndarray:
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
-def _multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    pw, px, py, pz = np.moveaxis(p, -1, 0)
-    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ],
-        axis=-1,
-    )
-
-
-def _conjugate(q: np.ndarray) -> np.ndarray:
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
 def _angle_deg(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Angle between orientations, degrees (NaN where either is NaN)."""
     # 2 atan2(|v|, |w|) of the relative rotation: accurate for small angles too.
-    relative = _multiply(_conjugate(_normalise(p)), _normalise(q))
+    relative = multiply(conjugate(normalise(p)), normalise(q))
     return np.degrees(2.0 * np.arctan2(np.linalg.norm(relative[..., 1:], axis=-1), np.abs(relative[..., 0])))
 
 
@@ -115,7 +95,7 @@ def _slerp(a: np.ndarray, b: np.ndarray, f: np.ndarray) -> np.ndarray:
     s = np.sin(np.where(small, 1.0, theta))
     wa = np.where(small, 1.0 - f, np.sin((1.0 - f) * theta) / s)
     wb = np.where(small, f, np.sin(f * theta) / s)
-    return _normalise(wa[:, None] * a + wb[:, None] * b)
+    return normalise(wa[:, None] * a + wb[:, None] * b)
 
 
 def _at_times(times: np.ndarray, q: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -243,11 +223,11 @@ def prediction_errors(
         result["estimate"][m] = _angle_deg(predicted[m], reference)
     if d["truth"] is not None:
         truth_then = _at_times(t_s, d["truth"], target)
-        true_motion = _multiply(_conjugate(d["truth"]), truth_then)
+        true_motion = multiply(conjugate(d["truth"]), truth_then)
         result["truth"], result["truth_motion"] = {}, {}
         for m in methods:
             result["truth"][m] = _angle_deg(predicted[m], truth_then)
-            predicted_motion = _multiply(_conjugate(estimates), predicted[m])
+            predicted_motion = multiply(conjugate(estimates), predicted[m])
             result["truth_motion"][m] = _angle_deg(predicted_motion, true_motion)
     return result
 

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from otolith import bench_predict as bp
+from otolith import metrics
 
 EXACT_DEG = 1e-6  # closed-form cases: rounding and slerp only
 RATE_HZ = 200.0
@@ -33,7 +34,7 @@ def stand_in_track(gyro, accel, mag=None, *, t_s, params=None, predict_s, predic
     q = np.zeros((n, 4))
     q[0] = [1.0, 0.0, 0.0, 0.0]
     for i in range(1, n):
-        q[i] = bp._normalise(bp._multiply(q[i - 1], _exp(gyro[i] * (t_s[i] - t_s[i - 1]))))
+        q[i] = metrics.normalise(metrics.multiply(q[i - 1], _exp(gyro[i] * (t_s[i] - t_s[i - 1]))))
     dt = np.diff(t_s, prepend=t_s[0] - (t_s[1] - t_s[0]))
     accel_est = np.vstack([np.zeros(3), np.diff(gyro, axis=0) / dt[1:, None]])
     h = predict_s
@@ -45,7 +46,7 @@ def stand_in_track(gyro, accel, mag=None, *, t_s, params=None, predict_s, predic
             phi = gyro * h
         else:
             phi = gyro * h + 0.5 * accel_est * h * h
-        predicted[m] = bp._normalise(bp._multiply(q, _exp(phi)))
+        predicted[m] = metrics.normalise(metrics.multiply(q, _exp(phi)))
     return {"quaternions": q, "predicted": predicted, "t_s": t_s}
 
 

@@ -81,6 +81,21 @@ impl BatchOutput {
     }
 }
 
+/// One sample's diagnostics as a dict (the per-sample `Tracker.update` path).
+pub(crate) fn diagnostics_dict<'py>(py: Python<'py>, d: &Diagnostics) -> PyResult<Bound<'py, PyDict>> {
+    let dict = PyDict::new(py);
+    dict.set_item("sample_skipped", d.sample_skipped)?;
+    dict.set_item("gyro_rejected", d.gyro_rejected)?;
+    dict.set_item("accel_rejected", d.accel_rejected)?;
+    dict.set_item("mag_rejected", d.mag_rejected)?;
+    dict.set_item("at_rest", d.at_rest)?;
+    dict.set_item("tilt_error_rad", d.tilt_error_rad)?;
+    dict.set_item("yaw_error_rad", d.yaw_error_rad)?;
+    dict.set_item("mag_reference_count", d.mag_reference_count)?;
+    dict.set_item("counts", counts_dict(py, &d.counts)?)?;
+    Ok(dict)
+}
+
 pub(crate) fn counts_dict<'py>(py: Python<'py>, counts: &otolith::tracker::Counts) -> PyResult<Bound<'py, PyDict>> {
     let dict = PyDict::new(py);
     dict.set_item("samples", counts.samples)?;
@@ -91,6 +106,12 @@ pub(crate) fn counts_dict<'py>(py: Python<'py>, counts: &otolith::tracker::Count
     dict.set_item("mag_rejected", counts.mag_rejected)?;
     dict.set_item("mag_calibrations", counts.mag_calibrations)?;
     Ok(dict)
+}
+
+/// A magnetometer row as a reading: three NaN mean "no reading this sample"; a row with
+/// only some NaN is a bad reading, passed on for the tracker to count.
+pub(crate) fn mag_reading(mag: Vector3<f64>) -> Option<Vector3<f64>> {
+    (!(mag.x.is_nan() && mag.y.is_nan() && mag.z.is_nan())).then_some(mag)
 }
 
 /// The inputs of a batch, borrowed from numpy.
@@ -114,9 +135,7 @@ impl BatchInput<'_> {
             Some(t) => t[i],
             None => i as f64 / self.rate_hz,
         };
-        // A NaN row means "no reading this sample"; a row with some NaN is a bad reading
-        // the tracker counts.
-        let mag = self.mag.as_ref().map(row).filter(|m| !(m.x.is_nan() && m.y.is_nan() && m.z.is_nan()));
+        let mag = self.mag.as_ref().map(row).and_then(mag_reading);
         Sample {
             t_s,
             gyro: row(&self.gyro),

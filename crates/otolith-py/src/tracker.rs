@@ -2,9 +2,8 @@
 
 use crate::params::{params_from_dict, params_to_dict};
 use crate::to_python_error;
-use crate::track::counts_dict;
+use crate::track::{counts_dict, diagnostics_dict, mag_reading};
 use otolith::{Sample, Tracker, Vector3};
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -12,14 +11,6 @@ use pyo3::types::PyDict;
 #[pyclass(name = "Tracker", module = "otolith._otolith")]
 pub(crate) struct PyTracker {
     inner: Tracker,
-}
-
-fn vector(name: &str, values: Option<[f64; 3]>) -> PyResult<Option<Vector3<f64>>> {
-    match values {
-        None => Ok(None),
-        Some(v) => Ok(Some(Vector3::new(v[0], v[1], v[2]))),
-    }
-    .map_err(|_: PyErr| PyValueError::new_err(format!("`{name}` must be 3 numbers")))
 }
 
 #[pymethods]
@@ -47,22 +38,12 @@ impl PyTracker {
             t_s,
             gyro: Vector3::from(gyro),
             accel: Vector3::from(accel),
-            mag: vector("mag", mag)?.filter(|m| !(m.x.is_nan() && m.y.is_nan() && m.z.is_nan())),
+            mag: mag.map(Vector3::from).and_then(mag_reading),
             temperature_c,
         };
         let output = self.inner.update(&sample);
         let q = output.world_from_sensor;
-        let d = output.diagnostics;
-        let diagnostics = PyDict::new(py);
-        diagnostics.set_item("sample_skipped", d.sample_skipped)?;
-        diagnostics.set_item("gyro_rejected", d.gyro_rejected)?;
-        diagnostics.set_item("accel_rejected", d.accel_rejected)?;
-        diagnostics.set_item("mag_rejected", d.mag_rejected)?;
-        diagnostics.set_item("at_rest", d.at_rest)?;
-        diagnostics.set_item("tilt_error_rad", d.tilt_error_rad)?;
-        diagnostics.set_item("yaw_error_rad", d.yaw_error_rad)?;
-        diagnostics.set_item("mag_reference_count", d.mag_reference_count)?;
-        diagnostics.set_item("counts", counts_dict(py, &d.counts)?)?;
+        let diagnostics = diagnostics_dict(py, &output.diagnostics)?;
         let w = output.angular_velocity_world;
         Ok(([q.w, q.i, q.j, q.k], [w.x, w.y, w.z], diagnostics))
     }

@@ -118,6 +118,9 @@ const DEFAULT_EXPERT: usize = ADAPTIVE_WINDOWS / 2;
 const SUB_STEP_ANGLE_RAD: f64 = 0.02;
 /// Most sub-steps of one prediction.
 const MAX_SUB_STEPS: usize = 256;
+/// A sample this fraction of `score_interval_s` before a checkpoint is due takes it (so
+/// that rounding of the sample times does not postpone it by a whole sample).
+const CHECKPOINT_TOLERANCE: f64 = 1e-3;
 /// Below this `τ/T` the damped-profile functions use their series.
 const DAMPING_SERIES_BELOW: f64 = 1e-4;
 
@@ -185,6 +188,12 @@ pub struct PredictionParams {
     pub score_horizon_s: f64,
     /// Time constant of the experts' error averages, s. Default 0.5.
     pub score_time_constant_s: f64,
+    /// Interval between the adaptive method's checkpoints, s (≥ 0): the experts' fits and
+    /// the damping estimate are updated, and the predictions scored and learned from are
+    /// made, at samples this far apart rather than at every sample, which keeps
+    /// [`Predictor::observe`] cheap at high sample rates. 0 makes every sample a
+    /// checkpoint (costliest). Default 0.005.
+    pub score_interval_s: f64,
     /// Lag of the acceleration autocorrelation that sets the damping time, s. Default 0.02.
     pub damping_lag_s: f64,
     /// Time constant of the autocorrelation averages, s. Default 2.
@@ -221,6 +230,7 @@ impl Default for PredictionParams {
             adaptive_window_max_s: 0.07,
             score_horizon_s: 0.02,
             score_time_constant_s: 0.5,
+            score_interval_s: 0.0,
             damping_lag_s: 0.02,
             damping_time_constant_s: 2.0,
             damping_prior_s: 0.3,
@@ -253,6 +263,7 @@ impl PredictionParams {
         }
         require_positive("prediction.score_horizon_s", self.score_horizon_s)?;
         require_positive("prediction.score_time_constant_s", self.score_time_constant_s)?;
+        require_non_negative("prediction.score_interval_s", self.score_interval_s)?;
         require_positive("prediction.damping_lag_s", self.damping_lag_s)?;
         require_positive("prediction.damping_time_constant_s", self.damping_time_constant_s)?;
         require_positive("prediction.damping_prior_s", self.damping_prior_s)?;
