@@ -103,3 +103,39 @@ def test_recenter_makes_the_current_heading_forward(session):
     w, x, y, z = q
     forward = np.array([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)])
     assert abs(np.arctan2(-forward[0], forward[1])) < 1e-9
+
+
+def test_per_sample_prediction_position_and_saved_calibration(session):
+    tracker = otolith.Tracker({"position": "torso"})
+    for i in range(2000):
+        mag = session["mag"][i]
+        tracker.update(session["t_s"][i], session["gyro"][i], session["accel"][i],
+                       None if np.isnan(mag).all() else mag, session["temperature_c"][i])
+    now = np.array(tracker.orientation)
+    for method in ("none", "constant_rate", "constant_acceleration", "adaptive", None):
+        q, long_horizon = tracker.predict(0.02, method)
+        assert abs(np.linalg.norm(q) - 1.0) < UNIT_TOLERANCE and not long_horizon
+    assert np.allclose(tracker.predict(0.0, "none")[0], now)
+    assert tracker.predict(2.0)[1]
+    with pytest.raises(otolith.InvalidParameterError, match="horizon_s"):
+        tracker.predict(-0.01)
+    assert np.isfinite(tracker.position).all()
+    assert otolith.Tracker().position is None
+    # The learned calibration survives a save and load.
+    text = tracker.save_gyro_calibration()
+    fresh = otolith.Tracker()
+    fresh.load_gyro_calibration(text)
+    assert fresh.save_gyro_calibration() == text
+    with pytest.raises(otolith.OtolithError):
+        fresh.load_gyro_calibration("not a calibration")
+
+
+def test_python_path_reproduces_the_rust_session_figures():
+    """The same figures as crates/otolith/tests/simulated_sessions.rs (Rust path)."""
+    from otolith.demo import run_demo
+
+    same_figures_tolerance_deg = 1e-4
+    runs = run_demo(seed=1, duration_s=60.0)["runs"]
+    measured_in_rust = {"gyro_only": 3.3039, "tilt": 1.8308, "tilt_yaw": 0.5605}
+    for name, final in measured_in_rust.items():
+        assert abs(runs[name]["final_error_deg"] - final) < same_figures_tolerance_deg, name

@@ -113,7 +113,7 @@ const TOP_LEVEL: &[&str] = &[
     "motion_bias_from_yaw",
     "auto_mag_calibration", "max_dt_s", "gyro_range_rad_s", "accel_range_mps2",
     "mag_range_ut", "heading_alignment_window_s", "mag_calibration_interval_s", "tilt", "yaw", "gyro_calibration", "gyro_scale",
-    "mag_calibration", "initial_mag_calibration", "accel_offset_mps2", "position_model", "prediction",
+    "mag_calibration", "initial_mag_calibration", "accel_offset_mps2", "position_model", "prediction", "position",
 ];
 
 /// `Params` from a nested dict; unknown keys are an error naming them.
@@ -137,6 +137,16 @@ pub(crate) fn params_from_dict(py: Python<'_>, dict: Option<&Bound<'_, PyDict>>)
         };
     }
     all_fields!(read, dict, params, py);
+    if let Some(position) = dict.get_item("position")? {
+        params.position = if position.is_none() {
+            None
+        } else {
+            let name: String = position
+                .extract()
+                .map_err(|_| PyValueError::new_err("parameter `position` must be \"neck\", \"torso\", \"integrate\" or None"))?;
+            Some(crate::track::position_method(&name)?)
+        };
+    }
     if let Some(offset) = dict.get_item("accel_offset_mps2")? {
         let offset: [f64; 3] = offset
             .extract()
@@ -195,6 +205,7 @@ pub(crate) fn params_to_dict<'py>(py: Python<'py>, params: &Params) -> PyResult<
     let scale = params.gyro_scale.map(|k| [0, 1, 2].map(|i| [k[(i, 0)], k[(i, 1)], k[(i, 2)]]));
     dict.set_item("gyro_scale", scale)?;
     dict.set_item("accel_offset_mps2", <[f64; 3]>::from(params.accel_offset_mps2))?;
+    dict.set_item("position", params.position.map(|m| m.name()))?;
     let mag = params.initial_mag_calibration.map(|c| {
         let s = c.soft_iron;
         (<[f64; 3]>::from(c.offset), [0, 1, 2].map(|i| [s[(i, 0)], s[(i, 1)], s[(i, 2)]]))

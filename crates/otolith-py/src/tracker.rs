@@ -2,7 +2,7 @@
 
 use crate::params::{params_from_dict, params_to_dict};
 use crate::to_python_error;
-use crate::track::{counts_dict, diagnostics_dict, mag_reading};
+use crate::track::{counts_dict, diagnostics_dict, mag_reading, prediction_method};
 use otolith::{Sample, Tracker, Vector3};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -46,6 +46,46 @@ impl PyTracker {
         let diagnostics = diagnostics_dict(py, &output.diagnostics)?;
         let w = output.angular_velocity_world;
         Ok(([q.w, q.i, q.j, q.k], [w.x, w.y, w.z], diagnostics))
+    }
+
+    /// Where the head will be `horizon_s` seconds after the last sample: (quaternion
+    /// [w, x, y, z], long_horizon flag). `method` is none, constant_rate,
+    /// constant_acceleration or adaptive (default: the configured method). A negative or
+    /// non-finite horizon raises InvalidParameterError.
+    #[pyo3(signature = (horizon_s, method=None))]
+    fn predict(&self, horizon_s: f64, method: Option<&str>) -> PyResult<([f64; 4], bool)> {
+        let method = match method {
+            Some(name) => prediction_method(name)?,
+            None => self.inner.params().prediction.method,
+        };
+        let prediction = self.inner.predict_with(method, horizon_s).map_err(to_python_error)?;
+        let q = prediction.world_from_sensor;
+        Ok(([q.w, q.i, q.j, q.k], prediction.long_horizon))
+    }
+
+    /// The current head position, m, world frame (None without a position model).
+    #[getter]
+    fn position(&self) -> Option<[f64; 3]> {
+        let state = self.inner.state();
+        state.position.as_ref().map(|p| p.position_in(&state.output_from_world).into())
+    }
+
+    /// The learned gyro calibration (scale K and bias-by-temperature table) as text, to save
+    /// so that a device keeps what it learned.
+    fn save_gyro_calibration(&self) -> String {
+        self.inner.state().gyro_calibration.to_text()
+    }
+
+    /// Restores a gyro calibration saved by `save_gyro_calibration` (raises OtolithError on
+    /// malformed text).
+    fn load_gyro_calibration(&mut self, text: &str) -> PyResult<()> {
+        let params = self.inner.params().gyro_calibration.clone();
+        let calibration = otolith::gyro_calibration::GyroCalibration::from_text_with_params(text, params)
+            .map_err(to_python_error)?;
+        let mut state = self.inner.state().clone();
+        state.gyro_calibration = calibration;
+        self.inner.set_state(state);
+        Ok(())
     }
 
     /// The current orientation [w, x, y, z], or None before the first usable sample.

@@ -230,7 +230,7 @@ impl Default for PredictionParams {
             adaptive_window_max_s: 0.07,
             score_horizon_s: 0.02,
             score_time_constant_s: 0.5,
-            score_interval_s: 0.0,
+            score_interval_s: 0.005,
             damping_lag_s: 0.02,
             damping_time_constant_s: 2.0,
             damping_prior_s: 0.3,
