@@ -56,6 +56,8 @@ def _command_track(args: argparse.Namespace) -> int:
     from . import track
     from .recording import read_recording, write_orientations
 
+    if args.input == "-":
+        return _track_live(args)
     source = Path(args.input)
     if args.format == "broad":
         from .broad import load_trial
@@ -80,6 +82,29 @@ def _command_track(args: argparse.Namespace) -> int:
           f"(skipped {counts['skipped_samples']}, gaps {counts['gaps']}, rejected gyro {counts['gyro_rejected']}, "
           f"accel {counts['accel_rejected']}, mag {counts['mag_rejected']}; "
           f"mag calibrations {counts['mag_calibrations']})")
+    return 0
+
+
+def _track_live(args: argparse.Namespace) -> int:
+    from .stream import track_stream
+
+    if args.format != "csv":
+        raise ValueError("a live stream (input -) must be in the CSV recording format")
+    params = _params(args.param)
+    if args.no_mag:
+        params["yaw_correction"] = False
+    if args.output == "-":
+        counts = track_stream(sys.stdin, sys.stdout, params=params, predict_s=args.predict)
+    else:
+        # The output is written as the stream arrives, so it cannot be atomic: refuse to
+        # replace an existing file unless asked.
+        output = Path(args.output)
+        if output.exists() and not args.force:
+            raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)")
+        with open(output, "w", encoding="utf-8", newline="\n") as sink:
+            counts = track_stream(sys.stdin, sink, params=params, predict_s=args.predict)
+    print(f"{counts['samples']} samples (malformed lines {counts['malformed_lines']}, "
+          f"skipped {counts['skipped_samples']})", file=sys.stderr)
     return 0
 
 
@@ -169,8 +194,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(run=_command_demo)
 
     track = commands.add_parser("track", help="track a recording: orientations (and diagnostics) as CSV")
-    track.add_argument("input", help="recording: otolith CSV (docs/recording-format.md) or a BROAD .mat/.hdf5")
-    track.add_argument("-o", "--output", required=True, help="output CSV")
+    track.add_argument("input", help="recording: otolith CSV (docs/recording-format.md), a BROAD .mat/.hdf5, "
+                                      "or - for a live CSV stream on stdin")
+    track.add_argument("-o", "--output", required=True, help="output CSV (- for stdout with a live stream)")
+    track.add_argument("--predict", type=float, metavar="S",
+                       help="with a live stream: also write where the head will be S seconds later")
     track.add_argument("--format", choices=["csv", "broad"], default="csv")
     track.add_argument("--no-mag", action="store_true", help="ignore the magnetometer (6D)")
     track.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",

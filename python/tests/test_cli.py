@@ -84,3 +84,22 @@ def test_bench_predict_writes_the_documented_json(tmp_path, capsys):
     assert (tmp_path / "fig9.png").stat().st_size > 10_000
     assert main(["bench", "predict", "--sim", "fast", "--duration", "1", "--horizon", "-0.1"]) == 2
     assert "horizon" in capsys.readouterr().err
+
+
+def test_live_stream_tracks_line_by_line_and_skips_malformed_lines(tmp_path):
+    import io
+
+    from otolith.stream import track_stream
+
+    recording = tmp_path / "session.csv"
+    main(["simulate", "-o", str(recording), "--duration", "0.5"])
+    lines = recording.read_text().splitlines()
+    stream = io.StringIO("\n".join(lines[:100] + ["0.2,not,a,sample"] + lines[100:]) + "\n")
+    sink, errors = io.StringIO(), io.StringIO()
+    counts = track_stream(stream, sink, predict_s=0.02, errors=errors)
+    rows = sink.getvalue().splitlines()
+    assert rows[0] == "t_s,qw,qx,qy,qz,pw,px,py,pz"
+    assert len(rows) == 1 + 500 and counts["samples"] == 500 and counts["malformed_lines"] == 1
+    assert ":101: skipped" in errors.getvalue()
+    values = np.array([[float(v) for v in row.split(",")] for row in rows[1:]])
+    assert np.allclose(np.linalg.norm(values[:, 1:5], axis=1), 1.0) and np.allclose(np.linalg.norm(values[:, 5:], axis=1), 1.0)
