@@ -468,6 +468,94 @@ impl FitSums {
     }
 }
 
+/// Sums of the normal equations of a quadratic fit in `u = (t_j − t_now)/scale`.
+#[derive(Clone, Copy, Default)]
+struct QuadraticSums {
+    /// `Σ u^k`, k = 0…4.
+    m: [f64; 5],
+    /// `Σ u^k ω`, k = 0…2.
+    r: [Vector3<f64>; 3],
+}
+
+impl QuadraticSums {
+    #[inline(always)]
+    fn add(&mut self, u: f64, rate: &Vector3<f64>) {
+        let u2 = u * u;
+        self.m[0] += 1.0;
+        self.m[1] += u;
+        self.m[2] += u2;
+        self.m[3] += u2 * u;
+        self.m[4] += u2 * u2;
+        self.r[0] += rate;
+        self.r[1] += rate * u;
+        self.r[2] += rate * u2;
+    }
+
+    /// Value and derivative (per second) at `u = 0` of the quadratic (LDLᵀ solve of the
+    /// 3×3 normal equations), lowering the order when the samples do not determine it
+    /// (the same rule as [`solve_normal_equations`]: a pivot below `1e-12 Σ1`).
+    #[inline]
+    fn solve(&self, scale_s: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let [m0, m1, m2, m3, m4] = self.m;
+        let [r0, r1, r2] = self.r;
+        let tiny = 1e-12 * m0;
+        if m0 <= 0.0 {
+            return (Vector3::zeros(), Vector3::zeros());
+        }
+        let l10 = m1 / m0;
+        let l20 = m2 / m0;
+        let d1 = m2 - l10 * m1;
+        if m0 < 2.0 || !(d1 > tiny) {
+            return (r0 / m0, Vector3::zeros());
+        }
+        let y1 = r1 - r0 * l10;
+        let l21 = (m3 - l20 * m1) / d1;
+        let d2 = m4 - l20 * m2 - l21 * l21 * d1;
+        let (c0, c1) = if m0 < 3.0 || !(d2 > tiny) {
+            let c1 = y1 / d1;
+            (r0 / m0 - c1 * l10, c1)
+        } else {
+            let c2 = (r2 - r0 * l20 - y1 * l21) / d2;
+            let c1 = y1 / d1 - c2 * l21;
+            (r0 / m0 - c1 * l10 - c2 * l20, c1)
+        };
+        if c0.iter().chain(c1.iter()).all(|v| v.is_finite()) {
+            (c0, c1 / scale_s)
+        } else {
+            (Vector3::zeros(), Vector3::zeros())
+        }
+    }
+}
+
+/// [`fit_nested`] of order 2 over the stored samples, specialised (the adaptive experts).
+fn fit_nested_quadratic<const N: usize>(
+    samples: &Ring<Stored, HISTORY_CAPACITY>,
+    t_now: f64,
+    windows_s: &[f64; N],
+) -> [(Vector3<f64>, Vector3<f64>); N] {
+    let scale = windows_s[N - 1];
+    let inverse_scale = 1.0 / scale;
+    let mut out = [(Vector3::zeros(), Vector3::zeros()); N];
+    let mut sums = QuadraticSums::default();
+    let mut k = 0;
+    for sample in samples.iter() {
+        let age = t_now - sample.t_s;
+        while k < N && age >= windows_s[k] && sums.m[0] > 0.0 {
+            out[k] = sums.solve(scale);
+            k += 1;
+        }
+        if k == N {
+            return out;
+        }
+        sums.add(-age * inverse_scale, &sample.rate);
+    }
+    while k < N {
+        out[k] = sums.solve(scale);
+        k += 1;
+    }
+    out
+}
+
 /// Causal least-squares polynomial fits (Savitzky–Golay for the actual sample times) over
 /// nested windows: for each `windows_s[k]` (ascending), value and first derivative at
 /// `t_now` of the order-`order` polynomial fitted to the `(t_j, ω_j)` with
@@ -818,7 +906,7 @@ impl Predictor {
     /// Records the experts' fits and the damping at the newest sample, the starting point of
     /// predictions scored and learned from later.
     fn checkpoint(&mut self, t_s: f64, attitude: UnitQuaternion<f64>) {
-        let experts = fit_nested(self.rate_samples(), t_s, &self.windows_s, 2);
+        let experts = fit_nested_quadratic(&self.samples, t_s, &self.windows_s);
         if let Some(previous_s) = self.checkpoints.newest().map(|c| c.t_s) {
             self.update_damping(t_s - previous_s, t_s, &experts[SHORT_WINDOW].1);
         }
@@ -957,7 +1045,7 @@ impl Predictor {
     /// The window experts' fits at the newest sample (zero before any sample).
     fn current_experts(&self) -> [(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS] {
         match self.last_time_s() {
-            Some(t_s) => fit_nested(self.rate_samples(), t_s, &self.windows_s, 2),
+            Some(t_s) => fit_nested_quadratic(&self.samples, t_s, &self.windows_s),
             None => EMPTY_CHECKPOINT.experts,
         }
     }

@@ -311,8 +311,9 @@ fn cost_of_observe_and_predict() {
     let q = UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3);
     let mut best_observe = f64::INFINITY;
     let mut best_predict = f64::INFINITY;
-    for _ in 0..5 {
-        let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+    for _ in 0..if std::env::var_os("OBSERVE_ONLY").is_some() { 50 } else { 5 } {
+        let interval = std::env::var("COST_INTERVAL").ok().and_then(|v| v.parse().ok()).unwrap_or(PredictionParams::default().score_interval_s);
+        let mut predictor = Predictor::new(PredictionParams { score_interval_s: interval, ..PredictionParams::default() }).unwrap();
         let start = Instant::now();
         for (t, rate) in &rates {
             predictor.observe(black_box(*t), black_box(rate));
@@ -320,7 +321,7 @@ fn cost_of_observe_and_predict() {
         best_observe = best_observe.min(start.elapsed().as_secs_f64() / rates.len() as f64);
         let mut frames = 0usize;
         let start = Instant::now();
-        for _ in 0..20_000 {
+        for _ in 0..if std::env::var_os("OBSERVE_ONLY").is_some() { 0 } else { 20_000 } {
             black_box(predictor.predict(black_box(&q), black_box(0.04)).unwrap());
             frames += 1;
         }
