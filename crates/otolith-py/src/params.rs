@@ -65,7 +65,7 @@ macro_rules! all_fields {
             window_s, order, slow_rate_rad_s, max_gap_s, adaptive_window_min_s,
             adaptive_window_max_s, score_horizon_s, score_time_constant_s, damping_lag_s,
             damping_time_constant_s, damping_prior_s, damping_accel_floor_rad_s2, damping_min_s,
-            damping_max_s, learn_time_constant_s, learn_ridge, selection_power,
+            damping_max_s, learn_time_constant_s, learn_ridge, selection_power, score_interval_s,
         ]);
         prediction_method!($mode, prediction, $params);
         let position_model = nested!($mode, $dict, "position_model", $py);

@@ -22,7 +22,9 @@
 //! (s), evaluated (value and first derivative) at the newest time. The normal equations are
 //! formed for the actual sample times, so a variable sample rate is handled exactly. With
 //! fewer than `p + 1` samples the order is lowered. At most [`HISTORY_CAPACITY`] samples are
-//! kept (a fixed ring buffer: no allocation per sample).
+//! kept (a fixed ring buffer: no allocation per sample). The fit of `ConstantRate` and
+//! `ConstantAcceleration` is only needed for a prediction, so it is made there (in
+//! [`Predictor::estimate`]), from the stored samples, not at every sample.
 //!
 //! # Shortening the horizon for slow rotations
 //! Noise in ω̂ and α̂ makes the predicted view shake when the head is nearly still. As in the
@@ -68,16 +70,42 @@
 //!    equivalent profile `ω_e + α_e T(1 − e^{−τ/T})`, `ω_e = c₁ω̂_s + c₃ω̂_l`,
 //!    `α_e = c₂α̂_s + c₄α̂_l`, so that coning is accounted for.
 //!
-//! Everything is causal and uses fixed-size buffers; `observe` costs O(samples in the
-//! longest window) (about 2 µs per sample at 1000 Hz) and `predict` O(1) plus the
-//! sub-steps of the integration (well under 1 µs).
+//! # Checkpoints and cost
+//! A prediction made at `t` can only be scored, or learned from, once `t + h` has been
+//! observed, and the averages it feeds change over seconds, so they need not start at every
+//! sample. The experts' fits and the damping estimate are recorded at **checkpoints**, one
+//! every `score_interval_s` of sample time (the first sample at or after each due time:
+//! the same schedule at any sample rate); each checkpoint's predictions are scored at the
+//! first sample `h_s` later and learned from at the first samples each anchor horizon
+//! later, against the rotation integrated from the gyro meanwhile, and stand for the time
+//! to the next checkpoint in the exponential averages (whose time constants are thus
+//! unchanged). The autocorrelation moments of the damping estimate are updated at
+//! checkpoints, with the newest checkpoint at least `damping_lag_s` old as the lagged
+//! one. At most [`CHECKPOINT_CAPACITY`] checkpoints are kept. `score_interval_s = 0` makes
+//! every sample a checkpoint.
+//!
+//! The window experts' quadratic fits use running sums: each stored sample carries the
+//! prefix sums of the normal-equation terms (`Σuᵏ`, `Σuᵏω`) in `u = (t − t₀)/W_max`, whose
+//! origin `t₀` moves to the newest sample once it is `W_max` old (the sums are then rebuilt
+//! over the longest window, so that `|u| ≤ 1` and cancellation stays at the rounding
+//! level). A window's sums are the difference of two prefix sums, moved to the newest time
+//! by the binomial expansion, and solved by an LDLᵀ factorisation of the 3×3 normal
+//! equations: O(1) per window instead of O(samples in it).
+//!
+//! So `observe` costs O(1) per sample — the gyro integration and the running sums, about
+//! 40 ns — plus, per checkpoint, the five window fits, the damping update, the scoring of
+//! the six experts and the learning at the four anchors, about 0.45 µs: about 0.1 µs per
+//! sample at 1000 Hz with the default `score_interval_s` (0.15 µs at 5 ms). `predict`
+//! makes its fit (the adaptive experts' in O(1), the paper's methods' over the samples in
+//! `window_s`) and sub-steps the integration: a few tenths of a µs.
 //!
 //! Measured (`examples/prediction_eval.rs`, the paper's protocol against the tracker's own
 //! estimate, gyro-only tracker so that only the prediction error remains): on seven BROAD
 //! rotation trials (285.7 Hz, hand motion up to ~1450 °/s) the average error at
-//! 20/40/60/100 ms is 0.152/0.834/2.13/5.79° against 0.209/1.28/3.63/12.2° for constant
-//! acceleration; on the simulator's fast preset (1000 Hz) 0.007/0.037/0.112/0.470° against
-//! 0.011/0.046/0.125/0.494°.
+//! 20/40/60/100 ms is 0.153/0.839/2.14/5.79° against 0.209/1.28/3.63/12.2° for constant
+//! acceleration; on the simulator's fast preset (1000 Hz) 0.007/0.037/0.112/0.469° against
+//! 0.011/0.046/0.125/0.494° (with checkpoints at every sample, `score_interval_s = 0`:
+//! 0.152/0.834/2.13/5.79° and 0.007/0.037/0.112/0.469°).
 //!
 //! # Inputs and failure modes
 //! [`Predictor::observe`] takes the calibrated sensor-frame rate of a good sample with its
@@ -90,11 +118,16 @@
 use crate::error::{require_non_negative, require_positive};
 use crate::gyro_integration;
 use crate::{math, Error};
-use nalgebra::{Matrix4, UnitQuaternion, Vector3, Vector4};
+use nalgebra::{Matrix3x4, Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
 
-/// Samples kept for the fits and the online scoring/learning (a fixed ring buffer).
-/// Windows and learned horizons longer than this many samples are truncated to it.
+/// Samples kept for the fits (a fixed ring buffer). Windows longer than this many samples
+/// are truncated to it.
 pub const HISTORY_CAPACITY: usize = 128;
+/// Checkpoints of the adaptive method kept for the online scoring and learning (a fixed
+/// ring buffer): 0.64 s at the default `score_interval_s`, beyond the longest learned
+/// horizon. A learned horizon longer than this many checkpoints is not learned (with
+/// `score_interval_s` below 1.6 ms at high sample rates).
+pub const CHECKPOINT_CAPACITY: usize = 64;
 /// Number of Savitzky–Golay window experts of the adaptive method.
 pub const ADAPTIVE_WINDOWS: usize = 5;
 /// Number of experts of the adaptive method: the window experts and the learned one.
@@ -188,11 +221,13 @@ pub struct PredictionParams {
     pub score_horizon_s: f64,
     /// Time constant of the experts' error averages, s. Default 0.5.
     pub score_time_constant_s: f64,
-    /// Interval between the adaptive method's checkpoints, s (≥ 0): the experts' fits and
-    /// the damping estimate are updated, and the predictions scored and learned from are
-    /// made, at samples this far apart rather than at every sample, which keeps
-    /// [`Predictor::observe`] cheap at high sample rates. 0 makes every sample a
-    /// checkpoint (costliest). Default 0.005.
+    /// Interval between the adaptive method's checkpoints, s (finite, ≥ 0): the experts'
+    /// fits and the damping estimate are updated, and the predictions that are scored and
+    /// learned from are made, at samples this far apart instead of at every sample (see
+    /// the module documentation), which keeps [`Predictor::observe`] cheap; 0 makes every
+    /// sample a checkpoint (the costliest). Default 0.01: about 0.1 µs per sample at
+    /// 1000 Hz, and within 1 % of the accuracy of checkpoints at every sample (0.005:
+    /// 0.15 µs, within 0.4 %).
     pub score_interval_s: f64,
     /// Lag of the acceleration autocorrelation that sets the damping time, s. Default 0.02.
     pub damping_lag_s: f64,
@@ -230,7 +265,7 @@ impl Default for PredictionParams {
             adaptive_window_max_s: 0.07,
             score_horizon_s: 0.02,
             score_time_constant_s: 0.5,
-            score_interval_s: 0.005,
+            score_interval_s: 0.01,
             damping_lag_s: 0.02,
             damping_time_constant_s: 2.0,
             damping_prior_s: 0.3,
@@ -335,11 +370,13 @@ impl MotionEstimate {
     }
 
     /// The rotation vector over `h` s with the leading coning term,
-    /// `∫ω + (1/6)(ω̂h) × (α̂ G(h))` (exact to third order for constant acceleration).
-    fn rotation_vector_approx(&self, h: f64) -> Vector3<f64> {
+    /// `∫ω + (1/6)(ω̂h) × (α̂ G(h))` (exact to third order for constant acceleration), with
+    /// `big_g = G(h)` given.
+    #[inline]
+    fn rotation_vector_approx_with(&self, h: f64, big_g: f64) -> Vector3<f64> {
         let first = self.rate * h;
-        let second = self.acceleration * damped_big_g(h, self.damping_s);
-        first + second + first.cross(&second) / 6.0
+        let second = self.acceleration * big_g;
+        first + second + first.cross(&second) * (1.0 / 6.0)
     }
 }
 
@@ -431,14 +468,16 @@ struct FitSums {
 impl FitSums {
     const EMPTY: FitSums = FitSums { moments: [0.0; 2 * MAX_ORDER + 1], rhs: [[0.0; 3]; MAX_ORDER + 1], count: 0 };
 
-    fn add(&mut self, u: f64, rate: &Vector3<f64>) {
+    /// Adds a sample to the sums a fit of order `ORDER` (or lower) uses.
+    #[inline(always)]
+    fn add<const ORDER: usize>(&mut self, u: f64, rate: &Vector3<f64>) {
         let mut power = 1.0;
-        for m in self.moments.iter_mut() {
+        for m in self.moments[..=2 * ORDER].iter_mut() {
             *m += power;
             power *= u;
         }
         let mut power = 1.0;
-        for row in self.rhs.iter_mut() {
+        for row in self.rhs[..=ORDER].iter_mut() {
             for axis in 0..3 {
                 row[axis] += power * rate[axis];
             }
@@ -468,92 +507,94 @@ impl FitSums {
     }
 }
 
-/// Sums of the normal equations of a quadratic fit in `u = (t_j − t_now)/scale`.
-#[derive(Clone, Copy, Default)]
+/// Sums `Σ u^k` (k = 0…4) and `Σ u^k ω` (k = 0…2) of a quadratic least-squares fit in a
+/// scaled time `u`.
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct QuadraticSums {
-    /// `Σ u^k`, k = 0…4.
     m: [f64; 5],
-    /// `Σ u^k ω`, k = 0…2.
     r: [Vector3<f64>; 3],
 }
 
+const ZERO_SUMS: QuadraticSums = QuadraticSums { m: [0.0; 5], r: [Vector3::new(0.0, 0.0, 0.0); 3] };
+
 impl QuadraticSums {
+    /// These sums with the sample `(u, ω)` added.
     #[inline(always)]
-    fn add(&mut self, u: f64, rate: &Vector3<f64>) {
+    fn plus(&self, u: f64, rate: &Vector3<f64>) -> Self {
         let u2 = u * u;
-        self.m[0] += 1.0;
-        self.m[1] += u;
-        self.m[2] += u2;
-        self.m[3] += u2 * u;
-        self.m[4] += u2 * u2;
-        self.r[0] += rate;
-        self.r[1] += rate * u;
-        self.r[2] += rate * u2;
+        let [m0, m1, m2, m3, m4] = self.m;
+        let [r0, r1, r2] = self.r;
+        QuadraticSums { m: [m0 + 1.0, m1 + u, m2 + u2, m3 + u2 * u, m4 + u2 * u2], r: [r0 + rate, r1 + rate * u, r2 + rate * u2] }
     }
 
-    /// Value and derivative (per second) at `u = 0` of the quadratic (LDLᵀ solve of the
-    /// 3×3 normal equations), lowering the order when the samples do not determine it
-    /// (the same rule as [`solve_normal_equations`]: a pivot below `1e-12 Σ1`).
-    #[inline]
+    #[inline(always)]
+    fn minus(&self, other: &Self) -> Self {
+        let mut out = *self;
+        for (o, b) in out.m.iter_mut().zip(&other.m) {
+            *o -= b;
+        }
+        for (o, b) in out.r.iter_mut().zip(&other.r) {
+            *o -= b;
+        }
+        out
+    }
+
+    /// The same sums in the shifted time `v = u + b` (binomial expansion).
+    #[inline(always)]
+    fn shifted(&self, b: f64) -> Self {
+        let [m0, m1, m2, m3, m4] = self.m;
+        let [r0, r1, r2] = self.r;
+        let b2 = b * b;
+        let b3 = b2 * b;
+        QuadraticSums {
+            m: [
+                m0,
+                m1 + b * m0,
+                m2 + 2.0 * b * m1 + b2 * m0,
+                m3 + 3.0 * b * m2 + 3.0 * b2 * m1 + b3 * m0,
+                m4 + 4.0 * b * m3 + 6.0 * b2 * m2 + 4.0 * b3 * m1 + b2 * b2 * m0,
+            ],
+            r: [r0, r1 + r0 * b, r2 + r1 * (2.0 * b) + r0 * b2],
+        }
+    }
+
+    /// Value and derivative (per second; `u` is time over `scale_s`) at `u = 0` of the
+    /// fitted quadratic (an LDLᵀ solve of the 3×3 normal equations), with the order lowered
+    /// when the samples do not determine it (the rule of [`solve_normal_equations`]: fewer
+    /// than order + 1 samples, or a pivot below `1e-12 Σ1`).
     fn solve(&self, scale_s: f64) -> (Vector3<f64>, Vector3<f64>) {
         let [m0, m1, m2, m3, m4] = self.m;
         let [r0, r1, r2] = self.r;
-        let tiny = 1e-12 * m0;
-        if m0 <= 0.0 {
+        if m0 < 0.5 {
             return (Vector3::zeros(), Vector3::zeros());
         }
-        let l10 = m1 / m0;
-        let l20 = m2 / m0;
+        let tiny = 1e-12 * m0;
+        let inverse_m0 = 1.0 / m0;
+        let mean = r0 * inverse_m0;
+        let l10 = m1 * inverse_m0;
         let d1 = m2 - l10 * m1;
-        if m0 < 2.0 || !(d1 > tiny) {
-            return (r0 / m0, Vector3::zeros());
+        if m0 < 1.5 || d1 <= tiny || d1.is_nan() {
+            return (mean, Vector3::zeros());
         }
-        let y1 = r1 - r0 * l10;
-        let l21 = (m3 - l20 * m1) / d1;
+        let inverse_d1 = 1.0 / d1;
+        let l20 = m2 * inverse_m0;
+        let l21 = (m3 - l20 * m1) * inverse_d1;
         let d2 = m4 - l20 * m2 - l21 * l21 * d1;
-        let (c0, c1) = if m0 < 3.0 || !(d2 > tiny) {
-            let c1 = y1 / d1;
-            (r0 / m0 - c1 * l10, c1)
+        let y1 = r1 - r0 * l10;
+        let (c0, c1) = if m0 < 2.5 || d2 <= tiny || d2.is_nan() {
+            let c1 = y1 * inverse_d1;
+            (mean - c1 * l10, c1)
         } else {
-            let c2 = (r2 - r0 * l20 - y1 * l21) / d2;
-            let c1 = y1 / d1 - c2 * l21;
-            (r0 / m0 - c1 * l10 - c2 * l20, c1)
+            let c2 = (r2 - r0 * l20 - y1 * l21) * (1.0 / d2);
+            let c1 = y1 * inverse_d1 - c2 * l21;
+            (mean - c1 * l10 - c2 * l20, c1)
         };
         if c0.iter().chain(c1.iter()).all(|v| v.is_finite()) {
-            (c0, c1 / scale_s)
+            (c0, c1 * (1.0 / scale_s))
         } else {
             (Vector3::zeros(), Vector3::zeros())
         }
     }
-}
-
-/// [`fit_nested`] of order 2 over the stored samples, specialised (the adaptive experts).
-fn fit_nested_quadratic<const N: usize>(
-    samples: &Ring<Stored, HISTORY_CAPACITY>,
-    t_now: f64,
-    windows_s: &[f64; N],
-) -> [(Vector3<f64>, Vector3<f64>); N] {
-    let scale = windows_s[N - 1];
-    let inverse_scale = 1.0 / scale;
-    let mut out = [(Vector3::zeros(), Vector3::zeros()); N];
-    let mut sums = QuadraticSums::default();
-    let mut k = 0;
-    for sample in samples.iter() {
-        let age = t_now - sample.t_s;
-        while k < N && age >= windows_s[k] && sums.m[0] > 0.0 {
-            out[k] = sums.solve(scale);
-            k += 1;
-        }
-        if k == N {
-            return out;
-        }
-        sums.add(-age * inverse_scale, &sample.rate);
-    }
-    while k < N {
-        out[k] = sums.solve(scale);
-        k += 1;
-    }
-    out
 }
 
 /// Causal least-squares polynomial fits (Savitzky–Golay for the actual sample times) over
@@ -564,6 +605,24 @@ fn fit_nested<'a, I, const N: usize>(samples: I, t_now: f64, windows_s: &[f64; N
 where
     I: Iterator<Item = (f64, &'a Vector3<f64>)>,
 {
+    match order {
+        0 => fit_nested_order::<I, N, 0>(samples, t_now, windows_s),
+        1 => fit_nested_order::<I, N, 1>(samples, t_now, windows_s),
+        2 => fit_nested_order::<I, N, 2>(samples, t_now, windows_s),
+        _ => fit_nested_order::<I, N, MAX_ORDER>(samples, t_now, windows_s),
+    }
+}
+
+/// [`fit_nested`] for a given order (so that the sums' loops are unrolled).
+fn fit_nested_order<'a, I, const N: usize, const ORDER: usize>(
+    samples: I,
+    t_now: f64,
+    windows_s: &[f64; N],
+) -> [(Vector3<f64>, Vector3<f64>); N]
+where
+    I: Iterator<Item = (f64, &'a Vector3<f64>)>,
+{
+    let order = ORDER;
     // One pass with u = (t_j − t_now)/W_max ∈ (−1, 0], which also conditions the sums.
     let scale = windows_s[N - 1];
     let mut out = [(Vector3::zeros(), Vector3::zeros()); N];
@@ -578,7 +637,7 @@ where
         if k == N {
             return out;
         }
-        sums.add(-age / scale, rate);
+        sums.add::<ORDER>(-age / scale, rate);
     }
     while k < N {
         out[k] = sums.solve(order, scale);
@@ -642,6 +701,83 @@ fn solve_normal_equations(
     }
 }
 
+/// `exp` of a rotation vector (rad) as a quaternion, unit to rounding (not renormalised).
+/// Below 0.5 rad by the Taylor series of `cos(θ/2)` and `sin(θ/2)/θ` (through `θ⁸` below
+/// 0.1 rad, `θ¹²` below 0.5 rad: the first omitted term is below 1e-19), above by `sin`
+/// and `cos`.
+#[inline]
+fn exp_quaternion(rotation_vector: &Vector3<f64>) -> Quaternion<f64> {
+    let x = rotation_vector.norm_squared();
+    // cos(θ/2) = Σ yⁿ/(2n)!, sin(θ/2)/θ = ½ Σ yⁿ/(2n+1)!, y = −θ²/4.
+    let y = -0.25 * x;
+    let (w, sin_half_over_angle) = if x < 0.01 {
+        let cos = 1.0 + y * (1.0 / 2.0 + y * (1.0 / 24.0 + y * (1.0 / 720.0 + y * (1.0 / 40_320.0))));
+        let sinc = 1.0 + y * (1.0 / 6.0 + y * (1.0 / 120.0 + y * (1.0 / 5_040.0 + y * (1.0 / 362_880.0))));
+        (cos, 0.5 * sinc)
+    } else if x < 0.25 {
+        let cos = 1.0
+            + y * (1.0 / 2.0
+                + y * (1.0 / 24.0
+                    + y * (1.0 / 720.0 + y * (1.0 / 40_320.0 + y * (1.0 / 3_628_800.0 + y * (1.0 / 479_001_600.0))))));
+        let sinc = 1.0
+            + y * (1.0 / 6.0
+                + y * (1.0 / 120.0
+                    + y * (1.0 / 5_040.0
+                        + y * (1.0 / 362_880.0 + y * (1.0 / 39_916_800.0 + y * (1.0 / 6_227_020_800.0))))));
+        (cos, 0.5 * sinc)
+    } else {
+        let angle = math::sqrt(x);
+        let half = 0.5 * angle;
+        (math::cos(half), math::sin(half) / angle)
+    };
+    let v = rotation_vector * sin_half_over_angle;
+    Quaternion::new(w, v.x, v.y, v.z)
+}
+
+/// The gain `1 − e^{−Δt/τ}` of an exponential average with time constant `τ` updated
+/// after `Δt` (as `math::gain_from_time_constant`), by its series below `Δt/τ = 0.05`
+/// (the checkpoints' spacings; the first omitted term is below 1e-20 of the result).
+#[inline]
+fn average_gain(dt_s: f64, time_constant_s: f64) -> f64 {
+    let x = dt_s / time_constant_s;
+    if (0.0..0.05).contains(&x) {
+        // 1 − e⁻ˣ = x (1 − x/2 (1 − x/3 (1 − x/4 (…)))), through x¹⁰/10!.
+        const INVERSE: [f64; 9] = [1.0 / 2.0, 1.0 / 3.0, 1.0 / 4.0, 1.0 / 5.0, 1.0 / 6.0, 1.0 / 7.0, 1.0 / 8.0, 1.0 / 9.0, 1.0 / 10.0];
+        let mut inner = 1.0;
+        for c in INVERSE.iter().rev() {
+            inner = 1.0 - x * c * inner;
+        }
+        x * inner
+    } else {
+        math::gain_from_time_constant(dt_s, time_constant_s)
+    }
+}
+
+/// `q` brought back to unit norm from `|q| = 1 ± ε` (one Newton step, error `O(ε²)`).
+#[inline(always)]
+fn renormalised(q: Quaternion<f64>) -> Quaternion<f64> {
+    q * (1.5 - 0.5 * q.norm_squared())
+}
+
+/// The rotation angle (rad) of a unit quaternion (to rounding): `2 asin |v|` by its series
+/// below `|v| = 0.05` (≈ 5.7°; the first omitted term is below 1e-20 of the result),
+/// `2 atan2(|v|, |w|)` above.
+#[inline(always)]
+fn rotation_angle(q: &Quaternion<f64>) -> f64 {
+    let s2 = q.imag().norm_squared();
+    let s = math::sqrt(s2);
+    if s2 < 0.0025 {
+        // asin s = s Σ (2n)!/(4ⁿ (n!)² (2n+1)) s²ⁿ.
+        2.0 * s
+            * (1.0
+                + s2 * (1.0 / 6.0
+                    + s2 * (3.0 / 40.0
+                        + s2 * (5.0 / 112.0 + s2 * (35.0 / 1152.0 + s2 * (63.0 / 2816.0 + s2 * (231.0 / 13312.0)))))))
+    } else {
+        2.0 * math::atan2(s, q.scalar().abs())
+    }
+}
+
 /// One observed sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Stored {
@@ -649,14 +785,21 @@ struct Stored {
     t_s: f64,
     /// Calibrated rate, rad/s.
     rate: Vector3<f64>,
-    /// Gyro-integrated orientation since the history started (local frame): the realised
+    /// Gyro-integrated orientation since the history started (local frame; unit to
+    /// rounding, renormalised at each checkpoint and every 64 samples): the realised
     /// rotation between two samples is `attitude_a⁻¹ attitude_b`.
-    attitude: UnitQuaternion<f64>,
+    attitude: Quaternion<f64>,
+    /// The quadratic-fit sums of the samples from `Predictor::prefix_start` to this one, in
+    /// `u = (t − origin_s)/W_max`; a window's sums are the difference of two of these.
+    prefix: QuadraticSums,
 }
 
-const IDENTITY: UnitQuaternion<f64> = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(1.0, 0.0, 0.0, 0.0));
+const IDENTITY: Quaternion<f64> = Quaternion::new(1.0, 0.0, 0.0, 0.0);
 
-const EMPTY_SAMPLE: Stored = Stored { t_s: 0.0, rate: Vector3::new(0.0, 0.0, 0.0), attitude: IDENTITY };
+const EMPTY_SAMPLE: Stored = Stored { t_s: 0.0, rate: Vector3::new(0.0, 0.0, 0.0), attitude: IDENTITY, prefix: ZERO_SUMS };
+
+/// The window fits (rate, acceleration) of the adaptive experts at one time.
+type ExpertFits = [(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS];
 
 /// What the adaptive method knew at one of its checkpoints (see `score_interval_s`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -664,9 +807,9 @@ struct Checkpoint {
     /// Time of the sample the checkpoint was taken at, s.
     t_s: f64,
     /// The gyro-integrated orientation at that sample (see [`Stored::attitude`]).
-    attitude: UnitQuaternion<f64>,
+    attitude: Quaternion<f64>,
     /// Rate and acceleration of each window expert at this time.
-    experts: [(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS],
+    experts: ExpertFits,
     /// Damping time at this time, s.
     damping_s: f64,
 }
@@ -727,13 +870,22 @@ impl<T: Copy, const N: usize> Ring<T, N> {
         self.pushed - self.len as u64
     }
 
-    /// The item with sequence number `sequence`, if still kept.
-    fn get(&self, sequence: u64) -> Option<&T> {
+    /// Index in `items` of the item with sequence number `sequence`, if still kept.
+    #[inline]
+    fn index(&self, sequence: u64) -> Option<usize> {
         if sequence >= self.pushed {
             return None;
         }
         let back = self.pushed - 1 - sequence;
-        (back < self.len as u64).then(|| self.back(back as usize))
+        (back < self.len as u64).then(|| (self.head + N - back as usize) % N)
+    }
+
+    fn get(&self, sequence: u64) -> Option<&T> {
+        self.index(sequence).map(|i| &self.items[i])
+    }
+
+    fn get_mut(&mut self, sequence: u64) -> Option<&mut T> {
+        self.index(sequence).map(|i| &mut self.items[i])
     }
 }
 
@@ -752,7 +904,9 @@ struct LearnedAnchor {
     next_sequence: u64,
 }
 
+
 impl LearnedAnchor {
+    /// The current gains (solved now if the sums changed since the last solve).
     fn gains(&self, ridge: f64) -> Vector4<f64> {
         if self.solved {
             self.gains
@@ -786,9 +940,23 @@ pub struct Predictor {
     params: PredictionParams,
     windows_s: [f64; ADAPTIVE_WINDOWS],
     samples: Ring<Stored, HISTORY_CAPACITY>,
-    checkpoints: Ring<Checkpoint, HISTORY_CAPACITY>,
+    /// Origin of the prefix sums' time `u = (t − origin_s)/W_max`, s; moved to the newest
+    /// sample once it is `W_max` old (so that `|u| ≤ 1` where it is used).
+    origin_s: f64,
+    /// `1/W_max`, 1/s.
+    prefix_scale: f64,
+    /// First sample (sequence number) counted in the prefix sums.
+    prefix_start: u64,
+    /// Prefix sums of the newest sample dropped from the full history (zero if none was
+    /// dropped since `prefix_start`).
+    dropped_prefix: QuadraticSums,
+    /// First sample (sequence number) of each expert window at the newest checkpoint.
+    window_start: [u64; ADAPTIVE_WINDOWS],
+    checkpoints: Ring<Checkpoint, CHECKPOINT_CAPACITY>,
     /// Time from which the next checkpoint is due, s.
     next_checkpoint_s: f64,
+    /// Time from which a checkpoint may have reached its score or a learned horizon, s.
+    next_event_s: f64,
     /// Exponentially averaged `α·α` and `α(t)·α(t−L)` (rad²/s⁴) and their lag (s).
     accel_power: f64,
     accel_lagged: f64,
@@ -817,8 +985,14 @@ impl Predictor {
             params,
             windows_s: params.adaptive_windows_s(),
             samples: Ring::new(EMPTY_SAMPLE),
+            origin_s: 0.0,
+            prefix_scale: 1.0 / params.adaptive_window_max_s,
+            prefix_start: 0,
+            dropped_prefix: ZERO_SUMS,
+            window_start: [0; ADAPTIVE_WINDOWS],
             checkpoints: Ring::new(EMPTY_CHECKPOINT),
             next_checkpoint_s: f64::NEG_INFINITY,
+            next_event_s: f64::INFINITY,
             accel_power: 0.0,
             accel_lagged: 0.0,
             lag_s: params.damping_lag_s,
@@ -844,6 +1018,7 @@ impl Predictor {
         }
         self.next_score_sequence = next;
         self.next_checkpoint_s = f64::NEG_INFINITY;
+        self.next_event_s = f64::INFINITY;
     }
 
     /// Forgets everything: as new.
@@ -871,32 +1046,127 @@ impl Predictor {
             return;
         }
         let mut attitude = IDENTITY;
-        if let Some(last) = self.samples.newest().copied() {
-            let dt = t_s - last.t_s;
+        if let Some(last) = self.samples.newest().map(|s| (s.t_s, s.rate, s.attitude)) {
+            let dt = t_s - last.0;
             if dt <= 0.0 {
                 return;
             }
             if dt > self.params.max_gap_s {
                 self.reset();
             } else {
-                attitude = gyro_integration::step(
-                    &last.attitude,
-                    gyro_integration::IntegrationMethod::ConingCorrected,
-                    &last.rate,
-                    rate,
-                    dt,
-                );
+                // The coning-corrected step of `gyro_integration::rotation_vector`,
+                // `(ω₀ + ω₁)Δt/2 + (ω₀Δt × ω₁Δt)/12`; renormalised at checkpoints and every
+                // 64 samples.
+                let phi = (last.1 + rate) * (0.5 * dt) + last.1.cross(rate) * (dt * dt * (1.0 / 12.0));
+                attitude = last.2 * exp_quaternion(&phi);
+                if self.samples.pushed % 64 == 0 {
+                    attitude = renormalised(attitude);
+                }
             }
         }
-        self.samples.push(Stored { t_s, rate: *rate, attitude });
+        self.store(t_s, rate, attitude);
 
         // The first sample of a history is a checkpoint, then one every `score_interval_s`.
         let tolerance = CHECKPOINT_TOLERANCE * self.params.score_interval_s;
         if self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance {
+            attitude = renormalised(attitude);
+            if let Some(newest) = self.samples.get_mut(self.samples.pushed - 1) {
+                newest.attitude = attitude;
+            }
             self.checkpoint(t_s, attitude);
         }
-        self.score_experts(t_s, &attitude);
-        self.learn(t_s, &attitude);
+        if t_s >= self.next_event_s {
+            self.score_experts(t_s, &attitude);
+            self.learn(t_s, &attitude);
+            self.update_next_event();
+        }
+    }
+
+    /// Sets `next_event_s` from the oldest checkpoints waiting to be scored and learned from
+    /// (a little early: the exact test is made then).
+    fn update_next_event(&mut self) {
+        let oldest = self.checkpoints.oldest_sequence();
+        let mut next = f64::INFINITY;
+        if let Some(c) = self.checkpoints.get(self.next_score_sequence.max(oldest)) {
+            next = c.t_s + self.params.score_horizon_s;
+        }
+        for (anchor, &anchor_s) in self.anchors.iter().zip(&LEARNED_HORIZONS_S) {
+            if let Some(c) = self.checkpoints.get(anchor.next_sequence.max(oldest)) {
+                next = next.min(c.t_s + anchor_s);
+            }
+        }
+        self.next_event_s = next - 1e-12 * (1.0 + next.abs());
+    }
+
+    /// Stores a sample with its prefix sums (moving their origin when due).
+    fn store(&mut self, t_s: f64, rate: &Vector3<f64>, attitude: Quaternion<f64>) {
+        let longest = self.windows_s[LONG_WINDOW];
+        if self.samples.len == HISTORY_CAPACITY {
+            let dropped = self.samples.oldest_sequence();
+            self.dropped_prefix = match self.samples.get(dropped) {
+                Some(s) if dropped >= self.prefix_start => s.prefix,
+                _ => ZERO_SUMS,
+            };
+        }
+        let (rebase, prefix) = match self.samples.newest() {
+            Some(newest) if t_s - self.origin_s <= longest => {
+                (false, newest.prefix.plus((t_s - self.origin_s) * self.prefix_scale, rate))
+            }
+            _ => (true, ZERO_SUMS),
+        };
+        self.samples.push(Stored { t_s, rate: *rate, attitude, prefix });
+        if rebase {
+            self.rebase_prefix(t_s);
+        }
+    }
+
+    /// Recomputes the prefix sums with the origin at `t_s` (the newest sample), from the
+    /// first sample of the longest window on: no window reaches further back until the
+    /// next rebase.
+    fn rebase_prefix(&mut self, t_s: f64) {
+        let longest = self.windows_s[LONG_WINDOW];
+        let newest = self.samples.pushed - 1;
+        let mut start = self.samples.oldest_sequence();
+        while start < newest && self.samples.get(start).is_some_and(|s| t_s - s.t_s >= longest) {
+            start += 1;
+        }
+        self.origin_s = t_s;
+        self.prefix_start = start;
+        self.dropped_prefix = ZERO_SUMS;
+        let mut sums = ZERO_SUMS;
+        for sequence in start..=newest {
+            if let Some(sample) = self.samples.get_mut(sequence) {
+                sums = sums.plus((sample.t_s - t_s) * self.prefix_scale, &sample.rate);
+                sample.prefix = sums;
+            }
+        }
+    }
+
+    /// The window experts' fits at the newest sample from the prefix sums, with each
+    /// window's first sample searched from `starts` on (and updated).
+    fn expert_fits(&self, starts: &mut [u64; ADAPTIVE_WINDOWS]) -> ExpertFits {
+        let mut out = EMPTY_CHECKPOINT.experts;
+        let Some(newest) = self.samples.newest() else { return out };
+        let t_now = newest.t_s;
+        let newest_sequence = self.samples.pushed - 1;
+        let lowest = self.prefix_start.max(self.samples.oldest_sequence());
+        let scale = self.windows_s[LONG_WINDOW];
+        let shift = -(t_now - self.origin_s) * self.prefix_scale;
+        for (k, (fit, start)) in out.iter_mut().zip(starts.iter_mut()).enumerate() {
+            let window = self.windows_s[k];
+            let mut first = (*start).max(lowest);
+            while first < newest_sequence && self.samples.get(first).is_some_and(|s| t_now - s.t_s >= window) {
+                first += 1;
+            }
+            *start = first;
+            let before = if first <= self.prefix_start {
+                ZERO_SUMS
+            } else {
+                self.samples.get(first - 1).map_or(self.dropped_prefix, |s| s.prefix)
+            };
+            *fit = newest.prefix.minus(&before).shifted(shift).solve(scale);
+        }
+        out
     }
 
     fn rate_samples(&self) -> impl Iterator<Item = (f64, &Vector3<f64>)> + '_ {
@@ -905,13 +1175,16 @@ impl Predictor {
 
     /// Records the experts' fits and the damping at the newest sample, the starting point of
     /// predictions scored and learned from later.
-    fn checkpoint(&mut self, t_s: f64, attitude: UnitQuaternion<f64>) {
-        let experts = fit_nested_quadratic(&self.samples, t_s, &self.windows_s);
+    fn checkpoint(&mut self, t_s: f64, attitude: Quaternion<f64>) {
+        let mut starts = self.window_start;
+        let experts = self.expert_fits(&mut starts);
+        self.window_start = starts;
         if let Some(previous_s) = self.checkpoints.newest().map(|c| c.t_s) {
             self.update_damping(t_s - previous_s, t_s, &experts[SHORT_WINDOW].1);
         }
         let damping_s = self.damping_s();
         self.checkpoints.push(Checkpoint { t_s, attitude, experts, damping_s });
+        self.update_next_event();
         // Keep to the schedule (its rate does not depend on the sample rate), but never
         // let it fall behind the samples.
         let interval = self.params.score_interval_s;
@@ -929,7 +1202,7 @@ impl Predictor {
         };
         let lag = t_s - lagged.t_s;
         let lagged_product = acceleration.dot(&lagged.experts[SHORT_WINDOW].1);
-        let gain = math::gain_from_time_constant(dt, self.params.damping_time_constant_s);
+        let gain = average_gain(dt, self.params.damping_time_constant_s);
         self.accel_power += gain * (acceleration.norm_squared() - self.accel_power);
         self.accel_lagged += gain * (lagged_product - self.accel_lagged);
         self.lag_s += gain * (lag - self.lag_s);
@@ -942,15 +1215,15 @@ impl Predictor {
         let prior = math::exp(-self.lag_s / p.damping_prior_s);
         let denominator = self.accel_power + floor;
         let rho = if denominator > 0.0 { (self.accel_lagged + floor * prior) / denominator } else { prior };
-        let rho_min = math::exp(-self.lag_s / p.damping_min_s);
-        let rho_max = math::exp(-self.lag_s / p.damping_max_s);
-        if rho.is_nan() || rho <= rho_min {
+        // T = −L/ln ρ within [min, max]: ρ ≤ 0 (or NaN) gives the shortest, ρ ≥ 1 the longest.
+        if rho.is_nan() || rho <= 0.0 {
             return p.damping_min_s;
         }
-        if rho >= rho_max {
+        let log_rho = math::ln(rho);
+        if log_rho >= 0.0 {
             return p.damping_max_s;
         }
-        (-self.lag_s / math::ln(rho)).clamp(p.damping_min_s, p.damping_max_s)
+        (-self.lag_s / log_rho).clamp(p.damping_min_s, p.damping_max_s)
     }
 
     /// The time a learning or scoring pair from checkpoint `sequence` stands for: the time
@@ -961,60 +1234,65 @@ impl Predictor {
 
     /// Scores every expert on the checkpoints' predictions that have now reached the score
     /// horizon (`t_s`, `attitude`: the newest sample).
-    fn score_experts(&mut self, t_s: f64, attitude: &UnitQuaternion<f64>) {
+    fn score_experts(&mut self, t_s: f64, attitude: &Quaternion<f64>) {
         self.next_score_sequence = self.next_score_sequence.max(self.checkpoints.oldest_sequence());
-        while let Some(entry) = self.checkpoints.get(self.next_score_sequence) {
+        loop {
+            let sequence = self.next_score_sequence;
+            let Some(entry) = self.checkpoints.get(sequence) else { break };
             let horizon = t_s - entry.t_s;
             if horizon < self.params.score_horizon_s {
                 break;
             }
-            let entry = *entry;
-            let realised = entry.attitude.inverse() * attitude;
-            let spacing = self.checkpoint_spacing(self.next_score_sequence, entry.t_s);
-            let gain = math::gain_from_time_constant(spacing, self.params.score_time_constant_s);
             let gains = self.solved_learned_gains(horizon);
-            for k in 0..ADAPTIVE_EXPERTS {
+            let Some(entry) = self.checkpoints.get(sequence) else { break };
+            let realised = entry.attitude.conjugate() * attitude;
+            let spacing = self.checkpoint_spacing(sequence, entry.t_s);
+            let gain = average_gain(spacing, self.params.score_time_constant_s);
+            let big_g = damped_big_g(horizon, Some(entry.damping_s));
+            for (k, score) in self.scores.iter_mut().enumerate() {
                 let estimate = expert_profile(&entry.experts, entry.damping_s, k, &gains);
-                let predicted = gyro_integration::exp(&estimate.rotation_vector_approx(horizon));
-                let error = predicted.angle_to(&realised);
-                self.scores[k] += gain * (error - self.scores[k]);
+                let predicted = exp_quaternion(&estimate.rotation_vector_approx_with(horizon, big_g));
+                let error = rotation_angle(&(predicted.conjugate() * realised));
+                *score += gain * (error - *score);
             }
-            self.next_score_sequence += 1;
+            self.next_score_sequence = sequence + 1;
         }
     }
 
     /// Learns the gains of the learned expert at each anchor horizon from the checkpoints
     /// that have now reached it (`t_s`, `attitude`: the newest sample).
-    fn learn(&mut self, t_s: f64, attitude: &UnitQuaternion<f64>) {
+    fn learn(&mut self, t_s: f64, attitude: &Quaternion<f64>) {
         let oldest = self.checkpoints.oldest_sequence();
-        for m in 0..ANCHORS {
-            let anchor_s = LEARNED_HORIZONS_S[m];
-            self.anchors[m].next_sequence = self.anchors[m].next_sequence.max(oldest);
-            while let Some(entry) = self.checkpoints.get(self.anchors[m].next_sequence) {
+        for (anchor, &anchor_s) in self.anchors.iter_mut().zip(&LEARNED_HORIZONS_S) {
+            anchor.next_sequence = anchor.next_sequence.max(oldest);
+            while let Some(entry) = self.checkpoints.get(anchor.next_sequence) {
                 let horizon = t_s - entry.t_s;
                 if horizon < anchor_s {
                     break;
                 }
-                let sequence = self.anchors[m].next_sequence;
-                let spacing = self.checkpoint_spacing(sequence, entry.t_s);
-                let gain = math::gain_from_time_constant(spacing, self.params.learn_time_constant_s);
-                let realised = gyro_integration::log(&(entry.attitude.inverse() * attitude));
+                // Each learning pair stands for the time to the next checkpoint.
+                let spacing = self
+                    .checkpoints
+                    .get(anchor.next_sequence + 1)
+                    .map_or(self.params.score_interval_s, |next| next.t_s - entry.t_s);
+                let gain = average_gain(spacing, self.params.learn_time_constant_s);
+                let realised = UnitQuaternion::new_unchecked(entry.attitude.conjugate() * attitude);
+                let realised = gyro_integration::log(&realised);
                 let (rate_s, accel_s) = entry.experts[SHORT_WINDOW];
+                let (rate_l, accel_l) = entry.experts[LONG_WINDOW];
                 let big_g = damped_big_g(horizon, Some(entry.damping_s));
+                let short_rotation = rate_s * horizon;
+                let short_acceleration = accel_s * big_g;
                 // Remove the leading coning term: the gains model the first-order part.
-                let target = realised - (rate_s * horizon).cross(&(accel_s * big_g)) / 6.0;
-                let mut normal = Matrix4::zeros();
-                let mut moment = Vector4::zeros();
-                for axis in 0..3 {
-                    let x = features(&entry.experts, axis, horizon, big_g);
-                    normal += x * x.transpose();
-                    moment += x * target[axis];
-                }
-                let anchor = &mut self.anchors[m];
+                let target = realised - short_rotation.cross(&short_acceleration) / 6.0;
+                // Rows: axes; columns: the features (ω_s h, α_s G, ω_l h, α_l G).
+                let x = Matrix3x4::from_columns(&[short_rotation, short_acceleration, rate_l * horizon, accel_l * big_g]);
+                let normal = x.tr_mul(&x);
+                let moment = x.tr_mul(&target);
                 anchor.normal += (normal - anchor.normal) * gain;
                 anchor.moment += (moment - anchor.moment) * gain;
                 anchor.solved = false;
-                anchor.next_sequence = sequence + 1;
+                anchor.next_sequence += 1;
             }
         }
     }
@@ -1043,11 +1321,9 @@ impl Predictor {
     }
 
     /// The window experts' fits at the newest sample (zero before any sample).
-    fn current_experts(&self) -> [(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS] {
-        match self.last_time_s() {
-            Some(t_s) => fit_nested_quadratic(&self.samples, t_s, &self.windows_s),
-            None => EMPTY_CHECKPOINT.experts,
-        }
+    fn current_experts(&self) -> ExpertFits {
+        let mut starts = self.window_start;
+        self.expert_fits(&mut starts)
     }
 
     /// The `ConstantRate`/`ConstantAcceleration` fit (rate, acceleration) at the newest
@@ -1065,7 +1341,8 @@ impl Predictor {
     /// The adaptive method's profile now: the best expert's, or the score-weighted blend.
     fn adaptive_estimate(&self, horizon_s: f64) -> MotionEstimate {
         let experts = self.current_experts();
-        let damping_s = self.damping_s();
+        // The damping moments change at checkpoints only: the newest one has it.
+        let damping_s = self.checkpoints.newest().map_or_else(|| self.damping_s(), |c| c.damping_s);
         let gains = self.learned_gains(horizon_s);
         let best = self.selected_expert();
         let power = self.params.selection_power;
@@ -1077,7 +1354,7 @@ impl Predictor {
         let mut total = 0.0;
         for k in 0..ADAPTIVE_EXPERTS {
             let ratio = self.scores[best] / self.scores[k].max(f64::MIN_POSITIVE);
-            let weight = if ratio > 0.0 { math::exp(power * math::ln(ratio)) } else { 0.0 };
+            let weight = if ratio > 0.0 { positive_power(ratio, power) } else { 0.0 };
             if weight.is_nan() || weight <= 0.0 {
                 continue;
             }
@@ -1193,14 +1470,29 @@ impl Predictor {
     }
 }
 
+/// `x^p` for `x > 0`: by repeated squaring when `p` is a whole number up to 64 (as the
+/// default `selection_power`), else `exp(p ln x)`.
+fn positive_power(x: f64, p: f64) -> f64 {
+    if (1.0..=64.0).contains(&p) && p == (p as u32) as f64 {
+        let mut n = p as u32;
+        let mut base = x;
+        let mut out = 1.0;
+        while n > 0 {
+            if n & 1 == 1 {
+                out *= base;
+            }
+            base *= base;
+            n >>= 1;
+        }
+        out
+    } else {
+        math::exp(p * math::ln(x))
+    }
+}
+
 /// The profile of adaptive expert `k` from the window fits `experts` and the damping time:
 /// a window's fit, or for `k = ADAPTIVE_WINDOWS` the learned combination with `gains`.
-fn expert_profile(
-    experts: &[(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS],
-    damping_s: f64,
-    k: usize,
-    gains: &Vector4<f64>,
-) -> MotionEstimate {
+fn expert_profile(experts: &ExpertFits, damping_s: f64, k: usize, gains: &Vector4<f64>) -> MotionEstimate {
     let damping_s = Some(damping_s);
     if k < ADAPTIVE_WINDOWS {
         let (rate, acceleration) = experts[k];
@@ -1212,28 +1504,55 @@ fn expert_profile(
     MotionEstimate { rate: rate_s * c[0] + rate_l * c[2], acceleration: accel_s * c[1] + accel_l * c[3], damping_s }
 }
 
-/// The learned expert's features for one axis: `(ω_s h, α_s G, ω_l h, α_l G)`, rad.
-fn features(experts: &[(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS], axis: usize, horizon_s: f64, big_g: f64) -> Vector4<f64> {
-    let (rate_s, accel_s) = experts[SHORT_WINDOW];
-    let (rate_l, accel_l) = experts[LONG_WINDOW];
-    Vector4::new(rate_s[axis] * horizon_s, accel_s[axis] * big_g, rate_l[axis] * horizon_s, accel_l[axis] * big_g)
-}
-
-/// Ridge-regularised least squares `(R + μI) c = r + μ c₀`, `μ = ridge · tr(R)/4`.
+/// Ridge-regularised least squares `(R + μI) c = r + μ c₀`, `μ = ridge · tr(R)/4`, by an
+/// LDLᵀ factorisation (the matrix is symmetric positive definite); the prior `c₀` when it
+/// fails.
 fn solve_gains(normal: &Matrix4<f64>, moment: &Vector4<f64>, ridge: f64) -> Vector4<f64> {
-    let mu = ridge * normal.trace() / FEATURES as f64 + 1e-30;
-    let a = normal + Matrix4::identity() * mu;
-    let b = moment + PRIOR_GAINS * mu;
-    match a.cholesky() {
-        Some(cholesky) => {
-            let c = cholesky.solve(&b);
-            if c.iter().all(|v| v.is_finite()) {
-                c
-            } else {
-                PRIOR_GAINS
-            }
+    const N: usize = FEATURES;
+    let mu = ridge * normal.trace() / N as f64 + 1e-30;
+    let mut a = [[0.0; N]; N];
+    let mut b = [0.0; N];
+    for i in 0..N {
+        for j in 0..N {
+            a[i][j] = normal[(i, j)];
         }
-        None => PRIOR_GAINS,
+        a[i][i] += mu;
+        b[i] = moment[i] + PRIOR_GAINS[i] * mu;
+    }
+    // a = L D Lᵀ in place: a[i][j] (j < i) holds L, a[j][j] holds D.
+    for j in 0..N {
+        let mut d = a[j][j];
+        for k in 0..j {
+            d -= a[j][k] * a[j][k] * a[k][k];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return PRIOR_GAINS;
+        }
+        a[j][j] = d;
+        for i in j + 1..N {
+            let mut l = a[i][j];
+            for k in 0..j {
+                l -= a[i][k] * a[j][k] * a[k][k];
+            }
+            a[i][j] = l / d;
+        }
+    }
+    for i in 0..N {
+        for k in 0..i {
+            b[i] -= a[i][k] * b[k];
+        }
+    }
+    for i in (0..N).rev() {
+        b[i] /= a[i][i];
+        for k in i + 1..N {
+            b[i] -= a[k][i] * b[k];
+        }
+    }
+    let c = Vector4::new(b[0], b[1], b[2], b[3]);
+    if c.iter().all(|v| v.is_finite()) {
+        c
+    } else {
+        PRIOR_GAINS
     }
 }
 
@@ -1311,5 +1630,87 @@ mod tests {
             assert_eq!(PredictionMethod::from_name(method.name()), Some(method));
         }
         assert_eq!(PredictionMethod::from_name("kalman"), None);
+    }
+
+    /// A deterministic pseudo-random number in [−1, 1).
+    fn noise(state: &mut u64) -> f64 {
+        *state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (*state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+
+    #[test]
+    fn the_running_sum_fits_match_the_direct_fits() {
+        // Jittered sampling at 285 Hz, 1000 Hz and 4000 Hz (where the longest window is
+        // truncated to the history), with noise, a gap, and times far from zero: the
+        // experts' fits from the prefix sums agree with the direct least-squares fits to
+        // rounding.
+        for (rate_hz, start_s) in [(285.7, 0.0), (1000.0, 1e4), (4000.0, 3.0)] {
+            let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+            let mut state = 7u64;
+            let mut t = start_s;
+            let mut worst = (0.0f64, 0.0f64);
+            for i in 0..6000 {
+                t += (1.0 + 0.3 * noise(&mut state)) / rate_hz + if i == 3000 { 0.5 } else { 0.0 };
+                let s = (7.0 * t).sin();
+                let rate = Vector3::new(8.0 * s, -3.0 * (5.0 * t).cos(), 2.0 * s * s) + Vector3::new(0.05, -0.02, 0.03) * noise(&mut state);
+                predictor.observe(t, &rate);
+                if i % 7 != 0 {
+                    continue;
+                }
+                let fast = predictor.current_experts();
+                let direct = fit_nested(predictor.rate_samples(), t, &predictor.windows_s, 2);
+                for ((value, slope), (value_d, slope_d)) in fast.iter().zip(&direct) {
+                    worst.0 = worst.0.max((value - value_d).norm() / (1.0 + value_d.norm()));
+                    worst.1 = worst.1.max((slope - slope_d).norm() / (1.0 + slope_d.norm()));
+                }
+            }
+            // Rounding of the prefix-sum differences, largest for the shortest window (a
+            // few samples): ~1e-10 of the rate and ~1e-8 of the acceleration.
+            assert!(worst.0 < 1e-9 && worst.1 < 2e-7, "{rate_hz} Hz: {worst:?}");
+        }
+    }
+
+    #[test]
+    fn checkpoints_keep_their_interval_at_any_sample_rate() {
+        for rate_hz in [285.7, 1000.0, 2000.0] {
+            let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+            feed(&mut predictor, rate_hz, 2.0, |t| Vector3::new(t.sin(), 0.0, 1.0));
+            let expected = 2.0 / predictor.params.score_interval_s;
+            let taken = predictor.checkpoints.pushed as f64;
+            assert!((taken - expected).abs() <= 1.0, "{rate_hz} Hz: {taken} checkpoints");
+        }
+        // 0: every sample.
+        let params = PredictionParams { score_interval_s: 0.0, ..PredictionParams::default() };
+        let mut predictor = Predictor::new(params).unwrap();
+        feed(&mut predictor, 1000.0, 0.5, |_| Vector3::new(0.0, 1.0, 0.0));
+        assert_eq!(predictor.checkpoints.pushed, 500);
+    }
+
+    #[test]
+    fn the_score_interval_is_validated() {
+        for bad in [-0.001, f64::NAN, f64::INFINITY] {
+            match Predictor::new(PredictionParams { score_interval_s: bad, ..PredictionParams::default() }) {
+                Err(Error::InvalidParameter { field, .. }) => assert_eq!(field, "prediction.score_interval_s"),
+                other => panic!("{bad}: {other:?}"),
+            }
+        }
+        assert!(PredictionParams { score_interval_s: 0.0, ..PredictionParams::default() }.validate().is_ok());
+    }
+
+    #[test]
+    fn the_series_helpers_meet_the_functions() {
+        for &x in &[0.0, 1e-9, 1e-4, 0.003, 0.0099, 0.01, 0.1, 0.2499, 0.25, 1.0] {
+            let phi = Vector3::new(0.6, -0.48, 0.64) * x;
+            let q = exp_quaternion(&phi);
+            let reference = UnitQuaternion::from_scaled_axis(phi);
+            assert!((q - reference.into_inner()).norm() < 4e-16, "exp {x}");
+            let angle = rotation_angle(&q);
+            assert!((angle - x).abs() <= 1e-15 * (1.0 + x), "angle {x}: {angle}");
+        }
+        for &dt in &[0.0, 1e-5, 0.001, 0.005, 0.0249, 0.025, 0.1] {
+            let tau = 0.5;
+            let exact = -libm::expm1(-dt / tau);
+            assert!((average_gain(dt, tau) - exact).abs() <= 2e-16 * exact, "gain {dt}");
+        }
     }
 }

@@ -298,8 +298,9 @@ fn on_the_simulator_each_method_beats_the_previous_one() {
 
 // --- Cost ------------------------------------------------------------------------------
 
-/// Average cost of `Predictor::observe` at 1000 Hz on simulated fast head motion, and of
-/// one `predict` per 11 samples (≈ 90 Hz frames). Timing only, no assertion:
+/// Average cost of `Predictor::observe` at 1000 Hz on simulated fast head motion (default
+/// checkpoint interval, and 5 ms and every sample for comparison) and of one prediction per
+/// method. Timing only, no assertion:
 /// `cargo test --release -p otolith --test prediction -- --ignored --nocapture cost`.
 #[test]
 #[ignore]
@@ -309,23 +310,33 @@ fn cost_of_observe_and_predict() {
     let recording = otolith_sim::simulate(&otolith_sim::SimConfig::fast().with_duration_s(20.0));
     let rates: Vec<(f64, Vector3<f64>)> = recording.samples.iter().map(|s| (s.t_s, s.gyro)).collect();
     let q = UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3);
-    let mut best_observe = f64::INFINITY;
-    let mut best_predict = f64::INFINITY;
-    for _ in 0..if std::env::var_os("OBSERVE_ONLY").is_some() { 50 } else { 5 } {
-        let interval = std::env::var("COST_INTERVAL").ok().and_then(|v| v.parse().ok()).unwrap_or(PredictionParams::default().score_interval_s);
-        let mut predictor = Predictor::new(PredictionParams { score_interval_s: interval, ..PredictionParams::default() }).unwrap();
-        let start = Instant::now();
-        for (t, rate) in &rates {
-            predictor.observe(black_box(*t), black_box(rate));
+    let default = PredictionParams::default();
+    for interval in [default.score_interval_s, 0.005, 0.0] {
+        let params = PredictionParams { score_interval_s: interval, ..default };
+        let mut best = f64::INFINITY;
+        let mut predictor = Predictor::new(params).unwrap();
+        for _ in 0..10 {
+            predictor = Predictor::new(params).unwrap();
+            let start = Instant::now();
+            for (t, rate) in &rates {
+                predictor.observe(black_box(*t), black_box(rate));
+            }
+            best = best.min(start.elapsed().as_secs_f64() / rates.len() as f64);
         }
-        best_observe = best_observe.min(start.elapsed().as_secs_f64() / rates.len() as f64);
-        let mut frames = 0usize;
-        let start = Instant::now();
-        for _ in 0..if std::env::var_os("OBSERVE_ONLY").is_some() { 0 } else { 20_000 } {
-            black_box(predictor.predict(black_box(&q), black_box(0.04)).unwrap());
-            frames += 1;
+        println!("observe, score_interval_s = {interval}: {:.0} ns per sample (1000 Hz)", best * 1e9);
+        if interval != default.score_interval_s {
+            continue;
         }
-        best_predict = best_predict.min(start.elapsed().as_secs_f64() / frames as f64);
+        for method in PredictionMethod::ALL {
+            let mut best = f64::INFINITY;
+            for _ in 0..10 {
+                let start = Instant::now();
+                for _ in 0..2000 {
+                    black_box(predictor.predict_with(method, black_box(&q), black_box(0.04)).unwrap());
+                }
+                best = best.min(start.elapsed().as_secs_f64() / 2000.0);
+            }
+            println!("predict_with({}, 40 ms): {:.0} ns", method.name(), best * 1e9);
+        }
     }
-    println!("observe: {:.0} ns per sample (1000 Hz); predict (adaptive, 40 ms): {:.0} ns", best_observe * 1e9, best_predict * 1e9);
 }
