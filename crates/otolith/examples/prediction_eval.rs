@@ -297,6 +297,7 @@ fn set_prediction_param(p: &mut otolith::prediction::PredictionParams, name: &st
         "learn_time_constant_s" => p.learn_time_constant_s = number()?,
         "learn_ridge" => p.learn_ridge = number()?,
         "selection_power" => p.selection_power = number()?,
+        "score_interval_s" => p.score_interval_s = number()?,
         _ => return Err(format!("unknown prediction parameter {name}")),
     }
     p.validate().map_err(|e| e.to_string())
