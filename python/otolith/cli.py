@@ -243,6 +243,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
+    except BrokenPipeError:
+        # The reader went away (`otolith demo | head`): not an error of ours. Point stdout at
+        # devnull so that the flush at exit does not fail again.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except (ValueError, FileExistsError, FileNotFoundError, IsADirectoryError) as error:
         print(f"otolith {args.command}: {error}", file=sys.stderr)
         return 2
