@@ -107,15 +107,6 @@ macro_rules! nested {
     }};
 }
 
-const TOP_LEVEL: &[&str] = &[
-    "integration", "tilt_correction", "yaw_correction", "learn_gyro_bias",
-    "motion_bias_time_constant_s", "max_motion_bias_rad_s", "max_rate_for_motion_bias_rad_s",
-    "motion_bias_from_yaw",
-    "auto_mag_calibration", "max_dt_s", "gyro_range_rad_s", "accel_range_mps2",
-    "mag_range_ut", "heading_alignment_window_s", "mag_calibration_interval_s", "tilt", "yaw", "gyro_calibration", "gyro_scale",
-    "mag_calibration", "initial_mag_calibration", "accel_offset_mps2", "position_model", "prediction", "position",
-];
-
 /// `Params` from a nested dict; unknown keys are an error naming them.
 pub(crate) fn params_from_dict(py: Python<'_>, dict: Option<&Bound<'_, PyDict>>) -> PyResult<Params> {
     let mut params = Params::default();
@@ -188,7 +179,6 @@ fn check_known_keys(dict: &Bound<'_, PyDict>, known: &Bound<'_, PyDict>, prefix:
             check_known_keys(sub, expected_sub, &format!("{prefix}{name}."))?;
         }
     }
-    debug_assert!(TOP_LEVEL.iter().all(|k| known.contains(k).unwrap_or(false)));
     Ok(())
 }
 

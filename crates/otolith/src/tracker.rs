@@ -125,22 +125,12 @@ impl Default for Params {
             position_model: PositionParams::default(),
             initial_mag_calibration: None,
             max_dt_s: 0.1,
-            gyro_range_rad_s: 2000.0_f64.to_radians_const(),
+            gyro_range_rad_s: 2000.0 * (core::f64::consts::PI / 180.0),
             accel_range_mps2: 16.0 * crate::STANDARD_GRAVITY,
             mag_range_ut: 4900.0,
             heading_alignment_window_s: 0.5,
             mag_calibration_interval_s: 0.05,
         }
-    }
-}
-
-/// `to_radians` for a constant without `std`.
-trait ToRadiansConst {
-    fn to_radians_const(self) -> f64;
-}
-impl ToRadiansConst for f64 {
-    fn to_radians_const(self) -> f64 {
-        self * (core::f64::consts::PI / 180.0)
     }
 }
 
