@@ -1,0 +1,205 @@
+//! Rest detection for the gyro calibration (sec. III: at rest `ω = 0`, so the gyro reads
+//! its bias `b(T)`; see [`super`] for the model).
+//!
+//! # Rest detection
+//! Without allocation, per sample ([`GyroCalibration::observe`](super::GyroCalibration::observe)):
+//! * the gyro and the accelerometer are low-passed with time constant
+//!   `rest_filter_time_constant_s` (their *short-term means*; until one time constant of
+//!   data has arrived they average cumulatively, so they settle at once);
+//! * the squared deviation of each raw reading from its short-term mean is low-passed too:
+//!   its square root is the RMS *spread* (three axes together);
+//! * the device is *quiet* while the gyro spread is at most `rest_gyro_threshold_rad_s`, the
+//!   accelerometer spread at most `rest_accel_threshold_mps2`, the short-term mean gyro norm
+//!   at most `max_bias_rad_s` (a larger mean is rotation, not bias) and the short-term mean
+//!   accelerometer norm within 50 % of standard gravity. Anything else starts a new still
+//!   period;
+//! * over the still period a straight line is fitted to the raw gyro and to the raw
+//!   accelerometer (least squares, weights `Δt`, forgetting with time constant
+//!   `rest_window_s`). This catches slow motions that a spread cannot see: a slowly changing
+//!   rate, or a slow tilt, which shows only in the accelerometer because a constant rate
+//!   reads like a bias;
+//! * once the device has been quiet for `rest_window_s`, it is *at rest* while the fitted
+//!   change of the gyro over one window is at most `rest_gyro_threshold_rad_s` and the
+//!   fitted turn of the accelerometer over one window (its change across its direction,
+//!   relative to its length) is at most `rest_tilt_threshold_rad`. A failed fit also starts
+//!   a new still period.
+//!
+//! Limits: a rotation at a constant rate about the gravity vector, slower than
+//! `max_bias_rad_s`, is indistinguishable from a bias with a gyro and an accelerometer; a
+//! constant tilting rotation is caught above `rest_tilt_threshold_rad / rest_window_s`, and a
+//! rate that changes at more than `rest_gyro_threshold_rad_s / rest_window_s` per second.
+
+use super::GyroCalibrationParams;
+use crate::math::gain_from_time_constant;
+use nalgebra::Vector3;
+
+/// At rest the accelerometer must read standard gravity within this relative tolerance.
+const REST_GRAVITY_TOLERANCE: f64 = 0.5;
+
+/// Exponentially weighted least-squares fit of a straight line to a vector signal, in
+/// *age* coordinates (`a = now − t`, so the newest sample has age 0). Weights are
+/// `Δt · exp(−a/τ)`; values are taken relative to `reference` for precision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TrendFit {
+    reference: Vector3<f64>,
+    /// Σw, Σw·a, Σw·a².
+    s0: f64,
+    s1: f64,
+    s2: f64,
+    /// Σw·x, Σw·a·x.
+    x: Vector3<f64>,
+    ax: Vector3<f64>,
+}
+
+impl TrendFit {
+    pub(super) fn new(reference: Vector3<f64>) -> Self {
+        Self {
+            reference,
+            s0: 0.0,
+            s1: 0.0,
+            s2: 0.0,
+            x: Vector3::zeros(),
+            ax: Vector3::zeros(),
+        }
+    }
+
+    /// Ages every sample by `dt_s`, forgets with factor `keep`, adds `value` at age 0.
+    fn add(&mut self, value: &Vector3<f64>, dt_s: f64, keep: f64) {
+        self.s2 = keep * (self.s2 + 2.0 * dt_s * self.s1 + dt_s * dt_s * self.s0);
+        self.s1 = keep * (self.s1 + dt_s * self.s0);
+        self.s0 = keep * self.s0 + dt_s;
+        self.ax = keep * (self.ax + dt_s * self.x);
+        self.x = keep * self.x + dt_s * (value - self.reference);
+    }
+
+    /// The fitted rate of change per second (forward in time), zero while undetermined.
+    fn slope(&self) -> Vector3<f64> {
+        let determinant = self.s0 * self.s2 - self.s1 * self.s1;
+        if determinant > 0.0 {
+            -(self.s0 * self.ax - self.s1 * self.x) / determinant
+        } else {
+            Vector3::zeros()
+        }
+    }
+}
+
+/// Rest detector state: short-term means, spreads, and the trend fits of the still period.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct RestDetector {
+    started: bool,
+    age_s: f64,
+    spread_age_s: f64,
+    pub(super) mean_gyro: Vector3<f64>,
+    mean_accel: Vector3<f64>,
+    pub(super) gyro_spread_sq: f64,
+    pub(super) accel_spread_sq: f64,
+    gyro_trend: TrendFit,
+    accel_trend: TrendFit,
+    pub(super) still_s: f64,
+    pub(super) at_rest: bool,
+}
+
+impl RestDetector {
+    pub(super) fn new() -> Self {
+        Self {
+            started: false,
+            age_s: 0.0,
+            spread_age_s: 0.0,
+            mean_gyro: Vector3::zeros(),
+            mean_accel: Vector3::zeros(),
+            gyro_spread_sq: 0.0,
+            accel_spread_sq: 0.0,
+            gyro_trend: TrendFit::new(Vector3::zeros()),
+            accel_trend: TrendFit::new(Vector3::zeros()),
+            still_s: 0.0,
+            at_rest: false,
+        }
+    }
+
+    fn start(&mut self, gyro: &Vector3<f64>, accel: &Vector3<f64>, dt_s: f64) {
+        *self = Self::new();
+        self.started = true;
+        self.age_s = dt_s;
+        self.mean_gyro = *gyro;
+        self.mean_accel = *accel;
+        self.restart_still_period();
+    }
+
+    fn restart_still_period(&mut self) {
+        self.still_s = 0.0;
+        self.gyro_trend = TrendFit::new(self.mean_gyro);
+        self.accel_trend = TrendFit::new(self.mean_accel);
+    }
+
+    /// One sample; returns whether the device is at rest now.
+    pub(super) fn update(
+        &mut self,
+        p: &GyroCalibrationParams,
+        gyro: &Vector3<f64>,
+        accel: &Vector3<f64>,
+        dt_s: f64,
+    ) -> bool {
+        if !self.started || dt_s > p.rest_window_s {
+            self.start(gyro, accel, dt_s);
+            return false;
+        }
+        let exp_gain = gain_from_time_constant(dt_s, p.rest_filter_time_constant_s);
+
+        // Short-term means (cumulative averages until one time constant of data).
+        self.age_s += dt_s;
+        let gain = exp_gain.max(dt_s / self.age_s);
+        let gyro_deviation = gyro - self.mean_gyro;
+        let accel_deviation = accel - self.mean_accel;
+        self.mean_gyro += gain * gyro_deviation;
+        self.mean_accel += gain * accel_deviation;
+
+        // Spreads around them.
+        self.spread_age_s += dt_s;
+        let spread_gain = exp_gain.max(dt_s / self.spread_age_s);
+        self.gyro_spread_sq += spread_gain * (gyro_deviation.norm_squared() - self.gyro_spread_sq);
+        self.accel_spread_sq +=
+            spread_gain * (accel_deviation.norm_squared() - self.accel_spread_sq);
+
+        let gravity_sq = self.mean_accel.norm_squared();
+        let g_low = (1.0 - REST_GRAVITY_TOLERANCE) * crate::STANDARD_GRAVITY;
+        let g_high = (1.0 + REST_GRAVITY_TOLERANCE) * crate::STANDARD_GRAVITY;
+        let quiet = self.gyro_spread_sq <= square(p.rest_gyro_threshold_rad_s)
+            && self.accel_spread_sq <= square(p.rest_accel_threshold_mps2)
+            && self.mean_gyro.norm_squared() <= square(p.max_bias_rad_s)
+            && gravity_sq >= g_low * g_low
+            && gravity_sq <= g_high * g_high;
+        if !quiet {
+            self.restart_still_period();
+            self.at_rest = false;
+            return false;
+        }
+
+        // Trends of the raw signals over the still period (memory one window).
+        let keep = 1.0 - gain_from_time_constant(dt_s, p.rest_window_s);
+        self.gyro_trend.add(gyro, dt_s, keep);
+        self.accel_trend.add(accel, dt_s, keep);
+        self.still_s += dt_s;
+        if self.still_s < p.rest_window_s {
+            self.at_rest = false;
+            return false;
+        }
+        // Over one window: change of the gyro rate, and turn of the accelerometer (its
+        // change across the mean direction, relative to its length).
+        let gyro_change = self.gyro_trend.slope() * p.rest_window_s;
+        let accel_change = self.accel_trend.slope() * p.rest_window_s;
+        let across = accel_change.cross(&self.mean_accel).norm_squared() / gravity_sq;
+        let steady = gyro_change.norm_squared() <= square(p.rest_gyro_threshold_rad_s)
+            && across <= square(p.rest_tilt_threshold_rad) * gravity_sq;
+        if !steady {
+            self.restart_still_period();
+        }
+        self.at_rest = steady;
+        steady
+    }
+}
+
+#[inline]
+fn square(x: f64) -> f64 {
+    x * x
+}
+
