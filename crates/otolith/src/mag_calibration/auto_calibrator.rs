@@ -1,0 +1,509 @@
+//! Magnetometer calibration in use (paper sec. VI): well-separated raw readings `m̃` (µT)
+//! are kept during normal motion and refitted with [`super::fit_ellipsoid`] (or the
+//! four-point sphere); a fit of the model `m = S (m̃ − h)` ([`super::model`]) is published
+//! only when it passes quality tests and beats the calibration in use.
+
+use super::sphere::best_separated_four;
+use super::{at_least, at_most, corrected_rms_residual_ut, fit_ellipsoid, sphere_through_four};
+use super::{AutoMagCalibrationParams, EllipsoidFit, MagCalibration};
+use crate::error::require_positive;
+use crate::Error;
+use nalgebra::Vector3;
+
+/// Largest number of points the [`AutoMagCalibrator`] keeps
+/// ([`AutoMagCalibrationParams::capacity`] may be smaller).
+pub const MAX_CAPACITY: usize = 64;
+
+/// Automatic in-use magnetometer calibration (paper sec. VI: "the four points can even be
+/// obtained automatically during live use").
+///
+/// ## Rules
+/// * **Collection.** Non-finite readings are ignored and counted. A reading farther than
+///   `min_separation_ut` from every kept point is kept; when the set is full it replaces the
+///   kept point with the closest neighbour if its own nearest distance is larger (greedy
+///   max–min spread). Other readings are dropped. Storage is a fixed array of
+///   [`MAX_CAPACITY`] points.
+/// * **Fitting.** Every `refit_interval` readings, if the kept set changed since the last
+///   attempt and holds at least `min_points`, a fit is attempted (ellipsoid or four-point
+///   sphere). It is **accepted** when it is numerically sound, its field strength is within
+///   `[min_field_ut, max_field_ut]`, its axis ratio at most `max_axis_ratio`, its relative
+///   RMS residual at most `max_rms_residual_fraction`, its coverage at least
+///   `min_coverage` and its relative offset uncertainty at most
+///   `max_offset_uncertainty_fraction`; otherwise it is **rejected** and counted. When the
+///   residual test fails, the kept point with the largest residual is discarded (so that
+///   outliers, e.g. from a passing magnet, do not block later fits).
+/// * **Publication.** An accepted fit becomes the calibration in use, and
+///   [`AutoMagCalibrator::observe`] returns it, when there is none yet; when the current
+///   calibration's relative RMS residual on the kept points exceeds the new fit's by more
+///   than `min_improvement_fraction` (the data changed, or the old fit extrapolated badly);
+///   or when the new fit's offset uncertainty is below `uncertainty_improvement_ratio` times
+///   that of the fit in use with a residual on the kept points no worse (more and better
+///   spread data). Refits that are merely as good publish nothing, so once calibrated the
+///   output is quiet: each publication by the uncertainty rule needs a halving (at the
+///   default) of the uncertainty, which the fixed number of kept points bounds.
+/// * **Data change.** The running fraction (time constant `mismatch_window_readings`) of
+///   readings whose corrected magnitude is off `F` by more than
+///   `max_rms_residual_fraction · F` under the calibration in use is kept; when it exceeds
+///   one half the kept points are discarded and collection restarts (the calibration in use
+///   stays until a better one is published). The test is then disarmed until a calibration
+///   is published or set, so that collection can proceed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AutoMagCalibrator {
+    params: AutoMagCalibrationParams,
+    points: [Vector3<f64>; MAX_CAPACITY],
+    /// Squared distance of each kept point to its nearest other kept point, µT² (∞ when
+    /// alone).
+    nearest_distance_squared: [f64; MAX_CAPACITY],
+    /// Index of that nearest point.
+    nearest_index: [usize; MAX_CAPACITY],
+    len: usize,
+    changed_since_attempt: bool,
+    readings_since_attempt: usize,
+    current: Option<MagCalibration>,
+    current_field_strength_ut: f64,
+    current_fit: Option<EllipsoidFit>,
+    last_fit: Option<EllipsoidFit>,
+    last_rejection: Option<Error>,
+    mismatch_fraction: f64,
+    mismatch_armed: bool,
+    fits_attempted: u64,
+    rejected_fits: u64,
+    calibrations_published: u64,
+    ignored_readings: u64,
+    data_change_restarts: u64,
+}
+
+impl AutoMagCalibrator {
+    /// A calibrator with no points and no calibration.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] from [`AutoMagCalibrationParams::validate`].
+    pub fn new(params: AutoMagCalibrationParams) -> Result<Self, Error> {
+        params.validate()?;
+        Ok(Self::fresh(params))
+    }
+
+    /// The empty state for already validated parameters.
+    fn fresh(params: AutoMagCalibrationParams) -> Self {
+        Self {
+            params,
+            points: [Vector3::zeros(); MAX_CAPACITY],
+            nearest_distance_squared: [f64::INFINITY; MAX_CAPACITY],
+            nearest_index: [0; MAX_CAPACITY],
+            len: 0,
+            changed_since_attempt: false,
+            readings_since_attempt: 0,
+            current: None,
+            current_field_strength_ut: 0.0,
+            current_fit: None,
+            last_fit: None,
+            last_rejection: None,
+            mismatch_fraction: 0.0,
+            mismatch_armed: false,
+            fits_attempted: 0,
+            rejected_fits: 0,
+            calibrations_published: 0,
+            ignored_readings: 0,
+            data_change_restarts: 0,
+        }
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> &AutoMagCalibrationParams {
+        &self.params
+    }
+
+    /// Forgets everything: kept points, calibration in use, fits and counters.
+    pub fn reset(&mut self) {
+        *self = Self::fresh(self.params.clone());
+    }
+
+    /// Starts from a known calibration (e.g. a saved one) whose corrected field strength is
+    /// `field_strength_ut`; later fits must beat it to be published.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] when the calibration is not valid or the field strength
+    /// is not finite and positive.
+    pub fn set_current(
+        &mut self,
+        calibration: MagCalibration,
+        field_strength_ut: f64,
+    ) -> Result<(), Error> {
+        if !calibration.is_valid() {
+            return Err(Error::InvalidParameter {
+                field: "mag_calibration.calibration",
+                reason: "must be finite with an invertible soft-iron matrix",
+            });
+        }
+        require_positive("mag_calibration.field_strength_ut", field_strength_ut)?;
+        self.current = Some(calibration);
+        self.current_field_strength_ut = field_strength_ut;
+        self.current_fit = None;
+        self.mismatch_fraction = 0.0;
+        self.mismatch_armed = true;
+        Ok(())
+    }
+
+    /// Takes one raw reading, µT. Returns `Some` exactly when a new calibration was just
+    /// accepted and published (see the rules in the type documentation). Never allocates.
+    pub fn observe(&mut self, raw_mag: &Vector3<f64>) -> Option<MagCalibration> {
+        if !raw_mag.iter().all(|v| v.is_finite()) {
+            self.ignored_readings += 1;
+            return None;
+        }
+        self.track_mismatch(raw_mag);
+        if self.keep(raw_mag) {
+            self.changed_since_attempt = true;
+        }
+        self.readings_since_attempt += 1;
+        if self.readings_since_attempt < self.params.refit_interval
+            || !self.changed_since_attempt
+            || self.len < self.params.min_points
+        {
+            return None;
+        }
+        self.readings_since_attempt = 0;
+        self.changed_since_attempt = false;
+        self.attempt_fit()
+    }
+
+    /// Number of kept points.
+    pub fn point_count(&self) -> usize {
+        self.len
+    }
+
+    /// The kept points, µT.
+    pub fn points(&self) -> &[Vector3<f64>] {
+        &self.points[..self.len]
+    }
+
+    /// Fits attempted so far.
+    pub fn fits_attempted(&self) -> u64 {
+        self.fits_attempted
+    }
+
+    /// Fits rejected so far (numerically degenerate or failing a quality test).
+    pub fn rejected_fits(&self) -> u64 {
+        self.rejected_fits
+    }
+
+    /// Calibrations published (returned by [`AutoMagCalibrator::observe`]) so far.
+    pub fn calibrations_published(&self) -> u64 {
+        self.calibrations_published
+    }
+
+    /// Non-finite readings ignored so far.
+    pub fn ignored_readings(&self) -> u64 {
+        self.ignored_readings
+    }
+
+    /// Times the kept points were discarded because readings stopped matching the
+    /// calibration in use.
+    pub fn data_change_restarts(&self) -> u64 {
+        self.data_change_restarts
+    }
+
+    /// The most recent numerically successful fit, accepted or not (for progress displays).
+    pub fn last_fit(&self) -> Option<&EllipsoidFit> {
+        self.last_fit.as_ref()
+    }
+
+    /// Why the most recent rejected fit was rejected.
+    pub fn last_rejection(&self) -> Option<&Error> {
+        self.last_rejection.as_ref()
+    }
+
+    /// The fit behind the calibration in use (`None` before the first or after
+    /// [`AutoMagCalibrator::set_current`]).
+    pub fn current_fit(&self) -> Option<&EllipsoidFit> {
+        self.current_fit.as_ref()
+    }
+
+    /// The calibration in use, if any.
+    pub fn current(&self) -> Option<MagCalibration> {
+        self.current
+    }
+
+    /// Field strength `F` of the calibration in use, µT.
+    pub fn current_field_strength_ut(&self) -> Option<f64> {
+        self.current.map(|_| self.current_field_strength_ut)
+    }
+
+    /// Updates the mismatch fraction and restarts collection when it exceeds one half.
+    fn track_mismatch(&mut self, raw_mag: &Vector3<f64>) {
+        let Some(calibration) = self.current else {
+            return;
+        };
+        if !self.mismatch_armed {
+            return;
+        }
+        let field = self.current_field_strength_ut;
+        let deviation = (calibration.correct(raw_mag).norm() - field) / field;
+        let disagrees = !at_most(deviation.abs(), self.params.max_rms_residual_fraction);
+        let gain = 1.0 / self.params.mismatch_window_readings as f64;
+        let indicator = if disagrees { 1.0 } else { 0.0 };
+        self.mismatch_fraction += gain * (indicator - self.mismatch_fraction);
+        if self.mismatch_fraction > 0.5 {
+            self.len = 0;
+            self.changed_since_attempt = false;
+            self.mismatch_fraction = 0.0;
+            self.mismatch_armed = false;
+            self.data_change_restarts += 1;
+        }
+    }
+
+    /// Applies the collection rule; true when the kept set changed.
+    fn keep(&mut self, reading: &Vector3<f64>) -> bool {
+        // Squared distances throughout: no square root per kept point and reading.
+        let mut distances = [0.0; MAX_CAPACITY];
+        let mut nearest = f64::INFINITY;
+        for m in 0..self.len {
+            distances[m] = (reading - self.points[m]).norm_squared();
+            nearest = nearest.min(distances[m]);
+        }
+        let separation = self.params.min_separation_ut;
+        if nearest <= separation * separation {
+            return false;
+        }
+        if self.len < self.params.capacity {
+            self.len += 1;
+            self.place(self.len - 1, *reading, &distances);
+            return true;
+        }
+        let mut crowded = 0;
+        for m in 1..self.len {
+            if self.nearest_distance_squared[m] < self.nearest_distance_squared[crowded] {
+                crowded = m;
+            }
+        }
+        if self.nearest_distance_squared[crowded] < nearest {
+            self.place(crowded, *reading, &distances);
+            return true;
+        }
+        false
+    }
+
+    /// Puts `point` at `index` (a new slot or a replacement) and updates nearest distances;
+    /// `distances[m]` is the squared distance from `point` to kept point `m` for `m ≠ index`.
+    fn place(&mut self, index: usize, point: Vector3<f64>, distances: &[f64; MAX_CAPACITY]) {
+        self.points[index] = point;
+        self.nearest_distance_squared[index] = f64::INFINITY;
+        self.nearest_index[index] = index;
+        for m in 0..self.len {
+            if m == index {
+                continue;
+            }
+            let d = distances[m];
+            if d < self.nearest_distance_squared[index] {
+                self.nearest_distance_squared[index] = d;
+                self.nearest_index[index] = m;
+            }
+            if self.nearest_index[m] == index {
+                self.refresh_nearest(m);
+            } else if d < self.nearest_distance_squared[m] {
+                self.nearest_distance_squared[m] = d;
+                self.nearest_index[m] = index;
+            }
+        }
+    }
+
+    /// Recomputes the nearest neighbour of kept point `m`.
+    fn refresh_nearest(&mut self, m: usize) {
+        let mut best = f64::INFINITY;
+        let mut best_index = m;
+        for k in 0..self.len {
+            if k != m {
+                let d = (self.points[m] - self.points[k]).norm_squared();
+                if d < best {
+                    best = d;
+                    best_index = k;
+                }
+            }
+        }
+        self.nearest_distance_squared[m] = best;
+        self.nearest_index[m] = best_index;
+    }
+
+    /// Removes kept point `index` (order is not preserved).
+    fn remove_point(&mut self, index: usize) {
+        if index >= self.len {
+            return;
+        }
+        self.len -= 1;
+        self.points[index] = self.points[self.len];
+        for m in 0..self.len {
+            self.refresh_nearest(m);
+        }
+    }
+
+    /// Fits the kept points with the configured method.
+    fn fit(&self) -> Result<EllipsoidFit, Error> {
+        let points = self.points();
+        if self.params.use_ellipsoid {
+            return fit_ellipsoid(points);
+        }
+        let chosen = best_separated_four(points)?;
+        let sphere = sphere_through_four(&chosen)?;
+        let radius = sphere.radius_ut;
+        let mut fit = EllipsoidFit::evaluate(
+            sphere.calibration(),
+            radius,
+            Vector3::new(radius, radius, radius),
+            0.0,
+            points,
+        );
+        fit.offset_uncertainty_ut = sphere.noise_gain * fit.rms_residual_ut;
+        Ok(fit)
+    }
+
+    /// Why `fit` fails the quality tests, if it does.
+    fn quality_failure(&self, fit: &EllipsoidFit) -> Option<Error> {
+        let p = &self.params;
+        let field = fit.field_strength_ut;
+        if !fit.calibration.is_valid() || !field.is_finite() {
+            return Some(Error::Degenerate { reason: "fit is not finite" });
+        }
+        if field < p.min_field_ut {
+            return Some(Error::PoorFit {
+                reason: "field strength below plausible range (µT)",
+                value: field,
+                limit: p.min_field_ut,
+            });
+        }
+        if field > p.max_field_ut {
+            return Some(Error::PoorFit {
+                reason: "field strength above plausible range (µT)",
+                value: field,
+                limit: p.max_field_ut,
+            });
+        }
+        if !at_most(fit.axis_ratio(), p.max_axis_ratio) {
+            return Some(Error::PoorFit {
+                reason: "ellipsoid axis ratio",
+                value: fit.axis_ratio(),
+                limit: p.max_axis_ratio,
+            });
+        }
+        if !at_most(fit.relative_rms_residual(), p.max_rms_residual_fraction) {
+            return Some(Error::PoorFit {
+                reason: "relative RMS residual",
+                value: fit.relative_rms_residual(),
+                limit: p.max_rms_residual_fraction,
+            });
+        }
+        if !at_least(fit.coverage, p.min_coverage) {
+            return Some(Error::PoorFit {
+                reason: "direction coverage",
+                value: fit.coverage,
+                limit: p.min_coverage,
+            });
+        }
+        if !at_most(fit.relative_offset_uncertainty(), p.max_offset_uncertainty_fraction) {
+            return Some(Error::PoorFit {
+                reason: "relative offset uncertainty",
+                value: fit.relative_offset_uncertainty(),
+                limit: p.max_offset_uncertainty_fraction,
+            });
+        }
+        None
+    }
+
+    /// One fit attempt with the acceptance and publication rules.
+    fn attempt_fit(&mut self) -> Option<MagCalibration> {
+        self.fits_attempted += 1;
+        let fit = match self.fit() {
+            Ok(fit) => fit,
+            Err(error) => {
+                self.rejected_fits += 1;
+                self.last_rejection = Some(error);
+                return None;
+            }
+        };
+        self.last_fit = Some(fit);
+        if let Some(failure) = self.quality_failure(&fit) {
+            let residual_failed = fit.calibration.is_valid()
+                && !at_most(fit.relative_rms_residual(), self.params.max_rms_residual_fraction);
+            if residual_failed {
+                self.discard_worst(&fit);
+            }
+            self.rejected_fits += 1;
+            self.last_rejection = Some(failure);
+            return None;
+        }
+        if let Some(current) = self.current {
+            let field = self.current_field_strength_ut;
+            let current_relative =
+                corrected_rms_residual_ut(&current, field, self.points()) / field;
+            let improvement = current_relative - fit.relative_rms_residual();
+            let fits_better = improvement > self.params.min_improvement_fraction;
+            let better_determined = self.current_fit.is_some_and(|in_use| {
+                fit.offset_uncertainty_ut
+                    < self.params.uncertainty_improvement_ratio * in_use.offset_uncertainty_ut
+            }) && improvement >= 0.0;
+            if !(fits_better || better_determined) {
+                return None;
+            }
+        }
+        self.current = Some(fit.calibration);
+        self.current_field_strength_ut = fit.field_strength_ut;
+        self.current_fit = Some(fit);
+        self.mismatch_fraction = 0.0;
+        self.mismatch_armed = true;
+        self.calibrations_published += 1;
+        Some(fit.calibration)
+    }
+
+    /// Discards the kept point with the largest residual under `fit`.
+    fn discard_worst(&mut self, fit: &EllipsoidFit) {
+        let mut worst = 0;
+        let mut worst_residual = -1.0;
+        for (m, p) in self.points().iter().enumerate() {
+            let residual = (fit.calibration.correct(p).norm() - fit.field_strength_ut).abs();
+            if residual > worst_residual {
+                worst_residual = residual;
+                worst = m;
+            }
+        }
+        self.remove_point(worst);
+        self.changed_since_attempt = true;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math;
+
+    #[test]
+    fn kept_points_stay_separated_and_nearest_distances_consistent() {
+        let params =
+            AutoMagCalibrationParams { capacity: 16, min_points: 10, ..Default::default() };
+        let mut calibrator = AutoMagCalibrator::new(params.clone()).unwrap();
+        // A deterministic spiral over a sphere of radius 40, many more readings than room.
+        for k in 0..2000 {
+            let t = k as f64 * 0.01;
+            let z = math::cos(t * 0.37);
+            let r = math::sqrt(1.0 - z * z);
+            let reading = Vector3::new(r * math::cos(t * 5.0), r * math::sin(t * 5.0), z) * 40.0;
+            let _ = calibrator.observe(&reading);
+        }
+        let n = calibrator.point_count();
+        assert_eq!(n, 16);
+        for i in 0..n {
+            let mut best = f64::INFINITY;
+            for j in 0..n {
+                if i != j {
+                    let d = (calibrator.points[i] - calibrator.points[j]).norm();
+                    assert!(d > params.min_separation_ut);
+                    best = best.min(d);
+                }
+            }
+            assert!((calibrator.nearest_distance_squared[i] - best * best).abs() < 1e-6);
+        }
+        calibrator.remove_point(3);
+        assert_eq!(calibrator.point_count(), 15);
+        calibrator.reset();
+        assert_eq!(calibrator.point_count(), 0);
+        assert_eq!(calibrator.current(), None);
+    }
+}

@@ -1,0 +1,384 @@
+//! The least-squares ellipsoid fit of paper sec. VI ("spin the Rift in many directions … a
+//! least-squares fit of an ellipsoid to the raw data"), giving hard iron `h` (µT), soft
+//! iron `S` (`det S = 1`) and field strength `F` (µT) of the model in [`super::model`].
+//!
+//! The general quadric `xᵀ A x + 2 gᵀ x = 1` (nine coefficients: the six of the symmetric
+//! `A`, the three of `g`) is fitted to centred and scaled points through accumulated 9×9
+//! normal equations ([`EllipsoidAccumulator`]). Then `h = −A⁻¹ g`, `(m̃ − h)ᵀ M (m̃ − h) = 1`
+//! with `M = A / (1 + hᵀ A h)`, and `S = F M^½` (symmetric square root). Degenerate point
+//! sets and quadrics that are not reasonably shaped ellipsoids give [`Error::Degenerate`].
+
+use super::quality::{corrected_rms_residual_ut, direction_coverage};
+use super::MagCalibration;
+use crate::error::require_positive;
+use crate::math;
+use crate::Error;
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+/// Points an ellipsoid fit needs at least: the quadric has nine parameters.
+pub const ELLIPSOID_MIN_POINTS: usize = 9;
+
+/// Largest ratio of longest to shortest semi-axis that [`fit_ellipsoid`] accepts as an
+/// ellipsoid. A more elongated fit comes from nearly planar or nearly collinear data, not
+/// from a real magnetometer, and is reported as [`Error::Degenerate`].
+pub const MAX_ELLIPSOID_AXIS_RATIO: f64 = 10.0;
+
+/// Smallest ratio of the smallest to the largest eigenvalue of the (centred, scaled) 9×9
+/// normal matrix for which the quadric is considered determined. Below it the points lie on
+/// a plane, a line or too few distinct positions.
+pub const NORMAL_MATRIX_MIN_CONDITION: f64 = 1e-10;
+
+/// The geometric result of solving the quadric: calibration and sphere radius, without
+/// point-based quality measures (see [`EllipsoidFit`] for those).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EllipsoidSolution {
+    /// Offset `h` (centre), µT, and soft-iron `S` (symmetric, `det S = 1`).
+    pub calibration: MagCalibration,
+    /// Field strength `F`, µT: the geometric mean of the semi-axes, the radius of the
+    /// corrected sphere.
+    pub field_strength_ut: f64,
+    /// Semi-axes of the raw-reading ellipsoid, µT, ascending.
+    pub radii_ut: Vector3<f64>,
+    /// Estimated standard deviation of the offset along its worst-determined direction,
+    /// µT: the least-squares covariance of the quadric coefficients (algebraic residual per
+    /// degree of freedom × inverse normal matrix) propagated to first order to `h = −A⁻¹ g`.
+    /// Large when the points cover only part of the ellipsoid. ∞ with exactly 9 points.
+    pub offset_uncertainty_ut: f64,
+}
+
+/// A least-squares ellipsoid fit with its quality measures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EllipsoidFit {
+    /// The calibration; `soft_iron` is symmetric positive definite with unit determinant
+    /// ([`MagCalibration::from_offset`] with `S = I` for a sphere fit).
+    pub calibration: MagCalibration,
+    /// Field strength `F`, µT: radius of the sphere the corrected points lie on (geometric
+    /// mean of the ellipsoid semi-axes).
+    pub field_strength_ut: f64,
+    /// Root mean square over the fitted points of `|corrected| − F`, µT.
+    pub rms_residual_ut: f64,
+    /// [`direction_coverage`] of the fitted points, in `[0, 1]`.
+    pub coverage: f64,
+    /// Semi-axes of the raw-reading ellipsoid, µT, ascending (all equal to `F` for a sphere
+    /// fit).
+    pub radii_ut: Vector3<f64>,
+    /// Estimated standard deviation of the offset along its worst-determined direction, µT
+    /// (see [`EllipsoidSolution::offset_uncertainty_ut`]; for a four-point sphere fit,
+    /// [`SphereFit::noise_gain`](super::SphereFit::noise_gain) × `rms_residual_ut`). Large when the points cover only part
+    /// of the sphere, which residual and coverage alone cannot always reveal.
+    pub offset_uncertainty_ut: f64,
+    /// Number of points the fit used.
+    pub point_count: usize,
+}
+
+impl EllipsoidFit {
+    /// `rms_residual_ut / field_strength_ut`, dimensionless.
+    pub fn relative_rms_residual(&self) -> f64 {
+        self.rms_residual_ut / self.field_strength_ut
+    }
+
+    /// Ratio of the longest to the shortest semi-axis, ≥ 1 (1 for a sphere).
+    pub fn axis_ratio(&self) -> f64 {
+        self.radii_ut.z / self.radii_ut.x
+    }
+
+    /// `offset_uncertainty_ut / field_strength_ut`, dimensionless.
+    pub fn relative_offset_uncertainty(&self) -> f64 {
+        self.offset_uncertainty_ut / self.field_strength_ut
+    }
+
+    /// A fit with the quality measures of `calibration` over `points`.
+    pub(super) fn evaluate(
+        calibration: MagCalibration,
+        field_strength_ut: f64,
+        radii_ut: Vector3<f64>,
+        offset_uncertainty_ut: f64,
+        points: &[Vector3<f64>],
+    ) -> Self {
+        Self {
+            calibration,
+            field_strength_ut,
+            rms_residual_ut: corrected_rms_residual_ut(&calibration, field_strength_ut, points),
+            coverage: direction_coverage(&calibration, points),
+            radii_ut,
+            offset_uncertainty_ut,
+            point_count: points.len(),
+        }
+    }
+}
+
+/// Accumulated normal equations of the quadric fit `D v = 1`, with no allocation.
+///
+/// Points are shifted by `reference` and divided by `scale_ut` before they enter (for
+/// conditioning: choose `reference` inside the ellipsoid, e.g. near the centre of the data,
+/// and `scale_ut` about the spread of the data). Each point adds the row
+/// `d = [x², y², z², 2xy, 2xz, 2yz, 2x, 2y, 2z]` of the scaled coordinates to `Σ d dᵀ`
+/// and `Σ d`; [`EllipsoidAccumulator::remove`] subtracts it again, so a sliding set can be
+/// kept without refitting from scratch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EllipsoidAccumulator {
+    reference: Vector3<f64>,
+    scale_ut: f64,
+    normal: SMatrix<f64, 9, 9>,
+    rhs: SVector<f64, 9>,
+    count: usize,
+}
+
+impl EllipsoidAccumulator {
+    /// An empty accumulator for points near `reference` (µT) with spread about `scale_ut`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] when `reference` is not finite or `scale_ut` is not
+    /// finite and positive.
+    pub fn new(reference: Vector3<f64>, scale_ut: f64) -> Result<Self, Error> {
+        if !reference.iter().all(|v| v.is_finite()) {
+            return Err(Error::InvalidParameter {
+                field: "ellipsoid_accumulator.reference",
+                reason: "must be finite",
+            });
+        }
+        require_positive("ellipsoid_accumulator.scale_ut", scale_ut)?;
+        Ok(Self { reference, scale_ut, normal: SMatrix::zeros(), rhs: SVector::zeros(), count: 0 })
+    }
+
+    /// The design row of `point` in scaled coordinates.
+    fn row(&self, point: &Vector3<f64>) -> SVector<f64, 9> {
+        let y = (point - self.reference) / self.scale_ut;
+        SVector::<f64, 9>::from([
+            y.x * y.x,
+            y.y * y.y,
+            y.z * y.z,
+            2.0 * y.x * y.y,
+            2.0 * y.x * y.z,
+            2.0 * y.y * y.z,
+            2.0 * y.x,
+            2.0 * y.y,
+            2.0 * y.z,
+        ])
+    }
+
+    /// Adds one point, µT.
+    ///
+    /// # Errors
+    /// [`Error::Degenerate`] for a non-finite point, which is not added.
+    pub fn add(&mut self, point: &Vector3<f64>) -> Result<(), Error> {
+        if !point.iter().all(|v| v.is_finite()) {
+            return Err(Error::Degenerate { reason: "non-finite magnetometer point" });
+        }
+        let d = self.row(point);
+        self.normal += d * d.transpose();
+        self.rhs += d;
+        self.count += 1;
+        Ok(())
+    }
+
+    /// Removes a point that was added before (the caller keeps track of which).
+    ///
+    /// # Errors
+    /// [`Error::Degenerate`] for a non-finite point or an empty accumulator; nothing changes.
+    pub fn remove(&mut self, point: &Vector3<f64>) -> Result<(), Error> {
+        if !point.iter().all(|v| v.is_finite()) {
+            return Err(Error::Degenerate { reason: "non-finite magnetometer point" });
+        }
+        if self.count == 0 {
+            return Err(Error::Degenerate { reason: "no point to remove" });
+        }
+        let d = self.row(point);
+        self.normal -= d * d.transpose();
+        self.rhs -= d;
+        self.count -= 1;
+        Ok(())
+    }
+
+    /// Number of points currently accumulated.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    /// Forgets all points (keeps reference and scale).
+    pub fn clear(&mut self) {
+        self.normal = SMatrix::zeros();
+        self.rhs = SVector::zeros();
+        self.count = 0;
+    }
+
+    /// Solves the normal equations and converts the quadric into a calibration.
+    ///
+    /// # Errors
+    /// * [`Error::TooFewPoints`] with fewer than [`ELLIPSOID_MIN_POINTS`] points;
+    /// * [`Error::Degenerate`] when the normal matrix is singular to within
+    ///   [`NORMAL_MATRIX_MIN_CONDITION`] (coplanar, collinear or repeated points), when the
+    ///   quadric is not an ellipsoid (shape matrix not positive definite), or when it is more
+    ///   elongated than [`MAX_ELLIPSOID_AXIS_RATIO`].
+    pub fn solve(&self) -> Result<EllipsoidSolution, Error> {
+        if self.count < ELLIPSOID_MIN_POINTS {
+            return Err(Error::TooFewPoints { needed: ELLIPSOID_MIN_POINTS, got: self.count });
+        }
+        let eigen = self.normal.symmetric_eigen();
+        let largest = eigen.eigenvalues.max();
+        let smallest = eigen.eigenvalues.min();
+        if !(largest.is_finite() && smallest.is_finite() && largest > 0.0) {
+            return Err(Error::Degenerate { reason: "ellipsoid normal equations are not finite" });
+        }
+        if smallest <= NORMAL_MATRIX_MIN_CONDITION * largest {
+            return Err(Error::Degenerate {
+                reason: "points do not determine an ellipsoid (coplanar, collinear or repeated)",
+            });
+        }
+        // v = U Λ⁻¹ Uᵀ b
+        let mut coefficients = eigen.eigenvectors.transpose() * self.rhs;
+        for k in 0..9 {
+            coefficients[k] /= eigen.eigenvalues[k];
+        }
+        let v = eigen.eigenvectors * coefficients;
+        // Algebraic residual |D v − 1|² = n − vᵀb at the solution (vᵀ N v = vᵀ b).
+        let residual_squared = (self.count as f64 - v.dot(&self.rhs)).max(0.0);
+        let quadratic = Matrix3::new(v[0], v[3], v[4], v[3], v[1], v[5], v[4], v[5], v[2]);
+        let linear = Vector3::new(v[6], v[7], v[8]);
+        let not_ellipsoid = Error::Degenerate { reason: "fitted quadric is not an ellipsoid" };
+        let inverse = quadratic.try_inverse().ok_or(not_ellipsoid.clone())?;
+        let center_scaled = -(inverse * linear);
+        let constant = 1.0 + center_scaled.dot(&(quadratic * center_scaled));
+        if !(constant.is_finite() && constant != 0.0) {
+            return Err(not_ellipsoid);
+        }
+        // (y − c)ᵀ M (y − c) = 1 in scaled coordinates.
+        let shape = quadratic / constant;
+        let shape = 0.5 * (shape + shape.transpose());
+        let shape_eigen = shape.symmetric_eigen();
+        let mu = shape_eigen.eigenvalues;
+        if !mu.iter().all(|m| m.is_finite() && *m > 0.0) {
+            return Err(not_ellipsoid);
+        }
+        let (mu_min, mu_max) = (mu.min(), mu.max());
+        if mu_max > MAX_ELLIPSOID_AXIS_RATIO * MAX_ELLIPSOID_AXIS_RATIO * mu_min {
+            return Err(Error::Degenerate {
+                reason: "fitted ellipsoid is too elongated (axis ratio above the limit)",
+            });
+        }
+        // Geometric-mean radius G = (μ₁μ₂μ₃)^(−1/6); S = G M^½ has det S = 1.
+        let geometric_radius =
+            math::exp(-(math::ln(mu[0]) + math::ln(mu[1]) + math::ln(mu[2])) / 6.0);
+        let roots = Vector3::new(
+            geometric_radius * math::sqrt(mu[0]),
+            geometric_radius * math::sqrt(mu[1]),
+            geometric_radius * math::sqrt(mu[2]),
+        );
+        let vectors = shape_eigen.eigenvectors;
+        let soft_iron = vectors * Matrix3::from_diagonal(&roots) * vectors.transpose();
+        let soft_iron = 0.5 * (soft_iron + soft_iron.transpose());
+        let offset_uncertainty_ut = self.scale_ut
+            * offset_standard_deviation(
+                &eigen,
+                &inverse,
+                &center_scaled,
+                residual_squared,
+                self.count,
+            );
+        let mut radii = [
+            self.scale_ut / math::sqrt(mu[0]),
+            self.scale_ut / math::sqrt(mu[1]),
+            self.scale_ut / math::sqrt(mu[2]),
+        ];
+        radii.sort_unstable_by(|a, b| a.total_cmp(b));
+        let calibration =
+            MagCalibration { offset: self.reference + self.scale_ut * center_scaled, soft_iron };
+        let field_strength_ut = self.scale_ut * geometric_radius;
+        if !(calibration.is_valid() && field_strength_ut.is_finite()) {
+            return Err(not_ellipsoid);
+        }
+        Ok(EllipsoidSolution {
+            calibration,
+            field_strength_ut,
+            radii_ut: Vector3::new(radii[0], radii[1], radii[2]),
+            offset_uncertainty_ut,
+        })
+    }
+}
+
+/// Largest standard deviation of the scaled centre `c = −A⁻¹ g`, propagated to first order
+/// from the least-squares covariance `σ² N⁻¹` of the quadric coefficients, with `σ²` the
+/// algebraic residual per degree of freedom. ∞ when there is no degree of freedom left.
+fn offset_standard_deviation(
+    normal_eigen: &nalgebra::SymmetricEigen<f64, nalgebra::Const<9>>,
+    quadratic_inverse: &Matrix3<f64>,
+    center: &Vector3<f64>,
+    residual_squared: f64,
+    count: usize,
+) -> f64 {
+    if count <= ELLIPSOID_MIN_POINTS {
+        return f64::INFINITY;
+    }
+    let variance = residual_squared / (count - ELLIPSOID_MIN_POINTS) as f64;
+    // Columns of ∂c/∂v: −A⁻¹ (∂A/∂vₖ c + ∂g/∂vₖ).
+    let (x, y, z) = (center.x, center.y, center.z);
+    let derivatives = [
+        Vector3::new(x, 0.0, 0.0),
+        Vector3::new(0.0, y, 0.0),
+        Vector3::new(0.0, 0.0, z),
+        Vector3::new(y, x, 0.0),
+        Vector3::new(z, 0.0, x),
+        Vector3::new(0.0, z, y),
+        Vector3::new(1.0, 0.0, 0.0),
+        Vector3::new(0.0, 1.0, 0.0),
+        Vector3::new(0.0, 0.0, 1.0),
+    ];
+    let mut jacobian = SMatrix::<f64, 3, 9>::zeros();
+    for (k, d) in derivatives.iter().enumerate() {
+        jacobian.set_column(k, &(-(quadratic_inverse * d)));
+    }
+    // J N⁻¹ Jᵀ = (J U) Λ⁻¹ (J U)ᵀ.
+    let projected = jacobian * normal_eigen.eigenvectors;
+    let mut covariance = Matrix3::zeros();
+    for k in 0..9 {
+        let column = projected.column(k);
+        covariance += column * column.transpose() / normal_eigen.eigenvalues[k];
+    }
+    let largest = (variance * covariance).symmetric_eigenvalues().max();
+    if largest.is_finite() {
+        math::sqrt(largest.max(0.0))
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// Least-squares ellipsoid fit of raw magnetometer readings (µT), paper sec. VI.
+///
+/// The points are centred on their mean and scaled by their RMS distance from it, the
+/// quadric is fitted through [`EllipsoidAccumulator`], and the result is evaluated on the
+/// same points (`rms_residual_ut`, `coverage`). No allocation.
+///
+/// # Errors
+/// * [`Error::TooFewPoints`] with fewer than [`ELLIPSOID_MIN_POINTS`] points;
+/// * [`Error::Degenerate`] for a non-finite point, coincident points, points on a plane or a
+///   line, or a quadric that is not an ellipsoid with axis ratio at most
+///   [`MAX_ELLIPSOID_AXIS_RATIO`].
+pub fn fit_ellipsoid(points: &[Vector3<f64>]) -> Result<EllipsoidFit, Error> {
+    if points.len() < ELLIPSOID_MIN_POINTS {
+        return Err(Error::TooFewPoints { needed: ELLIPSOID_MIN_POINTS, got: points.len() });
+    }
+    if points.iter().any(|p| !p.iter().all(|v| v.is_finite())) {
+        return Err(Error::Degenerate { reason: "non-finite magnetometer point" });
+    }
+    let count = points.len() as f64;
+    let centroid = points.iter().fold(Vector3::zeros(), |sum, p| sum + p) / count;
+    let spread_squared = points.iter().map(|p| (p - centroid).norm_squared()).sum::<f64>() / count;
+    let scale = math::sqrt(spread_squared);
+    let magnitude = centroid.norm().max(scale);
+    if !(scale.is_finite() && scale > 1e-12 * magnitude && scale > 0.0) {
+        return Err(Error::Degenerate { reason: "magnetometer points coincide" });
+    }
+    let mut accumulator = EllipsoidAccumulator::new(centroid, scale)?;
+    for p in points {
+        accumulator.add(p)?;
+    }
+    let solution = accumulator.solve()?;
+    Ok(EllipsoidFit::evaluate(
+        solution.calibration,
+        solution.field_strength_ut,
+        solution.radii_ut,
+        solution.offset_uncertainty_ut,
+        points,
+    ))
+}
+
