@@ -1,0 +1,508 @@
+//! The adaptive prediction method (this crate's own, beyond paper sec. VII); model and
+//! symbols in [`super`].
+//!
+//! # The adaptive method
+//! Three ideas, each measured on recorded and simulated head motion
+//! (`examples/prediction_eval.rs`):
+//!
+//! 1. **Heads decelerate.** Extrapolating the current acceleration over 50–100 ms
+//!    overshoots: the acceleration of a head (or a hand) reverses within a few tens of
+//!    milliseconds. The adaptive profile lets the acceleration decay,
+//!    `α(τ) = α̂ e^{−τ/T}`, i.e. `ω(τ) = ω̂ + α̂ T (1 − e^{−τ/T})`, whose integral is
+//!    `ω̂ τ + α̂ G(τ)`, `G(τ) = T (τ − T(1 − e^{−τ/T}))` (→ `τ²/2` as `T → ∞`). The time
+//!    constant `T` (s) is the correlation time of the measured acceleration, estimated
+//!    online from its autocorrelation at the lag `L = damping_lag_s`: with exponentially
+//!    averaged moments `S₀ = ⟨α·α⟩`, `S₁ = ⟨α(t)·α(t − L)⟩` (time constant
+//!    `damping_time_constant_s`), `ρ = (S₁ + F² e^{−L/T₀}) / (S₀ + F²)` and
+//!    `T = −L / ln ρ`, clamped to `[damping_min_s, damping_max_s]`. The prior `T₀ =
+//!    damping_prior_s` with weight `F = damping_accel_floor_rad_s2` keeps `T` sensible
+//!    while the head is still (tremor alone would make `T` very short just before a move).
+//! 2. **The best smoothing window depends on noise and motion.** Several experts fit
+//!    quadratics over windows spaced geometrically between `adaptive_window_min_s` and
+//!    `adaptive_window_max_s` ([`ADAPTIVE_WINDOWS`] of them). Each expert's prediction
+//!    for the horizon `h_s = score_horizon_s` is scored against what then happens (the
+//!    rotation integrated from the gyro over the same interval): an exponential average
+//!    (time constant `score_time_constant_s`) of its angular error. The prediction uses the
+//!    experts' profiles averaged with weights `score^−p` (`p = selection_power`; `p = ∞`
+//!    takes the best alone). Smooth, noisy 1000 Hz head motion favours long windows; fast,
+//!    clean hand motion short ones.
+//! 3. **A learned linear predictor.** One more expert predicts the rotation vector over
+//!    the horizon as a linear combination `φ = Σ c_k x_k` of the features
+//!    `x = (ω̂_s h, α̂_s G(h), ω̂_l h, α̂_l G(h))` of a short (`s`, the second shortest)
+//!    and the longest (`l`) window. The dimensionless gains `c` are learned online, per
+//!    anchor horizon in [`LEARNED_HORIZONS_S`], by exponentially weighted least squares
+//!    (time constant `learn_time_constant_s`) on the realised rotations, with a ridge
+//!    penalty `μ |c − c₀|²` toward the physical model `c₀ = (1, 1, 0, 0)` (damped constant
+//!    acceleration from the short window), `μ = learn_ridge · tr(R)/4`. Gains for other
+//!    horizons are interpolated linearly between anchors (held beyond the ends). The
+//!    gains act on the first-order part; the prediction is integrated on SO(3) from the
+//!    equivalent profile `ω_e + α_e T(1 − e^{−τ/T})`, `ω_e = c₁ω̂_s + c₃ω̂_l`,
+//!    `α_e = c₂α̂_s + c₄α̂_l`, so that coning is accounted for.
+//!
+//! # Checkpoints and cost
+//! A prediction made at `t` can only be scored, or learned from, once `t + h` has been
+//! observed, and the averages it feeds change over seconds, so they need not start at every
+//! sample. The experts' fits and the damping estimate are recorded at **checkpoints**, one
+//! every `score_interval_s` of sample time (the first sample at or after each due time:
+//! the same schedule at any sample rate); each checkpoint's predictions are scored at the
+//! first sample `h_s` later and learned from at the first samples each anchor horizon
+//! later, against the rotation integrated from the gyro meanwhile, and stand for the time
+//! to the next checkpoint in the exponential averages (whose time constants are thus
+//! unchanged). The autocorrelation moments of the damping estimate are updated at
+//! checkpoints, with the newest checkpoint at least `damping_lag_s` old as the lagged
+//! one. At most [`CHECKPOINT_CAPACITY`] checkpoints are kept. `score_interval_s = 0` makes
+//! every sample a checkpoint.
+//!
+//! The window experts' fits use the running sums of [`super::fit`].
+//!
+//! So `observe` costs O(1) per sample — the gyro integration and the running sums, about
+//! 40 ns — plus, per checkpoint, the five window fits, the damping update, the scoring of
+//! the six experts and the learning at the four anchors, about 0.45 µs: about 0.1 µs per
+//! sample at 1000 Hz with the default `score_interval_s` (0.15 µs at 5 ms). `predict`
+//! makes its fit (the adaptive experts' in O(1), the paper's methods' over the samples in
+//! `window_s`) and sub-steps the integration: a few tenths of a µs.
+//!
+//! Measured (`examples/prediction_eval.rs`, the paper's protocol against the tracker's own
+//! estimate, gyro-only tracker so that only the prediction error remains): on seven BROAD
+//! rotation trials (285.7 Hz, hand motion up to ~1450 °/s) the average error at
+//! 20/40/60/100 ms is 0.153/0.839/2.14/5.79° against 0.209/1.28/3.63/12.2° for constant
+//! acceleration; on the simulator's fast preset (1000 Hz) 0.007/0.037/0.112/0.469° against
+//! 0.011/0.046/0.125/0.494° (with checkpoints at every sample, `score_interval_s = 0`:
+//! 0.152/0.834/2.13/5.79° and 0.007/0.037/0.112/0.469°).
+
+use super::fit::ZERO_SUMS;
+use super::profile::{damped_big_g, MotionEstimate};
+use super::series::{average_gain, exp_quaternion, rotation_angle};
+use super::{Predictor, IDENTITY};
+use crate::gyro_integration;
+use crate::math;
+use nalgebra::{Matrix3x4, Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
+
+/// Checkpoints of the adaptive method kept for the online scoring and learning (a fixed
+/// ring buffer): 0.64 s at the default `score_interval_s`, beyond the longest learned
+/// horizon. A learned horizon longer than this many checkpoints is not learned (with
+/// `score_interval_s` below 1.6 ms at high sample rates).
+pub const CHECKPOINT_CAPACITY: usize = 64;
+
+/// Number of Savitzky–Golay window experts of the adaptive method.
+pub const ADAPTIVE_WINDOWS: usize = 5;
+
+/// Number of experts of the adaptive method: the window experts and the learned one.
+pub const ADAPTIVE_EXPERTS: usize = ADAPTIVE_WINDOWS + 1;
+
+/// Anchor horizons, s, at which the learned expert's gains are fitted.
+pub const LEARNED_HORIZONS_S: [f64; 4] = [0.02, 0.04, 0.07, 0.1];
+
+pub(super) const ANCHORS: usize = LEARNED_HORIZONS_S.len();
+
+pub(super) const FEATURES: usize = 4;
+
+/// Index of the short window whose fit feeds the learned expert and the damping estimate.
+pub(super) const SHORT_WINDOW: usize = 1;
+
+/// Index of the long window whose fit feeds the learned expert.
+pub(super) const LONG_WINDOW: usize = ADAPTIVE_WINDOWS - 1;
+
+/// Expert used until the scores say otherwise (the middle window).
+pub(super) const DEFAULT_EXPERT: usize = ADAPTIVE_WINDOWS / 2;
+
+/// A sample this fraction of `score_interval_s` before a checkpoint is due takes it (so
+/// that rounding of the sample times does not postpone it by a whole sample).
+pub(super) const CHECKPOINT_TOLERANCE: f64 = 1e-3;
+
+/// The window fits (rate, acceleration) of the adaptive experts at one time.
+pub(super) type ExpertFits = [(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS];
+
+/// What the adaptive method knew at one of its checkpoints (see `score_interval_s`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Checkpoint {
+    /// Time of the sample the checkpoint was taken at, s.
+    pub(super) t_s: f64,
+    /// The gyro-integrated orientation at that sample (see [`Stored::attitude`]).
+    pub(super) attitude: Quaternion<f64>,
+    /// Rate and acceleration of each window expert at this time.
+    pub(super) experts: ExpertFits,
+    /// Damping time at this time, s.
+    pub(super) damping_s: f64,
+}
+
+pub(super) const EMPTY_CHECKPOINT: Checkpoint = Checkpoint {
+    t_s: 0.0,
+    attitude: IDENTITY,
+    experts: [(Vector3::new(0.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 0.0)); ADAPTIVE_WINDOWS],
+    damping_s: 1.0,
+};
+
+/// Exponentially weighted least squares of the learned expert at one anchor horizon.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct LearnedAnchor {
+    /// `⟨x xᵀ⟩` (rad²).
+    pub(super) normal: Matrix4<f64>,
+    /// `⟨x y⟩` (rad²).
+    pub(super) moment: Vector4<f64>,
+    /// The gains solved from `normal` and `moment`, valid when `solved`.
+    pub(super) gains: Vector4<f64>,
+    /// Whether `gains` is up to date (the solve is done when the gains are needed).
+    pub(super) solved: bool,
+    /// Next checkpoint (sequence number) to learn from.
+    pub(super) next_sequence: u64,
+}
+
+impl LearnedAnchor {
+    /// The current gains (solved now if the sums changed since the last solve).
+    pub(super) fn gains(&self, ridge: f64) -> Vector4<f64> {
+        if self.solved {
+            self.gains
+        } else {
+            solve_gains(&self.normal, &self.moment, ridge)
+        }
+    }
+}
+
+/// The physical prior of the learned gains: damped constant acceleration, short window.
+pub(super) const PRIOR_GAINS: Vector4<f64> = Vector4::new(1.0, 1.0, 0.0, 0.0);
+
+/// The anchors bracketing horizon `h` and the interpolation fraction toward the second.
+pub(super) fn anchor_bracket(horizon_s: f64) -> (usize, usize, f64) {
+    if horizon_s <= LEARNED_HORIZONS_S[0] {
+        return (0, 0, 0.0);
+    }
+    for m in 1..ANCHORS {
+        if horizon_s <= LEARNED_HORIZONS_S[m] {
+            let a = LEARNED_HORIZONS_S[m - 1];
+            let b = LEARNED_HORIZONS_S[m];
+            return (m - 1, m, (horizon_s - a) / (b - a));
+        }
+    }
+    (ANCHORS - 1, ANCHORS - 1, 0.0)
+}
+
+impl Predictor {
+    /// The window experts' fits at the newest sample from the prefix sums, with each
+    /// window's first sample searched from `starts` on (and updated).
+    pub(super) fn expert_fits(&self, starts: &mut [u64; ADAPTIVE_WINDOWS]) -> ExpertFits {
+        let mut out = EMPTY_CHECKPOINT.experts;
+        let Some(newest) = self.samples.newest() else { return out };
+        let t_now = newest.t_s;
+        let newest_sequence = self.samples.pushed - 1;
+        let lowest = self.prefix_start.max(self.samples.oldest_sequence());
+        let scale = self.windows_s[LONG_WINDOW];
+        let shift = -(t_now - self.origin_s) * self.prefix_scale;
+        for (k, (fit, start)) in out.iter_mut().zip(starts.iter_mut()).enumerate() {
+            let window = self.windows_s[k];
+            let mut first = (*start).max(lowest);
+            while first < newest_sequence && self.samples.get(first).is_some_and(|s| t_now - s.t_s >= window) {
+                first += 1;
+            }
+            *start = first;
+            let before = if first <= self.prefix_start {
+                ZERO_SUMS
+            } else {
+                self.samples.get(first - 1).map_or(self.dropped_prefix, |s| s.prefix)
+            };
+            *fit = newest.prefix.minus(&before).shifted(shift).solve(scale);
+        }
+        out
+    }
+
+    /// Records the experts' fits and the damping at the newest sample, the starting point of
+    /// predictions scored and learned from later.
+    pub(super) fn checkpoint(&mut self, t_s: f64, attitude: Quaternion<f64>) {
+        let mut starts = self.window_start;
+        let experts = self.expert_fits(&mut starts);
+        self.window_start = starts;
+        if let Some(previous_s) = self.checkpoints.newest().map(|c| c.t_s) {
+            self.update_damping(t_s - previous_s, t_s, &experts[SHORT_WINDOW].1);
+        }
+        let damping_s = self.damping_s();
+        self.checkpoints.push(Checkpoint { t_s, attitude, experts, damping_s });
+        self.update_next_event();
+        // Keep to the schedule (its rate does not depend on the sample rate), but never
+        // let it fall behind the samples.
+        let interval = self.params.score_interval_s;
+        let due = self.next_checkpoint_s + interval;
+        self.next_checkpoint_s = if due > t_s { due } else { t_s + interval };
+    }
+
+    /// Updates the autocorrelation moments of the short-window acceleration, `dt` after the
+    /// previous checkpoint.
+    pub(super) fn update_damping(&mut self, dt: f64, t_s: f64, acceleration: &Vector3<f64>) {
+        // The newest checkpoint at least `damping_lag_s` old.
+        let lag_s = self.params.damping_lag_s;
+        let Some(lagged) = self.checkpoints.iter().find(|c| t_s - c.t_s >= lag_s) else {
+            return;
+        };
+        let lag = t_s - lagged.t_s;
+        let lagged_product = acceleration.dot(&lagged.experts[SHORT_WINDOW].1);
+        let gain = average_gain(dt, self.params.damping_time_constant_s);
+        self.accel_power += gain * (acceleration.norm_squared() - self.accel_power);
+        self.accel_lagged += gain * (lagged_product - self.accel_lagged);
+        self.lag_s += gain * (lag - self.lag_s);
+    }
+
+    /// The current damping time of the adaptive method, s.
+    pub fn damping_s(&self) -> f64 {
+        let p = &self.params;
+        let floor = p.damping_accel_floor_rad_s2 * p.damping_accel_floor_rad_s2;
+        let prior = math::exp(-self.lag_s / p.damping_prior_s);
+        let denominator = self.accel_power + floor;
+        let rho = if denominator > 0.0 { (self.accel_lagged + floor * prior) / denominator } else { prior };
+        // T = −L/ln ρ within [min, max]: ρ ≤ 0 (or NaN) gives the shortest, ρ ≥ 1 the longest.
+        if rho.is_nan() || rho <= 0.0 {
+            return p.damping_min_s;
+        }
+        let log_rho = math::ln(rho);
+        if log_rho >= 0.0 {
+            return p.damping_max_s;
+        }
+        (-self.lag_s / log_rho).clamp(p.damping_min_s, p.damping_max_s)
+    }
+
+    /// The time a learning or scoring pair from checkpoint `sequence` stands for: the time
+    /// to the next checkpoint (the schedule's interval while there is none yet).
+    pub(super) fn checkpoint_spacing(&self, sequence: u64, t_s: f64) -> f64 {
+        self.checkpoints.get(sequence + 1).map_or(self.params.score_interval_s, |next| next.t_s - t_s)
+    }
+
+    /// Scores every expert on the checkpoints' predictions that have now reached the score
+    /// horizon (`t_s`, `attitude`: the newest sample).
+    pub(super) fn score_experts(&mut self, t_s: f64, attitude: &Quaternion<f64>) {
+        self.next_score_sequence = self.next_score_sequence.max(self.checkpoints.oldest_sequence());
+        loop {
+            let sequence = self.next_score_sequence;
+            let Some(entry) = self.checkpoints.get(sequence) else { break };
+            let horizon = t_s - entry.t_s;
+            if horizon < self.params.score_horizon_s {
+                break;
+            }
+            let gains = self.solved_learned_gains(horizon);
+            let Some(entry) = self.checkpoints.get(sequence) else { break };
+            let realised = entry.attitude.conjugate() * attitude;
+            let spacing = self.checkpoint_spacing(sequence, entry.t_s);
+            let gain = average_gain(spacing, self.params.score_time_constant_s);
+            let big_g = damped_big_g(horizon, Some(entry.damping_s));
+            for (k, score) in self.scores.iter_mut().enumerate() {
+                let estimate = expert_profile(&entry.experts, entry.damping_s, k, &gains);
+                let predicted = exp_quaternion(&estimate.rotation_vector_approx_with(horizon, big_g));
+                let error = rotation_angle(&(predicted.conjugate() * realised));
+                *score += gain * (error - *score);
+            }
+            self.next_score_sequence = sequence + 1;
+        }
+    }
+
+    /// Learns the gains of the learned expert at each anchor horizon from the checkpoints
+    /// that have now reached it (`t_s`, `attitude`: the newest sample).
+    pub(super) fn learn(&mut self, t_s: f64, attitude: &Quaternion<f64>) {
+        let oldest = self.checkpoints.oldest_sequence();
+        for (anchor, &anchor_s) in self.anchors.iter_mut().zip(&LEARNED_HORIZONS_S) {
+            anchor.next_sequence = anchor.next_sequence.max(oldest);
+            while let Some(entry) = self.checkpoints.get(anchor.next_sequence) {
+                let horizon = t_s - entry.t_s;
+                if horizon < anchor_s {
+                    break;
+                }
+                // Each learning pair stands for the time to the next checkpoint.
+                let spacing = self
+                    .checkpoints
+                    .get(anchor.next_sequence + 1)
+                    .map_or(self.params.score_interval_s, |next| next.t_s - entry.t_s);
+                let gain = average_gain(spacing, self.params.learn_time_constant_s);
+                let realised = UnitQuaternion::new_unchecked(entry.attitude.conjugate() * attitude);
+                let realised = gyro_integration::log(&realised);
+                let (rate_s, accel_s) = entry.experts[SHORT_WINDOW];
+                let (rate_l, accel_l) = entry.experts[LONG_WINDOW];
+                let big_g = damped_big_g(horizon, Some(entry.damping_s));
+                let short_rotation = rate_s * horizon;
+                let short_acceleration = accel_s * big_g;
+                // Remove the leading coning term: the gains model the first-order part.
+                let target = realised - short_rotation.cross(&short_acceleration) / 6.0;
+                // Rows: axes; columns: the features (ω_s h, α_s G, ω_l h, α_l G).
+                let x = Matrix3x4::from_columns(&[short_rotation, short_acceleration, rate_l * horizon, accel_l * big_g]);
+                let normal = x.tr_mul(&x);
+                let moment = x.tr_mul(&target);
+                anchor.normal += (normal - anchor.normal) * gain;
+                anchor.moment += (moment - anchor.moment) * gain;
+                anchor.solved = false;
+                anchor.next_sequence += 1;
+            }
+        }
+    }
+
+    /// Solves (and keeps) the gains of the anchors that horizon `h` needs, then returns the
+    /// interpolated gains.
+    pub(super) fn solved_learned_gains(&mut self, horizon_s: f64) -> Vector4<f64> {
+        let (a, b, _) = anchor_bracket(horizon_s);
+        for m in [a, b] {
+            let anchor = &mut self.anchors[m];
+            if !anchor.solved {
+                anchor.gains = solve_gains(&anchor.normal, &anchor.moment, self.params.learn_ridge);
+                anchor.solved = true;
+            }
+        }
+        self.learned_gains(horizon_s)
+    }
+
+    /// The learned gains for horizon `h`: interpolated between anchors, held beyond.
+    pub(super) fn learned_gains(&self, horizon_s: f64) -> Vector4<f64> {
+        let ridge = self.params.learn_ridge;
+        match anchor_bracket(horizon_s) {
+            (a, b, f) if a != b => self.anchors[a].gains(ridge) * (1.0 - f) + self.anchors[b].gains(ridge) * f,
+            (a, _, _) => self.anchors[a].gains(ridge),
+        }
+    }
+
+    /// The window experts' fits at the newest sample (zero before any sample).
+    pub(super) fn current_experts(&self) -> ExpertFits {
+        let mut starts = self.window_start;
+        self.expert_fits(&mut starts)
+    }
+
+    /// The adaptive method's profile now: the best expert's, or the score-weighted blend.
+    pub(super) fn adaptive_estimate(&self, horizon_s: f64) -> MotionEstimate {
+        let experts = self.current_experts();
+        // The damping moments change at checkpoints only: the newest one has it.
+        let damping_s = self.checkpoints.newest().map_or_else(|| self.damping_s(), |c| c.damping_s);
+        let gains = self.learned_gains(horizon_s);
+        let best = self.selected_expert();
+        let power = self.params.selection_power;
+        if power == f64::INFINITY {
+            return expert_profile(&experts, damping_s, best, &gains);
+        }
+        // Weights relative to the best score, so that the powers cannot overflow.
+        let mut blend = MotionEstimate { damping_s: Some(damping_s), ..MotionEstimate::default() };
+        let mut total = 0.0;
+        for k in 0..ADAPTIVE_EXPERTS {
+            let ratio = self.scores[best] / self.scores[k].max(f64::MIN_POSITIVE);
+            let weight = if ratio > 0.0 { positive_power(ratio, power) } else { 0.0 };
+            if weight.is_nan() || weight <= 0.0 {
+                continue;
+            }
+            let estimate = expert_profile(&experts, damping_s, k, &gains);
+            blend.rate += estimate.rate * weight;
+            blend.acceleration += estimate.acceleration * weight;
+            total += weight;
+        }
+        if total > 0.0 {
+            blend.rate /= total;
+            blend.acceleration /= total;
+            blend
+        } else {
+            expert_profile(&experts, damping_s, best, &gains)
+        }
+    }
+
+    /// Index of the adaptive expert that predicts now: `0 … ADAPTIVE_WINDOWS − 1` are the
+    /// window experts (shortest first), `ADAPTIVE_WINDOWS` the learned one.
+    pub fn selected_expert(&self) -> usize {
+        let mut best = DEFAULT_EXPERT;
+        for k in 0..ADAPTIVE_EXPERTS {
+            if self.scores[k] < self.scores[best] {
+                best = k;
+            }
+        }
+        best
+    }
+
+    /// The experts' averaged errors at the score horizon, rad (see [`Self::selected_expert`]).
+    pub fn expert_scores_rad(&self) -> [f64; ADAPTIVE_EXPERTS] {
+        self.scores
+    }
+
+    /// The learned expert's gains at each of [`LEARNED_HORIZONS_S`].
+    pub fn learned_gains_at_anchors(&self) -> [[f64; FEATURES]; ANCHORS] {
+        let mut out = [[0.0; FEATURES]; ANCHORS];
+        for (o, a) in out.iter_mut().zip(&self.anchors) {
+            let g = a.gains(self.params.learn_ridge);
+            *o = [g[0], g[1], g[2], g[3]];
+        }
+        out
+    }
+}
+
+/// `x^p` for `x > 0`: by repeated squaring when `p` is a whole number up to 64 (as the
+/// default `selection_power`), else `exp(p ln x)`.
+pub(super) fn positive_power(x: f64, p: f64) -> f64 {
+    if (1.0..=64.0).contains(&p) && p == (p as u32) as f64 {
+        let mut n = p as u32;
+        let mut base = x;
+        let mut out = 1.0;
+        while n > 0 {
+            if n & 1 == 1 {
+                out *= base;
+            }
+            base *= base;
+            n >>= 1;
+        }
+        out
+    } else {
+        math::exp(p * math::ln(x))
+    }
+}
+
+/// The profile of adaptive expert `k` from the window fits `experts` and the damping time:
+/// a window's fit, or for `k = ADAPTIVE_WINDOWS` the learned combination with `gains`.
+pub(super) fn expert_profile(experts: &ExpertFits, damping_s: f64, k: usize, gains: &Vector4<f64>) -> MotionEstimate {
+    let damping_s = Some(damping_s);
+    if k < ADAPTIVE_WINDOWS {
+        let (rate, acceleration) = experts[k];
+        return MotionEstimate { rate, acceleration, damping_s };
+    }
+    let c = gains;
+    let (rate_s, accel_s) = experts[SHORT_WINDOW];
+    let (rate_l, accel_l) = experts[LONG_WINDOW];
+    MotionEstimate { rate: rate_s * c[0] + rate_l * c[2], acceleration: accel_s * c[1] + accel_l * c[3], damping_s }
+}
+
+/// Ridge-regularised least squares `(R + μI) c = r + μ c₀`, `μ = ridge · tr(R)/4`, by an
+/// LDLᵀ factorisation (the matrix is symmetric positive definite); the prior `c₀` when it
+/// fails.
+pub(super) fn solve_gains(normal: &Matrix4<f64>, moment: &Vector4<f64>, ridge: f64) -> Vector4<f64> {
+    pub(super) const N: usize = FEATURES;
+    let mu = ridge * normal.trace() / N as f64 + 1e-30;
+    let mut a = [[0.0; N]; N];
+    let mut b = [0.0; N];
+    for i in 0..N {
+        for j in 0..N {
+            a[i][j] = normal[(i, j)];
+        }
+        a[i][i] += mu;
+        b[i] = moment[i] + PRIOR_GAINS[i] * mu;
+    }
+    // a = L D Lᵀ in place: a[i][j] (j < i) holds L, a[j][j] holds D.
+    for j in 0..N {
+        let mut d = a[j][j];
+        for k in 0..j {
+            d -= a[j][k] * a[j][k] * a[k][k];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return PRIOR_GAINS;
+        }
+        a[j][j] = d;
+        for i in j + 1..N {
+            let mut l = a[i][j];
+            for k in 0..j {
+                l -= a[i][k] * a[j][k] * a[k][k];
+            }
+            a[i][j] = l / d;
+        }
+    }
+    for i in 0..N {
+        for k in 0..i {
+            b[i] -= a[i][k] * b[k];
+        }
+    }
+    for i in (0..N).rev() {
+        b[i] /= a[i][i];
+        for k in i + 1..N {
+            b[i] -= a[k][i] * b[k];
+        }
+    }
+    let c = Vector4::new(b[0], b[1], b[2], b[3]);
+    if c.iter().all(|v| v.is_finite()) {
+        c
+    } else {
+        PRIOR_GAINS
+    }
+}
+

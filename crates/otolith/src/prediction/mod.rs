@@ -1,0 +1,399 @@
+//! Predictive tracking (paper sec. VII): where the head will be `h` seconds from now.
+//!
+//! # Model
+//! The orientation is `q(t) = world_from_sensor`; the gyro gives the sensor-frame angular
+//! velocity ω (rad/s), which integrates by right multiplication, `q̇ = ½ q ⊗ ω`. A prediction
+//! for the horizon `h` (s) assumes a rate profile `ω(τ)`, `0 ≤ τ ≤ h`, and returns
+//! `q(t + h) = q(t) ⊗ Δ(h)` with `Δ` the exact solution of `Δ̇ = ½ Δ ⊗ ω(τ)` for that profile,
+//! computed by sub-steps of the coning-corrected rule (see [`integrate_rate_profile`]).
+//!
+//! The methods ([`PredictionMethod`]) differ in the profile:
+//! * `None` — no prediction (the paper's method 1): `Δ = 1`.
+//! * `ConstantRate` — method 2: `ω(τ) = ω̂`, so `Δ = exp(ω̂ h)`.
+//! * `ConstantAcceleration` — method 3: `ω(τ) = ω̂ + α̂ τ`; to third order this is the
+//!   Magnus expansion `φ = ω̂h + ½α̂h² + (1/12)(ω̂h)×(α̂h²)`, the sub-steps make it exact
+//!   to rounding for large angles too.
+//! * `Adaptive` — this module's own method (not in the paper), described below.
+//!
+//! # Parts
+//! | module | concept |
+//! | --- | --- |
+//! | [`params`] | [`PredictionMethod`] and [`PredictionParams`] |
+//! | [`profile`] | the rate profile `ω(τ)` ([`MotionEstimate`]) and its integration on SO(3) |
+//! | [`fit`] | the Savitzky–Golay fits of `ω̂` and `α̂` and their solvers |
+//! | [`adaptive`] | the adaptive method: damping, window experts, learned expert, checkpoints |
+//! | `ring` | the fixed ring buffer of samples and checkpoints |
+//! | `series` | series forms of the quaternion exponential, gains and angles used per sample |
+//!
+//! # Shortening the horizon for slow rotations
+//! Noise in ω̂ and α̂ makes the predicted view shake when the head is nearly still. As in the
+//! paper, the horizon can be shortened for slow rotations: with `slow_rate_rad_s = r_s > 0`,
+//! the horizon used is `h · s(|ω̂|/r_s)` with the smooth ramp `s(x) = 3x² − 2x³` for
+//! `x < 1` and `1` above. Off (`r_s = 0`) by default, since it costs accuracy.
+//!
+//! # Inputs and failure modes
+//! [`Predictor::observe`] takes the calibrated sensor-frame rate of a good sample with its
+//! time; a sample with a non-finite value or a time not after the previous one is ignored,
+//! and a gap longer than `max_gap_s` clears the history. [`Predictor::predict`] rejects a
+//! negative or non-finite horizon (`Error::InvalidParameter { field: "horizon_s", .. }`),
+//! flags a horizon above [`LONG_HORIZON_S`] as `long_horizon`, and always returns a unit
+//! quaternion: with no sample observed yet it returns the current orientation.
+
+pub mod adaptive;
+pub mod fit;
+pub mod params;
+pub mod profile;
+mod ring;
+mod series;
+#[cfg(test)]
+mod tests;
+
+pub use adaptive::{ADAPTIVE_EXPERTS, ADAPTIVE_WINDOWS, CHECKPOINT_CAPACITY, LEARNED_HORIZONS_S};
+pub use fit::MAX_ORDER;
+pub use params::{PredictionMethod, PredictionParams};
+pub use profile::{integrate_rate_profile, MotionEstimate};
+
+use adaptive::{
+    Checkpoint, LearnedAnchor, ANCHORS, CHECKPOINT_TOLERANCE, DEFAULT_EXPERT, EMPTY_CHECKPOINT, LONG_WINDOW,
+    PRIOR_GAINS,
+};
+use fit::{fit_nested, QuadraticSums, ZERO_SUMS};
+use ring::Ring;
+use series::{exp_quaternion, renormalised};
+
+use crate::Error;
+use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
+
+/// Samples kept for the fits (a fixed ring buffer). Windows longer than this many samples
+/// are truncated to it.
+pub const HISTORY_CAPACITY: usize = 128;
+/// A horizon above this (s) is allowed but flagged as `long_horizon`.
+pub const LONG_HORIZON_S: f64 = 1.0;
+
+/// A predicted orientation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prediction {
+    /// Predicted `world_from_sensor` at the end of the horizon (unit quaternion).
+    pub world_from_sensor: UnitQuaternion<f64>,
+    /// The horizon asked for, s (before any shortening for slow rotations).
+    pub horizon_s: f64,
+    /// True when the horizon is above [`LONG_HORIZON_S`]: allowed, but far beyond what
+    /// motion prediction can do.
+    pub long_horizon: bool,
+}
+
+/// One observed sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Stored {
+    /// Sample time, s.
+    t_s: f64,
+    /// Calibrated rate, rad/s.
+    rate: Vector3<f64>,
+    /// Gyro-integrated orientation since the history started (local frame; unit to
+    /// rounding, renormalised at each checkpoint and every 64 samples): the realised
+    /// rotation between two samples is `attitude_a⁻¹ attitude_b`.
+    attitude: Quaternion<f64>,
+    /// The quadratic-fit sums of the samples from `Predictor::prefix_start` to this one, in
+    /// `u = (t − origin_s)/W_max`; a window's sums are the difference of two of these.
+    prefix: QuadraticSums,
+}
+
+const IDENTITY: Quaternion<f64> = Quaternion::new(1.0, 0.0, 0.0, 0.0);
+
+const EMPTY_SAMPLE: Stored = Stored { t_s: 0.0, rate: Vector3::new(0.0, 0.0, 0.0), attitude: IDENTITY, prefix: ZERO_SUMS };
+
+/// Recent rates and what the adaptive method has learned about the motion.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Predictor {
+    params: PredictionParams,
+    windows_s: [f64; ADAPTIVE_WINDOWS],
+    samples: Ring<Stored, HISTORY_CAPACITY>,
+    /// Origin of the prefix sums' time `u = (t − origin_s)/W_max`, s; moved to the newest
+    /// sample once it is `W_max` old (so that `|u| ≤ 1` where it is used).
+    origin_s: f64,
+    /// `1/W_max`, 1/s.
+    prefix_scale: f64,
+    /// First sample (sequence number) counted in the prefix sums.
+    prefix_start: u64,
+    /// Prefix sums of the newest sample dropped from the full history (zero if none was
+    /// dropped since `prefix_start`).
+    dropped_prefix: QuadraticSums,
+    /// First sample (sequence number) of each expert window at the newest checkpoint.
+    window_start: [u64; ADAPTIVE_WINDOWS],
+    checkpoints: Ring<Checkpoint, CHECKPOINT_CAPACITY>,
+    /// Time from which the next checkpoint is due, s.
+    next_checkpoint_s: f64,
+    /// Time from which a checkpoint may have reached its score or a learned horizon, s.
+    next_event_s: f64,
+    /// Exponentially averaged `α·α` and `α(t)·α(t−L)` (rad²/s⁴) and their lag (s).
+    accel_power: f64,
+    accel_lagged: f64,
+    lag_s: f64,
+    /// Averaged angular error of each expert at the score horizon, rad.
+    scores: [f64; ADAPTIVE_EXPERTS],
+    /// Next checkpoint (sequence number) to score.
+    next_score_sequence: u64,
+    anchors: [LearnedAnchor; ANCHORS],
+}
+
+impl Predictor {
+    /// A predictor with validated parameters and no history.
+    pub fn new(params: PredictionParams) -> Result<Self, Error> {
+        params.validate()?;
+        let mut scores = [1.0; ADAPTIVE_EXPERTS];
+        scores[DEFAULT_EXPERT] = 0.999;
+        let anchor = LearnedAnchor {
+            normal: Matrix4::zeros(),
+            moment: Vector4::zeros(),
+            gains: PRIOR_GAINS,
+            solved: true,
+            next_sequence: 0,
+        };
+        Ok(Self {
+            params,
+            windows_s: params.adaptive_windows_s(),
+            samples: Ring::new(EMPTY_SAMPLE),
+            origin_s: 0.0,
+            prefix_scale: 1.0 / params.adaptive_window_max_s,
+            prefix_start: 0,
+            dropped_prefix: ZERO_SUMS,
+            window_start: [0; ADAPTIVE_WINDOWS],
+            checkpoints: Ring::new(EMPTY_CHECKPOINT),
+            next_checkpoint_s: f64::NEG_INFINITY,
+            next_event_s: f64::INFINITY,
+            accel_power: 0.0,
+            accel_lagged: 0.0,
+            lag_s: params.damping_lag_s,
+            scores,
+            next_score_sequence: 0,
+            anchors: [anchor; ANCHORS],
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &PredictionParams {
+        &self.params
+    }
+
+    /// Forgets the sample history (e.g. after a gap or a re-initialisation) but keeps what
+    /// the adaptive method learned about the motion (scores, damping, learned gains).
+    pub fn reset(&mut self) {
+        self.samples.clear();
+        self.checkpoints.clear();
+        let next = self.checkpoints.pushed;
+        for anchor in self.anchors.iter_mut() {
+            anchor.next_sequence = next;
+        }
+        self.next_score_sequence = next;
+        self.next_checkpoint_s = f64::NEG_INFINITY;
+        self.next_event_s = f64::INFINITY;
+    }
+
+    /// Forgets everything: as new.
+    pub fn reset_learning(&mut self) {
+        if let Ok(fresh) = Self::new(self.params) {
+            *self = fresh;
+        }
+    }
+
+    /// Number of samples in the history.
+    pub fn history_len(&self) -> usize {
+        self.samples.len
+    }
+
+    /// Time of the newest observed sample, s.
+    pub fn last_time_s(&self) -> Option<f64> {
+        self.samples.newest().map(|s| s.t_s)
+    }
+
+    /// Feeds one calibrated sensor-frame rate (rad/s) at time `t_s` (s). Samples with a
+    /// non-finite value or a time not after the previous sample are ignored; a gap above
+    /// `max_gap_s` clears the history first.
+    pub fn observe(&mut self, t_s: f64, rate: &Vector3<f64>) {
+        if !t_s.is_finite() || !rate.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let mut attitude = IDENTITY;
+        if let Some(last) = self.samples.newest().map(|s| (s.t_s, s.rate, s.attitude)) {
+            let dt = t_s - last.0;
+            if dt <= 0.0 {
+                return;
+            }
+            if dt > self.params.max_gap_s {
+                self.reset();
+            } else {
+                // The coning-corrected step of `gyro_integration::rotation_vector`,
+                // `(ω₀ + ω₁)Δt/2 + (ω₀Δt × ω₁Δt)/12`; renormalised at checkpoints and every
+                // 64 samples.
+                let phi = (last.1 + rate) * (0.5 * dt) + last.1.cross(rate) * (dt * dt * (1.0 / 12.0));
+                attitude = last.2 * exp_quaternion(&phi);
+                if self.samples.pushed % 64 == 0 {
+                    attitude = renormalised(attitude);
+                }
+            }
+        }
+        self.store(t_s, rate, attitude);
+
+        // The first sample of a history is a checkpoint, then one every `score_interval_s`.
+        let tolerance = CHECKPOINT_TOLERANCE * self.params.score_interval_s;
+        if self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance {
+            attitude = renormalised(attitude);
+            if let Some(newest) = self.samples.get_mut(self.samples.pushed - 1) {
+                newest.attitude = attitude;
+            }
+            self.checkpoint(t_s, attitude);
+        }
+        if t_s >= self.next_event_s {
+            self.score_experts(t_s, &attitude);
+            self.learn(t_s, &attitude);
+            self.update_next_event();
+        }
+    }
+
+    /// Sets `next_event_s` from the oldest checkpoints waiting to be scored and learned from
+    /// (a little early: the exact test is made then).
+    fn update_next_event(&mut self) {
+        let oldest = self.checkpoints.oldest_sequence();
+        let mut next = f64::INFINITY;
+        if let Some(c) = self.checkpoints.get(self.next_score_sequence.max(oldest)) {
+            next = c.t_s + self.params.score_horizon_s;
+        }
+        for (anchor, &anchor_s) in self.anchors.iter().zip(&LEARNED_HORIZONS_S) {
+            if let Some(c) = self.checkpoints.get(anchor.next_sequence.max(oldest)) {
+                next = next.min(c.t_s + anchor_s);
+            }
+        }
+        self.next_event_s = next - 1e-12 * (1.0 + next.abs());
+    }
+
+    /// Stores a sample with its prefix sums (moving their origin when due).
+    fn store(&mut self, t_s: f64, rate: &Vector3<f64>, attitude: Quaternion<f64>) {
+        let longest = self.windows_s[LONG_WINDOW];
+        if self.samples.len == HISTORY_CAPACITY {
+            let dropped = self.samples.oldest_sequence();
+            self.dropped_prefix = match self.samples.get(dropped) {
+                Some(s) if dropped >= self.prefix_start => s.prefix,
+                _ => ZERO_SUMS,
+            };
+        }
+        let (rebase, prefix) = match self.samples.newest() {
+            Some(newest) if t_s - self.origin_s <= longest => {
+                (false, newest.prefix.plus((t_s - self.origin_s) * self.prefix_scale, rate))
+            }
+            _ => (true, ZERO_SUMS),
+        };
+        self.samples.push(Stored { t_s, rate: *rate, attitude, prefix });
+        if rebase {
+            self.rebase_prefix(t_s);
+        }
+    }
+
+    /// Recomputes the prefix sums with the origin at `t_s` (the newest sample), from the
+    /// first sample of the longest window on: no window reaches further back until the
+    /// next rebase.
+    fn rebase_prefix(&mut self, t_s: f64) {
+        let longest = self.windows_s[LONG_WINDOW];
+        let newest = self.samples.pushed - 1;
+        let mut start = self.samples.oldest_sequence();
+        while start < newest && self.samples.get(start).is_some_and(|s| t_s - s.t_s >= longest) {
+            start += 1;
+        }
+        self.origin_s = t_s;
+        self.prefix_start = start;
+        self.dropped_prefix = ZERO_SUMS;
+        let mut sums = ZERO_SUMS;
+        for sequence in start..=newest {
+            if let Some(sample) = self.samples.get_mut(sequence) {
+                sums = sums.plus((sample.t_s - t_s) * self.prefix_scale, &sample.rate);
+                sample.prefix = sums;
+            }
+        }
+    }
+
+    fn rate_samples(&self) -> impl Iterator<Item = (f64, &Vector3<f64>)> + '_ {
+        self.samples.iter().map(|s| (s.t_s, &s.rate))
+    }
+
+    /// The `ConstantRate`/`ConstantAcceleration` fit (rate, acceleration) at the newest
+    /// sample (zero before any sample).
+    fn main_fit(&self) -> (Vector3<f64>, Vector3<f64>) {
+        match self.last_time_s() {
+            Some(t_s) => {
+                let [fit] = fit_nested(self.rate_samples(), t_s, &[self.params.window_s], self.params.order);
+                fit
+            }
+            None => (Vector3::zeros(), Vector3::zeros()),
+        }
+    }
+
+    /// The rate profile `method` assumes now for a horizon of `horizon_s` (the learned
+    /// expert's gains depend on the horizon); `None` before the first sample. The fits are
+    /// made here, from the stored samples.
+    pub fn estimate(&self, method: PredictionMethod, horizon_s: f64) -> Option<MotionEstimate> {
+        if self.samples.len == 0 {
+            return None;
+        }
+        Some(match method {
+            PredictionMethod::None => MotionEstimate::default(),
+            PredictionMethod::ConstantRate => {
+                let (rate, _) = self.main_fit();
+                MotionEstimate { rate, acceleration: Vector3::zeros(), damping_s: None }
+            }
+            PredictionMethod::ConstantAcceleration => {
+                let (rate, acceleration) = self.main_fit();
+                MotionEstimate { rate, acceleration, damping_s: None }
+            }
+            PredictionMethod::Adaptive => self.adaptive_estimate(horizon_s),
+        })
+    }
+
+    /// Predicts with the configured method (see [`Self::predict_with`]).
+    pub fn predict(&self, world_from_sensor: &UnitQuaternion<f64>, horizon_s: f64) -> Result<Prediction, Error> {
+        self.predict_with(self.params.method, world_from_sensor, horizon_s)
+    }
+
+    /// The orientation `horizon_s` seconds after the newest sample, from the orientation
+    /// `world_from_sensor` at that sample, by `method`. A negative or non-finite horizon
+    /// is an error; above [`LONG_HORIZON_S`] the result is flagged. Always a unit
+    /// quaternion; before any sample it is `world_from_sensor`.
+    pub fn predict_with(
+        &self,
+        method: PredictionMethod,
+        world_from_sensor: &UnitQuaternion<f64>,
+        horizon_s: f64,
+    ) -> Result<Prediction, Error> {
+        if !(horizon_s.is_finite() && horizon_s >= 0.0) {
+            return Err(Error::InvalidParameter { field: "horizon_s", reason: "must be finite and >= 0" });
+        }
+        let long_horizon = horizon_s > LONG_HORIZON_S;
+        let mut predicted = *world_from_sensor;
+        if method != PredictionMethod::None {
+            if let Some(estimate) = self.estimate(method, horizon_s) {
+                let horizon = horizon_s * self.slow_rate_factor(&estimate.rate);
+                if horizon > 0.0 {
+                    let delta = integrate_rate_profile(&estimate, horizon);
+                    let q = UnitQuaternion::new_normalize(world_from_sensor.into_inner() * delta.into_inner());
+                    if q.coords.iter().all(|v| v.is_finite()) {
+                        predicted = q;
+                    }
+                }
+            }
+        }
+        Ok(Prediction { world_from_sensor: predicted, horizon_s, long_horizon })
+    }
+
+    /// The horizon factor `s(|ω|/slow_rate_rad_s)` (1 when the ramp is off).
+    fn slow_rate_factor(&self, rate: &Vector3<f64>) -> f64 {
+        let slow = self.params.slow_rate_rad_s;
+        if slow <= 0.0 {
+            return 1.0;
+        }
+        let x = rate.norm() / slow;
+        if x >= 1.0 {
+            1.0
+        } else {
+            x * x * (3.0 - 2.0 * x)
+        }
+    }
+}
+

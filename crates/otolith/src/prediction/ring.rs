@@ -1,0 +1,70 @@
+//! A fixed ring buffer (no allocation) of the predictor's samples and checkpoints.
+
+/// A fixed ring buffer of the newest `N` items, numbered by a sequence that counts every
+/// push (so that an item can be found again while it is kept).
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct Ring<T, const N: usize> {
+    pub(super) items: [T; N],
+    /// Index of the newest item.
+    pub(super) head: usize,
+    /// Items kept (≤ N).
+    pub(super) len: usize,
+    /// Sequence number of the next push.
+    pub(super) pushed: u64,
+}
+
+impl<T: Copy, const N: usize> Ring<T, N> {
+    pub(super) const fn new(fill: T) -> Self {
+        Self { items: [fill; N], head: N - 1, len: 0, pushed: 0 }
+    }
+
+    pub(super) fn push(&mut self, item: T) {
+        self.head = (self.head + 1) % N;
+        self.items[self.head] = item;
+        self.len = (self.len + 1).min(N);
+        self.pushed += 1;
+    }
+
+    /// Forgets the items; the sequence goes on.
+    pub(super) fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    pub(super) fn newest(&self) -> Option<&T> {
+        (self.len > 0).then(|| &self.items[self.head])
+    }
+
+    /// The item `back` pushes before the newest (`back < len`).
+    pub(super) fn back(&self, back: usize) -> &T {
+        &self.items[(self.head + N - back) % N]
+    }
+
+    /// The items newest first.
+    pub(super) fn iter(&self) -> impl Iterator<Item = &T> + '_ {
+        (0..self.len).map(move |k| self.back(k))
+    }
+
+    /// Sequence number of the oldest item kept (`pushed` when empty).
+    pub(super) fn oldest_sequence(&self) -> u64 {
+        self.pushed - self.len as u64
+    }
+
+    /// Index in `items` of the item with sequence number `sequence`, if still kept.
+    #[inline]
+    pub(super) fn index(&self, sequence: u64) -> Option<usize> {
+        if sequence >= self.pushed {
+            return None;
+        }
+        let back = self.pushed - 1 - sequence;
+        (back < self.len as u64).then(|| (self.head + N - back as usize) % N)
+    }
+
+    pub(super) fn get(&self, sequence: u64) -> Option<&T> {
+        self.index(sequence).map(|i| &self.items[i])
+    }
+
+    pub(super) fn get_mut(&mut self, sequence: u64) -> Option<&mut T> {
+        self.index(sequence).map(|i| &mut self.items[i])
+    }
+}
+

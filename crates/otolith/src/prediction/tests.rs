@@ -1,0 +1,157 @@
+use super::*;
+use super::profile::{damped_big_g, damped_g};
+use super::series::{average_gain, rotation_angle};
+
+const EXACT: f64 = 1e-9;
+
+fn feed(predictor: &mut Predictor, rate_hz: f64, seconds: f64, rate: impl Fn(f64) -> Vector3<f64>) {
+    let n = (seconds * rate_hz) as usize;
+    for i in 0..n {
+        let t = i as f64 / rate_hz;
+        predictor.observe(t, &rate(t));
+    }
+}
+
+#[test]
+fn the_fit_is_exact_for_a_polynomial_at_variable_rate() {
+    // ω = a + b t + c t² is reproduced exactly by the order-2 fit at any sample times.
+    let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+    let mut t = 0.0;
+    let omega = |t: f64| Vector3::new(0.3 + 2.0 * t - 4.0 * t * t, -1.0 + 0.5 * t, 0.2 * t * t);
+    for i in 0..200 {
+        t += 0.0005 + 0.0015 * ((i * 7919) % 13) as f64 / 13.0;
+        predictor.observe(t, &omega(t));
+    }
+    let (value, slope) = predictor.main_fit();
+    let expected_slope = Vector3::new(2.0 - 8.0 * t, 0.5, 0.4 * t);
+    assert!((value - omega(t)).norm() < EXACT);
+    assert!((slope - expected_slope).norm() < 1e-7);
+}
+
+#[test]
+fn damped_functions_meet_their_series() {
+    for &t in &[1e-6, 1e-3, 0.05, 10.0] {
+        for &tau in &[1e-5, 0.01, 0.1] {
+            let g = damped_g(tau, Some(t));
+            let big_g = damped_big_g(tau, Some(t));
+            let x = tau / t;
+            let g_exact = t * -libm::expm1(-x);
+            let big_g_exact = t * (tau + t * libm::expm1(-x));
+            assert!((g - g_exact).abs() <= 1e-12 * tau, "g {t} {tau}");
+            assert!((big_g - big_g_exact).abs() <= 1e-9 * tau * tau, "G {t} {tau}");
+        }
+    }
+}
+
+#[test]
+fn without_samples_the_prediction_is_the_current_orientation() {
+    let predictor = Predictor::new(PredictionParams::default()).unwrap();
+    let q = UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3);
+    for method in PredictionMethod::ALL {
+        let p = predictor.predict_with(method, &q, 0.05).unwrap();
+        assert_eq!(p.world_from_sensor, q);
+    }
+}
+
+#[test]
+fn a_constant_rate_is_predicted_exactly_by_every_moving_method() {
+    let rate = Vector3::new(1.0, -2.0, 0.5);
+    let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+    feed(&mut predictor, 1000.0, 3.0, |_| rate);
+    let q = UnitQuaternion::identity();
+    let expected = UnitQuaternion::from_scaled_axis(rate * 0.04);
+    for method in [PredictionMethod::ConstantRate, PredictionMethod::ConstantAcceleration, PredictionMethod::Adaptive] {
+        let p = predictor.predict_with(method, &q, 0.04).unwrap();
+        assert!(p.world_from_sensor.angle_to(&expected) < 1e-7, "{method:?}");
+    }
+}
+
+#[test]
+fn names_round_trip() {
+    for method in PredictionMethod::ALL {
+        assert_eq!(PredictionMethod::from_name(method.name()), Some(method));
+    }
+    assert_eq!(PredictionMethod::from_name("kalman"), None);
+}
+
+/// A deterministic pseudo-random number in [−1, 1).
+fn noise(state: &mut u64) -> f64 {
+    *state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    (*state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
+#[test]
+fn the_running_sum_fits_match_the_direct_fits() {
+    // Jittered sampling at 285 Hz, 1000 Hz and 4000 Hz (where the longest window is
+    // truncated to the history), with noise, a gap, and times far from zero: the
+    // experts' fits from the prefix sums agree with the direct least-squares fits to
+    // rounding.
+    for (rate_hz, start_s) in [(285.7, 0.0), (1000.0, 1e4), (4000.0, 3.0)] {
+        let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+        let mut state = 7u64;
+        let mut t = start_s;
+        let mut worst = (0.0f64, 0.0f64);
+        for i in 0..6000 {
+            t += (1.0 + 0.3 * noise(&mut state)) / rate_hz + if i == 3000 { 0.5 } else { 0.0 };
+            let s = (7.0 * t).sin();
+            let rate = Vector3::new(8.0 * s, -3.0 * (5.0 * t).cos(), 2.0 * s * s) + Vector3::new(0.05, -0.02, 0.03) * noise(&mut state);
+            predictor.observe(t, &rate);
+            if i % 7 != 0 {
+                continue;
+            }
+            let fast = predictor.current_experts();
+            let direct = fit_nested(predictor.rate_samples(), t, &predictor.windows_s, 2);
+            for ((value, slope), (value_d, slope_d)) in fast.iter().zip(&direct) {
+                worst.0 = worst.0.max((value - value_d).norm() / (1.0 + value_d.norm()));
+                worst.1 = worst.1.max((slope - slope_d).norm() / (1.0 + slope_d.norm()));
+            }
+        }
+        // Rounding of the prefix-sum differences, largest for the shortest window (a
+        // few samples): ~1e-10 of the rate and ~1e-8 of the acceleration.
+        assert!(worst.0 < 1e-9 && worst.1 < 2e-7, "{rate_hz} Hz: {worst:?}");
+    }
+}
+
+#[test]
+fn checkpoints_keep_their_interval_at_any_sample_rate() {
+    for rate_hz in [285.7, 1000.0, 2000.0] {
+        let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+        feed(&mut predictor, rate_hz, 2.0, |t| Vector3::new(t.sin(), 0.0, 1.0));
+        let expected = 2.0 / predictor.params.score_interval_s;
+        let taken = predictor.checkpoints.pushed as f64;
+        assert!((taken - expected).abs() <= 1.0, "{rate_hz} Hz: {taken} checkpoints");
+    }
+    // 0: every sample.
+    let params = PredictionParams { score_interval_s: 0.0, ..PredictionParams::default() };
+    let mut predictor = Predictor::new(params).unwrap();
+    feed(&mut predictor, 1000.0, 0.5, |_| Vector3::new(0.0, 1.0, 0.0));
+    assert_eq!(predictor.checkpoints.pushed, 500);
+}
+
+#[test]
+fn the_score_interval_is_validated() {
+    for bad in [-0.001, f64::NAN, f64::INFINITY] {
+        match Predictor::new(PredictionParams { score_interval_s: bad, ..PredictionParams::default() }) {
+            Err(Error::InvalidParameter { field, .. }) => assert_eq!(field, "prediction.score_interval_s"),
+            other => panic!("{bad}: {other:?}"),
+        }
+    }
+    assert!(PredictionParams { score_interval_s: 0.0, ..PredictionParams::default() }.validate().is_ok());
+}
+
+#[test]
+fn the_series_helpers_meet_the_functions() {
+    for &x in &[0.0, 1e-9, 1e-4, 0.003, 0.0099, 0.01, 0.1, 0.2499, 0.25, 1.0] {
+        let phi = Vector3::new(0.6, -0.48, 0.64) * x;
+        let q = exp_quaternion(&phi);
+        let reference = UnitQuaternion::from_scaled_axis(phi);
+        assert!((q - reference.into_inner()).norm() < 4e-16, "exp {x}");
+        let angle = rotation_angle(&q);
+        assert!((angle - x).abs() <= 1e-15 * (1.0 + x), "angle {x}: {angle}");
+    }
+    for &dt in &[0.0, 1e-5, 0.001, 0.005, 0.0249, 0.025, 0.1] {
+        let tau = 0.5;
+        let exact = -libm::expm1(-dt / tau);
+        assert!((average_gain(dt, tau) - exact).abs() <= 2e-16 * exact, "gain {dt}");
+    }
+}
