@@ -11,8 +11,10 @@ Result layout (``json``-ready; missing values are ``None``)::
 
     {
       "trials": {trial: {filter: {"total_deg", "heading_deg", "inclination_deg",
-                                  "score_deg", "us_per_sample", "n_samples_scored",
-                                  "n_estimate_nan"}}},
+                                  "score_deg", "ratio_to_vqf", "us_per_sample",
+                                  "n_samples_scored", "n_estimate_nan"}}},
+      "filters": {filter: {"mean_score_deg", "mean_reference_deg", "geomean_ratio_to_vqf",
+                           "worst_ratio_to_vqf", "worst_trial", "n_trials"}},
       "groups": {group: {filter: {"total_deg", "heading_deg", "inclination_deg",
                                   "score_deg", "n_trials"}}},
       "speed_us_per_sample": {filter: float},
@@ -27,6 +29,12 @@ Result layout (``json``-ready; missing values are ``None``)::
 The otolith filters are run through ``otolith_runner(gyro, accel, mag_or_None,
 rate_hz) -> (N, 4)`` (w first, ``world_from_sensor``, ENU); ``otolith_9d``
 gets the magnetometer, ``otolith_6d`` gets ``None``.
+
+``ratio_to_vqf`` is a trial's score over VQF's score of the same dimension on the same
+trial (``vqf_9d`` for 9D filters, ``vqf_6d`` for 6D; ``None`` when VQF was not run);
+per filter, ``geomean_ratio_to_vqf`` and ``worst_ratio_to_vqf`` summarise it over the
+trials. Scores with default parameters are in-sample: the defaults were chosen on these
+trials. :mod:`otolith.broad_cv` adds the cross-validated figures (``--cv``).
 """
 
 from __future__ import annotations
@@ -42,6 +50,7 @@ from typing import Callable, Iterable, Optional, TextIO, Union
 import numpy as np
 
 from . import broad, peers
+from .broad_cv import summarise_ratios
 from .metrics import broad_errors
 from .recording import atomic_write
 
@@ -55,6 +64,8 @@ __all__ = [
     "write_json",
     "default_otolith_runner",
     "is_9d",
+    "reference_filter",
+    "add_cross_validation",
 ]
 
 OTOLITH_FILTERS = ("otolith_9d", "otolith_6d")
@@ -311,6 +322,7 @@ def run_broad_bench(
     speed = {f: (1e6 * seconds[f] / samples[f] if samples[f] else None) for f in runners}
     return {
         "trials": trial_results,
+        "filters": _add_ratios(trial_results, runners),
         "groups": groups,
         "speed_us_per_sample": speed,
         "missing_trials": list(missing),
@@ -327,6 +339,24 @@ def run_broad_bench(
             "platform": platform.platform(),
         },
     }
+
+
+def reference_filter(key: str) -> str:
+    """The VQF filter a filter's ratio is taken to: the one of the same dimension."""
+    return "vqf_9d" if is_9d(key) else "vqf_6d"
+
+
+def _add_ratios(trial_results: dict, filters) -> dict:
+    """Sets ``ratio_to_vqf`` on every trial's entries; returns the per-filter summaries."""
+    summaries = {}
+    for f in filters:
+        scores = {t: entry[f]["score_deg"] for t, entry in trial_results.items() if f in entry}
+        reference = {t: entry.get(reference_filter(f), {}).get("score_deg") for t, entry in trial_results.items()}
+        summary = summarise_ratios(scores, reference)
+        for t, ratio in summary.pop("ratio_to_vqf").items():
+            trial_results[t][f]["ratio_to_vqf"] = ratio
+        summaries[f] = summary
+    return summaries
 
 
 # --------------------------------------------------------------------------- reports
@@ -357,6 +387,22 @@ def format_tables(result: dict) -> str:
         lines.append("")
     lines.append("score: 9D filters by total error, 6D filters by inclination error (RMSE, degrees, mean over trials)")
     lines.append("")
+    summaries = result.get("filters", {})
+    if any(s["geomean_ratio_to_vqf"] is not None for s in summaries.values()):
+        width = max(len("filter"), *(len(f) for f in summaries))
+        header = f"{'filter':<{width}}  {'score°':>7}  {'VQF°':>6}  {'geomean ratio':>13}  {'worst ratio':>11}  worst trial"
+        lines.append("ratio to VQF of the same dimension, per trial (defaults, in-sample)")
+        lines.append(header)
+        lines.append("-" * len(header))
+        for f, s in summaries.items():
+            lines.append(f"{f:<{width}}  {_fmt(s['mean_score_deg']):>7}  {_fmt(s['mean_reference_deg']):>6}  "
+                         f"{_fmt(s['geomean_ratio_to_vqf'], 3):>13}  {_fmt(s['worst_ratio_to_vqf'], 3):>11}  "
+                         f"{s['worst_trial'] or '-'}")
+        lines.append("")
+    if result.get("cv"):
+        from .broad_cv import format_cv_table
+
+        lines.append(format_cv_table(result["cv"]))
     speed = result.get("speed_us_per_sample", {})
     if speed:
         width = max(len("filter"), *(len(f) for f in speed))
@@ -376,6 +422,20 @@ def format_tables(result: dict) -> str:
     if result.get("empty_groups"):
         lines.append("groups without any trial run: " + ", ".join(result["empty_groups"]))
     return "\n".join(lines).rstrip() + "\n"
+
+
+def add_cross_validation(result: dict, progress: Union[bool, TextIO] = True, workers: Optional[int] = None) -> dict:
+    """Adds ``result["cv"]`` (:func:`otolith.broad_cv.cross_validate`) for the otolith
+    filters and trials of ``result``, with VQF's scores from ``result`` for the ratios."""
+    from .broad_cv import cross_validate
+
+    filters = [f for f in OTOLITH_FILTERS if f in result["speed_us_per_sample"]]
+    trials = list(result["trials"])
+    reference = {peer: {t: e.get(peer, {}).get("score_deg") for t, e in result["trials"].items()}
+                 for peer in ("vqf_9d", "vqf_6d")}
+    result["cv"] = cross_validate(result["meta"]["data_dir"], trials, reference, filters=filters,
+                                  progress=progress, workers=workers)
+    return result
 
 
 def write_json(result: dict, path, overwrite: bool = False) -> Path:

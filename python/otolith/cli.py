@@ -130,13 +130,15 @@ def _command_bench_broad(args: argparse.Namespace) -> int:
         if data is None:
             print("otolith bench broad: give --data DIR (or set OTOLITH_BROAD)", file=sys.stderr)
             return 2
-    for output in (args.json, args.plot):
+    for output in (args.json, args.plot, args.ratio_plot):
         # Checked before a run of minutes, not after it.
         if output and Path(output).exists() and not args.force:
             raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)")
     filters = args.filters.split(",") if args.filters else list(bench_broad.known_filters())
     result = bench_broad.run_broad_bench(data, filters, trials=args.trials.split(",") if args.trials else None,
                                          progress=not args.quiet)
+    if args.cv:
+        bench_broad.add_cross_validation(result, progress=not args.quiet)
     print(bench_broad.format_tables(result))
     if args.json:
         bench_broad.write_json(result, args.json, overwrite=args.force)
@@ -144,6 +146,11 @@ def _command_bench_broad(args: argparse.Namespace) -> int:
     if args.plot:
         bench_broad.write_bar_plot(result, args.plot, overwrite=args.force)
         print(f"plot: {args.plot}")
+    if args.ratio_plot:
+        from .broad_cv import write_ratio_plot
+
+        write_ratio_plot(result, args.ratio_plot, overwrite=args.force)
+        print(f"ratio plot: {args.ratio_plot}")
     return 1 if result.get("failures") else 0
 
 
@@ -222,6 +229,10 @@ def build_parser() -> argparse.ArgumentParser:
     broad.add_argument("--trials", help="comma-separated trial names (default: all available)")
     broad.add_argument("--json", help="write the results as JSON")
     broad.add_argument("--plot", help="write a bar plot PNG")
+    broad.add_argument("--cv", action="store_true",
+                       help="also score every trial with defaults chosen without it (leave one trial out "
+                            "over a small parameter grid; see otolith.broad_cv)")
+    broad.add_argument("--ratio-plot", help="write the per-trial ratio-to-VQF plot PNG (with --cv: also cross-validated)")
     broad.add_argument("--quiet", action="store_true", help="no progress display")
     broad.add_argument("--force", action="store_true", help="replace existing output files")
     broad.set_defaults(run=_command_bench_broad)

@@ -1,0 +1,141 @@
+"""Leave-one-trial-out cross-validation: its arithmetic on small fake matrices, and a short
+run on three BROAD trials with two candidates."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from otolith import bench_broad, broad_cv, peers
+from otolith.broad_cv import candidates, cross_validate, leave_one_out, summarise_ratios
+
+EXACT = 1e-12
+
+
+def test_held_out_trial_is_scored_by_the_pick_of_the_others():
+    # 3 candidates x 4 trials. Candidate 1 is best on trials 0-2; candidate 2 wins trial 3 by a
+    # lot, so much that it would win the all-trial mean of logs only with trial 3 in.
+    s = np.array([
+        [1.0, 1.0, 1.0, 1.0],
+        [0.5, 0.5, 0.5, 2.0],
+        [0.9, 0.9, 0.9, 0.01],
+    ])
+    held_out, picked, criterion = leave_one_out([s], default_index=0)
+    logs = np.log(s)
+    assert criterion == pytest.approx(logs.mean(axis=1), abs=EXACT)
+    assert picked == int(np.argmin(logs.mean(axis=1))) == 2
+    # Without trial 3, candidate 1 wins; without any of trials 0-2, candidate 2 still wins.
+    assert held_out.tolist() == [2, 2, 2, 1]
+    for t in range(4):
+        others = np.delete(logs, t, axis=1).mean(axis=1)
+        assert held_out[t] == int(np.argmin(others))
+
+
+def test_filters_are_selected_jointly_and_ties_go_to_the_defaults():
+    nine = np.array([[2.0, 2.0], [1.0, 1.0]])
+    six = np.array([[1.0, 1.0], [4.0, 4.0]])  # candidate 1 halves 9D but quadruples 6D
+    held_out, picked, criterion = leave_one_out([nine, six], default_index=0)
+    assert picked == 0 and held_out.tolist() == [0, 0]
+    assert criterion[1] - criterion[0] == pytest.approx(0.5 * (math.log(0.5) + math.log(4.0)), abs=EXACT)
+    # An exact tie goes to the defaults whatever their index.
+    tie = np.array([[1.0, 2.0], [2.0, 1.0]])
+    assert leave_one_out([tie], default_index=1)[1] == 1
+    assert leave_one_out([tie], default_index=0)[1] == 0
+
+
+def test_a_failed_run_disqualifies_its_candidate_where_it_counts():
+    s = np.array([[1.0, 1.0, 1.0], [0.5, np.nan, 0.5]])
+    held_out, picked, criterion = leave_one_out([s], default_index=0)
+    assert math.isinf(criterion[1]) and picked == 0
+    assert held_out.tolist() == [0, 1, 0]  # only the fold that holds out the failure may pick it
+
+
+def test_ratio_summary():
+    scores = {"a": 2.0, "b": 0.5, "c": None}
+    reference = {"a": 1.0, "b": 1.0, "c": 1.0}
+    s = summarise_ratios(scores, reference)
+    assert s["ratio_to_vqf"] == {"a": 2.0, "b": 0.5, "c": None}
+    assert s["geomean_ratio_to_vqf"] == pytest.approx(1.0, abs=EXACT)
+    assert s["worst_ratio_to_vqf"] == 2.0 and s["worst_trial"] == "a" and s["n_trials"] == 2
+    assert s["mean_score_deg"] is None  # a trial without a score makes the mean undefined
+
+
+def test_candidate_grid_holds_the_defaults():
+    defaults = {"tilt": {"time_constant_s": 1.0}, "yaw": {"time_constant_s": 20.0}}
+    found, default_index = candidates({"tilt.time_constant_s": (0.5, 1.0), "yaw.time_constant_s": (20.0,)}, defaults)
+    assert found[default_index] == {"tilt.time_constant_s": 1.0, "yaw.time_constant_s": 20.0} and len(found) == 2
+    with pytest.raises(ValueError, match="does not hold the current default"):
+        candidates({"tilt.time_constant_s": (0.5, 2.0)}, defaults)
+    with pytest.raises(ValueError, match="not a parameter"):
+        candidates({"tilt.no_such_knob": (1.0,)}, defaults)
+    assert broad_cv.nested_params({"tilt.time_constant_s": 2.0, "max_dt_s": 0.2}) == {
+        "tilt": {"time_constant_s": 2.0}, "max_dt_s": 0.2}
+
+
+def test_the_project_grid_is_small_and_holds_the_real_defaults():
+    found, default_index = candidates()  # checked against otolith.default_params()
+    assert len(found) <= 30
+    assert len({json.dumps(c, sort_keys=True) for c in found}) == len(found)
+
+
+def test_three_broad_trials_two_candidates(broad_dir, monkeypatch, tmp_path):
+    if peers.status()["vqf_6d"] != "installed":
+        pytest.skip("peer vqf_6d not installed (pip install vqf)")
+    from otolith.broad import list_trials
+
+    available, _ = list_trials(broad_dir)
+    chosen = available[:3]
+    grid = {"tilt.time_constant_s": (1.0, 2.0)}
+    monkeypatch.setattr(broad_cv, "CANDIDATE_GRID", grid)
+    result = bench_broad.run_broad_bench(broad_dir, ["otolith_9d", "otolith_6d", "vqf_9d", "vqf_6d"],
+                                         trials=chosen, progress=False)
+    cv = cross_validate(broad_dir, chosen, {p: {t: result["trials"][t][p]["score_deg"] for t in chosen}
+                                            for p in ("vqf_9d", "vqf_6d")}, grid=grid, progress=False)
+    _, default_index = candidates(grid)
+    for f in ("otolith_9d", "otolith_6d"):
+        for t in chosen:
+            # The defaults' column of the matrix is the ordinary run.
+            assert cv["matrix"][f][t][default_index] == pytest.approx(result["trials"][t][f]["score_deg"], abs=1e-9)
+            entry = cv["trials"][t][f]
+            pick = cv["trials"][t]["candidate"]
+            assert entry["score_deg"] == cv["matrix"][f][t][pick]
+            vqf = result["trials"][t][bench_broad.reference_filter(f)]["score_deg"]
+            assert entry["ratio_to_vqf"] == pytest.approx(entry["score_deg"] / vqf, abs=EXACT)
+            assert result["trials"][t][f]["ratio_to_vqf"] == pytest.approx(
+                result["trials"][t][f]["score_deg"] / vqf, abs=EXACT)
+        summary = cv["filters"][f]["cross_validated"]
+        ratios = [cv["trials"][t][f]["ratio_to_vqf"] for t in chosen]
+        assert summary["worst_ratio_to_vqf"] == max(ratios)
+        assert summary["geomean_ratio_to_vqf"] == pytest.approx(math.exp(np.mean(np.log(ratios))), abs=EXACT)
+    assert result["filters"]["vqf_9d"]["geomean_ratio_to_vqf"] == 1.0
+    result["cv"] = cv
+    json.dumps(result, allow_nan=False)
+    assert "cross-validated" in bench_broad.format_tables(result)
+    png = broad_cv.write_ratio_plot(result, tmp_path / "ratios.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_cv_on_synthetic_trials(tmp_path):
+    from test_bench_broad import write_synthetic_broad
+
+    from otolith.cli import main
+
+    (tmp_path / "broad").mkdir()
+    data = write_synthetic_broad(tmp_path / "broad")
+    out = tmp_path / "bench.json"
+    png = tmp_path / "ratios.png"
+    status = main(["bench", "broad", "--data", str(data), "--filters", "otolith_9d,otolith_6d", "--cv", "--quiet",
+                   "--json", str(out), "--ratio-plot", str(png)])
+    assert status == 0
+    result = json.loads(out.read_text())
+    cv = result["cv"]
+    n_candidates = len(candidates()[0])
+    assert len(cv["candidates"]) == n_candidates and set(cv["filters"]) == {"otolith_9d", "otolith_6d"}
+    for trial, entry in cv["trials"].items():
+        assert 0 <= entry["candidate"] < n_candidates
+        assert len(cv["matrix"]["otolith_6d"][trial]) == n_candidates
+        assert entry["otolith_9d"]["ratio_to_vqf"] is None  # VQF not run: no ratio
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
