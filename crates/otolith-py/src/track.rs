@@ -1,7 +1,7 @@
 //! The batch function `track`: a whole recording through one tracker, in Rust, without the
 //! GIL and without copying the inputs.
 
-use crate::params::params_from_dict;
+use crate::params::{method_by_name, params_from_dict};
 use crate::to_python_error;
 use numpy::ndarray::{Array1, Array2, ArrayView1, ArrayView2};
 use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
@@ -196,35 +196,6 @@ pub(crate) fn batch_input<'a>(
     Ok(BatchInput { gyro, accel, mag, t_s, rate_hz, temperature_c })
 }
 
-/// A prediction method by its Python name.
-pub(crate) fn prediction_method(name: &str) -> PyResult<PredictionMethod> {
-    Ok(match name {
-        "none" => PredictionMethod::None,
-        "constant_rate" => PredictionMethod::ConstantRate,
-        "constant_acceleration" => PredictionMethod::ConstantAcceleration,
-        "adaptive" => PredictionMethod::Adaptive,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "unknown prediction method `{other}`: use none, constant_rate, constant_acceleration or adaptive"
-            )))
-        }
-    })
-}
-
-/// A position model by its Python name.
-pub(crate) fn position_method(name: &str) -> PyResult<PositionMethod> {
-    Ok(match name {
-        "neck" => PositionMethod::Neck,
-        "torso" => PositionMethod::Torso,
-        "integrate" => PositionMethod::Integrate,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "unknown position model `{other}`: use \"neck\", \"torso\" or \"integrate\""
-            )))
-        }
-    })
-}
-
 /// Tracks a whole recording. See `otolith.track` for the documentation.
 #[pyfunction]
 #[pyo3(signature = (gyro, accel, mag=None, *, rate_hz=None, t_s=None, temperature_c=None, params=None, predict_s=None, predict_methods=None, position=None))]
@@ -242,9 +213,9 @@ pub(crate) fn track<'py>(
     predict_methods: Option<Vec<String>>,
     position: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mut params = params_from_dict(py, params.as_ref())?;
+    let mut params = params_from_dict(params.as_ref())?;
     if let Some(name) = position {
-        params.position = Some(position_method(name)?);
+        params.position = Some(method_by_name::<PositionMethod>("position model", name)?);
     }
     let mut methods: Vec<(String, PredictionMethod)> = Vec::new();
     if let Some(horizon) = predict_s {
@@ -257,7 +228,7 @@ pub(crate) fn track<'py>(
         }
         let names = predict_methods.unwrap_or_else(|| vec!["default".to_owned()]);
         for name in names {
-            let method = if name == "default" { params.prediction.method } else { prediction_method(&name)? };
+            let method = if name == "default" { params.prediction.method } else { method_by_name::<PredictionMethod>("prediction method", &name)? };
             methods.push((name, method));
         }
     } else if predict_methods.is_some() {

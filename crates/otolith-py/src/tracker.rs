@@ -1,8 +1,8 @@
 //! The per-sample `Tracker` class.
 
-use crate::params::{params_from_dict, params_to_dict};
+use crate::params::{method_by_name, params_from_dict, params_to_dict};
 use crate::to_python_error;
-use crate::track::{counts_dict, diagnostics_dict, mag_reading, prediction_method};
+use crate::track::{counts_dict, diagnostics_dict, mag_reading};
 use otolith::{Sample, Tracker, Vector3};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -17,8 +17,8 @@ pub(crate) struct PyTracker {
 impl PyTracker {
     #[new]
     #[pyo3(signature = (params=None))]
-    fn new(py: Python<'_>, params: Option<Bound<'_, PyDict>>) -> PyResult<Self> {
-        let params = params_from_dict(py, params.as_ref())?;
+    fn new(params: Option<Bound<'_, PyDict>>) -> PyResult<Self> {
+        let params = params_from_dict(params.as_ref())?;
         Ok(Self { inner: Tracker::new(params).map_err(to_python_error)? })
     }
 
@@ -55,7 +55,7 @@ impl PyTracker {
     #[pyo3(signature = (horizon_s, method=None))]
     fn predict(&self, horizon_s: f64, method: Option<&str>) -> PyResult<([f64; 4], bool)> {
         let method = match method {
-            Some(name) => prediction_method(name)?,
+            Some(name) => method_by_name::<otolith::prediction::PredictionMethod>("prediction method", name)?,
             None => self.inner.params().prediction.method,
         };
         let prediction = self.inner.predict_with(method, horizon_s).map_err(to_python_error)?;

@@ -18,16 +18,20 @@
 //! * `--ideal` — ideal sensors (no noise, offsets, bias or quantisation);
 //! * `--every S` — also print each seed's error trace every `S` seconds;
 //! * `--set FIELD=VALUE` — override a `PositionParams` field (e.g.
-//!   `--set velocity_decay_time_constant_s=1.0`; `inf` disables a time constant).
+//!   `--set velocity_decay_time_constant_s=1.0`; `1e300` practically disables a time constant: the
+//!   values are JSON, which has no infinity).
 //!
 //! Prints, per seed and method, `|p_est − p_true|` (m) at 10 s and at the end of the
 //! session, its RMS and maximum over the session, then the mean and the worst case over the seeds.
 
 #[path = "../tests/position_support/mod.rs"]
 mod position_support;
+#[path = "support/set_param.rs"]
+mod set_param;
 
 use otolith::kinematics::{PositionMethod, PositionParams};
 use position_support::{run_all, session_with, OrientationSource};
+use set_param::set_param;
 
 fn parse_seeds(text: &str) -> Vec<u64> {
     let mut seeds = Vec::new();
@@ -41,25 +45,6 @@ fn parse_seeds(text: &str) -> Vec<u64> {
         }
     }
     seeds
-}
-
-fn set_field(params: &mut PositionParams, assignment: &str) {
-    let (name, value) = assignment.split_once('=').expect("--set FIELD=VALUE");
-    let value: f64 = value.parse().expect("a number");
-    let field = match name {
-        "neck_vertical_m" => &mut params.neck_vertical_m,
-        "neck_forward_m" => &mut params.neck_forward_m,
-        "torso_length_m" => &mut params.torso_length_m,
-        "max_torso_lean_rad" => &mut params.max_torso_lean_rad,
-        "velocity_decay_time_constant_s" => &mut params.velocity_decay_time_constant_s,
-        "torso_return_time_constant_s" => &mut params.torso_return_time_constant_s,
-        "accel_bias_time_constant_s" => &mut params.accel_bias_time_constant_s,
-        "accel_offset_time_constant_s" => &mut params.accel_offset_time_constant_s,
-        "radial_velocity_time_constant_s" => &mut params.radial_velocity_time_constant_s,
-        "gravity_mps2" => &mut params.gravity_mps2,
-        other => panic!("unknown PositionParams field `{other}`"),
-    };
-    *field = value;
 }
 
 fn main() {
@@ -81,7 +66,12 @@ fn main() {
                 let (deg, period) = text.split_once(',').expect("--lean DEG,PERIOD_S");
                 lean = Some((deg.parse().expect("degrees"), period.parse().expect("seconds")));
             }
-            "--set" => set_field(&mut model, &args.next().expect("--set FIELD=VALUE")),
+            "--set" => {
+                if let Err(error) = set_param(&mut model, &args.next().expect("--set FIELD=VALUE")) {
+                    eprintln!("{error}");
+                    std::process::exit(2);
+                }
+            }
             _ => positional.push(arg),
         }
     }

@@ -7,8 +7,8 @@
 //!
 //! `--dump=PATH` (after `--set`, for one file) writes the per-sample errors against the
 //! estimate of every method and horizon, counted samples only, as CSV.
-//! `--set=FIELD=VALUE` (repeatable, first) sets a field of `PredictionParams`, e.g.
-//! `--set=window_s=0.03`. `--gyro-only` next (before the files) turns the tracker's tilt and yaw corrections off,
+//! `--set=FIELD=VALUE` (repeatable, first) sets a field of `Params` by its dotted name, e.g.
+//! `--set=prediction.window_s=0.03`. `--gyro-only` next (before the files) turns the tracker's tilt and yaw corrections off,
 //! so that the estimate is pure dead reckoning and the table shows the prediction error
 //! alone.
 //!
@@ -30,7 +30,11 @@
 //! Average and worst error over the counted samples are printed per file, then over all
 //! files (average of the files' averages, worst of the worst).
 
+#[path = "support/set_param.rs"]
+mod set_param;
+
 use otolith::prediction::PredictionMethod;
+use set_param::set_param;
 use otolith::{Params, Sample, Tracker, UnitQuaternion, Vector3};
 use std::collections::HashMap;
 use std::process::ExitCode;
@@ -275,34 +279,6 @@ fn summarise(table: &Table) -> [[[(f64, f64); 4]; 4]; 3] {
     out
 }
 
-/// Sets one `PredictionParams` field by name (for `--set=FIELD=VALUE`).
-fn set_prediction_param(p: &mut otolith::prediction::PredictionParams, name: &str, value: &str) -> Result<(), String> {
-    let number = || value.parse::<f64>().map_err(|_| format!("{name}: not a number: {value}"));
-    match name {
-        "method" => p.method = PredictionMethod::from_name(value).ok_or(format!("unknown method {value}"))?,
-        "order" => p.order = value.parse().map_err(|_| format!("order: not an integer: {value}"))?,
-        "window_s" => p.window_s = number()?,
-        "slow_rate_rad_s" => p.slow_rate_rad_s = number()?,
-        "max_gap_s" => p.max_gap_s = number()?,
-        "adaptive_window_min_s" => p.adaptive_window_min_s = number()?,
-        "adaptive_window_max_s" => p.adaptive_window_max_s = number()?,
-        "score_horizon_s" => p.score_horizon_s = number()?,
-        "score_time_constant_s" => p.score_time_constant_s = number()?,
-        "damping_lag_s" => p.damping_lag_s = number()?,
-        "damping_time_constant_s" => p.damping_time_constant_s = number()?,
-        "damping_prior_s" => p.damping_prior_s = number()?,
-        "damping_accel_floor_rad_s2" => p.damping_accel_floor_rad_s2 = number()?,
-        "damping_min_s" => p.damping_min_s = number()?,
-        "damping_max_s" => p.damping_max_s = number()?,
-        "learn_time_constant_s" => p.learn_time_constant_s = number()?,
-        "learn_ridge" => p.learn_ridge = number()?,
-        "selection_power" => p.selection_power = number()?,
-        "score_interval_s" => p.score_interval_s = number()?,
-        _ => return Err(format!("unknown prediction parameter {name}")),
-    }
-    p.validate().map_err(|e| e.to_string())
-}
-
 fn main() -> ExitCode {
     let mut args: Vec<String> = std::env::args().skip(1).collect();
     let mut params = Params::default();
@@ -312,7 +288,7 @@ fn main() -> ExitCode {
             eprintln!("--set=FIELD=VALUE expected, got {setting}");
             return ExitCode::FAILURE;
         };
-        if let Err(e) = set_prediction_param(&mut params.prediction, name, value) {
+        if let Err(e) = set_param(&mut params, &format!("{name}={value}")).and_then(|()| params.validate().map_err(|e| e.to_string())) {
             eprintln!("{e}");
             return ExitCode::FAILURE;
         }

@@ -13,6 +13,7 @@
 //!   φ = ½ (ω₀ + ω₁) Δt + (1/12) (ω₀ Δt) × (ω₁ Δt). Exact to third order in Δt.
 
 use crate::math;
+use crate::serde_forms::{named_serde, Named};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// How the rotation vector of one step is formed from the rates at its two ends.
@@ -26,6 +27,40 @@ pub enum IntegrationMethod {
     #[default]
     ConingCorrected,
 }
+
+impl IntegrationMethod {
+    /// Every method.
+    pub const ALL: [IntegrationMethod; 3] =
+        [IntegrationMethod::Euler, IntegrationMethod::Trapezoidal, IntegrationMethod::ConingCorrected];
+
+    /// The name: `"euler"`, `"trapezoidal"` or `"coning"` (the one name table, used by serde
+    /// and every binding).
+    pub fn name(self) -> &'static str {
+        match self {
+            IntegrationMethod::Euler => "euler",
+            IntegrationMethod::Trapezoidal => "trapezoidal",
+            IntegrationMethod::ConingCorrected => "coning",
+        }
+    }
+
+    /// The method named `name` (see [`IntegrationMethod::name`]; `"coning_corrected"` is
+    /// also accepted).
+    pub fn from_name(name: &str) -> Option<Self> {
+        <Self as Named>::from_name(name)
+    }
+}
+
+impl Named for IntegrationMethod {
+    const ALL: &'static [Self] = &Self::ALL;
+    fn name(self) -> &'static str {
+        self.name()
+    }
+    fn alias(name: &str) -> Option<Self> {
+        (name == "coning_corrected").then_some(IntegrationMethod::ConingCorrected)
+    }
+}
+
+named_serde!(IntegrationMethod);
 
 /// The exact exponential of a rotation vector φ (rad): the unit quaternion
 /// `(cos(|φ|/2), sin(|φ|/2) φ/|φ|)` (eq. 1), with a Taylor series for small |φ| so that the

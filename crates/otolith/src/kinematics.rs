@@ -75,6 +75,7 @@
 use crate::error::require_positive;
 use crate::frames::UP;
 use crate::gyro_integration;
+use crate::serde_forms::{named_serde, Named};
 use crate::{math, Error, STANDARD_GRAVITY};
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -105,21 +106,27 @@ impl PositionMethod {
     /// The method named `name` (as returned by [`PositionMethod::name`]); an error naming
     /// the field `position` otherwise.
     pub fn from_name(name: &str) -> Result<Self, Error> {
-        match name {
-            "neck" => Ok(PositionMethod::Neck),
-            "torso" => Ok(PositionMethod::Torso),
-            "integrate" => Ok(PositionMethod::Integrate),
-            _ => Err(Error::InvalidParameter { field: "position", reason: "must be neck, torso or integrate" }),
-        }
+        <Self as Named>::from_name(name)
+            .ok_or(Error::InvalidParameter { field: "position", reason: "must be neck, torso or integrate" })
     }
 }
+
+impl Named for PositionMethod {
+    const ALL: &'static [Self] = &Self::ALL;
+    fn name(self) -> &'static str {
+        self.name()
+    }
+}
+
+named_serde!(PositionMethod);
 
 /// Geometry and limits of the position models. Lengths in m, angles in rad, times in s.
 ///
 /// The geometry defaults are those of an adult and match the simulator's defaults
 /// (`otolith_sim::MotionConfig`: torso 0.6 m, eyes 0.12 m above and 0.08 m ahead of the
 /// neck base). Only the Torso method uses the fields after `torso_length_m`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PositionParams {
     /// Height of the eyes' midpoint above the base of the neck in the upright head, m
     /// (the paper's `ℓn`). Finite and > 0. Default 0.12.

@@ -35,6 +35,7 @@ pub mod mag_calibration;
 pub mod math;
 pub mod prediction;
 pub mod sample;
+pub mod serde_forms;
 pub mod tilt;
 pub mod tracker;
 pub mod yaw;

@@ -22,7 +22,8 @@ use crate::{math, Error, STANDARD_GRAVITY};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// Parameters of tilt correction. Units in the names; defaults in the docs.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct TiltParams {
     /// Time constant τ of the correction, s. Default 1.0 (tuned on BROAD, all trials).
     pub time_constant_s: f64,

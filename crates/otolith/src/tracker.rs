@@ -33,7 +33,8 @@ use crate::{math, Error};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
 /// Every parameter of the tracker, in SI units. `Params::default()` is the tuned default.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Params {
     /// How the gyro is integrated. Default [`IntegrationMethod::ConingCorrected`].
     pub integration: IntegrationMethod,
@@ -68,9 +69,11 @@ pub struct Params {
     pub gyro_calibration: GyroCalibrationParams,
     /// The factory accelerometer offset, m/s², sensor frame, subtracted from every reading
     /// (an offset of 50 mg tilts the estimate by 2.9°). Default zero.
+    #[serde(with = "crate::serde_forms::vector3")]
     pub accel_offset_mps2: Vector3<f64>,
     /// The factory scale and cross-axis matrix `K` of `ω̃ = K ω + b` (eq. 4); identity when
     /// `None`. Default `None`.
+    #[serde(with = "crate::serde_forms::option_matrix3")]
     pub gyro_scale: Option<nalgebra::Matrix3<f64>>,
     /// In-use magnetometer calibration.
     pub mag_calibration: AutoMagCalibrationParams,
@@ -82,6 +85,7 @@ pub struct Params {
     pub position_model: PositionParams,
     /// A magnetometer calibration known in advance (e.g. loaded from a file); identity when
     /// `None`. Default `None`.
+    #[serde(with = "crate::serde_forms::option_mag_calibration")]
     pub initial_mag_calibration: Option<MagCalibration>,
     /// A Δt above this is a gap in the stream: nothing is integrated across it, s.
     /// Default 0.1.

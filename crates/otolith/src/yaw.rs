@@ -30,7 +30,8 @@ use nalgebra::{UnitQuaternion, Vector3};
 pub const MAX_REFERENCES: usize = 32;
 
 /// Parameters of yaw correction. Units in the names; defaults in the docs.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct YawParams {
     /// Time constant τ of the yaw correction, s. Default 20.0 (tuned on BROAD, all trials).
     pub time_constant_s: f64,

@@ -10,7 +10,8 @@ use crate::Error;
 const DEGREE: f64 = core::f64::consts::PI / 180.0;
 
 /// Parameters of the gyro calibration: rest detection, bias learning and the bias table.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct GyroCalibrationParams {
     /// How long the device must be continuously quiet before it can count as at rest and its
     /// bias is learned; also the memory of the trend fits, s. Default 1.0.

@@ -7,7 +7,8 @@ use crate::error::{require_non_negative, require_positive};
 use crate::Error;
 
 /// Parameters of [`AutoMagCalibrator`](super::AutoMagCalibrator). Field paths in errors are `mag_calibration.<name>`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct AutoMagCalibrationParams {
     /// Points kept for fitting, at most [`MAX_CAPACITY`]. Default 64.
     pub capacity: usize,

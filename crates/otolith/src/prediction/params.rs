@@ -4,6 +4,7 @@
 use super::adaptive::ADAPTIVE_WINDOWS;
 use super::fit::MAX_ORDER;
 use crate::error::{require_non_negative, require_positive};
+use crate::serde_forms::{named_serde, Named};
 use crate::{math, Error};
 
 /// How the future orientation is predicted (sec. VII).
@@ -31,7 +32,7 @@ impl PredictionMethod {
     ];
 
     /// The snake-case name (`"none"`, `"constant_rate"`, `"constant_acceleration"`,
-    /// `"adaptive"`), as used by the bindings.
+    /// `"adaptive"`): the one name table, used by serde and every binding.
     pub fn name(self) -> &'static str {
         match self {
             PredictionMethod::None => "none",
@@ -43,12 +44,22 @@ impl PredictionMethod {
 
     /// The method named `name` (see [`PredictionMethod::name`]).
     pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|m| m.name() == name)
+        <Self as Named>::from_name(name)
     }
 }
 
+impl Named for PredictionMethod {
+    const ALL: &'static [Self] = &Self::ALL;
+    fn name(self) -> &'static str {
+        self.name()
+    }
+}
+
+named_serde!(PredictionMethod);
+
 /// Parameters of the predictor. Times in s, rates in rad/s, accelerations in rad/s².
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PredictionParams {
     /// Method used by [`Predictor::predict`](super::Predictor::predict). Default [`PredictionMethod::Adaptive`].
     pub method: PredictionMethod,
