@@ -40,8 +40,8 @@ pub(super) fn start(path: PathBuf, baud: u32, options: SourceOptions, feed: Feed
                         let at = Instant::now();
                         let mut alive = true;
                         reader.push_bytes(&buffer[..n], |sample| alive &= feed.send(sample, at));
-                        if reader.malformed > malformed {
-                            malformed = reader.malformed;
+                        while malformed < reader.malformed {
+                            malformed += 1;
                             feed.malformed(reader.last_error.as_deref().unwrap_or("bad line"));
                         }
                         if !alive {

@@ -46,8 +46,8 @@ pub(super) fn start_text(address: SocketAddr, options: SourceOptions, feed: Feed
     run(address, "otolith-udp", feed, move |feed, bytes, at| {
         let mut alive = true;
         reader.push_datagram(bytes, |sample| alive &= feed.send(sample, at));
-        if reader.malformed > malformed {
-            malformed = reader.malformed;
+        while malformed < reader.malformed {
+            malformed += 1;
             feed.malformed(reader.last_error.as_deref().unwrap_or("bad line"));
         }
         alive
