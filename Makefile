@@ -27,7 +27,20 @@ test: test-rust test-python
 test-rust:
 	cargo test --workspace --exclude otolith-py
 
-test-python: build
+# The live page's browser test: Debian's chromium and playwright-core from npm (which drives
+# it; no browser download). Installed only when missing; CI runs as root.
+CHROMIUM        := /usr/bin/chromium
+PLAYWRIGHT_CORE := $(VENV)/node/node_modules/playwright-core
+
+$(CHROMIUM):
+	apt-get update -qq
+	DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium
+
+$(PLAYWRIGHT_CORE): | $(STAMP)
+	command -v npm >/dev/null || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nodejs npm)
+	npm install --silent --no-audit --no-fund --prefix $(VENV)/node playwright-core@1.66.0
+
+test-python: build $(CHROMIUM) $(PLAYWRIGHT_CORE)
 	$(BIN)/python -m pytest -q python/tests
 
 bench:

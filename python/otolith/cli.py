@@ -1,4 +1,4 @@
-"""The ``otolith`` command line: demo, track, simulate, bench.
+"""The ``otolith`` command line: demo, track, simulate, live, devices, bench.
 
 Every command reads only what it is given and never replaces an existing output file
 unless ``--force`` is given. Errors in the input are reported with the file, line or field
@@ -236,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     predict.add_argument("--plot", help="write the paper's Fig. 9 (3 s window) for the first dataset")
     predict.add_argument("--force", action="store_true", help="replace existing output files")
     predict.set_defaults(run=_command_bench_predict)
+    from .live import add_commands
+
+    add_commands(commands, benches, _parse_param)
     return parser
 
 

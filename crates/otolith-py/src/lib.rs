@@ -4,6 +4,7 @@
 //! `[w, x, y, z]` `world_from_sensor`. Errors of the core map to Python exceptions:
 //! `InvalidParameterError` (a `ValueError` naming the field), `FitError`.
 
+mod live;
 mod params;
 mod simulate;
 mod track;
@@ -47,6 +48,9 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(params::default_params, m)?)?;
     m.add_function(wrap_pyfunction!(track::track, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(live::live, m)?)?;
+    m.add_function(wrap_pyfunction!(live::bench_live, m)?)?;
+    m.add_function(wrap_pyfunction!(live::devices, m)?)?;
     m.add_class::<tracker::PyTracker>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
