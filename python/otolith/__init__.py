@@ -86,8 +86,15 @@ def track(
     return _otolith.track(
         gyro, accel, mag, rate_hz=rate_hz, t_s=t_s, temperature_c=temperature_c,
         params=None if params is None else dict(params), predict_s=predict_s,
-        predict_methods=None if predict_methods is None else list(predict_methods), position=position,
+        predict_methods=_names(predict_methods), position=position,
     )
+
+
+def _names(methods: Optional[Sequence[str]]) -> Optional[list]:
+    """One name or a sequence of names (a string is one name, not its letters)."""
+    if methods is None:
+        return None
+    return [methods] if isinstance(methods, str) else list(methods)
 
 
 def simulate(**config: Any) -> dict:

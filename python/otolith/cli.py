@@ -8,6 +8,11 @@ and exit status 2.
 from __future__ import annotations
 
 import argparse
+import errno
+import json
+import os
+import re
+import signal
 import sys
 from pathlib import Path
 from typing import Optional, Sequence
@@ -15,33 +20,64 @@ from typing import Optional, Sequence
 import numpy as np
 
 
-def _parse_param(text: str) -> tuple[list[str], object]:
-    """``tilt.time_constant_s=1.5`` → (["tilt", "time_constant_s"], 1.5)."""
+def _parse_param(text: str) -> tuple[list[str], str]:
+    """``tilt.time_constant_s=1.5`` → (["tilt", "time_constant_s"], "1.5"); the value is typed by :func:`_params`."""
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"--param wants NAME=VALUE, got {text!r}")
     name, value = text.split("=", 1)
-    lowered = value.strip().lower()
-    parsed: object
-    if lowered in ("true", "false"):
-        parsed = lowered == "true"
-    else:
+    return name.strip().split("."), value.strip()
+
+
+# A number as the recording format writes one: plain decimal or scientific.
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+
+
+def _typed(name: str, text: str, default: object) -> object:
+    """``text`` as a value of the type of the parameter's default; one clear error otherwise."""
+    def wrong(wanted: str) -> ValueError:
+        return ValueError(f"--param {name}: wants {wanted}, got {text!r}")
+
+    if isinstance(default, bool):
+        if text.lower() not in ("true", "false"):
+            raise wrong("true or false")
+        return text.lower() == "true"
+    if isinstance(default, int):
+        if not text.isascii() or not text.isdigit():
+            raise wrong("a whole number >= 0")
+        return int(text)
+    if isinstance(default, float):
+        if not _NUMBER.fullmatch(text):
+            raise wrong("a number")
+        return float(text)
+    if isinstance(default, str):
+        return text
+    if text.lower() == "none":
+        return None
+    if isinstance(default, (list, tuple)) or text.startswith("["):
         try:
-            parsed = int(value)
-        except ValueError:
-            try:
-                parsed = float(value)
-            except ValueError:
-                parsed = value
-    return name.strip().split("."), parsed
+            return json.loads(text)
+        except json.JSONDecodeError:
+            raise wrong("a JSON list such as [0.1, 0, 0]") from None
+    return text  # a name (e.g. position=neck); the binding checks it
 
 
-def _params(pairs: Sequence[tuple[list[str], object]]) -> dict:
+def _params(pairs: Sequence[tuple[list[str], str]]) -> dict:
+    """Nested params from ``--param`` pairs, each value typed as its default (``default_params()``)."""
+    from . import default_params
+
     params: dict = {}
-    for path, value in pairs:
-        node = params
+    for path, text in pairs:
+        name = ".".join(path)
+        node, default = params, default_params()
+        for key in path:
+            if not isinstance(default, dict) or key not in default:
+                raise ValueError(f"--param {name}: unknown parameter (see otolith.default_params())")
+            default = default[key]
+        if isinstance(default, dict):
+            raise ValueError(f"--param {name}: is a group of parameters; name one of {', '.join(default)}")
         for key in path[:-1]:
             node = node.setdefault(key, {})
-        node[path[-1]] = value
+        node[path[-1]] = _typed(name, text, default)
     return params
 
 
@@ -53,36 +89,62 @@ def _command_demo(args: argparse.Namespace) -> int:
 
 
 def _command_track(args: argparse.Namespace) -> int:
-    from . import track
-    from .recording import read_recording, write_orientations
-
     if args.input == "-":
         return _track_live(args)
-    source = Path(args.input)
+    params = _params(args.param)
     if args.format == "broad":
-        from .broad import load_trial
-
-        trial = load_trial(source)
-        t_s = np.arange(trial.n_samples) / trial.rate_hz
-        gyro, accel, mag, temperature_c = trial.gyro, trial.accel, trial.mag, None
+        counts = _track_broad(args, params)
     else:
-        recording = read_recording(source)
-        t_s, gyro, accel, mag, temperature_c = (recording.t_s, recording.gyro, recording.accel, recording.mag,
-                                                recording.temperature_c)
-    if args.no_mag:
-        mag = None
-    result = track(gyro, accel, mag, t_s=t_s, temperature_c=temperature_c, params=_params(args.param))
-    diagnostics = {name: result[name] for name in
-                   ("sample_skipped", "gyro_rejected", "accel_rejected", "mag_rejected", "at_rest",
-                    "tilt_error_rad", "yaw_error_rad", "mag_reference_count")}
-    write_orientations(args.output, t_s, result["quaternions"], diagnostics, overwrite=args.force,
-                       protected=[source])
-    counts = result["counts"]
+        from .recording import track_file
+
+        counts = track_file(args.input, args.output, params=params, overwrite=args.force, predict_s=args.predict,
+                            no_mag=args.no_mag, progress=_progress_bar())
+    summary = sys.stderr if args.output == "-" else sys.stdout
     print(f"{counts['samples']} samples → {args.output} "
           f"(skipped {counts['skipped_samples']}, gaps {counts['gaps']}, rejected gyro {counts['gyro_rejected']}, "
           f"accel {counts['accel_rejected']}, mag {counts['mag_rejected']}; "
-          f"mag calibrations {counts['mag_calibrations']})")
+          f"mag calibrations {counts['mag_calibrations']})", file=summary)
     return 0
+
+
+def _track_broad(args: argparse.Namespace, params: dict) -> dict:
+    """A BROAD trial (small: read whole) with the columns of ``track_file``."""
+    from . import _otolith, track
+    from .broad import load_trial
+    from .recording import check_output, write_orientations
+
+    if args.output == "-":
+        raise ValueError("-o -: stdout output is for CSV input; give a file name for a BROAD trial")
+    check_output(args.output, args.force, [args.input])  # before the run, not after it
+    trial = load_trial(args.input, groups=(), description="")  # trials.json is not needed here
+    t_s = np.arange(trial.n_samples) / trial.rate_hz
+    result = track(trial.gyro, trial.accel, None if args.no_mag else trial.mag, t_s=t_s, params=params,
+                   predict_s=args.predict)
+    columns: dict = {}
+    if args.predict is not None:
+        columns.update(zip(("pw", "px", "py", "pz"), result["predicted"]["default"].T))
+    if "position" in result:
+        columns["position"] = result["position"]
+    for name in _otolith.ORIENTATION_DIAGNOSTICS:  # the columns of the CSV path, named once
+        columns[name] = result[name]
+    write_orientations(args.output, t_s, result["quaternions"], columns, overwrite=args.force,
+                       protected=[args.input])
+    return result["counts"]
+
+
+def _progress_bar():
+    """A progress callback drawing a bar on stderr when it is a terminal, else None."""
+    if not sys.stderr.isatty():
+        return None
+
+    def draw(done: int, total: int) -> None:
+        fraction = done / total if total else 1.0
+        bar = "#" * int(30 * fraction)
+        end = "\n" if done >= total else ""
+        print(f"\rtracking [{bar:<30}] {100 * fraction:5.1f}% of {total / 1e6:.1f} MB", end=end, file=sys.stderr,
+              flush=True)
+
+    return draw
 
 
 def _track_live(args: argparse.Namespace) -> int:
@@ -196,9 +258,9 @@ def build_parser() -> argparse.ArgumentParser:
     track = commands.add_parser("track", help="track a recording: orientations (and diagnostics) as CSV")
     track.add_argument("input", help="recording: otolith CSV (docs/recording-format.md), a BROAD .mat/.hdf5, "
                                       "or - for a live CSV stream on stdin")
-    track.add_argument("-o", "--output", required=True, help="output CSV (- for stdout with a live stream)")
+    track.add_argument("-o", "--output", required=True, help="output CSV (- for stdout)")
     track.add_argument("--predict", type=float, metavar="S",
-                       help="with a live stream: also write where the head will be S seconds later")
+                       help="also write where the head will be S seconds later (columns pw, px, py, pz)")
     track.add_argument("--format", choices=["csv", "broad"], default="csv")
     track.add_argument("--no-mag", action="store_true", help="ignore the magnetometer (6D)")
     track.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",
@@ -239,20 +301,51 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(Exception):
+    """SIGTERM, raised where the program is so that temporary files are removed on the way out."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        return args.run(args)
+        status = args.run(args)
+        sys.stdout.flush()  # here, where a full disk can still be reported
+        return status
     except BrokenPipeError:
-        # The reader went away (`otolith demo | head`): not an error of ours. Point stdout at
-        # devnull so that the flush at exit does not fail again.
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        # The reader went away (`otolith demo | head`): not an error of ours.
+        _drop_stdout()
         return 0
+    except KeyboardInterrupt:
+        print(f"otolith {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except _Terminated:
+        print(f"otolith {args.command}: terminated", file=sys.stderr)
+        return 143
     except (ValueError, FileExistsError, FileNotFoundError, IsADirectoryError) as error:
         print(f"otolith {args.command}: {error}", file=sys.stderr)
         return 2
+    except OSError as error:  # a full disk, a permission, a device gone
+        if error.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO):
+            _drop_stdout()
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"otolith {args.command}: {where}{error.strerror or error}", file=sys.stderr)
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _drop_stdout() -> None:
+    """Points stdout at devnull, so that the flush at exit does not fail again."""
+    try:
+        sys.stdout.flush()
+    except OSError:
+        pass
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 if __name__ == "__main__":

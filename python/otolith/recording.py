@@ -25,10 +25,13 @@ Rules:
   appears once, and an unknown name is an error (a misspelt ``mag_X`` would
   otherwise silently drop the magnetometer).
 * Every data row has exactly as many cells as the header.
-* ``t_s``, gyro and accel cells hold finite decimal numbers.
+* A cell is a plain decimal or scientific number, ``nan``, or empty; ``t_s``,
+  gyro and accel cells hold finite numbers.
 * On a sample without a magnetometer reading the three mag cells are empty
   (all three: a row with one empty mag cell is an error). An empty
   ``temperature_c`` cell means "no reading" too.
+* Every line ends with a newline, the last one included (a cut-off last line
+  is refused).
 * Blank lines and lines starting with ``#`` are ignored (use them for notes).
 * Time should increase from row to row. A file where it does not is still
   read as it is: the tracker counts and skips samples whose time does not
@@ -51,16 +54,17 @@ that is renamed into place, so an interrupted run leaves no half-written file.
 
 from __future__ import annotations
 
-import io
 import os
-import re
+import stat
 import tempfile
-import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Callable, Iterable, Mapping
 
 import numpy as np
+
+from . import _otolith
 
 __all__ = [
     "RecordingError",
@@ -69,17 +73,19 @@ __all__ = [
     "write_recording",
     "write_orientations",
     "atomic_write",
-    "track_diagnostics",
+    "check_output",
+    "layout",
     "track_file",
     "REQUIRED_COLUMNS",
     "MAG_COLUMNS",
     "TEMPERATURE_COLUMN",
 ]
 
-REQUIRED_COLUMNS = ("t_s", "gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
-MAG_COLUMNS = ("mag_x", "mag_y", "mag_z")
-TEMPERATURE_COLUMN = "temperature_c"
-KNOWN_COLUMNS = (*REQUIRED_COLUMNS, *MAG_COLUMNS, TEMPERATURE_COLUMN)
+# The format's columns, named once (in the core, ``otolith::recording::Column``).
+KNOWN_COLUMNS = tuple(_otolith.recording_columns())
+REQUIRED_COLUMNS = KNOWN_COLUMNS[:7]
+MAG_COLUMNS = KNOWN_COLUMNS[7:10]
+TEMPERATURE_COLUMN = KNOWN_COLUMNS[10]
 QUATERNION_COLUMNS = ("t_s", "qw", "qx", "qy", "qz")
 
 _CHUNK_ROWS = 65536
@@ -138,265 +144,87 @@ class Recording:
 # --------------------------------------------------------------------------- reading
 
 
-def _parse_header(path: Path, cells: list[str], line: int) -> dict[str, int]:
-    names = [c.strip() for c in cells]
-    positions: dict[str, int] = {}
-    for i, name in enumerate(names):
-        if name == "":
-            raise RecordingError(path, f"header cell {i + 1} is empty", line)
-        if name in positions:
-            raise RecordingError(path, "appears twice in the header", line, name)
-        if name not in KNOWN_COLUMNS:
-            raise RecordingError(
-                path, f"unknown column name (known: {', '.join(KNOWN_COLUMNS)})", line, name
-            )
-        positions[name] = i
-    missing = [c for c in REQUIRED_COLUMNS if c not in positions]
-    if missing:
-        raise RecordingError(path, f"header lacks required column(s) {', '.join(missing)}", line)
-    mag_present = [c for c in MAG_COLUMNS if c in positions]
-    if mag_present and len(mag_present) != 3:
-        absent = [c for c in MAG_COLUMNS if c not in positions]
-        raise RecordingError(path, f"header has {', '.join(mag_present)} but not {', '.join(absent)}", line)
-    return positions
-
-
-def _convert_column(path: Path, texts: np.ndarray, line_numbers: np.ndarray, name: str) -> np.ndarray:
-    """Strings → floats; empty cells → NaN. Reports the first non-numeric cell."""
-    stripped = np.char.strip(texts)
-    empty = stripped == ""
-    filled = np.where(empty, "nan", stripped)
+@contextmanager
+def _format_errors(path):
+    """The binding's ``RecordingFormatError(message, line, column)`` as a :class:`RecordingError` of ``path``."""
     try:
-        return filled.astype(float)
-    except ValueError:
-        pass
-    for text, line in zip(stripped, line_numbers):  # slow path, only to locate the bad cell
-        if text == "":
-            continue
-        try:
-            float(text)
-        except ValueError:
-            raise RecordingError(path, f"'{text}' is not a number", int(line), name) from None
-    raise RecordingError(path, "holds a cell that is not a number", None, name)  # pragma: no cover
-
-
-def _split_header(path: Path, text: str):
-    """Find the header line: returns (positions, n_cells, header line number, body text after it)."""
-    position = 0
-    number = 0
-    while position < len(text):
-        end = text.find("\n", position)
-        if end < 0:
-            end = len(text)
-        number += 1
-        line = text[position:end]
-        stripped = line.strip()
-        if stripped and not stripped.startswith("#"):
-            cells = line.split(",")
-            return _parse_header(path, cells, number), len(cells), number, text[end + 1 :]
-        position = end + 1
-    raise RecordingError(path, "no header row (only blank or comment lines)")
-
-
-_COMMENT_LINE = re.compile(r"^[ \t]*#.*$", re.MULTILINE)
-
-
-def _parse_fast(body: str, n_cells: int):
-    """C-speed parse of a well-formed body; ``None`` when anything looks off (the checked parser explains)."""
-    if "#" in body:
-        body = _COMMENT_LINE.sub("", body)
-    if ",," in body or ",\n" in body or "\n," in body or body.startswith(",") or body.endswith(","):
-        # empty cell → "nan"; two passes cover runs of empty cells (",,," → ",nan,nan,")
-        body = body.replace(",,", ",nan,").replace(",,", ",nan,")
-        body = body.replace(",\n", ",nan\n").replace("\n,", "\nnan,")
-        if body.startswith(","):
-            body = "nan" + body
-        if body.endswith(","):
-            body += "nan"
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # "input contained no data" and the like
-            data = np.loadtxt(io.StringIO(body), delimiter=",", dtype=float, comments=None, ndmin=2)
-    except ValueError:
-        return None
-    if data.shape[0] == 0 or data.shape[1] != n_cells:
-        return None
-    return data
-
-
-def _parse_checked(path: Path, text: str, positions: dict, n_cells: int, header_line: int):
-    """Line-by-line parse that names the line and column of the first problem."""
-    lines = text.split("\n")
-    ends_with_newline = text.endswith("\n")
-    if ends_with_newline:
-        lines.pop()  # the empty string after the final newline
-    last_index = len(lines) - 1
-    row_cells: list[list[str]] = []
-    row_lines: list[int] = []
-    for index in range(header_line, len(lines)):
-        line_text = lines[index]
-        stripped = line_text.strip()
-        if stripped == "" or stripped.startswith("#"):
-            continue
-        cells = line_text.split(",")
-        number = index + 1
-        if len(cells) != n_cells:
-            if index == last_index and not ends_with_newline and len(cells) < n_cells:
-                raise RecordingError(
-                    path,
-                    f"truncated last line: the file ends after {len(cells)} of {n_cells} cells "
-                    "(was the recording cut off?)",
-                    number,
-                )
-            raise RecordingError(path, f"has {len(cells)} cells, the header has {n_cells}", number)
-        row_cells.append(cells)
-        row_lines.append(number)
-    if not row_cells:
-        raise RecordingError(path, "has a header but no samples", header_line)
-
-    n = len(row_cells)
-    line_numbers = np.asarray(row_lines)
-    data = np.empty((n, n_cells))
-    for start in range(0, n, _CHUNK_ROWS):
-        block = np.array(row_cells[start : start + _CHUNK_ROWS], dtype=str)
-        block_lines = line_numbers[start : start + _CHUNK_ROWS]
-        for name, j in positions.items():
-            data[start : start + block.shape[0], j] = _convert_column(path, block[:, j], block_lines, name)
-    return data, line_numbers
-
-
-def _validate(path: Path, positions: dict, data: np.ndarray, line_numbers) -> None:
-    """Raise for the first invalid cell; with ``line_numbers=None`` raise a bare ``_Invalid`` instead."""
-
-    def fail(row: int, column: str, message: str):
-        if line_numbers is None:
-            raise _Invalid()
-        raise RecordingError(path, message, int(line_numbers[row]), column)
-
-    for name in REQUIRED_COLUMNS:
-        values = data[:, positions[name]]
-        bad = ~np.isfinite(values)
-        if bad.any():
-            i = int(np.argmax(bad))
-            what = "is empty" if np.isnan(values[i]) else f"holds {values[i]!r}"
-            fail(i, name, f"{what}; this column needs a finite number on every row")
-    if MAG_COLUMNS[0] in positions:
-        mag = data[:, [positions[c] for c in MAG_COLUMNS]]
-        finite = np.isfinite(mag)
-        nan = np.isnan(mag)
-        partial = ~(finite.all(axis=1) | nan.all(axis=1))
-        if partial.any():
-            i = int(np.argmax(partial))
-            j = int(np.argmax(~finite[i])) if finite[i].any() else int(np.argmax(~nan[i]))
-            fail(i, MAG_COLUMNS[j], "mag_x, mag_y, mag_z must be all empty (no reading) or all finite numbers")
-    if TEMPERATURE_COLUMN in positions:
-        bad = np.isinf(data[:, positions[TEMPERATURE_COLUMN]])
-        if bad.any():
-            fail(int(np.argmax(bad)), TEMPERATURE_COLUMN, "holds an infinite value")
-
-
-class _Invalid(Exception):
-    pass
+        yield
+    except _otolith.RecordingFormatError as error:
+        message, line, column = error.args
+        raise RecordingError(path, message, line, column) from None
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: recording not found") from None
 
 
 def read_recording(path) -> Recording:
-    """Read a recording CSV (format in this module's docstring).
+    """Read a recording CSV (format in this module's docstring), in Rust.
 
     Raises :class:`RecordingError` (a ``ValueError``) naming the file, line and
     column of the first problem, and ``FileNotFoundError`` when there is no file.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: recording not found") from None
-    except IsADirectoryError:
-        raise RecordingError(path, "is a folder, expected a CSV file") from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        line = raw[: exc.start].count(b"\n") + 1
-        raise RecordingError(path, f"not UTF-8 text (byte {exc.start})", line) from None
-    del raw
-    if text.strip() == "":
-        raise RecordingError(path, "empty file (expected a header row and samples)")
-    if "\r" in text:
-        text = text.replace("\r\n", "\n")
+    with _format_errors(path):
+        arrays = _otolith.read_recording(os.fspath(path))
+    return Recording(**arrays, path=path)
 
-    positions, n_cells, header_line, body = _split_header(path, text)
-    data = _parse_fast(body, n_cells)
-    del body
-    if data is not None:
-        try:
-            _validate(path, positions, data, None)
-        except _Invalid:
-            data = None
-    if data is None:  # something is wrong or unusual: the checked parser finds and names it
-        data, line_numbers = _parse_checked(path, text, positions, n_cells, header_line)
-        _validate(path, positions, data, line_numbers)
 
-    def columns(names):
-        return np.ascontiguousarray(data[:, [positions[c] for c in names]])
-
-    return Recording(
-        t_s=np.ascontiguousarray(data[:, positions["t_s"]]),
-        gyro=columns(REQUIRED_COLUMNS[1:4]),
-        accel=columns(REQUIRED_COLUMNS[4:7]),
-        mag=columns(MAG_COLUMNS) if MAG_COLUMNS[0] in positions else None,
-        temperature_c=(np.ascontiguousarray(data[:, positions[TEMPERATURE_COLUMN]])
-                       if TEMPERATURE_COLUMN in positions else None),
-        path=path,
-    )
+def layout(header: str):
+    """The columns of a recording from its header line, for ``.parse_line(line)`` on each data line
+    (the live stream's reader; the same parser as :func:`read_recording`)."""
+    return _otolith.RecordingLayout(header)
 
 
 # --------------------------------------------------------------------------- writing
 
 
-def atomic_write(path, write: Callable[[IO], None], overwrite: bool = False, protected: Iterable = (),
-                 binary: bool = False) -> Path:
-    """Create ``path`` through a temporary file in the same folder, renamed into place.
+_KINDS = ((stat.S_ISLNK, "symbolic link"), (stat.S_ISFIFO, "FIFO (named pipe)"), (stat.S_ISCHR, "device"),
+          (stat.S_ISBLK, "device"), (stat.S_ISSOCK, "socket"))
 
-    ``write(handle)`` fills the temporary file (text, UTF-8, ``\\n`` line ends,
-    or bytes when ``binary``). An existing ``path`` is never replaced unless
-    ``overwrite`` is true (``FileExistsError`` suggesting ``--force``), and a
-    path that is the same file as one in ``protected`` (e.g. the input) is
-    refused even then. On any error the temporary file is removed and
-    ``path`` is left as it was.
-    """
+
+def check_output(path, overwrite: bool = False, protected: Iterable = ()) -> Path:
+    """Raise unless ``path`` may be created, or (with ``overwrite``) replaced: only a regular file
+    is ever replaced — never a folder, device, FIFO, socket or symbolic link, nor a file in ``protected``."""
     path = Path(path)
-    if path.is_dir():
-        raise IsADirectoryError(f"{path}: is a folder, expected a file name")
-    for other in protected:
-        other = Path(other)
-        if other.exists() and path.exists() and os.path.samefile(path, other):
-            raise FileExistsError(f"{path}: is the input file; refusing to write over it (choose another output)")
-    exists_message = f"{path}: file exists; not replacing it (use --force to overwrite)"
-    if path.exists() and not overwrite:
-        raise FileExistsError(exists_message)
-    parent = path.parent
-    if not parent.is_dir():
-        raise FileNotFoundError(f"{path}: folder {parent} does not exist")
-
-    descriptor, temp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
     try:
-        if binary:
-            handle = os.fdopen(descriptor, "wb")
-        else:
-            handle = os.fdopen(descriptor, "w", encoding="utf-8", newline="\n")
-        with handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        mode = None
+    if mode is not None:
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError(f"{path}: is a folder, expected a file name")
+        for test, kind in _KINDS:
+            if test(mode):
+                raise FileExistsError(f"{path}: is a {kind}, not a regular file; refusing to replace it")
+        for other in protected:
+            if Path(other).exists() and os.path.samefile(path, other):
+                raise FileExistsError(f"{path}: is the input file; refusing to write over it (choose another output)")
+        if not overwrite:
+            raise FileExistsError(f"{path}: file exists; not replacing it (use --force to overwrite)")
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
+    return path
+
+
+@contextmanager
+def _temporary_beside(path, overwrite: bool, protected: Iterable):
+    """Yields ``(descriptor, name)`` of a new temporary file in ``path``'s folder; on success it is
+    renamed to ``path`` (see :func:`atomic_write`), on any error or signal it is removed."""
+    path = check_output(path, overwrite, protected)
+    descriptor, temp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        yield descriptor, temp_name
         os.chmod(temp_name, 0o666 & ~_umask())
+        check_output(path, overwrite, protected)  # again: the run may have been long
         if overwrite:
             os.replace(temp_name, path)
         else:
+            exists_message = f"{path}: file exists; not replacing it (use --force to overwrite)"
             try:  # a hard link fails if the file appeared meanwhile: never replace it
                 os.link(temp_name, path)
             except FileExistsError:
                 raise FileExistsError(exists_message) from None
             except OSError:  # file system without hard links
-                if path.exists():
+                if os.path.lexists(path):
                     raise FileExistsError(exists_message) from None
                 os.replace(temp_name, path)
             else:
@@ -407,7 +235,30 @@ def atomic_write(path, write: Callable[[IO], None], overwrite: bool = False, pro
         except FileNotFoundError:
             pass
         raise
-    return path
+
+
+def atomic_write(path, write: Callable[[IO], None], overwrite: bool = False, protected: Iterable = (),
+                 binary: bool = False) -> Path:
+    """Create ``path`` through a temporary file in the same folder, renamed into place.
+
+    ``write(handle)`` fills the temporary file (text, UTF-8, ``\\n`` line ends,
+    or bytes when ``binary``). An existing ``path`` is never replaced unless
+    ``overwrite`` is true (``FileExistsError`` suggesting ``--force``), and then
+    only if it is a regular file (see :func:`check_output`); a path that is the
+    same file as one in ``protected`` (e.g. the input) is refused even then. On
+    any error, or SIGTERM in the CLI, the temporary file is removed and ``path``
+    is left as it was.
+    """
+    with _temporary_beside(path, overwrite, protected) as (descriptor, _):
+        if binary:
+            handle = os.fdopen(descriptor, "wb")
+        else:
+            handle = os.fdopen(descriptor, "w", encoding="utf-8", newline="\n")
+        with handle:
+            write(handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+    return Path(path)
 
 
 def _write_csv(path, header: list[str], columns: list[np.ndarray], overwrite: bool, protected: Iterable = (),
@@ -533,36 +384,28 @@ def write_recording(path, t_s, gyro, accel, mag=None, temperature_c=None, overwr
 # --------------------------------------------------------------------------- glue for ``otolith track``
 
 
-def track_diagnostics(result: Mapping, n: int) -> dict:
-    """The per-sample arrays of a tracker result (length ``n``), except the quaternions, in result order."""
-    out = {}
-    for name, value in result.items():
-        if name == "quaternions" or isinstance(value, Mapping):
-            continue
-        array = np.asarray(value)
-        if array.ndim in (1, 2) and array.shape[0] == n and array.dtype.kind in "biuf":
-            out[name] = array
-    return out
+def track_file(input_path, output_path, params=None, overwrite: bool = False, predict_s: float | None = None,
+               position: str | None = None, no_mag: bool = False,
+               progress: Callable[[int, int], None] | None = None) -> dict:
+    """Track a recording CSV into an orientation CSV, streaming in Rust (bounded memory); returns the counts.
 
-
-def track_file(input_path, output_path, track: Callable, params=None, overwrite: bool = False) -> dict:
-    """Read a recording, run ``track`` on it, write the orientations; returns the tracker result.
-
-    ``track`` is ``otolith.track`` (or anything with its signature: ``track(gyro,
-    accel, mag, t_s=..., temperature_c=..., params=...)`` returning a dict with
-    ``quaternions`` and per-sample diagnostics). The output never replaces an
-    existing file unless ``overwrite``, and never the input file.
+    Columns: ``t_s,qw,qx,qy,qz``, then ``pw,px,py,pz`` (where the head will be
+    ``predict_s`` later) with ``predict_s``, ``position_x,_y,_z`` (m) with a
+    position model (``position`` or ``params['position']``), then the per-sample
+    diagnostics. ``output_path`` ``"-"`` writes stdout; a file is written
+    atomically and never replaces an existing one unless ``overwrite``, nor the
+    input. ``progress(bytes_read, total_bytes)`` is called now and then.
     """
     input_path = Path(input_path)
-    output_path = Path(output_path)
-    # check the output before the (possibly long) run, and again when writing
-    if output_path.exists() and not overwrite:
-        raise FileExistsError(f"{output_path}: file exists; not replacing it (use --force to overwrite)")
-    if output_path.exists() and os.path.samefile(output_path, input_path):
-        raise FileExistsError(f"{output_path}: is the input file; refusing to write over it (choose another output)")
-    recording = read_recording(input_path)
-    result = track(recording.gyro, recording.accel, recording.mag, t_s=recording.t_s,
-                   temperature_c=recording.temperature_c, params=params)
-    write_orientations(output_path, recording.t_s, result["quaternions"],
-                       track_diagnostics(result, recording.n_samples), overwrite=overwrite, protected=[input_path])
-    return result
+    options = dict(params=None if params is None else dict(params), predict_s=predict_s, position=position,
+                   no_mag=no_mag, progress=progress)
+    with _format_errors(input_path):
+        if str(output_path) == "-":
+            return _otolith.track_recording(os.fspath(input_path), None, **options)
+        with _temporary_beside(output_path, overwrite, [input_path]) as (descriptor, temp_name):
+            os.close(descriptor)
+            counts = _otolith.track_recording(os.fspath(input_path), temp_name, output_name=str(output_path),
+                                              **options)
+            with open(temp_name, "rb") as written:
+                os.fsync(written.fileno())
+    return counts

@@ -15,14 +15,8 @@ import math
 import sys
 from typing import IO, Optional
 
-from . import Tracker
-from .recording import MAG_COLUMNS, TEMPERATURE_COLUMN, RecordingError, _parse_header
-
-
-def _cell(cells: list[str], index: Optional[int]) -> Optional[float]:
-    if index is None or index >= len(cells) or cells[index].strip() == "":
-        return None
-    return float(cells[index])
+from . import Tracker, _otolith
+from .recording import RecordingError, layout
 
 
 def track_stream(source: IO[str], sink: IO[str], *, params: Optional[dict] = None,
@@ -30,33 +24,27 @@ def track_stream(source: IO[str], sink: IO[str], *, params: Optional[dict] = Non
     """Tracks ``source`` line by line into ``sink``; returns the tracker's counts plus
     ``malformed_lines``."""
     tracker = Tracker(params)
-    positions = None
+    parser = None
     malformed = 0
     for number, line in enumerate(source, start=1):
         text = line.strip()
         if not text or text.startswith("#"):
             continue
-        cells = text.split(",")
-        if positions is None:
-            positions = _parse_header(name, cells, number)
-            header = "t_s,qw,qx,qy,qz" + (",pw,px,py,pz" if predict_s is not None else "")
-            sink.write(header + "\n")
-            sink.flush()
-            continue
         try:
-            if len(cells) != len(positions):
-                raise ValueError(f"{len(cells)} cells, the header has {len(positions)}")
-            t_s = float(cells[positions["t_s"]])
-            gyro = [float(cells[positions[f"gyro_{a}"]]) for a in "xyz"]
-            accel = [float(cells[positions[f"accel_{a}"]]) for a in "xyz"]
-            mag_values = [_cell(cells, positions.get(c)) for c in MAG_COLUMNS]
-            if any(v is None for v in mag_values) and not all(v is None for v in mag_values):
-                raise ValueError("mag cells must be all present or all empty")
-            mag = None if mag_values[0] is None else mag_values
-            temperature_c = _cell(cells, positions.get(TEMPERATURE_COLUMN))
-        except ValueError as error:
+            if parser is None:
+                parser = layout(line)
+                header = "t_s,qw,qx,qy,qz" + (",pw,px,py,pz" if predict_s is not None else "")
+                sink.write(header + "\n")
+                sink.flush()
+                continue
+            t_s, gyro, accel, mag, temperature_c = parser.parse_line(line)
+        except _otolith.RecordingFormatError as error:
+            message, _, column = error.args
+            if parser is None:
+                raise RecordingError(name, message, number, column) from None
             malformed += 1
-            errors.write(f"{name}:{number}: skipped: {error}\n")
+            where = f" column '{column}':" if column else ""
+            errors.write(f"{name}:{number}: skipped:{where} {message}\n")
             continue
         q, _, _ = tracker.update(t_s, gyro, accel, mag, temperature_c)
         row = [t_s, *q]
@@ -64,6 +52,6 @@ def track_stream(source: IO[str], sink: IO[str], *, params: Optional[dict] = Non
             row += tracker.predict(predict_s)[0]
         sink.write(",".join("nan" if not math.isfinite(v) else repr(float(v)) for v in row) + "\n")
         sink.flush()
-    if positions is None:
+    if parser is None:
         raise RecordingError(name, "the stream ended before a header line")
     return {**tracker.counts, "malformed_lines": malformed}

@@ -95,9 +95,55 @@ def test_time_going_backwards_is_read_as_is(tmp_path):
     assert recording.n_time_not_increasing == 2
 
 
-def test_last_line_without_newline_but_complete_is_fine(tmp_path):
-    recording = read_recording(write_text(tmp_path, f"{HEADER}\n{ROW}"))
-    assert recording.n_samples == 1
+def test_a_last_line_without_newline_may_be_cut_and_is_refused(tmp_path):
+    # "26" may be what is left of "26.97": a line is complete only with its newline.
+    path = write_text(tmp_path, f"{HEADER}\n{ROW}\n0.02,0.1,0.2,0.3,0.0,0.0,26")
+    expect_error(path, f"{path}:3:", "truncated last line")
+
+
+@pytest.mark.parametrize("cell", ["0_1", "1_000", "\u0661\u0662", "inf", "0x10", "1e", "+-1", "1.2.3", "١"])
+def test_a_field_is_a_plain_number_nan_or_empty(tmp_path, cell):
+    path = write_text(tmp_path, f"{HEADER}\n{ROW}\n0.02,0.1,{cell},0.3,0,0,9.81\n")
+    expect_error(path, f"{path}:3:", "column 'gyro_y'", "is not a number")
+
+
+def test_nan_is_reported_as_nan_not_as_empty(tmp_path):
+    path = write_text(tmp_path, f"{HEADER}\n{ROW}\n0.02,0.1,nan,0.3,0,0,9.81\n")
+    expect_error(path, f"{path}:3:", "column 'gyro_y'", "is nan")
+
+
+def test_a_huge_header_cell_is_not_echoed(tmp_path):
+    path = write_text(tmp_path, "t_s," + "x" * 3_000_000 + "\n" + ROW + "\n")
+    error = expect_error(path, f"{path}:1:", "longer than")
+    assert len(str(error)) < 300
+    path = write_text(tmp_path, "t_s," + "x" * 30_000 + "\n" + ROW + "\n", "wide.csv")
+    error = expect_error(path, f"{path}:1:", "unknown column", "30000 bytes")
+    assert len(str(error)) < 400
+
+
+def test_reading_streams_in_bounded_memory(tmp_path):
+    """Peak RSS of a child that reads and tracks a 300 000-row file: the old reader took ~1.1 KB a row."""
+    import subprocess
+    import sys
+
+    rows = 300_000
+    path = tmp_path / "long.csv"
+    with open(path, "w") as handle:
+        handle.write(HEADER + "\n")
+        line = "0.1,0.2,0.3,0.0,0.0,9.81\n"
+        handle.writelines(f"{i / 1000.0!r},{line}" for i in range(rows))
+    code = ("import resource, sys; from otolith.recording import track_file; "
+            "track_file(sys.argv[1], sys.argv[2]); "
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+    child = subprocess.run([sys.executable, "-c", code, str(path), str(tmp_path / "out.csv")],
+                           capture_output=True, text=True, check=True)
+    peak_mb = int(child.stdout.split()[-1]) / 1024
+    baseline = subprocess.run([sys.executable, "-c", "import resource, otolith.recording; "
+                               "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"],
+                              capture_output=True, text=True, check=True)
+    growth_mb = peak_mb - int(baseline.stdout.split()[-1]) / 1024
+    assert growth_mb < 30.0, f"tracking {rows} rows grew the peak RSS by {growth_mb:.0f} MB"
+    assert sum(1 for _ in open(tmp_path / "out.csv")) == rows + 1
 
 
 def test_example_in_the_format_document_reads(tmp_path):
@@ -165,8 +211,10 @@ def test_wrong_cell_count(tmp_path):
 
 
 def test_truncated_last_line(tmp_path):
-    path = write_text(tmp_path, f"{HEADER}\n{ROW}\n0.02,0.1,0.2,0.")
-    expect_error(path, f"{path}:3:", "truncated last line", "4 of 7 cells")
+    path = write_text(tmp_path, f"{HEADER}\n{ROW}\n0.02,0.1,0.2,0.3,0,0,9.81")
+    expect_error(path, f"{path}:3:", "truncated last line")
+    path = write_text(tmp_path, f"{HEADER}\n{ROW}\n0.02,0.1,0.2,0.", "short.csv")
+    expect_error(path, f"{path}:3:", "4 cells")
 
 
 def test_empty_required_cell(tmp_path):
@@ -175,7 +223,7 @@ def test_empty_required_cell(tmp_path):
 
 
 def test_non_finite_required_cell(tmp_path):
-    path = write_text(tmp_path, f"{HEADER}\n0.02,0.1,0.2,0.3,inf,0,9.81\n")
+    path = write_text(tmp_path, f"{HEADER}\n0.02,0.1,0.2,0.3,1e999,0,9.81\n")
     expect_error(path, f"{path}:2:", "column 'accel_x'", "finite")
 
 
@@ -297,30 +345,53 @@ def test_write_recording_refuses_partial_mag_rows(tmp_path):
 # --------------------------------------------------------------------------- otolith track glue
 
 
-def fake_track(gyro, accel, mag, t_s=None, temperature_c=None, params=None):
-    n = gyro.shape[0]
-    assert mag is not None and t_s is not None and temperature_c is None and params == {"x": 1}
-    return {
-        "quaternions": np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
-        "angular_velocity_world": gyro.copy(),
-        "at_rest": np.ones(n, dtype=bool),
-        "counts": {"samples": n},
-    }
-
-
-def test_track_file(tmp_path):
-    source = write_recording(tmp_path / "in.csv", [0.0, 0.01], np.zeros((2, 3)), np.tile([0, 0, 9.81], (2, 1)),
-                             np.tile([0.0, 18.0, -45.0], (2, 1)))
+def test_track_file_streams_the_same_orientations_as_the_batch(tmp_path):
+    import otolith
     from otolith.recording import track_file
 
-    result = track_file(source, tmp_path / "out.csv", fake_track, params={"x": 1})
-    assert result["counts"] == {"samples": 2}
+    session = otolith.simulate(seed=3, duration_s=2.0)
+    source = write_recording(tmp_path / "in.csv", session["t_s"], session["gyro"], session["accel"], session["mag"])
+    counts = track_file(source, tmp_path / "out.csv", predict_s=0.02, params={"position": "neck"})
+    recording = read_recording(source)
+    batch = otolith.track(recording.gyro, recording.accel, recording.mag, t_s=recording.t_s, predict_s=0.02,
+                          position="neck")
+    assert counts == batch["counts"]
     lines = (tmp_path / "out.csv").read_text().splitlines()
-    assert lines[0] == ("t_s,qw,qx,qy,qz,angular_velocity_world_x,angular_velocity_world_y,"
-                        "angular_velocity_world_z,at_rest")
-    assert lines[2] == "0.01,1.0,0.0,0.0,0.0,0.0,0.0,0.0,1"
+    header = lines[0].split(",")
+    assert header[:12] == ["t_s", "qw", "qx", "qy", "qz", "pw", "px", "py", "pz",
+                           "position_x", "position_y", "position_z"]
+    assert header[12:] == list(otolith._otolith.ORIENTATION_DIAGNOSTICS)
+    values = np.loadtxt(tmp_path / "out.csv", delimiter=",", skiprows=1)
+    assert np.array_equal(values[:, 0], recording.t_s)
+    assert np.array_equal(values[:, 1:5], batch["quaternions"])
+    assert np.array_equal(values[:, 5:9], batch["predicted"]["default"])
+    assert np.array_equal(values[:, 9:12], batch["position"])
+    assert np.array_equal(values[:, 12].astype(bool), batch["sample_skipped"])
     with pytest.raises(FileExistsError, match="--force"):
-        track_file(source, tmp_path / "out.csv", fake_track, params={"x": 1})
+        track_file(source, tmp_path / "out.csv")
     with pytest.raises(FileExistsError, match="input file"):
-        track_file(source, source, fake_track, params={"x": 1}, overwrite=True)
-    assert read_recording(source).n_samples == 2  # input untouched
+        track_file(source, source, overwrite=True)
+    assert read_recording(source).n_samples == 2000  # input untouched
+
+
+@pytest.mark.parametrize("kind", ["fifo", "symlink", "folder", "device"])
+def test_only_a_regular_file_is_ever_replaced(tmp_path, kind):
+    target = tmp_path / "target"
+    if kind == "fifo":
+        os.mkfifo(target)
+    elif kind == "symlink":
+        (tmp_path / "real.csv").write_text("precious\n")
+        target.symlink_to(tmp_path / "real.csv")
+    elif kind == "folder":
+        target.mkdir()
+    else:
+        target = Path("/dev/null")
+    before = os.lstat(target)
+    t, quat, _ = orientation_data()
+    with pytest.raises((FileExistsError, IsADirectoryError), match="not a regular file|folder"):
+        write_orientations(target, t, quat, overwrite=True)
+    after = os.lstat(target)
+    assert (after.st_mode, after.st_ino) == (before.st_mode, before.st_ino)
+    if kind == "symlink":
+        assert (tmp_path / "real.csv").read_text() == "precious\n"
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]

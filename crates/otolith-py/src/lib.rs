@@ -5,6 +5,7 @@
 //! `InvalidParameterError` (a `ValueError` naming the field), `FitError`.
 
 mod params;
+mod recording;
 mod simulate;
 mod track;
 mod tracker;
@@ -48,6 +49,12 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(track::track, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_class::<tracker::PyTracker>()?;
+    m.add("RecordingFormatError", py.get_type::<recording::RecordingFormatError>())?;
+    m.add_function(wrap_pyfunction!(recording::read_recording, m)?)?;
+    m.add_function(wrap_pyfunction!(recording::track_recording, m)?)?;
+    m.add_function(wrap_pyfunction!(recording::recording_columns, m)?)?;
+    m.add_class::<recording::PyLayout>()?;
+    m.add("ORIENTATION_DIAGNOSTICS", recording::OutputLayout::DIAGNOSTICS.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -34,6 +34,7 @@ pub mod kinematics;
 pub mod mag_calibration;
 pub mod math;
 pub mod prediction;
+pub mod recording;
 pub mod sample;
 pub mod tilt;
 pub mod tracker;
