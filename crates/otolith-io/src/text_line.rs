@@ -1,19 +1,15 @@
 //! Text lines in the recording CSV format (docs/recording-format.md), as a microcontroller
 //! or a phone sends them over serial or UDP.
 //!
-//! The same rules as the file reader: columns found by name from a header line (or given
-//! with `--columns`), an unknown name is an error, every row has as many cells as the
-//! header, numbers finite, the three mag cells all present or all empty, an empty
-//! `temperature_c` means no reading, blank lines and `#` comments ignored. A stream adds
-//! two things: the firmware's units, declared once ([`Units`]), are converted to SI here;
-//! and without a `t_s` column the caller stamps each sample with its arrival time.
+//! The format's rules are the core's (`otolith::recording`, the only parser of the format):
+//! columns found by name from a header line (or given with `--columns`), an unknown name is
+//! an error, every row has as many cells as the header, the three mag cells all numbers or
+//! all empty, blank lines and `#` comments ignored. A stream adds two things: the
+//! firmware's units, declared once ([`Units`]), are converted to SI here; and a header
+//! without `t_s` is allowed — each sample is then stamped with its arrival time by the loop.
 
-use otolith::{Sample, Vector3};
-
-/// Every column name the format knows, in the file writer's order.
-pub const COLUMNS: [&str; 11] = [
-    "t_s", "gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z", "mag_x", "mag_y", "mag_z", "temperature_c",
-];
+use otolith::recording::{is_ignored, Column, HeaderError, Layout, LineError};
+use otolith::Sample;
 
 /// The units a firmware writes, converted to SI at parse time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,40 +60,52 @@ impl Units {
         }
         Ok(units)
     }
+
+    fn apply(&self, sample: &mut Sample) {
+        sample.t_s *= self.time_s;
+        sample.gyro *= self.gyro_rad_s;
+        sample.accel *= self.accel_mps2;
+        if let Some(mag) = sample.mag.as_mut() {
+            *mag *= self.mag_ut;
+        }
+    }
 }
 
-/// Where each known column sits in a row.
+/// The header of a stream: the core's layout, and whether rows carry their own time.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Columns {
-    positions: [Option<usize>; COLUMNS.len()],
-    cells: usize,
+    layout: Layout,
+    has_time: bool,
+}
+
+/// Prefix that gives a time-less row the `t_s` cell the core's layout expects.
+const NO_TIME: &str = "0,";
+
+fn header_error(error: &HeaderError, line: &str) -> String {
+    match error {
+        HeaderError::UnknownName { text } => format!("unknown column name {:?}", line.get(text.clone()).unwrap_or("")),
+        other => other.to_string(),
+    }
 }
 
 impl Columns {
-    /// Reads a header line.
+    /// Reads a header line; `t_s` may be absent.
     pub fn parse(header: &str) -> Result<Self, String> {
-        let mut positions = [None; COLUMNS.len()];
-        let names: Vec<&str> = header.trim().split(',').map(str::trim).collect();
-        for (i, name) in names.iter().enumerate() {
-            let k = COLUMNS.iter().position(|c| c == name).ok_or_else(|| format!("unknown column {name:?}"))?;
-            if positions[k].replace(i).is_some() {
-                return Err(format!("column {name:?} appears twice"));
+        match Layout::from_header(header) {
+            Ok(layout) => Ok(Self { layout, has_time: true }),
+            Err(HeaderError::Missing(Column::TimeS)) => {
+                let with_time = format!("t_s,{}", header.trim());
+                Layout::from_header(&with_time)
+                    .map(|layout| Self { layout, has_time: false })
+                    .map_err(|e| header_error(&e, &with_time))
             }
+            Err(e) => Err(header_error(&e, header)),
         }
-        let missing: Vec<&str> = (1..7).filter(|&k| positions[k].is_none()).map(|k| COLUMNS[k]).collect();
-        if !missing.is_empty() {
-            return Err(format!("header lacks required column(s) {}", missing.join(", ")));
-        }
-        let mags = (7..10).filter(|&k| positions[k].is_some()).count();
-        if mags != 0 && mags != 3 {
-            return Err("mag columns must be all three or none".into());
-        }
-        Ok(Self { positions, cells: names.len() })
     }
 
     /// Whether rows carry their own time.
     pub fn has_time(&self) -> bool {
-        self.positions[0].is_some()
+        self.has_time
     }
 }
 
@@ -110,46 +118,32 @@ pub enum Line {
     Sample(Sample),
 }
 
-fn number(cells: &[&str], at: usize, name: &str) -> Result<f64, String> {
-    let cell = cells[at].trim();
-    match cell.parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok(v),
-        _ => Err(format!("column '{name}': {cell:?} is not a finite number")),
+fn line_error(error: &LineError) -> String {
+    match error.column() {
+        Some(column) => format!("column '{}' {error}", column.name()),
+        None => error.to_string(),
     }
 }
 
-/// Parses one data line with the given columns and units.
-pub fn parse_line(line: &str, columns: &Columns, units: &Units) -> Result<Line, String> {
-    let text = line.trim();
-    if text.is_empty() || text.starts_with('#') {
+/// Parses one data line with the given columns and units; `complete` is false for a last
+/// line cut off by the end of its input. `scratch` is reused between calls.
+pub fn parse_line(line: &str, complete: bool, columns: &Columns, units: &Units, scratch: &mut String) -> Result<Line, String> {
+    if is_ignored(line) {
         return Ok(Line::Ignored);
     }
-    let cells: Vec<&str> = text.split(',').collect();
-    if cells.len() != columns.cells {
-        return Err(format!("has {} cells, the header has {}", cells.len(), columns.cells));
+    let mut sample = if columns.has_time {
+        columns.layout.parse_line(line, complete)
+    } else {
+        scratch.clear();
+        scratch.push_str(NO_TIME);
+        scratch.push_str(line);
+        columns.layout.parse_line(scratch, complete)
     }
-    let p = &columns.positions;
-    let get = |k: usize| number(&cells, p[k].expect("required column"), COLUMNS[k]);
-    let t_s = match p[0] {
-        Some(_) => get(0)? * units.time_s,
-        None => f64::NAN,
-    };
-    let gyro = Vector3::new(get(1)?, get(2)?, get(3)?) * units.gyro_rad_s;
-    let accel = Vector3::new(get(4)?, get(5)?, get(6)?) * units.accel_mps2;
-    let mut sample = Sample::new(t_s, gyro, accel);
-    if p[7].is_some() {
-        let empty = (7..10).filter(|&k| cells[p[k].expect("mag column")].trim().is_empty()).count();
-        match empty {
-            0 => sample = sample.with_mag(Vector3::new(get(7)?, get(8)?, get(9)?) * units.mag_ut),
-            3 => {}
-            _ => return Err("mag cells must be all present or all empty".into()),
-        }
+    .map_err(|e| line_error(&e))?;
+    if !columns.has_time {
+        sample.t_s = f64::NAN;
     }
-    if let Some(at) = p[10] {
-        if !cells[at].trim().is_empty() {
-            sample = sample.with_temperature_c(get(10)?);
-        }
-    }
+    units.apply(&mut sample);
     Ok(Line::Sample(sample))
 }
 
@@ -162,6 +156,7 @@ pub struct LineReader {
     columns: Option<Columns>,
     units: Units,
     partial: Vec<u8>,
+    scratch: String,
     overlong: bool,
     /// Lines that could not be used (malformed, overlong, not UTF-8).
     pub malformed: u64,
@@ -175,7 +170,7 @@ pub const MAX_LINE: usize = 1024;
 impl LineReader {
     /// A reader with optional fixed columns.
     pub fn new(columns: Option<Columns>, units: Units) -> Self {
-        Self { columns, units, partial: Vec::new(), overlong: false, malformed: 0, last_error: None }
+        Self { columns, units, partial: Vec::new(), scratch: String::new(), overlong: false, malformed: 0, last_error: None }
     }
 
     /// Whether rows carry their own time (unknown until the header arrived).
@@ -183,8 +178,9 @@ impl LineReader {
         self.columns.as_ref().map(Columns::has_time)
     }
 
-    /// One complete line (without its terminator).
-    pub fn line(&mut self, line: &str) -> Option<Sample> {
+    /// One line (without its terminator); `complete` is false for a last line cut off by
+    /// the end of its input.
+    pub fn line(&mut self, line: &str, complete: bool) -> Option<Sample> {
         match &self.columns {
             None => {
                 let text = line.trim();
@@ -197,7 +193,7 @@ impl LineReader {
                 }
                 None
             }
-            Some(columns) => match parse_line(line, columns, &self.units) {
+            Some(columns) => match parse_line(line, complete, columns, &self.units, &mut self.scratch) {
                 Ok(Line::Sample(sample)) => Some(sample),
                 Ok(Line::Ignored) => None,
                 Err(error) => {
@@ -224,7 +220,7 @@ impl LineReader {
                 } else if !line.is_empty() {
                     match std::str::from_utf8(&line) {
                         Ok(text) => {
-                            if let Some(sample) = self.line(text) {
+                            if let Some(sample) = self.line(text, true) {
                                 emit(sample);
                             }
                         }
@@ -255,10 +251,20 @@ mod tests {
     fn units_convert_to_si() {
         let units = Units::parse("gyro=dps,accel=g,time=ms").unwrap();
         let columns = Columns::parse("t_s,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z").unwrap();
-        let Line::Sample(s) = parse_line("1000,180,0,0,0,0,1", &columns, &units).unwrap() else { panic!() };
+        let Line::Sample(s) = parse_line("1000,180,0,0,0,0,1", true, &columns, &units, &mut String::new()).unwrap() else { panic!() };
         assert!((s.t_s - 1.0).abs() < 1e-12);
         assert!((s.gyro.x - std::f64::consts::PI).abs() < 1e-12);
         assert!((s.accel.z - otolith::STANDARD_GRAVITY).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rows_without_time_are_stamped_later() {
+        let columns = Columns::parse("gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z").unwrap();
+        assert!(!columns.has_time());
+        let Line::Sample(s) = parse_line("1,2,3,0,0,9.8", true, &columns, &Units::default(), &mut String::new()).unwrap() else { panic!() };
+        assert!(s.t_s.is_nan() && s.gyro.z == 3.0);
+        assert!(Columns::parse("gyro_x,gyro_y,accel_x,accel_y,accel_z").is_err());
+        assert!(Columns::parse("t_s,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z,mag_X").unwrap_err().contains("mag_X"));
     }
 
     #[test]

@@ -27,8 +27,8 @@ pub(super) fn start_replay(path: &Path, pace: Pace, options: SourceOptions, feed
         let mut reader = LineReader::new(options.columns, options.units);
         let mut pacer = Pacer::new(pace);
         let mut malformed = 0;
-        for (number, line) in text.lines().enumerate() {
-            let sample = reader.line(line);
+        for (number, line) in text.split_inclusive('\n').enumerate() {
+            let sample = reader.line(line.trim_end_matches(['\n', '\r']), line.ends_with('\n'));
             if reader.malformed > malformed {
                 malformed = reader.malformed;
                 feed.malformed(&format!("line {}: {}", number + 1, reader.last_error.as_deref().unwrap_or("")));
