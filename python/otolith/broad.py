@@ -290,7 +290,7 @@ def load_trial(path, groups=None, description: str | None = None) -> Trial:
 
     rate = np.asarray(raw["sampling_rate"], dtype=float)
     if rate.size != 1 or not np.isfinite(rate).all() or rate.item() <= 0.0:
-        raise BroadFormatError(f"{path}: field 'sampling_rate' must be one positive number, got {rate.ravel()[:3]}")
+        raise BroadFormatError(f"{path}: field 'sampling_rate' must be one positive number, got {', '.join(f'{v:g}' for v in rate.ravel()[:3]) or 'nothing'}")
 
     movement = np.asarray(raw["movement"])
     if movement.size != n:

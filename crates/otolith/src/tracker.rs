@@ -141,16 +141,20 @@ impl Params {
         self.yaw.validate()?;
         self.gyro_calibration.validate()?;
         if let Some(scale) = self.gyro_scale {
-            GyroCalibration::new(self.gyro_calibration.clone())?.set_scale(scale)?;
+            GyroCalibration::new(self.gyro_calibration.clone())?.set_scale(scale).map_err(|error| match error {
+                Error::InvalidParameter { reason, .. } => Error::InvalidParameter { field: "gyro_scale", reason },
+                other => other,
+            })?;
         }
         self.mag_calibration.validate()?;
         self.prediction.validate()?;
         self.position_model.validate()?;
         if let Some(calibration) = &self.initial_mag_calibration {
-            if !calibration.is_valid() {
+            if !calibration.is_plausible(self.mag_range_ut) {
                 return Err(Error::InvalidParameter {
                     field: "initial_mag_calibration",
-                    reason: "must be finite with an invertible soft-iron matrix",
+                    reason: "must be finite, its offset within mag_range_ut, its soft-iron matrix invertible with \
+                             gains within MAX_SOFT_IRON_GAIN",
                 });
             }
         }
@@ -159,8 +163,9 @@ impl Params {
         }
         crate::error::require_non_negative("max_motion_bias_rad_s", self.max_motion_bias_rad_s)?;
         require_positive("max_rate_for_motion_bias_rad_s", self.max_rate_for_motion_bias_rad_s)?;
-        if !is_finite3(&self.accel_offset_mps2) {
-            return Err(Error::InvalidParameter { field: "accel_offset_mps2", reason: "must be finite" });
+        if !(is_finite3(&self.accel_offset_mps2) && self.accel_offset_mps2.amax() <= self.accel_range_mps2) {
+            // An offset beyond the accelerometer's range is not an offset of that accelerometer.
+            return Err(Error::InvalidParameter { field: "accel_offset_mps2", reason: "must be finite and within accel_range_mps2" });
         }
         require_positive("max_dt_s", self.max_dt_s)?;
         require_positive("gyro_range_rad_s", self.gyro_range_rad_s)?;

@@ -27,7 +27,7 @@
 //! filled bin it is the no-temperature estimate, else zero. `bias(None)` is the
 //! no-temperature estimate, else the table at the last temperature observed, else zero.
 
-use super::GyroCalibration;
+use super::{GyroCalibration, MAX_BIAS_MAGNITUDE_RAD_S};
 use crate::math::gain_from_time_constant;
 use crate::sample::is_finite3;
 use crate::Error;
@@ -200,8 +200,8 @@ impl GyroCalibration {
         let i = self
             .bin_index(bin.temperature_c)
             .ok_or("temperature outside the table")?;
-        if !is_finite3(&bin.bias) {
-            return Err("bias must be finite");
+        if !is_plausible_bias(&bin.bias) {
+            return Err("bias must be finite with a magnitude at most MAX_BIAS_MAGNITUDE_RAD_S = 1 rad/s");
         }
         if !(bin.weight_s.is_finite() && bin.weight_s > 0.0) {
             return Err("weight must be finite and > 0");
@@ -266,10 +266,10 @@ impl GyroCalibration {
                 self.no_temperature_weight_s = 0.0;
             }
             Some(e) => {
-                if !(is_finite3(&e.bias) && e.weight_s.is_finite() && e.weight_s > 0.0) {
+                if !(is_plausible_bias(&e.bias) && e.weight_s.is_finite() && e.weight_s > 0.0) {
                     return Err(Error::InvalidParameter {
                         field: "gyro_calibration.no_temperature_bias",
-                        reason: "bias must be finite and weight finite and > 0",
+                        reason: "bias must be finite and at most MAX_BIAS_MAGNITUDE_RAD_S, weight finite and > 0",
                     });
                 }
                 self.no_temperature_bias = e.bias;
@@ -278,4 +278,9 @@ impl GyroCalibration {
         }
         Ok(())
     }
+}
+
+/// A bias a gyro can have: finite, magnitude at most [`MAX_BIAS_MAGNITUDE_RAD_S`].
+fn is_plausible_bias(bias: &Vector3<f64>) -> bool {
+    is_finite3(bias) && bias.norm_squared() <= MAX_BIAS_MAGNITUDE_RAD_S * MAX_BIAS_MAGNITUDE_RAD_S
 }

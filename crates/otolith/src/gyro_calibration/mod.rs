@@ -52,6 +52,17 @@ use crate::sample::is_finite3;
 use crate::Error;
 use nalgebra::{Matrix3, Vector3};
 
+/// The largest accepted gain of the scale matrix `K` and of `K⁻¹`, as the RMS singular value
+/// `‖K‖_F / √3`. A MEMS gyro's sensitivity is within a few percent of its datasheet; a
+/// range misconfigured between 250 and 2000 °/s is a factor 8. A gain beyond 10 is not a
+/// scale but a wrong unit (and `1e-100·I` would turn every rate into infinity).
+pub const MAX_SCALE_GAIN: f64 = 10.0;
+
+/// The largest accepted gyro bias magnitude, rad/s (1 rad/s ≈ 57 °/s). MEMS zero-rate
+/// offsets are specified within about ±40 °/s even for the cheapest parts; a larger
+/// "bias" in a saved calibration is a corrupt file, and 1e200 would overflow to NaN.
+pub const MAX_BIAS_MAGNITUDE_RAD_S: f64 = 1.0;
+
 /// The largest accepted Frobenius condition number `‖K‖_F ‖K⁻¹‖_F` of the scale matrix
 /// (3 for the identity; a realistic factory `K` is close to 3).
 pub const MAX_SCALE_CONDITION: f64 = 100.0;
@@ -87,6 +98,11 @@ fn checked_inverse(k: &Matrix3<f64>) -> Result<Matrix3<f64>, &'static str> {
     let inverse = k.try_inverse().ok_or("must not be singular")?;
     if !inverse.iter().all(|x| x.is_finite()) {
         return Err("must not be singular");
+    }
+    let gain = sqrt(k.norm_squared() / 3.0);
+    let inverse_gain = sqrt(inverse.norm_squared() / 3.0);
+    if !(gain <= MAX_SCALE_GAIN && inverse_gain <= MAX_SCALE_GAIN) {
+        return Err("gain out of range (RMS singular value of K or K⁻¹ above MAX_SCALE_GAIN = 10)");
     }
     let condition = sqrt(k.norm_squared()) * sqrt(inverse.norm_squared());
     if condition.is_nan() || condition > MAX_SCALE_CONDITION {

@@ -887,7 +887,7 @@ mod text {
             },
             BiasBin {
                 temperature_c: 57.6,
-                bias: Vector3::new(1e-20, 2.0, -3.0),
+                bias: Vector3::new(1e-20, 0.2, -0.3), // within MAX_BIAS_MAGNITUDE_RAD_S
                 weight_s: 0.1,
             },
         ])

@@ -53,7 +53,7 @@ pub use ellipsoid::{
     fit_ellipsoid, EllipsoidAccumulator, EllipsoidFit, EllipsoidSolution, ELLIPSOID_MIN_POINTS,
     MAX_ELLIPSOID_AXIS_RATIO, NORMAL_MATRIX_MIN_CONDITION,
 };
-pub use model::MagCalibration;
+pub use model::{MagCalibration, MAX_SOFT_IRON_GAIN};
 pub use quality::{corrected_rms_residual_ut, direction_coverage, COVERAGE_CELLS};
 pub use sphere::{sphere_through_four, SphereFit, FOUR_POINT_MIN_NORMALIZED_VOLUME};
 

@@ -25,6 +25,11 @@
 use crate::Error;
 use nalgebra::{Matrix3, Vector3};
 
+/// The largest accepted gain of a soft-iron matrix (RMS singular value), and the inverse of
+/// the smallest. Real soft-iron corrections rescale by tens of percent; a factor above 10 is
+/// a unit error, not a calibration.
+pub const MAX_SOFT_IRON_GAIN: f64 = 10.0;
+
 /// A magnetometer calibration: corrected = `soft_iron · (raw − offset)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MagCalibration {
@@ -75,6 +80,16 @@ impl MagCalibration {
         let norm = self.soft_iron.norm();
         let determinant = self.soft_iron.determinant();
         norm > 0.0 && determinant.is_finite() && determinant.abs() > 1e-9 * norm * norm * norm
+    }
+
+    /// True when [`MagCalibration::is_valid`] and of a size a magnetometer can have: the
+    /// offset within `range_ut` on each axis and the gain of `S`, `‖S‖_F / √3`, within
+    /// `1 / MAX_SOFT_IRON_GAIN … MAX_SOFT_IRON_GAIN` (so `1e-100·I` is refused).
+    pub fn is_plausible(&self, range_ut: f64) -> bool {
+        let gain = crate::math::sqrt(self.soft_iron.norm_squared() / 3.0);
+        self.is_valid()
+            && self.offset.amax() <= range_ut
+            && (1.0 / MAX_SOFT_IRON_GAIN..=MAX_SOFT_IRON_GAIN).contains(&gain)
     }
 
     /// The calibration as 12 numbers, for saving: `[hx, hy, hz, S₀₀, S₀₁, S₀₂, S₁₀, …, S₂₂]`
