@@ -43,11 +43,11 @@ pub(crate) fn params_to_dict<'py>(py: Python<'py>, params: &Params) -> PyResult<
     Ok(object.cast_into::<PyDict>()?)
 }
 
-/// A method by its name (`what` says which kind, for the error).
-pub(crate) fn method_by_name<T: Named>(what: &str, name: &str) -> PyResult<T> {
+/// A method by its name (an error naming the kind and the names otherwise).
+pub(crate) fn method_by_name<T: Named>(name: &str) -> PyResult<T> {
     T::from_name(name).ok_or_else(|| {
-        let names: Vec<String> = T::ALL.iter().map(|m| format!("\"{}\"", m.name())).collect();
-        pyo3::exceptions::PyValueError::new_err(format!("unknown {what} `{name}`: use {}", names.join(", ")))
+        let one_of = otolith::serde_forms::OneOf::<T>(core::marker::PhantomData);
+        pyo3::exceptions::PyValueError::new_err(format!("unknown {} `{name}`: use {one_of}", T::WHAT))
     })
 }
 

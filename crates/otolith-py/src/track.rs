@@ -215,7 +215,7 @@ pub(crate) fn track<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let mut params = params_from_dict(params.as_ref())?;
     if let Some(name) = position {
-        params.position = Some(method_by_name::<PositionMethod>("position model", name)?);
+        params.position = Some(method_by_name::<PositionMethod>(name)?);
     }
     let mut methods: Vec<(String, PredictionMethod)> = Vec::new();
     if let Some(horizon) = predict_s {
@@ -228,7 +228,7 @@ pub(crate) fn track<'py>(
         }
         let names = predict_methods.unwrap_or_else(|| vec!["default".to_owned()]);
         for name in names {
-            let method = if name == "default" { params.prediction.method } else { method_by_name::<PredictionMethod>("prediction method", &name)? };
+            let method = if name == "default" { params.prediction.method } else { method_by_name::<PredictionMethod>(&name)? };
             methods.push((name, method));
         }
     } else if predict_methods.is_some() {

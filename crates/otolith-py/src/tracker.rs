@@ -55,7 +55,7 @@ impl PyTracker {
     #[pyo3(signature = (horizon_s, method=None))]
     fn predict(&self, horizon_s: f64, method: Option<&str>) -> PyResult<([f64; 4], bool)> {
         let method = match method {
-            Some(name) => method_by_name::<otolith::prediction::PredictionMethod>("prediction method", name)?,
+            Some(name) => method_by_name::<otolith::prediction::PredictionMethod>(name)?,
             None => self.inner.params().prediction.method,
         };
         let prediction = self.inner.predict_with(method, horizon_s).map_err(to_python_error)?;

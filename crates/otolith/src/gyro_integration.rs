@@ -51,6 +51,7 @@ impl IntegrationMethod {
 }
 
 impl Named for IntegrationMethod {
+    const WHAT: &'static str = "integration method";
     const ALL: &'static [Self] = &Self::ALL;
     fn name(self) -> &'static str {
         self.name()

@@ -112,6 +112,7 @@ impl PositionMethod {
 }
 
 impl Named for PositionMethod {
+    const WHAT: &'static str = "position model";
     const ALL: &'static [Self] = &Self::ALL;
     fn name(self) -> &'static str {
         self.name()

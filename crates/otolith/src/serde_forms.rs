@@ -21,6 +21,8 @@ use serde::{Deserialize, Serialize};
 /// [`Named::name`]. [`named_serde!`] derives `Serialize`/`Deserialize` from the two, so the
 /// name table is written once, in `name()`.
 pub trait Named: Copy + 'static {
+    /// What the enum names, for messages: `"prediction method"`.
+    const WHAT: &'static str;
     /// Every variant.
     const ALL: &'static [Self];
     /// The variant's name.
@@ -36,7 +38,13 @@ pub trait Named: Copy + 'static {
 }
 
 /// What a named enum expects, for error messages: `one of "a", "b", "c"`.
-struct OneOf<T>(PhantomData<T>);
+pub struct OneOf<T>(pub PhantomData<T>);
+
+impl<T: Named> fmt::Display for OneOf<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        de::Expected::fmt(self, f)
+    }
+}
 
 impl<T: Named> de::Expected for OneOf<T> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -65,7 +73,9 @@ pub fn deserialize_named<'de, T: Named, D: Deserializer<'de>>(deserializer: D) -
             de::Expected::fmt(&OneOf::<T>(PhantomData), f)
         }
         fn visit_str<E: de::Error>(self, name: &str) -> Result<T, E> {
-            T::from_name(name).ok_or_else(|| E::invalid_value(de::Unexpected::Str(name), &OneOf::<T>(PhantomData)))
+            T::from_name(name).ok_or_else(|| {
+                E::custom(format_args!("unknown {} `{}`: use {}", T::WHAT, name, OneOf::<T>(PhantomData)))
+            })
         }
     }
     deserializer.deserialize_str(NameVisitor(PhantomData))

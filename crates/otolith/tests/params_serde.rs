@@ -57,7 +57,7 @@ fn unknown_fields_and_names_are_refused() {
     let error = from_json(json!({"tilt": {"time_constant": 1.0}})).unwrap_err();
     assert!(error.contains("unknown field `time_constant`"), "{error}");
     let error = from_json(json!({"integration": "rk4"})).unwrap_err();
-    assert!(error.contains("\"euler\", \"trapezoidal\", \"coning\""), "{error}");
+    assert!(error.contains("unknown integration method `rk4`: use one of \"euler\", \"trapezoidal\", \"coning\""), "{error}");
     assert!(from_json(json!({"prediction": {"method": 3}})).is_err());
     assert!(from_json(json!({"accel_offset_mps2": [1.0, 2.0]})).is_err());
     assert!(from_json(json!({"accel_offset_mps2": [1.0, 2.0, 3.0, 4.0]})).is_err());

@@ -49,6 +49,7 @@ impl PredictionMethod {
 }
 
 impl Named for PredictionMethod {
+    const WHAT: &'static str = "prediction method";
     const ALL: &'static [Self] = &Self::ALL;
     fn name(self) -> &'static str {
         self.name()
