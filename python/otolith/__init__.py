@@ -10,21 +10,26 @@ with a magnetometer, the start heading without one).
 
 from __future__ import annotations
 
+import json
 from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 
 from . import _otolith
-from ._otolith import FitError, InvalidParameterError, OtolithError, Tracker, default_params
+from ._otolith import SIMULATOR_PRESETS, FitError, InvalidParameterError, OtolithError, default_params
+from .calibration import Tracker, calibration_json, read_calibration, write_calibration
 
 __all__ = [
     "FitError",
     "InvalidParameterError",
     "OtolithError",
+    "SIMULATOR_PRESETS",
     "Tracker",
     "default_params",
+    "read_calibration",
     "simulate",
     "track",
+    "write_calibration",
 ]
 __version__ = _otolith.__version__
 
@@ -48,6 +53,7 @@ def track(
     predict_s: Optional[float] = None,
     predict_methods: Optional[Sequence[str]] = None,
     position: Optional[str] = None,
+    calibration: Any = None,
 ) -> dict:
     """Track a whole recording in Rust, with the GIL released.
 
@@ -67,6 +73,10 @@ def track(
         ``adaptive`` (default: the configured method, under the key ``default``).
     position : ``"neck"``, ``"torso"`` or ``"integrate"``: also return head position
         (paper sec. VIII).
+    calibration : the device calibration (``docs/calibration-format.md``): a path, a dict,
+        or a list of them (later ones add to and override earlier ones). Its gyro scale and
+        accelerometer offset override ``params``; a bad file raises ``ValueError`` naming
+        the file and the field.
 
     Returns
     -------
@@ -75,7 +85,10 @@ def track(
     ``gyro_rejected``, ``accel_rejected``, ``mag_rejected``, ``at_rest``,
     ``tilt_error_rad``, ``yaw_error_rad``, ``mag_reference_count``), final ``counts`` and
     ``t_s``; with ``predict_s``, ``predicted`` = {method: (N, 4)}; with ``position``,
-    ``position`` (N, 3), m, world frame, relative to the neutral pose.
+    ``position`` (N, 3), m, world frame, relative to the neutral pose; ``calibration``,
+    the device calibration at the end (what was loaded plus what was learned: the gyro
+    bias table, an accepted magnetometer calibration), to save with
+    ``write_calibration``.
     Float64 C-contiguous inputs are used without copying.
     """
     gyro = _as_rows("gyro", gyro, 3)
@@ -83,11 +96,14 @@ def track(
     mag = None if mag is None else _as_rows("mag", mag, 3)
     t_s = None if t_s is None else np.ascontiguousarray(t_s, dtype=np.float64)
     temperature_c = None if temperature_c is None else np.ascontiguousarray(temperature_c, dtype=np.float64)
-    return _otolith.track(
+    result = _otolith.track(
         gyro, accel, mag, rate_hz=rate_hz, t_s=t_s, temperature_c=temperature_c,
         params=None if params is None else dict(params), predict_s=predict_s,
         predict_methods=None if predict_methods is None else list(predict_methods), position=position,
+        calibration=None if calibration is None else calibration_json(calibration),
     )
+    result["calibration"] = json.loads(result.pop("calibration_json"))
+    return result
 
 
 def simulate(**config: Any) -> dict:

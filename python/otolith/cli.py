@@ -1,4 +1,4 @@
-"""The ``otolith`` command line: demo, track, simulate, bench.
+"""The ``otolith`` command line: demo, track, calibrate, simulate, bench.
 
 Every command reads only what it is given and never replaces an existing output file
 unless ``--force`` is given. Errors in the input are reported with the file, line or field
@@ -8,11 +8,14 @@ and exit status 2.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
+
+from ._otolith import SIMULATOR_PRESETS
 
 
 def _parse_param(text: str) -> tuple[list[str], object]:
@@ -71,7 +74,8 @@ def _command_track(args: argparse.Namespace) -> int:
                                                 recording.temperature_c)
     if args.no_mag:
         mag = None
-    result = track(gyro, accel, mag, t_s=t_s, temperature_c=temperature_c, params=_params(args.param))
+    result = track(gyro, accel, mag, t_s=t_s, temperature_c=temperature_c, params=_params(args.param),
+                   calibration=args.calibration or None)
     diagnostics = {name: result[name] for name in
                    ("sample_skipped", "gyro_rejected", "accel_rejected", "mag_rejected", "at_rest",
                     "tilt_error_rad", "yaw_error_rad", "mag_reference_count")}
@@ -93,8 +97,9 @@ def _track_live(args: argparse.Namespace) -> int:
     params = _params(args.param)
     if args.no_mag:
         params["yaw_correction"] = False
+    calibration = args.calibration or None
     if args.output == "-":
-        counts = track_stream(sys.stdin, sys.stdout, params=params, predict_s=args.predict)
+        counts = track_stream(sys.stdin, sys.stdout, params=params, predict_s=args.predict, calibration=calibration)
     else:
         # The output is written as the stream arrives, so it cannot be atomic: refuse to
         # replace an existing file unless asked.
@@ -102,7 +107,7 @@ def _track_live(args: argparse.Namespace) -> int:
         if output.exists() and not args.force:
             raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)")
         with open(output, "w", encoding="utf-8", newline="\n") as sink:
-            counts = track_stream(sys.stdin, sink, params=params, predict_s=args.predict)
+            counts = track_stream(sys.stdin, sink, params=params, predict_s=args.predict, calibration=calibration)
     print(f"{counts['samples']} samples (malformed lines {counts['malformed_lines']}, "
           f"skipped {counts['skipped_samples']})", file=sys.stderr)
     return 0
@@ -112,11 +117,43 @@ def _command_simulate(args: argparse.Namespace) -> int:
     from . import simulate
     from .recording import write_recording
 
+    if args.factory_calibration and Path(args.factory_calibration).exists() and not args.force:
+        raise FileExistsError(f"{args.factory_calibration}: file exists; not replacing it (use --force to overwrite)")
     session = simulate(seed=args.seed, duration_s=args.duration, preset=args.preset)
     write_recording(args.output, session["t_s"], session["gyro"], session["accel"], session["mag"],
                     session["temperature_c"], overwrite=args.force)
     print(f"{session['t_s'].shape[0]} samples → {args.output}")
+    if args.factory_calibration:
+        from .calibration import write_calibration
+
+        write_calibration(args.factory_calibration, json.loads(session["factory_calibration"]), overwrite=args.force,
+                          protected=[args.output])
+        print(f"factory calibration (gyro scale, accelerometer offset) → {args.factory_calibration}")
     return 0
+
+
+def _command_calibrate(args: argparse.Namespace) -> int:
+    from . import calibrate
+
+    return calibrate.main(args.recording, args.output, args.calibration, force=args.force, quiet=args.quiet)
+
+
+def _command_bench_calibration(args: argparse.Namespace) -> int:
+    from . import calibration_eval
+
+    return calibration_eval.main(seeds=_seeds(args.seeds), duration_s=args.duration, json_path=args.json,
+                                 force=args.force)
+
+
+def _seeds(text: str) -> list[int]:
+    """``1-10`` or ``1,4,7`` → seeds."""
+    try:
+        if "-" in text:
+            low, high = (int(v) for v in text.split("-", 1))
+            return list(range(low, high + 1))
+        return [int(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--seeds wants FIRST-LAST or a comma-separated list, got {text!r}") from None
 
 
 def _command_bench_broad(args: argparse.Namespace) -> int:
@@ -203,14 +240,31 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_argument("--no-mag", action="store_true", help="ignore the magnetometer (6D)")
     track.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",
                        help="set a parameter, e.g. tilt.time_constant_s=1.5 (repeatable)")
+    track.add_argument("--calibration", action="append", default=[], metavar="FILE",
+                       help="device calibration file (docs/calibration-format.md); repeatable, later files add to "
+                            "and override earlier ones")
     track.add_argument("--force", action="store_true", help="replace an existing output file")
     track.set_defaults(run=_command_track)
+
+    calibrate = commands.add_parser("calibrate", help="magnetometer calibration from a recording of the headset "
+                                                      "turned through all directions → device calibration file")
+    calibrate.add_argument("recording", help="otolith CSV recording, or - for a live CSV stream on stdin")
+    calibrate.add_argument("-o", "--output", required=True, help="device calibration file to write (JSON)")
+    calibrate.add_argument("--calibration", action="append", default=[], metavar="FILE",
+                           help="calibration file to build on (e.g. the factory file); repeatable")
+    calibrate.add_argument("--quiet", action="store_true", help="no coverage progress")
+    calibrate.add_argument("--force", action="store_true", help="replace an existing output file")
+    calibrate.set_defaults(run=_command_calibrate)
 
     sim = commands.add_parser("simulate", help="write a simulated recording as otolith CSV")
     sim.add_argument("-o", "--output", required=True)
     sim.add_argument("--seed", type=int, default=1)
-    sim.add_argument("--duration", type=float, default=60.0)
-    sim.add_argument("--preset", default="default", choices=["default", "slow", "fast", "still"])
+    sim.add_argument("--duration", type=float, help="session length, s (default: the preset's, 60; spin 45)")
+    sim.add_argument("--preset", default="default", choices=list(SIMULATOR_PRESETS),
+                     help="motion; every preset of one seed is the same device (spin: a calibration routine)")
+    sim.add_argument("--factory-calibration", metavar="FILE",
+                     help="also write what the device's factory ships (gyro scale, accelerometer offset) as a "
+                          "device calibration file")
     sim.add_argument("--force", action="store_true")
     sim.set_defaults(run=_command_simulate)
 
@@ -236,6 +290,13 @@ def build_parser() -> argparse.ArgumentParser:
     predict.add_argument("--plot", help="write the paper's Fig. 9 (3 s window) for the first dataset")
     predict.add_argument("--force", action="store_true", help="replace existing output files")
     predict.set_defaults(run=_command_bench_predict)
+    calibration = benches.add_parser("calibration", help="heading after otolith calibrate: spin preset → "
+                                                         "calibration file + factory file → default preset")
+    calibration.add_argument("--seeds", default="1-10", help="seeds, FIRST-LAST or comma-separated (default 1-10)")
+    calibration.add_argument("--duration", type=float, default=300.0, help="default-preset session, s (default 300)")
+    calibration.add_argument("--json", help="write the results as JSON")
+    calibration.add_argument("--force", action="store_true", help="replace an existing JSON file")
+    calibration.set_defaults(run=_command_bench_calibration)
     return parser
 
 

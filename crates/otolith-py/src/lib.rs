@@ -4,6 +4,7 @@
 //! `[w, x, y, z]` `world_from_sensor`. Errors of the core map to Python exceptions:
 //! `InvalidParameterError` (a `ValueError` naming the field), `FitError`.
 
+mod calibration;
 mod params;
 mod simulate;
 mod track;
@@ -47,7 +48,14 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(params::default_params, m)?)?;
     m.add_function(wrap_pyfunction!(track::track, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(calibration::merge_calibrations, m)?)?;
+    m.add_function(wrap_pyfunction!(calibration::check_calibration, m)?)?;
+    m.add_function(wrap_pyfunction!(calibration::fit_mag, m)?)?;
+    m.add_function(wrap_pyfunction!(calibration::mag_coverage, m)?)?;
     m.add_class::<tracker::PyTracker>()?;
+    m.add("CALIBRATION_FORMAT", otolith::device_calibration::FORMAT_NAME)?;
+    m.add("CALIBRATION_VERSION", otolith::device_calibration::FORMAT_VERSION)?;
+    m.add("SIMULATOR_PRESETS", otolith_sim::PRESET_NAMES.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -19,36 +19,36 @@ fn rows<const N: usize>(n: usize, mut row: impl FnMut(usize) -> [f64; N]) -> Arr
 
 /// A simulated seated session (see the crate `otolith-sim`).
 ///
-/// `preset` is "default", "slow", "fast" or "still". `mag_disturbances` is a list of
+/// `preset` is one of `SIMULATOR_PRESETS` ("default", "slow", "fast", "still", "spin";
+/// the same seed is the same simulated device in every preset). `mag_disturbances` is a list of
 /// `(start_s, duration_s, [x, y, z] µT world-frame extra field)`.
-/// Returns arrays: `t_s`, `gyro` (rad/s), `accel` (m/s²), `mag` (µT, NaN rows between
+/// Returns `factory_calibration` (the JSON of a device calibration file with what the
+/// device's factory ships: gyro scale and accelerometer offset) and arrays: `t_s`, `gyro` (rad/s), `accel` (m/s²), `mag` (µT, NaN rows between
 /// readings), `temperature_c`, and the truth: `truth_quaternions` (w-first
 /// world_from_sensor), `truth_angular_velocity_sensor` (rad/s), `truth_position` (m,
 /// eyes' midpoint relative to neutral), `truth_torso_quaternions`, plus `rate_hz`.
 #[pyfunction]
-#[pyo3(signature = (*, seed=1, duration_s=60.0, preset="default", rate_hz=None, mag_rate_hz=None, mag_disturbances=None))]
+#[pyo3(signature = (*, seed=1, duration_s=None, preset="default", rate_hz=None, mag_rate_hz=None, mag_disturbances=None))]
 pub(crate) fn simulate<'py>(
     py: Python<'py>,
     seed: u64,
-    duration_s: f64,
+    duration_s: Option<f64>,
     preset: &str,
     rate_hz: Option<f64>,
     mag_rate_hz: Option<f64>,
     mag_disturbances: Option<Vec<(f64, f64, [f64; 3])>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mut config = match preset {
-        "default" => SimConfig::default(),
-        "slow" => SimConfig::slow(),
-        "fast" => SimConfig::fast(),
-        "still" => SimConfig::still(),
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "unknown preset `{other}`: use \"default\", \"slow\", \"fast\" or \"still\""
-            )))
-        }
+    let mut config = SimConfig::preset(preset)
+        .ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "unknown preset `{preset}`: use one of {}",
+                otolith_sim::PRESET_NAMES.join(", ")
+            ))
+        })?
+    .reseeded(seed);
+    if let Some(duration_s) = duration_s {
+        config.duration_s = duration_s;
     }
-    .reseeded(seed)
-    .with_duration_s(duration_s);
     if let Some(rate) = rate_hz {
         config.rate_hz = rate;
     }
@@ -68,6 +68,10 @@ pub(crate) fn simulate<'py>(
     let k = recording.gyro_scale;
     dict.set_item("gyro_scale", [0, 1, 2].map(|i| [k[(i, 0)], k[(i, 1)], k[(i, 2)]]))?;
     dict.set_item("accel_offset", <[f64; 3]>::from(recording.accel_offset))?;
+    // What the device's factory ships: gyro scale and accelerometer offset, not the
+    // magnetometer (that must be earned: `otolith calibrate`, or in use).
+    let factory = otolith::device_calibration::DeviceCalibration::factory(&k, &recording.accel_offset);
+    dict.set_item("factory_calibration", crate::calibration::to_json(&factory)?)?;
     // The calibration that undoes m̃ = S Rᵀ B + h: corrected = S⁻¹ (m̃ − h).
     let soft_iron_inverse = recording.mag_soft_iron.try_inverse().unwrap_or_else(otolith::Matrix3::identity);
     dict.set_item(

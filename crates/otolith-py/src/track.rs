@@ -225,9 +225,10 @@ pub(crate) fn position_method(name: &str) -> PyResult<PositionMethod> {
     })
 }
 
-/// Tracks a whole recording. See `otolith.track` for the documentation.
+/// Tracks a whole recording. See `otolith.track` for the documentation; `calibration` is
+/// the JSON text of a device calibration (`otolith.track` reads files and merges them).
 #[pyfunction]
-#[pyo3(signature = (gyro, accel, mag=None, *, rate_hz=None, t_s=None, temperature_c=None, params=None, predict_s=None, predict_methods=None, position=None))]
+#[pyo3(signature = (gyro, accel, mag=None, *, rate_hz=None, t_s=None, temperature_c=None, params=None, predict_s=None, predict_methods=None, position=None, calibration=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn track<'py>(
     py: Python<'py>,
@@ -241,6 +242,7 @@ pub(crate) fn track<'py>(
     predict_s: Option<f64>,
     predict_methods: Option<Vec<String>>,
     position: Option<&str>,
+    calibration: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let mut params = params_from_dict(py, params.as_ref())?;
     if let Some(name) = position {
@@ -265,6 +267,9 @@ pub(crate) fn track<'py>(
     }
     let with_position = params.position.is_some();
     let mut tracker = Tracker::new(params).map_err(to_python_error)?;
+    if let Some(text) = calibration {
+        tracker.set_calibration(&crate::calibration::parse(text, "calibration")?).map_err(to_python_error)?;
+    }
     let input = batch_input(&gyro, &accel, mag.as_ref(), t_s.as_ref(), rate_hz, temperature_c.as_ref())?;
     let n = input.len();
     let (output, predicted, positions) = py.detach(|| {
@@ -295,6 +300,7 @@ pub(crate) fn track<'py>(
     };
     let dict = output.into_dict(py)?;
     dict.set_item("t_s", t.into_pyarray(py))?;
+    dict.set_item("calibration_json", crate::calibration::to_json(&tracker.calibration())?)?;
     if predict_s.is_some() {
         let by_method = PyDict::new(py);
         for ((name, _), array) in methods.iter().zip(predicted) {

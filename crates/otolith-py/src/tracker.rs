@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 /// A head tracker fed one sample at a time.
-#[pyclass(name = "Tracker", module = "otolith._otolith")]
+#[pyclass(name = "Tracker", module = "otolith._otolith", subclass)]
 pub(crate) struct PyTracker {
     inner: Tracker,
 }
@@ -86,6 +86,20 @@ impl PyTracker {
         state.gyro_calibration = calibration;
         self.inner.set_state(state);
         Ok(())
+    }
+
+    /// The device calibration in use (gyro scale, learned bias table, accelerometer offset,
+    /// magnetometer calibration once loaded or accepted) as JSON text.
+    fn calibration_json(&self) -> PyResult<String> {
+        crate::calibration::to_json(&self.inner.calibration())
+    }
+
+    /// Loads a device calibration from JSON text (validated; on error nothing changes and
+    /// ValueError names the field). `source` names the text in messages.
+    #[pyo3(signature = (text, source="calibration"))]
+    fn load_calibration_json(&mut self, text: &str, source: &str) -> PyResult<()> {
+        let calibration = crate::calibration::parse(text, source)?;
+        self.inner.set_calibration(&calibration).map_err(to_python_error)
     }
 
     /// The current orientation [w, x, y, z], or None before the first usable sample.

@@ -9,6 +9,9 @@ use crate::sensor_config::SensorConfig;
 use nalgebra::Vector3;
 use otolith::Error;
 
+/// Names of the presets of [`SimConfig::preset`].
+pub const PRESET_NAMES: [&str; 5] = ["default", "slow", "fast", "still", "spin"];
+
 /// A temporary extra magnetic field (a magnet, a steel object near the head).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MagDisturbance {
@@ -77,6 +80,31 @@ impl SimConfig {
     /// The default session with a head that never moves ([`MotionConfig::still`]).
     pub fn still() -> Self {
         Self { motion: MotionConfig::still(), ..Self::default() }
+    }
+
+    /// A 45 s calibration routine: the user turns the headset through all directions
+    /// ([`MotionConfig::spin`]); the sensors are those of every other preset, so with the
+    /// same seed it is the same simulated device (see [`SimConfig::preset`]).
+    pub fn spin() -> Self {
+        Self { motion: MotionConfig::spin(), duration_s: 45.0, ..Self::default() }
+    }
+
+    /// The preset called `name` (one of [`PRESET_NAMES`]), or `None`.
+    ///
+    /// Presets differ only in the motion (and `spin` in its length): the sensor errors
+    /// (gyro `K` and `b(T)`, accelerometer offset, hard and soft iron) and the magnetic
+    /// environment are drawn from the seed alone, so `preset("spin")` and
+    /// `preset("default")` with the same seed simulate the same device in the same room. A
+    /// magnetometer calibration made from one applies to the other.
+    pub fn preset(name: &str) -> Option<Self> {
+        Some(match name {
+            "default" => Self::default(),
+            "slow" => Self::slow(),
+            "fast" => Self::fast(),
+            "still" => Self::still(),
+            "spin" => Self::spin(),
+            _ => return None,
+        })
     }
 
     /// The default session with seed `seed`.

@@ -65,7 +65,7 @@ pub mod simulate;
 pub mod temperature;
 pub mod trajectory;
 
-pub use config::{MagDisturbance, SimConfig};
+pub use config::{MagDisturbance, SimConfig, PRESET_NAMES};
 pub use head_moves::HeadMove;
 pub use motion_config::MotionConfig;
 pub use neck_angles::NeckAngles;

@@ -28,7 +28,8 @@ pub struct MotionConfig {
     pub max_yaw_deg: f64,
     /// Neck pitch limit (up/down), degrees (< 90).
     pub max_pitch_deg: f64,
-    /// Neck roll limit, degrees (< 90).
+    /// Neck roll limit, degrees (≤ 179; the last rotation of the decomposition, so it may
+    /// pass ±90°: the head upside down).
     pub max_roll_deg: f64,
     /// Smallest rotation angle of a move, degrees.
     pub min_move_deg: f64,
@@ -113,6 +114,24 @@ impl MotionConfig {
         Self { initial_rest_s: f64::INFINITY, ..Self::default() }
     }
 
+    /// A calibration routine: the user turns the headset (in the hands or on the head)
+    /// through all directions — heading all round (±179°), pitch ±80°, roll ±170°, so
+    /// the sensor sees the field from every side — at 60–150 °/s with short pauses
+    /// (paper sec. VI: "ask the user to spin the Rift in many directions").
+    pub fn spin() -> Self {
+        Self {
+            peak_rate_min_dps: 60.0,
+            peak_rate_max_dps: 150.0,
+            max_angular_accel_dps2: 600.0,
+            max_yaw_deg: 179.0,
+            max_pitch_deg: 80.0,
+            max_roll_deg: 170.0,
+            min_move_deg: 30.0,
+            pause_fraction: 0.1,
+            ..Self::default()
+        }
+    }
+
     /// Worst-case tremor and lean rate (°/s) and acceleration (°/s²) for these parameters,
     /// before any random draw; what is left of the rate and acceleration bounds goes to the
     /// moves.
@@ -188,8 +207,8 @@ impl MotionConfig {
         if self.max_pitch_deg > 80.0 {
             return bad("motion.max_pitch_deg", "must be <= 80");
         }
-        if self.max_roll_deg > 80.0 {
-            return bad("motion.max_roll_deg", "must be <= 80");
+        if self.max_roll_deg > 179.0 {
+            return bad("motion.max_roll_deg", "must be <= 179");
         }
         if !(0.0..=0.95).contains(&self.pause_fraction) {
             return bad("motion.pause_fraction", "must be in [0, 0.95]");

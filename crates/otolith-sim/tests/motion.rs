@@ -36,6 +36,7 @@ fn rate_and_acceleration_stay_within_the_configured_bounds() {
     check_bounds(default_recording());
     check_bounds(slow_recording());
     check_bounds(fast_recording());
+    check_bounds(&simulate(&SimConfig::spin()));
     for seed in 2..5 {
         check_bounds(&simulate(&SimConfig::fast().reseeded(seed)));
         check_bounds(&simulate(&SimConfig::default().reseeded(seed)));

@@ -26,6 +26,8 @@
 #[cfg(feature = "alloc")]
 extern crate alloc;
 
+#[cfg(feature = "alloc")]
+pub mod device_calibration;
 pub mod error;
 pub mod frames;
 pub mod gyro_calibration;

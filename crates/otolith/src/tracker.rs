@@ -332,6 +332,60 @@ impl Tracker {
         self.state = state;
     }
 
+    /// The device calibration in use, to save: the gyro scale and the bias table learned so
+    /// far, the accelerometer offset, and the magnetometer calibration when one was loaded
+    /// or accepted in use (with its fit's quality when the in-use calibrator made it).
+    #[cfg(feature = "alloc")]
+    pub fn calibration(&self) -> crate::device_calibration::DeviceCalibration {
+        use crate::device_calibration::{BiasTable, DeviceCalibration, MagFitMethod, MagSection};
+        let state = &self.state;
+        let mag = state.mag_calibrated.then(|| match state.mag_calibrator.current_fit() {
+            Some(fit) if fit.calibration == state.mag_calibration => MagSection::from_fit(fit, MagFitMethod::InUse),
+            _ => MagSection::from_calibration(&state.mag_calibration, state.mag_calibrator.current_field_strength_ut()),
+        });
+        let mut calibration = DeviceCalibration::factory(&state.gyro_calibration.scale(), &self.params.accel_offset_mps2);
+        calibration.gyro.bias_table = BiasTable::of(&state.gyro_calibration);
+        calibration.mag = mag;
+        calibration
+    }
+
+    /// Loads a device calibration (validated first; on error nothing changes and the error
+    /// names the field). Each section it holds replaces the tracker's: the gyro scale and
+    /// accelerometer offset become parameters (kept by [`Tracker::reset`]); the bias table
+    /// replaces the learned one (learning continues from it); the magnetometer calibration
+    /// is used from the next reading, with new reference points, and seeds the in-use
+    /// calibrator, which then publishes only a better fit.
+    #[cfg(feature = "alloc")]
+    pub fn set_calibration(&mut self, calibration: &crate::device_calibration::DeviceCalibration) -> Result<(), Error> {
+        calibration.validate()?;
+        let mut params = self.params.clone();
+        let mut state = self.state.clone();
+        if let Some(scale) = calibration.gyro_scale() {
+            params.gyro_scale = Some(scale);
+            state.gyro_calibration.set_scale(scale)?;
+        }
+        if let Some(offset) = calibration.accel_offset_mps2() {
+            params.accel_offset_mps2 = offset;
+        }
+        if let Some(table) = &calibration.gyro.bias_table {
+            table.apply_to(&mut state.gyro_calibration)?;
+        }
+        if let Some(mag) = calibration.mag_calibration() {
+            params.initial_mag_calibration = Some(mag);
+            state.mag_calibration = mag;
+            state.mag_calibrated = true;
+            state.heading_aligned_calibrated = false;
+            state.yaw.invalidate_references();
+            if let Some(field_strength_ut) = calibration.mag.as_ref().and_then(|m| m.field_strength_ut) {
+                state.mag_calibrator.set_current(mag, field_strength_ut)?;
+            }
+        }
+        params.validate()?;
+        self.params = params;
+        self.state = state;
+        Ok(())
+    }
+
     /// Back to the state of a new tracker, forgetting everything learned.
     pub fn reset(&mut self) {
         // Parameters were validated at construction, so this cannot fail.
