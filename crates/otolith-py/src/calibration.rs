@@ -15,11 +15,16 @@ use pyo3::prelude::*;
 
 /// A calibration read from `text` and validated; errors start with `source` (a file name).
 pub(crate) fn parse(text: &str, source: &str) -> PyResult<DeviceCalibration> {
+    if !text.trim_start().starts_with('{') {
+        return Err(PyValueError::new_err(format!("{source}: not a device calibration (expected a JSON object)")));
+    }
     let mut deserializer = serde_json::Deserializer::from_str(text);
     let calibration: DeviceCalibration = serde_path_to_error::deserialize(&mut deserializer).map_err(|error| {
         let path = error.path().to_string();
         let inner = error.into_inner();
-        if path == "." || path.is_empty() {
+        if inner.is_syntax() || inner.is_eof() {
+            PyValueError::new_err(format!("{source}: not valid JSON (corrupt or cut short): {inner}"))
+        } else if matches!(path.as_str(), "." | "?" | "") {
             PyValueError::new_err(format!("{source}: not a device calibration: {inner}"))
         } else {
             PyValueError::new_err(format!("{source}: field `{path}`: {inner}"))

@@ -3,8 +3,8 @@
 //! four-point sphere); a fit of the model `m = S (m̃ − h)` ([`super::model`]) is published
 //! only when it passes quality tests and beats the calibration in use.
 
-use super::sphere::best_separated_four;
-use super::{at_least, at_most, corrected_rms_residual_ut, fit_ellipsoid, sphere_through_four};
+use super::sphere::fit_four_point_sphere;
+use super::{at_least, at_most, corrected_rms_residual_ut, fit_ellipsoid};
 use super::{AutoMagCalibrationParams, EllipsoidFit, MagCalibration};
 use crate::error::require_positive;
 use crate::Error;
@@ -342,18 +342,7 @@ impl AutoMagCalibrator {
         if self.params.use_ellipsoid {
             return fit_ellipsoid(points);
         }
-        let chosen = best_separated_four(points)?;
-        let sphere = sphere_through_four(&chosen)?;
-        let radius = sphere.radius_ut;
-        let mut fit = EllipsoidFit::evaluate(
-            sphere.calibration(),
-            radius,
-            Vector3::new(radius, radius, radius),
-            0.0,
-            points,
-        );
-        fit.offset_uncertainty_ut = sphere.noise_gain * fit.rms_residual_ut;
-        Ok(fit)
+        fit_four_point_sphere(points)
     }
 
     /// Why `fit` fails the quality tests, if it does.

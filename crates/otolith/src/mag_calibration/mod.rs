@@ -55,7 +55,7 @@ pub use ellipsoid::{
 };
 pub use model::MagCalibration;
 pub use quality::{corrected_rms_residual_ut, direction_coverage, COVERAGE_CELLS};
-pub use sphere::{sphere_through_four, SphereFit, FOUR_POINT_MIN_NORMALIZED_VOLUME};
+pub use sphere::{fit_four_point_sphere, sphere_through_four, SphereFit, FOUR_POINT_MIN_NORMALIZED_VOLUME};
 
 #[cfg(test)]
 use quality::coverage_cell;

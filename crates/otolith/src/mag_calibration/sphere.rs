@@ -2,7 +2,7 @@
 //! centre) and field strength `F` (µT, the radius), soft iron `S = I` — which "often works
 //! well … if the eccentricity due to soft iron bias is small". Model in [`super::model`].
 
-use super::{at_least, MagCalibration};
+use super::{at_least, EllipsoidFit, MagCalibration};
 use crate::math;
 use crate::Error;
 use nalgebra::{Matrix3, Vector3};
@@ -128,3 +128,22 @@ fn argmax(points: &[Vector3<f64>], score: impl Fn(&Vector3<f64>) -> f64) -> usiz
     best
 }
 
+
+/// The paper's four-point calibration over many readings: the sphere through the four
+/// best-separated of `points` (the two farthest apart, the one farthest from their line,
+/// the one farthest from the plane of the three), its quality measured on all of them.
+/// Hard iron only (`S = I`); `offset_uncertainty_ut` is [`SphereFit::noise_gain`] × the
+/// RMS residual. O(n²) in the number of points.
+///
+/// # Errors
+/// [`Error::TooFewPoints`] with fewer than four points; [`Error::Degenerate`] as
+/// [`sphere_through_four`].
+pub fn fit_four_point_sphere(points: &[Vector3<f64>]) -> Result<EllipsoidFit, Error> {
+    let chosen = best_separated_four(points)?;
+    let sphere = sphere_through_four(&chosen)?;
+    let radius = sphere.radius_ut;
+    let mut fit =
+        EllipsoidFit::evaluate(sphere.calibration(), radius, Vector3::new(radius, radius, radius), 0.0, points);
+    fit.offset_uncertainty_ut = sphere.noise_gain * fit.rms_residual_ut;
+    Ok(fit)
+}
