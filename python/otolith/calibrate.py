@@ -166,7 +166,7 @@ def calibrate(t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndar
     points = mag[has_reading]
     reading_times = np.asarray(t_s, dtype=np.float64)[has_reading]
     meter = Progress(progress)
-    for end in range(1, len(points) + 1, max(1, len(points) // 200)):
+    for end in range(1, len(points) + 1, max(1, len(points) // 200)):  # a recording: replayed
         meter.update(float(reading_times[end - 1] - reading_times[0]), points[:end])
     if len(points):
         meter.update(float(reading_times[-1] - reading_times[0]), points, final=True)
@@ -195,14 +195,21 @@ def calibrate(t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray, mag: np.ndar
     return read_calibration(calibration if base is None else [base, calibration])
 
 
-def read_stream(source: IO[str], name: str = "<stdin>") -> tuple:
-    """All samples of a live CSV stream (until it ends, or Ctrl-C) as arrays."""
+def read_stream(source: IO[str], name: str = "<stdin>", progress: Optional[IO[str]] = None) -> tuple:
+    """All samples of a live CSV stream (until it ends, or Ctrl-C) as arrays, with the
+    coverage shown as the readings arrive."""
     from .stream import read_samples
 
     rows: list = []
+    points: list = []
+    meter = Progress(progress)
     try:
         for row in read_samples(source, name=name):
             rows.append(row)
+            if row[3] is not None:
+                points.append(row[3])
+                if len(points) % 50 == 0:
+                    meter.update(row[0] - rows[0][0], np.asarray(points))
     except KeyboardInterrupt:
         pass
     if not rows:
@@ -218,17 +225,16 @@ def read_stream(source: IO[str], name: str = "<stdin>") -> tuple:
 def main(recording: str, output: str, base: Sequence[str], force: bool, quiet: bool) -> int:
     from pathlib import Path
 
-    from .recording import read_recording
+    from .recording import check_output, read_recording
 
-    if Path(output).exists() and not force:
-        raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)")
+    check_output(output, force, [] if recording == "-" else [recording])  # before the routine, not after it
     base_source = list(base) if base else None
     if base_source is not None:
         read_calibration(base_source)  # a bad base file is reported before the routine
     if recording == "-":
         print("reading a live CSV stream on stdin: turn the headset through all directions, "
               "then end the stream (Ctrl-D, or Ctrl-C)", file=sys.stderr)
-        t_s, gyro, accel, mag, temperature_c = read_stream(sys.stdin)
+        t_s, gyro, accel, mag, temperature_c = read_stream(sys.stdin, progress=None if quiet else sys.stderr)
     else:
         data = read_recording(Path(recording))
         t_s, gyro, accel, mag, temperature_c = data.t_s, data.gyro, data.accel, data.mag, data.temperature_c

@@ -15,51 +15,39 @@ import math
 import sys
 from typing import IO, Any, Callable, Iterator, Optional
 
-from . import Tracker
-from .recording import MAG_COLUMNS, TEMPERATURE_COLUMN, RecordingError, _parse_header
-
-
-def _cell(cells: list[str], index: Optional[int]) -> Optional[float]:
-    if index is None or index >= len(cells) or cells[index].strip() == "":
-        return None
-    return float(cells[index])
+from . import Tracker, _otolith
+from .recording import RecordingError, layout
 
 
 def read_samples(source: IO[str], *, name: str = "<stdin>", errors: IO[str] = sys.stderr,
                  on_header: Optional[Callable[[], None]] = None, malformed: Optional[list] = None) -> Iterator[tuple]:
-    """The samples of a CSV stream as they arrive: ``(t_s, gyro, accel, mag or None,
-    temperature_c or None)``. A malformed data line is reported on ``errors``, counted in
-    ``malformed[0]`` and skipped; ``on_header`` is called once the header has been read.
-    Raises ``RecordingError`` when the stream ends before a header."""
-    positions = None
+    """The samples of a CSV stream as they arrive, ``(t_s, gyro, accel, mag, temperature_c)``.
+    A malformed data line is reported on ``errors`` (with its line number), counted in
+    ``malformed[0]`` and skipped; ``on_header()`` is called once the header is read. Raises
+    ``RecordingError`` for a bad header or a stream that ends before one."""
+    parser = None
     for number, line in enumerate(source, start=1):
         text = line.strip()
         if not text or text.startswith("#"):
             continue
-        cells = text.split(",")
-        if positions is None:
-            positions = _parse_header(name, cells, number)
-            if on_header is not None:
-                on_header()
-            continue
         try:
-            if len(cells) != len(positions):
-                raise ValueError(f"{len(cells)} cells, the header has {len(positions)}")
-            t_s = float(cells[positions["t_s"]])
-            gyro = [float(cells[positions[f"gyro_{a}"]]) for a in "xyz"]
-            accel = [float(cells[positions[f"accel_{a}"]]) for a in "xyz"]
-            mag_values = [_cell(cells, positions.get(c)) for c in MAG_COLUMNS]
-            if any(v is None for v in mag_values) and not all(v is None for v in mag_values):
-                raise ValueError("mag cells must be all present or all empty")
-            mag = None if mag_values[0] is None else mag_values
-            temperature_c = _cell(cells, positions.get(TEMPERATURE_COLUMN))
-        except ValueError as error:
+            if parser is None:
+                parser = layout(line)
+                if on_header is not None:
+                    on_header()
+                continue
+            sample = parser.parse_line(line)
+        except _otolith.RecordingFormatError as error:
+            message, _, column = error.args
+            if parser is None:
+                raise RecordingError(name, message, number, column) from None
             if malformed is not None:
                 malformed[0] += 1
-            errors.write(f"{name}:{number}: skipped: {error}\n")
+            where = f" column '{column}':" if column else ""
+            errors.write(f"{name}:{number}: skipped:{where} {message}\n")
             continue
-        yield t_s, gyro, accel, mag, temperature_c
-    if positions is None:
+        yield sample
+    if parser is None:
         raise RecordingError(name, "the stream ended before a header line")
 
 
@@ -67,7 +55,7 @@ def track_stream(source: IO[str], sink: IO[str], *, params: Optional[dict] = Non
                  predict_s: Optional[float] = None, name: str = "<stdin>", errors: IO[str] = sys.stderr,
                  calibration: Any = None) -> dict:
     """Tracks ``source`` line by line into ``sink``; returns the tracker's counts plus
-    ``malformed_lines``. ``calibration``: a device calibration source (path, dict, list)."""
+    ``malformed_lines``. ``calibration``: a device calibration (path, dict or list of them)."""
     tracker = Tracker(params)
     if calibration is not None:
         tracker.load_calibration(calibration)

@@ -6,6 +6,7 @@
 
 mod calibration;
 mod params;
+mod recording;
 mod simulate;
 mod track;
 mod tracker;
@@ -53,6 +54,12 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(calibration::fit_mag, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::mag_coverage, m)?)?;
     m.add_class::<tracker::PyTracker>()?;
+    m.add("RecordingFormatError", py.get_type::<recording::RecordingFormatError>())?;
+    m.add_function(wrap_pyfunction!(recording::read_recording, m)?)?;
+    m.add_function(wrap_pyfunction!(recording::track_recording, m)?)?;
+    m.add_function(wrap_pyfunction!(recording::recording_columns, m)?)?;
+    m.add_class::<recording::PyLayout>()?;
+    m.add("ORIENTATION_DIAGNOSTICS", recording::OutputLayout::DIAGNOSTICS.to_vec())?;
     m.add("CALIBRATION_FORMAT", otolith::device_calibration::FORMAT_NAME)?;
     m.add("CALIBRATION_VERSION", otolith::device_calibration::FORMAT_VERSION)?;
     m.add("SIMULATOR_PRESETS", otolith_sim::PRESET_NAMES.to_vec())?;
