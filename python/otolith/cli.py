@@ -1,4 +1,4 @@
-"""The ``otolith`` command line: demo, track, calibrate, simulate, bench.
+"""The ``otolith`` command line: demo, track, calibrate, simulate, live, devices, bench.
 
 Every command reads only what it is given and never replaces an existing output file
 unless ``--force`` is given. Errors in the input are reported with the file, line or field
@@ -371,6 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
     calibration.add_argument("--json", help="write the results as JSON")
     calibration.add_argument("--force", action="store_true", help="replace an existing JSON file")
     calibration.set_defaults(run=_command_bench_calibration)
+    from .live import add_commands
+
+    add_commands(commands, benches, _parse_param)
     return parser
 
 

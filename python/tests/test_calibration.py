@@ -130,6 +130,20 @@ def test_bad_files_are_refused_naming_the_field(files, tmp_path, capsys):
     assert "mag.hard_iron_ut" in _refusal(tmp_path, with_value("mag", "hard_iron_ut", [1, 2]))
     assert "mag.hard_iron_ut" in _refusal(tmp_path, with_value("mag", "hard_iron_ut", ["a", 2, 3]))
     assert "unknown field" in _refusal(tmp_path, with_value("mag", "hard_iron", [1, 2, 3]))
+    assert "mag.hard_iron_ut" in _refusal(tmp_path, json.dumps(good).replace(
+        str(good["mag"]["hard_iron_ut"][0]), "1e999", 1))
+    table = {"temperature_min_c": -10.0, "bin_width_c": 1.0, "bin_count": 64,
+             "bins": [{"temperature_c": 25.0, "bias_rad_s": [10.0, 0.0, 0.0], "weight_s": 1.0}]}
+    assert "gyro.bias_table.bins" in _refusal(tmp_path, json.dumps({**good, "gyro": {"bias_table": table}}))
+    tiny = [[1e-100, 0, 0], [0, 1e-100, 0], [0, 0, 1e-100]]
+    assert "gyro.scale" in _refusal(tmp_path, json.dumps({**good, "gyro": {"scale": tiny}}))
+    # Nothing bad was loaded: a tracker given the good file after refusals tracks finitely.
+    tracker = otolith.Tracker()
+    tracker.load_calibration(good)
+    session = otolith.simulate(seed=3, duration_s=1)
+    for i in range(0, 1000, 10):
+        q, _, _ = tracker.update(session["t_s"][i], session["gyro"][i], session["accel"][i])
+        assert np.all(np.isfinite(q))
     # Through the CLI: one line, exit status 2.
     session = tmp_path / "session.csv"
     assert main(["simulate", "--duration", "1", "-o", str(session)]) == 0

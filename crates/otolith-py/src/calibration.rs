@@ -22,12 +22,13 @@ pub(crate) fn parse(text: &str, source: &str) -> PyResult<DeviceCalibration> {
     let calibration: DeviceCalibration = serde_path_to_error::deserialize(&mut deserializer).map_err(|error| {
         let path = error.path().to_string();
         let inner = error.into_inner();
-        if inner.is_syntax() || inner.is_eof() {
-            PyValueError::new_err(format!("{source}: not valid JSON (corrupt or cut short): {inner}"))
-        } else if matches!(path.as_str(), "." | "?" | "") {
-            PyValueError::new_err(format!("{source}: not a device calibration: {inner}"))
-        } else {
+        let corrupt = inner.is_syntax() || inner.is_eof();
+        if !matches!(path.as_str(), "." | "?" | "") {
             PyValueError::new_err(format!("{source}: field `{path}`: {inner}"))
+        } else if corrupt {
+            PyValueError::new_err(format!("{source}: not valid JSON (corrupt or cut short): {inner}"))
+        } else {
+            PyValueError::new_err(format!("{source}: not a device calibration: {inner}"))
         }
     })?;
     deserializer

@@ -5,6 +5,7 @@
 //! `InvalidParameterError` (a `ValueError` naming the field), `FitError`.
 
 mod calibration;
+mod live;
 mod params;
 mod recording;
 mod simulate;
@@ -53,6 +54,9 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(calibration::check_calibration, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::fit_mag, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::mag_coverage, m)?)?;
+    m.add_function(wrap_pyfunction!(live::live, m)?)?;
+    m.add_function(wrap_pyfunction!(live::bench_live, m)?)?;
+    m.add_function(wrap_pyfunction!(live::devices, m)?)?;
     m.add_class::<tracker::PyTracker>()?;
     m.add("RecordingFormatError", py.get_type::<recording::RecordingFormatError>())?;
     m.add_function(wrap_pyfunction!(recording::read_recording, m)?)?;

@@ -18,14 +18,21 @@
 //! ## Validation
 //! Serde reads the shape (types, known keys, the version); [`DeviceCalibration::validate`]
 //! then checks every value and names the field of the first bad one: non-finite numbers, a
-//! singular, reflecting or ill-conditioned soft-iron matrix, values no device has (the
-//! bounds below). A validated calibration cannot make the tracker output NaN.
+//! singular, mirroring or too anisotropic soft-iron matrix, values no device has. The
+//! bounds are the core's, each defined once: offsets within the sensor ranges of
+//! [`Params`]' defaults (a tracker loading the file checks them against its own ranges),
+//! soft-iron gain within
+//! [`MAX_SOFT_IRON_GAIN`](crate::mag_calibration::model::MAX_SOFT_IRON_GAIN), axis ratio within
+//! [`MAX_ELLIPSOID_AXIS_RATIO`], field strength within the in-use calibrator's plausible
+//! range ([`AutoMagCalibrationParams`]), gyro scale and bias as
+//! [`GyroCalibration`] accepts them (`MAX_SCALE_GAIN`, `MAX_SCALE_CONDITION`,
+//! `MAX_BIAS_MAGNITUDE_RAD_S`). A validated calibration cannot make the tracker output NaN.
 //!
 //! The module needs `alloc` (the bias table is a list).
 
 use crate::gyro_calibration::{BiasBin, BiasEstimate, GyroCalibration, GyroCalibrationParams};
-use crate::mag_calibration::{EllipsoidFit, MagCalibration, MAX_ELLIPSOID_AXIS_RATIO};
-use crate::{Error, Matrix3, Vector3};
+use crate::mag_calibration::{AutoMagCalibrationParams, EllipsoidFit, MagCalibration, MAX_ELLIPSOID_AXIS_RATIO};
+use crate::{Error, Matrix3, Params, Vector3};
 use alloc::vec::Vec;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
@@ -34,32 +41,6 @@ pub const FORMAT_NAME: &str = "otolith-device-calibration";
 
 /// The version this build reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
-
-// ---------------------------------------------------------------------------------------
-// Bounds: what no device has. (Gyro scale and bias bounds live with the gyro calibration,
-// which checks them when the values are set.)
-// ---------------------------------------------------------------------------------------
-
-/// Largest hard-iron offset magnitude, µT: beyond a magnetometer's full scale (±4900 µT on
-/// common parts) no reading could be corrected.
-pub const MAX_HARD_IRON_UT: f64 = 5000.0;
-
-/// Smallest and largest singular value of the soft-iron matrix `S`. Fits here return
-/// `det S = 1`; other tools scale the corrected field to 1 (`S ≈ 1/F`, F ≥ 10 µT), so the
-/// range is wide, but a gain of 10⁻¹⁰⁰ or 10¹⁰⁰ is no calibration.
-pub const MIN_SOFT_IRON_GAIN: f64 = 1e-3;
-/// See [`MIN_SOFT_IRON_GAIN`].
-pub const MAX_SOFT_IRON_GAIN: f64 = 1e3;
-
-/// Corrected field strength bounds, µT (the Earth's field is 25–65 µT; indoors it can be
-/// weaker or stronger).
-pub const MIN_FIELD_STRENGTH_UT: f64 = 1.0;
-/// See [`MIN_FIELD_STRENGTH_UT`].
-pub const MAX_FIELD_STRENGTH_UT: f64 = 1000.0;
-
-/// Largest accelerometer offset magnitude, m/s² (half of standard gravity: consumer parts
-/// are within about 0.1 g).
-pub const MAX_ACCEL_OFFSET_MPS2: f64 = 0.5 * crate::STANDARD_GRAVITY;
 
 // ---------------------------------------------------------------------------------------
 // The record
@@ -303,30 +284,27 @@ impl MagSection {
 
     fn validate(&self) -> Result<(), Error> {
         require_finite("mag.hard_iron_ut", &self.hard_iron_ut)?;
-        if Vector3::from(self.hard_iron_ut).norm() > MAX_HARD_IRON_UT {
-            return Err(invalid("mag.hard_iron_ut", "is larger than any magnetometer's range (5000 µT)"));
+        if Vector3::from(self.hard_iron_ut).amax() > Params::default().mag_range_ut {
+            return Err(invalid("mag.hard_iron_ut", "is outside the magnetometer's range (mag_range_ut)"));
         }
         let soft_iron = matrix(&self.soft_iron);
         if !soft_iron.iter().all(|v| v.is_finite()) {
             return Err(invalid("mag.soft_iron", "must be finite"));
         }
-        let singular_values = soft_iron.singular_values();
-        let (smallest, largest) = (singular_values.min(), singular_values.max());
-        if !(smallest >= MIN_SOFT_IRON_GAIN && largest <= MAX_SOFT_IRON_GAIN) {
-            return Err(invalid(
-                "mag.soft_iron",
-                "must be invertible with gains between 1e-3 and 1e3 (singular or out of range)",
-            ));
+        if !(MagCalibration { offset: Vector3::zeros(), soft_iron }).is_plausible(f64::INFINITY) {
+            return Err(invalid("mag.soft_iron", "must be invertible with a gain within MAX_SOFT_IRON_GAIN"));
         }
-        if largest > MAX_ELLIPSOID_AXIS_RATIO * smallest {
-            return Err(invalid("mag.soft_iron", "is too anisotropic (axis ratio above 10)"));
+        let singular_values = soft_iron.singular_values();
+        if !(singular_values.max() <= MAX_ELLIPSOID_AXIS_RATIO * singular_values.min()) {
+            return Err(invalid("mag.soft_iron", "is too anisotropic (axis ratio above MAX_ELLIPSOID_AXIS_RATIO)"));
         }
         if soft_iron.determinant() <= 0.0 {
             return Err(invalid("mag.soft_iron", "must not mirror the field (determinant <= 0)"));
         }
         if let Some(field) = self.field_strength_ut {
-            if !(field.is_finite() && (MIN_FIELD_STRENGTH_UT..=MAX_FIELD_STRENGTH_UT).contains(&field)) {
-                return Err(invalid("mag.field_strength_ut", "must be between 1 and 1000 µT"));
+            let plausible = AutoMagCalibrationParams::default();
+            if !(field >= plausible.min_field_ut && field <= plausible.max_field_ut) {
+                return Err(invalid("mag.field_strength_ut", "is outside the plausible field range (10–200 µT)"));
             }
         }
         if let Some(fit) = &self.fit {
@@ -488,8 +466,8 @@ impl DeviceCalibration {
         }
         if let Some(accel) = &self.accel {
             require_finite("accel.offset_mps2", &accel.offset_mps2)?;
-            if Vector3::from(accel.offset_mps2).norm() > MAX_ACCEL_OFFSET_MPS2 {
-                return Err(invalid("accel.offset_mps2", "is larger than any accelerometer's offset (0.5 g)"));
+            if Vector3::from(accel.offset_mps2).amax() > Params::default().accel_range_mps2 {
+                return Err(invalid("accel.offset_mps2", "is outside the accelerometer's range (accel_range_mps2)"));
             }
         }
         Ok(())
@@ -556,13 +534,19 @@ mod tests {
         bad.gyro.bias_table.as_mut().unwrap().bins[0].bias_rad_s[1] = f64::INFINITY;
         assert_eq!(field_of(&bad), "gyro.bias_table.bins.bias_rad_s");
         let mut bad = good.clone();
+        bad.gyro.bias_table.as_mut().unwrap().bins[0].bias_rad_s[1] = 10.0;
+        assert_eq!(field_of(&bad), "gyro.bias_table.bins");
+        let mut bad = good.clone();
+        bad.gyro.scale = Some([[1e-100, 0.0, 0.0], [0.0, 1e-100, 0.0], [0.0, 0.0, 1e-100]]);
+        assert_eq!(field_of(&bad), "gyro.scale");
+        let mut bad = good.clone();
         bad.gyro.bias_table.as_mut().unwrap().bins[0].temperature_c = Some(500.0);
         assert_eq!(field_of(&bad), "gyro.bias_table.bins");
         let mut bad = good.clone();
         bad.gyro.bias_table.as_mut().unwrap().bin_count = 0;
         assert_eq!(field_of(&bad), "gyro.bias_table");
         let mut bad = good.clone();
-        bad.accel = Some(AccelSection { offset_mps2: [100.0, 0.0, 0.0] });
+        bad.accel = Some(AccelSection { offset_mps2: [1e3, 0.0, 0.0] });
         assert_eq!(field_of(&bad), "accel.offset_mps2");
     }
 
