@@ -47,6 +47,36 @@ def simulate(
 ) -> dict[str, Any]:
     """A seeded simulated session with ground truth (see ``otolith.simulate``)."""
 
+def live(
+    source: Optional[str],
+    sinks: Sequence[str],
+    *,
+    params: Optional[dict[str, Any]] = None,
+    predict_s: Optional[float] = None,
+    frame: str = "enu",
+    mount: Optional[str] = None,
+    recentre: str = "yaw",
+    duration_s: Optional[float] = None,
+    columns: Optional[str] = None,
+    units: Optional[str] = None,
+    record_raw: Optional[str] = None,
+    quiet_after_s: float = 1.0,
+    gyro: Optional[np.ndarray] = None,
+    accel: Optional[np.ndarray] = None,
+    mag: Optional[np.ndarray] = None,
+    t_s: Optional[np.ndarray] = None,
+    temperature_c: Optional[np.ndarray] = None,
+    speed: Optional[str] = None,
+    keys: bool = False,
+) -> dict[str, Any]:
+    """Runs the live loop (GIL released; Ctrl-C stops it) and returns its summary dict."""
+
+def bench_live(duration_s: float, jsonl_path: str, *, seed: int = 1) -> dict[str, Any]:
+    """A simulated 1 kHz session at real speed into jsonl, opentrack and ws: loss, latency, CPU."""
+
+def devices() -> tuple[list[tuple[str, str]], list[str]]:
+    """Rift headsets and serial ports found: [(description, --source value)], errors."""
+
 class Tracker:
     """A head tracker fed one sample at a time."""
 

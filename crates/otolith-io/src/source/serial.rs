@@ -5,11 +5,11 @@
 use super::{Feed, SourceOptions, POLL, REOPEN_INTERVAL};
 use crate::text_line::LineReader;
 use std::io::Read;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 use std::time::Instant;
 
-fn open(path: &PathBuf, baud: u32) -> Result<Box<dyn serialport::SerialPort>, String> {
+fn open(path: &Path, baud: u32) -> Result<Box<dyn serialport::SerialPort>, String> {
     serialport::new(path.to_string_lossy(), baud)
         .timeout(POLL)
         .open()
