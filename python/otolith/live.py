@@ -125,6 +125,7 @@ def format_bench(result: dict) -> str:
              f"  samples in {result['samples_in']}, out {result['samples_out']}, lost {result['lost']}",
              f"  latency arrival → write, all sinks: p50 {latency['p50']:.0f} µs, p99 {latency['p99']:.0f} µs, "
              f"max {latency['max']:.0f} µs",
+             f"  real-time priority: {'yes' if result['realtime'] else 'no (not permitted)'}",
              f"  cpu {result['cpu_percent']:.1f} % of one core; opentrack datagrams received "
              f"{result['opentrack_datagrams_received']}, ws messages received {result['ws_messages_received']}"]
     for name, sink in result["sinks"].items():

@@ -116,3 +116,17 @@ def test_ctrl_c_stops_cleanly_with_the_summary_and_sigusr1_recentres(tmp_path):
     assert "stopped by the user" in err and "samples in 70" in err and "skipped 1" in err
     assert "recentres 1" in err
     assert "Traceback" not in err
+
+
+def test_replay_of_a_broad_trial_at_max_equals_track(broad_dir, tmp_path, capsys):
+    from otolith import broad
+
+    name = broad.list_trials(broad_dir)[0][0]
+    path = broad.trial_path(broad_dir, name)
+    batch = tmp_path / "batch.csv"
+    assert main(["track", str(path), "--format", "broad", "-o", str(batch)]) == 0
+    out = tmp_path / "live.jsonl"
+    assert main(["live", "--source", f"replay:{path}@max", "--sink", f"jsonl:{out}"]) == 0
+    expected = np.loadtxt(batch, delimiter=",", skiprows=1, usecols=(1, 2, 3, 4))
+    got = np.array([line["quaternion"] for line in _jsonl(out)])
+    assert np.array_equal(got, expected)

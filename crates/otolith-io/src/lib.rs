@@ -14,13 +14,14 @@ pub mod latency;
 pub mod live;
 pub mod output_frame;
 pub mod pose;
+pub mod realtime;
 pub mod rift;
 pub mod sink;
 pub mod source;
 pub mod spec;
 pub mod text_line;
 
-pub use live::{run, LiveConfig, Recentre, Summary};
+pub use live::{run, run_with, LiveConfig, Recentre, Summary};
 pub use spec::{Pace, SinkSpec, SourceSpec};
 
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -54,6 +54,8 @@ pub struct LiveConfig {
     pub duration_s: Option<f64>,
     /// A source silent this long is reported (once per silence), s.
     pub quiet_after_s: f64,
+    /// Ask for real-time priority for the loop's threads ([`crate::realtime`]).
+    pub realtime: bool,
 }
 
 impl LiveConfig {
@@ -70,6 +72,7 @@ impl LiveConfig {
             recentre: Recentre::Yaw,
             duration_s: None,
             quiet_after_s: 1.0,
+            realtime: true,
         }
     }
 }
@@ -112,6 +115,8 @@ pub struct Summary {
     pub latency: LatencyStats,
     /// Stopped by [`Control::stop`] rather than by the source's end or the duration.
     pub interrupted: bool,
+    /// Whether the loop's threads ran at real-time priority, or why not.
+    pub realtime: Result<(), String>,
 }
 
 impl Summary {
@@ -140,6 +145,9 @@ impl Summary {
             self.source.malformed,
             self.tracker.skipped_samples,
         );
+        if let Err(why) = &self.realtime {
+            out += &format!("  normal priority (real-time refused: {why}); latency may suffer under load\n");
+        }
         if self.source.garbage_bytes + self.source.reopened + self.quiet_periods + self.recentres > 0 {
             out += &format!(
                 "  garbage bytes {}, reopened {}, quiet periods {}, recentres {}\n",
@@ -197,7 +205,15 @@ impl Edge {
 /// Errors are the ones a user can fix before anything runs (bad parameters, a file or a
 /// port that cannot be opened).
 pub fn run(config: &LiveConfig, control: Arc<Control>) -> Result<Summary, String> {
-    let mut tracker = Tracker::new(config.params.clone()).map_err(|e| e.to_string())?;
+    let tracker = Tracker::new(config.params.clone()).map_err(|e| e.to_string())?;
+    run_with(config, control, tracker).map(|(summary, _)| summary)
+}
+
+/// [`run`] with a tracker prepared by the caller (a calibration loaded, a state restored;
+/// `config.params` is then unused), given back at the end with what it learned.
+pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker) -> Result<(Summary, Tracker), String> {
+    // Before any thread is started: they inherit the policy.
+    let realtime = if config.realtime { crate::realtime::promote_current_thread() } else { Err("not asked for".into()) };
     if let Some(h) = config.predict_s {
         tracker.predict(h).map_err(|e| format!("--predict: {e}"))?;
     }
@@ -287,7 +303,7 @@ pub fn run(config: &LiveConfig, control: Arc<Control>) -> Result<Summary, String
     for report in &reports {
         all.extend(&report.latencies);
     }
-    Ok(Summary {
+    let summary = Summary {
         duration_s: start.elapsed().as_secs_f64(),
         source: running.stats.snapshot(),
         tracker: tracker.state().counts,
@@ -307,5 +323,7 @@ pub fn run(config: &LiveConfig, control: Arc<Control>) -> Result<Summary, String
             .collect(),
         latency: all.stats(),
         interrupted,
-    })
+        realtime,
+    };
+    Ok((summary, tracker))
 }

@@ -41,6 +41,7 @@ fn summary_dict<'py>(py: Python<'py>, summary: &Summary) -> PyResult<Bound<'py, 
     dict.set_item("quiet_periods", summary.quiet_periods)?;
     dict.set_item("recentres", summary.recentres)?;
     dict.set_item("interrupted", summary.interrupted)?;
+    dict.set_item("realtime", summary.realtime.is_ok())?;
     dict.set_item("latency_us", latency_dict(py, &summary.latency)?)?;
     dict.set_item("tracker", counts_dict(py, &summary.tracker)?)?;
     let sinks = PyDict::new(py);
