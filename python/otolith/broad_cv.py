@@ -53,14 +53,17 @@ __all__ = [
 ]
 
 # The knobs that matter for orientation, each with the values tried; the candidates are
-# their product (27). Every axis must hold the current default.
+# their product (18). Every axis must hold the current default. A new knob that matters
+# (e.g. of yaw correction) joins here, keeping the product small (≤ 30).
 CANDIDATE_GRID: dict[str, tuple] = {
-    # tilt correction's time constant, s: how fast the accelerometer pulls the estimate
-    "tilt.time_constant_s": (0.5, 1.0, 2.0),
-    # world-frame accelerometer average, s: how much linear acceleration is averaged out
-    "tilt.average_time_constant_s": (1.0, 3.0, 10.0),
-    # yaw correction's time constant, s (9D only)
-    "yaw.time_constant_s": (10.0, 20.0, 40.0),
+    # gyro integration: "euler" takes a reading as the mean rate over the interval ending
+    # at it (a real MEMS gyro's decimated output), "coning" as the rate at that instant
+    "integration": ("euler", "coning"),
+    # the accelerometer's low-pass in the almost-inertial frame, s: how much linear
+    # acceleration is averaged out against how much gyro drift gets through
+    "tilt.average_time_constant_s": (2.0, 3.0, 4.0),
+    # gyro bias estimated during motion from the tilt corrections, s (None: off)
+    "motion_bias_time_constant_s": (None, 20.0, 60.0),
 }
 
 CV_FILTERS = ("otolith_9d", "otolith_6d")
@@ -87,6 +90,12 @@ def _lookup(params: Mapping, dotted: str):
     return node
 
 
+def _same(a, b) -> bool:
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return math.isclose(a, b, rel_tol=1e-12)
+    return a == b
+
+
 def candidates(grid: Mapping[str, Sequence] = CANDIDATE_GRID, defaults: Optional[Mapping] = None) -> tuple[list, int]:
     """The grid's candidates (dotted-name dicts) and the index of the current defaults.
 
@@ -104,12 +113,12 @@ def candidates(grid: Mapping[str, Sequence] = CANDIDATE_GRID, defaults: Optional
             value = _lookup(defaults, name)
         except (KeyError, TypeError):
             raise ValueError(f"candidate grid: {name} is not a parameter") from None
-        if not any(math.isclose(value, v, rel_tol=1e-12) for v in grid[name]):
+        if not any(_same(value, v) for v in grid[name]):
             raise ValueError(f"candidate grid: {name} does not hold the current default {value!r}")
         default_point[name] = value
     out = [dict(zip(names, values)) for values in itertools.product(*(grid[n] for n in names))]
     default_index = next(i for i, c in enumerate(out)
-                         if all(math.isclose(c[n], default_point[n], rel_tol=1e-12) for n in names))
+                         if all(_same(c[n], default_point[n]) for n in names))
     return out, default_index
 
 
@@ -325,7 +334,7 @@ def format_cv_table(cv: dict) -> str:
     names = list(cv["grid"])
     chosen = cv["candidates"][cv["selected_candidate"]]
     lines.append("all-trial pick: candidate %d (%s)%s" % (
-        cv["selected_candidate"], ", ".join(f"{n}={chosen[n]:g}" for n in names),
+        cv["selected_candidate"], ", ".join(f"{n}={chosen[n]}" for n in names),
         "" if cv["defaults_are_selected"] else f"; the defaults are candidate {cv['default_candidate']}: "
                                                 "change them only if the cross-validated figures improve"))
     header = f"{'filter':<11} {'figures':<16} {'mean°':>7} {'VQF mean°':>9} {'geomean ratio':>13} {'worst ratio':>11}  worst trial"

@@ -60,7 +60,7 @@ def test_bad_parameter_raises_naming_the_field():
 
 def test_default_params_round_trip():
     params = otolith.default_params()
-    assert params["tilt"]["time_constant_s"] > 0
+    assert params["tilt"]["average_time_constant_s"] > 0
     assert otolith.Tracker(params).params == params
 
 
@@ -136,6 +136,6 @@ def test_python_path_reproduces_the_rust_session_figures():
 
     same_figures_tolerance_deg = 1e-4
     runs = run_demo(seed=1, duration_s=60.0)["runs"]
-    measured_in_rust = {"gyro_only": 3.3039, "tilt": 1.8308, "tilt_yaw": 0.5605}
+    measured_in_rust = {"gyro_only": 3.3521, "tilt": 0.7269, "tilt_yaw": 1.1266}
     for name, final in measured_in_rust.items():
         assert abs(runs[name]["final_error_deg"] - final) < same_figures_tolerance_deg, name

@@ -88,7 +88,7 @@ def test_three_broad_trials_two_candidates(broad_dir, monkeypatch, tmp_path):
 
     available, _ = list_trials(broad_dir)
     chosen = available[:3]
-    grid = {"tilt.time_constant_s": (1.0, 2.0)}
+    grid = {"tilt.average_time_constant_s": (2.0, 3.0)}
     monkeypatch.setattr(broad_cv, "CANDIDATE_GRID", grid)
     result = bench_broad.run_broad_bench(broad_dir, ["otolith_9d", "otolith_6d", "vqf_9d", "vqf_6d"],
                                          trials=chosen, progress=False)

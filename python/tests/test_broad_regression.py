@@ -1,8 +1,9 @@
 """otolith on three BROAD trials must not get worse than it measures today.
 
 Bounds are the figures measured with the default parameters (`otolith bench broad
---trials ...`, 2026-12-13) plus 10 %. A change that improves them should lower the
-bounds here.
+--trials ...`, re-measured 2026-12-15 after the tilt redesign, Euler integration and
+motion bias became the defaults by cross-validation) plus 10 %. A change that improves
+them should lower the bounds here.
 """
 
 import pytest
@@ -11,13 +12,10 @@ from otolith import bench_broad
 
 REGRESSION_MARGIN = 1.10
 # Measured: trial → filter → score in degrees (9D: total RMSE, 6D: inclination RMSE).
-# Trial 06 (9D) rose from 1.70° when the magnetometer calibrator was fed at 20 Hz (its first
-# calibration, and the heading alignment with it, comes later); over all 21 trials that
-# default measures better (total 2.54° against 2.73° without it), so it stays.
 MEASURED_DEG = {
-    "01_undisturbed_slow_rotation_A": {"otolith_9d": 2.67, "otolith_6d": 0.70},
-    "06_undisturbed_fast_rotation_A": {"otolith_9d": 3.34, "otolith_6d": 1.26},
-    "28_disturbed_stationary_magnet_A": {"otolith_9d": 2.59, "otolith_6d": 1.57},
+    "01_undisturbed_slow_rotation_A": {"otolith_9d": 2.42, "otolith_6d": 0.61},
+    "06_undisturbed_fast_rotation_A": {"otolith_9d": 3.30, "otolith_6d": 0.81},
+    "28_disturbed_stationary_magnet_A": {"otolith_9d": 2.19, "otolith_6d": 1.22},
 }
 
 

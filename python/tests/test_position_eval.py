@@ -18,11 +18,12 @@ TORSO_ERROR_PER_S = 0.002  # m/s, a linear drift
 INTEGRATE_GAIN = 0.2  # m/s², error ½ a t²
 
 # Bounds for the real comparison, from measurement (otolith-sim default sessions, seeds
-# 1–3, 60 s, the tracker's own orientation): torso ≤ 0.19 m, neck ≤ 0.21 m, integrate
-# ≥ 100 m at 60 s. The bounds leave margin; the paper reports > 500 m and < 1.1 m.
+# 1–3, 60 s, the tracker's own orientation): torso ≤ 0.20 m, neck ≤ 0.21 m, integrate
+# ≥ 48 m at 60 s (2026-12-15; it was ≥ 100 m before the inclination improved). The bounds
+# leave margin; the paper reports > 500 m and < 1.1 m.
 TORSO_BOUND_60S_M = 0.5
 NECK_BOUND_60S_M = 0.5
-INTEGRATE_MIN_60S_M = 50.0
+INTEGRATE_MIN_60S_M = 25.0
 
 
 def stand_in_simulate(seed, duration_s):

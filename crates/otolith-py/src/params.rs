@@ -31,15 +31,15 @@ macro_rules! all_fields {
     ($mode:ident, $dict:expr, $params:expr, $py:expr) => {{
         fields!($dict, $params, "", $mode, [
             tilt_correction, yaw_correction, learn_gyro_bias, motion_bias_time_constant_s,
-            max_motion_bias_rad_s, max_rate_for_motion_bias_rad_s, motion_bias_from_yaw,
+            max_motion_bias_rad_s, max_rate_for_motion_bias_rad_s,
             auto_mag_calibration,
             max_dt_s, gyro_range_rad_s, accel_range_mps2, mag_range_ut,
             heading_alignment_window_s, mag_calibration_interval_s,
         ]);
         let tilt = nested!($mode, $dict, "tilt", $py);
         fields!(tilt, $params.tilt, "tilt.", $mode, [
-            time_constant_s, startup_time_constant_s, startup_s, norm_tolerance_mps2,
-            change_threshold_mps2, change_time_constant_s, gravity_mps2, average_time_constant_s,
+            time_constant_s, norm_tolerance_mps2, change_threshold_mps2, change_time_constant_s,
+            gravity_mps2, average_time_constant_s,
         ]);
         let yaw = nested!($mode, $dict, "yaw", $py);
         fields!(yaw, $params.yaw, "yaw.", $mode, [
@@ -49,7 +49,8 @@ macro_rules! all_fields {
         ]);
         let gyro_calibration = nested!($mode, $dict, "gyro_calibration", $py);
         fields!(gyro_calibration, $params.gyro_calibration, "gyro_calibration.", $mode, [
-            rest_window_s, rest_filter_time_constant_s, rest_gyro_threshold_rad_s,
+            rest_window_s, rest_filter_time_constant_s, rest_noise_time_constant_s,
+            rest_gyro_threshold_rad_s,
             rest_accel_threshold_mps2, rest_tilt_threshold_rad, max_bias_rad_s,
             bias_time_constant_s, bias_prior_weight_s, temperature_min_c, bin_width_c, bin_count,
         ]);

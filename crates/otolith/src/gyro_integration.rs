@@ -11,6 +11,15 @@
 //! * [`IntegrationMethod::ConingCorrected`] — the trapezoidal rotation vector plus the
 //!   second-order coning term for a rate that varies linearly over the step,
 //!   φ = ½ (ω₀ + ω₁) Δt + (1/12) (ω₀ Δt) × (ω₁ Δt). Exact to third order in Δt.
+//!
+//! Which is right depends on what a reading is. A real MEMS gyro's output is decimated
+//! from a faster internal rate: a reading is (close to) the *mean* rate over the interval
+//! that ends at it, and the rotation over that interval is ω₁ Δt (Euler, exact for a fixed
+//! axis). The trapezoidal rule takes readings as rates *at* the sample instants (as the
+//! simulator makes them) and, on a real gyro, lags by half a sample: at 286 Hz and
+//! 300 °/s, 0.5°. Measured on BROAD (real IMU, 286 Hz, `otolith bench broad --cv`): Euler
+//! 0.68° against coning-corrected 0.86° 6D inclination RMSE, so Euler is the default; on
+//! the simulator's instantaneous readings at 1000 Hz the difference is below 0.01°.
 
 use crate::math;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -18,12 +27,14 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 /// How the rotation vector of one step is formed from the rates at its two ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum IntegrationMethod {
-    /// φ = ω₁ Δt (paper eq. 2).
+    /// φ = ω₁ Δt (paper eq. 2): a reading is the mean rate over the step ending at it. The
+    /// default.
+    #[default]
     Euler,
     /// φ = ½ (ω₀ + ω₁) Δt.
     Trapezoidal,
-    /// Trapezoidal plus the coning correction (1/12) (ω₀ Δt) × (ω₁ Δt). The default.
-    #[default]
+    /// Trapezoidal plus the coning correction (1/12) (ω₀ Δt) × (ω₁ Δt): readings are rates
+    /// at the sample instants.
     ConingCorrected,
 }
 

@@ -1,21 +1,35 @@
-//! Tilt correction from gravity (paper sec. V, eq. 8–10).
+//! Tilt correction from gravity (paper sec. V, eq. 8–10), with the accelerometer averaged
+//! in an almost-inertial frame.
 //!
 //! Model: the accelerometer reads the specific force `a = a_g + a_l` (m/s², sensor frame):
-//! gravity's reaction, `g` along up, plus the head's linear acceleration. Rotated into the
-//! world with the current estimate, `â = q ⊗ a ⊗ q*` (eq. 8; the paper's q is our q*), it
-//! points up when the estimate has no tilt error. The tilt error is the angle
-//! `φ = ∠(â, up)` about the horizontal tilt axis `t = â × up` (the paper's `(â_z, 0, −â_x)`
-//! in its y-up frame, with the opposite sign convention for the angle). The complementary
-//! filter of eq. 10 rotates the estimate from the left, in the world frame:
+//! gravity's reaction, `g` along up, plus the head's linear acceleration `a_l`. Averaged in
+//! an inertial frame, `a_l` averages out (eq. 9: its mean over n samples is the change of
+//! velocity over n samples, `O(1/n)`), so the average points up.
 //!
-//! `q ← q(t, α φ) ⊗ q`, with `α = 1 − exp(−Δt/τ)`
+//! Frames: the estimate is `q = C ⊗ G`, where `G` (`inertial_from_sensor`) is the gyro's
+//! dead reckoning alone (eq. 2, every step `G ← G ⊗ exp(φ)`) and `C` (`world_from_inertial`)
+//! everything the corrections did (tilt, yaw, heading alignment). The frame of `G`, *I*,
+//! turns only as the gyro errs, so it is almost inertial; and it is never turned by a
+//! correction. The accelerometer is rotated into it, `a_I = G ⊗ a` (eq. 8), and low-passed
+//! there by a second-order Butterworth filter with time constant τ
+//! (`average_time_constant_s`; cutoff `ω_c = √2/τ` rad/s, so the delay at low frequencies
+//! is τ; bilinear transform with pre-warping, so the filter is the same at any rate). During
+//! the first τ seconds the filter holds the running mean of `a_I` instead (it settles at
+//! once from the first sample).
 //!
-//! so that the correction has the time constant τ (s) at any sample rate.
+//! The low-passed gravity in the world frame, `ĝ = C ⊗ LP(a_I) = q ⊗ G* ⊗ LP(a_I)`, gives
+//! the tilt error `φ = ∠(ĝ, up)` about the horizontal tilt axis `t = ĝ × up` (the paper's
+//! `(â_z, 0, −â_x)` in its y-up frame). The complementary filter of eq. 10 rotates the
+//! estimate from the left, in the world frame, `q ← q(t, α φ) ⊗ q` with
+//! `α = 1 − exp(−Δt/τ_c)` (`time_constant_s` = τ_c, rate-independent); τ_c = 0 applies the
+//! whole correction, so that the estimate's inclination is the low-passed gravity's and τ
+//! is the only time constant. Because the average lives in *I*, a yaw correction or a
+//! heading alignment (which turn `C`) cannot disturb it (beyond the paper).
 //!
-//! Because linear acceleration only averages out over time (eq. 9), samples are gated as the
-//! paper says: a sample whose norm is far from g, or that differs strongly from the recent
-//! (low-passed, world-frame) accelerometer, is not used. The first `startup_s` seconds use
-//! a short time constant so that an initial tilt error converges quickly.
+//! As the paper says, samples that "differ significantly from the previous measurements"
+//! are not trusted: at a sample whose norm is far from g, or that differs strongly from the
+//! recent (low-passed, world-frame) accelerometer, no correction is made (the sample still
+//! enters the average, which eq. 9 needs whole).
 
 use crate::error::{require_non_negative, require_positive};
 use crate::{math, Error, STANDARD_GRAVITY};
@@ -24,15 +38,12 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 /// Parameters of tilt correction. Units in the names; defaults in the docs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TiltParams {
-    /// Time constant τ of the correction, s. Default 1.0 (tuned on BROAD, all trials).
+    /// Time constant τ_c of the correction towards the low-passed gravity, s; 0 applies the
+    /// whole correction at every sample. Default 0.
     pub time_constant_s: f64,
-    /// Time constant used during the first `startup_s` seconds, s. Default 0.2.
-    pub startup_time_constant_s: f64,
-    /// Duration of the fast start-up phase, s. Default 1.0.
-    pub startup_s: f64,
     /// A sample whose norm differs from `gravity_mps2` by more than this is not used, m/s².
-    /// Default 20.0: with the world-frame average, linear acceleration averages out instead
-    /// of being rejected, and only gross readings (impacts) are dropped.
+    /// Default 20.0: linear acceleration averages out instead of being rejected, and only
+    /// gross readings (impacts) are dropped.
     pub norm_tolerance_mps2: f64,
     /// A sample that differs from the low-passed world-frame accelerometer by more than this
     /// is not used, m/s² (the paper's "differ significantly from the previous
@@ -42,19 +53,15 @@ pub struct TiltParams {
     pub change_time_constant_s: f64,
     /// Expected magnitude of gravity, m/s². Default 9.80665.
     pub gravity_mps2: f64,
-    /// Time constant of the world-frame average of the accelerometer that the tilt error is
-    /// measured on, s; 0 measures it on each sample as the paper's eq. 10 does. Linear
-    /// acceleration averages out in the world frame (eq. 9), so the average stays close to
-    /// gravity through fast motion (beyond the paper). Default 3.0 (tuned on BROAD).
+    /// Time constant τ of the second-order low-pass of the accelerometer in the
+    /// almost-inertial frame, s (its delay at low frequencies). Default 3.0.
     pub average_time_constant_s: f64,
 }
 
 impl Default for TiltParams {
     fn default() -> Self {
         Self {
-            time_constant_s: 1.0,
-            startup_time_constant_s: 0.2,
-            startup_s: 1.0,
+            time_constant_s: 0.0,
             norm_tolerance_mps2: 20.0,
             change_threshold_mps2: 20.0,
             change_time_constant_s: 0.1,
@@ -67,35 +74,122 @@ impl Default for TiltParams {
 impl TiltParams {
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), Error> {
-        require_positive("tilt.time_constant_s", self.time_constant_s)?;
-        require_positive("tilt.startup_time_constant_s", self.startup_time_constant_s)?;
-        require_non_negative("tilt.startup_s", self.startup_s)?;
+        require_non_negative("tilt.time_constant_s", self.time_constant_s)?;
         require_positive("tilt.norm_tolerance_mps2", self.norm_tolerance_mps2)?;
         require_positive("tilt.change_threshold_mps2", self.change_threshold_mps2)?;
         require_positive("tilt.change_time_constant_s", self.change_time_constant_s)?;
         require_positive("tilt.gravity_mps2", self.gravity_mps2)?;
-        require_non_negative("tilt.average_time_constant_s", self.average_time_constant_s)
+        require_positive("tilt.average_time_constant_s", self.average_time_constant_s)
+    }
+}
+
+/// Coefficients of the second-order Butterworth low-pass for one Δt (direct form II
+/// transposed: `y = b₀x + s₁; s₁ ← b₁x − a₁y + s₂; s₂ ← b₂x − a₂y`, with `b₂ = b₀`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LowPassCoefficients {
+    /// The Δt they were computed for, s.
+    pub dt_s: f64,
+    /// `b₀ (= b₂)`, `b₁`, `a₁`, `a₂`.
+    pub b0: f64,
+    /// See `b0`.
+    pub b1: f64,
+    /// See `b0`.
+    pub a1: f64,
+    /// See `b0`.
+    pub a2: f64,
+}
+
+impl LowPassCoefficients {
+    /// Butterworth, cutoff `ω_c = √2/τ`, bilinear transform pre-warped at the cutoff:
+    /// `K = tan(ω_c Δt/2)`, `b₀ = K²/D`, `b₁ = 2b₀`, `a₁ = 2(K² − 1)/D`,
+    /// `a₂ = (1 − √2K + K²)/D`, `D = 1 + √2K + K²`.
+    pub fn new(time_constant_s: f64, dt_s: f64) -> Self {
+        let sqrt2 = core::f64::consts::SQRT_2;
+        // Below Nyquist whatever τ and Δt (ω_c Δt/2 < π/2).
+        let half_angle = (sqrt2 / time_constant_s * dt_s * 0.5).min(1.5);
+        let k = math::tan(half_angle);
+        let k2 = k * k;
+        let d = 1.0 + sqrt2 * k + k2;
+        let b0 = k2 / d;
+        Self { dt_s, b0, b1: 2.0 * b0, a1: 2.0 * (k2 - 1.0) / d, a2: (1.0 - sqrt2 * k + k2) / d }
     }
 }
 
 /// What tilt correction remembers between samples.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TiltState {
-    /// Low-passed world-frame accelerometer, m/s² (`None` before the first good sample).
+    /// `G`: the gyro's dead reckoning alone, `inertial_from_sensor`.
+    pub inertial_from_sensor: UnitQuaternion<f64>,
+    /// The low-passed accelerometer in the almost-inertial frame, m/s² (`None` before the
+    /// first good sample).
+    pub gravity_inertial: Option<Vector3<f64>>,
+    /// The two filter states `s₁`, `s₂` (m/s², inertial frame).
+    pub filter_state: [Vector3<f64>; 2],
+    /// Coefficients for the last Δt (recomputed when Δt changes by more than 1 %).
+    pub coefficients: Option<LowPassCoefficients>,
+    /// Seconds of samples averaged (drives the running mean at the start).
+    pub averaged_s: f64,
+    /// Low-passed world-frame accelerometer for the change test, m/s².
     pub filtered_accel_world: Option<Vector3<f64>>,
-    /// Time since the start, s (drives the start-up phase).
-    pub elapsed_s: f64,
     /// Tilt error φ of the last sample, rad.
     pub error_rad: f64,
     /// The rotation vector the last sample applied, rad, world frame (zero if unused).
     pub last_correction_world: Vector3<f64>,
-    /// World-frame average of the accelerometer, m/s² (see `average_time_constant_s`).
-    pub averaged_accel_world: Option<Vector3<f64>>,
 }
 
 impl Default for TiltState {
     fn default() -> Self {
-        Self { filtered_accel_world: None, elapsed_s: 0.0, error_rad: 0.0, last_correction_world: Vector3::zeros(), averaged_accel_world: None }
+        Self {
+            inertial_from_sensor: UnitQuaternion::identity(),
+            gravity_inertial: None,
+            filter_state: [Vector3::zeros(); 2],
+            coefficients: None,
+            averaged_s: 0.0,
+            filtered_accel_world: None,
+            error_rad: 0.0,
+            last_correction_world: Vector3::zeros(),
+        }
+    }
+}
+
+impl TiltState {
+    /// Advances `G` by one dead-reckoning step (the rotation `exp(φ)` the estimate made).
+    #[inline]
+    pub fn advance(&mut self, gyro_step: &UnitQuaternion<f64>) {
+        self.inertial_from_sensor =
+            UnitQuaternion::new_normalize(self.inertial_from_sensor.into_inner() * gyro_step.into_inner());
+    }
+
+    /// Feeds one accelerometer sample in the inertial frame into the low-pass.
+    fn average(&mut self, params: &TiltParams, accel_inertial: &Vector3<f64>, dt_s: f64) -> Vector3<f64> {
+        let tau = params.average_time_constant_s;
+        let coefficients = match self.coefficients {
+            Some(c) if (dt_s - c.dt_s).abs() <= 0.01 * c.dt_s => c,
+            _ => *self.coefficients.insert(LowPassCoefficients::new(tau, dt_s)),
+        };
+        let Some(previous) = self.gravity_inertial else {
+            self.averaged_s = dt_s;
+            self.hold(&coefficients, accel_inertial);
+            return *self.gravity_inertial.insert(*accel_inertial);
+        };
+        self.averaged_s += dt_s;
+        if self.averaged_s <= tau {
+            // The start: the running mean, held as the filter's steady state.
+            let mean = previous + (accel_inertial - previous) * (dt_s / self.averaged_s);
+            self.hold(&coefficients, &mean);
+            return *self.gravity_inertial.insert(mean);
+        }
+        let c = coefficients;
+        let [s1, s2] = self.filter_state;
+        let y = accel_inertial * c.b0 + s1;
+        self.filter_state = [accel_inertial * c.b1 - y * c.a1 + s2, accel_inertial * c.b0 - y * c.a2];
+        *self.gravity_inertial.insert(y)
+    }
+
+    /// Sets the filter to the steady state of a constant input `value`.
+    fn hold(&mut self, c: &LowPassCoefficients, value: &Vector3<f64>) {
+        let s2 = value * (c.b0 - c.a2);
+        self.filter_state = [value * (c.b1 - c.a1) + s2, s2];
     }
 }
 
@@ -126,7 +220,8 @@ pub fn tilt_error(accel_world: &Vector3<f64>) -> (f64, Option<Vector3<f64>>) {
 }
 
 /// Applies one accelerometer sample (finite, non-zero, unsaturated; m/s², sensor frame) to
-/// `world_from_sensor` over `dt_s`, returning the corrected estimate and the verdict.
+/// `world_from_sensor` over `dt_s`, returning the corrected estimate and the verdict. The
+/// dead-reckoning step of this sample must have been given to [`TiltState::advance`].
 pub fn correct(
     params: &TiltParams,
     state: &mut TiltState,
@@ -134,23 +229,20 @@ pub fn correct(
     accel: &Vector3<f64>,
     dt_s: f64,
 ) -> (UnitQuaternion<f64>, TiltVerdict) {
-    state.elapsed_s += dt_s;
     state.last_correction_world = Vector3::zeros();
     let accel_world = world_from_sensor * accel; // eq. 8
-    let measured = if params.average_time_constant_s > 0.0 {
-        let average = state.averaged_accel_world.get_or_insert(accel_world);
-        *average += (accel_world - *average) * math::gain_from_time_constant(dt_s, params.average_time_constant_s);
-        *average
-    } else {
-        accel_world
-    };
-    let (angle, axis) = tilt_error(&measured);
-    state.error_rad = angle;
-
     let filtered = state.filtered_accel_world.get_or_insert(accel_world);
     let change = (accel_world - *filtered).norm();
     *filtered += (accel_world - *filtered) * math::gain_from_time_constant(dt_s, params.change_time_constant_s);
 
+    // Every sample enters the average: eq. 9 cancels linear acceleration only over all of
+    // them (leaving out the large readings of an acceleration would leave its deceleration in).
+    let accel_inertial = state.inertial_from_sensor * accel;
+    let gravity_inertial = state.average(params, &accel_inertial, dt_s);
+    // ĝ = C ⊗ LP(a_I), C = q ⊗ G*.
+    let gravity_world = world_from_sensor * (state.inertial_from_sensor.inverse() * gravity_inertial);
+    let (angle, axis) = tilt_error(&gravity_world);
+    state.error_rad = angle;
     if (accel.norm() - params.gravity_mps2).abs() > params.norm_tolerance_mps2 {
         return (*world_from_sensor, TiltVerdict::NormRejected);
     }
@@ -160,20 +252,15 @@ pub fn correct(
     let Some(axis) = axis else {
         return (*world_from_sensor, TiltVerdict::Used);
     };
-    let time_constant = if state.elapsed_s < params.startup_s {
-        params.startup_time_constant_s
+    let step = if params.time_constant_s > 0.0 {
+        math::gain_from_time_constant(dt_s, params.time_constant_s) * angle // eq. 10: α φ
     } else {
-        params.time_constant_s
+        angle
     };
-    let step = math::gain_from_time_constant(dt_s, time_constant) * angle; // eq. 10: α φ
     state.last_correction_world = axis * step;
     let half = 0.5 * step;
     let s = math::sin(half);
     let correction = UnitQuaternion::new_normalize(Quaternion::new(math::cos(half), axis.x * s, axis.y * s, 0.0));
-    // The average is expressed in the estimated world frame, which the correction turns.
-    if let Some(average) = state.averaged_accel_world.as_mut() {
-        *average = correction * *average;
-    }
     (UnitQuaternion::new_normalize((correction * world_from_sensor).into_inner()), TiltVerdict::Used)
 }
 
@@ -196,22 +283,56 @@ mod tests {
         assert!((up.normalize() - Vector3::z()).norm() < ANGLE_TOLERANCE);
     }
 
+    /// An estimate knocked off (as a correction would turn it; the inertial frame does not
+    /// turn) is put back at once by the whole correction: a correction never fights the
+    /// average.
     #[test]
-    fn correction_converges_with_the_time_constant() {
-        let params = TiltParams { startup_s: 0.0, ..TiltParams::default() };
-        let mut state = TiltState::default();
-        let initial = 0.2;
-        let mut q = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), initial);
-        let accel = Vector3::new(0.0, 0.0, STANDARD_GRAVITY);
+    fn a_knocked_estimate_is_put_back_at_once() {
+        let params = TiltParams::default();
         let dt = 0.001;
-        let steps = (params.time_constant_s / dt) as usize;
-        for _ in 0..steps {
+        let accel = Vector3::new(0.0, 0.0, STANDARD_GRAVITY);
+        let mut state = TiltState::default();
+        let mut q = UnitQuaternion::identity();
+        for _ in 0..(5.0 / dt) as usize {
             q = correct(&params, &mut state, &q, &accel, dt).0;
         }
-        // After one time constant the error is e⁻¹ of the start (first order).
-        let remaining = q.angle();
-        let expected = initial * math::exp(-1.0);
-        assert!((remaining - expected).abs() < 1e-3 * initial, "{remaining} vs {expected}");
+        assert!(q.angle() < ANGLE_TOLERANCE);
+        let knock = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.2);
+        q = knock * q;
+        let angle_at = |state: &mut TiltState, mut q: UnitQuaternion<f64>, seconds: f64| {
+            for _ in 0..(seconds / dt) as usize {
+                q = correct(&params, state, &q, &accel, dt).0;
+            }
+            q
+        };
+        let after = angle_at(&mut state, q, dt);
+        assert!(after.angle() < 1e-6, "{}", after.angle());
+    }
+
+    /// The low-pass is the same at any rate: a step of the inertial accelerometer direction
+    /// is followed with the same error after the same time at 100 Hz and 1000 Hz.
+    #[test]
+    fn the_low_pass_does_not_depend_on_the_rate() {
+        let params = TiltParams::default();
+        let up = Vector3::new(0.0, 0.0, STANDARD_GRAVITY);
+        let tipped = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.05) * up;
+        let mut remaining = Vec::new();
+        for rate_hz in [100.0, 1000.0] {
+            let dt = 1.0 / rate_hz;
+            let mut state = TiltState::default();
+            for _ in 0..(10.0 * rate_hz) as usize {
+                state.average(&params, &up, dt);
+            }
+            let mut g = up;
+            for _ in 0..(3.0 * rate_hz) as usize {
+                g = state.average(&params, &tipped, dt);
+            }
+            remaining.push(g.normalize().angle(&tipped));
+        }
+        // After one τ (its delay) the Butterworth step response has passed about half the
+        // step (0.49 in continuous time).
+        assert!((0.45 * 0.05..0.55 * 0.05).contains(&remaining[0]), "{remaining:?}");
+        assert!((remaining[0] - remaining[1]).abs() < 0.02 * remaining[0], "{remaining:?}");
     }
 
     #[test]
@@ -226,17 +347,17 @@ mod tests {
         let spike = Vector3::new(3.0, 0.0, STANDARD_GRAVITY);
         let (after, verdict) = correct(&params, &mut state, &q, &spike, 0.001);
         assert_eq!(verdict, TiltVerdict::ChangeRejected);
-        assert_eq!(after, q);
+        assert!(after.angle_to(&q) < ANGLE_TOLERANCE);
         let heavy = Vector3::new(0.0, 0.0, 2.0 * STANDARD_GRAVITY);
         assert_eq!(correct(&params, &mut state, &q, &heavy, 0.001).1, TiltVerdict::NormRejected);
     }
 
     #[test]
     fn invalid_parameters_name_the_field() {
-        let params = TiltParams { time_constant_s: -1.0, ..TiltParams::default() };
+        let params = TiltParams { average_time_constant_s: 0.0, ..TiltParams::default() };
         assert_eq!(
             params.validate(),
-            Err(Error::InvalidParameter { field: "tilt.time_constant_s", reason: "must be finite and > 0" })
+            Err(Error::InvalidParameter { field: "tilt.average_time_constant_s", reason: "must be finite and > 0" })
         );
     }
 }

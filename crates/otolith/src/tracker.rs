@@ -35,7 +35,8 @@ use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 /// Every parameter of the tracker, in SI units. `Params::default()` is the tuned default.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Params {
-    /// How the gyro is integrated. Default [`IntegrationMethod::ConingCorrected`].
+    /// How the gyro is integrated. Default [`IntegrationMethod::Euler`] (see
+    /// [`crate::gyro_integration`] for why).
     pub integration: IntegrationMethod,
     /// Correct tilt from the accelerometer (sec. V). Default true.
     pub tilt_correction: bool,
@@ -44,11 +45,11 @@ pub struct Params {
     pub yaw_correction: bool,
     /// Learn the gyro bias while at rest (sec. III). Default true.
     pub learn_gyro_bias: bool,
-    /// Also estimate the gyro bias during motion from the tilt and yaw corrections (an
-    /// integral term: the correction a drifting gyro keeps needing is its bias; beyond the
-    /// paper). Time constant of that estimate, s; `None` disables it. Default `None`: with
-    /// the world-frame accelerometer average it did not measure better on BROAD (total
-    /// 2.56° with 20 s, 2.51° without).
+    /// Also estimate the gyro bias during motion from the tilt corrections (an integral
+    /// term: the correction a drifting gyro keeps needing is its bias; beyond the paper).
+    /// Time constant of that estimate, s; `None` disables it. Default 20 s: chosen by
+    /// cross-validation on BROAD (`otolith bench broad --cv`) over `None`, 20 and 60 s.
+    /// Yaw corrections do not feed it: that measured worse (9D total 3.32° against 2.52°).
     pub motion_bias_time_constant_s: Option<f64>,
     /// Largest gyro bias the motion estimate may reach, rad/s. Default 0.035 (2 °/s).
     pub max_motion_bias_rad_s: f64,
@@ -56,8 +57,6 @@ pub struct Params {
     /// fast turns the corrections mostly answer scale errors and linear acceleration.
     /// Default 0.2 (tuned on BROAD, all trials).
     pub max_rate_for_motion_bias_rad_s: f64,
-    /// Whether yaw corrections also feed the motion bias estimate. Default false.
-    pub motion_bias_from_yaw: bool,
     /// Calibrate the magnetometer automatically during use (sec. VI). Default true.
     pub auto_mag_calibration: bool,
     /// Tilt correction parameters.
@@ -109,10 +108,9 @@ impl Default for Params {
             tilt_correction: true,
             yaw_correction: true,
             learn_gyro_bias: true,
-            motion_bias_time_constant_s: None,
+            motion_bias_time_constant_s: Some(20.0),
             max_motion_bias_rad_s: 0.035,
             max_rate_for_motion_bias_rad_s: 0.2,
-            motion_bias_from_yaw: false,
             auto_mag_calibration: true,
             tilt: TiltParams::default(),
             yaw: YawParams::default(),
@@ -479,9 +477,16 @@ impl Tracker {
         };
         state.elapsed_s += dt;
 
-        // 3. Dead reckoning (eq. 2).
+        // 3. Dead reckoning (eq. 2); tilt correction's inertial frame turns with it.
         if dt > 0.0 {
-            q = gyro_integration::step(&q, params.integration, &previous_rate, &rate, dt);
+            let delta = gyro_integration::exp(&gyro_integration::rotation_vector(
+                params.integration,
+                &previous_rate,
+                &rate,
+                dt,
+            ));
+            q = UnitQuaternion::new_normalize(q.into_inner() * delta.into_inner());
+            state.tilt.advance(&delta);
         }
 
         // 4. Tilt correction (eq. 8–10).
@@ -561,10 +566,6 @@ impl Tracker {
         let speed = state.rate.norm();
         let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag, speed);
         state.world_from_sensor = Some(corrected);
-        if verdict == YawVerdict::Used && params.motion_bias_from_yaw {
-            let correction = corrected.inverse() * (UP * state.yaw.last_correction_rad);
-            Self::learn_motion_bias(params, state, &correction);
-        }
         diagnostics.yaw_error_rad = state.yaw.error_rad;
         matches!(verdict, YawVerdict::Used | YawVerdict::NewReference)
     }
@@ -574,7 +575,9 @@ impl Tracker {
     /// decay with time constant τ. Bounded by `max_motion_bias_rad_s`.
     fn learn_motion_bias(params: &Params, state: &mut State, correction_sensor: &Vector3<f64>) {
         let Some(tau) = params.motion_bias_time_constant_s else { return };
-        if state.elapsed_s < params.tilt.startup_s || state.rate.norm() > params.max_rate_for_motion_bias_rad_s {
+        if state.elapsed_s < params.tilt.average_time_constant_s
+            || state.rate.norm() > params.max_rate_for_motion_bias_rad_s
+        {
             return; // start-up corrections remove the initial error; fast turns mislead
         }
         let bias = state.motion_bias - correction_sensor / tau;

@@ -20,9 +20,10 @@ const DURATION_S: f64 = 60.0;
 const TORSO_BOUND_60S_M: f64 = 0.5;
 /// Neck model, tracker orientation, largest error over the session (measured ≤ 0.26 m).
 const NECK_BOUND_M: f64 = 0.35;
-/// Double integration, tracker orientation, smallest error at 60 s (measured ≥ 100 m on
-/// seeds 1–3, ≥ 60 m over seeds 1–10).
-const INTEGRATE_MIN_60S_M: f64 = 50.0;
+/// Double integration, tracker orientation, smallest error at 60 s (measured ≥ 48 m on
+/// seeds 1–3, ≥ 33 m over seeds 1–10, 2026-12-15: less than before since the inclination
+/// improved; the tilt error left is mostly the uncorrected accelerometer offset).
+const INTEGRATE_MIN_60S_M: f64 = 25.0;
 /// Double integration must be worse than the kinematic model by at least this factor at
 /// 60 s (measured ≥ 500).
 const INTEGRATE_OVER_TORSO_MIN: f64 = 100.0;

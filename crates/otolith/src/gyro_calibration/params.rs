@@ -18,13 +18,18 @@ pub struct GyroCalibrationParams {
     /// Time constant of the short-term means and spreads used by rest detection, s; at
     /// most `rest_window_s`. Default 0.2.
     pub rest_filter_time_constant_s: f64,
-    /// Largest RMS spread of the gyro around its short-term mean (three axes together), and
-    /// largest fitted change of the gyro over one `rest_window_s` at rest, rad/s. Per-axis
-    /// white noise σ gives a spread of about √3 σ; a head held still by a person shows
-    /// 0.5–1 °/s of tremor. Default 1 °/s = 0.017 453 rad/s.
+    /// Time constant τₙ of the low-pass that band-limits the readings before their spreads
+    /// are measured, s: white noise of density N (per √Hz and axis) then shows a spread of
+    /// √3 N/√(2τₙ) (three axes) at any rate well above 1/τₙ. Default 0.02 (8 Hz).
+    pub rest_noise_time_constant_s: f64,
+    /// Largest RMS spread of the band-limited gyro around its short-term mean (three axes
+    /// together), and largest fitted change of the gyro over one `rest_window_s` at rest,
+    /// rad/s. A gyro of 0.005–0.01 °/s/√Hz shows 0.04–0.09 °/s; a head held still by a
+    /// person shows 0.5–1 °/s of tremor. Default 1 °/s = 0.017 453 rad/s.
     pub rest_gyro_threshold_rad_s: f64,
-    /// Largest RMS spread of the accelerometer around its short-term mean (three axes
-    /// together), m/s². Default 0.2.
+    /// Largest RMS spread of the band-limited accelerometer around its short-term mean
+    /// (three axes together), m/s². An accelerometer of 400 µg/√Hz shows 0.034 m/s².
+    /// Default 0.1.
     pub rest_accel_threshold_mps2: f64,
     /// Largest fitted turn of the accelerometer over one `rest_window_s` at rest, rad; below
     /// π/2. Default 0.005 rad (0.29°).
@@ -52,8 +57,9 @@ impl Default for GyroCalibrationParams {
         Self {
             rest_window_s: 1.0,
             rest_filter_time_constant_s: 0.2,
+            rest_noise_time_constant_s: 0.02,
             rest_gyro_threshold_rad_s: 1.0 * DEGREE,
-            rest_accel_threshold_mps2: 0.2,
+            rest_accel_threshold_mps2: 0.1,
             rest_tilt_threshold_rad: 0.005,
             max_bias_rad_s: 5.0 * DEGREE,
             bias_time_constant_s: 3.0,
@@ -77,6 +83,16 @@ impl GyroCalibrationParams {
             return Err(Error::InvalidParameter {
                 field: "gyro_calibration.rest_filter_time_constant_s",
                 reason: "must be <= rest_window_s",
+            });
+        }
+        require_positive(
+            "gyro_calibration.rest_noise_time_constant_s",
+            self.rest_noise_time_constant_s,
+        )?;
+        if self.rest_noise_time_constant_s > self.rest_filter_time_constant_s {
+            return Err(Error::InvalidParameter {
+                field: "gyro_calibration.rest_noise_time_constant_s",
+                reason: "must be <= rest_filter_time_constant_s",
             });
         }
         require_positive(

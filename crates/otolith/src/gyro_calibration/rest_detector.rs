@@ -3,11 +3,17 @@
 //!
 //! # Rest detection
 //! Without allocation, per sample ([`GyroCalibration::observe`](super::GyroCalibration::observe)):
-//! * the gyro and the accelerometer are low-passed with time constant
+//! * the readings are first band-limited by a first-order low-pass with time constant
+//!   `rest_noise_time_constant_s` (τₙ). This makes the spreads below independent of the
+//!   sample rate: white noise of density N (per √Hz) sampled at f has a per-axis standard
+//!   deviation of N√f, which grows with the rate (at 1000 Hz a typical accelerometer's
+//!   noise alone exceeds a threshold that suits 200 Hz), while after the low-pass it is
+//!   N/√(2τₙ) at any rate well above 1/τₙ. Head motion lies below that band and passes;
+//! * the band-limited gyro and accelerometer are low-passed with time constant
 //!   `rest_filter_time_constant_s` (their *short-term means*; until one time constant of
 //!   data has arrived they average cumulatively, so they settle at once);
-//! * the squared deviation of each raw reading from its short-term mean is low-passed too:
-//!   its square root is the RMS *spread* (three axes together);
+//! * the squared deviation of each band-limited reading from its short-term mean is
+//!   low-passed too: its square root is the RMS *spread* (three axes together);
 //! * the device is *quiet* while the gyro spread is at most `rest_gyro_threshold_rad_s`, the
 //!   accelerometer spread at most `rest_accel_threshold_mps2`, the short-term mean gyro norm
 //!   at most `max_bias_rad_s` (a larger mean is rotation, not bias) and the short-term mean
@@ -87,6 +93,8 @@ impl TrendFit {
 #[derive(Debug, Clone, PartialEq)]
 pub(super) struct RestDetector {
     started: bool,
+    band_gyro: Vector3<f64>,
+    band_accel: Vector3<f64>,
     age_s: f64,
     spread_age_s: f64,
     pub(super) mean_gyro: Vector3<f64>,
@@ -103,6 +111,8 @@ impl RestDetector {
     pub(super) fn new() -> Self {
         Self {
             started: false,
+            band_gyro: Vector3::zeros(),
+            band_accel: Vector3::zeros(),
             age_s: 0.0,
             spread_age_s: 0.0,
             mean_gyro: Vector3::zeros(),
@@ -120,6 +130,8 @@ impl RestDetector {
         *self = Self::new();
         self.started = true;
         self.age_s = dt_s;
+        self.band_gyro = *gyro;
+        self.band_accel = *accel;
         self.mean_gyro = *gyro;
         self.mean_accel = *accel;
         self.restart_still_period();
@@ -145,11 +157,16 @@ impl RestDetector {
         }
         let exp_gain = gain_from_time_constant(dt_s, p.rest_filter_time_constant_s);
 
+        // Band-limited readings: their noise does not depend on the rate.
+        let band_gain = gain_from_time_constant(dt_s, p.rest_noise_time_constant_s);
+        self.band_gyro += band_gain * (gyro - self.band_gyro);
+        self.band_accel += band_gain * (accel - self.band_accel);
+
         // Short-term means (cumulative averages until one time constant of data).
         self.age_s += dt_s;
         let gain = exp_gain.max(dt_s / self.age_s);
-        let gyro_deviation = gyro - self.mean_gyro;
-        let accel_deviation = accel - self.mean_accel;
+        let gyro_deviation = self.band_gyro - self.mean_gyro;
+        let accel_deviation = self.band_accel - self.mean_accel;
         self.mean_gyro += gain * gyro_deviation;
         self.mean_accel += gain * accel_deviation;
 

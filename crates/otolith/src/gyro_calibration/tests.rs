@@ -15,6 +15,16 @@ const REST_LATENCY_TOLERANCE_S: f64 = 0.05;
 const LEARNED_BIAS_TOLERANCE_RAD_S: f64 = 0.01 * DEGREE;
 /// Exact arithmetic checks.
 const EXACT_TOLERANCE: f64 = 1e-12;
+/// When motion starts, rest may still be answered this long: the band-limiting low-pass
+/// (τₙ = 20 ms) and the spread's low-pass need a few samples to see it, s.
+const MOTION_ONSET_LATENCY_S: f64 = 0.015;
+
+/// Per-axis standard deviation, after the rest detector's band-limiting low-pass, of white
+/// noise with per-sample deviation `sigma` at a step `dt_s`: σ √(α/(2 − α)).
+fn band_limited(sigma: f64, dt_s: f64) -> f64 {
+    let alpha = gain_from_time_constant(dt_s, GyroCalibrationParams::default().rest_noise_time_constant_s);
+    sigma * sqrt(alpha / (2.0 - alpha))
+}
 
 /// SplitMix64 with Box–Muller normals: deterministic noise without dependencies.
 struct Rng(u64);
@@ -212,8 +222,8 @@ fn stationary_noisy_stream_is_at_rest_after_the_window() {
         d.gyro_spread_rad_s / DEGREE,
         d.accel_spread_mps2
     );
-    // About √3 σ.
-    assert!((d.gyro_spread_rad_s / (sqrt(3.0) * GYRO_NOISE_RAD_S) - 1.0).abs() < 0.2);
+    // About √3 σ of the band-limited noise.
+    assert!((d.gyro_spread_rad_s / (sqrt(3.0) * band_limited(GYRO_NOISE_RAD_S, 0.001)) - 1.0).abs() < 0.2);
 }
 
 #[test]
@@ -248,7 +258,7 @@ fn gyro_spread_just_above_threshold_is_not_rest() {
     for (factor, expect_rest) in [(1.2, false), (0.8, true)] {
         let mut c = calibration();
         let mut sim = Sim::new(3);
-        sim.gyro_noise = factor * threshold / sqrt(3.0);
+        sim.gyro_noise = factor * threshold / (sqrt(3.0) * band_limited(1.0, 0.001));
         let run = sim.run(&mut c, 20.0, still);
         assert_eq!(
             run.rest_samples > 0,
@@ -369,10 +379,13 @@ fn warm_up_session(dt_range_s: (f64, f64), seed: u64) -> (GyroCalibration, f64, 
                 crate::math::cos(2.3 * t),
             ) * (30.0 * DEGREE);
             let (gyro, accel, dt) = sim.sample(&omega);
-            assert!(
-                !c.observe(&gyro, &accel, Some(sim.temperature_c), dt),
-                "moving, yet at rest"
-            );
+            if c.observe(&gyro, &accel, Some(sim.temperature_c), dt) {
+                assert!(
+                    sim.t_s - start <= MOTION_ONSET_LATENCY_S,
+                    "moving for {} s, yet at rest",
+                    sim.t_s - start
+                );
+            }
         }
     }
     (c, low, high)
