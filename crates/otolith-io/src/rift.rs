@@ -400,10 +400,12 @@ impl RiftDecoder {
 }
 
 /// Splits a `rift-dump` byte stream into reports, recognised by their report id; bytes
-/// that do not start a report are skipped one at a time and counted.
+/// that do not start a report are skipped one at a time and counted. Linear in the input
+/// (a read offset, compacted as it goes), so a whole capture can be pushed at once.
 #[derive(Debug, Clone, Default)]
 pub struct DumpSplitter {
     buffer: Vec<u8>,
+    start: usize,
     /// Bytes skipped because they did not start a known report.
     pub garbage_bytes: u64,
 }
@@ -416,23 +418,28 @@ impl DumpSplitter {
 
     /// Adds bytes read from the dump.
     pub fn push(&mut self, bytes: &[u8]) {
+        if self.start > 0 && self.start * 2 >= self.buffer.len() {
+            self.buffer.drain(..self.start);
+            self.start = 0;
+        }
         self.buffer.extend_from_slice(bytes);
     }
 
     /// The next whole report, if the buffer holds one.
-    pub fn next_report(&mut self) -> Option<Vec<u8>> {
+    pub fn next_report(&mut self) -> Option<&[u8]> {
         loop {
-            let &id = self.buffer.first()?;
+            let &id = self.buffer.get(self.start)?;
             match RiftModel::from_report_id(id) {
                 Some(model) => {
                     let len = model.report_len();
-                    if self.buffer.len() < len {
+                    if self.buffer.len() - self.start < len {
                         return None;
                     }
-                    return Some(self.buffer.drain(..len).collect());
+                    self.start += len;
+                    return Some(&self.buffer[self.start - len..self.start]);
                 }
                 None => {
-                    self.buffer.remove(0);
+                    self.start += 1;
                     self.garbage_bytes += 1;
                 }
             }
@@ -441,7 +448,7 @@ impl DumpSplitter {
 
     /// Bytes left over at the end of the stream (a truncated last report).
     pub fn remainder(&self) -> usize {
-        self.buffer.len()
+        self.buffer.len() - self.start
     }
 }
 

@@ -118,7 +118,7 @@ fn dump_splitter_skips_garbage_and_keeps_the_truncated_tail() {
     splitter.push(&[0x00, 0x55, 0xAA]);
     splitter.push(&dk1[0]);
     splitter.push(&dk1[1][..30]);
-    assert_eq!(splitter.next_report().as_deref(), Some(dk1[0].as_slice()));
+    assert_eq!(splitter.next_report(), Some(dk1[0].as_slice()));
     assert_eq!(splitter.next_report(), None);
     assert_eq!((splitter.garbage_bytes, splitter.remainder()), (3, 30));
 }

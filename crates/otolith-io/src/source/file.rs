@@ -53,13 +53,18 @@ pub(super) fn start_rift_dump(path: &Path, pace: Pace, feed: Feed) -> Result<Joi
         let mut rift = RiftFeed::new();
         let mut pacer = Pacer::new(pace);
         let mut garbage = 0;
-        while let Some(report) = splitter.next_report() {
+        loop {
+            let Some(report) = splitter.next_report() else { break };
+            let mut bytes = [0u8; crate::rift::DK2_REPORT_LEN];
+            let len = report.len();
+            bytes[..len].copy_from_slice(report);
+            let report = &bytes[..len];
             if splitter.garbage_bytes > garbage {
                 feed.malformed(&format!("{} bytes that start no report", splitter.garbage_bytes - garbage));
                 feed.count(&feed.stats.garbage_bytes, splitter.garbage_bytes - garbage);
                 garbage = splitter.garbage_bytes;
             }
-            if !rift.report(&feed, &report, |t_s| pacer.wait(&feed, t_s)) {
+            if !rift.report(&feed, report, |t_s| pacer.wait(&feed, t_s)) {
                 return;
             }
         }
