@@ -130,3 +130,11 @@ def test_replay_of_a_broad_trial_at_max_equals_track(broad_dir, tmp_path, capsys
     expected = np.loadtxt(batch, delimiter=",", skiprows=1, usecols=(1, 2, 3, 4))
     got = np.array([line["quaternion"] for line in _jsonl(out)])
     assert np.array_equal(got, expected)
+
+
+def test_a_file_that_is_not_a_recording_is_one_error(tmp_path, capsys):
+    bad = tmp_path / "notes.csv"
+    bad.write_text("# notes\nhello,world\n1,2\n")
+    assert main(["live", "--source", f"replay:{bad}@max", "--sink", f"jsonl:{tmp_path / 'out.jsonl'}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "notes.csv:2:" in err[0] and "hello" in err[0]

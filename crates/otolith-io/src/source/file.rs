@@ -3,7 +3,7 @@
 use super::{Feed, Pacer, RiftFeed, SourceOptions};
 use crate::rift::DumpSplitter;
 use crate::spec::Pace;
-use crate::text_line::LineReader;
+use crate::text_line::{Columns, LineReader};
 use otolith::Sample;
 use std::path::Path;
 use std::sync::Arc;
@@ -23,11 +23,24 @@ fn spawn(name: &str, body: impl FnOnce() + Send + 'static) -> JoinHandle<()> {
 pub(super) fn start_replay(path: &Path, pace: Pace, options: SourceOptions, feed: Feed) -> Result<JoinHandle<()>, String> {
     let bytes = read(path)?;
     let text = String::from_utf8(bytes).map_err(|_| format!("{}: not UTF-8 text", path.display()))?;
+    // A file's header is checked now: a file that is not a recording is one error, not a
+    // stream of skipped lines.
+    let mut columns = options.columns;
+    let mut first_row = 0;
+    if columns.is_none() {
+        let (number, header) = text
+            .split_inclusive('\n')
+            .enumerate()
+            .find(|(_, line)| !otolith::recording::is_ignored(line))
+            .ok_or_else(|| format!("{}: no header line", path.display()))?;
+        columns = Some(Columns::parse(header.trim_end()).map_err(|e| format!("{}:{}: {e}", path.display(), number + 1))?);
+        first_row = number + 1;
+    }
     Ok(spawn("otolith-replay", move || {
-        let mut reader = LineReader::new(options.columns, options.units);
+        let mut reader = LineReader::new(columns, options.units);
         let mut pacer = Pacer::new(pace);
         let mut malformed = 0;
-        for (number, line) in text.split_inclusive('\n').enumerate() {
+        for (number, line) in text.split_inclusive('\n').enumerate().skip(first_row) {
             let sample = reader.line(line.trim_end_matches(['\n', '\r']), line.ends_with('\n'));
             if reader.malformed > malformed {
                 malformed = reader.malformed;
@@ -37,9 +50,6 @@ pub(super) fn start_replay(path: &Path, pace: Pace, options: SourceOptions, feed
             if !pacer.wait(&feed, sample.t_s) || !feed.send(sample, Instant::now()) {
                 return;
             }
-        }
-        if reader.has_time().is_none() {
-            feed.say("the file has no header line");
         }
     }))
 }
