@@ -36,7 +36,8 @@ use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Params {
-    /// How the gyro is integrated. Default [`IntegrationMethod::ConingCorrected`].
+    /// How the gyro is integrated. Default [`IntegrationMethod::Euler`] (see
+    /// [`crate::gyro_integration`] for why).
     pub integration: IntegrationMethod,
     /// Correct tilt from the accelerometer (sec. V). Default true.
     pub tilt_correction: bool,
@@ -45,11 +46,11 @@ pub struct Params {
     pub yaw_correction: bool,
     /// Learn the gyro bias while at rest (sec. III). Default true.
     pub learn_gyro_bias: bool,
-    /// Also estimate the gyro bias during motion from the tilt and yaw corrections (an
-    /// integral term: the correction a drifting gyro keeps needing is its bias; beyond the
-    /// paper). Time constant of that estimate, s; `None` disables it. Default `None`: with
-    /// the world-frame accelerometer average it did not measure better on BROAD (total
-    /// 2.56° with 20 s, 2.51° without).
+    /// Also estimate the gyro bias during motion from the tilt corrections (an integral
+    /// term: the correction a drifting gyro keeps needing is its bias; beyond the paper).
+    /// Time constant of that estimate, s; `None` disables it. Default 20 s: chosen by
+    /// cross-validation on BROAD (`otolith bench broad --cv`) over `None`, 20 and 60 s.
+    /// Yaw corrections do not feed it: that measured worse (9D total 3.32° against 2.52°).
     pub motion_bias_time_constant_s: Option<f64>,
     /// Largest gyro bias the motion estimate may reach, rad/s. Default 0.035 (2 °/s).
     pub max_motion_bias_rad_s: f64,
@@ -57,8 +58,6 @@ pub struct Params {
     /// fast turns the corrections mostly answer scale errors and linear acceleration.
     /// Default 0.2 (tuned on BROAD, all trials).
     pub max_rate_for_motion_bias_rad_s: f64,
-    /// Whether yaw corrections also feed the motion bias estimate. Default false.
-    pub motion_bias_from_yaw: bool,
     /// Calibrate the magnetometer automatically during use (sec. VI). Default true.
     pub auto_mag_calibration: bool,
     /// Tilt correction parameters.
@@ -113,10 +112,9 @@ impl Default for Params {
             tilt_correction: true,
             yaw_correction: true,
             learn_gyro_bias: true,
-            motion_bias_time_constant_s: None,
+            motion_bias_time_constant_s: Some(20.0),
             max_motion_bias_rad_s: 0.035,
             max_rate_for_motion_bias_rad_s: 0.2,
-            motion_bias_from_yaw: false,
             auto_mag_calibration: true,
             tilt: TiltParams::default(),
             yaw: YawParams::default(),
@@ -341,6 +339,72 @@ impl Tracker {
         self.state = state;
     }
 
+    /// The device calibration in use, to save: the gyro scale and the bias table learned so
+    /// far, the accelerometer offset, and the magnetometer calibration when one was loaded
+    /// or accepted in use (with its fit's quality when the in-use calibrator made it).
+    #[cfg(feature = "alloc")]
+    pub fn calibration(&self) -> crate::device_calibration::DeviceCalibration {
+        use crate::device_calibration::{BiasTable, DeviceCalibration, MagFitMethod, MagSection};
+        let state = &self.state;
+        let mag = state.mag_calibrated.then(|| match state.mag_calibrator.current_fit() {
+            Some(fit) if fit.calibration == state.mag_calibration => MagSection::from_fit(fit, MagFitMethod::InUse),
+            _ => MagSection::from_calibration(&state.mag_calibration, state.mag_calibrator.current_field_strength_ut()),
+        });
+        let mut calibration = DeviceCalibration::factory(&state.gyro_calibration.scale(), &self.params.accel_offset_mps2);
+        calibration.gyro.bias_table = BiasTable::of(&state.gyro_calibration);
+        calibration.mag = mag;
+        calibration
+    }
+
+    /// Loads a device calibration (validated first; on error nothing changes and the error
+    /// names the field). Each section it holds replaces the tracker's: the gyro scale and
+    /// accelerometer offset become parameters (kept by [`Tracker::reset`]); the bias table
+    /// replaces the learned one (learning continues from it); the magnetometer calibration
+    /// is used from the next reading, with new reference points, and seeds the in-use
+    /// calibrator, which then publishes only a better fit.
+    #[cfg(feature = "alloc")]
+    pub fn set_calibration(&mut self, calibration: &crate::device_calibration::DeviceCalibration) -> Result<(), Error> {
+        calibration.validate()?;
+        let mut params = self.params.clone();
+        let mut state = self.state.clone();
+        if let Some(scale) = calibration.gyro_scale() {
+            params.gyro_scale = Some(scale);
+            state.gyro_calibration.set_scale(scale)?;
+        }
+        if let Some(offset) = calibration.accel_offset_mps2() {
+            params.accel_offset_mps2 = offset;
+        }
+        if let Some(table) = &calibration.gyro.bias_table {
+            table.apply_to(&mut state.gyro_calibration)?;
+        }
+        if let Some(mag) = calibration.mag_calibration() {
+            params.initial_mag_calibration = Some(mag);
+            state.mag_calibration = mag;
+            state.mag_calibrated = true;
+            state.heading_aligned_calibrated = false;
+            state.yaw.invalidate_references();
+            if let Some(field_strength_ut) = calibration.mag.as_ref().and_then(|m| m.field_strength_ut) {
+                state.mag_calibrator.set_current(mag, field_strength_ut)?;
+            }
+        }
+        // The tracker's own sensor ranges bound the offsets; errors name the file's fields.
+        params.validate().map_err(|error| match error {
+            Error::InvalidParameter { field, reason } => Error::InvalidParameter {
+                field: match field {
+                    "initial_mag_calibration" => "mag",
+                    "accel_offset_mps2" => "accel.offset_mps2",
+                    "gyro_scale" => "gyro.scale",
+                    other => other,
+                },
+                reason,
+            },
+            other => other,
+        })?;
+        self.params = params;
+        self.state = state;
+        Ok(())
+    }
+
     /// Back to the state of a new tracker, forgetting everything learned.
     pub fn reset(&mut self) {
         // Parameters were validated at construction, so this cannot fail.
@@ -488,9 +552,16 @@ impl Tracker {
         };
         state.elapsed_s += dt;
 
-        // 3. Dead reckoning (eq. 2).
+        // 3. Dead reckoning (eq. 2); tilt correction's inertial frame turns with it.
         if dt > 0.0 {
-            q = gyro_integration::step(&q, params.integration, &previous_rate, &rate, dt);
+            let delta = gyro_integration::exp(&gyro_integration::rotation_vector(
+                params.integration,
+                &previous_rate,
+                &rate,
+                dt,
+            ));
+            q = UnitQuaternion::new_normalize(q.into_inner() * delta.into_inner());
+            state.tilt.advance(&delta);
         }
 
         // 4. Tilt correction (eq. 8–10).
@@ -570,10 +641,6 @@ impl Tracker {
         let speed = state.rate.norm();
         let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag, speed);
         state.world_from_sensor = Some(corrected);
-        if verdict == YawVerdict::Used && params.motion_bias_from_yaw {
-            let correction = corrected.inverse() * (UP * state.yaw.last_correction_rad);
-            Self::learn_motion_bias(params, state, &correction);
-        }
         diagnostics.yaw_error_rad = state.yaw.error_rad;
         matches!(verdict, YawVerdict::Used | YawVerdict::NewReference)
     }
@@ -583,7 +650,9 @@ impl Tracker {
     /// decay with time constant τ. Bounded by `max_motion_bias_rad_s`.
     fn learn_motion_bias(params: &Params, state: &mut State, correction_sensor: &Vector3<f64>) {
         let Some(tau) = params.motion_bias_time_constant_s else { return };
-        if state.elapsed_s < params.tilt.startup_s || state.rate.norm() > params.max_rate_for_motion_bias_rad_s {
+        if state.elapsed_s < params.tilt.average_time_constant_s
+            || state.rate.norm() > params.max_rate_for_motion_bias_rad_s
+        {
             return; // start-up corrections remove the initial error; fast turns mislead
         }
         let bias = state.motion_bias - correction_sensor / tau;
