@@ -385,9 +385,14 @@ def write_ratio_plot(result: dict, png_path, overwrite: bool = False) -> Path:
             axes.plot(x, y, marker, label=label, markersize=6)
         axes.axhline(1.0, color="k", linewidth=0.8)
         axes.set_yscale("log")
-        plain = FuncFormatter(lambda value, _: f"{value:g}")
-        axes.yaxis.set_major_formatter(plain)
-        axes.yaxis.set_minor_formatter(plain)
+        axes.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+
+        def minor_label(value, _, axes=axes):
+            # Over a wide range only 2, 3 and 5 times a power of ten, so labels do not overlap.
+            low, high = axes.get_ylim()
+            return f"{value:g}" if high / low < 3.0 or f"{value:.0e}"[0] in "235" else ""
+
+        axes.yaxis.set_minor_formatter(FuncFormatter(minor_label))
         axes.tick_params(axis="y", which="minor", labelsize="x-small")
         axes.set_ylabel(f"{f}: ratio to VQF")
         axes.set_title(f"{f} ({'total' if f.endswith('_9d') else 'inclination'} RMSE / VQF's); below 1 is better",

@@ -583,7 +583,9 @@ impl Tracker {
         if state.elapsed_s < params.tilt.average_time_constant_s
             || state.rate.norm() > params.max_rate_for_motion_bias_rad_s
         {
-            return; // start-up corrections remove the initial error; fast turns mislead
+            // While tilt averages from the start (its first τ), corrections remove the
+            // initial error, not a drift; fast turns mislead.
+            return;
         }
         let bias = state.motion_bias - correction_sensor / tau;
         let norm = bias.norm();

@@ -80,9 +80,9 @@ pub struct GyroCalibrationDiagnostics {
     pub learned_s: f64,
     /// Samples at rest not learned because their temperature lay outside the table.
     pub out_of_range_count: u64,
-    /// RMS spread of the gyro around its short-term mean, rad/s.
+    /// RMS spread of the band-limited gyro around its short-term mean, rad/s.
     pub gyro_spread_rad_s: f64,
-    /// RMS spread of the accelerometer around its short-term mean, m/s².
+    /// RMS spread of the band-limited accelerometer around its short-term mean, m/s².
     pub accel_spread_mps2: f64,
     /// Short-term mean of the raw gyro, rad/s (the bias while at rest).
     pub mean_gyro: Vector3<f64>,
