@@ -10,6 +10,9 @@ import numpy as np
 import numpy.typing as npt
 
 __version__: str
+CALIBRATION_FORMAT: str
+CALIBRATION_VERSION: int
+SIMULATOR_PRESETS: list[str]
 
 class OtolithError(ValueError): ...
 
@@ -33,13 +36,23 @@ def track(
     predict_s: Optional[float] = None,
     predict_methods: Optional[Sequence[str]] = None,
     position: Optional[str] = None,
+    calibration: Optional[str] = None,
 ) -> dict[str, Any]:
-    """Tracks a recording (see ``otolith.track``)."""
+    """Tracks a recording (see ``otolith.track``); ``calibration`` is device calibration JSON."""
+
+def merge_calibrations(texts: Sequence[str], sources: Sequence[str]) -> str:
+    """Validates and merges device calibration JSON texts (later override earlier); merged JSON."""
+
+def fit_mag(points: npt.NDArray[np.float64], method: str) -> str:
+    """``ellipsoid`` or ``four_point_sphere`` fit of raw readings (N, 3) µT: the ``mag`` section as JSON."""
+
+def mag_coverage(points: npt.NDArray[np.float64], hard_iron_ut: Sequence[float]) -> float:
+    """Direction coverage in [0, 1] of raw readings about ``hard_iron_ut``."""
 
 def simulate(
     *,
     seed: int = 1,
-    duration_s: float = 60.0,
+    duration_s: Optional[float] = None,
     preset: str = "default",
     rate_hz: Optional[float] = None,
     mag_rate_hz: Optional[float] = None,
@@ -95,6 +108,8 @@ class Tracker:
     @property
     def position(self) -> Optional[list[float]]: ...
     def save_gyro_calibration(self) -> str: ...
+    def calibration_json(self) -> str: ...
+    def load_calibration_json(self, text: str, source: str = "calibration") -> None: ...
     def load_gyro_calibration(self, text: str) -> None: ...
     @property
     def orientation(self) -> Optional[list[float]]: ...

@@ -12,6 +12,13 @@ magnetometer at 220 Hz with hard and soft iron) is tracked three ways:
 * ``tilt`` — plus bias learning at rest and tilt correction from the accelerometer;
 * ``tilt_yaw`` — plus in-use magnetometer calibration and yaw correction.
 
+These three runs are handed the simulator's **true** calibration, which no user has. The
+demo therefore also tracks the same session with the full tracker under three kinds of
+calibration (``calibration_eval``): ``truth`` (the true values, as above), ``nothing``
+(defaults, nothing known about the device) and ``calibrated`` (what a user has: the
+factory file of ``otolith simulate --factory-calibration`` and the file ``otolith
+calibrate`` makes from the ``spin`` routine of the same seed, i.e. the same device).
+
 Errors against the simulator's truth use the BROAD split (``metrics.error_angles``):
 inclination (tilt) and heading (yaw), in degrees.
 
@@ -74,14 +81,25 @@ def run_demo(seed: int = 1, duration_s: float = 60.0, preset: str = "default") -
         position[method] = {f"error_{int(at)}s_m": _at(session["t_s"], error, at) for at in POSITION_TIMES_S}
         series[f"position_{method}"] = error
     from .bench_predict import run_predict_bench
+    from .calibration_eval import CASES, run_cases
+
+    cases = run_cases(seed, duration_s, preset, session=session)
+    series["calibration_heading_deg"] = cases["_heading_deg"]
 
     predicted = run_predict_bench({"session": session}, [PREDICTION_HORIZON_S], params=full)
     prediction = next(iter(predicted["results"]["session"].values()))
     return {"seed": seed, "duration_s": duration_s, "preset": preset, "runs": runs, "position": position,
-            "prediction_20ms": prediction, "_series": series}
+            "prediction_20ms": prediction, "calibration_cases": {case: cases[case] for case in CASES},
+            "_series": series}
 
 
 PREDICTION_HORIZON_S = 0.02
+
+CALIBRATION_CASES = {
+    "truth": "the simulator's true K, accel offset, hard and soft iron",
+    "nothing": "nothing (defaults)",
+    "calibrated": "factory file + otolith calibrate on spin (same seed)",
+}
 
 
 POSITION_METHODS = ("neck", "torso", "integrate")
@@ -100,12 +118,18 @@ def _at(t_s: np.ndarray, values: np.ndarray, at_s: float) -> Optional[float]:
 def format_table(result: dict) -> str:
     lines = [
         f"Simulated {result['duration_s']:.0f} s session (seed {result['seed']}, preset {result['preset']}): "
-        "error against truth, degrees",
+        "error against truth, degrees; the simulator's true calibration handed over (no user has it)",
         f"{'run':<10} {'inclination RMSE':>17} {'heading RMSE':>13} {'final total':>12}",
     ]
     for name, run in result["runs"].items():
         lines.append(f"{name:<10} {run['inclination_rmse_deg']:>17.3f} {run['heading_rmse_deg']:>13.3f} "
                      f"{run['final_error_deg']:>12.3f}")
+    lines += ["", "Calibration: the full tracker (default parameters) given …, degrees",
+              f"{'case':<11} {'given':<58} {'heading RMSE':>13} {'inclination RMSE':>17}"]
+    for case, given in CALIBRATION_CASES.items():
+        errors = result["calibration_cases"][case]
+        lines.append(f"{case:<11} {given:<58} {errors['heading_rmse_deg']:>13.2f} "
+                     f"{errors['inclination_rmse_deg']:>17.2f}")
     lines += ["", "Prediction 20 ms ahead vs the tracker's own estimate then, degrees (paper sec. VII)",
               f"{'method':<22} {'average':>8} {'worst':>8}"]
     for method, errors in result["prediction_20ms"].items():
@@ -163,6 +187,27 @@ def write_position_plot(result: dict, path: Path, overwrite: bool = True) -> Pat
     return path
 
 
+def write_calibration_plot(result: dict, path: Path, overwrite: bool = True) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    series = result["_series"]
+    figure, axis = plt.subplots(figsize=(9, 4))
+    for case, heading in series["calibration_heading_deg"].items():
+        axis.plot(series["t_s"], heading, label=f"{case}: {CALIBRATION_CASES[case]}", linewidth=1)
+    axis.set_xlabel("time (s)")
+    axis.set_ylabel("heading error (°)")
+    axis.set_yscale("symlog", linthresh=1.0)
+    axis.set_title("Heading error by what the tracker knows about the device")
+    axis.grid(True, which="both", alpha=0.3)
+    axis.legend(loc="upper right", fontsize=8)
+    figure.tight_layout()
+    atomic_write(path, lambda f: figure.savefig(f, format="png", dpi=110), overwrite=overwrite, binary=True)
+    plt.close(figure)
+    return path
+
+
 def public(result: dict) -> dict:
     """The result without its time series (what goes into JSON)."""
     return {k: v for k, v in result.items() if not k.startswith("_")}
@@ -179,7 +224,8 @@ def main(seed: int, duration_s: float, preset: str, out_dir: Path, json_path: Op
     print(format_table(result))
     out_dir.mkdir(parents=True, exist_ok=True)
     for plot in (write_plot(result, out_dir / "demo_drift.png"),
-                 write_position_plot(result, out_dir / "demo_position.png")):
+                 write_position_plot(result, out_dir / "demo_position.png"),
+                 write_calibration_plot(result, out_dir / "demo_calibration.png")):
         print(f"plot: {plot}")
     if json_path is not None:
         write_json(result, json_path, overwrite=force)

@@ -25,6 +25,10 @@ def test_demo_writes_table_plot_and_json(tmp_path, capsys):
     for method in ("none", "constant_rate", "constant_acceleration", "adaptive"):
         assert np.isfinite(result["prediction_20ms"][method]["mean_deg"])
     assert (tmp_path / "out" / "demo_position.png").stat().st_size > 10_000
+    # The three calibration cases, all measured: true values, nothing known, after otolith calibrate.
+    for case in ("truth", "nothing", "calibrated"):
+        assert case in printed and np.isfinite(result["calibration_cases"][case]["heading_rmse_deg"])
+    assert (tmp_path / "out" / "demo_calibration.png").stat().st_size > 10_000
     # The JSON is not replaced without --force.
     assert main(["demo", "--duration", "2", "--out", str(tmp_path / "out"), "--json", str(json_path)]) == 2
     assert "--force" in capsys.readouterr().err

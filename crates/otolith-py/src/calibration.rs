@@ -97,9 +97,3 @@ pub(crate) fn mag_coverage(points: PyReadonlyArray2<'_, f64>, hard_iron_ut: [f64
     let points = points_of(&points)?;
     Ok(direction_coverage(&MagCalibration::from_offset(hard_iron_ut.into()), &points))
 }
-
-/// Checks one calibration's JSON (from `source`) and returns it in canonical form.
-#[pyfunction]
-pub(crate) fn check_calibration(text: &str, source: &str) -> PyResult<String> {
-    to_json(&parse(text, source)?)
-}

@@ -51,7 +51,6 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(track::track, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::merge_calibrations, m)?)?;
-    m.add_function(wrap_pyfunction!(calibration::check_calibration, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::fit_mag, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::mag_coverage, m)?)?;
     m.add_function(wrap_pyfunction!(live::live, m)?)?;
