@@ -201,7 +201,7 @@ def write_calibration_plot(result: dict, path: Path, overwrite: bool = True) -> 
     axis.set_yscale("symlog", linthresh=1.0)
     axis.set_title("Heading error by what the tracker knows about the device")
     axis.grid(True, which="both", alpha=0.3)
-    axis.legend(loc="upper right", fontsize=8)
+    axis.legend(loc="center right", fontsize=8)
     figure.tight_layout()
     atomic_write(path, lambda f: figure.savefig(f, format="png", dpi=110), overwrite=overwrite, binary=True)
     plt.close(figure)
