@@ -241,8 +241,9 @@ def main(recording: str, output: str, base: Sequence[str], force: bool, quiet: b
         if mag is None:
             raise CalibrationRefused(f"{recording}: the recording has no magnetometer columns")
     try:
+        # A live stream showed its coverage as it arrived; a recording is replayed.
         calibration = calibrate(t_s, gyro, accel, mag, temperature_c, base=base_source,
-                                progress=None if quiet else sys.stderr, report=sys.stdout)
+                                progress=None if quiet or recording == "-" else sys.stderr, report=sys.stdout)
     except CalibrationRefused as error:
         print(f"otolith calibrate: refused: {error}", file=sys.stderr)
         return 1

@@ -50,6 +50,17 @@ def test_calibrate_recovers_the_device_and_refuses_to_overwrite(files, capsys):
     assert main(["calibrate", str(files["spin"]), "-o", str(files["spin"]), "--quiet", "--force"]) == 2
 
 
+def test_calibrate_a_live_stream(files, monkeypatch, capsys):
+    import io
+
+    monkeypatch.setattr("sys.stdin", io.StringIO(files["spin"].read_text()))
+    output = files["folder"] / "live.json"
+    assert main(["calibrate", "-", "-o", str(output)]) == 0
+    captured = capsys.readouterr()
+    assert "coverage" in captured.err and "accepted" in captured.out
+    assert json.loads(output.read_text())["mag"] == json.loads(files["device"].read_text())["mag"]
+
+
 def test_calibrate_prints_quality_and_refuses_a_seated_session(files, capsys):
     seated = files["folder"] / "seated.csv"
     assert main(["simulate", "--seed", "3", "--duration", "30", "-o", str(seated)]) == 0
