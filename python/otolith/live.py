@@ -136,8 +136,9 @@ def format_bench(result: dict) -> str:
 
 
 def command_bench_live(args) -> int:
-    if args.json and Path(args.json).exists() and not args.force:
-        raise FileExistsError(f"{args.json}: file exists; not replacing it (use --force to overwrite)")
+    if args.json:
+        # Checked before a run of minutes, not after it.
+        _refuse_to_replace(Path(args.json), "--json", args.force)
     result = run_bench_live(args.duration, seed=args.seed)
     print(format_bench(result))
     if args.json:
