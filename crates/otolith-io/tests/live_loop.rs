@@ -252,3 +252,41 @@ fn recentre_makes_the_current_heading_forward() {
     let jump = headings.windows(2).position(|w| (w[1] - w[0]).abs() > 0.5).expect("a recentre jump");
     assert!(headings[jump + 1].abs() < 0.5, "heading after recentre {}", headings[jump + 1]);
 }
+
+#[test]
+fn an_unplugged_serial_device_is_reopened_when_it_returns() {
+    // The device path is a symlink, as udev's /dev/serial/by-id names are: first to one
+    // pseudo-terminal, which goes away, then to a new one.
+    let dir = common::temp_dir("unplug");
+    let link = dir.join("ttyIMU");
+    let (mut first, first_slave) = serialport::TTYPort::pair().unwrap();
+    std::os::unix::fs::symlink(first_slave.name().unwrap(), &link).unwrap();
+    let mut config = LiveConfig::new(SourceSpec::Serial(link.clone(), 115_200), vec![]);
+    config.duration_s = Some(3.0);
+    let writer = std::thread::spawn(move || {
+        let lines = |from: usize| -> String {
+            (from..from + 50).map(|i| format!("{},0,0,0,0,0,9.8\n", 0.001 * i as f64)).collect()
+        };
+        std::thread::sleep(Duration::from_millis(200));
+        first.write_all(format!("t_s,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z\n{}", lines(0)).as_bytes()).unwrap();
+        first.flush().unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        drop(first);
+        drop(first_slave);
+        std::thread::sleep(Duration::from_millis(300));
+        let (mut second, second_slave) = serialport::TTYPort::pair().unwrap();
+        std::fs::remove_file(&link).unwrap();
+        std::os::unix::fs::symlink(second_slave.name().unwrap(), &link).unwrap();
+        std::thread::sleep(Duration::from_millis(1200));
+        second.write_all(lines(50).as_bytes()).unwrap();
+        second.flush().unwrap();
+        std::thread::sleep(Duration::from_millis(1000));
+        drop(second_slave);
+    });
+    let summary = run_bounded(config);
+    writer.join().unwrap();
+    assert_eq!(summary.source.reopened, 1);
+    // The header came before the unplug: the same reader (and tracker) goes on.
+    assert_eq!((summary.source.samples, summary.samples_out), (100, 100));
+    assert_eq!(summary.tracker.skipped_samples, 0);
+}
