@@ -13,19 +13,19 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import IO, Optional
+from typing import IO, Any, Callable, Iterator, Optional
 
 from . import Tracker, _otolith
 from .recording import RecordingError, layout
 
 
-def track_stream(source: IO[str], sink: IO[str], *, params: Optional[dict] = None,
-                 predict_s: Optional[float] = None, name: str = "<stdin>", errors: IO[str] = sys.stderr) -> dict:
-    """Tracks ``source`` line by line into ``sink``; returns the tracker's counts plus
-    ``malformed_lines``."""
-    tracker = Tracker(params)
+def read_samples(source: IO[str], *, name: str = "<stdin>", errors: IO[str] = sys.stderr,
+                 on_header: Optional[Callable[[], None]] = None, malformed: Optional[list] = None) -> Iterator[tuple]:
+    """The samples of a CSV stream as they arrive, ``(t_s, gyro, accel, mag, temperature_c)``.
+    A malformed data line is reported on ``errors`` (with its line number), counted in
+    ``malformed[0]`` and skipped; ``on_header()`` is called once the header is read. Raises
+    ``RecordingError`` for a bad header or a stream that ends before one."""
     parser = None
-    malformed = 0
     for number, line in enumerate(source, start=1):
         text = line.strip()
         if not text or text.startswith("#"):
@@ -33,25 +33,44 @@ def track_stream(source: IO[str], sink: IO[str], *, params: Optional[dict] = Non
         try:
             if parser is None:
                 parser = layout(line)
-                header = "t_s,qw,qx,qy,qz" + (",pw,px,py,pz" if predict_s is not None else "")
-                sink.write(header + "\n")
-                sink.flush()
+                if on_header is not None:
+                    on_header()
                 continue
-            t_s, gyro, accel, mag, temperature_c = parser.parse_line(line)
+            sample = parser.parse_line(line)
         except _otolith.RecordingFormatError as error:
             message, _, column = error.args
             if parser is None:
                 raise RecordingError(name, message, number, column) from None
-            malformed += 1
+            if malformed is not None:
+                malformed[0] += 1
             where = f" column '{column}':" if column else ""
             errors.write(f"{name}:{number}: skipped:{where} {message}\n")
             continue
+        yield sample
+    if parser is None:
+        raise RecordingError(name, "the stream ended before a header line")
+
+
+def track_stream(source: IO[str], sink: IO[str], *, params: Optional[dict] = None,
+                 predict_s: Optional[float] = None, name: str = "<stdin>", errors: IO[str] = sys.stderr,
+                 calibration: Any = None) -> dict:
+    """Tracks ``source`` line by line into ``sink``; returns the tracker's counts plus
+    ``malformed_lines``. ``calibration``: a device calibration (path, dict or list of them)."""
+    tracker = Tracker(params)
+    if calibration is not None:
+        tracker.load_calibration(calibration)
+    malformed = [0]
+
+    def header() -> None:
+        sink.write("t_s,qw,qx,qy,qz" + (",pw,px,py,pz" if predict_s is not None else "") + "\n")
+        sink.flush()
+
+    for t_s, gyro, accel, mag, temperature_c in read_samples(source, name=name, errors=errors, on_header=header,
+                                                             malformed=malformed):
         q, _, _ = tracker.update(t_s, gyro, accel, mag, temperature_c)
         row = [t_s, *q]
         if predict_s is not None:
             row += tracker.predict(predict_s)[0]
         sink.write(",".join("nan" if not math.isfinite(v) else repr(float(v)) for v in row) + "\n")
         sink.flush()
-    if parser is None:
-        raise RecordingError(name, "the stream ended before a header line")
-    return {**tracker.counts, "malformed_lines": malformed}
+    return {**tracker.counts, "malformed_lines": malformed[0]}

@@ -331,7 +331,7 @@ impl std::fmt::Display for Number {
 /// signals (Ctrl-C) are honoured at the same moments. `output_name` is the output's name in
 /// messages (when `output` is a temporary file). Returns the tracker's counts.
 #[pyfunction]
-#[pyo3(signature = (input, output=None, *, params=None, predict_s=None, position=None, no_mag=false, progress=None, output_name=None))]
+#[pyo3(signature = (input, output=None, *, params=None, predict_s=None, position=None, no_mag=false, progress=None, output_name=None, calibration=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn track_recording<'py>(
     py: Python<'py>,
@@ -343,6 +343,7 @@ pub(crate) fn track_recording<'py>(
     no_mag: bool,
     progress: Option<Py<PyAny>>,
     output_name: Option<String>,
+    calibration: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let mut params = params_from_dict(py, params.as_ref())?;
     if let Some(name) = position {
@@ -355,6 +356,9 @@ pub(crate) fn track_recording<'py>(
     }
     let layout = OutputLayout { predict_s, position: params.position.is_some() };
     let mut tracker = Tracker::new(params).map_err(to_python_error)?;
+    if let Some(text) = calibration {
+        tracker.set_calibration(&crate::calibration::parse(text, "calibration")?).map_err(to_python_error)?;
+    }
     let output_name = output_name.unwrap_or_else(|| output.unwrap_or("<stdout>").to_owned());
     let result = py.detach(|| -> Result<(), ReadError> {
         let source = open(input)?;
