@@ -68,6 +68,7 @@ def live(
     temperature_c: Optional[np.ndarray] = None,
     speed: Optional[str] = None,
     keys: bool = False,
+    calibration: Optional[str] = None,
 ) -> dict[str, Any]:
     """Runs the live loop (GIL released; Ctrl-C stops it) and returns its summary dict."""
 

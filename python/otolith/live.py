@@ -52,13 +52,19 @@ def _input_path(source: str) -> Optional[Path]:
 
 def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Optional[float], frame: str,
              mount: Optional[str], recentre: str, duration_s: Optional[float], columns: Optional[str],
-             units: Optional[str], record_raw: Optional[str], calibration: Optional[str], force: bool,
+             units: Optional[str], record_raw: Optional[str], calibration: Sequence[str], force: bool,
              keys: bool = True) -> dict:
-    """Runs the live loop; returns its summary dict (``text`` is the one-screen summary)."""
-    if calibration is not None:
-        # Hook for the device calibration file (`otolith calibrate`): its format has not
-        # landed yet, so say so rather than ignore the file.
-        raise ValueError("--calibration: device calibration files are not supported yet (no `otolith calibrate` format)")
+    """Runs the live loop; returns its summary dict (``text`` is the one-screen summary,
+    ``calibration_json`` what the tracker learned, in the device calibration format).
+
+    ``calibration``: device calibration files (docs/calibration-format.md), merged in order
+    and loaded before the first sample.
+    """
+    calibration_text = None
+    if calibration:
+        from .calibration import calibration_json
+
+        calibration_text = calibration_json(list(calibration))
     protected = [p for p in [_input_path(source)] if p is not None]
     for sink in sinks:
         if sink.startswith("jsonl:") and sink != "jsonl:-":
@@ -68,7 +74,8 @@ def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Opti
             raise ValueError("--record-raw records what `--source rift` reads")
         _refuse_to_replace(Path(record_raw), "--record-raw", force)
     options = dict(params=params, predict_s=predict_s, frame=frame, mount=mount, recentre=recentre,
-                   duration_s=duration_s, columns=columns, units=units, record_raw=record_raw, keys=keys)
+                   duration_s=duration_s, columns=columns, units=units, record_raw=record_raw, keys=keys,
+                   calibration=calibration_text)
     broad = _broad_replay(source)
     if broad is not None:
         from .broad import load_trial
@@ -168,7 +175,9 @@ def add_commands(commands, benches, parse_param) -> None:
     live.add_argument("--columns", help="header of a header-less text stream, e.g. gyro_x,gyro_y,gyro_z,accel_x,...")
     live.add_argument("--units", help="firmware units, e.g. gyro=dps,accel=g,mag=gauss,time=ms")
     live.add_argument("--record-raw", metavar="FILE", help="with --source rift: write the raw reports (a rift-dump)")
-    live.add_argument("--calibration", metavar="FILE", help="device calibration file (from otolith calibrate)")
+    live.add_argument("--calibration", action="append", default=[], metavar="FILE",
+                      help="device calibration file (docs/calibration-format.md), loaded at start; repeatable, "
+                           "later files add to and override earlier ones")
     live.add_argument("--param", type=parse_param, action="append", default=[], metavar="NAME=VALUE",
                       help="set a tracker parameter (repeatable)")
     live.add_argument("--force", action="store_true", help="replace existing output files")

@@ -138,3 +138,25 @@ def test_a_file_that_is_not_a_recording_is_one_error(tmp_path, capsys):
     assert main(["live", "--source", f"replay:{bad}@max", "--sink", f"jsonl:{tmp_path / 'out.jsonl'}"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "notes.csv:2:" in err[0] and "hello" in err[0]
+
+
+def test_a_device_calibration_is_loaded_at_start_as_track_loads_it(tmp_path, capsys):
+    recording = tmp_path / "session.csv"
+    factory = tmp_path / "factory.json"
+    assert main(["simulate", "-o", str(recording), "--duration", "4", "--preset", "fast",
+                 "--factory-calibration", str(factory)]) == 0
+    batch = tmp_path / "batch.csv"
+    assert main(["track", str(recording), "-o", str(batch), "--calibration", str(factory)]) == 0
+    out = tmp_path / "live.jsonl"
+    assert main(["live", "--source", f"replay:{recording}@max", "--sink", f"jsonl:{out}",
+                 "--calibration", str(factory)]) == 0
+    expected = np.loadtxt(batch, delimiter=",", skiprows=1, usecols=(1, 2, 3, 4))
+    got = np.array([line["quaternion"] for line in _jsonl(out)])
+    assert np.array_equal(got, expected)
+    # Without it the result differs: the file was used.
+    assert main(["live", "--source", f"replay:{recording}@max", "--sink", f"jsonl:{out}", "--force"]) == 0
+    assert not np.array_equal(np.array([line["quaternion"] for line in _jsonl(out)]), expected)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    assert main(["live", "--source", f"replay:{recording}@max", "--sink", f"jsonl:{out}", "--force",
+                 "--calibration", str(bad)]) == 2

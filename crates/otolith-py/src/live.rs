@@ -60,12 +60,12 @@ fn summary_dict<'py>(py: Python<'py>, summary: &Summary) -> PyResult<Bound<'py, 
 }
 
 /// Runs `config` on its own thread; Ctrl-C stops it (the summary is still returned).
-fn run_interruptible(py: Python<'_>, config: LiveConfig, control: Arc<Control>) -> PyResult<Summary> {
+fn run_interruptible(py: Python<'_>, config: LiveConfig, control: Arc<Control>, tracker: otolith::Tracker) -> PyResult<(Summary, otolith::Tracker)> {
     let worker = {
         let control = control.clone();
         std::thread::Builder::new()
             .name("otolith-live".into())
-            .spawn(move || otolith_io::run(&config, control))
+            .spawn(move || otolith_io::run_with(&config, control, tracker))
             .map_err(|e| PyValueError::new_err(e.to_string()))?
     };
     while !worker.is_finished() {
@@ -102,7 +102,8 @@ fn pace(speed: Option<&str>) -> PyResult<Pace> {
 #[pyfunction]
 #[pyo3(signature = (source, sinks, *, params=None, predict_s=None, frame="enu", mount=None, recentre="yaw",
                     duration_s=None, columns=None, units=None, record_raw=None, quiet_after_s=1.0,
-                    gyro=None, accel=None, mag=None, t_s=None, temperature_c=None, speed=None, keys=false))]
+                    gyro=None, accel=None, mag=None, t_s=None, temperature_c=None, speed=None, keys=false,
+                    calibration=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn live<'py>(
     py: Python<'py>,
@@ -125,6 +126,7 @@ pub(crate) fn live<'py>(
     temperature_c: Option<PyReadonlyArray1<'py, f64>>,
     speed: Option<&str>,
     keys: bool,
+    calibration: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let value_error = |e: String| PyValueError::new_err(e);
     let source = match (source, gyro, accel) {
@@ -159,8 +161,16 @@ pub(crate) fn live<'py>(
     if keys && control.recentre_on_enter() {
         otolith_io::message("press Enter to recentre, Ctrl-C to stop");
     }
-    let summary = run_interruptible(py, config, control)?;
-    summary_dict(py, &summary)
+    // The device calibration (JSON text, merged by `otolith.calibration`) is loaded at start;
+    // what the tracker learned comes back as `calibration_json`.
+    let mut tracker = otolith::Tracker::new(config.params.clone()).map_err(crate::to_python_error)?;
+    if let Some(text) = calibration {
+        tracker.set_calibration(&crate::calibration::parse(text, "calibration")?).map_err(crate::to_python_error)?;
+    }
+    let (summary, tracker) = run_interruptible(py, config, control, tracker)?;
+    let dict = summary_dict(py, &summary)?;
+    dict.set_item("calibration_json", crate::calibration::to_json(&tracker.calibration())?)?;
+    Ok(dict)
 }
 
 /// Process CPU time, s, from /proc/self/stat (utime + stime at 100 ticks/s, Linux's
@@ -230,8 +240,9 @@ pub(crate) fn bench_live<'py>(py: Python<'py>, duration_s: f64, jsonl_path: &str
     ];
     let client = ws_client(ws_port);
     let live = LiveConfig::new(SourceSpec::Memory(Arc::new(samples), Pace::Speed(1.0)), sinks);
+    let tracker = otolith::Tracker::new(live.params.clone()).map_err(crate::to_python_error)?;
     let cpu0 = process_cpu_s();
-    let summary = run_interruptible(py, live, Control::new())?;
+    let (summary, _) = run_interruptible(py, live, Control::new(), tracker)?;
     let cpu1 = process_cpu_s();
     let received = py.detach(|| datagrams.join().unwrap_or(0));
     let ws_messages = py.detach(|| client.join().unwrap_or(0));
