@@ -4,7 +4,7 @@ The stand-in integrates the gyro (exact exponential per sample) and predicts wit
 rate (``constant_rate``), a rate changing with the finite-difference acceleration
 (``constant_acceleration`` and ``adaptive``) or not at all (``none``): the benchmark's
 bookkeeping is then checked against closed-form answers. A last test runs the real
-binding when it can predict (skipped otherwise).
+binding.
 """
 
 from __future__ import annotations
@@ -154,18 +154,6 @@ def test_bad_input_is_rejected():
         bp.run_predict_bench({"bad": bad}, track=stand_in_track)
 
 
-def _binding_predicts() -> bool:
-    try:
-        import otolith
-
-        data = spin_dataset(0.2, with_truth=False)
-        otolith.track(data["gyro"], data["accel"], t_s=data["t_s"], predict_s=0.02, predict_methods=["adaptive"])
-        return True
-    except Exception:  # an older binding without prediction outputs
-        return False
-
-
-@pytest.mark.skipif(not _binding_predicts(), reason="the binding cannot predict yet")
 def test_real_binding_on_the_simulator_ranks_the_methods():
     import otolith
 

@@ -4,7 +4,6 @@ tracker whose errors are known in closed form, and, when the binding provides
 
 from __future__ import annotations
 
-import inspect
 
 import numpy as np
 import pytest
@@ -148,18 +147,6 @@ def test_plot_is_written_as_png(tmp_path):
     assert "integrate" in pe.format_table(result)
 
 
-def _binding_supports_position():
-    import otolith
-
-    if not hasattr(otolith, "simulate") or not hasattr(otolith, "track"):
-        return False
-    try:
-        return "position" in inspect.signature(otolith.track).parameters
-    except (TypeError, ValueError):
-        return False
-
-
-@pytest.mark.skipif(not _binding_supports_position(), reason="the binding has no track(position=...) yet")
 def test_the_kinematic_model_stays_bounded_while_double_integration_explodes(tmp_path):
     result = pe.run_position_eval([1, 2, 3], 60.0)
     position = result["position"]

@@ -1,4 +1,4 @@
-//! Frames, quaternion conventions and conversions at the output edge.
+//! Frames and quaternion conventions (conversions to other conventions happen at the output edge).
 //!
 //! otolith's world frame is ENU: x east, y north (magnetic north with a magnetometer,
 //! the start heading without one), z up. An orientation is a unit quaternion
@@ -39,14 +39,6 @@ pub fn rotation_about_up(angle_rad: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::new_unchecked(Quaternion::new(math::cos(half), 0.0, 0.0, math::sin(half)))
 }
 
-/// Heading of `world_from_sensor`, rad, counter-clockwise about +z: the twist part of the
-/// swing–twist decomposition about up (undefined only when the twist is 180° away).
-pub fn heading(world_from_sensor: &UnitQuaternion<f64>) -> f64 {
-    // Twist about z of q: atan2(z, w) doubled.
-    let q = world_from_sensor;
-    math::wrap_angle(2.0 * math::atan2(q.k, q.w))
-}
-
 /// Total, heading and inclination angles (rad) of the error between an estimate and a
 /// reference, both `world_from_sensor` in the same world frame.
 ///
@@ -74,35 +66,6 @@ pub struct ErrorAngles {
     pub heading_rad: f64,
     /// Part about a horizontal axis (tilt).
     pub inclination_rad: f64,
-}
-
-/// Conversions of a `world_from_sensor` ENU orientation into other world conventions.
-///
-/// Only the world frame changes; the sensor frame stays the device's own.
-pub mod convert {
-    use nalgebra::{Quaternion, UnitQuaternion};
-
-    /// ENU world → NED world (x north, y east, z down): `ned_from_enu ⊗ q`.
-    pub fn enu_to_ned(world_from_sensor: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
-        // ned_from_enu swaps x and y and negates z: a 180° rotation about (1,1,0)/√2.
-        let s = core::f64::consts::FRAC_1_SQRT_2;
-        let ned_from_enu = UnitQuaternion::new_unchecked(Quaternion::new(0.0, s, s, 0.0));
-        ned_from_enu * world_from_sensor
-    }
-
-    /// ENU world → NWU world (x north, y west, z up): a −90° turn about up.
-    pub fn enu_to_nwu(world_from_sensor: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
-        super::rotation_about_up(-core::f64::consts::FRAC_PI_2) * world_from_sensor
-    }
-
-    /// ENU world → OpenXR / Unity-style y-up world (x east, y up, z south; right-handed,
-    /// looking along −z means looking north). `xr_from_enu` maps (x, y, z) → (x, z, −y).
-    pub fn enu_to_y_up(world_from_sensor: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
-        // −90° about x: (x, y, z) → (x, z, −y).
-        let s = core::f64::consts::FRAC_1_SQRT_2;
-        let xr_from_enu = UnitQuaternion::new_unchecked(Quaternion::new(s, -s, 0.0, 0.0));
-        xr_from_enu * world_from_sensor
-    }
 }
 
 #[cfg(test)]
@@ -137,19 +100,5 @@ mod tests {
         assert!((e.inclination_rad - 0.2).abs() < TOLERANCE);
         assert!(e.heading_rad.abs() < TOLERANCE);
         assert!((e.total_rad - 0.2).abs() < TOLERANCE);
-    }
-
-    #[test]
-    fn conversions_move_axes() {
-        let q = UnitQuaternion::identity();
-        // Sensor x (east) in NED is +y; sensor z (up) in NED is −z.
-        let ned = convert::enu_to_ned(&q);
-        assert!((ned * Vector3::x() - Vector3::y()).norm() < TOLERANCE);
-        assert!((ned * Vector3::z() + Vector3::z()).norm() < TOLERANCE);
-        let xr = convert::enu_to_y_up(&q);
-        assert!((xr * Vector3::z() - Vector3::y()).norm() < TOLERANCE);
-        assert!((xr * Vector3::y() + Vector3::z()).norm() < TOLERANCE);
-        let nwu = convert::enu_to_nwu(&q);
-        assert!((nwu * Vector3::y() - Vector3::x()).norm() < TOLERANCE);
     }
 }
