@@ -54,6 +54,7 @@ def track(
     predict_methods: Optional[Sequence[str]] = None,
     position: Optional[str] = None,
     calibration: Any = None,
+    diagnostics: bool = True,
 ) -> dict:
     """Track a whole recording in Rust, with the GIL released.
 
@@ -77,6 +78,8 @@ def track(
         or a list of them (later ones add to and override earlier ones). Its gyro scale and
         accelerometer offset override ``params``; a bad file raises ``ValueError`` naming
         the file and the field.
+    diagnostics : False skips the per-sample diagnostics arrays (faster; ``counts`` is
+        still returned).
 
     Returns
     -------
@@ -101,6 +104,7 @@ def track(
         params=None if params is None else dict(params), predict_s=predict_s,
         predict_methods=_names(predict_methods), position=position,
         calibration=None if calibration is None else calibration_json(calibration),
+        diagnostics=bool(diagnostics),
     )
     result["calibration"] = json.loads(result.pop("calibration_json"))
     return result

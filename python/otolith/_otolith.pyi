@@ -37,6 +37,7 @@ def track(
     predict_methods: Optional[Sequence[str]] = None,
     position: Optional[str] = None,
     calibration: Optional[str] = None,
+    diagnostics: bool = True,
 ) -> dict[str, Any]:
     """Tracks a recording (see ``otolith.track``); ``calibration`` is device calibration JSON."""
 

@@ -139,3 +139,13 @@ def test_python_path_reproduces_the_rust_session_figures():
     measured_in_rust = {"gyro_only": 3.3521, "tilt": 0.7269, "tilt_yaw": 1.1266}
     for name, final in measured_in_rust.items():
         assert abs(runs[name]["final_error_deg"] - final) < same_figures_tolerance_deg, name
+
+
+def test_diagnostics_false_skips_the_per_sample_arrays_only(session):
+    full = otolith.track(session["gyro"], session["accel"], session["mag"], rate_hz=1000.0)
+    lean = otolith.track(session["gyro"], session["accel"], session["mag"], rate_hz=1000.0, diagnostics=False)
+    assert np.array_equal(full["quaternions"], lean["quaternions"])
+    assert np.array_equal(full["angular_velocity_world"], lean["angular_velocity_world"])
+    assert lean["counts"] == full["counts"]
+    for name in ("sample_skipped", "at_rest", "tilt_error_rad", "mag_reference_count"):
+        assert name in full and name not in lean

@@ -16,6 +16,8 @@ use pyo3::types::PyDict;
 pub(crate) struct BatchOutput {
     pub quaternions: Array2<f64>,
     pub angular_velocity_world: Array2<f64>,
+    /// Whether the per-sample diagnostics below are kept.
+    pub with_diagnostics: bool,
     pub sample_skipped: Array1<bool>,
     pub gyro_rejected: Array1<bool>,
     pub accel_rejected: Array1<bool>,
@@ -28,18 +30,21 @@ pub(crate) struct BatchOutput {
 }
 
 impl BatchOutput {
-    fn new(n: usize) -> Self {
+    /// Room for `n` samples; the per-sample diagnostics arrays only `with_diagnostics`.
+    fn new(n: usize, with_diagnostics: bool) -> Self {
+        let m = if with_diagnostics { n } else { 0 };
         Self {
             quaternions: Array2::zeros((n, 4)),
             angular_velocity_world: Array2::zeros((n, 3)),
-            sample_skipped: Array1::from_elem(n, false),
-            gyro_rejected: Array1::from_elem(n, false),
-            accel_rejected: Array1::from_elem(n, false),
-            mag_rejected: Array1::from_elem(n, false),
-            at_rest: Array1::from_elem(n, false),
-            tilt_error_rad: Array1::zeros(n),
-            yaw_error_rad: Array1::zeros(n),
-            mag_reference_count: Array1::zeros(n),
+            with_diagnostics,
+            sample_skipped: Array1::from_elem(m, false),
+            gyro_rejected: Array1::from_elem(m, false),
+            accel_rejected: Array1::from_elem(m, false),
+            mag_rejected: Array1::from_elem(m, false),
+            at_rest: Array1::from_elem(m, false),
+            tilt_error_rad: Array1::zeros(m),
+            yaw_error_rad: Array1::zeros(m),
+            mag_reference_count: Array1::zeros(m),
             last: None,
         }
     }
@@ -53,6 +58,10 @@ impl BatchOutput {
             self.angular_velocity_world[(i, j)] = output.angular_velocity_world[j];
         }
         let d = &output.diagnostics;
+        self.last = Some(*d);
+        if !self.with_diagnostics {
+            return;
+        }
         self.sample_skipped[i] = d.sample_skipped;
         self.gyro_rejected[i] = d.gyro_rejected;
         self.accel_rejected[i] = d.accel_rejected;
@@ -61,13 +70,16 @@ impl BatchOutput {
         self.tilt_error_rad[i] = d.tilt_error_rad;
         self.yaw_error_rad[i] = d.yaw_error_rad;
         self.mag_reference_count[i] = d.mag_reference_count as u32;
-        self.last = Some(*d);
     }
 
     pub(crate) fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
         let dict = PyDict::new(py);
         dict.set_item("quaternions", self.quaternions.into_pyarray(py))?;
         dict.set_item("angular_velocity_world", self.angular_velocity_world.into_pyarray(py))?;
+        dict.set_item("counts", counts_dict(py, &self.last.map(|d| d.counts).unwrap_or_default())?)?;
+        if !self.with_diagnostics {
+            return Ok(dict);
+        }
         dict.set_item("sample_skipped", self.sample_skipped.into_pyarray(py))?;
         dict.set_item("gyro_rejected", self.gyro_rejected.into_pyarray(py))?;
         dict.set_item("accel_rejected", self.accel_rejected.into_pyarray(py))?;
@@ -76,7 +88,6 @@ impl BatchOutput {
         dict.set_item("tilt_error_rad", self.tilt_error_rad.into_pyarray(py))?;
         dict.set_item("yaw_error_rad", self.yaw_error_rad.into_pyarray(py))?;
         dict.set_item("mag_reference_count", self.mag_reference_count.into_pyarray(py))?;
-        dict.set_item("counts", counts_dict(py, &self.last.map(|d| d.counts).unwrap_or_default())?)?;
         Ok(dict)
     }
 }
@@ -198,7 +209,7 @@ pub(crate) fn batch_input<'a>(
 
 /// Tracks a whole recording. See `otolith.track` for the documentation.
 #[pyfunction]
-#[pyo3(signature = (gyro, accel, mag=None, *, rate_hz=None, t_s=None, temperature_c=None, params=None, predict_s=None, predict_methods=None, position=None, calibration=None))]
+#[pyo3(signature = (gyro, accel, mag=None, *, rate_hz=None, t_s=None, temperature_c=None, params=None, predict_s=None, predict_methods=None, position=None, calibration=None, diagnostics=true))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn track<'py>(
     py: Python<'py>,
@@ -213,6 +224,7 @@ pub(crate) fn track<'py>(
     predict_methods: Option<Vec<String>>,
     position: Option<&str>,
     calibration: Option<&str>,
+    diagnostics: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let mut params = params_from_dict(params.as_ref())?;
     if let Some(name) = position {
@@ -243,7 +255,7 @@ pub(crate) fn track<'py>(
     let input = batch_input(&gyro, &accel, mag.as_ref(), t_s.as_ref(), rate_hz, temperature_c.as_ref())?;
     let n = input.len();
     let (output, predicted, positions) = py.detach(|| {
-        let mut output = BatchOutput::new(n);
+        let mut output = BatchOutput::new(n, diagnostics);
         let mut predicted: Vec<Array2<f64>> = methods.iter().map(|_| Array2::zeros((n, 4))).collect();
         let mut positions = Array2::<f64>::zeros((if with_position { n } else { 0 }, 3));
         let horizon = predict_s.unwrap_or(0.0);
