@@ -20,16 +20,22 @@ w-first ``world_from_sensor`` (NaN rows allowed), ``movement`` (N,) bool,
 ``truth_angular_velocity_sensor`` (N, 3) rad/s. ``otolith.simulate(...)`` returns such a
 mapping; :func:`broad_dataset` makes one from a BROAD trial.
 
+*Jitter* (``jitter_deg``, issue 11): the RMS over the still and slow samples (gyro rate
+below ``JITTER_MAX_RATE_DPS``) of ``|δ_pred − δ_ref|``, degrees, where ``δ_pred`` is the
+rotation vector of the sample-to-sample change of the prediction and ``δ_ref`` that of the
+estimate it predicts (the estimate at ``t + h``): the shake prediction adds to the view.
+
 Result layout (``json``-ready; missing values are ``None``)::
 
     {
+      "default_method": the configured (or library default) prediction method,
       "results": {dataset: {"20ms": {method: {"mean_deg", "max_deg",
                                               "mean_deg_truth", "max_deg_truth",
                                               "mean_deg_truth_motion", "max_deg_truth_motion",
-                                              "n_samples"}}}},
-      "summary": {"20ms": {method: {...same keys: average of the datasets' means,
-                                     worst of their worsts...}}},
-      "meta": {"horizons_s", "methods", "motion_threshold_dps", "params"}
+                                              "jitter_deg", "n_samples"}}}},
+      "summary": {"20ms": {method: {...same keys: average of the datasets' means (and
+                                     jitters), worst of their worsts...}}},
+      "meta": {"horizons_s", "methods", "motion_threshold_dps", "jitter_max_rate_dps", "params"}
     }
 
 The predictions come from ``track(gyro, accel, mag, t_s=..., params=..., predict_s=h,
@@ -65,6 +71,8 @@ __all__ = [
 METHODS = ("none", "constant_rate", "constant_acceleration", "adaptive")
 HORIZONS_S = (0.02, 0.04, 0.06, 0.1)
 MOTION_THRESHOLD_DPS = 10.0
+# Jitter is measured where the head is still or slow: gyro rate below this, °/s.
+JITTER_MAX_RATE_DPS = 30.0
 _VARIANTS = ("", "_truth", "_truth_motion")
 
 TrackFn = Callable[..., Mapping[str, Any]]
@@ -83,6 +91,20 @@ def _angle_deg(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     # 2 atan2(|v|, |w|) of the relative rotation: accurate for small angles too.
     relative = multiply(conjugate(normalise(p)), normalise(q))
     return np.degrees(2.0 * np.arctan2(np.linalg.norm(relative[..., 1:], axis=-1), np.abs(relative[..., 0])))
+
+
+def _step_rotation_vectors(q: np.ndarray) -> np.ndarray:
+    """Rotation vector (rad, body frame) of each sample-to-sample step ``q[i-1]⁻¹ q[i]``;
+    row 0 is NaN."""
+    step = multiply(conjugate(normalise(q[:-1])), normalise(q[1:]))
+    step = np.where(step[:, :1] < 0.0, -step, step)
+    v = step[:, 1:]
+    s = np.linalg.norm(v, axis=-1)
+    angle = 2.0 * np.arctan2(s, step[:, 0])
+    scale = np.where(s > 1e-15, angle / np.where(s > 1e-15, s, 1.0), 2.0)
+    out = np.full((len(q), 3), np.nan)
+    out[1:] = v * scale[:, None]
+    return out
 
 
 def _slerp(a: np.ndarray, b: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -218,9 +240,14 @@ def prediction_errors(
     t_s = d["t_s"]
     target = t_s + horizon_s
     reference = _at_times(t_s, estimates, target)
-    result = {"t_s": t_s, "movement": d["movement"], "estimate": {}, "truth": None, "truth_motion": None}
+    quiet = np.degrees(np.linalg.norm(d["gyro"], axis=-1)) < JITTER_MAX_RATE_DPS
+    result = {"t_s": t_s, "movement": d["movement"], "quiet": quiet, "estimate": {}, "jitter": {},
+              "truth": None, "truth_motion": None}
+    reference_steps = _step_rotation_vectors(reference)
     for m in methods:
         result["estimate"][m] = _angle_deg(predicted[m], reference)
+        # Sample-to-sample change of the prediction minus that of the estimate it predicts.
+        result["jitter"][m] = np.degrees(np.linalg.norm(_step_rotation_vectors(predicted[m]) - reference_steps, axis=-1))
     if d["truth"] is not None:
         truth_then = _at_times(t_s, d["truth"], target)
         true_motion = multiply(conjugate(d["truth"]), truth_then)
@@ -230,6 +257,14 @@ def prediction_errors(
             predicted_motion = multiply(conjugate(estimates), predicted[m])
             result["truth_motion"][m] = _angle_deg(predicted_motion, true_motion)
     return result
+
+
+def _library_default_method() -> Optional[str]:
+    try:
+        from . import default_params
+    except ImportError:  # the package without its binding
+        return None
+    return default_params()["prediction"]["method"]
 
 
 def _stats(errors: np.ndarray, counted: np.ndarray) -> tuple[Optional[float], Optional[float]]:
@@ -263,6 +298,8 @@ def run_predict_bench(
             row = {}
             for m in methods:
                 entry = {"n_samples": int(np.sum(counted & np.isfinite(errors["estimate"][m])))}
+                jitter = errors["jitter"][m][errors["quiet"] & np.isfinite(errors["jitter"][m])]
+                entry["jitter_deg"] = float(np.sqrt(np.mean(jitter**2))) if jitter.size else None
                 for variant, key in zip(_VARIANTS, ("estimate", "truth", "truth_motion")):
                     values = errors[key]
                     mean, worst = (None, None) if values is None else _stats(values[m], counted)
@@ -283,14 +320,19 @@ def run_predict_bench(
                 worsts = [r[hk][m][f"max_deg{variant}"] for r in results.values() if r[hk][m][f"max_deg{variant}"] is not None]
                 entry[f"mean_deg{variant}"] = float(np.mean(means)) if means else None
                 entry[f"max_deg{variant}"] = float(np.max(worsts)) if worsts else None
+            jitters = [r[hk][m]["jitter_deg"] for r in results.values() if r[hk][m]["jitter_deg"] is not None]
+            entry["jitter_deg"] = float(np.mean(jitters)) if jitters else None
             summary[hk][m] = entry
+    configured = (params or {}).get("prediction", {}).get("method") if isinstance(params, Mapping) else None
     return {
+        "default_method": configured or _library_default_method(),
         "results": results,
         "summary": summary,
         "meta": {
             "horizons_s": horizons_s,
             "methods": methods,
             "motion_threshold_dps": motion_threshold_dps,
+            "jitter_max_rate_dps": JITTER_MAX_RATE_DPS,
             "params": None if params is None else json.loads(json.dumps(params, default=str)),
         },
     }

@@ -162,3 +162,21 @@ def test_real_binding_on_the_simulator_ranks_the_methods():
     row = result["results"]["sim"]["20ms"]
     assert row["none"]["mean_deg"] > row["constant_rate"]["mean_deg"] > row["constant_acceleration"]["mean_deg"]
     assert row["adaptive"]["mean_deg"] <= row["constant_acceleration"]["mean_deg"] * 1.05
+
+
+# Issue 11's target: on the still preset the default method's jitter at most this times
+# that of no prediction (measured 1.07 at 20 ms, seed 1, 30 s).
+STILL_JITTER_RATIO_BOUND = 1.2
+
+
+def test_jitter_on_the_still_preset_stays_near_no_prediction():
+    import otolith
+
+    sim = otolith.simulate(seed=1, duration_s=30.0, preset="still")
+    result = bp.run_predict_bench({"still": sim}, horizons_s=[0.02])
+    row = result["results"]["still"]["20ms"]
+    default = result["default_method"]
+    assert default == otolith.default_params()["prediction"]["method"]
+    assert all(row[m]["jitter_deg"] > 0.0 for m in bp.METHODS)
+    assert row[default]["jitter_deg"] <= STILL_JITTER_RATIO_BOUND * row["none"]["jitter_deg"]
+    assert row["constant_acceleration"]["jitter_deg"] > row["none"]["jitter_deg"]
