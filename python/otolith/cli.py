@@ -355,7 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     broad.set_defaults(run=_command_bench_broad)
     predict = benches.add_parser("predict", help="prediction error per method and horizon (paper sec. VII)")
     predict.add_argument("--data", help="BROAD folder: add its rotation trials")
-    predict.add_argument("--sim", action="append", choices=["default", "slow", "fast"],
+    predict.add_argument("--sim", action="append", choices=["default", "still", "slow", "fast"],
                          help="simulator preset (repeatable; default fast when --data is not given)")
     predict.add_argument("--seed", type=int, default=1)
     predict.add_argument("--duration", type=float, default=60.0, help="simulated session length, s")
