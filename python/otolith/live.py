@@ -53,12 +53,15 @@ def _input_path(source: str) -> Optional[Path]:
 def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Optional[float], frame: str,
              mount: Optional[str], recentre: str, duration_s: Optional[float], columns: Optional[str],
              units: Optional[str], record_raw: Optional[str], calibration: Sequence[str], force: bool,
-             keys: bool = True) -> dict:
+             keys: bool = True, save_calibration: Optional[str] = None, save_every_s: float = 10.0) -> dict:
     """Runs the live loop; returns its summary dict (``text`` is the one-screen summary,
     ``calibration_json`` what the tracker learned, in the device calibration format).
 
     ``calibration``: device calibration files (docs/calibration-format.md), merged in order
-    and loaded before the first sample.
+    and loaded before the first sample. ``save_calibration``: the file what the tracker
+    learns is saved to, every ``save_every_s`` and at the end, never replacing a better
+    calibration (:class:`otolith.calibration.CalibrationFile`); ``saved_calibration`` in the
+    summary counts its writes.
     """
     calibration_text = None
     if calibration:
@@ -73,9 +76,50 @@ def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Opti
         if source != "rift":
             raise ValueError("--record-raw records what `--source rift` reads")
         _refuse_to_replace(Path(record_raw), "--record-raw", force)
+    saver = None
+    if save_calibration is not None:
+        from .calibration import CalibrationFile
+
+        saver = CalibrationFile(save_calibration, protected)
     options = dict(params=params, predict_s=predict_s, frame=frame, mount=mount, recentre=recentre,
                    duration_s=duration_s, columns=columns, units=units, record_raw=record_raw, keys=keys,
-                   calibration=calibration_text)
+                   calibration=calibration_text, calibration_every_s=save_every_s,
+                   on_calibration=None if saver is None else _saving_while_running(saver))
+    summary = _run(source, sinks, options)
+    if saver is not None:
+        try:
+            saver.save(summary["calibration_json"])
+        except (OSError, ValueError) as error:
+            summary["calibration_error"] = _one_line(error)
+        summary["saved_calibration"] = saver.writes
+        summary["text"] += (f"  calibration: {saver.writes} writes to {saver.path}\n" if saver.writes else
+                            f"  calibration: {saver.path} kept (nothing learned was better)\n")
+    return summary
+
+
+def _one_line(error: Exception) -> str:
+    if isinstance(error, OSError) and error.filename and error.strerror:
+        return f"{error.filename}: {error.strerror}"
+    return str(error)
+
+
+def _saving_while_running(saver):
+    """The loop's periodic callback: saves, and reports a failure once in one line without
+    stopping the session (the save at the end reports it again, as the command's error)."""
+    failed = []
+
+    def save(learned_json: str) -> None:
+        try:
+            saver.save(learned_json)
+        except (OSError, ValueError) as error:
+            if not failed:
+                print(f"otolith live: could not save the calibration: {_one_line(error)}", file=sys.stderr)
+            failed.append(error)
+
+    return save
+
+
+def _run(source: str, sinks: Sequence[str], options: dict) -> dict:
     broad = _broad_replay(source)
     if broad is not None:
         from .broad import load_trial
@@ -96,8 +140,12 @@ def command_live(args) -> int:
     summary = run_live(args.source, args.sink or ["jsonl:-"], params=_params(args.param), predict_s=args.predict,
                        frame=args.frame, mount=args.mount, recentre=args.recentre, duration_s=args.duration,
                        columns=args.columns, units=args.units, record_raw=args.record_raw,
-                       calibration=args.calibration, force=args.force, keys=sys.stdin.isatty())
+                       calibration=args.calibration, force=args.force, keys=sys.stdin.isatty(),
+                       save_calibration=args.save_calibration, save_every_s=args.save_every)
     print(summary["text"], end="", file=sys.stderr)
+    if "calibration_error" in summary:
+        print(f"otolith live: could not save the calibration: {summary['calibration_error']}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -178,6 +226,12 @@ def add_commands(commands, benches, parse_param) -> None:
     live.add_argument("--calibration", action="append", default=[], metavar="FILE",
                       help="device calibration file (docs/calibration-format.md), loaded at start; repeatable, "
                            "later files add to and override earlier ones")
+    live.add_argument("--save-calibration", metavar="FILE",
+                      help="save what the tracker learns (gyro bias table, magnetometer calibration) to FILE "
+                           "every --save-every seconds and at exit, keeping the better of FILE's and the "
+                           "learned magnetometer calibration (docs/live.md)")
+    live.add_argument("--save-every", type=float, default=10.0, metavar="S",
+                      help="with --save-calibration: seconds between saves (default 10)")
     live.add_argument("--param", type=parse_param, action="append", default=[], metavar="NAME=VALUE",
                       help="set a tracker parameter (repeatable)")
     live.add_argument("--force", action="store_true", help="replace existing output files")

@@ -160,3 +160,116 @@ def test_a_device_calibration_is_loaded_at_start_as_track_loads_it(tmp_path, cap
     bad.write_text("{not json")
     assert main(["live", "--source", f"replay:{recording}@max", "--sink", f"jsonl:{out}", "--force",
                  "--calibration", str(bad)]) == 2
+
+
+def _spin_session(tmp_path):
+    """A calibration routine (the simulator's spin preset): the in-use magnetometer fit and
+    the gyro bias table are learned in it."""
+    path = tmp_path / "spin.csv"
+    if not path.exists():
+        assert main(["simulate", "-o", str(path), "--duration", "60", "--preset", "spin", "--seed", "3"]) == 0
+    return path
+
+
+def _no_temporary_files(folder):
+    return [p.name for p in folder.iterdir() if p.name.endswith(".tmp")] == []
+
+
+def test_what_a_session_learns_is_saved_atomically(tmp_path, capsys):
+    from otolith.calibration import read_calibration
+
+    recording = _spin_session(tmp_path)
+    saved = tmp_path / "device.json"
+    assert main(["live", "--source", f"replay:{recording}@max", "--sink", f"jsonl:{tmp_path / 'out.jsonl'}",
+                 "--save-calibration", str(saved), "--save-every", "0.05"]) == 0
+    assert f"writes to {saved}" in capsys.readouterr().err
+    calibration = read_calibration(saved)
+    assert calibration["mag"]["fit"]["method"] == "in_use"
+    assert calibration["gyro"]["bias_table"]["bins"] or calibration["gyro"]["bias_table"]["no_temperature"]
+    assert "scale" not in calibration["gyro"] and "accel" not in calibration  # not learned: not written
+    assert _no_temporary_files(tmp_path)
+    # The next session starts from it, and the same session again does not make it worse.
+    before = saved.read_text()
+    assert main(["live", "--source", f"replay:{recording}@max", "--sink", f"jsonl:{tmp_path / 'out.jsonl'}",
+                 "--force", "--calibration", str(saved), "--save-calibration", str(saved)]) == 0
+    after = read_calibration(saved)
+    fit_before, fit_after = json.loads(before)["mag"]["fit"], after["mag"]["fit"]
+    assert fit_after["coverage"] >= fit_before["coverage"] - 0.02
+
+
+def test_a_worse_magnetometer_fit_never_replaces_a_better_one(tmp_path, capsys):
+    from otolith.calibration import read_calibration
+
+    recording = _spin_session(tmp_path)
+    learned_file = tmp_path / "learned.json"
+    assert main(["live", "--source", f"replay:{recording}@max", "--sink", f"jsonl:{tmp_path / 'out.jsonl'}",
+                 "--save-calibration", str(learned_file)]) == 0
+    learned = read_calibration(learned_file)
+    table = learned["gyro"]["bias_table"]
+    far_bin = {"temperature_c": table["temperature_min_c"] + (table["bin_count"] - 0.5) * table["bin_width_c"],
+               "bias_rad_s": [0.001, 0.002, 0.003], "weight_s": 1000.0}
+    assert all(b["temperature_c"] < far_bin["temperature_c"] - table["bin_width_c"] for b in table["bins"])
+
+    def saved_with(coverage, residual):
+        mag = {**learned["mag"], "hard_iron_ut": [1.0, 2.0, 3.0],
+               "fit": {**learned["mag"]["fit"], "method": "ellipsoid", "coverage": coverage, "rms_residual_ut": residual}}
+        path = tmp_path / f"saved_{coverage}.json"
+        path.write_text(json.dumps({**learned, "mag": mag, "gyro": {"bias_table": {**table, "bins": [far_bin]}},
+                                    "accel": {"offset_mps2": [0.1, 0.2, 0.3]}}))
+        assert main(["live", "--source", f"replay:{recording}@max", "--sink", f"jsonl:{tmp_path / 'out.jsonl'}",
+                     "--force", "--save-calibration", str(path)]) == 0
+        return read_calibration(path)
+
+    better = saved_with(coverage=0.99, residual=0.01)
+    assert better["mag"]["hard_iron_ut"] == [1.0, 2.0, 3.0]  # the file's better fit is kept
+    worse = saved_with(coverage=0.10, residual=5.0)
+    assert worse["mag"] == learned["mag"]  # the session's better fit replaces a worse one
+    for result in (better, worse):
+        # Per temperature bin: the file's far bin is kept next to the bins learned now.
+        assert far_bin in result["gyro"]["bias_table"]["bins"]
+        assert len(result["gyro"]["bias_table"]["bins"]) == len(table["bins"]) + 1
+        assert result["accel"] == {"offset_mps2": [0.1, 0.2, 0.3]}  # sections not learned stay
+    assert _no_temporary_files(tmp_path)
+
+
+def test_an_unusable_save_path_is_one_clear_line(tmp_path, capsys):
+    recording = _simulated_csv(tmp_path, seconds=1)
+    out = f"jsonl:{tmp_path / 'out.jsonl'}"
+    not_a_calibration = tmp_path / "notes.json"
+    not_a_calibration.write_text("hello")
+    for path, words in [(tmp_path / "missing" / "device.json", "does not exist"),
+                        (tmp_path, "is a directory"),
+                        (not_a_calibration, "not a device calibration"),
+                        (recording, "is the input")]:
+        before = path.read_bytes() if path.is_file() else None
+        assert main(["live", "--source", f"replay:{recording}@max", "--sink", out, "--force",
+                     "--save-calibration", str(path)]) != 0
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0] and "Traceback" not in err[0], err
+        assert before is None or path.read_bytes() == before
+
+
+def test_sigterm_saves_and_leaves_no_temporary_file(tmp_path):
+    port = _free_udp_port()
+    saved = tmp_path / "device.json"
+    process = subprocess.Popen([sys.executable, "-m", "otolith", "live", "--source", f"udp:{port}",
+                                "--sink", f"jsonl:{tmp_path / 'out.jsonl'}", "--duration", str(TIMEOUT_S),
+                                "--save-calibration", str(saved), "--save-every", "0.01"],
+                               stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+            time.sleep(1.0)
+            sender.sendto(b"gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z\n", ("127.0.0.1", port))
+            for _ in range(300):
+                sender.sendto(b"0.001,0,0,0,0,9.8\n", ("127.0.0.1", port))
+                time.sleep(0.002)
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=TIMEOUT_S)
+    finally:
+        process.kill()
+    assert process.returncode == 143, err
+    assert "Traceback" not in err
+    from otolith.calibration import read_calibration
+
+    read_calibration(saved)  # a whole, valid file
+    assert _no_temporary_files(tmp_path)

@@ -34,6 +34,10 @@ pub struct Control {
     pub stop: AtomicBool,
     /// Set to recentre at the next sample (shared with the SIGUSR1 handler).
     pub recentre: Arc<AtomicBool>,
+    /// The tracker's calibration, put here by the loop every
+    /// [`LiveConfig::calibration_every_s`](live::LiveConfig) (never waiting for the lock), taken
+    /// by whoever saves it.
+    pub calibration: std::sync::Mutex<Option<otolith::device_calibration::DeviceCalibration>>,
 }
 
 impl Control {
@@ -50,6 +54,11 @@ impl Control {
     /// Asks the loop to recentre.
     pub fn request_recentre(&self) {
         self.recentre.store(true, Ordering::Relaxed);
+    }
+
+    /// The latest calibration snapshot of the loop, if one came since the last call.
+    pub fn take_calibration(&self) -> Option<otolith::device_calibration::DeviceCalibration> {
+        self.calibration.lock().ok().and_then(|mut slot| slot.take())
     }
 
     /// Recentres on SIGUSR1 while the returned guard lives.

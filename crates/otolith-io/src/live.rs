@@ -56,6 +56,9 @@ pub struct LiveConfig {
     pub quiet_after_s: f64,
     /// Ask for real-time priority for the loop's threads ([`crate::realtime`]).
     pub realtime: bool,
+    /// Hand the tracker's calibration out through [`Control::calibration`] this often, s
+    /// (None: never; the caller still gets the tracker back at the end).
+    pub calibration_every_s: Option<f64>,
 }
 
 impl LiveConfig {
@@ -73,6 +76,7 @@ impl LiveConfig {
             duration_s: None,
             quiet_after_s: 1.0,
             realtime: true,
+            calibration_every_s: None,
         }
     }
 }
@@ -231,6 +235,8 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
     let mut last_arrival = start;
     let mut quiet = false;
     let mut interrupted = false;
+    let calibration_every = config.calibration_every_s.map(|s| Duration::from_secs_f64(s.max(0.001)));
+    let mut next_calibration = calibration_every.map(|every| start + every);
     loop {
         if control.stop.load(Ordering::Relaxed) {
             interrupted = true;
@@ -239,6 +245,15 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
         let now = Instant::now();
         if deadline.is_some_and(|d| now >= d) {
             break;
+        }
+        if let (Some(at), Some(every)) = (next_calibration, calibration_every) {
+            // A few allocations every few seconds; never waits for the saver.
+            if now >= at {
+                if let Ok(mut slot) = control.calibration.try_lock() {
+                    *slot = Some(tracker.calibration());
+                    next_calibration = Some(now + every);
+                }
+            }
         }
         let wait = deadline.map_or(source::POLL, |d| (d - now).min(source::POLL));
         let arrival = match running.receiver.recv_timeout(wait) {

@@ -59,8 +59,25 @@ fn summary_dict<'py>(py: Python<'py>, summary: &Summary) -> PyResult<Bound<'py, 
     Ok(dict)
 }
 
-/// Runs `config` on its own thread; Ctrl-C stops it (the summary is still returned).
-fn run_interruptible(py: Python<'_>, config: LiveConfig, control: Arc<Control>, tracker: otolith::Tracker) -> PyResult<(Summary, otolith::Tracker)> {
+/// Hands `calibration` to the Python callable `saver` as JSON text.
+fn hand_out(saver: Option<&Bound<'_, PyAny>>, calibration: &otolith::device_calibration::DeviceCalibration) -> PyResult<()> {
+    match saver {
+        Some(saver) => saver.call1((crate::calibration::to_json(calibration)?,)).map(|_| ()),
+        None => Ok(()),
+    }
+}
+
+/// Runs `config` on its own thread; Ctrl-C stops it (the summary is still returned). The
+/// loop's calibration snapshots go to `saver` as they come; on another signal (SIGTERM)
+/// the loop is stopped, its final calibration handed to `saver`, and the signal's
+/// exception raised.
+fn run_interruptible(
+    py: Python<'_>,
+    config: LiveConfig,
+    control: Arc<Control>,
+    tracker: otolith::Tracker,
+    saver: Option<&Bound<'_, PyAny>>,
+) -> PyResult<(Summary, otolith::Tracker)> {
     let worker = {
         let control = control.clone();
         std::thread::Builder::new()
@@ -70,14 +87,21 @@ fn run_interruptible(py: Python<'_>, config: LiveConfig, control: Arc<Control>, 
     };
     while !worker.is_finished() {
         py.detach(|| std::thread::sleep(Duration::from_millis(100)));
-        if let Err(error) = py.check_signals() {
-            if error.is_instance_of::<PyKeyboardInterrupt>(py) {
-                control.stop();
-            } else {
-                control.stop();
-                let _ = py.detach(|| worker.join());
-                return Err(error);
+        let mut signal = py.check_signals();
+        if signal.is_ok() {
+            if let Some(calibration) = control.take_calibration() {
+                signal = hand_out(saver, &calibration);
             }
+        }
+        if let Err(error) = signal {
+            control.stop();
+            if error.is_instance_of::<PyKeyboardInterrupt>(py) {
+                continue;
+            }
+            if let Ok(Ok((_, tracker))) = py.detach(|| worker.join()) {
+                hand_out(saver, &tracker.calibration())?;
+            }
+            return Err(error);
         }
     }
     let result = py.detach(|| worker.join()).map_err(|_| PyValueError::new_err("the live loop panicked"))?;
@@ -103,7 +127,7 @@ fn pace(speed: Option<&str>) -> PyResult<Pace> {
 #[pyo3(signature = (source, sinks, *, params=None, predict_s=None, frame="enu", mount=None, recentre="yaw",
                     duration_s=None, columns=None, units=None, record_raw=None, quiet_after_s=1.0,
                     gyro=None, accel=None, mag=None, t_s=None, temperature_c=None, speed=None, keys=false,
-                    calibration=None))]
+                    calibration=None, on_calibration=None, calibration_every_s=10.0))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn live<'py>(
     py: Python<'py>,
@@ -127,6 +151,8 @@ pub(crate) fn live<'py>(
     speed: Option<&str>,
     keys: bool,
     calibration: Option<&str>,
+    on_calibration: Option<Bound<'py, PyAny>>,
+    calibration_every_s: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let value_error = |e: String| PyValueError::new_err(e);
     let source = match (source, gyro, accel) {
@@ -156,18 +182,25 @@ pub(crate) fn live<'py>(
     config.source_options.columns = columns.map(Columns::parse).transpose().map_err(|e| value_error(format!("--columns: {e}")))?;
     config.source_options.units = units.map(Units::parse).transpose().map_err(value_error)?.unwrap_or_default();
     config.source_options.record_raw = record_raw;
+    if on_calibration.is_some() {
+        if !(calibration_every_s.is_finite() && calibration_every_s > 0.0) {
+            return Err(PyValueError::new_err("the calibration saving interval must be a positive number of seconds"));
+        }
+        config.calibration_every_s = Some(calibration_every_s);
+    }
     let control = Control::new();
     let _signal = control.recentre_on_sigusr1().map_err(|e| PyValueError::new_err(e.to_string()))?;
     if keys && control.recentre_on_enter() {
         otolith_io::message("press Enter to recentre, Ctrl-C to stop");
     }
     // The device calibration (JSON text, merged by `otolith.calibration`) is loaded at start;
-    // what the tracker learned comes back as `calibration_json`.
+    // what the tracker learned comes back as `calibration_json`, and every
+    // `calibration_every_s` to `on_calibration` (JSON text) while the loop runs.
     let mut tracker = otolith::Tracker::new(config.params.clone()).map_err(crate::to_python_error)?;
     if let Some(text) = calibration {
         tracker.set_calibration(&crate::calibration::parse(text, "calibration")?).map_err(crate::to_python_error)?;
     }
-    let (summary, tracker) = run_interruptible(py, config, control, tracker)?;
+    let (summary, tracker) = run_interruptible(py, config, control, tracker, on_calibration.as_ref())?;
     let dict = summary_dict(py, &summary)?;
     dict.set_item("calibration_json", crate::calibration::to_json(&tracker.calibration())?)?;
     Ok(dict)
@@ -242,7 +275,7 @@ pub(crate) fn bench_live<'py>(py: Python<'py>, duration_s: f64, jsonl_path: &str
     let live = LiveConfig::new(SourceSpec::Memory(Arc::new(samples), Pace::Speed(1.0)), sinks);
     let tracker = otolith::Tracker::new(live.params.clone()).map_err(crate::to_python_error)?;
     let cpu0 = process_cpu_s();
-    let (summary, _) = run_interruptible(py, live, Control::new(), tracker)?;
+    let (summary, _) = run_interruptible(py, live, Control::new(), tracker, None)?;
     let cpu1 = process_cpu_s();
     let received = py.detach(|| datagrams.join().unwrap_or(0));
     let ws_messages = py.detach(|| client.join().unwrap_or(0));
