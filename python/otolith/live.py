@@ -80,6 +80,8 @@ def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Opti
     if save_calibration is not None:
         from .calibration import CalibrationFile
 
+        if not (save_every_s > 0 and np.isfinite(save_every_s)):
+            raise ValueError(f"--save-every {save_every_s}: must be a positive number of seconds")
         saver = CalibrationFile(save_calibration, protected)
     options = dict(params=params, predict_s=predict_s, frame=frame, mount=mount, recentre=recentre,
                    duration_s=duration_s, columns=columns, units=units, record_raw=record_raw, keys=keys,
@@ -92,7 +94,7 @@ def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Opti
         except (OSError, ValueError) as error:
             summary["calibration_error"] = _one_line(error)
         summary["saved_calibration"] = saver.writes
-        summary["text"] += (f"  calibration: {saver.writes} writes to {saver.path}\n" if saver.writes else
+        summary["text"] += (f"  calibration: saved to {saver.path} ({saver.writes}× during the session)\n" if saver.writes else
                             f"  calibration: {saver.path} kept (nothing learned was better)\n")
     return summary
 

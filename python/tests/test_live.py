@@ -89,11 +89,17 @@ def _free_udp_port():
         return s.getsockname()[1]
 
 
-def test_ctrl_c_stops_cleanly_with_the_summary_and_sigusr1_recentres(tmp_path):
+def _udp_session(tmp_path, *options):
+    """(port, process) of `otolith live` reading UDP on a free port."""
     port = _free_udp_port()
     process = subprocess.Popen([sys.executable, "-m", "otolith", "live", "--source", f"udp:{port}",
-                                "--sink", f"jsonl:{tmp_path / 'out.jsonl'}", "--duration", str(TIMEOUT_S)],
+                                "--sink", f"jsonl:{tmp_path / 'out.jsonl'}", "--duration", str(TIMEOUT_S), *options],
                                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return port, process
+
+
+def test_ctrl_c_stops_cleanly_with_the_summary_and_sigusr1_recentres(tmp_path):
+    port, process = _udp_session(tmp_path)
     try:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
             time.sleep(1.0)
@@ -182,7 +188,7 @@ def test_what_a_session_learns_is_saved_atomically(tmp_path, capsys):
     saved = tmp_path / "device.json"
     assert main(["live", "--source", f"replay:{recording}@max", "--sink", f"jsonl:{tmp_path / 'out.jsonl'}",
                  "--save-calibration", str(saved), "--save-every", "0.05"]) == 0
-    assert f"writes to {saved}" in capsys.readouterr().err
+    assert f"saved to {saved}" in capsys.readouterr().err
     calibration = read_calibration(saved)
     assert calibration["mag"]["fit"]["method"] == "in_use"
     assert calibration["gyro"]["bias_table"]["bins"] or calibration["gyro"]["bias_table"]["no_temperature"]
@@ -250,12 +256,8 @@ def test_an_unusable_save_path_is_one_clear_line(tmp_path, capsys):
 
 
 def test_sigterm_saves_and_leaves_no_temporary_file(tmp_path):
-    port = _free_udp_port()
     saved = tmp_path / "device.json"
-    process = subprocess.Popen([sys.executable, "-m", "otolith", "live", "--source", f"udp:{port}",
-                                "--sink", f"jsonl:{tmp_path / 'out.jsonl'}", "--duration", str(TIMEOUT_S),
-                                "--save-calibration", str(saved), "--save-every", "0.01"],
-                               stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    port, process = _udp_session(tmp_path, "--save-calibration", str(saved), "--save-every", "0.01")
     try:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
             time.sleep(1.0)

@@ -290,3 +290,25 @@ fn an_unplugged_serial_device_is_reopened_when_it_returns() {
     assert_eq!((summary.source.samples, summary.samples_out), (100, 100));
     assert_eq!(summary.tracker.skipped_samples, 0);
 }
+
+#[test]
+fn the_loop_hands_out_its_calibration_periodically() {
+    let session = common::session(3.0, 5);
+    let mut config = LiveConfig::new(SourceSpec::Memory(Arc::new(session), Pace::Speed(1.0)), vec![]);
+    config.calibration_every_s = Some(0.05);
+    let control = Control::new();
+    let tracker = Tracker::new(otolith::Params::default()).unwrap();
+    let worker = {
+        let control = control.clone();
+        std::thread::spawn(move || otolith_io::run_with(&config, control, tracker).unwrap())
+    };
+    let mut snapshots = 0;
+    while !worker.is_finished() {
+        std::thread::sleep(Duration::from_millis(20));
+        snapshots += usize::from(control.take_calibration().is_some());
+    }
+    let (_, tracker) = worker.join().unwrap();
+    // 3 s at one snapshot per 0.05 s, taken every 20 ms: most of them arrive.
+    assert!(snapshots >= 20, "{snapshots} snapshots");
+    assert!(tracker.calibration().validate().is_ok());
+}
