@@ -8,7 +8,7 @@ STAMP    := $(VENV)/.installed
 # Peers are installed for the tests so that the benchmark comparison runs in CI.
 PACKAGES := maturin numpy scipy matplotlib h5py pytest vqf imufusion ahrs
 
-.PHONY: demo test test-rust test-python build bench clean
+.PHONY: demo test test-rust test-python build bench clean fuzz soak
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -35,3 +35,20 @@ bench:
 
 clean:
 	rm -rf $(VENV) target out
+
+# Fuzzing (not in `make test`): each target for FUZZ_SECONDS on the nightly toolchain, new
+# inputs kept in fuzz/work (ignored), the repository's small corpus in fuzz/corpus.
+FUZZ_SECONDS ?= 30
+FUZZ_TARGETS := recording_line gyro_calibration_text tracker_update
+
+fuzz:
+	command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz
+	cd fuzz && for target in $(FUZZ_TARGETS); do \
+		mkdir -p work/$$target && \
+		cargo +nightly fuzz run -O $$target work/$$target corpus/$$target -- \
+			-max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 || exit 1; \
+	done
+
+# The 24-hour soak (86.4 M samples; not in `make test`).
+soak: build
+	mkdir -p out && $(BIN)/otolith bench soak --hours 24 --json out/soak.json --force

@@ -98,7 +98,7 @@ def _command_track(args: argparse.Namespace) -> int:
         from .recording import track_file
 
         counts = track_file(args.input, args.output, params=params, overwrite=args.force, predict_s=args.predict,
-                            no_mag=args.no_mag, progress=_progress_bar())
+                            no_mag=args.no_mag, progress=_progress_bar("tracking"))
     summary = sys.stderr if args.output == "-" else sys.stdout
     print(f"{counts['samples']} samples → {args.output} "
           f"(skipped {counts['skipped_samples']}, gaps {counts['gaps']}, rejected gyro {counts['gyro_rejected']}, "
@@ -132,8 +132,8 @@ def _track_broad(args: argparse.Namespace, params: dict) -> dict:
     return result["counts"]
 
 
-def _progress_bar():
-    """A progress callback drawing a bar on stderr when it is a terminal, else None."""
+def _progress_bar(label: str):
+    """A progress callback ``(done, total)`` drawing a bar on stderr when it is a terminal, else None."""
     if not sys.stderr.isatty():
         return None
 
@@ -141,8 +141,7 @@ def _progress_bar():
         fraction = done / total if total else 1.0
         bar = "#" * int(30 * fraction)
         end = "\n" if done >= total else ""
-        print(f"\rtracking [{bar:<30}] {100 * fraction:5.1f}% of {total / 1e6:.1f} MB", end=end, file=sys.stderr,
-              flush=True)
+        print(f"\r{label} [{bar:<30}] {100 * fraction:5.1f}%", end=end, file=sys.stderr, flush=True)
 
     return draw
 
@@ -249,6 +248,33 @@ def _command_bench_predict(args: argparse.Namespace) -> int:
     return 0
 
 
+def _command_bench_soak(args: argparse.Namespace) -> int:
+    import resource
+
+    from . import _otolith
+    from .recording import atomic_write, check_output
+
+    if args.json:
+        check_output(args.json, args.force)  # before a run of hours, not after it
+    result = _otolith.soak(args.hours, seed=args.seed, preset=args.preset, params=_params(args.param),
+                           progress=_progress_bar("soak"))
+    result["hours"] = args.hours
+    result["seed"] = args.seed
+    result["preset"] = args.preset
+    result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+    result["ns_per_sample"] = 1e9 * result["wall_s"] / max(result["samples"], 1)
+    print(f"soak: {result['samples']} samples ({args.hours:g} h simulated, preset {args.preset}, seed {args.seed}) "
+          f"in {result['wall_s']:.0f} s wall, peak RSS {result['peak_rss_mb']:.0f} MB")
+    print(f"  max |‖q‖ − 1| {result['max_norm_error']:.2e}, NaN outputs {result['nan_count']}")
+    for name in ("heading_error_deg", "inclination_error_deg"):
+        e = result[name]
+        print(f"  {name} after {result['settle_s']:g} s: max {e['max']:.3f}, final {e['final']:.3f}, rms {e['rms']:.3f}")
+    if args.json:
+        atomic_write(args.json, lambda handle: json.dump(result, handle, indent=2), overwrite=args.force)
+        print(f"json: {args.json}")
+    return 0 if result["nan_count"] == 0 else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="otolith", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
@@ -309,6 +335,16 @@ def build_parser() -> argparse.ArgumentParser:
     predict.add_argument("--plot", help="write the paper's Fig. 9 (3 s window) for the first dataset")
     predict.add_argument("--force", action="store_true", help="replace existing output files")
     predict.set_defaults(run=_command_bench_predict)
+    soak = benches.add_parser("soak", help="hours of a simulated 1 kHz 9D session streamed through the tracker "
+                                            "in bounded memory: NaN, norm, heading and inclination drift")
+    soak.add_argument("--hours", type=float, default=1.0, help="simulated hours (default 1; 24 = 86.4 M samples)")
+    soak.add_argument("--seed", type=int, default=1)
+    soak.add_argument("--preset", default="default", choices=["default", "slow", "fast", "still"])
+    soak.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",
+                      help="set a tracker parameter (repeatable)")
+    soak.add_argument("--json", help="write the figures as JSON")
+    soak.add_argument("--force", action="store_true", help="replace an existing JSON file")
+    soak.set_defaults(run=_command_bench_soak)
     return parser
 
 

@@ -169,3 +169,20 @@ def test_progress_bar_only_on_a_terminal(tmp_path, recording):
     child = otolith("track", recording, "-o", tmp_path / "b.csv")
     _, stderr = child.communicate(timeout=60)
     assert child.returncode == 0 and stderr == ""
+
+
+def test_bench_soak_writes_the_documented_json(tmp_path, capsys):
+    import json
+
+    json_path = tmp_path / "soak.json"
+    assert main(["bench", "soak", "--hours", "0.02", "--json", str(json_path)]) == 0
+    result = json.loads(json_path.read_text())
+    assert result["samples"] == 72_000 and result["nan_count"] == 0
+    assert result["max_norm_error"] < 1e-12
+    for name in ("heading_error_deg", "inclination_error_deg"):
+        assert set(result[name]) == {"max", "final", "rms"}
+        assert 0.0 <= result[name]["rms"] <= result[name]["max"] <= 180.0
+    assert result["inclination_error_deg"]["max"] < 10.0
+    assert result["peak_rss_mb"] > 0 and result["wall_s"] > 0
+    assert main(["bench", "soak", "--hours", "0.001", "--json", str(json_path)]) == 2  # not replaced
+    assert "--force" in capsys.readouterr().err

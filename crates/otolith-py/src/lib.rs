@@ -7,6 +7,7 @@
 mod params;
 mod recording;
 mod simulate;
+mod soak;
 mod track;
 mod tracker;
 
@@ -48,6 +49,7 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(params::default_params, m)?)?;
     m.add_function(wrap_pyfunction!(track::track, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(soak::soak, m)?)?;
     m.add_class::<tracker::PyTracker>()?;
     m.add("RecordingFormatError", py.get_type::<recording::RecordingFormatError>())?;
     m.add_function(wrap_pyfunction!(recording::read_recording, m)?)?;

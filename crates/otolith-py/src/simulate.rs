@@ -17,6 +17,21 @@ fn rows<const N: usize>(n: usize, mut row: impl FnMut(usize) -> [f64; N]) -> Arr
     array
 }
 
+/// The simulator's configuration of a preset by name.
+pub(crate) fn preset_config(preset: &str) -> PyResult<SimConfig> {
+    Ok(match preset {
+        "default" => SimConfig::default(),
+        "slow" => SimConfig::slow(),
+        "fast" => SimConfig::fast(),
+        "still" => SimConfig::still(),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "unknown preset `{other}`: use \"default\", \"slow\", \"fast\" or \"still\""
+            )))
+        }
+    })
+}
+
 /// A simulated seated session (see the crate `otolith-sim`).
 ///
 /// `preset` is "default", "slow", "fast" or "still". `mag_disturbances` is a list of
@@ -36,17 +51,7 @@ pub(crate) fn simulate<'py>(
     mag_rate_hz: Option<f64>,
     mag_disturbances: Option<Vec<(f64, f64, [f64; 3])>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mut config = match preset {
-        "default" => SimConfig::default(),
-        "slow" => SimConfig::slow(),
-        "fast" => SimConfig::fast(),
-        "still" => SimConfig::still(),
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "unknown preset `{other}`: use \"default\", \"slow\", \"fast\" or \"still\""
-            )))
-        }
-    }
+    let mut config = preset_config(preset)?
     .reseeded(seed)
     .with_duration_s(duration_s);
     if let Some(rate) = rate_hz {

@@ -71,4 +71,4 @@ pub use motion_config::MotionConfig;
 pub use neck_angles::NeckAngles;
 pub use recording::{Recording, Truth};
 pub use sensor_config::SensorConfig;
-pub use simulate::{simulate, trajectory};
+pub use simulate::{simulate, trajectory, Session};

@@ -61,62 +61,15 @@ pub fn trajectory(config: &SimConfig) -> Trajectory {
 /// # Panics
 /// If `config` is invalid ([`SimConfig::validate`] returns an error).
 pub fn simulate(config: &SimConfig) -> Recording {
-    let trajectory = trajectory(config);
-    let seed = config.seed;
-    let gyro = GyroModel::draw(&config.sensors, config.rate_hz, &mut Rng::stream(seed, stream::GYRO_ERRORS));
-    let accel = AccelModel::draw(&config.sensors, config.rate_hz, &mut Rng::stream(seed, stream::ACCEL_ERRORS));
-    let mag = MagModel::draw(&config.sensors, &mut Rng::stream(seed, stream::MAG_ERRORS));
-    let environment = MagneticEnvironment::draw(
-        &config.sensors,
-        &config.mag_disturbances,
-        &mut Rng::stream(seed, stream::ENVIRONMENT),
-    );
-    let temperature = TemperatureModel::new(&config.sensors);
-    let mut gyro_noise = Rng::stream(seed, stream::GYRO_NOISE);
-    let mut accel_noise = Rng::stream(seed, stream::ACCEL_NOISE);
-    let mut mag_noise = Rng::stream(seed, stream::MAG_NOISE);
-
+    let mut session = Session::new(config);
     let count = config.sample_count();
     let mut samples = Vec::with_capacity(count);
     let mut truth = Vec::with_capacity(count);
-    for index in 0..count {
-        let t_s = index as f64 / config.rate_hz;
-        let state = trajectory.at(t_s);
-        let world_from_sensor = state.head.rotation;
-        let angular_velocity_sensor = state.head.angular_velocity;
-        let temperature_c = temperature.at(t_s);
-        let specific_force_sensor = accel.specific_force(&world_from_sensor, &state.eye.acceleration);
-        let magnetic_field_world = environment.at(t_s);
-
-        let mut sample = Sample::new(
-            t_s,
-            gyro.measure(&angular_velocity_sensor, temperature_c, &mut gyro_noise),
-            accel.measure(&specific_force_sensor, &mut accel_noise),
-        )
-        .with_temperature_c(temperature.reported(temperature_c));
-        if has_mag_reading(index, config.rate_hz, config.mag_rate_hz) {
-            let field_sensor = world_from_sensor.inverse_transform_vector(&magnetic_field_world);
-            sample = sample.with_mag(mag.measure(&field_sensor, &mut mag_noise));
-        }
+    for (sample, true_state) in session.by_ref() {
         samples.push(sample);
-        truth.push(Truth {
-            t_s,
-            world_from_sensor,
-            angular_velocity_sensor,
-            angular_velocity_world: state.head.angular_velocity_parent(),
-            angular_acceleration_sensor: state.head.angular_acceleration,
-            head_position: state.eye.position,
-            head_velocity: state.eye.velocity,
-            head_acceleration: state.eye.acceleration,
-            specific_force_sensor,
-            world_from_torso: state.torso.rotation,
-            torso_angular_velocity_world: state.torso.angular_velocity_parent(),
-            temperature_c,
-            gyro_bias: gyro.bias(temperature_c),
-            magnetic_field_world,
-        });
+        truth.push(true_state);
     }
-
+    let Session { trajectory, gyro, accel, mag, environment, .. } = session;
     Recording {
         samples,
         truth,
@@ -131,5 +84,106 @@ pub fn simulate(config: &SimConfig) -> Recording {
         mag_hard_iron: mag.hard_iron,
         mag_soft_iron: mag.soft_iron,
         moves: trajectory.moves().to_vec(),
+    }
+}
+
+/// The session of a config, one `(sample, truth)` at a time, in memory that does not grow
+/// with the sample count (only the motion plan does, by one move every few seconds): what
+/// [`simulate`] collects, for sessions too long to hold (the 24-hour soak).
+pub struct Session {
+    trajectory: Trajectory,
+    gyro: GyroModel,
+    accel: AccelModel,
+    mag: MagModel,
+    environment: MagneticEnvironment,
+    temperature: TemperatureModel,
+    gyro_noise: Rng,
+    accel_noise: Rng,
+    mag_noise: Rng,
+    rate_hz: f64,
+    mag_rate_hz: f64,
+    index: usize,
+    count: usize,
+}
+
+impl Session {
+    /// Plans the session of `config`.
+    ///
+    /// # Panics
+    /// If `config` is invalid ([`SimConfig::validate`] returns an error).
+    pub fn new(config: &SimConfig) -> Self {
+        let trajectory = trajectory(config);
+        let seed = config.seed;
+        Self {
+            trajectory,
+            gyro: GyroModel::draw(&config.sensors, config.rate_hz, &mut Rng::stream(seed, stream::GYRO_ERRORS)),
+            accel: AccelModel::draw(&config.sensors, config.rate_hz, &mut Rng::stream(seed, stream::ACCEL_ERRORS)),
+            mag: MagModel::draw(&config.sensors, &mut Rng::stream(seed, stream::MAG_ERRORS)),
+            environment: MagneticEnvironment::draw(
+                &config.sensors,
+                &config.mag_disturbances,
+                &mut Rng::stream(seed, stream::ENVIRONMENT),
+            ),
+            temperature: TemperatureModel::new(&config.sensors),
+            gyro_noise: Rng::stream(seed, stream::GYRO_NOISE),
+            accel_noise: Rng::stream(seed, stream::ACCEL_NOISE),
+            mag_noise: Rng::stream(seed, stream::MAG_NOISE),
+            rate_hz: config.rate_hz,
+            mag_rate_hz: config.mag_rate_hz,
+            index: 0,
+            count: config.sample_count(),
+        }
+    }
+}
+
+impl Iterator for Session {
+    type Item = (Sample, Truth);
+
+    fn next(&mut self) -> Option<(Sample, Truth)> {
+        if self.index >= self.count {
+            return None;
+        }
+        let index = self.index;
+        self.index += 1;
+        let t_s = index as f64 / self.rate_hz;
+        let state = self.trajectory.at(t_s);
+        let world_from_sensor = state.head.rotation;
+        let angular_velocity_sensor = state.head.angular_velocity;
+        let temperature_c = self.temperature.at(t_s);
+        let specific_force_sensor = self.accel.specific_force(&world_from_sensor, &state.eye.acceleration);
+        let magnetic_field_world = self.environment.at(t_s);
+
+        let mut sample = Sample::new(
+            t_s,
+            self.gyro.measure(&angular_velocity_sensor, temperature_c, &mut self.gyro_noise),
+            self.accel.measure(&specific_force_sensor, &mut self.accel_noise),
+        )
+        .with_temperature_c(self.temperature.reported(temperature_c));
+        if has_mag_reading(index, self.rate_hz, self.mag_rate_hz) {
+            let field_sensor = world_from_sensor.inverse_transform_vector(&magnetic_field_world);
+            sample = sample.with_mag(self.mag.measure(&field_sensor, &mut self.mag_noise));
+        }
+        let truth = Truth {
+            t_s,
+            world_from_sensor,
+            angular_velocity_sensor,
+            angular_velocity_world: state.head.angular_velocity_parent(),
+            angular_acceleration_sensor: state.head.angular_acceleration,
+            head_position: state.eye.position,
+            head_velocity: state.eye.velocity,
+            head_acceleration: state.eye.acceleration,
+            specific_force_sensor,
+            world_from_torso: state.torso.rotation,
+            torso_angular_velocity_world: state.torso.angular_velocity_parent(),
+            temperature_c,
+            gyro_bias: self.gyro.bias(temperature_c),
+            magnetic_field_world,
+        };
+        Some((sample, truth))
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let left = self.count - self.index;
+        (left, Some(left))
     }
 }
