@@ -1,4 +1,4 @@
-"""The ``otolith`` command line: demo, track, simulate, bench.
+"""The ``otolith`` command line: demo, track, simulate, live, devices, bench.
 
 Every command reads only what it is given and never replaces an existing output file
 unless ``--force`` is given. Errors in the input are reported with the file, line or field
@@ -345,6 +345,9 @@ def build_parser() -> argparse.ArgumentParser:
     soak.add_argument("--json", help="write the figures as JSON")
     soak.add_argument("--force", action="store_true", help="replace an existing JSON file")
     soak.set_defaults(run=_command_bench_soak)
+    from .live import add_commands
+
+    add_commands(commands, benches, _parse_param)
     return parser
 
 

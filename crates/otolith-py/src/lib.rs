@@ -4,6 +4,7 @@
 //! `[w, x, y, z]` `world_from_sensor`. Errors of the core map to Python exceptions:
 //! `InvalidParameterError` (a `ValueError` naming the field), `FitError`.
 
+mod live;
 mod params;
 mod recording;
 mod simulate;
@@ -50,6 +51,9 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(track::track, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(soak::soak, m)?)?;
+    m.add_function(wrap_pyfunction!(live::live, m)?)?;
+    m.add_function(wrap_pyfunction!(live::bench_live, m)?)?;
+    m.add_function(wrap_pyfunction!(live::devices, m)?)?;
     m.add_class::<tracker::PyTracker>()?;
     m.add("RecordingFormatError", py.get_type::<recording::RecordingFormatError>())?;
     m.add_function(wrap_pyfunction!(recording::read_recording, m)?)?;
