@@ -26,6 +26,7 @@ test: test-rust test-python
 
 test-rust:
 	cargo test --workspace --exclude otolith-py
+	cargo build -p otolith --no-default-features
 
 # The live page's browser test: Debian's chromium and playwright-core from npm (which drives
 # it; no browser download). Installed only when missing; CI runs as root.
@@ -52,7 +53,7 @@ clean:
 # Fuzzing (not in `make test`): each target for FUZZ_SECONDS on the nightly toolchain, new
 # inputs kept in fuzz/work (ignored), the repository's small corpus in fuzz/corpus.
 FUZZ_SECONDS ?= 30
-FUZZ_TARGETS := recording_line gyro_calibration_text tracker_update
+FUZZ_TARGETS := recording_line gyro_calibration_text tracker_update rift_report freepie_datagram text_line
 
 fuzz:
 	command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz
