@@ -386,19 +386,23 @@ def write_recording(path, t_s, gyro, accel, mag=None, temperature_c=None, overwr
 
 def track_file(input_path, output_path, params=None, overwrite: bool = False, predict_s: float | None = None,
                position: str | None = None, no_mag: bool = False,
-               progress: Callable[[int, int], None] | None = None) -> dict:
+               progress: Callable[[int, int], None] | None = None, calibration=None) -> dict:
     """Track a recording CSV into an orientation CSV, streaming in Rust (bounded memory); returns the counts.
 
     Columns: ``t_s,qw,qx,qy,qz``, then ``pw,px,py,pz`` (where the head will be
     ``predict_s`` later) with ``predict_s``, ``position_x,_y,_z`` (m) with a
     position model (``position`` or ``params['position']``), then the per-sample
-    diagnostics. ``output_path`` ``"-"`` writes stdout; a file is written
+    diagnostics. ``calibration``: a device calibration (path, dict or list of them,
+    ``otolith.calibration``). ``output_path`` ``"-"`` writes stdout; a file is written
     atomically and never replaces an existing one unless ``overwrite``, nor the
     input. ``progress(bytes_read, total_bytes)`` is called now and then.
     """
     input_path = Path(input_path)
+    from .calibration import calibration_json
+
     options = dict(params=None if params is None else dict(params), predict_s=predict_s, position=position,
-                   no_mag=no_mag, progress=progress)
+                   no_mag=no_mag, progress=progress,
+                   calibration=None if calibration is None else calibration_json(calibration))
     with _format_errors(input_path):
         if str(output_path) == "-":
             return _otolith.track_recording(os.fspath(input_path), None, **options)
