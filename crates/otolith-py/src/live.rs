@@ -140,7 +140,7 @@ pub(crate) fn live<'py>(
     };
     let sinks = sinks.iter().map(|s| SinkSpec::parse(s)).collect::<Result<Vec<_>, _>>().map_err(value_error)?;
     let mut config = LiveConfig::new(source, sinks);
-    config.params = params_from_dict(py, params.as_ref())?;
+    config.params = params_from_dict(params.as_ref())?;
     config.predict_s = predict_s;
     config.frame = OutputFrame::from_name(frame).map_err(value_error)?;
     if let Some(mount) = mount {

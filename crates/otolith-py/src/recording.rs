@@ -3,9 +3,9 @@
 //! adds the file: lines, line numbers, the header, and errors that name file, line and
 //! column (`RecordingFormatError(message, line, column)`, wrapped by `otolith.recording`).
 
-use crate::params::params_from_dict;
+use crate::params::{method_by_name, params_from_dict};
 use crate::to_python_error;
-use crate::track::{counts_dict, position_method};
+use crate::track::counts_dict;
 use numpy::ndarray::{Array1, Array2};
 use numpy::IntoPyArray;
 use otolith::recording::{is_ignored, Column, HeaderError, Layout, LineError};
@@ -345,9 +345,9 @@ pub(crate) fn track_recording<'py>(
     output_name: Option<String>,
     calibration: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mut params = params_from_dict(py, params.as_ref())?;
+    let mut params = params_from_dict(params.as_ref())?;
     if let Some(name) = position {
-        params.position = Some(position_method(name)?);
+        params.position = Some(method_by_name::<otolith::kinematics::PositionMethod>(name)?);
     }
     if let Some(horizon) = predict_s {
         if !(horizon.is_finite() && horizon >= 0.0) {

@@ -38,6 +38,7 @@ pub mod math;
 pub mod prediction;
 pub mod recording;
 pub mod sample;
+pub mod serde_forms;
 pub mod tilt;
 pub mod tracker;
 pub mod yaw;
