@@ -27,6 +27,7 @@ test: test-rust test-python
 test-rust:
 	cargo test --workspace --exclude otolith-py
 	cargo build -p otolith --no-default-features
+	cargo build -p otolith-c
 
 # The live page's browser test: Debian's chromium and playwright-core from npm (which drives
 # it; no browser download). Installed only when missing; CI runs as root.

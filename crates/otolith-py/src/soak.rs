@@ -69,7 +69,7 @@ pub(crate) fn soak<'py>(
         .reseeded(seed)
         .with_duration_s(hours * 3600.0);
     config.validate().map_err(|e| PyValueError::new_err(format!("simulator configuration: {e}")))?;
-    let params = params_from_dict(py, params.as_ref())?;
+    let params = params_from_dict(params.as_ref())?;
     let mut tracker = Tracker::new(params).map_err(to_python_error)?;
     let total = config.sample_count() as u64;
     let started = Instant::now();
