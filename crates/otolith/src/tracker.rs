@@ -10,12 +10,20 @@
 //! 3. Dead reckoning `q ← q ⊗ exp(φ)` (eq. 2, [`crate::gyro_integration`]).
 //! 4. Tilt correction from the accelerometer (eq. 8–10, [`crate::tilt`]).
 //! 5. Magnetometer: in-use calibration ([`crate::mag_calibration`]) and yaw correction
-//!    against reference points (eq. 11–12, [`crate::yaw`]).
+//!    against a learned reference field (eq. 11–12, [`crate::yaw`]).
 //!
 //! The estimate starts from the first usable accelerometer sample (level, heading 0 in the
 //! start frame) and, when a magnetometer reading comes with it or shortly after, its
-//! heading is aligned with magnetic north (+y). The first accepted magnetometer calibration
-//! aligns it once more, since the uncalibrated heading can be far off.
+//! heading is aligned with magnetic north (+y). A magnetometer calibration is used for
+//! heading only while it is *plausible*: once the in-use calibrator holds at least
+//! [`SPREAD_MIN_POINTS`] well-separated readings, their corrected magnitudes must spread
+//! (RMS about their mean) by at most `yaw_max_field_spread_fraction`; a raw magnetometer
+//! with hard iron fails this within seconds of head motion, and the gyro alone carries the
+//! heading until a calibration is accepted. An accepted calibration never turns the
+//! heading in one step: when the previous calibration was plausible the reference heading
+//! is kept and the heading moves to what the new calibration says at the rate bound of yaw
+//! correction; otherwise the reference field is made anew from the estimate of the moment.
+//! Every turn of the world estimate about up is announced to `Tracker::turned_world_about_up`.
 //!
 //! `update` never fails and never returns NaN: bad sensors are skipped and counted.
 
@@ -100,7 +108,15 @@ pub struct Params {
     /// The first magnetometer reading may arrive this long after the first sample and still
     /// set the initial heading, s. Default 0.5.
     pub heading_alignment_window_s: f64,
+    /// A magnetometer calibration is not used for heading while the in-use calibrator's
+    /// kept readings (at least [`SPREAD_MIN_POINTS`]) spread in corrected magnitude by more
+    /// than this fraction of their mean (RMS): a hard-iron offset, or a calibration for
+    /// another place. Default 0.06 (twice the calibrator's accepted residual).
+    pub yaw_max_field_spread_fraction: f64,
 }
+
+/// Kept calibrator readings needed before their spread can make a calibration implausible.
+pub const SPREAD_MIN_POINTS: usize = 8;
 
 impl Default for Params {
     fn default() -> Self {
@@ -130,6 +146,7 @@ impl Default for Params {
             mag_range_ut: 4900.0,
             heading_alignment_window_s: 0.5,
             mag_calibration_interval_s: 0.05,
+            yaw_max_field_spread_fraction: 0.06,
         }
     }
 }
@@ -167,7 +184,8 @@ impl Params {
         require_positive("accel_range_mps2", self.accel_range_mps2)?;
         require_positive("mag_range_ut", self.mag_range_ut)?;
         crate::error::require_non_negative("mag_calibration_interval_s", self.mag_calibration_interval_s)?;
-        crate::error::require_non_negative("heading_alignment_window_s", self.heading_alignment_window_s)
+        crate::error::require_non_negative("heading_alignment_window_s", self.heading_alignment_window_s)?;
+        require_positive("yaw_max_field_spread_fraction", self.yaw_max_field_spread_fraction)
     }
 }
 
@@ -207,7 +225,7 @@ pub struct Diagnostics {
     pub tilt_error_rad: f64,
     /// Current yaw error ε seen by yaw correction, rad.
     pub yaw_error_rad: f64,
-    /// Magnetometer reference points held.
+    /// Magnetometer reference fields held (0 or 1).
     pub mag_reference_count: usize,
     /// Running counts since the last reset.
     pub counts: Counts,
@@ -245,11 +263,12 @@ pub struct State {
     pub elapsed_s: f64,
     /// Whether the heading has been aligned with the magnetic field.
     pub heading_aligned: bool,
-    /// Whether the heading was aligned with a calibrated magnetometer.
-    pub heading_aligned_calibrated: bool,
+    /// Whether the magnetometer calibration in use is plausible for heading (see the module
+    /// documentation).
+    pub mag_plausible: bool,
     /// Tilt correction's state.
     pub tilt: TiltState,
-    /// Yaw correction's state (reference points).
+    /// Yaw correction's state (the reference field).
     pub yaw: YawState,
     /// Gyro calibration (factory model and learned bias table).
     pub gyro_calibration: GyroCalibration,
@@ -299,7 +318,7 @@ impl Tracker {
             motion_bias: Vector3::zeros(),
             elapsed_s: 0.0,
             heading_aligned: false,
-            heading_aligned_calibrated: false,
+            mag_plausible: true,
             tilt: TiltState::default(),
             yaw: YawState::default(),
             gyro_calibration,
@@ -350,9 +369,8 @@ impl Tracker {
         s.motion_bias = Vector3::zeros();
         s.elapsed_s = 0.0;
         s.heading_aligned = false;
-        s.heading_aligned_calibrated = false;
         s.tilt = TiltState::default();
-        s.yaw.invalidate_references();
+        s.yaw.invalidate_reference();
         s.predictor.reset();
         if let Some(position) = s.position.as_mut() {
             position.reset();
@@ -537,36 +555,49 @@ impl Tracker {
                 state.mag_calibration = calibration;
                 state.mag_calibrated = true;
                 state.counts.mag_calibrations += 1;
-                state.yaw.invalidate_references();
+                // Never a step: a plausible reference heading is kept (the heading moves to
+                // what the new calibration says at the rate bound), else made anew.
+                if state.mag_plausible {
+                    state.yaw.relearn_field_shape();
+                } else {
+                    state.yaw.invalidate_reference();
+                }
+            }
+            let plausible = field_spread_fraction(&state.mag_calibration, state.mag_calibrator.points())
+                .is_none_or(|spread| spread <= params.yaw_max_field_spread_fraction);
+            if plausible != state.mag_plausible {
+                state.mag_plausible = plausible;
+                state.yaw.invalidate_reference();
             }
         }
         let Some(q) = state.world_from_sensor else { return false };
         let mag = state.mag_calibration.correct(&raw);
-        if !is_finite3(&mag) {
+        if !is_finite3(&mag) || !state.mag_plausible {
             return false;
         }
-        // Align the heading with magnetic north at the start, and once more with the first
-        // calibrated reading (the uncalibrated heading can be far off).
-        let align = (!state.heading_aligned && state.elapsed_s <= params.heading_alignment_window_s)
-            || (state.mag_calibrated && !state.heading_aligned_calibrated);
-        if align {
-            if let Some(aligned) = align_heading(&q, &mag, params.yaw.min_horizontal_field_ut) {
-                state.world_from_sensor = Some(aligned);
-                state.heading_aligned = true;
-                state.heading_aligned_calibrated = state.mag_calibrated;
-                state.yaw.invalidate_references();
+        // Align the heading with magnetic north at the start (averaged over yaw.anchor_s).
+        if !state.heading_aligned && state.elapsed_s <= params.heading_alignment_window_s {
+            state.heading_aligned = true;
+            state.yaw.align_north();
+        }
+        let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag);
+        if state.yaw.last_correction_rad != 0.0 {
+            state.world_from_sensor = Some(corrected);
+            Self::turned_world_about_up(state, state.yaw.last_correction_rad);
+            if verdict == YawVerdict::Used && params.motion_bias_from_yaw {
+                let correction = corrected.inverse() * (UP * state.yaw.last_correction_rad);
+                Self::learn_motion_bias(params, state, &correction);
             }
         }
-        let q = state.world_from_sensor.unwrap_or(q);
-        let speed = state.rate.norm();
-        let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag, speed);
-        state.world_from_sensor = Some(corrected);
-        if verdict == YawVerdict::Used && params.motion_bias_from_yaw {
-            let correction = corrected.inverse() * (UP * state.yaw.last_correction_rad);
-            Self::learn_motion_bias(params, state, &correction);
-        }
         diagnostics.yaw_error_rad = state.yaw.error_rad;
-        matches!(verdict, YawVerdict::Used | YawVerdict::NewReference)
+        matches!(verdict, YawVerdict::Used | YawVerdict::Anchoring | YawVerdict::NewField)
+    }
+
+    /// The world estimate was turned about up by `angle_rad` (heading alignment or yaw
+    /// correction; the one place where heading changes other than by the gyro): what is
+    /// kept in the estimated world frame follows it.
+    fn turned_world_about_up(state: &mut State, angle_rad: f64) {
+        let _ = (state, angle_rad); // tilt's world-frame average follows here (issue 8, part 3)
     }
 
     /// The integral term: a correction `c` (rad, sensor frame) undoes a drift the gyro bias
@@ -607,6 +638,21 @@ pub fn level_from_accel(accel: &Vector3<f64>) -> UnitQuaternion<f64> {
     })
 }
 
+/// The angle to turn the estimate about the vertical so that the world-frame field's
+/// horizontal part points north (+y), rad; `None` when the field is too close to vertical.
+pub fn heading_to_north(
+    world_from_sensor: &UnitQuaternion<f64>,
+    mag: &Vector3<f64>,
+    min_horizontal_field_ut: f64,
+) -> Option<f64> {
+    let field_world = world_from_sensor * mag;
+    let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
+    if horizontal < min_horizontal_field_ut.max(1e-9) {
+        return None;
+    }
+    Some(core::f64::consts::FRAC_PI_2 - math::atan2(field_world.y, field_world.x))
+}
+
 /// The estimate turned about the vertical so that the world-frame field's horizontal part
 /// points north (+y); `None` when the field is too close to vertical.
 pub fn align_heading(
@@ -614,14 +660,28 @@ pub fn align_heading(
     mag: &Vector3<f64>,
     min_horizontal_field_ut: f64,
 ) -> Option<UnitQuaternion<f64>> {
-    let field_world = world_from_sensor * mag;
-    let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
-    if horizontal < min_horizontal_field_ut.max(1e-9) {
+    let turn = heading_to_north(world_from_sensor, mag, min_horizontal_field_ut)?;
+    Some(UnitQuaternion::new_normalize((rotation_about_up(turn) * world_from_sensor).into_inner()))
+}
+
+/// RMS spread of the corrected magnitudes of `points` about their mean, as a fraction of
+/// the mean; `None` for fewer than [`SPREAD_MIN_POINTS`] points.
+pub fn field_spread_fraction(calibration: &MagCalibration, points: &[Vector3<f64>]) -> Option<f64> {
+    if points.len() < SPREAD_MIN_POINTS {
         return None;
     }
-    let heading = math::atan2(field_world.y, field_world.x);
-    let turn = core::f64::consts::FRAC_PI_2 - heading;
-    Some(UnitQuaternion::new_normalize((rotation_about_up(turn) * world_from_sensor).into_inner()))
+    let n = points.len() as f64;
+    let (mut sum, mut sum_squares) = (0.0, 0.0);
+    for point in points {
+        let magnitude = calibration.correct(point).norm();
+        sum += magnitude;
+        sum_squares += magnitude * magnitude;
+    }
+    let mean = sum / n;
+    if !(mean > 0.0) {
+        return None;
+    }
+    Some(math::sqrt((sum_squares / n - mean * mean).max(0.0)) / mean)
 }
 
 /// The orientation from one accelerometer and one magnetometer reading (both sensor frame):

@@ -1,61 +1,69 @@
-//! Yaw correction from the magnetometer with reference points (paper sec. VI, eq. 11–12).
+//! Yaw correction from the magnetometer against a learned reference field (paper sec. VI,
+//! eq. 11–12; the reference field and its disturbance test go beyond the paper).
 //!
-//! Model: a calibrated magnetometer reading `m` (µT, sensor frame) is brought into the
-//! estimated world frame, `m' = q ⊗ m ⊗ q*` (eq. 11). A *reference point* is a reading
-//! `m_ref` taken earlier with its own estimate `q_ref`; its world-frame field
-//! `m'_ref = q_ref ⊗ m_ref ⊗ q_ref*` is stored once. With no yaw drift, `m' ≈ m'_ref`.
-//! The headings of both in the horizontal plane, counter-clockwise about up,
-//! `θ = atan2(m'_y, m'_x)` and `θ_r = atan2(m'_ref,y, m'_ref,x)`, give the yaw error
-//! `ε = θ − θ_r`, corrected about the vertical only (eq. 12):
+//! ## Model
+//! A calibrated magnetometer reading `m` (µT, sensor frame) is brought into the estimated
+//! world frame, `m' = q ⊗ m ⊗ q*` (eq. 11). Its heading counter-clockwise about up, its
+//! magnitude and its dip (angle below the horizontal) are
 //!
-//! `q ← q(up, −α₂ ε) ⊗ q`, with `α₂ = 1 − exp(−Δt_mag/τ)`
+//! `θ = atan2(m'_y, m'_x)`, `B = |m'|`, `δ = atan2(−m'_z, |m'_xy|)`.
 //!
-//! where Δt_mag is the time since the previous magnetometer reading, so the time constant τ
-//! holds at any magnetometer rate.
+//! The **reference field** is what an undisturbed reading looks like in the world frame:
+//! its heading `θ_r` (π/2, i.e. +y, after the tracker's heading alignment), magnitude `B_r`
+//! and dip `δ_r`. `θ_r` is averaged over the first `anchor_s` seconds after the reference
+//! is made and then held; `B_r` and `δ_r` keep being learned from accepted readings with
+//! time constant `field_time_constant_s`. The yaw error `ε = θ − θ_r` is corrected about
+//! the vertical only (eq. 12), with a rate bound:
 //!
-//! Because a calibration is never exact, a reference is only used while the current
-//! estimate is within `reference_radius_rad` of its `q_ref`; references are created as the
-//! head visits orientations farther than `reference_spacing_rad` from every existing one,
-//! up to `MAX_REFERENCES` (the farthest is replaced when full). A reading whose dip angle
-//! or magnitude disagrees with the reference is not used (a magnetic disturbance); a
-//! reference that keeps disagreeing for `reference_timeout_s` is dropped and later rebuilt
-//! from current readings (the field itself has changed).
+//! `q ← q(up, c) ⊗ q`, `c = clamp(−α₂ ε, ±ω_max Δt_mag)`, `α₂ = 1 − exp(−Δt_mag/τ)`
+//!
+//! where Δt_mag is the time since the previous magnetometer reading, so τ holds at any
+//! magnetometer rate, and `ω_max = max_correction_rate_rad_s` keeps even a large error (a
+//! new calibration, a field that came back) from turning the view visibly.
+//!
+//! Unlike the paper's reference points, whose references are made from the estimate of the
+//! moment and so inherit whatever drift it has, the reference field is made once and held:
+//! the heading can only return to it.
+//!
+//! ## Disturbances
+//! A reading whose magnitude differs from `B_r` by more than `magnitude_tolerance · B_r`
+//! or whose dip differs from `δ_r` by more than `dip_tolerance_rad` is *disturbed* (a magnet,
+//! steel nearby, an attached part) and not used: the gyro carries the heading. Rejection
+//! is bounded in time: the disturbed readings' own magnitude and dip are averaged as a
+//! *candidate* field, restarted whenever a reading disagrees with it; a candidate that has
+//! held for `max_rejection_s` is a new environment and becomes the reference's magnitude and
+//! dip (its heading stays).
 
 use crate::error::{require_non_negative, require_positive};
 use crate::frames::rotation_about_up;
 use crate::{math, Error};
 use nalgebra::{UnitQuaternion, Vector3};
 
-/// How many reference points a tracker keeps at most.
-pub const MAX_REFERENCES: usize = 32;
-
 /// Parameters of yaw correction. Units in the names; defaults in the docs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct YawParams {
-    /// Time constant τ of the yaw correction, s. Default 20.0 (tuned on BROAD, all trials).
+    /// Time constant τ of the yaw correction, s. Default 20.0.
     pub time_constant_s: f64,
-    /// A reference is used while the estimate is within this angle of its orientation, rad.
-    /// Default 0.7 (40°).
-    pub reference_radius_rad: f64,
-    /// A new reference is made when every existing one is farther than this, rad.
-    /// Default 0.35 (20°). Must not exceed `reference_radius_rad`.
-    pub reference_spacing_rad: f64,
-    /// How many references to keep, 1 to `MAX_REFERENCES`. Default 32.
-    pub max_references: usize,
-    /// A reading whose dip angle differs from the reference's by more than this is not
-    /// used, rad. Default 0.14 (8°).
+    /// Largest rate at which yaw correction turns the heading, rad/s. Default 0.035
+    /// (2 °/s): a large error is removed over seconds, never in one step.
+    pub max_correction_rate_rad_s: f64,
+    /// The reference heading is averaged over this long after the reference is made, s.
+    /// Default 1.0.
+    pub anchor_s: f64,
+    /// Time constant with which the reference magnitude and dip follow accepted readings,
+    /// s. Default 60.0.
+    pub field_time_constant_s: f64,
+    /// A reading whose dip differs from the reference's by more than this is disturbed,
+    /// rad. Default 0.14 (8°).
     pub dip_tolerance_rad: f64,
     /// A reading whose magnitude differs from the reference's by more than this fraction is
-    /// not used. Default 0.15.
+    /// disturbed. Default 0.1.
     pub magnitude_tolerance: f64,
     /// Readings whose horizontal part is weaker than this carry no heading, µT. Default 3.0.
     pub min_horizontal_field_ut: f64,
-    /// A reference that disagrees with every reading for this long is dropped, s.
-    /// Default 10.0.
-    pub reference_timeout_s: f64,
-    /// References are only made while the angular rate is below this, rad/s (a fast turn
-    /// smears the estimate). Default 3.0.
-    pub max_rate_for_reference_rad_s: f64,
+    /// A disturbed field that has held steady this long becomes the reference's magnitude
+    /// and dip, s. Default 60.0.
+    pub max_rejection_s: f64,
     /// The longest interval between magnetometer readings credited to one correction, s.
     /// Default 0.1.
     pub max_mag_interval_s: f64,
@@ -65,14 +73,13 @@ impl Default for YawParams {
     fn default() -> Self {
         Self {
             time_constant_s: 20.0,
-            reference_radius_rad: 0.7,
-            reference_spacing_rad: 0.35,
-            max_references: MAX_REFERENCES,
+            max_correction_rate_rad_s: 0.035,
+            anchor_s: 1.0,
+            field_time_constant_s: 60.0,
             dip_tolerance_rad: 0.14,
-            magnitude_tolerance: 0.15,
+            magnitude_tolerance: 0.1,
             min_horizontal_field_ut: 3.0,
-            reference_timeout_s: 10.0,
-            max_rate_for_reference_rad_s: 3.0,
+            max_rejection_s: 60.0,
             max_mag_interval_s: 0.1,
         }
     }
@@ -82,50 +89,78 @@ impl YawParams {
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), Error> {
         require_positive("yaw.time_constant_s", self.time_constant_s)?;
-        require_positive("yaw.reference_radius_rad", self.reference_radius_rad)?;
-        require_positive("yaw.reference_spacing_rad", self.reference_spacing_rad)?;
-        if self.reference_spacing_rad > self.reference_radius_rad {
-            return Err(Error::InvalidParameter {
-                field: "yaw.reference_spacing_rad",
-                reason: "must not exceed yaw.reference_radius_rad",
-            });
-        }
-        if self.max_references == 0 || self.max_references > MAX_REFERENCES {
-            return Err(Error::InvalidParameter {
-                field: "yaw.max_references",
-                reason: "must be between 1 and MAX_REFERENCES (32)",
-            });
-        }
+        require_positive("yaw.max_correction_rate_rad_s", self.max_correction_rate_rad_s)?;
+        require_non_negative("yaw.anchor_s", self.anchor_s)?;
+        require_positive("yaw.field_time_constant_s", self.field_time_constant_s)?;
         require_positive("yaw.dip_tolerance_rad", self.dip_tolerance_rad)?;
         require_positive("yaw.magnitude_tolerance", self.magnitude_tolerance)?;
         require_non_negative("yaw.min_horizontal_field_ut", self.min_horizontal_field_ut)?;
-        require_positive("yaw.reference_timeout_s", self.reference_timeout_s)?;
-        require_positive("yaw.max_rate_for_reference_rad_s", self.max_rate_for_reference_rad_s)?;
+        require_positive("yaw.max_rejection_s", self.max_rejection_s)?;
         require_positive("yaw.max_mag_interval_s", self.max_mag_interval_s)
     }
 }
 
-/// One reference point: a reading and the estimate it was taken with (eq. 11).
+/// Magnitude and dip of a field, with the readings' time behind them.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Reference {
-    /// `q_ref`, the estimate when the reading was taken.
-    pub world_from_sensor: UnitQuaternion<f64>,
-    /// `m'_ref`, the reading in the world frame, µT.
-    pub field_world: Vector3<f64>,
-    /// How long the reference has disagreed with every reading, s.
-    pub disagreement_s: f64,
+pub struct FieldShape {
+    /// Magnitude, µT.
+    pub magnitude_ut: f64,
+    /// Dip below the horizontal, rad.
+    pub dip_rad: f64,
+    /// Time the readings behind it span, s.
+    pub age_s: f64,
+    /// Readings averaged into it (saturates; only the first few matter).
+    pub readings: u32,
 }
 
-impl Reference {
-    fn heading(&self) -> f64 {
-        math::atan2(self.field_world.y, self.field_world.x)
+impl FieldShape {
+    fn of(field_world: &Vector3<f64>) -> Self {
+        Self { magnitude_ut: field_world.norm(), dip_rad: dip(field_world), age_s: 0.0, readings: 1 }
+    }
+
+    /// Counts one more reading of `interval` and returns its weight in a running mean.
+    fn count(&mut self, interval: f64) -> f64 {
+        self.age_s += interval;
+        self.readings = self.readings.saturating_add(1);
+        1.0 / f64::from(self.readings)
+    }
+
+    /// Whether `other` matches this shape within the tolerances.
+    fn matches(&self, other: &FieldShape, params: &YawParams) -> bool {
+        (other.magnitude_ut - self.magnitude_ut).abs() <= params.magnitude_tolerance * self.magnitude_ut
+            && (other.dip_rad - self.dip_rad).abs() <= params.dip_tolerance_rad
+    }
+
+    /// Moves towards `other` by `gain` in [0, 1].
+    fn follow(&mut self, other: &FieldShape, gain: f64) {
+        self.magnitude_ut += gain * (other.magnitude_ut - self.magnitude_ut);
+        self.dip_rad += gain * (other.dip_rad - self.dip_rad);
     }
 }
 
-/// The reference points and what yaw correction remembers between readings.
+/// The learned reference field: what an undisturbed reading looks like in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceField {
+    /// Heading θ_r of its horizontal part, counter-clockwise from +x about up, rad.
+    pub heading_rad: f64,
+    /// Running sums of the unit horizontal directions while anchoring (cos, sin).
+    anchor_sum: [f64; 2],
+    /// Magnitude and dip; `age_s` is the time since the reference was made.
+    pub shape: FieldShape,
+}
+
+/// What yaw correction remembers between readings.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct YawState {
-    references: [Option<Reference>; MAX_REFERENCES],
+    /// The reference field, once made.
+    pub reference: Option<ReferenceField>,
+    /// Magnitude and dip of the current disturbance, while there is one.
+    pub candidate: Option<FieldShape>,
+    /// The next reading gives the reference its magnitude and dip (after a new calibration).
+    pub relearn_shape: bool,
+    /// While the next reference is anchored, the estimate is turned so that the reference
+    /// heading is north (+y): the heading alignment, averaged over `anchor_s`.
+    pub align_north: bool,
     /// Time since the previous magnetometer reading, s.
     pub since_mag_s: f64,
     /// Yaw error ε of the last used reading, rad.
@@ -134,52 +169,51 @@ pub struct YawState {
     pub last_correction_rad: f64,
 }
 
-impl Default for YawState {
-    fn default() -> Self {
-        Self { references: [None; MAX_REFERENCES], since_mag_s: 0.0, error_rad: 0.0, last_correction_rad: 0.0 }
-    }
-}
-
 impl YawState {
-    /// The reference points currently held.
-    pub fn references(&self) -> impl Iterator<Item = &Reference> {
-        self.references.iter().flatten()
+    /// Drops the reference field (after a calibration that changes what readings look
+    /// like, or a move to a new place): it is made again from the next readings, with the
+    /// heading of the moment.
+    pub fn invalidate_reference(&mut self) {
+        self.reference = None;
+        self.candidate = None;
+        self.relearn_shape = false;
+        self.align_north = false;
     }
 
-    /// How many reference points are held.
+    /// Keeps the reference heading but learns magnitude and dip anew from the next reading
+    /// (after a refined calibration: the heading is then pulled gradually to what the new
+    /// calibration says, at most at `max_correction_rate_rad_s`).
+    pub fn relearn_field_shape(&mut self) {
+        self.relearn_shape = self.reference.is_some();
+        self.candidate = None;
+    }
+
+    /// Makes the next reference from the coming readings and turns the estimate, while
+    /// they are averaged, so that the reference points north (+y).
+    pub fn align_north(&mut self) {
+        self.invalidate_reference();
+        self.align_north = true;
+    }
+
+    /// How many reference fields are held (0 or 1).
     pub fn reference_count(&self) -> usize {
-        self.references().count()
-    }
-
-    /// Drops every reference (after a new magnetometer calibration, or a move to a new
-    /// place): they are rebuilt from the next readings.
-    pub fn invalidate_references(&mut self) {
-        self.references = [None; MAX_REFERENCES];
-    }
-
-    /// Sets the reference points (e.g. restored from a saved state); at most
-    /// `MAX_REFERENCES` are kept.
-    pub fn set_references(&mut self, references: &[Reference]) {
-        self.invalidate_references();
-        for (slot, reference) in self.references.iter_mut().zip(references) {
-            *slot = Some(*reference);
-        }
+        usize::from(self.reference.is_some())
     }
 }
 
 /// Why a reading was or was not used for yaw correction.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum YawVerdict {
-    /// Used: the estimate was corrected against a reference.
+    /// Used: the estimate was corrected towards the reference heading.
     Used,
-    /// Became a new reference (no correction this time).
-    NewReference,
+    /// Went into the reference heading being averaged (no correction).
+    Anchoring,
     /// Not used: its horizontal part is too weak to carry heading.
     WeakField,
-    /// Not used: its dip or magnitude disagrees with the reference (a disturbance).
+    /// Not used: its magnitude or dip disagrees with the reference (a disturbance).
     Disturbed,
-    /// Not used: no reference near this orientation and none could be made now.
-    NoReference,
+    /// A lasting disturbance became the reference's magnitude and dip (no correction).
+    NewField,
 }
 
 /// The dip of a world-frame field, rad: its angle below the horizontal plane (positive
@@ -197,97 +231,94 @@ pub fn advance(state: &mut YawState, dt_s: f64) {
 }
 
 /// Applies one calibrated magnetometer reading (finite; µT, sensor frame) to
-/// `world_from_sensor`, returning the corrected estimate and the verdict.
-/// `rate_rad_s` is the current angular speed (references are not made during fast turns).
+/// `world_from_sensor`, returning the corrected estimate and the verdict. The rotation
+/// applied about up is in `state.last_correction_rad`.
 pub fn correct(
     params: &YawParams,
     state: &mut YawState,
     world_from_sensor: &UnitQuaternion<f64>,
     mag: &Vector3<f64>,
-    rate_rad_s: f64,
 ) -> (UnitQuaternion<f64>, YawVerdict) {
     let interval = state.since_mag_s.min(params.max_mag_interval_s);
     state.since_mag_s = 0.0;
     state.last_correction_rad = 0.0;
     let field_world = world_from_sensor * mag; // eq. 11
     let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
-    if horizontal < params.min_horizontal_field_ut {
+    if horizontal < params.min_horizontal_field_ut.max(1e-9) {
         return (*world_from_sensor, YawVerdict::WeakField);
     }
+    let (cos, sin) = (field_world.x / horizontal, field_world.y / horizontal);
+    let shape = FieldShape::of(&field_world);
 
-    // The nearest reference, and the farthest (the one to replace when full). Closeness is
-    // ranked by |q · q_ref| = cos(angle/2), which needs no trigonometry per reference.
-    let capacity = params.max_references.min(MAX_REFERENCES);
-    let mut nearest: Option<(usize, f64)> = None;
-    let mut farthest: Option<(usize, f64)> = None;
-    let mut free_slot = None;
-    for (index, slot) in state.references[..capacity].iter().enumerate() {
-        match slot {
-            Some(reference) => {
-                let closeness = world_from_sensor.coords.dot(&reference.world_from_sensor.coords).abs();
-                if nearest.is_none_or(|(_, c)| closeness > c) {
-                    nearest = Some((index, closeness));
-                }
-                if farthest.is_none_or(|(_, c)| closeness < c) {
-                    farthest = Some((index, closeness));
-                }
-            }
-            None => {
-                if free_slot.is_none() {
-                    free_slot = Some(index);
-                }
-            }
-        }
+    let Some(reference) = state.reference.as_mut() else {
+        state.reference = Some(ReferenceField { heading_rad: math::atan2(sin, cos), anchor_sum: [cos, sin], shape });
+        state.candidate = None;
+        return (anchor(state, world_from_sensor), YawVerdict::Anchoring);
+    };
+    if state.relearn_shape {
+        // A new calibration: magnitude and dip start from this reading, the heading stays.
+        state.relearn_shape = false;
+        reference.shape = FieldShape { age_s: reference.shape.age_s, ..shape };
     }
+    let anchoring = reference.shape.age_s < params.anchor_s;
+    let mean_gain = reference.shape.count(interval);
 
-    let make_reference = |state: &mut YawState| {
-        let slot = free_slot.or(farthest.map(|(index, _)| index));
-        match slot {
-            Some(index) if rate_rad_s < params.max_rate_for_reference_rad_s => {
-                state.references[index] = Some(Reference {
-                    world_from_sensor: *world_from_sensor,
-                    field_world,
-                    disagreement_s: 0.0,
-                });
-                YawVerdict::NewReference
+    if !reference.shape.matches(&shape, params) && !anchoring {
+        // Disturbed: the gyro carries the heading. A steady new field is adopted in time.
+        let candidate = match state.candidate.as_mut() {
+            Some(candidate) if candidate.matches(&shape, params) => {
+                let gain = candidate.count(interval);
+                candidate.follow(&shape, gain);
+                candidate
             }
-            _ => YawVerdict::NoReference,
-        }
-    };
-
-    let Some((index, closeness)) = nearest else {
-        return (*world_from_sensor, make_reference(state));
-    };
-    let distance = 2.0 * math::acos(math::clamp_unit(closeness));
-    if distance > params.reference_spacing_rad {
-        let verdict = make_reference(state);
-        if verdict == YawVerdict::NewReference || distance > params.reference_radius_rad {
-            return (*world_from_sensor, verdict);
-        }
-    }
-    let Some(reference) = state.references[index].as_mut() else {
-        return (*world_from_sensor, YawVerdict::NoReference);
-    };
-
-    let magnitude = field_world.norm();
-    let reference_magnitude = reference.field_world.norm();
-    let dip_difference = (dip(&field_world) - dip(&reference.field_world)).abs();
-    let magnitude_difference = (magnitude - reference_magnitude).abs() / reference_magnitude;
-    if dip_difference > params.dip_tolerance_rad || magnitude_difference > params.magnitude_tolerance {
-        reference.disagreement_s += interval;
-        if reference.disagreement_s > params.reference_timeout_s {
-            state.references[index] = None;
+            _ => state.candidate.insert(shape),
+        };
+        if candidate.age_s >= params.max_rejection_s {
+            reference.shape = FieldShape { age_s: reference.shape.age_s, readings: reference.shape.readings, ..*candidate };
+            state.candidate = None;
+            return (*world_from_sensor, YawVerdict::NewField);
         }
         return (*world_from_sensor, YawVerdict::Disturbed);
     }
-    reference.disagreement_s = 0.0;
+    state.candidate = None;
 
-    let error = math::wrap_angle(math::atan2(field_world.y, field_world.x) - reference.heading());
+    // Undisturbed: learn the reference's shape (and while anchoring, its heading).
+    let gain = if anchoring {
+        mean_gain
+    } else {
+        math::gain_from_time_constant(interval, params.field_time_constant_s)
+    };
+    reference.shape.follow(&shape, gain);
+    if anchoring {
+        reference.anchor_sum[0] += cos;
+        reference.anchor_sum[1] += sin;
+        reference.heading_rad = math::atan2(reference.anchor_sum[1], reference.anchor_sum[0]);
+        return (anchor(state, world_from_sensor), YawVerdict::Anchoring);
+    }
+    state.align_north = false;
+
+    let error = math::wrap_angle(math::atan2(sin, cos) - reference.heading_rad);
     state.error_rad = error;
-    let gain = math::gain_from_time_constant(interval, params.time_constant_s);
-    state.last_correction_rad = -gain * error;
-    let corrected = rotation_about_up(-gain * error) * world_from_sensor; // eq. 12
+    let limit = params.max_correction_rate_rad_s * interval;
+    let correction = (-math::gain_from_time_constant(interval, params.time_constant_s) * error).clamp(-limit, limit);
+    state.last_correction_rad = correction;
+    let corrected = rotation_about_up(correction) * world_from_sensor; // eq. 12
     (UnitQuaternion::new_normalize(corrected.into_inner()), YawVerdict::Used)
+}
+
+/// While aligning with north, turns the estimate (and the anchor being averaged, which is
+/// in its frame) so that the reference heading becomes north, +y.
+fn anchor(state: &mut YawState, world_from_sensor: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+    let Some(reference) = state.reference.as_mut().filter(|_| state.align_north) else {
+        return *world_from_sensor;
+    };
+    let turn = math::wrap_angle(core::f64::consts::FRAC_PI_2 - reference.heading_rad);
+    let (c, s) = (math::cos(turn), math::sin(turn));
+    let [x, y] = reference.anchor_sum;
+    reference.anchor_sum = [c * x - s * y, s * x + c * y];
+    reference.heading_rad = core::f64::consts::FRAC_PI_2;
+    state.last_correction_rad = turn;
+    UnitQuaternion::new_normalize((rotation_about_up(turn) * world_from_sensor).into_inner())
 }
 
 #[cfg(test)]
@@ -296,9 +327,30 @@ mod tests {
 
     const ANGLE_TOLERANCE: f64 = 1e-9;
     const FIELD: Vector3<f64> = Vector3::new(0.0, 20.0, -40.0); // north and down, µT
+    const MAG_INTERVAL_S: f64 = 1.0 / 220.0;
 
     fn reading(true_world_from_sensor: &UnitQuaternion<f64>) -> Vector3<f64> {
         true_world_from_sensor.inverse() * FIELD
+    }
+
+    /// Feeds `seconds` of readings of `field` (world frame) seen from `truth`, starting from
+    /// `estimate`; returns the final estimate and the last verdict.
+    fn feed(
+        params: &YawParams,
+        state: &mut YawState,
+        mut estimate: UnitQuaternion<f64>,
+        truth: &UnitQuaternion<f64>,
+        field: &Vector3<f64>,
+        seconds: f64,
+    ) -> (UnitQuaternion<f64>, YawVerdict) {
+        let mut verdict = YawVerdict::WeakField;
+        for _ in 0..(seconds / MAG_INTERVAL_S).round() as usize {
+            advance(state, MAG_INTERVAL_S);
+            let (next, v) = correct(params, state, &estimate, &(truth.inverse() * field));
+            estimate = next;
+            verdict = v;
+        }
+        (estimate, verdict)
     }
 
     #[test]
@@ -307,65 +359,71 @@ mod tests {
     }
 
     #[test]
-    fn first_reading_becomes_a_reference_then_drift_is_corrected() {
+    fn the_reference_is_anchored_then_drift_is_corrected_with_time_constant_tau() {
         let params = YawParams::default();
         let mut state = YawState::default();
         let truth = UnitQuaternion::identity();
-        let (q, verdict) = correct(&params, &mut state, &truth, &reading(&truth), 0.0);
-        assert_eq!(verdict, YawVerdict::NewReference);
-        assert_eq!(state.reference_count(), 1);
-        // A yaw drift of 0.1 rad: corrected towards the reference with time constant τ.
-        let mut estimate = rotation_about_up(0.1) * q;
-        let interval = 1.0 / 220.0;
-        let steps = (params.time_constant_s / interval) as usize;
-        for _ in 0..steps {
-            advance(&mut state, interval);
-            let (next, verdict) = correct(&params, &mut state, &estimate, &reading(&truth), 0.0);
-            assert_eq!(verdict, YawVerdict::Used);
-            estimate = next;
-        }
+        let (q, verdict) = correct(&params, &mut state, &truth, &reading(&truth));
+        assert_eq!(verdict, YawVerdict::Anchoring);
+        let (q, verdict) = feed(&params, &mut state, q, &truth, &FIELD, params.anchor_s + 0.1);
+        assert_eq!(verdict, YawVerdict::Used);
+        // A yaw drift of 0.02 rad (small enough that the rate bound does not act).
+        let (estimate, _) = feed(&params, &mut state, rotation_about_up(0.02) * q, &truth, &FIELD, params.time_constant_s);
         let remaining = estimate.angle_to(&truth);
-        assert!((remaining - 0.1 * math::exp(-1.0)).abs() < 2e-3 * 0.1, "{remaining}");
+        assert!((remaining - 0.02 * math::exp(-1.0)).abs() < 2e-3 * 0.02, "{remaining}");
     }
 
     #[test]
-    fn a_disturbed_reading_is_not_used_and_a_lasting_change_drops_the_reference() {
+    fn a_large_error_is_removed_no_faster_than_the_rate_bound() {
         let params = YawParams::default();
         let mut state = YawState::default();
-        let q = UnitQuaternion::identity();
-        correct(&params, &mut state, &q, &reading(&q), 0.0);
-        let disturbed = reading(&q) + Vector3::new(30.0, 0.0, 0.0);
-        let interval = 0.01;
-        let mut dropped = false;
-        for _ in 0..((params.reference_timeout_s / interval) as usize + 2) {
-            advance(&mut state, interval);
-            let (after, verdict) = correct(&params, &mut state, &q, &disturbed, 0.0);
-            assert_eq!(after, q);
-            if state.reference_count() == 0 {
-                dropped = true;
-                break;
-            }
-            assert_eq!(verdict, YawVerdict::Disturbed);
-        }
-        assert!(dropped, "a reference that disagrees past the timeout must be dropped");
+        let truth = UnitQuaternion::identity();
+        let (q, _) = feed(&params, &mut state, truth, &truth, &FIELD, params.anchor_s + 0.1);
+        let error = 1.0;
+        let seconds = 5.0;
+        let (estimate, _) = feed(&params, &mut state, rotation_about_up(error) * q, &truth, &FIELD, seconds);
+        let removed = error - estimate.angle_to(&truth);
+        let bound = params.max_correction_rate_rad_s * seconds;
+        assert!(removed <= bound * (1.0 + 1e-6), "removed {removed} rad in {seconds} s, bound {bound}");
+        assert!(removed > 0.9 * bound, "the bound should be the limit here: removed {removed}");
     }
 
     #[test]
-    fn references_spread_over_orientations_and_are_capped() {
-        let params = YawParams { max_references: 4, ..YawParams::default() };
+    fn a_disturbance_is_not_used_and_a_lasting_steady_one_becomes_the_reference() {
+        let params = YawParams::default();
         let mut state = YawState::default();
-        for step in 0..10 {
-            let q = rotation_about_up(0.5 * step as f64);
-            correct(&params, &mut state, &q, &reading(&q), 0.0);
-        }
-        assert_eq!(state.reference_count(), 4);
+        let truth = UnitQuaternion::identity();
+        let (q, _) = feed(&params, &mut state, truth, &truth, &FIELD, params.anchor_s + 0.1);
+        let disturbed = FIELD + Vector3::new(15.0, 0.0, 0.0); // a magnet east of the head
+        let (after, verdict) = feed(&params, &mut state, q, &truth, &disturbed, 0.5 * params.max_rejection_s);
+        assert_eq!(verdict, YawVerdict::Disturbed);
+        assert_eq!(after, q, "a disturbed reading must not turn the estimate");
+        let (_, verdict) = feed(&params, &mut state, q, &truth, &disturbed, 0.5 * params.max_rejection_s + 0.1);
+        assert_eq!(verdict, YawVerdict::Used, "a lasting field is adopted after max_rejection_s");
+        let shape = state.reference.unwrap().shape;
+        assert!((shape.magnitude_ut - disturbed.norm()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_heading_reference_is_held_against_the_estimate_it_was_made_with() {
+        // The paper's references are made from the estimate of the moment; the reference
+        // field is made once: an estimate that drifted returns to the anchored heading.
+        let params = YawParams::default();
+        let mut state = YawState::default();
+        let truth = UnitQuaternion::identity();
+        let (q, _) = feed(&params, &mut state, truth, &truth, &FIELD, params.anchor_s + 0.1);
+        let turned = UnitQuaternion::from_euler_angles(0.0, 0.4, 1.2);
+        let (estimate, _) = feed(&params, &mut state, rotation_about_up(0.02) * turned, &turned, &FIELD, 60.0);
+        assert!(estimate.angle_to(&turned) < 1e-3, "{}", estimate.angle_to(&turned));
+        let (estimate, _) = feed(&params, &mut state, q, &truth, &FIELD, 1.0);
+        assert!(estimate.angle_to(&truth) < 1e-3);
     }
 
     #[test]
     fn invalid_parameters_name_the_field() {
-        let params = YawParams { max_references: 0, ..YawParams::default() };
-        assert!(matches!(params.validate(), Err(Error::InvalidParameter { field: "yaw.max_references", .. })));
-        let params = YawParams { reference_spacing_rad: 1.0, ..YawParams::default() };
-        assert!(matches!(params.validate(), Err(Error::InvalidParameter { field: "yaw.reference_spacing_rad", .. })));
+        let params = YawParams { max_rejection_s: 0.0, ..YawParams::default() };
+        assert!(matches!(params.validate(), Err(Error::InvalidParameter { field: "yaw.max_rejection_s", .. })));
+        let params = YawParams { max_correction_rate_rad_s: f64::NAN, ..YawParams::default() };
+        assert!(matches!(params.validate(), Err(Error::InvalidParameter { field: "yaw.max_correction_rate_rad_s", .. })));
     }
 }
