@@ -34,7 +34,7 @@ macro_rules! all_fields {
             max_motion_bias_rad_s, max_rate_for_motion_bias_rad_s, motion_bias_from_yaw,
             auto_mag_calibration,
             max_dt_s, gyro_range_rad_s, accel_range_mps2, mag_range_ut,
-            heading_alignment_window_s, mag_calibration_interval_s, yaw_max_field_spread_fraction,
+            heading_alignment_window_s, mag_calibration_interval_s,
         ]);
         let tilt = nested!($mode, $dict, "tilt", $py);
         fields!(tilt, $params.tilt, "tilt.", $mode, [
@@ -46,6 +46,10 @@ macro_rules! all_fields {
             time_constant_s, max_correction_rate_rad_s, anchor_s, field_time_constant_s,
             dip_tolerance_rad, magnitude_tolerance, min_horizontal_field_ut, max_rejection_s,
             max_mag_interval_s,
+        ]);
+        let mag_plausibility = nested!($mode, $dict, "mag_plausibility", $py);
+        fields!(mag_plausibility, $params.mag_plausibility, "mag_plausibility.", $mode, [
+            max_spread_fraction, separation_ut,
         ]);
         let gyro_calibration = nested!($mode, $dict, "gyro_calibration", $py);
         fields!(gyro_calibration, $params.gyro_calibration, "gyro_calibration.", $mode, [

@@ -124,7 +124,7 @@ fn set_yaw_field(params: &mut Params, assignment: &str) -> Result<(), String> {
         "yaw.dip_tolerance_rad" => yaw.dip_tolerance_rad = value,
         "yaw.magnitude_tolerance" => yaw.magnitude_tolerance = value,
         "yaw.max_rejection_s" => yaw.max_rejection_s = value,
-        "yaw_max_field_spread_fraction" => params.yaw_max_field_spread_fraction = value,
+        "mag_plausibility.max_spread_fraction" => params.mag_plausibility.max_spread_fraction = value,
         "auto_mag_calibration" => params.auto_mag_calibration = value != 0.0,
         _ => return Err(format!("--set: unknown field `{name}`")),
     }

@@ -32,6 +32,7 @@ pub mod gyro_calibration;
 pub mod gyro_integration;
 pub mod kinematics;
 pub mod mag_calibration;
+pub mod mag_plausibility;
 pub mod math;
 pub mod prediction;
 pub mod recording;

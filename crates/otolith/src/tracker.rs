@@ -15,11 +15,10 @@
 //! The estimate starts from the first usable accelerometer sample (level, heading 0 in the
 //! start frame) and, when a magnetometer reading comes with it or shortly after, its
 //! heading is aligned with magnetic north (+y). A magnetometer calibration is used for
-//! heading only while it is *plausible*: once the in-use calibrator holds at least
-//! [`SPREAD_MIN_POINTS`] well-separated readings, their corrected magnitudes must spread
-//! (RMS about their mean) by at most `yaw_max_field_spread_fraction`; a raw magnetometer
-//! with hard iron fails this within seconds of head motion, and the gyro alone carries the
-//! heading until a calibration is accepted. An accepted calibration never turns the
+//! heading only while it is *plausible* ([`crate::mag_plausibility`]: the corrected
+//! magnitudes of recent readings agree); a raw magnetometer with hard iron fails this within
+//! seconds of head motion, and the gyro alone carries the heading until a calibration is
+//! accepted. An accepted calibration never turns the
 //! heading in one step: when the previous calibration was plausible the reference heading
 //! is kept and the heading moves to what the new calibration says at the rate bound of yaw
 //! correction; otherwise the reference field is made anew from the estimate of the moment.
@@ -36,6 +35,7 @@ use crate::mag_calibration::{AutoMagCalibrationParams, AutoMagCalibrator, MagCal
 use crate::prediction::{Prediction, PredictionMethod, PredictionParams, Predictor};
 use crate::sample::{is_finite3, Sample};
 use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
+use crate::mag_plausibility::{MagPlausibility, MagPlausibilityParams};
 use crate::yaw::{self, YawParams, YawState, YawVerdict};
 use crate::{math, Error};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
@@ -108,15 +108,9 @@ pub struct Params {
     /// The first magnetometer reading may arrive this long after the first sample and still
     /// set the initial heading, s. Default 0.5.
     pub heading_alignment_window_s: f64,
-    /// A magnetometer calibration is not used for heading while the in-use calibrator's
-    /// kept readings (at least [`SPREAD_MIN_POINTS`]) spread in corrected magnitude by more
-    /// than this fraction of their mean (RMS): a hard-iron offset, or a calibration for
-    /// another place. Default 0.06 (twice the calibrator's accepted residual).
-    pub yaw_max_field_spread_fraction: f64,
+    /// When the magnetometer calibration in use is plausible enough for heading.
+    pub mag_plausibility: MagPlausibilityParams,
 }
-
-/// Kept calibrator readings needed before their spread can make a calibration implausible.
-pub const SPREAD_MIN_POINTS: usize = 8;
 
 impl Default for Params {
     fn default() -> Self {
@@ -146,7 +140,7 @@ impl Default for Params {
             mag_range_ut: 4900.0,
             heading_alignment_window_s: 0.5,
             mag_calibration_interval_s: 0.05,
-            yaw_max_field_spread_fraction: 0.06,
+            mag_plausibility: MagPlausibilityParams::default(),
         }
     }
 }
@@ -190,7 +184,7 @@ impl Params {
         require_positive("mag_range_ut", self.mag_range_ut)?;
         crate::error::require_non_negative("mag_calibration_interval_s", self.mag_calibration_interval_s)?;
         crate::error::require_non_negative("heading_alignment_window_s", self.heading_alignment_window_s)?;
-        require_positive("yaw_max_field_spread_fraction", self.yaw_max_field_spread_fraction)
+        self.mag_plausibility.validate()
     }
 }
 
@@ -268,9 +262,8 @@ pub struct State {
     pub elapsed_s: f64,
     /// Whether the heading has been aligned with the magnetic field.
     pub heading_aligned: bool,
-    /// Whether the magnetometer calibration in use is plausible for heading (see the module
-    /// documentation).
-    pub mag_plausible: bool,
+    /// Whether the magnetometer calibration in use is plausible for heading.
+    pub mag_plausibility: MagPlausibility,
     /// Tilt correction's state.
     pub tilt: TiltState,
     /// Yaw correction's state (the reference field).
@@ -323,7 +316,7 @@ impl Tracker {
             motion_bias: Vector3::zeros(),
             elapsed_s: 0.0,
             heading_aligned: false,
-            mag_plausible: true,
+            mag_plausibility: MagPlausibility::default(),
             tilt: TiltState::default(),
             yaw: YawState::default(),
             gyro_calibration,
@@ -561,23 +554,22 @@ impl Tracker {
                 state.mag_calibrated = true;
                 state.counts.mag_calibrations += 1;
                 // Never a step: a plausible reference heading is kept (the heading moves to
-                // what the new calibration says at the rate bound), else made anew.
-                if state.mag_plausible {
+                // what the new calibration says at the rate bound); one made with an
+                // implausible calibration is made anew from the estimate of the moment.
+                if state.mag_plausibility.plausible {
                     state.yaw.relearn_field_shape();
                 } else {
                     state.yaw.invalidate_reference();
                 }
+                state.mag_plausibility.evaluate(&params.mag_plausibility, &state.mag_calibration);
             }
-            let plausible = field_spread_fraction(&state.mag_calibration, state.mag_calibrator.points())
-                .is_none_or(|spread| spread <= params.yaw_max_field_spread_fraction);
-            if plausible != state.mag_plausible {
-                state.mag_plausible = plausible;
-                state.yaw.invalidate_reference();
-            }
+        }
+        if !state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw) {
+            return false;
         }
         let Some(q) = state.world_from_sensor else { return false };
         let mag = state.mag_calibration.correct(&raw);
-        if !is_finite3(&mag) || !state.mag_plausible {
+        if !is_finite3(&mag) {
             return false;
         }
         // Align the heading with magnetic north at the start (averaged over yaw.anchor_s).
@@ -667,26 +659,6 @@ pub fn align_heading(
 ) -> Option<UnitQuaternion<f64>> {
     let turn = heading_to_north(world_from_sensor, mag, min_horizontal_field_ut)?;
     Some(UnitQuaternion::new_normalize((rotation_about_up(turn) * world_from_sensor).into_inner()))
-}
-
-/// RMS spread of the corrected magnitudes of `points` about their mean, as a fraction of
-/// the mean; `None` for fewer than [`SPREAD_MIN_POINTS`] points.
-pub fn field_spread_fraction(calibration: &MagCalibration, points: &[Vector3<f64>]) -> Option<f64> {
-    if points.len() < SPREAD_MIN_POINTS {
-        return None;
-    }
-    let n = points.len() as f64;
-    let (mut sum, mut sum_squares) = (0.0, 0.0);
-    for point in points {
-        let magnitude = calibration.correct(point).norm();
-        sum += magnitude;
-        sum_squares += magnitude * magnitude;
-    }
-    let mean = sum / n;
-    if !(mean > 0.0) {
-        return None;
-    }
-    Some(math::sqrt((sum_squares / n - mean * mean).max(0.0)) / mean)
 }
 
 /// The orientation from one accelerometer and one magnetometer reading (both sensor frame):
