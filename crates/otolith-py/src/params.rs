@@ -49,7 +49,7 @@ macro_rules! all_fields {
         ]);
         let mag_plausibility = nested!($mode, $dict, "mag_plausibility", $py);
         fields!(mag_plausibility, $params.mag_plausibility, "mag_plausibility.", $mode, [
-            max_spread_fraction, separation_ut,
+            max_spread_fraction, separation_ut, max_kept_spread_fraction,
         ]);
         let gyro_calibration = nested!($mode, $dict, "gyro_calibration", $py);
         fields!(gyro_calibration, $params.gyro_calibration, "gyro_calibration.", $mode, [
@@ -60,6 +60,7 @@ macro_rules! all_fields {
         let mag_calibration = nested!($mode, $dict, "mag_calibration", $py);
         fields!(mag_calibration, $params.mag_calibration, "mag_calibration.", $mode, [
             capacity, min_points, min_separation_ut, max_rms_residual_fraction, min_coverage,
+            min_sphere_coverage,
             max_offset_uncertainty_fraction, min_field_ut, max_field_ut, max_axis_ratio,
             refit_interval, min_improvement_fraction, uncertainty_improvement_ratio,
             mismatch_window_readings, use_ellipsoid,

@@ -28,6 +28,7 @@ struct Session {
     final_heading_deg: f64,
     max_step_deg: f64,
     calibrations: u64,
+    calibrator: String,
 }
 
 /// Signed heading error of `estimate` against `truth`, rad in (−π, π]: the rotation about
@@ -58,6 +59,7 @@ fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth]) -> Ses
     let mut max_step: f64 = 0.0;
     let mut previous: Option<f64> = None;
     let mut calibrations = 0;
+    let (mut used, mut first_used) = (0usize, None::<f64>);
     for (sample, truth) in samples.iter().zip(truth) {
         let output = tracker.update(sample);
         let error = signed_heading_error(&output.world_from_sensor, &truth.world_from_sensor);
@@ -67,6 +69,10 @@ fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth]) -> Ses
         previous = Some(error);
         errors.push(error);
         calibrations = output.diagnostics.counts.mag_calibrations;
+        if sample.mag.is_some() && !output.diagnostics.mag_rejected && truth.t_s > 2.0 {
+            used += 1;
+            first_used.get_or_insert(truth.t_s);
+        }
     }
     // Unwrap so that the wander is continuous through ±180°.
     let mut unwrapped = Vec::with_capacity(errors.len());
@@ -92,12 +98,21 @@ fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth]) -> Ses
         }
     }
     let n = n.max(1) as f64;
+    let c = &tracker.state().mag_calibrator;
+    let calibrator = format!(
+        "mag used after 2 s: {used} from {first_used:?} s; points {} fits {} rejected {} last: {}",
+        c.point_count(),
+        c.fits_attempted(),
+        c.rejected_fits(),
+        c.last_rejection().map(|e| e.to_string()).unwrap_or_default()
+    );
     Session {
         wander_rmse_deg: (wander / n).sqrt().to_degrees(),
         heading_rmse_deg: (absolute / n).sqrt().to_degrees(),
         final_heading_deg: errors.last().copied().unwrap_or(0.0).to_degrees(),
         max_step_deg: max_step.to_degrees(),
         calibrations,
+        calibrator,
     }
 }
 
@@ -124,7 +139,11 @@ fn set_yaw_field(params: &mut Params, assignment: &str) -> Result<(), String> {
         "yaw.dip_tolerance_rad" => yaw.dip_tolerance_rad = value,
         "yaw.magnitude_tolerance" => yaw.magnitude_tolerance = value,
         "yaw.max_rejection_s" => yaw.max_rejection_s = value,
+        "mag_plausibility.max_kept_spread_fraction" => params.mag_plausibility.max_kept_spread_fraction = value,
         "mag_plausibility.max_spread_fraction" => params.mag_plausibility.max_spread_fraction = value,
+        "mag_calibration.min_coverage" => params.mag_calibration.min_coverage = value,
+        "mag_calibration.max_offset_uncertainty_fraction" => params.mag_calibration.max_offset_uncertainty_fraction = value,
+        "mag_calibration.use_ellipsoid" => params.mag_calibration.use_ellipsoid = value != 0.0,
         "auto_mag_calibration" => params.auto_mag_calibration = value != 0.0,
         _ => return Err(format!("--set: unknown field `{name}`")),
     }
@@ -136,6 +155,7 @@ fn main() -> ExitCode {
     let mut duration_s = 300.0;
     let mut preset = "default".to_string();
     let mut true_mag = false;
+    let mut verbose = false;
     let mut base = Params::default();
     for argument in std::env::args().skip(1) {
         let result = if let Some(v) = argument.strip_prefix("--seeds=") {
@@ -144,6 +164,9 @@ fn main() -> ExitCode {
             v.parse().map(|d| duration_s = d).map_err(|_| format!("--duration: `{v}`"))
         } else if let Some(v) = argument.strip_prefix("--preset=") {
             preset = v.to_string();
+            Ok(())
+        } else if argument == "--verbose" {
+            verbose = true;
             Ok(())
         } else if argument == "--true-mag-calibration" {
             true_mag = true;
@@ -197,6 +220,9 @@ fn main() -> ExitCode {
             nine.wander_rmse_deg, six.wander_rmse_deg, nine.heading_rmse_deg, nine.final_heading_deg,
             nine.max_step_deg, nine.calibrations
         );
+        if verbose {
+            println!("      {}; hard iron {:.1} µT, field {:.1} µT", nine.calibrator, recording.mag_hard_iron.norm(), recording.magnetic_field_world.norm());
+        }
         sum9 += nine.wander_rmse_deg;
         sum6 += six.wander_rmse_deg;
         worst9 = worst9.max(nine.wander_rmse_deg);

@@ -10,9 +10,10 @@
 //!
 //! `spread = √(mean(|cᵢ|²) − mean(|cᵢ|)²) / mean(|cᵢ|)`, `cᵢ = S (m̃ᵢ − h)`,
 //!
-//! and the calibration is plausible while fewer than [`MIN_POINTS`] readings are held or the
-//! spread is at most `max_spread_fraction`. Being recent, the test recovers when a
-//! temporary disturbance (a magnet attached for a while) ends.
+//! and the calibration is plausible once at least [`MIN_POINTS`] readings are held and
+//! their spread is at most `max_spread_fraction`: until the head has moved enough to show
+//! it, a calibration is not trusted. Being recent, the test recovers when a temporary
+//! disturbance (a magnet attached for a while) ends.
 
 use crate::error::require_positive;
 use crate::mag_calibration::MagCalibration;
@@ -33,11 +34,15 @@ pub struct MagPlausibilityParams {
     /// A reading is kept when it is at least this far from the previous kept one, µT.
     /// Default 5.0.
     pub separation_ut: f64,
+    /// Until a calibration is known, the in-use calibrator's kept readings (all the
+    /// orientations visited, which a temporary disturbance may also have filled) must not
+    /// spread by more than this fraction either (a raw hard-iron offset shows far more). Default 0.2.
+    pub max_kept_spread_fraction: f64,
 }
 
 impl Default for MagPlausibilityParams {
     fn default() -> Self {
-        Self { max_spread_fraction: 0.06, separation_ut: 5.0 }
+        Self { max_spread_fraction: 0.06, separation_ut: 5.0, max_kept_spread_fraction: 0.2 }
     }
 }
 
@@ -45,7 +50,8 @@ impl MagPlausibilityParams {
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), Error> {
         require_positive("mag_plausibility.max_spread_fraction", self.max_spread_fraction)?;
-        require_positive("mag_plausibility.separation_ut", self.separation_ut)
+        require_positive("mag_plausibility.separation_ut", self.separation_ut)?;
+        require_positive("mag_plausibility.max_kept_spread_fraction", self.max_kept_spread_fraction)
     }
 }
 
@@ -58,7 +64,7 @@ pub struct MagPlausibility {
     last: usize,
     /// The spread of the last evaluation, `None` before [`MIN_POINTS`] readings.
     pub spread_fraction: Option<f64>,
-    /// Whether the calibration in use is plausible.
+    /// Whether the calibration in use is plausible (shown by enough recent readings).
     pub plausible: bool,
 }
 
@@ -89,7 +95,7 @@ impl MagPlausibility {
         self.plausible
     }
 
-    /// Forgets the held readings (plausible again until new ones arrive).
+    /// Forgets the held readings (not plausible until new ones show it).
     pub fn reset(&mut self) {
         *self = Self::default();
     }
@@ -135,7 +141,9 @@ mod tests {
         let params = MagPlausibilityParams::default();
         let identity = MagCalibration::identity();
         let mut clean = MagPlausibility::default();
-        assert!(readings(Vector3::zeros()).all(|m| clean.observe(&params, &identity, &m)));
+        let verdicts: Vec<bool> = readings(Vector3::zeros()).map(|m| clean.observe(&params, &identity, &m)).collect();
+        assert!(!verdicts[0], "one reading shows nothing");
+        assert!(verdicts[MIN_POINTS * 4..].iter().all(|v| *v));
         let hard_iron = Vector3::new(20.0, -15.0, 10.0);
         let mut raw = MagPlausibility::default();
         let verdicts: Vec<bool> = readings(hard_iron).map(|m| raw.observe(&params, &identity, &m)).collect();

@@ -15,10 +15,10 @@
 //! The estimate starts from the first usable accelerometer sample (level, heading 0 in the
 //! start frame) and, when a magnetometer reading comes with it or shortly after, its
 //! heading is aligned with magnetic north (+y). A magnetometer calibration is used for
-//! heading only while it is *plausible* ([`crate::mag_plausibility`]: the corrected
-//! magnitudes of recent readings agree); a raw magnetometer with hard iron fails this within
-//! seconds of head motion, and the gyro alone carries the heading until a calibration is
-//! accepted. An accepted calibration never turns the
+//! heading only once it is shown *plausible* ([`crate::mag_plausibility`]: the corrected
+//! magnitudes of recent readings taken in different orientations agree); a raw
+//! magnetometer with hard iron fails this as soon as the head moves, and the gyro alone
+//! carries the heading until a calibration is accepted. An accepted calibration never turns the
 //! heading in one step: when the previous calibration was plausible the reference heading
 //! is kept and the heading moves to what the new calibration says at the rate bound of yaw
 //! correction; otherwise the reference field is made anew from the estimate of the moment.
@@ -35,7 +35,7 @@ use crate::mag_calibration::{AutoMagCalibrationParams, AutoMagCalibrator, MagCal
 use crate::prediction::{Prediction, PredictionMethod, PredictionParams, Predictor};
 use crate::sample::{is_finite3, Sample};
 use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
-use crate::mag_plausibility::{MagPlausibility, MagPlausibilityParams};
+use crate::mag_plausibility::{self, MagPlausibility, MagPlausibilityParams};
 use crate::yaw::{self, YawParams, YawState, YawVerdict};
 use crate::{math, Error};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
@@ -264,6 +264,9 @@ pub struct State {
     pub heading_aligned: bool,
     /// Whether the magnetometer calibration in use is plausible for heading.
     pub mag_plausibility: MagPlausibility,
+    /// Whether the calibration in use is known good: given, accepted, or the raw readings
+    /// shown consistent over the calibrator's kept orientations.
+    pub mag_verified: bool,
     /// Tilt correction's state.
     pub tilt: TiltState,
     /// Yaw correction's state (the reference field).
@@ -317,6 +320,7 @@ impl Tracker {
             elapsed_s: 0.0,
             heading_aligned: false,
             mag_plausibility: MagPlausibility::default(),
+            mag_verified: false,
             tilt: TiltState::default(),
             yaw: YawState::default(),
             gyro_calibration,
@@ -564,9 +568,20 @@ impl Tracker {
                 state.mag_plausibility.evaluate(&params.mag_plausibility, &state.mag_calibration);
             }
         }
-        if !state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw) {
-            return false;
+        // Recent readings must agree; and until a calibration is known (given, accepted, or
+        // the raw readings shown consistent over the calibrator's kept orientations) so must
+        // all those kept orientations: a raw magnetometer can look consistent over a small
+        // range of orientations.
+        if !state.mag_verified {
+            let spread = mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points());
+            state.mag_verified = state.mag_calibrated
+                || (state.mag_calibrator.point_count() >= 2 * mag_plausibility::MIN_POINTS
+                    && spread.is_some_and(|spread| spread <= params.mag_plausibility.max_spread_fraction));
         }
+        let plausible = state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw)
+            && (state.mag_verified
+                || mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points())
+                    .is_none_or(|spread| spread <= params.mag_plausibility.max_kept_spread_fraction));
         let Some(q) = state.world_from_sensor else { return false };
         let mag = state.mag_calibration.correct(&raw);
         if !is_finite3(&mag) {
@@ -577,7 +592,7 @@ impl Tracker {
             state.heading_aligned = true;
             state.yaw.align_north();
         }
-        let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag);
+        let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag, plausible);
         if state.yaw.last_correction_rad != 0.0 {
             state.world_from_sensor = Some(corrected);
             Self::turned_world_about_up(state, state.yaw.last_correction_rad);

@@ -214,6 +214,8 @@ pub enum YawVerdict {
     Disturbed,
     /// A lasting disturbance became the reference's magnitude and dip (no correction).
     NewField,
+    /// Not used: the calibration is not (yet) shown to be plausible.
+    Unverified,
 }
 
 /// The dip of a world-frame field, rad: its angle below the horizontal plane (positive
@@ -232,12 +234,15 @@ pub fn advance(state: &mut YawState, dt_s: f64) {
 
 /// Applies one calibrated magnetometer reading (finite; µT, sensor frame) to
 /// `world_from_sensor`, returning the corrected estimate and the verdict. The rotation
-/// applied about up is in `state.last_correction_rad`.
+/// applied about up is in `state.last_correction_rad`. With `verified` false (the
+/// calibration is not yet shown to be plausible) a reading can only go into a reference
+/// being anchored — the heading alignment at the start — and corrects nothing.
 pub fn correct(
     params: &YawParams,
     state: &mut YawState,
     world_from_sensor: &UnitQuaternion<f64>,
     mag: &Vector3<f64>,
+    verified: bool,
 ) -> (UnitQuaternion<f64>, YawVerdict) {
     let interval = state.since_mag_s.min(params.max_mag_interval_s);
     state.since_mag_s = 0.0;
@@ -255,6 +260,9 @@ pub fn correct(
         state.candidate = None;
         return (anchor(state, world_from_sensor), YawVerdict::Anchoring);
     };
+    if !verified && reference.shape.age_s >= params.anchor_s {
+        return (*world_from_sensor, YawVerdict::Unverified);
+    }
     if state.relearn_shape {
         // A new calibration: magnitude and dip start from this reading, the heading stays.
         state.relearn_shape = false;
@@ -346,7 +354,7 @@ mod tests {
         let mut verdict = YawVerdict::WeakField;
         for _ in 0..(seconds / MAG_INTERVAL_S).round() as usize {
             advance(state, MAG_INTERVAL_S);
-            let (next, v) = correct(params, state, &estimate, &(truth.inverse() * field));
+            let (next, v) = correct(params, state, &estimate, &(truth.inverse() * field), true);
             estimate = next;
             verdict = v;
         }
@@ -363,7 +371,7 @@ mod tests {
         let params = YawParams::default();
         let mut state = YawState::default();
         let truth = UnitQuaternion::identity();
-        let (q, verdict) = correct(&params, &mut state, &truth, &reading(&truth));
+        let (q, verdict) = correct(&params, &mut state, &truth, &reading(&truth), true);
         assert_eq!(verdict, YawVerdict::Anchoring);
         let (q, verdict) = feed(&params, &mut state, q, &truth, &FIELD, params.anchor_s + 0.1);
         assert_eq!(verdict, YawVerdict::Used);

@@ -4,7 +4,7 @@
 //! only when it passes quality tests and beats the calibration in use.
 
 use super::sphere::best_separated_four;
-use super::{at_least, at_most, corrected_rms_residual_ut, fit_ellipsoid, sphere_through_four};
+use super::{at_least, at_most, corrected_rms_residual_ut, fit_ellipsoid, fit_sphere, sphere_through_four};
 use super::{AutoMagCalibrationParams, EllipsoidFit, MagCalibration};
 use crate::error::require_positive;
 use crate::Error;
@@ -356,8 +356,18 @@ impl AutoMagCalibrator {
         Ok(fit)
     }
 
-    /// Why `fit` fails the quality tests, if it does.
-    fn quality_failure(&self, fit: &EllipsoidFit) -> Option<Error> {
+    /// With the ellipsoid configured, the least-squares sphere (hard iron only) when it
+    /// passes the quality tests with `min_sphere_coverage`.
+    fn sphere_fallback(&self) -> Option<EllipsoidFit> {
+        if !self.params.use_ellipsoid || self.params.min_sphere_coverage <= 0.0 {
+            return None;
+        }
+        let sphere = fit_sphere(self.points()).ok()?;
+        self.quality_failure(&sphere, self.params.min_sphere_coverage).is_none().then_some(sphere)
+    }
+
+    /// Why `fit` fails the quality tests (with coverage limit `min_coverage`), if it does.
+    fn quality_failure(&self, fit: &EllipsoidFit, min_coverage: f64) -> Option<Error> {
         let p = &self.params;
         let field = fit.field_strength_ut;
         if !fit.calibration.is_valid() || !field.is_finite() {
@@ -391,11 +401,11 @@ impl AutoMagCalibrator {
                 limit: p.max_rms_residual_fraction,
             });
         }
-        if !at_least(fit.coverage, p.min_coverage) {
+        if !at_least(fit.coverage, min_coverage) {
             return Some(Error::PoorFit {
                 reason: "direction coverage",
                 value: fit.coverage,
-                limit: p.min_coverage,
+                limit: min_coverage,
             });
         }
         if !at_most(fit.relative_offset_uncertainty(), p.max_offset_uncertainty_fraction) {
@@ -413,23 +423,32 @@ impl AutoMagCalibrator {
         self.fits_attempted += 1;
         let fit = match self.fit() {
             Ok(fit) => fit,
-            Err(error) => {
-                self.rejected_fits += 1;
-                self.last_rejection = Some(error);
-                return None;
-            }
+            Err(error) => match self.sphere_fallback() {
+                Some(fit) => fit,
+                None => {
+                    self.rejected_fits += 1;
+                    self.last_rejection = Some(error);
+                    return None;
+                }
+            },
         };
         self.last_fit = Some(fit);
-        if let Some(failure) = self.quality_failure(&fit) {
-            let residual_failed = fit.calibration.is_valid()
-                && !at_most(fit.relative_rms_residual(), self.params.max_rms_residual_fraction);
-            if residual_failed {
-                self.discard_worst(&fit);
-            }
-            self.rejected_fits += 1;
-            self.last_rejection = Some(failure);
-            return None;
-        }
+        let fit = match self.quality_failure(&fit, self.params.min_coverage) {
+            None => fit,
+            Some(failure) => match self.sphere_fallback() {
+                Some(sphere) => sphere,
+                None => {
+                    let residual_failed = fit.calibration.is_valid()
+                        && !at_most(fit.relative_rms_residual(), self.params.max_rms_residual_fraction);
+                    if residual_failed {
+                        self.discard_worst(&fit);
+                    }
+                    self.rejected_fits += 1;
+                    self.last_rejection = Some(failure);
+                    return None;
+                }
+            },
+        };
         if let Some(current) = self.current {
             let field = self.current_field_strength_ut;
             let current_relative =

@@ -26,6 +26,12 @@ pub struct AutoMagCalibrationParams {
     /// Smallest accepted [`direction_coverage`](super::direction_coverage), in `[0, 1]`. Default 0.3 (a cap of about
     /// 60° half-angle; the offset-uncertainty test is the finer one).
     pub min_coverage: f64,
+    /// When the ellipsoid fails its tests, a least-squares sphere (hard iron only,
+    /// [`fit_sphere`](super::fit_sphere)) is tried with this smaller coverage limit, in
+    /// `[0, 1]`: a seated user's yaw ±90° and pitch ±40° cover about 0.25, enough for the
+    /// sphere's centre but not for the ellipsoid's nine parameters. The offset-uncertainty and
+    /// residual tests still apply. 0 tries no sphere. Default 0.2.
+    pub min_sphere_coverage: f64,
     /// Largest accepted [`EllipsoidFit::offset_uncertainty_ut`](super::EllipsoidFit::offset_uncertainty_ut) as a fraction of the field
     /// strength. With 0.1 µT noise and 64 points this accepts caps of directions down to
     /// about 75° half-angle (offset errors up to about 1.5 %). Default 0.01.
@@ -69,6 +75,7 @@ impl Default for AutoMagCalibrationParams {
             min_separation_ut: 5.0,
             max_rms_residual_fraction: 0.03,
             min_coverage: 0.3,
+            min_sphere_coverage: 0.2,
             max_offset_uncertainty_fraction: 0.01,
             min_field_ut: 10.0,
             max_field_ut: 200.0,
@@ -113,6 +120,12 @@ impl AutoMagCalibrationParams {
             "mag_calibration.max_rms_residual_fraction",
             self.max_rms_residual_fraction,
         )?;
+        if !(0.0..=1.0).contains(&self.min_sphere_coverage) {
+            return Err(Error::InvalidParameter {
+                field: "mag_calibration.min_sphere_coverage",
+                reason: "must be in [0, 1]",
+            });
+        }
         if !(0.0..=1.0).contains(&self.min_coverage) {
             return Err(Error::InvalidParameter {
                 field: "mag_calibration.min_coverage",

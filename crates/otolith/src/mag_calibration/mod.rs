@@ -41,6 +41,7 @@
 pub mod auto_calibrator;
 pub mod auto_params;
 pub mod ellipsoid;
+pub mod least_squares_sphere;
 pub mod model;
 pub mod quality;
 pub mod sphere;
@@ -53,6 +54,7 @@ pub use ellipsoid::{
     fit_ellipsoid, EllipsoidAccumulator, EllipsoidFit, EllipsoidSolution, ELLIPSOID_MIN_POINTS,
     MAX_ELLIPSOID_AXIS_RATIO, NORMAL_MATRIX_MIN_CONDITION,
 };
+pub use least_squares_sphere::{fit_sphere, LEAST_SQUARES_SPHERE_MIN_POINTS};
 pub use model::{MagCalibration, MAX_SOFT_IRON_GAIN};
 pub use quality::{corrected_rms_residual_ut, direction_coverage, COVERAGE_CELLS};
 pub use sphere::{sphere_through_four, SphereFit, FOUR_POINT_MIN_NORMALIZED_VOLUME};
