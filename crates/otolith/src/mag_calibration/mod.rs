@@ -57,7 +57,7 @@ pub use ellipsoid::{
 pub use least_squares_sphere::{fit_sphere, LEAST_SQUARES_SPHERE_MIN_POINTS};
 pub use model::{MagCalibration, MAX_SOFT_IRON_GAIN};
 pub use quality::{corrected_rms_residual_ut, direction_coverage, COVERAGE_CELLS};
-pub use sphere::{sphere_through_four, SphereFit, FOUR_POINT_MIN_NORMALIZED_VOLUME};
+pub use sphere::{fit_four_point_sphere, sphere_through_four, SphereFit, FOUR_POINT_MIN_NORMALIZED_VOLUME};
 
 #[cfg(test)]
 use quality::coverage_cell;
