@@ -10,10 +10,11 @@
 //!
 //! `spread = √(mean(|cᵢ|²) − mean(|cᵢ|)²) / mean(|cᵢ|)`, `cᵢ = S (m̃ᵢ − h)`,
 //!
-//! and the calibration is plausible once at least [`MIN_POINTS`] readings are held and
-//! their spread is at most `max_spread_fraction`: until the head has moved enough to show
-//! it, a calibration is not trusted. Being recent, the test recovers when a temporary
-//! disturbance (a magnet attached for a while) ends.
+//! and the calibration is plausible while fewer than [`MIN_POINTS`] readings are held or
+//! their spread is at most `max_spread_fraction`. Being recent, the test recovers when a
+//! temporary disturbance (a magnet attached for a while) ends; the tracker adds a test over
+//! all the orientations the in-use calibrator kept (`max_kept_spread_fraction`) until a
+//! calibration is known, since a small range of orientations can hide a hard-iron offset.
 
 use crate::error::require_positive;
 use crate::mag_calibration::MagCalibration;
@@ -64,7 +65,7 @@ pub struct MagPlausibility {
     last: usize,
     /// The spread of the last evaluation, `None` before [`MIN_POINTS`] readings.
     pub spread_fraction: Option<f64>,
-    /// Whether the calibration in use is plausible (shown by enough recent readings).
+    /// Whether the calibration in use is plausible (not contradicted by recent readings).
     pub plausible: bool,
 }
 
@@ -95,7 +96,7 @@ impl MagPlausibility {
         self.plausible
     }
 
-    /// Forgets the held readings (not plausible until new ones show it).
+    /// Forgets the held readings (plausible until new ones contradict it).
     pub fn reset(&mut self) {
         *self = Self::default();
     }
@@ -142,8 +143,7 @@ mod tests {
         let identity = MagCalibration::identity();
         let mut clean = MagPlausibility::default();
         let verdicts: Vec<bool> = readings(Vector3::zeros()).map(|m| clean.observe(&params, &identity, &m)).collect();
-        assert!(!verdicts[0], "one reading shows nothing");
-        assert!(verdicts[MIN_POINTS * 4..].iter().all(|v| *v));
+        assert!(verdicts.iter().all(|v| *v), "spread {:?}", clean.spread_fraction);
         let hard_iron = Vector3::new(20.0, -15.0, 10.0);
         let mut raw = MagPlausibility::default();
         let verdicts: Vec<bool> = readings(hard_iron).map(|m| raw.observe(&params, &identity, &m)).collect();

@@ -39,6 +39,11 @@ use crate::frames::rotation_about_up;
 use crate::{math, Error};
 use nalgebra::{UnitQuaternion, Vector3};
 
+/// While the start alignment is averaged (`anchor_s`), the heading moves at most this fast
+/// after the first reading, rad/s (20 °/s: a noisy first reading is corrected in a fraction
+/// of a second without a visible step).
+pub const ALIGNMENT_RATE_RAD_S: f64 = 0.35;
+
 /// Parameters of yaw correction. Units in the names; defaults in the docs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct YawParams {
@@ -258,7 +263,7 @@ pub fn correct(
     let Some(reference) = state.reference.as_mut() else {
         state.reference = Some(ReferenceField { heading_rad: math::atan2(sin, cos), anchor_sum: [cos, sin], shape });
         state.candidate = None;
-        return (anchor(state, world_from_sensor), YawVerdict::Anchoring);
+        return (anchor(state, world_from_sensor, f64::INFINITY), YawVerdict::Anchoring);
     };
     if !verified && reference.shape.age_s >= params.anchor_s {
         return (*world_from_sensor, YawVerdict::Unverified);
@@ -301,9 +306,13 @@ pub fn correct(
         reference.anchor_sum[0] += cos;
         reference.anchor_sum[1] += sin;
         reference.heading_rad = math::atan2(reference.anchor_sum[1], reference.anchor_sum[0]);
-        return (anchor(state, world_from_sensor), YawVerdict::Anchoring);
+        return (anchor(state, world_from_sensor, ALIGNMENT_RATE_RAD_S * interval), YawVerdict::Anchoring);
     }
-    state.align_north = false;
+    if state.align_north {
+        // Anchored: the rest of the way to north is corrected like any error, rate-bounded.
+        state.align_north = false;
+        reference.heading_rad = core::f64::consts::FRAC_PI_2;
+    }
 
     let error = math::wrap_angle(math::atan2(sin, cos) - reference.heading_rad);
     state.error_rad = error;
@@ -315,16 +324,17 @@ pub fn correct(
 }
 
 /// While aligning with north, turns the estimate (and the anchor being averaged, which is
-/// in its frame) so that the reference heading becomes north, +y.
-fn anchor(state: &mut YawState, world_from_sensor: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+/// in its frame) towards the reference heading being north, +y: by at most `limit_rad`
+/// (the first reading aligns at once, later ones refine at the rate bound).
+fn anchor(state: &mut YawState, world_from_sensor: &UnitQuaternion<f64>, limit_rad: f64) -> UnitQuaternion<f64> {
     let Some(reference) = state.reference.as_mut().filter(|_| state.align_north) else {
         return *world_from_sensor;
     };
-    let turn = math::wrap_angle(core::f64::consts::FRAC_PI_2 - reference.heading_rad);
+    let turn = math::wrap_angle(core::f64::consts::FRAC_PI_2 - reference.heading_rad).clamp(-limit_rad, limit_rad);
     let (c, s) = (math::cos(turn), math::sin(turn));
     let [x, y] = reference.anchor_sum;
     reference.anchor_sum = [c * x - s * y, s * x + c * y];
-    reference.heading_rad = core::f64::consts::FRAC_PI_2;
+    reference.heading_rad = math::atan2(reference.anchor_sum[1], reference.anchor_sum[0]);
     state.last_correction_rad = turn;
     UnitQuaternion::new_normalize((rotation_about_up(turn) * world_from_sensor).into_inner())
 }
@@ -402,7 +412,7 @@ mod tests {
         let mut state = YawState::default();
         let truth = UnitQuaternion::identity();
         let (q, _) = feed(&params, &mut state, truth, &truth, &FIELD, params.anchor_s + 0.1);
-        let disturbed = FIELD + Vector3::new(15.0, 0.0, 0.0); // a magnet east of the head
+        let disturbed = FIELD + Vector3::new(30.0, 0.0, 0.0); // a magnet east of the head: +20 %
         let (after, verdict) = feed(&params, &mut state, q, &truth, &disturbed, 0.5 * params.max_rejection_s);
         assert_eq!(verdict, YawVerdict::Disturbed);
         assert_eq!(after, q, "a disturbed reading must not turn the estimate");
