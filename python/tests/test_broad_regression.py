@@ -2,7 +2,8 @@
 
 Bounds are the figures measured with the default parameters (`otolith bench broad
 --trials ...`, re-measured 2026-12-15 after the tilt redesign, Euler integration and
-motion bias became the defaults by cross-validation) plus 10 %. A change that improves
+motion bias became the defaults by cross-validation; 9D re-measured after the heading
+redesign against a learned reference field) plus 10 %. A change that improves
 them should lower the bounds here.
 """
 
@@ -13,9 +14,9 @@ from otolith import bench_broad
 REGRESSION_MARGIN = 1.10
 # Measured: trial → filter → score in degrees (9D: total RMSE, 6D: inclination RMSE).
 MEASURED_DEG = {
-    "01_undisturbed_slow_rotation_A": {"otolith_9d": 2.42, "otolith_6d": 0.61},
-    "06_undisturbed_fast_rotation_A": {"otolith_9d": 3.30, "otolith_6d": 0.81},
-    "28_disturbed_stationary_magnet_A": {"otolith_9d": 2.19, "otolith_6d": 1.22},
+    "01_undisturbed_slow_rotation_A": {"otolith_9d": 1.53, "otolith_6d": 0.61},
+    "06_undisturbed_fast_rotation_A": {"otolith_9d": 3.53, "otolith_6d": 0.81},
+    "28_disturbed_stationary_magnet_A": {"otolith_9d": 2.71, "otolith_6d": 1.22},
 }
 
 

@@ -3,7 +3,7 @@
 //! and magnetometer calibration given, as in `otolith demo`).
 //!
 //! Measured (seed 1, `otolith demo`, the same figures to 4 digits): final total error
-//! 3.3521° / 0.7269° / 1.1266°; inclination RMSE 1.6386° / 0.1423° / 0.1423°.
+//! 3.3521° / 0.7269° / 0.4182°; inclination RMSE 1.6386° / 0.1423° / 0.1423°.
 //!
 //! With both corrections the heading is held near where the first magnetometer reading
 //! aligned it (1.56° off on this seed: one reading's noise); before the rest detector
