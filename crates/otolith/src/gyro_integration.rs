@@ -22,6 +22,7 @@
 //! the simulator's instantaneous readings at 1000 Hz the difference is below 0.01°.
 
 use crate::math;
+use crate::serde_forms::{named_serde, Named};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// How the rotation vector of one step is formed from the rates at its two ends.
@@ -37,6 +38,41 @@ pub enum IntegrationMethod {
     /// at the sample instants.
     ConingCorrected,
 }
+
+impl IntegrationMethod {
+    /// Every method.
+    pub const ALL: [IntegrationMethod; 3] =
+        [IntegrationMethod::Euler, IntegrationMethod::Trapezoidal, IntegrationMethod::ConingCorrected];
+
+    /// The name: `"euler"`, `"trapezoidal"` or `"coning"` (the one name table, used by serde
+    /// and every binding).
+    pub fn name(self) -> &'static str {
+        match self {
+            IntegrationMethod::Euler => "euler",
+            IntegrationMethod::Trapezoidal => "trapezoidal",
+            IntegrationMethod::ConingCorrected => "coning",
+        }
+    }
+
+    /// The method named `name` (see [`IntegrationMethod::name`]; `"coning_corrected"` is
+    /// also accepted).
+    pub fn from_name(name: &str) -> Option<Self> {
+        <Self as Named>::from_name(name)
+    }
+}
+
+impl Named for IntegrationMethod {
+    const WHAT: &'static str = "integration method";
+    const ALL: &'static [Self] = &Self::ALL;
+    fn name(self) -> &'static str {
+        self.name()
+    }
+    fn alias(name: &str) -> Option<Self> {
+        (name == "coning_corrected").then_some(IntegrationMethod::ConingCorrected)
+    }
+}
+
+named_serde!(IntegrationMethod);
 
 /// The exact exponential of a rotation vector φ (rad): the unit quaternion
 /// `(cos(|φ|/2), sin(|φ|/2) φ/|φ|)` (eq. 1), with a Taylor series for small |φ| so that the

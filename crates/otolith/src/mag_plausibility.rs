@@ -27,7 +27,8 @@ pub const RECENT_POINTS: usize = 16;
 pub const MIN_POINTS: usize = 8;
 
 /// Parameters of the plausibility test. Field paths in errors are `mag_plausibility.<name>`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct MagPlausibilityParams {
     /// Largest RMS spread of the corrected magnitudes, as a fraction of their mean.
     /// Default 0.06 (twice the in-use calibrator's accepted residual).

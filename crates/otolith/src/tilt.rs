@@ -36,7 +36,8 @@ use crate::{math, Error, STANDARD_GRAVITY};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// Parameters of tilt correction. Units in the names; defaults in the docs.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct TiltParams {
     /// Time constant τ_c of the correction towards the low-passed gravity, s; 0 applies the
     /// whole correction at every sample. Default 0.

@@ -45,7 +45,8 @@ use nalgebra::{UnitQuaternion, Vector3};
 pub const ALIGNMENT_RATE_RAD_S: f64 = 0.35;
 
 /// Parameters of yaw correction. Units in the names; defaults in the docs.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct YawParams {
     /// Time constant τ of the yaw correction, s. Default 20.0.
     pub time_constant_s: f64,
