@@ -106,7 +106,7 @@ def test_a_full_disk_on_stdout_is_one_line(tmp_path, recording, output):
 
 @pytest.mark.parametrize("param, fragment", [("prediction.method=3", "unknown prediction method"),
                                              ("integration=3", "integration"),
-                                             ("yaw.max_references=-1", "whole number"),
+                                             ("mag_calibration.min_points=-1", "whole number"),
                                              ("tilt.time_constant_s=1_0", "a number"),
                                              ("tilt.nope=1", "unknown parameter"),
                                              ("tilt=1", "group")])

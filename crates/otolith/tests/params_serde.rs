@@ -32,7 +32,7 @@ fn every_field_round_trips() {
     });
     params.position = Some(PositionMethod::Torso);
     params.prediction.method = PredictionMethod::ConstantAcceleration;
-    params.yaw.max_references = 7;
+    params.mag_calibration.min_points = 7;
     let value = serde_json::to_value(&params).unwrap();
     assert_eq!(value["gyro_scale"][0], json!([1.01, 0.002, 0.0]), "matrices are written by rows");
     assert_eq!(value["initial_mag_calibration"][0], json!([10.0, -5.0, 2.0]));
@@ -61,7 +61,7 @@ fn unknown_fields_and_names_are_refused() {
     assert!(from_json(json!({"prediction": {"method": 3}})).is_err());
     assert!(from_json(json!({"accel_offset_mps2": [1.0, 2.0]})).is_err());
     assert!(from_json(json!({"accel_offset_mps2": [1.0, 2.0, 3.0, 4.0]})).is_err());
-    assert!(from_json(json!({"yaw": {"max_references": -1}})).is_err());
+    assert!(from_json(json!({"mag_calibration": {"min_points": -1}})).is_err());
 }
 
 #[test]
