@@ -4,7 +4,7 @@ The stand-in integrates the gyro (exact exponential per sample) and predicts wit
 rate (``constant_rate``), a rate changing with the finite-difference acceleration
 (``constant_acceleration`` and ``adaptive``) or not at all (``none``): the benchmark's
 bookkeeping is then checked against closed-form answers. A last test runs the real
-binding when it can predict (skipped otherwise).
+binding.
 """
 
 from __future__ import annotations
@@ -154,18 +154,6 @@ def test_bad_input_is_rejected():
         bp.run_predict_bench({"bad": bad}, track=stand_in_track)
 
 
-def _binding_predicts() -> bool:
-    try:
-        import otolith
-
-        data = spin_dataset(0.2, with_truth=False)
-        otolith.track(data["gyro"], data["accel"], t_s=data["t_s"], predict_s=0.02, predict_methods=["adaptive"])
-        return True
-    except Exception:  # an older binding without prediction outputs
-        return False
-
-
-@pytest.mark.skipif(not _binding_predicts(), reason="the binding cannot predict yet")
 def test_real_binding_on_the_simulator_ranks_the_methods():
     import otolith
 
@@ -174,3 +162,21 @@ def test_real_binding_on_the_simulator_ranks_the_methods():
     row = result["results"]["sim"]["20ms"]
     assert row["none"]["mean_deg"] > row["constant_rate"]["mean_deg"] > row["constant_acceleration"]["mean_deg"]
     assert row["adaptive"]["mean_deg"] <= row["constant_acceleration"]["mean_deg"] * 1.05
+
+
+# Issue 11's target: on the still preset the default method's jitter at most this times
+# that of no prediction (measured 1.07 at 20 ms, seed 1, 30 s).
+STILL_JITTER_RATIO_BOUND = 1.2
+
+
+def test_jitter_on_the_still_preset_stays_near_no_prediction():
+    import otolith
+
+    sim = otolith.simulate(seed=1, duration_s=30.0, preset="still")
+    result = bp.run_predict_bench({"still": sim}, horizons_s=[0.02])
+    row = result["results"]["still"]["20ms"]
+    default = result["default_method"]
+    assert default == otolith.default_params()["prediction"]["method"]
+    assert all(row[m]["jitter_deg"] > 0.0 for m in bp.METHODS)
+    assert row[default]["jitter_deg"] <= STILL_JITTER_RATIO_BOUND * row["none"]["jitter_deg"]
+    assert row["constant_acceleration"]["jitter_deg"] > row["none"]["jitter_deg"]

@@ -10,12 +10,18 @@
 //! 3. Dead reckoning `q ← q ⊗ exp(φ)` (eq. 2, [`crate::gyro_integration`]).
 //! 4. Tilt correction from the accelerometer (eq. 8–10, [`crate::tilt`]).
 //! 5. Magnetometer: in-use calibration ([`crate::mag_calibration`]) and yaw correction
-//!    against reference points (eq. 11–12, [`crate::yaw`]).
+//!    against a learned reference field (eq. 11–12, [`crate::yaw`]).
 //!
 //! The estimate starts from the first usable accelerometer sample (level, heading 0 in the
 //! start frame) and, when a magnetometer reading comes with it or shortly after, its
-//! heading is aligned with magnetic north (+y). The first accepted magnetometer calibration
-//! aligns it once more, since the uncalibrated heading can be far off.
+//! heading is aligned with magnetic north (+y). A magnetometer calibration is used for
+//! heading only once it is shown *plausible* ([`crate::mag_plausibility`]: the corrected
+//! magnitudes of recent readings taken in different orientations agree); a raw
+//! magnetometer with hard iron fails this as soon as the head moves, and the gyro alone
+//! carries the heading until a calibration is accepted. An accepted calibration never turns the
+//! heading in one step: when the previous calibration was plausible the reference heading
+//! is kept and the heading moves to what the new calibration says at the rate bound of yaw
+//! correction; otherwise the reference field is made anew from the estimate of the moment.
 //!
 //! `update` never fails and never returns NaN: bad sensors are skipped and counted.
 
@@ -28,6 +34,7 @@ use crate::mag_calibration::{AutoMagCalibrationParams, AutoMagCalibrator, MagCal
 use crate::prediction::{Prediction, PredictionMethod, PredictionParams, Predictor};
 use crate::sample::{is_finite3, Sample};
 use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
+use crate::mag_plausibility::{self, MagPlausibility, MagPlausibilityParams};
 use crate::yaw::{self, YawParams, YawState, YawVerdict};
 use crate::{math, Error};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
@@ -103,6 +110,8 @@ pub struct Params {
     /// The first magnetometer reading may arrive this long after the first sample and still
     /// set the initial heading, s. Default 0.5.
     pub heading_alignment_window_s: f64,
+    /// When the magnetometer calibration in use is plausible enough for heading.
+    pub mag_plausibility: MagPlausibilityParams,
 }
 
 impl Default for Params {
@@ -132,6 +141,7 @@ impl Default for Params {
             mag_range_ut: 4900.0,
             heading_alignment_window_s: 0.5,
             mag_calibration_interval_s: 0.05,
+            mag_plausibility: MagPlausibilityParams::default(),
         }
     }
 }
@@ -174,7 +184,8 @@ impl Params {
         require_positive("accel_range_mps2", self.accel_range_mps2)?;
         require_positive("mag_range_ut", self.mag_range_ut)?;
         crate::error::require_non_negative("mag_calibration_interval_s", self.mag_calibration_interval_s)?;
-        crate::error::require_non_negative("heading_alignment_window_s", self.heading_alignment_window_s)
+        crate::error::require_non_negative("heading_alignment_window_s", self.heading_alignment_window_s)?;
+        self.mag_plausibility.validate()
     }
 }
 
@@ -214,7 +225,7 @@ pub struct Diagnostics {
     pub tilt_error_rad: f64,
     /// Current yaw error ε seen by yaw correction, rad.
     pub yaw_error_rad: f64,
-    /// Magnetometer reference points held.
+    /// Magnetometer reference fields held (0 or 1).
     pub mag_reference_count: usize,
     /// Running counts since the last reset.
     pub counts: Counts,
@@ -252,11 +263,14 @@ pub struct State {
     pub elapsed_s: f64,
     /// Whether the heading has been aligned with the magnetic field.
     pub heading_aligned: bool,
-    /// Whether the heading was aligned with a calibrated magnetometer.
-    pub heading_aligned_calibrated: bool,
+    /// Whether the magnetometer calibration in use is plausible for heading.
+    pub mag_plausibility: MagPlausibility,
+    /// Whether the calibration in use is known good: given, accepted, or the raw readings
+    /// shown consistent over the calibrator's kept orientations.
+    pub mag_verified: bool,
     /// Tilt correction's state.
     pub tilt: TiltState,
-    /// Yaw correction's state (reference points).
+    /// Yaw correction's state (the reference field).
     pub yaw: YawState,
     /// Gyro calibration (factory model and learned bias table).
     pub gyro_calibration: GyroCalibration,
@@ -306,7 +320,8 @@ impl Tracker {
             motion_bias: Vector3::zeros(),
             elapsed_s: 0.0,
             heading_aligned: false,
-            heading_aligned_calibrated: false,
+            mag_plausibility: MagPlausibility::default(),
+            mag_verified: false,
             tilt: TiltState::default(),
             yaw: YawState::default(),
             gyro_calibration,
@@ -360,7 +375,7 @@ impl Tracker {
     /// names the field). Each section it holds replaces the tracker's: the gyro scale and
     /// accelerometer offset become parameters (kept by [`Tracker::reset`]); the bias table
     /// replaces the learned one (learning continues from it); the magnetometer calibration
-    /// is used from the next reading, with new reference points, and seeds the in-use
+    /// is used from the next reading, with a new reference field, and seeds the in-use
     /// calibrator, which then publishes only a better fit.
     #[cfg(feature = "alloc")]
     pub fn set_calibration(&mut self, calibration: &crate::device_calibration::DeviceCalibration) -> Result<(), Error> {
@@ -381,8 +396,10 @@ impl Tracker {
             params.initial_mag_calibration = Some(mag);
             state.mag_calibration = mag;
             state.mag_calibrated = true;
-            state.heading_aligned_calibrated = false;
-            state.yaw.invalidate_references();
+            // Never a step: the reference field is made anew with the heading of the moment
+            // (before the first sample, the heading alignment then points it north).
+            state.yaw.invalidate_reference();
+            state.mag_plausibility.evaluate(&params.mag_plausibility, &mag);
             if let Some(field_strength_ut) = calibration.mag.as_ref().and_then(|m| m.field_strength_ut) {
                 state.mag_calibrator.set_current(mag, field_strength_ut)?;
             }
@@ -423,9 +440,8 @@ impl Tracker {
         s.motion_bias = Vector3::zeros();
         s.elapsed_s = 0.0;
         s.heading_aligned = false;
-        s.heading_aligned_calibrated = false;
         s.tilt = TiltState::default();
-        s.yaw.invalidate_references();
+        s.yaw.invalidate_reference();
         s.predictor.reset();
         if let Some(position) = s.position.as_mut() {
             position.reset();
@@ -617,32 +633,45 @@ impl Tracker {
                 state.mag_calibration = calibration;
                 state.mag_calibrated = true;
                 state.counts.mag_calibrations += 1;
-                state.yaw.invalidate_references();
+                // Never a step: a plausible reference heading is kept (the heading moves to
+                // what the new calibration says at the rate bound); one made with an
+                // implausible calibration is made anew from the estimate of the moment.
+                if state.mag_plausibility.plausible {
+                    state.yaw.relearn_field_shape();
+                } else {
+                    state.yaw.invalidate_reference();
+                }
+                state.mag_plausibility.evaluate(&params.mag_plausibility, &state.mag_calibration);
             }
         }
+        // Recent readings must agree; and until a calibration is known (given, accepted, or
+        // the raw readings shown consistent over the calibrator's kept orientations) so must
+        // all those kept orientations: a raw magnetometer can look consistent over a small
+        // range of orientations.
+        if !state.mag_verified {
+            let spread = mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points());
+            state.mag_verified = state.mag_calibrated
+                || (state.mag_calibrator.point_count() >= 2 * mag_plausibility::MIN_POINTS
+                    && spread.is_some_and(|spread| spread <= params.mag_plausibility.max_spread_fraction));
+        }
+        let plausible = state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw)
+            && (state.mag_verified
+                || mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points())
+                    .is_none_or(|spread| spread <= params.mag_plausibility.max_kept_spread_fraction));
         let Some(q) = state.world_from_sensor else { return false };
         let mag = state.mag_calibration.correct(&raw);
         if !is_finite3(&mag) {
             return false;
         }
-        // Align the heading with magnetic north at the start, and once more with the first
-        // calibrated reading (the uncalibrated heading can be far off).
-        let align = (!state.heading_aligned && state.elapsed_s <= params.heading_alignment_window_s)
-            || (state.mag_calibrated && !state.heading_aligned_calibrated);
-        if align {
-            if let Some(aligned) = align_heading(&q, &mag, params.yaw.min_horizontal_field_ut) {
-                state.world_from_sensor = Some(aligned);
-                state.heading_aligned = true;
-                state.heading_aligned_calibrated = state.mag_calibrated;
-                state.yaw.invalidate_references();
-            }
+        // Align the heading with magnetic north at the start (averaged over yaw.anchor_s).
+        if !state.heading_aligned && state.elapsed_s <= params.heading_alignment_window_s {
+            state.heading_aligned = true;
+            state.yaw.align_north();
         }
-        let q = state.world_from_sensor.unwrap_or(q);
-        let speed = state.rate.norm();
-        let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag, speed);
+        let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag, plausible);
         state.world_from_sensor = Some(corrected);
         diagnostics.yaw_error_rad = state.yaw.error_rad;
-        matches!(verdict, YawVerdict::Used | YawVerdict::NewReference)
+        matches!(verdict, YawVerdict::Used | YawVerdict::Anchoring | YawVerdict::NewField)
     }
 
     /// The integral term: a correction `c` (rad, sensor frame) undoes a drift the gyro bias
@@ -687,6 +716,21 @@ pub fn level_from_accel(accel: &Vector3<f64>) -> UnitQuaternion<f64> {
     })
 }
 
+/// The angle to turn the estimate about the vertical so that the world-frame field's
+/// horizontal part points north (+y), rad; `None` when the field is too close to vertical.
+pub fn heading_to_north(
+    world_from_sensor: &UnitQuaternion<f64>,
+    mag: &Vector3<f64>,
+    min_horizontal_field_ut: f64,
+) -> Option<f64> {
+    let field_world = world_from_sensor * mag;
+    let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
+    if horizontal < min_horizontal_field_ut.max(1e-9) {
+        return None;
+    }
+    Some(core::f64::consts::FRAC_PI_2 - math::atan2(field_world.y, field_world.x))
+}
+
 /// The estimate turned about the vertical so that the world-frame field's horizontal part
 /// points north (+y); `None` when the field is too close to vertical.
 pub fn align_heading(
@@ -694,13 +738,7 @@ pub fn align_heading(
     mag: &Vector3<f64>,
     min_horizontal_field_ut: f64,
 ) -> Option<UnitQuaternion<f64>> {
-    let field_world = world_from_sensor * mag;
-    let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
-    if horizontal < min_horizontal_field_ut.max(1e-9) {
-        return None;
-    }
-    let heading = math::atan2(field_world.y, field_world.x);
-    let turn = core::f64::consts::FRAC_PI_2 - heading;
+    let turn = heading_to_north(world_from_sensor, mag, min_horizontal_field_ut)?;
     Some(UnitQuaternion::new_normalize((rotation_about_up(turn) * world_from_sensor).into_inner()))
 }
 
