@@ -9,6 +9,7 @@ mod live;
 mod params;
 mod recording;
 mod simulate;
+mod soak;
 mod track;
 mod tracker;
 
@@ -50,6 +51,7 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(params::default_params, m)?)?;
     m.add_function(wrap_pyfunction!(track::track, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(soak::soak, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::merge_calibrations, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::fit_mag, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::mag_coverage, m)?)?;
