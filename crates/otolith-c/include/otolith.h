@@ -224,9 +224,10 @@ int32_t otolith_tracker_recenter(OtolithTracker *tracker);
 int32_t otolith_tracker_reset(OtolithTracker *tracker);
 
 /*
- What the tracker learned, to save and restore on the next start, as a JSON object:
- `{"gyro_calibration": "<otolith-gyro-calibration text>", "mag_calibration": [hx, hy,
- hz, S00, S01, …, S22] or null}` (offset uT, then the soft-iron matrix row by row).
+ The tracker's device calibration — what it was given and what it learned (gyro scale
+ and bias table, accelerometer offset, magnetometer calibration) — as the JSON of the
+ device calibration file (docs/calibration-format.md; the same file `otolith calibrate`
+ writes and `otolith track --calibration` reads), to save and restore on the next start.
  Writes it NUL-terminated into `buffer` (`len` bytes) and its size with the NUL to
  `*needed` (when not NULL). A `buffer` too small (or NULL with `len` 0, to ask the size)
  gives `OTOLITH_ERROR_BUFFER_TOO_SMALL` and writes nothing into it.
@@ -241,9 +242,10 @@ int32_t otolith_tracker_save_calibration(const OtolithTracker *tracker,
                                          size_t *needed);
 
 /*
- Restores what `otolith_tracker_save_calibration` saved (either key may be absent). On a
- malformed or invalid calibration returns `OTOLITH_ERROR_PARSE`, writes a message to
- `err` (when not NULL, at most `err_len` bytes) and changes nothing.
+ Loads a device calibration file's JSON (what `otolith_tracker_save_calibration` saved, or
+ a file from `otolith calibrate`; each section present replaces the tracker's). On a
+ malformed or invalid calibration returns `OTOLITH_ERROR_PARSE`, writes a message naming
+ the field to `err` (when not NULL, at most `err_len` bytes) and changes nothing.
 
  # Safety
  `tracker` is NULL or valid; `json` is NULL or NUL-terminated; `err` is NULL or holds

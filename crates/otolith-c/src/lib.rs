@@ -14,8 +14,7 @@
 // The C boundary needs raw pointers; every unsafe block below states why it is sound.
 #![allow(unsafe_code)]
 
-use otolith::gyro_calibration::GyroCalibration;
-use otolith::mag_calibration::MagCalibration;
+use otolith::device_calibration::DeviceCalibration;
 use otolith::{Params, Sample, Tracker, Vector3};
 use std::ffi::{c_char, CStr};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -284,9 +283,10 @@ unsafe fn with_tracker(tracker: *mut OtolithTracker, body: impl FnOnce(&mut Trac
     guarded(OTOLITH_ERROR_PANIC, || body(&mut tracker.inner))
 }
 
-/// What the tracker learned, to save and restore on the next start, as a JSON object:
-/// `{"gyro_calibration": "<otolith-gyro-calibration text>", "mag_calibration": [hx, hy,
-/// hz, S00, S01, …, S22] or null}` (offset uT, then the soft-iron matrix row by row).
+/// The tracker's device calibration — what it was given and what it learned (gyro scale
+/// and bias table, accelerometer offset, magnetometer calibration) — as the JSON of the
+/// device calibration file (docs/calibration-format.md; the same file `otolith calibrate`
+/// writes and `otolith track --calibration` reads), to save and restore on the next start.
 /// Writes it NUL-terminated into `buffer` (`len` bytes) and its size with the NUL to
 /// `*needed` (when not NULL). A `buffer` too small (or NULL with `len` 0, to ask the size)
 /// gives `OTOLITH_ERROR_BUFFER_TOO_SMALL` and writes nothing into it.
@@ -307,12 +307,9 @@ pub unsafe extern "C" fn otolith_tracker_save_calibration(
     // SAFETY: valid for the call by the contract.
     let tracker = unsafe { &*tracker };
     guarded(OTOLITH_ERROR_PANIC, || {
-        let state = tracker.inner.state();
-        let json = serde_json::json!({
-            "gyro_calibration": state.gyro_calibration.to_text(),
-            "mag_calibration": state.mag_calibrated.then(|| state.mag_calibration.to_array().to_vec()),
-        })
-        .to_string();
+        let Ok(json) = serde_json::to_string(&tracker.inner.calibration()) else {
+            return OTOLITH_ERROR_PANIC; // serialising plain numbers cannot fail
+        };
         if !needed.is_null() {
             // SAFETY: valid by the contract.
             unsafe { *needed = json.len() + 1 };
@@ -325,9 +322,10 @@ pub unsafe extern "C" fn otolith_tracker_save_calibration(
     })
 }
 
-/// Restores what `otolith_tracker_save_calibration` saved (either key may be absent). On a
-/// malformed or invalid calibration returns `OTOLITH_ERROR_PARSE`, writes a message to
-/// `err` (when not NULL, at most `err_len` bytes) and changes nothing.
+/// Loads a device calibration file's JSON (what `otolith_tracker_save_calibration` saved, or
+/// a file from `otolith calibrate`; each section present replaces the tracker's). On a
+/// malformed or invalid calibration returns `OTOLITH_ERROR_PARSE`, writes a message naming
+/// the field to `err` (when not NULL, at most `err_len` bytes) and changes nothing.
 ///
 /// # Safety
 /// `tracker` is NULL or valid; `json` is NULL or NUL-terminated; `err` is NULL or holds
@@ -345,9 +343,9 @@ pub unsafe extern "C" fn otolith_tracker_load_calibration(
     // SAFETY: valid for the call by the contract.
     let (tracker, text) = (unsafe { &mut *tracker }, unsafe { utf8(json) });
     let result = guarded(Err("internal error (panic)".to_owned()), || {
-        let state = load_calibration(&tracker.inner, text?)?;
-        tracker.inner.set_state(state);
-        Ok(())
+        let calibration: DeviceCalibration =
+            serde_json::from_str(text?).map_err(|e| format!("device calibration JSON: {e}"))?;
+        tracker.inner.set_calibration(&calibration).map_err(|e| e.to_string())
     });
     match result {
         Ok(()) => OTOLITH_OK,
@@ -356,32 +354,6 @@ pub unsafe extern "C" fn otolith_tracker_load_calibration(
             OTOLITH_ERROR_PARSE
         }
     }
-}
-
-/// The tracker's state with the saved calibration applied.
-fn load_calibration(tracker: &Tracker, json: &str) -> Result<otolith::State, String> {
-    #[derive(serde::Deserialize)]
-    #[serde(deny_unknown_fields)]
-    struct Saved {
-        gyro_calibration: Option<String>,
-        mag_calibration: Option<[f64; 12]>,
-    }
-    let saved: Saved = serde_json::from_str(json).map_err(|e| format!("calibration JSON: {e}"))?;
-    let mut state = tracker.state().clone();
-    if let Some(text) = saved.gyro_calibration {
-        let params = tracker.params().gyro_calibration.clone();
-        state.gyro_calibration = GyroCalibration::from_text_with_params(&text, params)
-            .map_err(|e| format!("gyro_calibration: {e}"))?;
-    }
-    if let Some(values) = saved.mag_calibration {
-        let calibration = MagCalibration::from_array(&values).map_err(|e| format!("mag_calibration: {e}"))?;
-        if !calibration.is_plausible(tracker.params().mag_range_ut) {
-            return Err("mag_calibration: offset beyond mag_range_ut or soft-iron gain out of range".to_owned());
-        }
-        state.mag_calibration = calibration;
-        state.mag_calibrated = true;
-    }
-    Ok(state)
 }
 
 /// `otolith_recording_parse_line` read a sample.

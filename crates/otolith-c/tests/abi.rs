@@ -94,7 +94,7 @@ fn calibration_saves_and_loads_as_json() {
         let mut buffer = vec![0u8; needed];
         assert_eq!(otolith_tracker_save_calibration(tracker, buffer.as_mut_ptr().cast(), needed, &mut needed), OTOLITH_OK);
         let saved = message(&buffer);
-        assert!(saved.contains("otolith-gyro-calibration"), "{saved}");
+        assert!(saved.contains("otolith-device-calibration") && saved.contains("bias_table"), "{saved}");
 
         let other = otolith_tracker_new(null(), null_mut(), 0);
         let json = CString::new(saved.clone()).unwrap();
@@ -104,9 +104,9 @@ fn calibration_saves_and_loads_as_json() {
         assert_eq!(otolith_tracker_save_calibration(other, again.as_mut_ptr().cast(), needed, null_mut()), OTOLITH_OK);
         assert_eq!(message(&again), saved);
 
-        let bad = CString::new(r#"{"gyro_calibration": "otolith-gyro-calibration 1\nscale 1e-100"}"#).unwrap();
+        let bad = CString::new(r#"{"format": "otolith-device-calibration", "version": 1, "gyro": {"scale": [[1e-100, 0, 0], [0, 1e-100, 0], [0, 0, 1e-100]]}}"#).unwrap();
         assert_eq!(otolith_tracker_load_calibration(other, bad.as_ptr(), err.as_mut_ptr().cast(), err.len()), OTOLITH_ERROR_PARSE);
-        assert!(message(&err).contains("gyro_calibration"));
+        assert!(message(&err).contains("gyro"), "{}", message(&err));
         otolith_tracker_free(tracker);
         otolith_tracker_free(other);
     }
