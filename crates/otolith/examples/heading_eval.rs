@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! cargo run --release -p otolith --example heading_eval -- [--seeds=1-10] [--duration=300]
-//!     [--preset=default|slow|fast|still] [--true-mag-calibration] [--set=yaw.FIELD=VALUE]
+//!     [--preset=default|slow|fast|still] [--true-mag-calibration] [--set=FIELD.PATH=VALUE]...
 //! ```
 //!
 //! Each seed's session is tracked twice with default parameters, the factory gyro scale
@@ -16,7 +16,11 @@
 //! the gyro's own motion (a calibration snap shows here); and the magnetometer calibrations
 //! accepted.
 
+#[path = "support/set_param.rs"]
+mod set_param;
+
 use otolith::{Params, Sample, Tracker, UnitQuaternion};
+use set_param::set_param;
 use otolith_sim::{simulate, SimConfig};
 use std::process::ExitCode;
 
@@ -53,7 +57,8 @@ fn median(values: &mut [f64]) -> f64 {
     }
 }
 
-fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth]) -> Session {
+fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth], true_calibration: &otolith::mag_calibration::MagCalibration) -> Session {
+    let mut publications = String::new();
     let mut tracker = Tracker::new(params.clone()).expect("valid parameters");
     let mut errors = Vec::with_capacity(samples.len());
     let mut max_step: f64 = 0.0;
@@ -68,6 +73,22 @@ fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth]) -> Ses
         }
         previous = Some(error);
         errors.push(error);
+        if output.diagnostics.counts.mag_calibrations != calibrations {
+            let c = tracker.state().mag_calibration;
+            let offset_error = (c.offset - true_calibration.offset).norm();
+            let ratio = c.soft_iron * true_calibration.soft_iron.try_inverse().unwrap_or_default();
+            let scale = ratio.determinant().cbrt();
+            let soft_error = (ratio / scale - otolith::Matrix3::identity()).norm();
+            let aided = tracker.state().aided_mag_in_use;
+            publications += &format!(
+                " [{:.0} s {} offset err {:.2} µT soft err {:.3} u {:?}]",
+                truth.t_s,
+                if aided { "aided" } else { "fit" },
+                offset_error,
+                soft_error,
+                tracker.state().aided_mag_calibrator.published().map(|f| f.uncertainty_rad)
+            );
+        }
         calibrations = output.diagnostics.counts.mag_calibrations;
         if sample.mag.is_some() && !output.diagnostics.mag_rejected && truth.t_s > 2.0 {
             used += 1;
@@ -98,9 +119,19 @@ fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth]) -> Ses
         }
     }
     let n = n.max(1) as f64;
+    let mut trace = String::new();
+    for mark in [1.0, 3.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 45.0, 60.0, 120.0, 200.0, 299.0] {
+        if let Some(i) = truth.iter().position(|t| t.t_s >= mark) {
+            trace += &format!(" {mark:.0}s:{:.2}", (unwrapped[i] - offset).to_degrees());
+        }
+    }
     let c = &tracker.state().mag_calibrator;
+    let last = tracker.state().aided_mag_calibrator.last_fit();
     let calibrator = format!(
-        "mag used after 2 s: {used} from {first_used:?} s; points {} fits {} rejected {} last: {}",
+        "wander at{trace}\n      aided windows {:?} last u {:?} rms {:?}; publications{publications}\n      mag used after 2 s: {used} from {first_used:?} s; points {} fits {} rejected {} last: {}",
+        tracker.state().aided_mag_calibrator.window_counts(),
+        last.map(|f| f.uncertainty_rad),
+        last.map(|f| f.rms_residual_ut),
         c.point_count(),
         c.fits_attempted(),
         c.rejected_fits(),
@@ -127,29 +158,6 @@ fn parse_seeds(text: &str) -> Result<Vec<u64>, String> {
     }
 }
 
-fn set_yaw_field(params: &mut Params, assignment: &str) -> Result<(), String> {
-    let (name, value) = assignment.split_once('=').ok_or(format!("--set: `{assignment}` is not FIELD=VALUE"))?;
-    let value: f64 = value.parse().map_err(|_| format!("--set: `{value}` is not a number"))?;
-    let yaw = &mut params.yaw;
-    match name {
-        "yaw.time_constant_s" => yaw.time_constant_s = value,
-        "yaw.max_correction_rate_rad_s" => yaw.max_correction_rate_rad_s = value,
-        "yaw.anchor_s" => yaw.anchor_s = value,
-        "yaw.field_time_constant_s" => yaw.field_time_constant_s = value,
-        "yaw.dip_tolerance_rad" => yaw.dip_tolerance_rad = value,
-        "yaw.magnitude_tolerance" => yaw.magnitude_tolerance = value,
-        "yaw.max_rejection_s" => yaw.max_rejection_s = value,
-        "mag_plausibility.max_kept_spread_fraction" => params.mag_plausibility.max_kept_spread_fraction = value,
-        "mag_plausibility.max_spread_fraction" => params.mag_plausibility.max_spread_fraction = value,
-        "mag_calibration.min_coverage" => params.mag_calibration.min_coverage = value,
-        "mag_calibration.max_offset_uncertainty_fraction" => params.mag_calibration.max_offset_uncertainty_fraction = value,
-        "mag_calibration.use_ellipsoid" => params.mag_calibration.use_ellipsoid = value != 0.0,
-        "auto_mag_calibration" => params.auto_mag_calibration = value != 0.0,
-        _ => return Err(format!("--set: unknown field `{name}`")),
-    }
-    Ok(())
-}
-
 fn main() -> ExitCode {
     let mut seeds: Vec<u64> = (1..=10).collect();
     let mut duration_s = 300.0;
@@ -172,7 +180,7 @@ fn main() -> ExitCode {
             true_mag = true;
             Ok(())
         } else if let Some(v) = argument.strip_prefix("--set=") {
-            set_yaw_field(&mut base, v)
+            set_param(&mut base, v)
         } else {
             Err(format!("unknown argument `{argument}`"))
         };
@@ -212,9 +220,13 @@ fn main() -> ExitCode {
             }),
             ..base.clone()
         };
-        let nine = run(&params, &recording.samples, &recording.truth);
+        let true_calibration = otolith::mag_calibration::MagCalibration {
+            offset: recording.mag_hard_iron,
+            soft_iron: recording.mag_soft_iron.try_inverse().expect("invertible soft iron"),
+        };
+        let nine = run(&params, &recording.samples, &recording.truth, &true_calibration);
         let six_samples: Vec<Sample> = recording.samples.iter().map(|s| Sample { mag: None, ..*s }).collect();
-        let six = run(&params, &six_samples, &recording.truth);
+        let six = run(&params, &six_samples, &recording.truth, &true_calibration);
         println!(
             "{seed:>4}  {:>8.3}  {:>8.3}  {:>9.3}  {:>7.2}  {:>6.3}  {:>4}",
             nine.wander_rmse_deg, six.wander_rmse_deg, nine.heading_rmse_deg, nine.final_heading_deg,

@@ -12,9 +12,10 @@
 //!
 //! and the calibration is plausible while fewer than [`MIN_POINTS`] readings are held or
 //! their spread is at most `max_spread_fraction`. Being recent, the test recovers when a
-//! temporary disturbance (a magnet attached for a while) ends; the tracker adds a test over
-//! all the orientations the in-use calibrator kept (`max_kept_spread_fraction`) until a
-//! calibration is known, since a small range of orientations can hide a hard-iron offset.
+//! temporary disturbance (a magnet attached for a while) ends; until a calibration is known
+//! (given, accepted, or the raw readings consistent over all the orientations the in-use
+//! calibrator kept) the tracker does not use the magnetometer beyond the start alignment,
+//! since a small range of orientations can hide a hard-iron offset.
 
 use crate::error::require_positive;
 use crate::mag_calibration::MagCalibration;
@@ -36,15 +37,11 @@ pub struct MagPlausibilityParams {
     /// A reading is kept when it is at least this far from the previous kept one, µT.
     /// Default 5.0.
     pub separation_ut: f64,
-    /// Until a calibration is known, the in-use calibrator's kept readings (all the
-    /// orientations visited, which a temporary disturbance may also have filled) must not
-    /// spread by more than this fraction either (a raw hard-iron offset shows far more). Default 0.2.
-    pub max_kept_spread_fraction: f64,
 }
 
 impl Default for MagPlausibilityParams {
     fn default() -> Self {
-        Self { max_spread_fraction: 0.06, separation_ut: 5.0, max_kept_spread_fraction: 0.2 }
+        Self { max_spread_fraction: 0.06, separation_ut: 5.0 }
     }
 }
 
@@ -52,8 +49,7 @@ impl MagPlausibilityParams {
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), Error> {
         require_positive("mag_plausibility.max_spread_fraction", self.max_spread_fraction)?;
-        require_positive("mag_plausibility.separation_ut", self.separation_ut)?;
-        require_positive("mag_plausibility.max_kept_spread_fraction", self.max_kept_spread_fraction)
+        require_positive("mag_plausibility.separation_ut", self.separation_ut)
     }
 }
 

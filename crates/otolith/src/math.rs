@@ -16,7 +16,7 @@ macro_rules! unary {
     )*};
 }
 
-unary!(sqrt, sin, cos, tan, acos, asin, atan, exp);
+unary!(sqrt, cbrt, sin, cos, tan, acos, asin, atan, exp);
 
 /// The natural logarithm for f64, with or without `std` (libm calls it `log`).
 #[inline(always)]

@@ -30,7 +30,7 @@ use crate::frames::{rotation_about_up, UP};
 use crate::gyro_calibration::{GyroCalibration, GyroCalibrationParams};
 use crate::gyro_integration::{self, IntegrationMethod};
 use crate::kinematics::{PositionEstimator, PositionMethod, PositionParams};
-use crate::mag_calibration::{AutoMagCalibrationParams, AutoMagCalibrator, MagCalibration};
+use crate::mag_calibration::{AidedMagCalibrationParams, AidedMagCalibrator, AutoMagCalibrationParams, AutoMagCalibrator, MagCalibration};
 use crate::prediction::{Prediction, PredictionMethod, PredictionParams, Predictor};
 use crate::sample::{is_finite3, Sample};
 use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
@@ -83,6 +83,9 @@ pub struct Params {
     pub gyro_scale: Option<nalgebra::Matrix3<f64>>,
     /// In-use magnetometer calibration.
     pub mag_calibration: AutoMagCalibrationParams,
+    /// In-use magnetometer calibration aided by the gyro's orientation (hard and soft iron
+    /// from a seated user's motion; [`crate::mag_calibration::orientation_aided`]).
+    pub aided_mag_calibration: AidedMagCalibrationParams,
     /// Predictive tracking (sec. VII).
     pub prediction: PredictionParams,
     /// How head position is estimated (sec. VIII), or `None` for no position. Default `None`.
@@ -131,6 +134,7 @@ impl Default for Params {
             gyro_scale: None,
             accel_offset_mps2: Vector3::zeros(),
             mag_calibration: AutoMagCalibrationParams::default(),
+            aided_mag_calibration: AidedMagCalibrationParams::default(),
             prediction: PredictionParams::default(),
             position: None,
             position_model: PositionParams::default(),
@@ -159,6 +163,7 @@ impl Params {
             })?;
         }
         self.mag_calibration.validate()?;
+        self.aided_mag_calibration.validate()?;
         self.prediction.validate()?;
         self.position_model.validate()?;
         if let Some(calibration) = &self.initial_mag_calibration {
@@ -282,6 +287,15 @@ pub struct State {
     pub mag_calibrator: AutoMagCalibrator,
     /// Time since the calibrator was last fed a reading, s.
     pub since_mag_calibration_s: f64,
+    /// The orientation-aided calibrator.
+    pub aided_mag_calibrator: AidedMagCalibrator,
+    /// Whether the calibration in use came from the orientation-aided calibrator (the
+    /// magnitude-only fits then no longer replace it).
+    pub aided_mag_in_use: bool,
+    /// The rotation about up that yaw correction and heading alignment applied in total,
+    /// rad, wrapped: `rotation_about_up(−ψ) ⊗ q` is the estimate of the gyro and tilt
+    /// correction alone, which the orientation-aided calibrator uses.
+    pub yaw_applied_rad: f64,
     /// Recent rates for prediction.
     pub predictor: Predictor,
     /// Head position model, when enabled.
@@ -329,6 +343,9 @@ impl Tracker {
             mag_calibrated: params.initial_mag_calibration.is_some(),
             mag_calibrator: AutoMagCalibrator::new(params.mag_calibration.clone())?,
             since_mag_calibration_s: f64::INFINITY,
+            aided_mag_calibrator: AidedMagCalibrator::new(params.aided_mag_calibration)?,
+            aided_mag_in_use: false,
+            yaw_applied_rad: 0.0,
             predictor: Predictor::new(params.prediction)?,
             position: match params.position {
                 Some(method) => Some(PositionEstimator::new(method, params.position_model)?),
@@ -442,6 +459,8 @@ impl Tracker {
         s.heading_aligned = false;
         s.tilt = TiltState::default();
         s.yaw.invalidate_reference();
+        s.yaw_applied_rad = 0.0;
+        s.aided_mag_calibrator.drop_window();
         s.predictor.reset();
         if let Some(position) = s.position.as_mut() {
             position.reset();
@@ -630,34 +649,40 @@ impl Tracker {
         if params.auto_mag_calibration && state.since_mag_calibration_s >= params.mag_calibration_interval_s {
             state.since_mag_calibration_s = 0.0;
             if let Some(calibration) = state.mag_calibrator.observe(&raw) {
-                state.mag_calibration = calibration;
-                state.mag_calibrated = true;
-                state.counts.mag_calibrations += 1;
-                // Never a step: a plausible reference heading is kept (the heading moves to
-                // what the new calibration says at the rate bound); one made with an
-                // implausible calibration is made anew from the estimate of the moment.
-                if state.mag_plausibility.plausible {
-                    state.yaw.relearn_field_shape();
-                } else {
-                    state.yaw.invalidate_reference();
+                // Once the orientation-aided fit is in use, magnitude-only fits (which
+                // cannot see the soft iron over a seated user's range) do not replace it.
+                if !state.aided_mag_in_use {
+                    Self::adopt_mag_calibration(params, state, calibration, false);
                 }
-                state.mag_plausibility.evaluate(&params.mag_plausibility, &state.mag_calibration);
+            }
+            let settled = state.elapsed_s >= params.tilt.average_time_constant_s;
+            if let (true, true, Some(q)) = (params.aided_mag_calibration.enabled, settled, state.world_from_sensor) {
+                if let Some(fit) = state.aided_mag_calibrator.observe(&raw, &q, state.yaw_applied_rad, state.elapsed_s) {
+                    let fresh_reference = !Self::adopt_mag_calibration(params, state, fit.calibration, true);
+                    if fresh_reference {
+                        // The heading of the first kept window's start: the gyro's drift
+                        // since then is undone (rate-bounded), not inherited.
+                        state.yaw.set_reference(&params.yaw, &fit.first_field_world_ut, &fit.last_field_world_ut);
+                    }
+                    // Later magnitude-only fits must beat it (they are not applied anyway,
+                    // but the calibrator's data-change test then judges against it).
+                    let _ = state.mag_calibrator.set_current(fit.calibration, fit.field_strength_ut);
+                }
             }
         }
-        // Recent readings must agree; and until a calibration is known (given, accepted, or
-        // the raw readings shown consistent over the calibrator's kept orientations) so must
-        // all those kept orientations: a raw magnetometer can look consistent over a small
-        // range of orientations.
+        // Recent readings must agree, and the calibration must be known: given, accepted, or
+        // the raw readings shown consistent over the calibrator's kept orientations. Until
+        // then only the start alignment uses the magnetometer (a raw magnetometer can look
+        // consistent over a small range of orientations and still be tens of degrees off
+        // elsewhere: correcting with it would make heading worse than the gyro's).
         if !state.mag_verified {
             let spread = mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points());
             state.mag_verified = state.mag_calibrated
                 || (state.mag_calibrator.point_count() >= 2 * mag_plausibility::MIN_POINTS
                     && spread.is_some_and(|spread| spread <= params.mag_plausibility.max_spread_fraction));
         }
-        let plausible = state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw)
-            && (state.mag_verified
-                || mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points())
-                    .is_none_or(|spread| spread <= params.mag_plausibility.max_kept_spread_fraction));
+        let plausible =
+            state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw) && state.mag_verified;
         let Some(q) = state.world_from_sensor else { return false };
         let mag = state.mag_calibration.correct(&raw);
         if !is_finite3(&mag) {
@@ -670,8 +695,32 @@ impl Tracker {
         }
         let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag, plausible);
         state.world_from_sensor = Some(corrected);
+        state.yaw_applied_rad = math::wrap_angle(state.yaw_applied_rad + state.yaw.last_correction_rad);
         diagnostics.yaw_error_rad = state.yaw.error_rad;
         matches!(verdict, YawVerdict::Used | YawVerdict::Anchoring | YawVerdict::NewField)
+    }
+
+    /// Puts a newly accepted calibration in use. Never a step: a reference heading made with
+    /// a calibration that was given or orientation-aided, and is still plausible, is kept
+    /// (the heading moves to what the new calibration says at the rate bound); one made
+    /// with a raw magnetometer or a magnitude-only fit is made anew from the estimate of the
+    /// moment, so the heading the user has is held (moving it to the new calibration's north
+    /// would turn the view by up to the raw magnetometer's tens of degrees).
+    /// Returns whether the reference heading was kept.
+    fn adopt_mag_calibration(params: &Params, state: &mut State, calibration: MagCalibration, aided: bool) -> bool {
+        let trusted = state.aided_mag_in_use || (state.mag_calibrated && params.initial_mag_calibration.is_some());
+        state.mag_calibration = calibration;
+        state.mag_calibrated = true;
+        state.aided_mag_in_use |= aided;
+        state.counts.mag_calibrations += 1;
+        let keep = state.mag_plausibility.plausible && trusted;
+        if keep {
+            state.yaw.relearn_field_shape();
+        } else {
+            state.yaw.invalidate_reference();
+        }
+        state.mag_plausibility.evaluate(&params.mag_plausibility, &state.mag_calibration);
+        keep
     }
 
     /// The integral term: a correction `c` (rad, sensor frame) undoes a drift the gyro bias

@@ -201,6 +201,25 @@ impl YawState {
         self.align_north = true;
     }
 
+    /// Makes the reference field from a known world-frame field (µT, already anchored):
+    /// `heading_field`'s heading, with the magnitude and dip of `shape_field` (the more
+    /// recent one). When the two disagree by more than the disturbance tolerances, the
+    /// older one is not trusted and the reference is made from the next readings instead.
+    pub fn set_reference(&mut self, params: &YawParams, heading_field: &Vector3<f64>, shape_field: &Vector3<f64>) {
+        self.invalidate_reference();
+        let (old, new) = (FieldShape::of(heading_field), FieldShape::of(shape_field));
+        let horizontal = math::sqrt(heading_field.x * heading_field.x + heading_field.y * heading_field.y);
+        if !new.matches(&old, params) || !(horizontal >= params.min_horizontal_field_ut.max(1e-9)) {
+            return;
+        }
+        let (cos, sin) = (heading_field.x / horizontal, heading_field.y / horizontal);
+        self.reference = Some(ReferenceField {
+            heading_rad: math::atan2(sin, cos),
+            anchor_sum: [cos, sin],
+            shape: FieldShape { age_s: params.anchor_s, ..new },
+        });
+    }
+
     /// How many reference fields are held (0 or 1).
     pub fn reference_count(&self) -> usize {
         usize::from(self.reference.is_some())

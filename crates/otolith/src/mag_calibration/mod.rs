@@ -14,6 +14,7 @@
 //! | [`sphere`] | the sphere through four points |
 //! | [`auto_params`] | [`AutoMagCalibrationParams`] |
 //! | [`auto_calibrator`] | [`AutoMagCalibrator`]: calibration in use |
+//! | [`orientation_aided`] | [`AidedMagCalibrator`]: in use, from readings and the gyro's orientation |
 //!
 //! ## Fits
 //! * [`fit_ellipsoid`] — least squares over many readings ("spin the Rift in many
@@ -43,6 +44,7 @@ pub mod auto_params;
 pub mod ellipsoid;
 pub mod least_squares_sphere;
 pub mod model;
+pub mod orientation_aided;
 pub mod quality;
 pub mod sphere;
 #[cfg(test)]
@@ -56,6 +58,7 @@ pub use ellipsoid::{
 };
 pub use least_squares_sphere::{fit_sphere, LEAST_SQUARES_SPHERE_MIN_POINTS};
 pub use model::{MagCalibration, MAX_SOFT_IRON_GAIN};
+pub use orientation_aided::{AidedFit, AidedMagCalibrationParams, AidedMagCalibrator};
 pub use quality::{corrected_rms_residual_ut, direction_coverage, COVERAGE_CELLS};
 pub use sphere::{fit_four_point_sphere, sphere_through_four, SphereFit, FOUR_POINT_MIN_NORMALIZED_VOLUME};
 

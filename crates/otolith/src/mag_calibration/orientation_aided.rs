@@ -1,0 +1,463 @@
+//! Magnetometer calibration aided by the orientation (beyond the paper's sec. VI): hard iron,
+//! soft iron and misalignment fitted from readings *and the gyro's orientation*, so that a
+//! seated user's motion (yaw ±90°, pitch ±40°) is enough for all of them.
+//!
+//! ## Why
+//! The magnitude-only fits ([`super::fit_ellipsoid`], [`super::fit_sphere`]) see one number
+//! per reading, `|S (m̃ − h)| = F`; over a cap of directions the ellipsoid's nine
+//! parameters are not determined, and the sphere leaves the soft iron. Residual soft iron
+//! of a few percent turns the measured heading by a few degrees depending on the
+//! orientation — the heading wanders by as much. Over seconds the gyro knows the rotation
+//! between readings far better than that, and a reading in the world frame gives three
+//! equations instead of one: with the orientation, the soft iron is determined as soon as the
+//! sensor-frame field directions span space, which yaw alone provides (the field has a dip).
+//!
+//! ## Model
+//! Readings `m̃ₖ` (µT, sensor frame) at times `tₖ`, with `Rₖ` the estimate *without* the
+//! yaw corrections (gyro and tilt only: it drifts about up, slowly, but follows no
+//! magnetometer error). In a window `w` of `window_s` seconds the world field is constant
+//! up to that drift, linear in time:
+//!
+//! `Rₖ C m̃ₖ − Rₖ d = B_w + (tₖ − t_w) D_w`,  `C = I + E`, `tr E = 0`, `D_w = (D_x, D_y, 0)`
+//!
+//! * `C` — the calibration's matrix (soft iron and any misalignment of the magnetometer to
+//!   the gyro; `tr E = 0` fixes the overall scale, which the data cannot), `d = C h` (µT).
+//! * `B_w` (µT) the window's world field (a constant disturbance, a desk magnet, is then
+//!   just another field), `D_w` (µT/s) the heading drift of `Rₖ` within the window.
+//!
+//! The residual is linear in `y = (E₁₁ E₁₂ E₁₃ E₂₁ E₂₂ E₂₃ E₃₁ E₃₂ | d | B_w | D_w)`, 16
+//! unknowns (`E₃₃ = −E₁₁ − E₂₂`): `rₖ = Rₖ m̃ₖ + Jₖ y`. Each reading adds `JₖᵀJₖ`, `Jₖᵀ bₖ`
+//! and `|bₖ|²` to the window's normal equations (no allocation: fixed 16×16 sums). When the
+//! window closes, its own field unknowns are eliminated (Schur complement), leaving 11×11
+//! information on `(E, d)`, which is added to the information of earlier windows, decayed
+//! with time constant `memory_s` (a changed device is learned anew). A window whose own
+//! best fit leaves an RMS residual above `max_window_residual_fraction · |B_w|` (a field
+//! that changed during it: a moving magnet, a walk past steel) is dropped.
+//!
+//! ## Publication
+//! The solution `ŷ = −H⁻¹ g` has covariance `σ̂² H⁻¹`, `σ̂²` the residual per equation.
+//! Its heading uncertainty `u = √(tr Cov_E + tr Cov_d / F²)` (rad; `F = |B|`) must be at
+//! most `max_uncertainty_rad` for a fit to be published; a later fit is published when its
+//! uncertainty is below `uncertainty_improvement_ratio` times that of the published one.
+//! The published calibration is `S = C / (det C)^⅓`, `h = C⁻¹ d` ([`MagCalibration`]).
+
+use super::MagCalibration;
+use crate::error::require_positive;
+use crate::frames::rotation_about_up;
+use crate::{math, Error};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+
+/// Unknowns of a window: 8 of `E`, 3 of `d`, 3 of `B_w`, 2 of `D_w`.
+const UNKNOWNS: usize = 16;
+/// Unknowns of the calibration: `E` and `d`.
+const CALIBRATION: usize = 11;
+/// Unknowns of a window's field: `B_w` and `D_w`.
+const FIELD: usize = UNKNOWNS - CALIBRATION;
+
+type WindowMatrix = SMatrix<f64, UNKNOWNS, UNKNOWNS>;
+type WindowVector = SVector<f64, UNKNOWNS>;
+type CalibrationMatrix = SMatrix<f64, CALIBRATION, CALIBRATION>;
+type CalibrationVector = SVector<f64, CALIBRATION>;
+
+/// Parameters of the orientation-aided calibration. Field paths in errors are
+/// `aided_mag_calibration.<name>`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AidedMagCalibrationParams {
+    /// Fit in use (with `auto_mag_calibration`). Default true.
+    pub enabled: bool,
+    /// Length of a window with its own world field, s. Default 20.0.
+    pub window_s: f64,
+    /// Readings a window needs to count. Default 100.
+    pub min_window_readings: u32,
+    /// Time constant with which the information of earlier windows is forgotten, s.
+    /// Default 600.0.
+    pub memory_s: f64,
+    /// A window whose own best fit leaves an RMS residual (per component) above this
+    /// fraction of its field is dropped (the field changed during it). Default 0.04.
+    pub max_window_residual_fraction: f64,
+    /// A fit is published only when its heading uncertainty is at most this, rad.
+    /// Default 0.02.
+    pub max_uncertainty_rad: f64,
+    /// A later fit is published when its uncertainty is below this ratio times that of the
+    /// published one, in (0, 1]. Default 0.5.
+    pub uncertainty_improvement_ratio: f64,
+    /// Largest accepted soft-iron deviation `‖E‖_F` (a larger one is not a magnetometer's
+    /// soft iron but a bad fit). Default 0.5.
+    pub max_soft_iron_deviation: f64,
+}
+
+impl Default for AidedMagCalibrationParams {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            window_s: 20.0,
+            min_window_readings: 100,
+            memory_s: 600.0,
+            max_window_residual_fraction: 0.04,
+            max_uncertainty_rad: 0.02,
+            uncertainty_improvement_ratio: 0.5,
+            max_soft_iron_deviation: 0.5,
+        }
+    }
+}
+
+impl AidedMagCalibrationParams {
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), Error> {
+        require_positive("aided_mag_calibration.window_s", self.window_s)?;
+        require_positive("aided_mag_calibration.memory_s", self.memory_s)?;
+        require_positive("aided_mag_calibration.max_window_residual_fraction", self.max_window_residual_fraction)?;
+        require_positive("aided_mag_calibration.max_uncertainty_rad", self.max_uncertainty_rad)?;
+        require_positive("aided_mag_calibration.max_soft_iron_deviation", self.max_soft_iron_deviation)?;
+        if self.min_window_readings < 20 {
+            return Err(Error::InvalidParameter {
+                field: "aided_mag_calibration.min_window_readings",
+                reason: "must be at least 20",
+            });
+        }
+        if !(self.uncertainty_improvement_ratio > 0.0 && self.uncertainty_improvement_ratio <= 1.0) {
+            return Err(Error::InvalidParameter {
+                field: "aided_mag_calibration.uncertainty_improvement_ratio",
+                reason: "must be in (0, 1]",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// What the first kept window leaves for recomputing its field under a later fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FirstWindow {
+    h_ff_inverse: SMatrix<f64, FIELD, FIELD>,
+    h_cf: SMatrix<f64, CALIBRATION, FIELD>,
+    g_f: SVector<f64, FIELD>,
+    /// The yaw applied to the estimate at the window's start, rad.
+    yaw_applied_rad: f64,
+}
+
+/// A published orientation-aided fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AidedFit {
+    /// The calibration (`det S = 1`).
+    pub calibration: MagCalibration,
+    /// Field strength `F` under it, µT.
+    pub field_strength_ut: f64,
+    /// Heading uncertainty `u`, rad.
+    pub uncertainty_rad: f64,
+    /// RMS residual per component, µT.
+    pub rms_residual_ut: f64,
+    /// The corrected world field at the start of the first kept window, in the tracker's
+    /// frame of that moment (its yaw corrections included), µT: a heading reference that
+    /// is older than the fit, so it carries less gyro drift.
+    pub first_field_world_ut: Vector3<f64>,
+    /// The corrected world field of the last kept window, µT (same frame convention).
+    pub last_field_world_ut: Vector3<f64>,
+}
+
+/// The orientation-aided calibrator: one open window and the information of closed ones.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AidedMagCalibrator {
+    params: AidedMagCalibrationParams,
+    window_h: WindowMatrix,
+    window_g: WindowVector,
+    window_s: f64,
+    window_n: u32,
+    window_start_s: Option<f64>,
+    window_yaw_applied_rad: f64,
+    first: Option<FirstWindow>,
+    last_window: Option<FirstWindow>,
+    information: CalibrationMatrix,
+    information_g: CalibrationVector,
+    information_s: f64,
+    information_n: f64,
+    /// Σ n_w |B_w| over kept windows (decayed like the information), for `F`.
+    field_sum: f64,
+    published: Option<AidedFit>,
+    last: Option<AidedFit>,
+    windows_kept: u64,
+    windows_dropped: u64,
+}
+
+impl AidedMagCalibrator {
+    /// A calibrator with no information.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] from [`AidedMagCalibrationParams::validate`].
+    pub fn new(params: AidedMagCalibrationParams) -> Result<Self, Error> {
+        params.validate()?;
+        Ok(Self::fresh(params))
+    }
+
+    fn fresh(params: AidedMagCalibrationParams) -> Self {
+        Self {
+            params,
+            window_h: WindowMatrix::zeros(),
+            window_g: WindowVector::zeros(),
+            window_s: 0.0,
+            window_n: 0,
+            window_start_s: None,
+            window_yaw_applied_rad: 0.0,
+            first: None,
+            last_window: None,
+            information: CalibrationMatrix::zeros(),
+            information_g: CalibrationVector::zeros(),
+            information_s: 0.0,
+            information_n: 0.0,
+            field_sum: 0.0,
+            published: None,
+            last: None,
+            windows_kept: 0,
+            windows_dropped: 0,
+        }
+    }
+
+    /// Forgets everything.
+    pub fn reset(&mut self) {
+        *self = Self::fresh(self.params);
+    }
+
+    /// Drops the open window (the orientation it was taken with is no longer continuous).
+    pub fn drop_window(&mut self) {
+        self.window_start_s = None;
+    }
+
+    /// The published fit, if any.
+    pub fn published(&self) -> Option<&AidedFit> {
+        self.published.as_ref()
+    }
+
+    /// The most recent fit, published or not (for diagnostics).
+    pub fn last_fit(&self) -> Option<&AidedFit> {
+        self.last.as_ref()
+    }
+
+    /// Windows kept and dropped so far.
+    pub fn window_counts(&self) -> (u64, u64) {
+        (self.windows_kept, self.windows_dropped)
+    }
+
+    /// Takes one raw reading (finite, µT) with the tracker's estimate `world_from_sensor`
+    /// and the rotation about up its yaw corrections applied in total, `yaw_applied_rad`
+    /// (the calibrator fits against `rotation_about_up(−yaw_applied_rad) ⊗ world_from_sensor`,
+    /// the gyro and tilt correction alone), at time `t_s`. Returns `Some` exactly when a new
+    /// calibration is published. Never allocates; a window's fit costs a few 16×16
+    /// operations once per `window_s`.
+    pub fn observe(
+        &mut self,
+        raw: &Vector3<f64>,
+        world_from_sensor: &UnitQuaternion<f64>,
+        yaw_applied_rad: f64,
+        t_s: f64,
+    ) -> Option<AidedFit> {
+        let gyro_and_tilt = rotation_about_up(-yaw_applied_rad) * world_from_sensor;
+        let start = match self.window_start_s {
+            Some(start) if t_s - start < self.params.window_s && t_s >= start => start,
+            Some(start) => {
+                let published = if t_s >= start { self.close_window() } else { None };
+                self.open_window(t_s, yaw_applied_rad);
+                self.add(raw, &gyro_and_tilt, 0.0);
+                return published;
+            }
+            None => {
+                self.open_window(t_s, yaw_applied_rad);
+                t_s
+            }
+        };
+        self.add(raw, &gyro_and_tilt, t_s - start);
+        None
+    }
+
+    fn open_window(&mut self, t_s: f64, yaw_applied_rad: f64) {
+        self.window_start_s = Some(t_s);
+        self.window_yaw_applied_rad = yaw_applied_rad;
+        self.window_h = WindowMatrix::zeros();
+        self.window_g = WindowVector::zeros();
+        self.window_s = 0.0;
+        self.window_n = 0;
+    }
+
+    /// Adds one reading's equations `bₖ + Jₖ y` (see the module documentation).
+    fn add(&mut self, raw: &Vector3<f64>, world_from_sensor: &UnitQuaternion<f64>, since_start_s: f64) {
+        let r = world_from_sensor.to_rotation_matrix().into_inner();
+        let b = r * raw;
+        let mut jacobian = SMatrix::<f64, 3, UNKNOWNS>::zeros();
+        for i in 0..3 {
+            for j in 0..3 {
+                let column = 3 * i + j;
+                if column < 8 {
+                    // ∂(R E m̃)/∂E_ij = R[:, i] m̃_j; E₃₃ = −E₁₁ − E₂₂.
+                    let mut derivative = r.column(i) * raw[j];
+                    if column == 0 || column == 4 {
+                        derivative -= r.column(2) * raw[2];
+                    }
+                    jacobian.fixed_view_mut::<3, 1>(0, column).copy_from(&derivative);
+                }
+            }
+        }
+        jacobian.fixed_view_mut::<3, 3>(0, 8).copy_from(&(-r));
+        jacobian.fixed_view_mut::<3, 3>(0, 11).copy_from(&(-Matrix3::identity()));
+        jacobian[(0, 14)] = -since_start_s;
+        jacobian[(1, 15)] = -since_start_s;
+        self.window_h += jacobian.transpose() * jacobian;
+        self.window_g += jacobian.transpose() * b;
+        self.window_s += b.norm_squared();
+        self.window_n += 1;
+    }
+
+    /// Closes the open window: checks it, folds it into the information, and fits.
+    fn close_window(&mut self) -> Option<AidedFit> {
+        if self.window_n < self.params.min_window_readings {
+            return None;
+        }
+        let n = f64::from(self.window_n);
+        let h_cc = self.window_h.fixed_view::<CALIBRATION, CALIBRATION>(0, 0).into_owned();
+        let h_cf = self.window_h.fixed_view::<CALIBRATION, FIELD>(0, CALIBRATION).into_owned();
+        let h_ff = self.window_h.fixed_view::<FIELD, FIELD>(CALIBRATION, CALIBRATION).into_owned();
+        let g_c = self.window_g.fixed_view::<CALIBRATION, 1>(0, 0).into_owned();
+        let g_f = self.window_g.fixed_view::<FIELD, 1>(CALIBRATION, 0).into_owned();
+        let Some(h_ff_inverse) = h_ff.cholesky().map(|c| c.inverse()) else { return None };
+        let gain = h_cf * h_ff_inverse;
+        let marginal = h_cc - gain * h_cf.transpose();
+        let marginal_g = g_c - gain * g_f;
+        let marginal_s = self.window_s - (g_f.transpose() * h_ff_inverse * g_f)[0];
+
+        // The window's own best fit (with a small ridge for what it alone cannot see).
+        let ridge = 1e-6 * marginal.trace() / CALIBRATION as f64 + 1e-12;
+        let regularised = marginal + CalibrationMatrix::identity() * ridge;
+        let Some(own) = regularised.cholesky().map(|c| c.solve(&(-marginal_g))) else { return None };
+        let own_residual = (marginal_s + 2.0 * marginal_g.dot(&own) + (own.transpose() * marginal * own)[0]).max(0.0);
+        let own_rms = math::sqrt(own_residual / (3.0 * n));
+        let field = -(h_ff_inverse * (g_f + h_cf.transpose() * own));
+        let field_ut = field.fixed_view::<3, 1>(0, 0).norm();
+        if !(own_rms.is_finite() && own_rms <= self.params.max_window_residual_fraction * field_ut) {
+            self.windows_dropped += 1;
+            return None;
+        }
+        self.windows_kept += 1;
+        let window = FirstWindow { h_ff_inverse, h_cf, g_f, yaw_applied_rad: self.window_yaw_applied_rad };
+        self.first.get_or_insert(window);
+        self.last_window = Some(window);
+        let decay = math::exp(-self.params.window_s / self.params.memory_s);
+        self.information = self.information * decay + marginal;
+        self.information_g = self.information_g * decay + marginal_g;
+        self.information_s = self.information_s * decay + marginal_s;
+        self.information_n = self.information_n * decay + n;
+        self.field_sum = self.field_sum * decay + n * field_ut;
+        self.fit()
+    }
+
+    /// Solves the accumulated information; publishes by the rules of the module docs.
+    fn fit(&mut self) -> Option<AidedFit> {
+        let ridge = 1e-9 * self.information.trace() / CALIBRATION as f64 + 1e-12;
+        let cholesky = (self.information + CalibrationMatrix::identity() * ridge).cholesky()?;
+        let y = cholesky.solve(&(-self.information_g));
+        let residual = (self.information_s + 2.0 * self.information_g.dot(&y) + (y.transpose() * self.information * y)[0]).max(0.0);
+        let equations = 3.0 * self.information_n - CALIBRATION as f64;
+        if equations <= 0.0 {
+            return None;
+        }
+        let variance = residual / equations;
+        let field_ut = self.field_sum / self.information_n;
+        let covariance = cholesky.inverse() * variance;
+        let trace_e: f64 = (0..8).map(|i| covariance[(i, i)]).sum();
+        let trace_d: f64 = (8..11).map(|i| covariance[(i, i)]).sum();
+        let uncertainty = math::sqrt(trace_e + trace_d / (field_ut * field_ut));
+        let e = Matrix3::new(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], -y[0] - y[4]);
+        let c = Matrix3::identity() + e;
+        let d = Vector3::new(y[8], y[9], y[10]);
+        let determinant = c.determinant();
+        let inverse = c.try_inverse()?;
+        if !(determinant > 0.0 && e.norm() <= self.params.max_soft_iron_deviation && uncertainty.is_finite()) {
+            return None;
+        }
+        let scale = math::cbrt(determinant);
+        let field_of = |window: &FirstWindow| {
+            let field = -(window.h_ff_inverse * (window.g_f + window.h_cf.transpose() * y));
+            rotation_about_up(window.yaw_applied_rad) * field.fixed_view::<3, 1>(0, 0).into_owned() / scale
+        };
+        let fit = AidedFit {
+            first_field_world_ut: self.first.as_ref().map(field_of)?,
+            last_field_world_ut: self.last_window.as_ref().map(field_of)?,
+            calibration: MagCalibration { offset: inverse * d, soft_iron: c / scale },
+            field_strength_ut: field_ut / scale,
+            uncertainty_rad: uncertainty,
+            rms_residual_ut: math::sqrt(variance),
+        };
+        self.last = Some(fit);
+        if !fit.calibration.is_valid() || uncertainty > self.params.max_uncertainty_rad {
+            return None;
+        }
+        let better = self
+            .published
+            .is_none_or(|published| uncertainty < self.params.uncertainty_improvement_ratio * published.uncertainty_rad);
+        if !better {
+            return None;
+        }
+        self.published = Some(fit);
+        Some(fit)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FIELD: Vector3<f64> = Vector3::new(0.0, 22.0, -42.0); // µT, dip 62°
+    const READING_INTERVAL_S: f64 = 0.05;
+    /// The fitted soft iron and hard iron must match the truth this closely (noise-free).
+    const SOFT_IRON_TOLERANCE: f64 = 2e-3;
+    const HARD_IRON_TOLERANCE_UT: f64 = 0.1;
+
+    /// A seated head: yaw ±90°, pitch ±35°, small roll; the estimate drifts `drift_rad_s`
+    /// about up.
+    fn head(t: f64) -> UnitQuaternion<f64> {
+        let yaw = 1.5 * (0.21 * t).sin() + 0.1 * (1.3 * t).sin();
+        let pitch = 0.6 * (0.13 * t + 0.4).sin();
+        let roll = 0.1 * (0.31 * t).sin();
+        UnitQuaternion::from_euler_angles(roll, pitch, yaw)
+    }
+
+    #[test]
+    fn seated_motion_determines_soft_and_hard_iron() {
+        let soft = Matrix3::new(1.04, 0.02, -0.015, 0.02, 0.97, 0.01, -0.015, 0.01, 1.0);
+        let hard = Vector3::new(25.0, -12.0, 18.0);
+        let drift_rad_s = 0.0005;
+        let mut calibrator = AidedMagCalibrator::new(AidedMagCalibrationParams::default()).unwrap();
+        let mut published = None;
+        for k in 0..(240.0 / READING_INTERVAL_S) as usize {
+            let t = k as f64 * READING_INTERVAL_S;
+            let truth = head(t);
+            let raw = soft * (truth.inverse() * FIELD) + hard;
+            let estimate = crate::frames::rotation_about_up(drift_rad_s * t) * truth;
+            if let Some(fit) = calibrator.observe(&raw, &estimate, 0.0, t) {
+                published = Some(fit);
+            }
+        }
+        let fit = published.expect("a fit is published");
+        let truth = MagCalibration { offset: hard, soft_iron: soft.try_inverse().unwrap() };
+        let scale = math::cbrt(truth.soft_iron.determinant());
+        assert!((fit.calibration.offset - hard).norm() < HARD_IRON_TOLERANCE_UT, "{:?}", fit.calibration.offset);
+        assert!((fit.calibration.soft_iron - truth.soft_iron / scale).norm() < SOFT_IRON_TOLERANCE, "{}", fit.calibration.soft_iron);
+    }
+
+    #[test]
+    fn a_field_changing_within_a_window_drops_it() {
+        let mut calibrator = AidedMagCalibrator::new(AidedMagCalibrationParams::default()).unwrap();
+        for k in 0..(90.0 / READING_INTERVAL_S) as usize {
+            let t = k as f64 * READING_INTERVAL_S;
+            let truth = head(t);
+            // A magnet passing by: the world field swings by 20 µT every few seconds.
+            let field = FIELD + Vector3::new(20.0 * (1.7 * t).sin(), 0.0, 0.0);
+            assert!(calibrator.observe(&(truth.inverse() * field), &truth, 0.0, t).is_none());
+        }
+        assert_eq!(calibrator.window_counts().0, 0);
+        assert!(calibrator.window_counts().1 >= 3);
+    }
+
+    #[test]
+    fn invalid_parameters_name_the_field() {
+        let params = AidedMagCalibrationParams { window_s: 0.0, ..Default::default() };
+        assert!(matches!(params.validate(), Err(Error::InvalidParameter { field: "aided_mag_calibration.window_s", .. })));
+    }
+}
