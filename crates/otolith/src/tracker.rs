@@ -34,7 +34,7 @@ use crate::mag_calibration::{AidedMagCalibrationParams, AidedMagCalibrator, Auto
 use crate::prediction::{Prediction, PredictionMethod, PredictionParams, Predictor};
 use crate::sample::{is_finite3, Sample};
 use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
-use crate::mag_plausibility::{self, MagPlausibility, MagPlausibilityParams};
+use crate::mag_plausibility::{MagPlausibility, MagPlausibilityParams};
 use crate::yaw::{self, YawParams, YawState, YawVerdict};
 use crate::{math, Error};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
@@ -270,9 +270,6 @@ pub struct State {
     pub heading_aligned: bool,
     /// Whether the magnetometer calibration in use is plausible for heading.
     pub mag_plausibility: MagPlausibility,
-    /// Whether the calibration in use is known good: given, accepted, or the raw readings
-    /// shown consistent over the calibrator's kept orientations.
-    pub mag_verified: bool,
     /// Tilt correction's state.
     pub tilt: TiltState,
     /// Yaw correction's state (the reference field).
@@ -335,7 +332,6 @@ impl Tracker {
             elapsed_s: 0.0,
             heading_aligned: false,
             mag_plausibility: MagPlausibility::default(),
-            mag_verified: false,
             tilt: TiltState::default(),
             yaw: YawState::default(),
             gyro_calibration,
@@ -670,19 +666,14 @@ impl Tracker {
                 }
             }
         }
-        // Recent readings must agree, and the calibration must be known: given, accepted, or
-        // the raw readings shown consistent over the calibrator's kept orientations. Until
-        // then only the start alignment uses the magnetometer (a raw magnetometer can look
-        // consistent over a small range of orientations and still be tens of degrees off
-        // elsewhere: correcting with it would make heading worse than the gyro's).
-        if !state.mag_verified {
-            let spread = mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points());
-            state.mag_verified = state.mag_calibrated
-                || (state.mag_calibrator.point_count() >= 2 * mag_plausibility::MIN_POINTS
-                    && spread.is_some_and(|spread| spread <= params.mag_plausibility.max_spread_fraction));
-        }
+        // Recent readings must agree, and the calibration must be known: given or accepted.
+        // Until then only the start alignment uses the magnetometer: a raw magnetometer can
+        // look consistent over the orientations of the first seconds (its magnitudes agree
+        // within a few percent) and still be tens of degrees off elsewhere, which would make
+        // heading worse than the gyro's. (A magnetometer that needs no calibration is shown
+        // so by the orientation-aided fit, which then publishes one close to the identity.)
         let plausible =
-            state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw) && state.mag_verified;
+            state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw) && state.mag_calibrated;
         let Some(q) = state.world_from_sensor else { return false };
         let mag = state.mag_calibration.correct(&raw);
         if !is_finite3(&mag) {
