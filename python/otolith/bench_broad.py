@@ -11,12 +11,14 @@ Result layout (``json``-ready; missing values are ``None``)::
 
     {
       "trials": {trial: {filter: {"total_deg", "heading_deg", "inclination_deg",
-                                  "score_deg", "ratio_to_vqf", "us_per_sample",
-                                  "n_samples_scored", "n_estimate_nan"}}},
+                                  "score_deg", "ratio_to_vqf", "heading_wander_deg",
+                                  "us_per_sample", "n_samples_scored", "n_estimate_nan"}}},
       "filters": {filter: {"mean_score_deg", "mean_reference_deg", "geomean_ratio_to_vqf",
                            "worst_ratio_to_vqf", "worst_trial", "n_trials"}},
       "groups": {group: {filter: {"total_deg", "heading_deg", "inclination_deg",
                                   "score_deg", "n_trials"}}},
+      "heading_drift": {"trials": {trial: {"otolith_9d", "otolith_6d", "ratio_9d_to_6d"}},
+                        "n_trials", "n_trials_9d_worse", "trials_9d_worse": [trial, ...]},
       "speed_us_per_sample": {filter: float},
       "missing_trials": [trial, ...],          # listed in trials.json, no data file
       "peers_not_installed": [filter, ...],    # requested, package not importable
@@ -35,6 +37,13 @@ trial (``vqf_9d`` for 9D filters, ``vqf_6d`` for 6D; ``None`` when VQF was not r
 per filter, ``geomean_ratio_to_vqf`` and ``worst_ratio_to_vqf`` summarise it over the
 trials. Scores with default parameters are in-sample: the defaults were chosen on these
 trials. :mod:`otolith.broad_cv` adds the cross-validated figures (``--cv``).
+
+``heading_wander_deg`` is the heading drift of :mod:`otolith.heading_drift` (the heading
+error minus its median over 5–15 s, RMS over the movement samples after 5 s), which removes
+any constant heading offset, so a 6D filter has one too; ``heading_drift`` compares
+otolith's 9D and 6D on it per trial: the magnetometer must never make heading drift worse
+than the gyro alone over the same session (issue 8). A trial counts as worse when its 9D
+wander exceeds its 6D wander.
 """
 
 from __future__ import annotations
@@ -51,6 +60,7 @@ import numpy as np
 
 from . import broad, peers
 from .broad_cv import summarise_ratios
+from .heading_drift import heading_wander_deg
 from .metrics import broad_errors
 from .recording import atomic_write
 
@@ -66,6 +76,7 @@ __all__ = [
     "is_9d",
     "reference_filter",
     "add_cross_validation",
+    "heading_drift_summary",
 ]
 
 OTOLITH_FILTERS = ("otolith_9d", "otolith_6d")
@@ -290,6 +301,7 @@ def run_broad_bench(
             samples[f] += trial.n_samples
             values = {k: _finite_or_none(v) for k, v in errors.as_dict().items()}
             values["score_deg"] = _score(f, values)
+            values["heading_wander_deg"] = heading_wander_deg(quat, trial.quat_ref, trial.rate_hz, trial.movement)
             values["us_per_sample"] = 1e6 * elapsed / trial.n_samples
             values["n_samples_scored"] = errors.n_used
             values["n_estimate_nan"] = errors.n_est_nan
@@ -324,6 +336,7 @@ def run_broad_bench(
         "trials": trial_results,
         "filters": _add_ratios(trial_results, runners),
         "groups": groups,
+        "heading_drift": heading_drift_summary(trial_results),
         "speed_us_per_sample": speed,
         "missing_trials": list(missing),
         "peers_not_installed": not_installed,
@@ -339,6 +352,20 @@ def run_broad_bench(
             "platform": platform.platform(),
         },
     }
+
+
+def heading_drift_summary(trial_results: dict, nine: str = "otolith_9d", six: str = "otolith_6d") -> dict:
+    """Per trial, the heading wander of ``nine`` and ``six`` and their ratio; the trials where
+    the 9D filter drifts more (see the module docstring)."""
+    rows = {}
+    for t, entry in trial_results.items():
+        w9 = entry.get(nine, {}).get("heading_wander_deg")
+        w6 = entry.get(six, {}).get("heading_wander_deg")
+        if w9 is None or w6 is None:
+            continue
+        rows[t] = {nine: w9, six: w6, "ratio_9d_to_6d": w9 / w6 if w6 > 0 else None}
+    worse = [t for t, row in rows.items() if row[nine] > row[six]]
+    return {"trials": rows, "n_trials": len(rows), "n_trials_9d_worse": len(worse), "trials_9d_worse": worse}
 
 
 def reference_filter(key: str) -> str:
@@ -398,6 +425,16 @@ def format_tables(result: dict) -> str:
             lines.append(f"{f:<{width}}  {_fmt(s['mean_score_deg']):>7}  {_fmt(s['mean_reference_deg']):>6}  "
                          f"{_fmt(s['geomean_ratio_to_vqf'], 3):>13}  {_fmt(s['worst_ratio_to_vqf'], 3):>11}  "
                          f"{s['worst_trial'] or '-'}")
+        lines.append("")
+    drift = result.get("heading_drift", {})
+    if drift.get("n_trials"):
+        lines.append("heading drift (wander: heading error minus its 5–15 s median, RMS °), otolith 9D vs 6D")
+        lines.append(f"{'trial':<48}  {'9D°':>6}  {'6D°':>6}  {'9D/6D':>6}")
+        for t, row in drift["trials"].items():
+            lines.append(f"{t:<48}  {_fmt(row['otolith_9d']):>6}  {_fmt(row['otolith_6d']):>6}  "
+                         f"{_fmt(row['ratio_9d_to_6d'], 3):>6}")
+        lines.append(f"9D drifts more than 6D on {drift['n_trials_9d_worse']} of {drift['n_trials']} trials"
+                     + (": " + ", ".join(drift["trials_9d_worse"]) if drift["trials_9d_worse"] else ""))
         lines.append("")
     if result.get("cv"):
         from .broad_cv import format_cv_table

@@ -51,6 +51,7 @@ pub mod config;
 pub mod digitise;
 pub mod gyro_model;
 pub mod head_moves;
+pub mod heading_wander;
 pub mod kinematics;
 pub mod mag_model;
 pub mod magnetic_field;
@@ -67,6 +68,7 @@ pub mod trajectory;
 
 pub use config::{MagDisturbance, SimConfig, PRESET_NAMES};
 pub use head_moves::HeadMove;
+pub use heading_wander::{HeadingWander, WANDER_WINDOW_S};
 pub use motion_config::MotionConfig;
 pub use neck_angles::NeckAngles;
 pub use recording::{Recording, Truth};

@@ -14,17 +14,22 @@
 //! its median over 5–15 s, RMSE over t ≥ 5 s — for 9D and 6D; the absolute heading error
 //! (RMSE over t ≥ 5 s, and at the end); the largest heading step between two samples beyond
 //! the gyro's own motion (a calibration snap shows here); and the magnetometer calibrations
-//! accepted.
+//! accepted; the 9D/6D ratio of the wander, and a PASS/FAIL line against issue 8's target
+//! (every seed's 9D wander ≤ 1.5° and ≤ its 6D wander). `--verbose` adds, per seed, the
+//! wander over time and each calibration accepted, how far from the simulator's truth.
 
 #[path = "support/set_param.rs"]
 mod set_param;
 
-use otolith::{Params, Sample, Tracker, UnitQuaternion};
+use otolith::mag_calibration::MagCalibration;
+use otolith::{Params, Sample, Tracker};
 use set_param::set_param;
-use otolith_sim::{simulate, SimConfig};
+use otolith_sim::heading_wander::{signed_heading_error, wrap};
+use otolith_sim::{simulate, HeadingWander, SimConfig, WANDER_WINDOW_S};
 use std::process::ExitCode;
 
-const WANDER_WINDOW_S: (f64, f64) = (5.0, 15.0);
+/// Issue 8's target: heading wander RMSE per seed, degrees.
+const WANDER_TARGET_DEG: f64 = 1.5;
 
 struct Session {
     wander_rmse_deg: f64,
@@ -32,39 +37,15 @@ struct Session {
     final_heading_deg: f64,
     max_step_deg: f64,
     calibrations: u64,
-    calibrator: String,
+    detail: String,
 }
 
-/// Signed heading error of `estimate` against `truth`, rad in (−π, π]: the rotation about
-/// world up of `estimate ⊗ truth*`.
-fn signed_heading_error(estimate: &UnitQuaternion<f64>, truth: &UnitQuaternion<f64>) -> f64 {
-    let e = estimate * truth.inverse();
-    let (w, z) = if e.w < 0.0 { (-e.w, -e.k) } else { (e.w, e.k) };
-    2.0 * z.atan2(w)
-}
-
-fn wrap(angle: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    angle - two_pi * ((angle + std::f64::consts::PI) / two_pi).floor()
-}
-
-fn median(values: &mut [f64]) -> f64 {
-    values.sort_by(f64::total_cmp);
-    if values.is_empty() {
-        0.0
-    } else {
-        values[values.len() / 2]
-    }
-}
-
-fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth], true_calibration: &otolith::mag_calibration::MagCalibration) -> Session {
-    let mut publications = String::new();
+fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth], true_calibration: &MagCalibration) -> Session {
     let mut tracker = Tracker::new(params.clone()).expect("valid parameters");
-    let mut errors = Vec::with_capacity(samples.len());
-    let mut max_step: f64 = 0.0;
-    let mut previous: Option<f64> = None;
-    let mut calibrations = 0;
-    let (mut used, mut first_used) = (0usize, None::<f64>);
+    let mut wander = HeadingWander::new(WANDER_WINDOW_S);
+    let (mut max_step, mut previous, mut absolute, mut n, mut last_error) = (0.0f64, None::<f64>, 0.0, 0usize, 0.0);
+    let (mut calibrations, mut publications, mut trace) = (0, String::new(), String::new());
+    let mut marks = [3.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 45.0, 60.0, 120.0, 200.0, 299.0].into_iter().peekable();
     for (sample, truth) in samples.iter().zip(truth) {
         let output = tracker.update(sample);
         let error = signed_heading_error(&output.world_from_sensor, &truth.world_from_sensor);
@@ -72,78 +53,47 @@ fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth], true_c
             max_step = max_step.max(wrap(error - previous).abs());
         }
         previous = Some(error);
-        errors.push(error);
+        last_error = error;
+        wander.add(truth.t_s, &output.world_from_sensor, &truth.world_from_sensor);
+        if truth.t_s >= WANDER_WINDOW_S.0 {
+            absolute += error * error;
+            n += 1;
+        }
+        if marks.peek().is_some_and(|mark| truth.t_s >= *mark) {
+            trace += &format!(" {:.0}s:{:.2}", marks.next().unwrap_or_default(), wander.last_rad().to_degrees());
+        }
         if output.diagnostics.counts.mag_calibrations != calibrations {
-            let c = tracker.state().mag_calibration;
-            let offset_error = (c.offset - true_calibration.offset).norm();
+            // How far the calibration now in use is from the simulator's truth.
+            let state = tracker.state();
+            let c = state.mag_calibration;
             let ratio = c.soft_iron * true_calibration.soft_iron.try_inverse().unwrap_or_default();
-            let scale = ratio.determinant().cbrt();
-            let soft_error = (ratio / scale - otolith::Matrix3::identity()).norm();
-            let aided = tracker.state().aided_mag_in_use;
+            let soft_error = (ratio / ratio.determinant().cbrt() - otolith::Matrix3::identity()).norm();
             publications += &format!(
-                " [{:.0} s {} offset err {:.2} µT soft err {:.3} u {:?}]",
+                " [{:.0} s {}: hard iron off {:.2} µT, soft iron off {:.3}, u {:?}]",
                 truth.t_s,
-                if aided { "aided" } else { "fit" },
-                offset_error,
+                if state.aided_mag_in_use { "aided" } else { "magnitude fit" },
+                (c.offset - true_calibration.offset).norm(),
                 soft_error,
-                tracker.state().aided_mag_calibrator.published().map(|f| f.uncertainty_rad)
+                state.aided_mag_calibrator.published().map(|f| f.uncertainty_rad)
             );
         }
         calibrations = output.diagnostics.counts.mag_calibrations;
-        if sample.mag.is_some() && !output.diagnostics.mag_rejected && truth.t_s > 2.0 {
-            used += 1;
-            first_used.get_or_insert(truth.t_s);
-        }
     }
-    // Unwrap so that the wander is continuous through ±180°.
-    let mut unwrapped = Vec::with_capacity(errors.len());
-    let mut last = 0.0;
-    for (i, e) in errors.iter().enumerate() {
-        let value = if i == 0 { *e } else { last + wrap(e - last) };
-        unwrapped.push(value);
-        last = value;
-    }
-    let mut window: Vec<f64> = truth
-        .iter()
-        .zip(&unwrapped)
-        .filter(|(t, _)| t.t_s >= WANDER_WINDOW_S.0 && t.t_s <= WANDER_WINDOW_S.1)
-        .map(|(_, e)| *e)
-        .collect();
-    let offset = median(&mut window);
-    let (mut wander, mut absolute, mut n) = (0.0, 0.0, 0usize);
-    for (t, (e, raw)) in truth.iter().zip(unwrapped.iter().zip(&errors)) {
-        if t.t_s >= WANDER_WINDOW_S.0 {
-            wander += (e - offset).powi(2);
-            absolute += raw.powi(2);
-            n += 1;
-        }
-    }
-    let n = n.max(1) as f64;
-    let mut trace = String::new();
-    for mark in [1.0, 3.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 45.0, 60.0, 120.0, 200.0, 299.0] {
-        if let Some(i) = truth.iter().position(|t| t.t_s >= mark) {
-            trace += &format!(" {mark:.0}s:{:.2}", (unwrapped[i] - offset).to_degrees());
-        }
-    }
-    let c = &tracker.state().mag_calibrator;
-    let last = tracker.state().aided_mag_calibrator.last_fit();
-    let calibrator = format!(
-        "wander at{trace}\n      aided windows {:?} last u {:?} rms {:?}; publications{publications}\n      mag used after 2 s: {used} from {first_used:?} s; points {} fits {} rejected {} last: {}",
-        tracker.state().aided_mag_calibrator.window_counts(),
+    let state = tracker.state();
+    let last = state.aided_mag_calibrator.last_fit();
+    let detail = format!(
+        "wander (° after the 5–15 s median) at{trace}\n      aided windows kept/dropped {:?}, last fit u {:?} rad, residual {:?} µT; calibrations{publications}",
+        state.aided_mag_calibrator.window_counts(),
         last.map(|f| f.uncertainty_rad),
         last.map(|f| f.rms_residual_ut),
-        c.point_count(),
-        c.fits_attempted(),
-        c.rejected_fits(),
-        c.last_rejection().map(|e| e.to_string()).unwrap_or_default()
     );
     Session {
-        wander_rmse_deg: (wander / n).sqrt().to_degrees(),
-        heading_rmse_deg: (absolute / n).sqrt().to_degrees(),
-        final_heading_deg: errors.last().copied().unwrap_or(0.0).to_degrees(),
+        wander_rmse_deg: wander.rms_rad().to_degrees(),
+        heading_rmse_deg: (absolute / n.max(1) as f64).sqrt().to_degrees(),
+        final_heading_deg: last_error.to_degrees(),
         max_step_deg: max_step.to_degrees(),
         calibrations,
-        calibrator,
+        detail,
     }
 }
 
@@ -207,38 +157,45 @@ fn main() -> ExitCode {
         "preset {preset}, {duration_s} s, factory gyro scale + accel offset, {}",
         if true_mag { "TRUE magnetometer calibration given" } else { "no magnetometer calibration" }
     );
-    println!("seed  wander9D  wander6D  heading9D  final9D  step9D  calibrations");
+    println!("seed  wander9D  wander6D  9D/6D  heading9D  final9D  step9D  calibrations");
     let (mut sum9, mut sum6, mut worst9, mut worst_ratio) = (0.0, 0.0, 0.0f64, 0.0f64);
+    let mut failing = Vec::new();
     for &seed in &seeds {
         let recording = simulate(&config.clone().reseeded(seed).with_duration_s(duration_s));
+        let true_calibration = MagCalibration {
+            offset: recording.mag_hard_iron,
+            soft_iron: recording.mag_soft_iron.try_inverse().expect("invertible soft iron"),
+        };
         let params = Params {
             gyro_scale: Some(recording.gyro_scale),
             accel_offset_mps2: recording.accel_offset,
-            initial_mag_calibration: true_mag.then(|| otolith::mag_calibration::MagCalibration {
-                offset: recording.mag_hard_iron,
-                soft_iron: recording.mag_soft_iron.try_inverse().expect("invertible soft iron"),
-            }),
+            initial_mag_calibration: true_mag.then_some(true_calibration),
             ..base.clone()
-        };
-        let true_calibration = otolith::mag_calibration::MagCalibration {
-            offset: recording.mag_hard_iron,
-            soft_iron: recording.mag_soft_iron.try_inverse().expect("invertible soft iron"),
         };
         let nine = run(&params, &recording.samples, &recording.truth, &true_calibration);
         let six_samples: Vec<Sample> = recording.samples.iter().map(|s| Sample { mag: None, ..*s }).collect();
         let six = run(&params, &six_samples, &recording.truth, &true_calibration);
+        let ratio = nine.wander_rmse_deg / six.wander_rmse_deg.max(1e-9);
         println!(
-            "{seed:>4}  {:>8.3}  {:>8.3}  {:>9.3}  {:>7.2}  {:>6.3}  {:>4}",
+            "{seed:>4}  {:>8.3}  {:>8.3}  {ratio:>5.2}  {:>9.3}  {:>7.2}  {:>6.3}  {:>4}",
             nine.wander_rmse_deg, six.wander_rmse_deg, nine.heading_rmse_deg, nine.final_heading_deg,
             nine.max_step_deg, nine.calibrations
         );
         if verbose {
-            println!("      {}; hard iron {:.1} µT, field {:.1} µT", nine.calibrator, recording.mag_hard_iron.norm(), recording.magnetic_field_world.norm());
+            println!(
+                "      {}\n      hard iron {:.1} µT, field {:.1} µT",
+                nine.detail,
+                recording.mag_hard_iron.norm(),
+                recording.magnetic_field_world.norm()
+            );
+        }
+        if nine.wander_rmse_deg > WANDER_TARGET_DEG || ratio > 1.0 {
+            failing.push(seed);
         }
         sum9 += nine.wander_rmse_deg;
         sum6 += six.wander_rmse_deg;
         worst9 = worst9.max(nine.wander_rmse_deg);
-        worst_ratio = worst_ratio.max(nine.wander_rmse_deg / six.wander_rmse_deg.max(1e-9));
+        worst_ratio = worst_ratio.max(ratio);
     }
     let n = seeds.len().max(1) as f64;
     println!(
@@ -248,5 +205,10 @@ fn main() -> ExitCode {
         worst9,
         worst_ratio
     );
+    if failing.is_empty() {
+        println!("PASS: every seed's 9D wander ≤ {WANDER_TARGET_DEG}° and ≤ its 6D wander");
+    } else {
+        println!("FAIL: 9D wander > {WANDER_TARGET_DEG}° or > 6D on seeds {failing:?}");
+    }
     ExitCode::SUCCESS
 }

@@ -1,0 +1,45 @@
+//! Issue 8's heading target on the simulator, as a user's device would see it: the seated
+//! `default` preset with the factory gyro scale and accelerometer offset given and **no
+//! magnetometer calibration** (hard iron 20–40 µT, soft iron up to 5 %). The magnetometer
+//! must hold the heading within the target and never make it wander more than the same
+//! session in 6D (the gyro alone).
+//!
+//! Measured (`cargo run --release -p otolith --example heading_eval -- --seeds=1-10
+//! --duration=300`, 2026-12-15): 9D wander 0.14–1.32°, 6D 1.79–13.7°; these 120 s sessions
+//! are a shorter version of the same check.
+
+use otolith::{Params, Sample, Tracker};
+use otolith_sim::{simulate, HeadingWander, SimConfig, WANDER_WINDOW_S};
+
+/// Issue 8: heading wander RMSE (heading error minus its 5–15 s median), degrees.
+const WANDER_TARGET_DEG: f64 = 1.5;
+const SESSION_S: f64 = 120.0;
+
+fn wander_deg(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth]) -> f64 {
+    let mut tracker = Tracker::new(params.clone()).unwrap();
+    let mut wander = HeadingWander::new(WANDER_WINDOW_S);
+    for (sample, truth) in samples.iter().zip(truth) {
+        let output = tracker.update(sample);
+        wander.add(truth.t_s, &output.world_from_sensor, &truth.world_from_sensor);
+    }
+    wander.rms_rad().to_degrees()
+}
+
+#[test]
+fn an_uncalibrated_magnetometer_holds_heading_better_than_the_gyro_alone() {
+    // Seed 1: before the orientation-aided calibration, 9D wandered 3.96° against 6D's 1.79°.
+    for seed in [1, 3] {
+        let recording = simulate(&SimConfig::default().reseeded(seed).with_duration_s(SESSION_S));
+        let params = Params {
+            gyro_scale: Some(recording.gyro_scale),
+            accel_offset_mps2: recording.accel_offset,
+            ..Params::default()
+        };
+        let nine = wander_deg(&params, &recording.samples, &recording.truth);
+        let six_samples: Vec<Sample> = recording.samples.iter().map(|s| Sample { mag: None, ..*s }).collect();
+        let six = wander_deg(&params, &six_samples, &recording.truth);
+        println!("seed {seed}: heading wander 9D {nine:.3}°, 6D {six:.3}°");
+        assert!(nine <= WANDER_TARGET_DEG, "seed {seed}: 9D wander {nine:.3}°");
+        assert!(nine <= six, "seed {seed}: 9D wander {nine:.3}° above 6D's {six:.3}°");
+    }
+}
