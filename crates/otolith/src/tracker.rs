@@ -270,6 +270,10 @@ pub struct State {
     pub heading_aligned: bool,
     /// Whether the magnetometer calibration in use is plausible for heading.
     pub mag_plausibility: MagPlausibility,
+    /// Whether the calibration in use is known good: given, accepted, or (the identity of
+    /// a magnetometer that needs none) shown consistent with the gyro's orientation by the
+    /// orientation-aided calibrator ([`AidedMagCalibrator::agrees_with`]).
+    pub mag_verified: bool,
     /// Tilt correction's state.
     pub tilt: TiltState,
     /// Yaw correction's state (the reference field).
@@ -332,6 +336,7 @@ impl Tracker {
             elapsed_s: 0.0,
             heading_aligned: false,
             mag_plausibility: MagPlausibility::default(),
+            mag_verified: params.initial_mag_calibration.is_some(),
             tilt: TiltState::default(),
             yaw: YawState::default(),
             gyro_calibration,
@@ -653,7 +658,11 @@ impl Tracker {
             }
             let settled = state.elapsed_s >= params.tilt.average_time_constant_s;
             if let (true, true, Some(q)) = (params.aided_mag_calibration.enabled, settled, state.world_from_sensor) {
-                if let Some(fit) = state.aided_mag_calibrator.observe(&raw, &q, state.yaw_applied_rad, state.elapsed_s) {
+                let published = state.aided_mag_calibrator.observe(&raw, &q, state.yaw_applied_rad, state.elapsed_s);
+                if !state.mag_verified && state.aided_mag_calibrator.agrees_with(&state.mag_calibration) == Some(true) {
+                    state.mag_verified = true;
+                }
+                if let Some(fit) = published {
                     let fresh_reference = !Self::adopt_mag_calibration(params, state, fit.calibration, true);
                     if fresh_reference {
                         // The heading of the first kept window's start: the gyro's drift
@@ -666,14 +675,13 @@ impl Tracker {
                 }
             }
         }
-        // Recent readings must agree, and the calibration must be known: given or accepted.
+        // Recent readings must agree, and the calibration must be known (`mag_verified`).
         // Until then only the start alignment uses the magnetometer: a raw magnetometer can
         // look consistent over the orientations of the first seconds (its magnitudes agree
         // within a few percent) and still be tens of degrees off elsewhere, which would make
-        // heading worse than the gyro's. (A magnetometer that needs no calibration is shown
-        // so by the orientation-aided fit, which then publishes one close to the identity.)
+        // heading worse than the gyro's.
         let plausible =
-            state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw) && state.mag_calibrated;
+            state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw) && state.mag_verified;
         let Some(q) = state.world_from_sensor else { return false };
         let mag = state.mag_calibration.correct(&raw);
         if !is_finite3(&mag) {
@@ -692,16 +700,21 @@ impl Tracker {
     }
 
     /// Puts a newly accepted calibration in use. Never a step: a reference heading made with
-    /// a calibration that was given or orientation-aided, and is still plausible, is kept
+    /// a calibration that was given, orientation-aided or shown consistent with the gyro's
+    /// orientation, and is still plausible, is kept
     /// (the heading moves to what the new calibration says at the rate bound); one made
     /// with a raw magnetometer or a magnitude-only fit is made anew from the estimate of the
     /// moment, so the heading the user has is held (moving it to the new calibration's north
     /// would turn the view by up to the raw magnetometer's tens of degrees).
     /// Returns whether the reference heading was kept.
     fn adopt_mag_calibration(params: &Params, state: &mut State, calibration: MagCalibration, aided: bool) -> bool {
-        let trusted = state.aided_mag_in_use || (state.mag_calibrated && params.initial_mag_calibration.is_some());
+        // Trusted: given, orientation-aided, or the identity shown consistent with the gyro.
+        let trusted = state.aided_mag_in_use
+            || params.initial_mag_calibration.is_some()
+            || (state.mag_verified && !state.mag_calibrated);
         state.mag_calibration = calibration;
         state.mag_calibrated = true;
+        state.mag_verified = true;
         state.aided_mag_in_use |= aided;
         state.counts.mag_calibrations += 1;
         let keep = state.mag_plausibility.plausible && trusted;

@@ -82,6 +82,9 @@ pub struct AidedMagCalibrationParams {
     /// A later fit is published when its uncertainty is below this ratio times that of the
     /// published one, in (0, 1]. Default 0.5.
     pub uncertainty_improvement_ratio: f64,
+    /// A window judges a calibration ([`AidedMagCalibrator::agrees_with`]) only when the
+    /// RMS spread of its orientations is at least this, rad. Default 0.2.
+    pub min_check_spread_rad: f64,
     /// Largest accepted soft-iron deviation `‖E‖_F` (a larger one is not a magnetometer's
     /// soft iron but a bad fit). Default 0.5.
     pub max_soft_iron_deviation: f64,
@@ -98,6 +101,7 @@ impl Default for AidedMagCalibrationParams {
             max_uncertainty_rad: 0.02,
             uncertainty_improvement_ratio: 0.5,
             max_soft_iron_deviation: 0.5,
+            min_check_spread_rad: 0.2,
         }
     }
 }
@@ -110,6 +114,7 @@ impl AidedMagCalibrationParams {
         require_positive("aided_mag_calibration.max_window_residual_fraction", self.max_window_residual_fraction)?;
         require_positive("aided_mag_calibration.max_uncertainty_rad", self.max_uncertainty_rad)?;
         require_positive("aided_mag_calibration.max_soft_iron_deviation", self.max_soft_iron_deviation)?;
+        require_positive("aided_mag_calibration.min_check_spread_rad", self.min_check_spread_rad)?;
         if self.min_window_readings < 20 {
             return Err(Error::InvalidParameter {
                 field: "aided_mag_calibration.min_window_readings",
@@ -134,6 +139,16 @@ struct FirstWindow {
     g_f: SVector<f64, FIELD>,
     /// The yaw applied to the estimate at the window's start, rad.
     yaw_applied_rad: f64,
+}
+
+/// The last closed window's information, to judge a given calibration against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct WindowCheck {
+    marginal: CalibrationMatrix,
+    marginal_g: CalibrationVector,
+    marginal_s: f64,
+    readings: f64,
+    field_ut: f64,
 }
 
 /// A published orientation-aided fit.
@@ -177,6 +192,7 @@ pub struct AidedMagCalibrator {
     last: Option<AidedFit>,
     windows_kept: u64,
     windows_dropped: u64,
+    check: Option<WindowCheck>,
 }
 
 impl AidedMagCalibrator {
@@ -209,6 +225,7 @@ impl AidedMagCalibrator {
             last: None,
             windows_kept: 0,
             windows_dropped: 0,
+            check: None,
         }
     }
 
@@ -230,6 +247,29 @@ impl AidedMagCalibrator {
     /// The most recent fit, published or not (for diagnostics).
     pub fn last_fit(&self) -> Option<&AidedFit> {
         self.last.as_ref()
+    }
+
+    /// Whether the last closed window, if it saw enough rotation (`min_check_spread_rad`),
+    /// agrees with `calibration`: its readings corrected by it, in the world frame of the
+    /// gyro's orientation, are one constant field (drifting with the gyro) within
+    /// `max_window_residual_fraction`. `None` without such a window. A raw magnetometer
+    /// with hard iron fails this as soon as the head turns (its world-frame field turns
+    /// with the head), a calibrated one passes.
+    pub fn agrees_with(&self, calibration: &MagCalibration) -> Option<bool> {
+        let check = self.check.as_ref()?;
+        let s = &calibration.soft_iron;
+        let trace = s.trace();
+        if !(trace > 0.0) {
+            return Some(false);
+        }
+        let c = s * (3.0 / trace);
+        let d = c * calibration.offset;
+        let y = CalibrationVector::from_column_slice(&[
+            c[(0, 0)] - 1.0, c[(0, 1)], c[(0, 2)], c[(1, 0)], c[(1, 1)] - 1.0, c[(1, 2)], c[(2, 0)], c[(2, 1)], d.x, d.y, d.z,
+        ]);
+        let residual = (check.marginal_s + 2.0 * check.marginal_g.dot(&y) + (y.transpose() * check.marginal * y)[0]).max(0.0);
+        let rms = math::sqrt(residual / (3.0 * check.readings));
+        Some(rms <= self.params.max_window_residual_fraction * check.field_ut)
     }
 
     /// Windows kept and dropped so far.
@@ -330,6 +370,12 @@ impl AidedMagCalibrator {
         let own_rms = math::sqrt(own_residual / (3.0 * n));
         let field = -(h_ff_inverse * (g_f + h_cf.transpose() * own));
         let field_ut = field.fixed_view::<3, 1>(0, 0).norm();
+        // Enough rotation that an uncorrected hard iron would show: the information on d
+        // per reading, (1/n) tr(M_dd), is the orientations' spread, rad².
+        let spread: f64 = (8..11).map(|i| marginal[(i, i)]).sum::<f64>() / n;
+        self.check = (spread >= self.params.min_check_spread_rad * self.params.min_check_spread_rad).then_some(
+            WindowCheck { marginal, marginal_g, marginal_s, readings: n, field_ut },
+        );
         if !(own_rms.is_finite() && own_rms <= self.params.max_window_residual_fraction * field_ut) {
             self.windows_dropped += 1;
             return None;
