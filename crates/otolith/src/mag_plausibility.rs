@@ -37,11 +37,13 @@ pub struct MagPlausibilityParams {
     /// A reading is kept when it is at least this far from the previous kept one, µT.
     /// Default 5.0.
     pub separation_ut: f64,
+    /// EXPERIMENT: kept-spread verification (0 = off). Default 0.2.
+    pub max_kept_spread_fraction: f64,
 }
 
 impl Default for MagPlausibilityParams {
     fn default() -> Self {
-        Self { max_spread_fraction: 0.06, separation_ut: 5.0 }
+        Self { max_spread_fraction: 0.06, separation_ut: 5.0, max_kept_spread_fraction: 0.2 }
     }
 }
 

@@ -34,7 +34,7 @@ use crate::mag_calibration::{AidedMagCalibrationParams, AidedMagCalibrator, Auto
 use crate::prediction::{Prediction, PredictionMethod, PredictionParams, Predictor};
 use crate::sample::{is_finite3, Sample};
 use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
-use crate::mag_plausibility::{MagPlausibility, MagPlausibilityParams};
+use crate::mag_plausibility::{self, MagPlausibility, MagPlausibilityParams};
 use crate::yaw::{self, YawParams, YawState, YawVerdict};
 use crate::{math, Error};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
@@ -274,6 +274,8 @@ pub struct State {
     /// a magnetometer that needs none) shown consistent with the gyro's orientation by the
     /// orientation-aided calibrator ([`AidedMagCalibrator::agrees_with`]).
     pub mag_verified: bool,
+    /// Whether a window of the orientation-aided calibrator confirmed the calibration in use.
+    pub mag_confirmed: bool,
     /// Tilt correction's state.
     pub tilt: TiltState,
     /// Yaw correction's state (the reference field).
@@ -337,6 +339,7 @@ impl Tracker {
             heading_aligned: false,
             mag_plausibility: MagPlausibility::default(),
             mag_verified: params.initial_mag_calibration.is_some(),
+            mag_confirmed: false,
             tilt: TiltState::default(),
             yaw: YawState::default(),
             gyro_calibration,
@@ -658,11 +661,25 @@ impl Tracker {
             }
             let settled = state.elapsed_s >= params.tilt.average_time_constant_s;
             if let (true, true, Some(q)) = (params.aided_mag_calibration.enabled, settled, state.world_from_sensor) {
+                let windows = state.aided_mag_calibrator.window_counts();
                 let published = state.aided_mag_calibrator.observe(&raw, &q, state.yaw_applied_rad, state.elapsed_s);
-                if !state.mag_verified && state.aided_mag_calibrator.agrees_with(&state.mag_calibration) == Some(true) {
+                // A window just closed: does the calibration in use agree with the gyro?
+                let agrees = (state.aided_mag_calibrator.window_counts() != windows)
+                    .then(|| state.aided_mag_calibrator.agrees_with(&state.mag_calibration))
+                    .flatten();
+                if agrees == Some(true) {
                     state.mag_verified = true;
+                    state.mag_confirmed = true;
+                } else if agrees == Some(false) && !state.mag_calibrated && !state.mag_confirmed {
+                    // The raw magnetometer looked consistent by its magnitudes only. (Once
+                    // confirmed, a later disagreement is a disturbance — a magnet attached
+                    // for a while — which the yaw correction's field test rejects.)
+                    state.mag_verified = false;
                 }
-                if let Some(fit) = published {
+                // The orientation-aided fit replaces a calibration in use that is not known
+                // good, and refines its own.
+                let replaces = !state.mag_verified || state.aided_mag_in_use;
+                if let Some(fit) = published.filter(|_| replaces) {
                     let fresh_reference = !Self::adopt_mag_calibration(params, state, fit.calibration, true);
                     if fresh_reference {
                         // The heading of the first kept window's start: the gyro's drift
@@ -680,8 +697,17 @@ impl Tracker {
         // look consistent over the orientations of the first seconds (its magnitudes agree
         // within a few percent) and still be tens of degrees off elsewhere, which would make
         // heading worse than the gyro's.
-        let plausible =
-            state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw) && state.mag_verified;
+        let spread_verification = params.mag_plausibility.max_kept_spread_fraction > 0.0;
+        if !state.mag_verified && spread_verification {
+            let spread = mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points());
+            state.mag_verified = state.mag_calibrator.point_count() >= 2 * mag_plausibility::MIN_POINTS
+                && spread.is_some_and(|spread| spread <= params.mag_plausibility.max_spread_fraction);
+        }
+        let plausible = state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw)
+            && (state.mag_verified
+                || (spread_verification
+                    && mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points())
+                        .is_none_or(|spread| spread <= params.mag_plausibility.max_kept_spread_fraction)));
         let Some(q) = state.world_from_sensor else { return false };
         let mag = state.mag_calibration.correct(&raw);
         if !is_finite3(&mag) {

@@ -85,6 +85,9 @@ pub struct AidedMagCalibrationParams {
     /// A window judges a calibration ([`AidedMagCalibrator::agrees_with`]) only when the
     /// RMS spread of its orientations is at least this, rad. Default 0.2.
     pub min_check_spread_rad: f64,
+    /// Consecutive windows that disagree with the published calibration before fitting
+    /// starts again (fewer are a transient disturbance, left out). Default 3.
+    pub restart_windows: u32,
     /// Largest accepted soft-iron deviation `‖E‖_F` (a larger one is not a magnetometer's
     /// soft iron but a bad fit). Default 0.5.
     pub max_soft_iron_deviation: f64,
@@ -102,6 +105,7 @@ impl Default for AidedMagCalibrationParams {
             uncertainty_improvement_ratio: 0.5,
             max_soft_iron_deviation: 0.5,
             min_check_spread_rad: 0.2,
+            restart_windows: 3,
         }
     }
 }
@@ -192,6 +196,8 @@ pub struct AidedMagCalibrator {
     last: Option<AidedFit>,
     windows_kept: u64,
     windows_dropped: u64,
+    restarts: u64,
+    disagreeing_windows: u32,
     check: Option<WindowCheck>,
 }
 
@@ -225,6 +231,8 @@ impl AidedMagCalibrator {
             last: None,
             windows_kept: 0,
             windows_dropped: 0,
+            restarts: 0,
+            disagreeing_windows: 0,
             check: None,
         }
     }
@@ -275,6 +283,12 @@ impl AidedMagCalibrator {
     /// Windows kept and dropped so far.
     pub fn window_counts(&self) -> (u64, u64) {
         (self.windows_kept, self.windows_dropped)
+    }
+
+    /// Times the information was discarded because a window disagreed with the published
+    /// calibration (the data changed).
+    pub fn restarts(&self) -> u64 {
+        self.restarts
     }
 
     /// Takes one raw reading (finite, µT) with the tracker's estimate `world_from_sensor`
@@ -380,7 +394,29 @@ impl AidedMagCalibrator {
             self.windows_dropped += 1;
             return None;
         }
+        if self.last.is_some_and(|last| self.agrees_with(&last.calibration) == Some(false)) {
+            // Not the data of the fit so far: a transient disturbance (a magnet
+            // brought close for a while) is left out; one that lasts `restart_windows`
+            // windows is a change of the device, and fitting starts again from it.
+            self.disagreeing_windows += 1;
+            if self.disagreeing_windows < self.params.restart_windows {
+                self.windows_dropped += 1;
+                return None;
+            }
+        }
         self.windows_kept += 1;
+        if core::mem::take(&mut self.disagreeing_windows) >= self.params.restart_windows {
+            // Publish the next good fit whatever the old one's uncertainty.
+            self.restarts += 1;
+            self.information = CalibrationMatrix::zeros();
+            self.information_g = CalibrationVector::zeros();
+            self.information_s = 0.0;
+            self.information_n = 0.0;
+            self.field_sum = 0.0;
+            self.first = None;
+            self.published = None;
+            self.last = None;
+        }
         let window = FirstWindow { h_ff_inverse, h_cf, g_f, yaw_applied_rad: self.window_yaw_applied_rad };
         self.first.get_or_insert(window);
         self.last_window = Some(window);
