@@ -50,9 +50,13 @@
 //!   sensor-frame offset `ô` (time constant `τ_o`, rotates with the head) and a world-frame
 //!   bias `β` (`τ_β`, e.g. a tilt error); `ã_l − q ô q* − β` is integrated. Accelerometer
 //!   offsets and tilt errors of a few tens of mg are otherwise read as a push of the torso;
-//! * optionally ([`PositionParams::radial_velocity_time_constant_s`]) keeping, for a while,
-//!   the part of `b` along `r₁` that eq. 16 discards: with ideal sensors the hard projection
-//!   is unstable while the torso turns, keeping it is exact.
+//! * the part of `b` along `r₁`, which eq. 16 discards at once, decays with the rest of the
+//!   torso velocity (`τ_v`): the hard projection loses the velocity's radial part relative
+//!   to the *estimated* torso, and when that is off by `ε` the centripetal acceleration of a
+//!   torso turning at `ω₁` pushes the error further at the rate `|ω₁|`. With ideal sensors
+//!   and no decay the model is then exact; with the default short `τ_v` it measures the same
+//!   as eq. 16 (within 0.1 mm, seeds 1–10), with longer time constants better (position RMS
+//!   0.286 → 0.272 m on leaning sessions with τ_v = 3 s; `otolith bench position`).
 //!
 //! ## What to expect (otolith-sim, DK1-class IMU, `examples/position_eval.rs`)
 //! With accelerometer offsets up to ±50 mg, double integration is off by 60–720 m after a
@@ -152,13 +156,6 @@ pub struct PositionParams {
     /// Time constant `τ_o` of the learned sensor-frame accelerometer offset `ô`, s
     /// (positive; `INFINITY` for no offset learning). Default 10.0.
     pub accel_offset_time_constant_s: f64,
-    /// Time constant of the part of `b = v̂ − ω × r` along the torso, which the two links
-    /// cannot produce, s; ≥ 0. 0 discards it at once, as eq. 16 does (`v̂ = b_A + ω × r`).
-    /// Keeping it for a while (> 0) makes the projection stable when the torso turns: the
-    /// hard projection loses the velocity's radial part relative to the *estimated* torso,
-    /// and when that is off by `ε` the centripetal acceleration of a torso turning at `ω₁`
-    /// pushes the error further at the rate `|ω₁|`. Default 0.
-    pub radial_velocity_time_constant_s: f64,
     /// Gravity subtracted from the rotated accelerometer reading, m/s². Finite and > 0.
     /// Default 9.80665.
     pub gravity_mps2: f64,
@@ -175,7 +172,6 @@ impl Default for PositionParams {
             torso_return_time_constant_s: 1.0,
             accel_bias_time_constant_s: 1.0,
             accel_offset_time_constant_s: 10.0,
-            radial_velocity_time_constant_s: 0.0,
             gravity_mps2: STANDARD_GRAVITY,
         }
     }
@@ -212,13 +208,6 @@ impl PositionParams {
         require_time_constant("position_model.torso_return_time_constant_s", self.torso_return_time_constant_s)?;
         require_time_constant("position_model.accel_bias_time_constant_s", self.accel_bias_time_constant_s)?;
         require_time_constant("position_model.accel_offset_time_constant_s", self.accel_offset_time_constant_s)?;
-        let radial = self.radial_velocity_time_constant_s;
-        if radial.is_nan() || radial < 0.0 {
-            return Err(Error::InvalidParameter {
-                field: "position_model.radial_velocity_time_constant_s",
-                reason: "must be >= 0 (0 = eq. 16, INFINITY = keep)",
-            });
-        }
         require_positive("position_model.gravity_mps2", self.gravity_mps2)
     }
 
@@ -268,8 +257,6 @@ struct Gains {
     bias: f64,
     /// Offset learning gain `1 − e^{−Δt/τ_o}`.
     offset: f64,
-    /// Keep factor `e^{−Δt/τ}` of the radial part of `b`.
-    radial_keep: f64,
 }
 
 impl Gains {
@@ -280,7 +267,6 @@ impl Gains {
             torso_return: math::gain_from_time_constant(dt_s, params.torso_return_time_constant_s),
             bias: math::gain_from_time_constant(dt_s, params.accel_bias_time_constant_s),
             offset: math::gain_from_time_constant(dt_s, params.accel_offset_time_constant_s),
-            radial_keep: 1.0 - math::gain_from_time_constant(dt_s, params.radial_velocity_time_constant_s),
         }
     }
 }
@@ -435,7 +421,8 @@ impl PositionEstimator {
         let torso_link = self.torso_direction * length;
         let residual = self.velocity - head_velocity;
         let (torso_rate, projected) = torso_rate_least_norm(&torso_link, &residual);
-        let radial = (residual - projected) * gains.radial_keep;
+        // The radial part, which the links cannot produce, is kept and decays with the rest.
+        let radial = (residual - projected) * gains.velocity_keep;
         let torso_rate = torso_rate * gains.velocity_keep;
         let mut torso_velocity = projected * gains.velocity_keep;
 
@@ -452,7 +439,7 @@ impl PositionEstimator {
         }
         self.torso_direction = direction;
         self.torso_rate = torso_link.cross(&torso_velocity) / (length * length);
-        // Eq. 16: v̂ = b_A + ω × r (plus what is kept of the radial part, see the params).
+        // Eq. 16: v̂ = b_A + ω × r, plus the decaying radial part (see the module doc).
         self.velocity = torso_velocity + radial + head_velocity;
         self.position = direction * length + head_link - self.params.torso_vector() - neck;
     }
@@ -723,7 +710,6 @@ mod tests {
             torso_return_time_constant_s: f64::INFINITY,
             accel_bias_time_constant_s: f64::INFINITY,
             accel_offset_time_constant_s: f64::INFINITY,
-            radial_velocity_time_constant_s: f64::INFINITY,
             ..PositionParams::default()
         };
         let (estimate, truth) = lean(params, LEAN_RAD, 1.0);
@@ -792,11 +778,6 @@ mod tests {
             bad(PositionParams { accel_offset_time_constant_s: 0.0, ..d }),
             "position_model.accel_offset_time_constant_s"
         );
-        assert_eq!(
-            bad(PositionParams { radial_velocity_time_constant_s: -0.1, ..d }),
-            "position_model.radial_velocity_time_constant_s"
-        );
-        assert!(PositionParams { radial_velocity_time_constant_s: f64::INFINITY, ..d }.validate().is_ok());
         assert!(PositionParams { velocity_decay_time_constant_s: f64::INFINITY, ..d }.validate().is_ok());
         assert!(PositionEstimator::new(PositionMethod::Torso, PositionParams { torso_length_m: -1.0, ..d }).is_err());
         for method in PositionMethod::ALL {

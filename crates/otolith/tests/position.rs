@@ -75,13 +75,12 @@ fn with_the_true_orientation_the_kinematic_model_is_within_centimetres() {
 }
 
 #[test]
-fn the_undamped_model_follows_a_lean_exactly_with_ideal_sensors_unless_projected_hard() {
+fn the_undamped_model_follows_a_lean_exactly_with_ideal_sensors() {
     // Ideal sensors, true orientation, a 10° lean with a 4 s period, no decay, return or
-    // learning. Keeping the radial velocity, the model tracks the lean to a millimetre
-    // (measured ≤ 0.6 mm over the session); the hard projection of eq. 16 lets direction
-    // errors grow while the torso turns (measured 0.24–0.39 m at 60 s, seeds 1–3).
-    const KEPT_RADIAL_BOUND_M: f64 = 0.005;
-    const HARD_PROJECTION_MIN_M: f64 = 0.05;
+    // learning: the radial part of the velocity is kept (eq. 16 would discard it, and its
+    // hard projection let direction errors grow while the torso turns: 0.24–0.39 m at
+    // 60 s, seeds 1–3), so the model tracks the lean to a millimetre (measured ≤ 0.6 mm).
+    const UNDAMPED_BOUND_M: f64 = 0.005;
     let undamped = PositionParams {
         velocity_decay_time_constant_s: f64::INFINITY,
         torso_return_time_constant_s: f64::INFINITY,
@@ -89,14 +88,11 @@ fn the_undamped_model_follows_a_lean_exactly_with_ideal_sensors_unless_projected
         accel_offset_time_constant_s: f64::INFINITY,
         ..PositionParams::default()
     };
-    let kept = PositionParams { radial_velocity_time_constant_s: f64::INFINITY, ..undamped };
     let recording = session_with(2, DURATION_S, Some((10.0, 4.0)), true);
-    let follow = run(&recording, PositionMethod::Torso, kept, OrientationSource::Truth);
-    let hard = run(&recording, PositionMethod::Torso, undamped, OrientationSource::Truth);
+    let follow = run(&recording, PositionMethod::Torso, undamped, OrientationSource::Truth);
     let neck = run(&recording, PositionMethod::Neck, undamped, OrientationSource::Truth);
-    assert!(follow.max() < KEPT_RADIAL_BOUND_M, "kept radial: {} m", follow.max());
-    assert!(neck.max() > 10.0 * KEPT_RADIAL_BOUND_M, "the lean must be visible: {}", neck.max());
-    assert!(hard.error_at(DURATION_S) > HARD_PROJECTION_MIN_M, "hard projection: {}", hard.error_at(60.0));
+    assert!(follow.max() < UNDAMPED_BOUND_M, "torso: {} m", follow.max());
+    assert!(neck.max() > 10.0 * UNDAMPED_BOUND_M, "the lean must be visible: {}", neck.max());
 }
 
 #[test]
