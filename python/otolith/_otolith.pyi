@@ -44,6 +44,9 @@ def track(
 def merge_calibrations(texts: Sequence[str], sources: Sequence[str]) -> str:
     """Validates and merges device calibration JSON texts (later override earlier); merged JSON."""
 
+def improve_calibration(saved: Optional[str], learned: str) -> str:
+    """What to save over ``saved`` (JSON or None) after a session that learned ``learned``: the better mag fit, the bias table merged per bin, the rest kept (JSON)."""
+
 def fit_mag(points: npt.NDArray[np.float64], method: str) -> str:
     """``ellipsoid`` or ``four_point_sphere`` fit of raw readings (N, 3) µT: the ``mag`` section as JSON."""
 

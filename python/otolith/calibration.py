@@ -100,74 +100,15 @@ class Tracker(_otolith.Tracker):
 
 # Saving what a live session learned (docs/calibration-format.md, "What a session learned").
 
-# Direction coverage, in [0, 1], a magnetometer fit must gain to win on coverage alone;
-# within it the lower RMS residual wins.
-COVERAGE_MARGIN = 0.02
-
-
-def _mag_is_better(learned, saved) -> bool:
-    """Whether the ``learned`` mag section (or None) should replace the ``saved`` one."""
-    if learned is None:
-        return False
-    if saved is None:
-        return True
-    saved_fit, learned_fit = saved.get("fit"), learned.get("fit")
-    if saved_fit is None or learned_fit is None:
-        # A saved calibration of unknown quality is the user's own: kept. A learned one
-        # without a fit is the one loaded at start, not a new fit.
-        return False
-    if learned_fit["coverage"] > saved_fit["coverage"] + COVERAGE_MARGIN:
-        return True
-    if learned_fit["coverage"] < saved_fit["coverage"] - COVERAGE_MARGIN:
-        return False
-    return learned_fit["rms_residual_ut"] < saved_fit["rms_residual_ut"]
-
-
-def _heavier(a, b):
-    """The bias node with more rest data behind it (``a`` on a tie); either may be None."""
-    if a is None or (b is not None and b["weight_s"] > a["weight_s"]):
-        return b
-    return a
-
-
-def _merged_bias_table(saved, learned):
-    """Per temperature bin the estimate with more rest data behind it; a table of another
-    geometry (range, bin width) is replaced by the learned one."""
-    if saved is None or learned is None:
-        return learned if saved is None else saved
-    geometry = ("temperature_min_c", "bin_width_c", "bin_count")
-    if any(saved[key] != learned[key] for key in geometry):
-        return learned
-
-    def index(node) -> int:  # the core's bin of a node (GyroBiasTable::bin_index)
-        position = (node["temperature_c"] - saved["temperature_min_c"]) / saved["bin_width_c"]
-        return min(int(position), saved["bin_count"] - 1)
-
-    bins = {index(node): node for node in saved.get("bins", [])}
-    for node in learned.get("bins", []):
-        bins[index(node)] = _heavier(bins.get(index(node)), node)
-    table = {key: saved[key] for key in geometry}
-    no_temperature = _heavier(saved.get("no_temperature"), learned.get("no_temperature"))
-    if no_temperature is not None:
-        table["no_temperature"] = no_temperature
-    table["bins"] = [bins[i] for i in sorted(bins)]
-    return table
-
 
 def kept_better(saved, learned: dict) -> dict:
     """The calibration to save over ``saved`` (a dict, or None for no file) after a session
-    that learned ``learned``: the better magnetometer section (by fit coverage, then
-    residual), the bias table merged per temperature bin, and ``saved``'s other sections
-    (gyro scale, accelerometer offset) as they were — a session does not learn those."""
-    result = dict(saved) if saved is not None else new_calibration()
-    mag = learned.get("mag") if _mag_is_better(learned.get("mag"), result.get("mag")) else result.get("mag")
-    if mag is not None:
-        result["mag"] = mag
-    saved_gyro = result.get("gyro", {})
-    table = _merged_bias_table(saved_gyro.get("bias_table"), learned.get("gyro", {}).get("bias_table"))
-    if table is not None:
-        result["gyro"] = {**saved_gyro, "bias_table": table}
-    return result
+    that learned ``learned``: the core's rule (``DeviceCalibration::improved_by``): the
+    better magnetometer section (by fit coverage, then residual), the bias table merged per
+    temperature bin, and ``saved``'s other sections (gyro scale, accelerometer offset) as
+    they were — a session does not learn those."""
+    saved_json = None if saved is None else json.dumps(saved)
+    return json.loads(_otolith.improve_calibration(saved_json, json.dumps(learned)))
 
 
 class CalibrationFile:

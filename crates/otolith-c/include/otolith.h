@@ -257,6 +257,31 @@ int32_t otolith_tracker_load_calibration(OtolithTracker *tracker,
                                          size_t err_len);
 
 /*
+ What to save over a saved device calibration (`saved_json`, NULL when there is no file
+ yet) after a session whose tracker learned `learned_json` (what
+ `otolith_tracker_save_calibration` wrote), never worse than either: the learned
+ magnetometer fit only where it is better (more direction coverage, or within 0.02 of it
+ a lower residual), the gyro bias table merged per temperature bin (the node with more
+ rest data wins), the saved gyro scale and accelerometer offset kept
+ (docs/calibration-format.md, "What a session learned"). Writes the result like
+ `otolith_tracker_save_calibration` (`buffer`, `len`, `needed`). On a malformed or
+ invalid input returns `OTOLITH_ERROR_PARSE` and writes a message naming the input and
+ the field to `err` (when not NULL, at most `err_len` bytes).
+
+ # Safety
+ `saved_json` is NULL or NUL-terminated; `learned_json` is NUL-terminated; `buffer` is
+ NULL or holds `len` bytes; `needed` is NULL or valid; `err` is NULL or holds `err_len`
+ bytes.
+ */
+int32_t otolith_calibration_improve(const char *saved_json,
+                                    const char *learned_json,
+                                    char *buffer,
+                                    size_t len,
+                                    size_t *needed,
+                                    char *err,
+                                    size_t err_len);
+
+/*
  Reads a recording's header line (the core's parser, the same as Python's and the live
  stream's). On failure returns NULL and writes a message to `err` (when not NULL, at most
  `err_len` bytes). Free the layout with `otolith_recording_layout_free`.

@@ -307,19 +307,32 @@ pub unsafe extern "C" fn otolith_tracker_save_calibration(
     // SAFETY: valid for the call by the contract.
     let tracker = unsafe { &*tracker };
     guarded(OTOLITH_ERROR_PANIC, || {
-        let Ok(json) = serde_json::to_string(&tracker.inner.calibration()) else {
-            return OTOLITH_ERROR_PANIC; // serialising plain numbers cannot fail
-        };
-        if !needed.is_null() {
-            // SAFETY: valid by the contract.
-            unsafe { *needed = json.len() + 1 };
-        }
-        if buffer.is_null() || len < json.len() + 1 {
-            return OTOLITH_ERROR_BUFFER_TOO_SMALL;
-        }
-        write_message(buffer, len, &json);
-        OTOLITH_OK
+        write_calibration(&tracker.inner.calibration(), buffer, len, needed)
     })
+}
+
+/// Writes `calibration`'s JSON NUL-terminated into `buffer` (`len` bytes) and its size with
+/// the NUL to `*needed` (when not NULL); `OTOLITH_ERROR_BUFFER_TOO_SMALL` when it does not fit.
+fn write_calibration(calibration: &DeviceCalibration, buffer: *mut c_char, len: usize, needed: *mut usize) -> i32 {
+    let Ok(json) = serde_json::to_string(calibration) else {
+        return OTOLITH_ERROR_PANIC; // serialising plain numbers cannot fail
+    };
+    if !needed.is_null() {
+        // SAFETY: the caller's contract: NULL or valid.
+        unsafe { *needed = json.len() + 1 };
+    }
+    if buffer.is_null() || len < json.len() + 1 {
+        return OTOLITH_ERROR_BUFFER_TOO_SMALL;
+    }
+    write_message(buffer, len, &json);
+    OTOLITH_OK
+}
+
+/// A device calibration file's JSON, validated; the message names `what` and the field.
+fn calibration_from_json(json: &str, what: &str) -> Result<DeviceCalibration, String> {
+    let calibration: DeviceCalibration = serde_json::from_str(json).map_err(|e| format!("{what}: {e}"))?;
+    calibration.validate().map_err(|e| format!("{what}: {e}"))?;
+    Ok(calibration)
 }
 
 /// Loads a device calibration file's JSON (what `otolith_tracker_save_calibration` saved, or
@@ -349,6 +362,54 @@ pub unsafe extern "C" fn otolith_tracker_load_calibration(
     });
     match result {
         Ok(()) => OTOLITH_OK,
+        Err(message) => {
+            write_message(err, err_len, &message);
+            OTOLITH_ERROR_PARSE
+        }
+    }
+}
+
+/// What to save over a saved device calibration (`saved_json`, NULL when there is no file
+/// yet) after a session whose tracker learned `learned_json` (what
+/// `otolith_tracker_save_calibration` wrote), never worse than either: the learned
+/// magnetometer fit only where it is better (more direction coverage, or within 0.02 of it
+/// a lower residual), the gyro bias table merged per temperature bin (the node with more
+/// rest data wins), the saved gyro scale and accelerometer offset kept
+/// (docs/calibration-format.md, "What a session learned"). Writes the result like
+/// `otolith_tracker_save_calibration` (`buffer`, `len`, `needed`). On a malformed or
+/// invalid input returns `OTOLITH_ERROR_PARSE` and writes a message naming the input and
+/// the field to `err` (when not NULL, at most `err_len` bytes).
+///
+/// # Safety
+/// `saved_json` is NULL or NUL-terminated; `learned_json` is NUL-terminated; `buffer` is
+/// NULL or holds `len` bytes; `needed` is NULL or valid; `err` is NULL or holds `err_len`
+/// bytes.
+#[no_mangle]
+pub unsafe extern "C" fn otolith_calibration_improve(
+    saved_json: *const c_char,
+    learned_json: *const c_char,
+    buffer: *mut c_char,
+    len: usize,
+    needed: *mut usize,
+    err: *mut c_char,
+    err_len: usize,
+) -> i32 {
+    if learned_json.is_null() {
+        return OTOLITH_ERROR_NULL;
+    }
+    // SAFETY: NUL-terminated (or NULL for `saved_json`) by the contract.
+    let saved = (!saved_json.is_null()).then(|| unsafe { utf8(saved_json) });
+    // SAFETY: as above.
+    let learned = unsafe { utf8(learned_json) };
+    let result = guarded(Err("internal error (panic)".to_owned()), || {
+        let saved = match saved {
+            Some(text) => calibration_from_json(text?, "saved calibration")?,
+            None => DeviceCalibration::new(),
+        };
+        Ok(saved.improved_by(&calibration_from_json(learned?, "learned calibration")?))
+    });
+    match result {
+        Ok(improved) => guarded(OTOLITH_ERROR_PANIC, || write_calibration(&improved, buffer, len, needed)),
         Err(message) => {
             write_message(err, err_len, &message);
             OTOLITH_ERROR_PARSE

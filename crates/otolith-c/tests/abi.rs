@@ -107,6 +107,20 @@ fn calibration_saves_and_loads_as_json() {
         let bad = CString::new(r#"{"format": "otolith-device-calibration", "version": 1, "gyro": {"scale": [[1e-100, 0, 0], [0, 1e-100, 0], [0, 0, 1e-100]]}}"#).unwrap();
         assert_eq!(otolith_tracker_load_calibration(other, bad.as_ptr(), err.as_mut_ptr().cast(), err.len()), OTOLITH_ERROR_PARSE);
         assert!(message(&err).contains("gyro"), "{}", message(&err));
+
+        // Saving over a file: the core's never-worse rule (tested in the core), through C.
+        let factory = CString::new(r#"{"format": "otolith-device-calibration", "version": 1, "accel": {"offset_mps2": [0.1, 0, 0]}}"#).unwrap();
+        let mut out = vec![0u8; 4096];
+        let status = otolith_calibration_improve(factory.as_ptr(), json.as_ptr(), out.as_mut_ptr().cast(), out.len(), &mut needed, err.as_mut_ptr().cast(), err.len());
+        assert_eq!(status, OTOLITH_OK, "{}", message(&err));
+        let improved: otolith::device_calibration::DeviceCalibration = serde_json::from_str(&message(&out)).unwrap();
+        let learned: otolith::device_calibration::DeviceCalibration = serde_json::from_str(&saved).unwrap();
+        assert_eq!(improved.accel_offset_mps2(), Some(otolith::Vector3::new(0.1, 0.0, 0.0)), "the file's offset is kept");
+        assert_eq!(improved.gyro.bias_table, learned.gyro.bias_table, "the learned bias is saved");
+        assert_eq!(otolith_calibration_improve(null(), json.as_ptr(), null_mut(), 0, &mut needed, null_mut(), 0), OTOLITH_ERROR_BUFFER_TOO_SMALL);
+        assert_eq!(otolith_calibration_improve(bad.as_ptr(), json.as_ptr(), out.as_mut_ptr().cast(), out.len(), null_mut(), err.as_mut_ptr().cast(), err.len()), OTOLITH_ERROR_PARSE);
+        assert!(message(&err).starts_with("saved calibration") && message(&err).contains("gyro"), "{}", message(&err));
+        assert_eq!(otolith_calibration_improve(null(), null(), null_mut(), 0, null_mut(), null_mut(), 0), OTOLITH_ERROR_NULL);
         otolith_tracker_free(tracker);
         otolith_tracker_free(other);
     }

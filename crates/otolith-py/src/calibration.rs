@@ -59,6 +59,19 @@ pub(crate) fn merge_calibrations(texts: Vec<String>, sources: Vec<String>) -> Py
     to_json(&merged)
 }
 
+/// The calibration to save over `saved` (JSON, or None when there is no file yet) after a
+/// session that learned `learned` (JSON): `DeviceCalibration::improved_by`, the one rule
+/// (better magnetometer fit, bias table merged per bin, the rest kept). Both are validated;
+/// returns the result as JSON. Raises ValueError naming the input and the field.
+#[pyfunction]
+#[pyo3(signature = (saved, learned))]
+pub(crate) fn improve_calibration(saved: Option<&str>, learned: &str) -> PyResult<String> {
+    let saved = saved.map(|text| parse(text, "saved calibration")).transpose()?.unwrap_or_default();
+    let improved = saved.improved_by(&parse(learned, "learned calibration")?);
+    improved.validate().map_err(to_python_error)?;
+    to_json(&improved)
+}
+
 fn points_of(points: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<Vector3<f64>>> {
     let array = points.as_array();
     if array.ncols() != 3 {

@@ -53,6 +53,7 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(soak::soak, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::merge_calibrations, m)?)?;
+    m.add_function(wrap_pyfunction!(calibration::improve_calibration, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::fit_mag, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::mag_coverage, m)?)?;
     m.add_function(wrap_pyfunction!(live::live, m)?)?;

@@ -13,7 +13,9 @@
 //! gyro scale and accelerometer offset, `otolith calibrate` the magnetometer and the gyro
 //! bias, a tracker what it learned in use. [`DeviceCalibration::merged`] lays a later file
 //! over an earlier one, section by section (`mag`, `gyro.scale`, `gyro.bias_table`,
-//! `accel`).
+//! `accel`). [`DeviceCalibration::improved_by`] is the rule for saving what a session
+//! learned over a saved file without making it worse: the better magnetometer fit, the bias
+//! table merged per temperature bin.
 //!
 //! ## Validation
 //! Serde reads the shape (types, known keys, the version); [`DeviceCalibration::validate`]
@@ -41,6 +43,11 @@ pub const FORMAT_NAME: &str = "otolith-device-calibration";
 
 /// The version this build reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
+
+/// Direction coverage, in `[0, 1]`, a magnetometer fit must gain over a saved one to
+/// replace it on coverage alone; within this margin the lower RMS residual wins
+/// ([`DeviceCalibration::improved_by`]). Coverage is the larger lever on heading error.
+pub const COVERAGE_MARGIN: f64 = 0.02;
 
 // ---------------------------------------------------------------------------------------
 // The record
@@ -282,6 +289,23 @@ impl MagSection {
         }
     }
 
+    /// Whether this section (a session's fit) should replace `saved`: only a fit replaces
+    /// a fit, by more direction coverage (beyond [`COVERAGE_MARGIN`]) or, within the
+    /// margin, by a lower RMS residual. A saved section without a fit is the user's own and
+    /// is kept; a learned one without a fit is what was loaded, not a new fit.
+    pub fn is_better_than(&self, saved: &MagSection) -> bool {
+        let (Some(learned), Some(saved)) = (&self.fit, &saved.fit) else {
+            return false;
+        };
+        if learned.coverage > saved.coverage + COVERAGE_MARGIN {
+            true
+        } else if learned.coverage < saved.coverage - COVERAGE_MARGIN {
+            false
+        } else {
+            learned.rms_residual_ut < saved.rms_residual_ut
+        }
+    }
+
     fn validate(&self) -> Result<(), Error> {
         require_finite("mag.hard_iron_ut", &self.hard_iron_ut)?;
         if Vector3::from(self.hard_iron_ut).amax() > Params::default().mag_range_ut {
@@ -329,6 +353,23 @@ impl BiasNode {
     fn bias(&self) -> Vector3<f64> {
         Vector3::from(self.bias_rad_s)
     }
+
+    /// The node with more rest data behind it, `self` on a tie.
+    fn heavier(self, other: Self) -> Self {
+        if other.weight_s > self.weight_s {
+            other
+        } else {
+            self
+        }
+    }
+}
+
+/// The heavier of two optional nodes.
+fn heavier(a: Option<BiasNode>, b: Option<BiasNode>) -> Option<BiasNode> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.heavier(b)),
+        (a, b) => a.or(b),
+    }
 }
 
 impl BiasTable {
@@ -358,6 +399,45 @@ impl BiasTable {
             no_temperature,
             bins,
         })
+    }
+
+    /// The bins' layout, as [`GyroCalibrationParams`] (rest detection at its defaults).
+    fn layout(&self) -> GyroCalibrationParams {
+        GyroCalibrationParams {
+            temperature_min_c: self.temperature_min_c,
+            bin_width_c: self.bin_width_c,
+            bin_count: self.bin_count,
+            ..GyroCalibrationParams::default()
+        }
+    }
+
+    /// This (saved) table merged with one a session `learned`: per temperature bin, and for
+    /// the no-temperature estimate, the node with more rest data behind it. A learned table
+    /// of another layout (range, bin width, count) replaces this one. Nodes outside the
+    /// table (which [`DeviceCalibration::validate`] refuses) are dropped.
+    pub fn merged_with(&self, learned: &BiasTable) -> BiasTable {
+        let same_layout = self.temperature_min_c == learned.temperature_min_c
+            && self.bin_width_c == learned.bin_width_c
+            && self.bin_count == learned.bin_count;
+        if !same_layout {
+            return learned.clone();
+        }
+        let layout = self.layout();
+        let index = |node: &BiasNode| node.temperature_c.and_then(|t| layout.bin_index(t));
+        let mut bins: Vec<(usize, BiasNode)> = self.bins.iter().filter_map(|n| Some((index(n)?, *n))).collect();
+        for node in &learned.bins {
+            let Some(i) = index(node) else { continue };
+            match bins.iter_mut().find(|(j, _)| *j == i) {
+                Some((_, saved)) => *saved = saved.heavier(*node),
+                None => bins.push((i, *node)),
+            }
+        }
+        bins.sort_by_key(|&(i, _)| i);
+        BiasTable {
+            no_temperature: heavier(self.no_temperature, learned.no_temperature),
+            bins: bins.into_iter().map(|(_, node)| node).collect(),
+            ..self.clone()
+        }
     }
 
     /// Puts this table (its layout and nodes) into `calibration`, keeping its scale and
@@ -446,6 +526,25 @@ impl DeviceCalibration {
             },
             accel: later.accel.clone().or_else(|| self.accel.clone()),
         }
+    }
+
+    /// What to save over this calibration (a saved file's; [`DeviceCalibration::new`] for
+    /// none) after a session that `learned` the other one, never worse than either: the
+    /// learned magnetometer section where it is the better fit
+    /// ([`MagSection::is_better_than`]; any fit where none was saved), the bias tables
+    /// merged per bin ([`BiasTable::merged_with`]), and this calibration's other sections
+    /// (gyro scale, accelerometer offset) as they are — a session does not learn those.
+    pub fn improved_by(&self, learned: &Self) -> Self {
+        let mag = match (&self.mag, &learned.mag) {
+            (None, learned) => learned.clone(),
+            (Some(saved), Some(learned)) if learned.is_better_than(saved) => Some(learned.clone()),
+            (saved, _) => saved.clone(),
+        };
+        let bias_table = match (&self.gyro.bias_table, &learned.gyro.bias_table) {
+            (Some(saved), Some(learned)) => Some(saved.merged_with(learned)),
+            (saved, learned) => saved.clone().or_else(|| learned.clone()),
+        };
+        Self { mag, gyro: GyroSection { bias_table, ..self.gyro.clone() }, ..self.clone() }
     }
 
     /// Checks every value; the error names the first bad field (`mag.soft_iron`,
@@ -564,6 +663,84 @@ mod tests {
         assert_eq!(merged.accel, factory.accel);
         assert_eq!(merged.mag, user.mag);
         assert_eq!(DeviceCalibration::new().merged(&factory), factory);
+    }
+
+    fn fitted(coverage: f64, rms_residual_ut: f64) -> MagSection {
+        MagSection {
+            fit: Some(MagFitQuality {
+                method: MagFitMethod::InUse,
+                rms_residual_ut,
+                coverage,
+                axis_ratio: 1.1,
+                offset_uncertainty_ut: Some(0.5),
+                point_count: 500,
+            }),
+            ..example().mag.unwrap()
+        }
+    }
+
+    fn node(temperature_c: Option<f64>, weight_s: f64) -> BiasNode {
+        BiasNode { temperature_c, bias_rad_s: [weight_s * 1e-4, 0.0, 0.0], weight_s }
+    }
+
+    fn table(no_temperature: Option<BiasNode>, bins: Vec<BiasNode>) -> BiasTable {
+        BiasTable { no_temperature, bins, ..example().gyro.bias_table.unwrap() }
+    }
+
+    #[test]
+    fn a_learned_mag_fit_replaces_the_saved_one_only_when_better() {
+        const HALF_MARGIN: f64 = 0.5 * COVERAGE_MARGIN;
+        let saved = fitted(0.6, 1.0);
+        assert!(fitted(0.6 + 2.0 * COVERAGE_MARGIN, 5.0).is_better_than(&saved), "more coverage wins");
+        assert!(!fitted(0.6 - 2.0 * COVERAGE_MARGIN, 0.1).is_better_than(&saved), "less coverage loses");
+        assert!(fitted(0.6 + HALF_MARGIN, 0.9).is_better_than(&saved), "within the margin, lower residual wins");
+        assert!(!fitted(0.6 - HALF_MARGIN, 1.1).is_better_than(&saved), "within the margin, higher residual loses");
+        let unfitted = example().mag.unwrap();
+        assert!(!fitted(1.0, 0.0).is_better_than(&unfitted), "a user's calibration without a fit is kept");
+        assert!(!unfitted.is_better_than(&saved), "the section loaded at start is not a new fit");
+    }
+
+    #[test]
+    fn bias_tables_merge_per_bin_keeping_the_heavier_node() {
+        let saved = table(Some(node(None, 5.0)), alloc::vec![node(Some(20.2), 10.0), node(Some(30.5), 2.0)]);
+        let learned = table(
+            Some(node(None, 3.0)),
+            alloc::vec![node(Some(20.7), 4.0), node(Some(25.1), 1.0), node(Some(30.4), 6.0)],
+        );
+        let merged = saved.merged_with(&learned);
+        assert_eq!(merged.no_temperature, saved.no_temperature);
+        assert_eq!(merged.bins, alloc::vec![saved.bins[0], learned.bins[1], learned.bins[2]]);
+        assert_eq!(saved.merged_with(&saved), saved);
+        let other_layout = BiasTable { bin_width_c: 2.0, ..learned.clone() };
+        assert_eq!(saved.merged_with(&other_layout), other_layout, "another layout replaces the table");
+        let merged_calibration = DeviceCalibration { gyro: GyroSection { bias_table: Some(merged), ..example().gyro }, ..example() };
+        assert_eq!(merged_calibration.validate(), Ok(()));
+    }
+
+    #[test]
+    fn a_session_improves_a_saved_calibration_and_never_worsens_it() {
+        let saved = DeviceCalibration { mag: Some(fitted(0.8, 1.0)), ..example() };
+        let learned = DeviceCalibration {
+            mag: Some(fitted(0.5, 0.5)),
+            gyro: GyroSection {
+                scale: Some([[2.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]),
+                bias_table: Some(table(None, alloc::vec![node(Some(25.6), 9.0)])),
+            },
+            accel: Some(AccelSection { offset_mps2: [0.0; 3] }),
+            ..DeviceCalibration::default()
+        };
+        let improved = saved.improved_by(&learned);
+        assert_eq!(improved.mag, saved.mag, "a worse fit is not saved");
+        assert_eq!(improved.gyro.scale, saved.gyro.scale, "a session does not learn the scale");
+        assert_eq!(improved.accel, saved.accel, "nor the accelerometer offset");
+        assert_eq!(improved.gyro.bias_table.as_ref().unwrap().bins, learned.gyro.bias_table.as_ref().unwrap().bins);
+        let better = DeviceCalibration { mag: Some(fitted(0.9, 2.0)), ..learned.clone() };
+        assert_eq!(saved.improved_by(&better).mag, better.mag);
+        assert_eq!(saved.improved_by(&saved), saved);
+        // No file yet: what was learned of the magnetometer and the bias, nothing else.
+        let first = DeviceCalibration::new().improved_by(&learned);
+        assert_eq!(first, DeviceCalibration { mag: learned.mag.clone(), gyro: GyroSection { scale: None, ..learned.gyro.clone() }, ..DeviceCalibration::new() });
+        assert_eq!(saved.improved_by(&DeviceCalibration::new()), saved);
     }
 
     #[test]

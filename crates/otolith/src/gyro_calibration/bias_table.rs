@@ -170,12 +170,7 @@ impl GyroCalibration {
 
     /// Index of the bin holding `temperature_c`, or `None` outside the table (or not finite).
     pub fn bin_index(&self, temperature_c: f64) -> Option<usize> {
-        let p = (temperature_c - self.params.temperature_min_c) / self.params.bin_width_c;
-        if p >= 0.0 && p < self.params.bin_count as f64 {
-            Some((p as usize).min(self.params.bin_count - 1))
-        } else {
-            None
-        }
+        self.params.bin_index(temperature_c)
     }
 
     /// Centre temperature of bin `index`, °C.

@@ -73,6 +73,17 @@ impl Default for GyroCalibrationParams {
 }
 
 impl GyroCalibrationParams {
+    /// Index of the bias-table bin holding `temperature_c` (bin `i` covers
+    /// `[min + i·w, min + (i+1)·w)`), or `None` outside the table (or not finite).
+    pub fn bin_index(&self, temperature_c: f64) -> Option<usize> {
+        let p = (temperature_c - self.temperature_min_c) / self.bin_width_c;
+        if p >= 0.0 && p < self.bin_count as f64 {
+            Some((p as usize).min(self.bin_count - 1))
+        } else {
+            None
+        }
+    }
+
     /// Checks every field; the error names it as `gyro_calibration.<field>`.
     pub fn validate(&self) -> Result<(), Error> {
         require_positive("gyro_calibration.rest_window_s", self.rest_window_s)?;
