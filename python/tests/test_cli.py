@@ -107,3 +107,23 @@ def test_live_stream_tracks_line_by_line_and_skips_malformed_lines(tmp_path):
     assert ":101: skipped" in errors.getvalue()
     values = np.array([[float(v) for v in row.split(",")] for row in rows[1:]])
     assert np.allclose(np.linalg.norm(values[:, 1:5], axis=1), 1.0) and np.allclose(np.linalg.norm(values[:, 5:], axis=1), 1.0)
+
+
+# The stream and the batch run the same core tracker sample by sample; their outputs differ
+# only by float formatting (both round-trip), so they must agree to rounding.
+STREAM_BATCH_TOLERANCE = 1e-12
+
+
+def test_a_stream_through_track_dash_equals_tracking_the_file(tmp_path, monkeypatch):
+    recording = tmp_path / "session.csv"
+    assert main(["simulate", "-o", str(recording), "--duration", "3"]) == 0
+    batch, streamed = tmp_path / "batch.csv", tmp_path / "streamed.csv"
+    assert main(["track", str(recording), "-o", str(batch), "--predict", "0.02"]) == 0
+    with open(recording, encoding="utf-8") as stdin:
+        monkeypatch.setattr("sys.stdin", stdin)
+        assert main(["track", "-", "-o", str(streamed), "--predict", "0.02"]) == 0
+    batch_table = np.genfromtxt(batch, delimiter=",", names=True)
+    stream_table = np.genfromtxt(streamed, delimiter=",", names=True)
+    assert len(stream_table) == len(batch_table) == 3000
+    for column in ("t_s", "qw", "qx", "qy", "qz", "pw", "px", "py", "pz"):
+        assert np.allclose(stream_table[column], batch_table[column], rtol=0, atol=STREAM_BATCH_TOLERANCE), column
