@@ -58,14 +58,13 @@ def run_demo(seed: int = 1, duration_s: float = 60.0, preset: str = "default") -
                   "initial_mag_calibration": session["mag_calibration"]}
         result = track(session["gyro"], session["accel"], session["mag"], t_s=session["t_s"],
                        temperature_c=session["temperature_c"], params=params)
-        _, heading, inclination = error_angles(result["quaternions"], session["truth_quaternions"])
-        total = np.degrees(2.0 * np.arccos(np.clip(np.abs(np.sum(
-            result["quaternions"] * session["truth_quaternions"], axis=1)), 0.0, 1.0)))
+        total, heading, inclination = error_angles(result["quaternions"], session["truth_quaternions"])
+        total_deg = np.degrees(total)
         heading_deg, inclination_deg = np.degrees(heading), np.degrees(inclination)
         runs[name] = {
             "inclination_rmse_deg": float(np.sqrt(np.mean(inclination_deg ** 2))),
             "heading_rmse_deg": float(np.sqrt(np.mean(heading_deg ** 2))),
-            "final_error_deg": float(total[-1]),
+            "final_error_deg": float(total_deg[-1]),
             "final_inclination_deg": float(inclination_deg[-1]),
             "final_heading_deg": float(heading_deg[-1]),
             "counts": result["counts"],

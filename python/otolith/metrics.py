@@ -7,9 +7,9 @@ Conventions used throughout otolith:
   maps a vector given in sensor coordinates to world coordinates:
   ``v_world = q ⊗ v_sensor ⊗ conj(q)``.
 * The world frame is ENU (x east, y north, z up).
-* SciPy's :class:`scipy.spatial.transform.Rotation` stores quaternions as
-  ``[x, y, z, w]``; convert explicitly with :func:`wxyz_to_xyzw` and
-  :func:`xyzw_to_wxyz` whenever a quaternion crosses that edge.
+* The rotation maths is SciPy's :class:`scipy.spatial.transform.Rotation`
+  (``scalar_first=True`` at the edge); these helpers only keep otolith's w-first arrays and
+  give NaN for a row that is not a rotation (NaN, or zero norm) instead of raising.
 
 All helpers are vectorised: they accept a single quaternion of shape ``(4,)``
 or a stack of shape ``(..., 4)`` and broadcast like NumPy arithmetic.
@@ -31,8 +31,10 @@ set, ignoring rows where the reference (or the estimate) is NaN.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 __all__ = [
     "multiply",
@@ -40,8 +42,6 @@ __all__ = [
     "normalise",
     "rotate_vector",
     "from_axis_angle",
-    "wxyz_to_xyzw",
-    "xyzw_to_wxyz",
     "error_angles",
     "BroadErrors",
     "broad_errors",
@@ -55,27 +55,32 @@ def _as_quat(q, name: str = "q") -> np.ndarray:
     return array
 
 
+def _is_rotation(rows: np.ndarray) -> np.ndarray:
+    """Rows (N, 4) that are rotations: finite and of non-zero norm."""
+    return np.all(np.isfinite(rows), axis=1) & (np.linalg.norm(rows, axis=1) > 0.0)
+
+
+def _per_rotation(op: Callable[..., np.ndarray], width: int, *arrays: np.ndarray) -> np.ndarray:
+    """``op(*rotations)`` (an (M, width) array) over broadcast stacks of w-first
+    quaternions (``arrays``: (..., 4) each); NaN where any input row is not a rotation."""
+    arrays = np.broadcast_arrays(*arrays)
+    shape = arrays[0].shape[:-1]
+    rows = [a.reshape(-1, 4) for a in arrays]
+    usable = np.logical_and.reduce([_is_rotation(r) for r in rows])
+    out = np.full((usable.size, width), np.nan)
+    if usable.any():
+        out[usable] = op(*(Rotation.from_quat(r[usable], scalar_first=True) for r in rows))
+    return out.reshape(shape + (width,))
+
+
 def multiply(p, q) -> np.ndarray:
-    """Hamilton product ``p ⊗ q`` of w-first quaternions (broadcasting)."""
-    p = _as_quat(p, "p")
-    q = _as_quat(q, "q")
-    pw, px, py, pz = np.moveaxis(p, -1, 0)
-    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ],
-        axis=-1,
-    )
+    """Hamilton product ``p ⊗ q`` of w-first quaternions (broadcasting), normalised."""
+    return _per_rotation(lambda a, b: (a * b).as_quat(scalar_first=True), 4, _as_quat(p, "p"), _as_quat(q, "q"))
 
 
 def conjugate(q) -> np.ndarray:
-    """Conjugate ``[w, -x, -y, -z]`` (the inverse of a unit quaternion)."""
-    q = _as_quat(q)
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
+    """The inverse rotation ``[w, -x, -y, -z]`` (of the normalised quaternion)."""
+    return _per_rotation(lambda a: a.inv().as_quat(scalar_first=True), 4, _as_quat(q))
 
 
 def normalise(q) -> np.ndarray:
@@ -96,11 +101,14 @@ def rotate_vector(q, v) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     if v.shape[-1:] != (3,):
         raise ValueError(f"v must have a last dimension of 3, got shape {v.shape}")
-    w = q[..., :1]
-    u = q[..., 1:]
-    # v' = v + 2 w (u × v) + 2 u × (u × v)
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    shape = np.broadcast_shapes(q.shape[:-1], v.shape[:-1])
+    quats = np.broadcast_to(q, shape + (4,)).reshape(-1, 4)
+    vectors = np.broadcast_to(v, shape + (3,)).reshape(-1, 3)
+    usable = _is_rotation(quats)
+    out = np.full(vectors.shape, np.nan)
+    if usable.any():
+        out[usable] = Rotation.from_quat(quats[usable], scalar_first=True).apply(vectors[usable])
+    return out.reshape(shape + (3,))
 
 
 def from_axis_angle(axis, angle_rad) -> np.ndarray:
@@ -110,21 +118,9 @@ def from_axis_angle(axis, angle_rad) -> np.ndarray:
     norm = np.linalg.norm(axis, axis=-1, keepdims=True)
     if np.any(norm == 0.0):
         raise ValueError("rotation axis must be non-zero")
-    unit = axis / norm
-    half = 0.5 * angle[..., None]
-    return np.concatenate([np.cos(half), np.sin(half) * unit], axis=-1)
-
-
-def wxyz_to_xyzw(q) -> np.ndarray:
-    """``[w, x, y, z]`` → ``[x, y, z, w]`` (SciPy's order)."""
-    q = _as_quat(q)
-    return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
-
-
-def xyzw_to_wxyz(q) -> np.ndarray:
-    """``[x, y, z, w]`` (SciPy's order) → ``[w, x, y, z]``."""
-    q = _as_quat(q)
-    return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
+    rotation_vector = axis / norm * angle[..., None]
+    quat = Rotation.from_rotvec(rotation_vector.reshape(-1, 3)).as_quat(scalar_first=True)
+    return quat.reshape(rotation_vector.shape[:-1] + (4,))
 
 
 def error_angles(q_est, q_ref) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -134,7 +130,8 @@ def error_angles(q_est, q_ref) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     in either input give NaN angles. The result does not depend on the sign of
     either quaternion (q and -q are the same rotation).
     """
-    q_err = normalise(multiply(normalise(q_est), conjugate(normalise(q_ref))))
+    q_err = _per_rotation(lambda est, ref: (est * ref.inv()).as_quat(scalar_first=True), 4,
+                          _as_quat(q_est, "q_est"), _as_quat(q_ref, "q_ref"))
     w = np.abs(q_err[..., 0])
     z = np.abs(q_err[..., 3])
     total = 2.0 * np.arccos(np.clip(w, 0.0, 1.0))

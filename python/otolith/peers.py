@@ -243,8 +243,7 @@ def initial_orientation_enu(accel, mag) -> np.ndarray:
     east = east / np.linalg.norm(east)
     north = np.cross(up, east)
     world_from_sensor = np.vstack([east, north, up])  # rows: world axes in sensor coordinates
-    x, y, z, w = Rotation.from_matrix(world_from_sensor).as_quat()
-    return np.array([w, x, y, z])
+    return Rotation.from_matrix(world_from_sensor).as_quat(scalar_first=True)
 
 
 def mahony_9d(gyro, accel, mag, rate_hz) -> np.ndarray:

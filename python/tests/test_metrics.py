@@ -21,7 +21,7 @@ def deg(x):
 
 def some_reference(n=1, seed=3):
     """Arbitrary tilted reference orientations (world_from_sensor)."""
-    return m.xyzw_to_wxyz(Rotation.random(n, random_state=seed).as_quat())
+    return Rotation.random(n, random_state=seed).as_quat(scalar_first=True)
 
 
 def test_identical_orientations_have_zero_error():
@@ -155,31 +155,29 @@ def test_shape_errors_are_explained():
 # --------------------------------------------------------------------------- helpers
 
 
-def test_multiply_matches_scipy():
-    a = Rotation.random(30, random_state=1)
-    b = Rotation.random(30, random_state=2)
-    ours = m.multiply(m.xyzw_to_wxyz(a.as_quat()), m.xyzw_to_wxyz(b.as_quat()))
-    theirs = m.xyzw_to_wxyz((a * b).as_quat())
-    # q and -q are the same rotation: compare up to sign
-    assert np.allclose(np.abs(np.sum(ours * theirs, axis=1)), 1.0, atol=HELPER_TOLERANCE)
+def test_multiply_is_the_hamilton_product_w_first():
+    i, j, k = np.eye(4)[1], np.eye(4)[2], np.eye(4)[3]
+    assert np.allclose(m.multiply(i, j), k, atol=HELPER_TOLERANCE)  # i j = k (Hamilton)
+    assert np.allclose(m.multiply(j, i), -k, atol=HELPER_TOLERANCE)
+    # Composition order: rotate by b, then by a.
+    a, b = m.from_axis_angle(Z, np.pi / 2), m.from_axis_angle(X, np.pi / 2)
+    assert np.allclose(m.rotate_vector(m.multiply(a, b), [0.0, 1.0, 0.0]), [-0.0, 0.0, 1.0], atol=HELPER_TOLERANCE)
+    assert m.multiply(a, some_reference(5)).shape == (5, 4)
 
 
-def test_rotate_vector_matches_scipy_and_frame_naming():
-    rotation = Rotation.random(10, random_state=4)
-    q = m.xyzw_to_wxyz(rotation.as_quat())
-    v = np.random.default_rng(0).normal(size=(10, 3))
-    assert np.allclose(m.rotate_vector(q, v), rotation.apply(v), atol=HELPER_TOLERANCE)
+def test_rotate_vector_follows_the_frame_naming():
     # world_from_sensor for a sensor turned +90° about world z: sensor x points north (world +y).
     world_from_sensor = m.from_axis_angle(Z, np.pi / 2)
     assert np.allclose(m.rotate_vector(world_from_sensor, [1.0, 0.0, 0.0]), [0.0, 1.0, 0.0], atol=HELPER_TOLERANCE)
+    assert m.rotate_vector(some_reference(4), np.ones(3)).shape == (4, 3)
 
 
-def test_scipy_order_conversions():
-    q = np.array([0.9, 0.1, 0.2, 0.3])
-    assert np.array_equal(m.wxyz_to_xyzw(q), [0.1, 0.2, 0.3, 0.9])
-    assert np.array_equal(m.xyzw_to_wxyz(m.wxyz_to_xyzw(q)), q)
-    stack = np.arange(8.0).reshape(2, 4)
-    assert np.array_equal(m.xyzw_to_wxyz(m.wxyz_to_xyzw(stack)), stack)
+def test_a_row_that_is_not_a_rotation_gives_nan_not_an_error():
+    q = np.array([[1.0, 0.0, 0.0, 0.0], [np.nan] * 4, [0.0] * 4])
+    assert np.isnan(m.multiply(q, q)[1:]).all() and np.allclose(m.multiply(q, q)[0], [1, 0, 0, 0])
+    assert np.isnan(m.rotate_vector(q, [1.0, 0.0, 0.0])[1:]).all()
+    total, heading, inclination = m.error_angles(q, q)
+    assert total[0] == 0.0 and np.isnan(total[1:]).all() and np.isnan(heading[1:]).all()
 
 
 def test_conjugate_is_inverse_and_normalise():
