@@ -207,6 +207,28 @@ def _command_bench_calibration(args: argparse.Namespace) -> int:
                                  force=args.force)
 
 
+def _command_bench_position(args: argparse.Namespace) -> int:
+    from . import position_eval
+    from .recording import atomic_write, check_output
+
+    for output in (args.json, args.plot):
+        if output:
+            check_output(output, args.force)  # before the run, not after it
+    result = position_eval.run_position_eval(_seeds(args.seeds), args.duration, params=_params(args.param) or None,
+                                             preset=args.preset, factory_calibration=args.factory_calibration)
+    print(f"position error |p_est - p_true|, m: {len(result['seeds'])} {args.preset} session(s) of {args.duration:g} s, "
+          f"tracker's own orientation, {'factory calibration' if args.factory_calibration else 'no calibration'}")
+    print(position_eval.format_table(result))
+    if args.json:
+        text = position_eval.summary_json(result)
+        atomic_write(args.json, lambda handle: handle.write(text), overwrite=args.force)
+        print(f"json: {args.json}")
+    if args.plot:
+        position_eval.write_position_plot(result, args.plot)
+        print(f"plot: {args.plot}")
+    return 0
+
+
 def _seeds(text: str) -> list[int]:
     """``1-10`` or ``1,4,7`` → seeds."""
     try:
@@ -400,6 +422,20 @@ def build_parser() -> argparse.ArgumentParser:
     soak.add_argument("--json", help="write the figures as JSON")
     soak.add_argument("--force", action="store_true", help="replace an existing JSON file")
     soak.set_defaults(run=_command_bench_soak)
+    position = benches.add_parser("position", help="head position error of the neck, torso–head and double "
+                                                   "integration models on simulated sessions (paper Fig. 11)")
+    position.add_argument("--seeds", default="1-10", help="seeds, FIRST-LAST or comma-separated (default 1-10)")
+    position.add_argument("--duration", type=float, default=60.0, help="session length, s (default 60)")
+    position.add_argument("--preset", default="default", choices=SIMULATOR_PRESETS)
+    position.add_argument("--factory-calibration", action="store_true",
+                          help="give the tracker the factory's gyro scale and accelerometer offset")
+    position.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",
+                          help="set a tracker parameter, e.g. position_model.velocity_decay_time_constant_s=1 "
+                               "(repeatable)")
+    position.add_argument("--json", help="write the figures as JSON")
+    position.add_argument("--plot", help="write the error-over-time plot PNG (Fig. 11)")
+    position.add_argument("--force", action="store_true", help="replace existing output files")
+    position.set_defaults(run=_command_bench_position)
     calibration = benches.add_parser("calibration", help="heading after otolith calibrate: spin preset → "
                                                          "calibration file + factory file → default preset")
     calibration.add_argument("--seeds", default="1-10", help="seeds, FIRST-LAST or comma-separated (default 1-10)")

@@ -13,24 +13,27 @@ The error is ``|p_est − p_true|`` in metres, ``p_true`` being the simulator's
 ``truth_position`` (the eyes' midpoint relative to its neutral position, world frame ENU,
 z up). Units: s, m.
 
-Data come from the binding: ``otolith.simulate(seed=, duration_s=)`` returns a dict of
+Data come from the binding: ``otolith.simulate(seed=, duration_s=, preset=)`` returns a dict of
 arrays (``t_s`` (N,), ``gyro``/``accel``/``mag`` (N, 3) with NaN mag rows when there is no
 reading, ``truth_quaternions`` (N, 4), ``truth_position`` (N, 3), optionally
 ``temperature_c`` (N,)), and ``otolith.track(gyro, accel, mag, t_s=, temperature_c=,
-params=, position=METHOD)`` returns a dict with ``position`` (N, 3). Both can be replaced
-(``simulate=``, ``track=``) by functions with the same contract, e.g. in tests.
+params=, position=METHOD[, calibration=])`` returns a dict with ``position`` (N, 3). Both can
+be replaced (``simulate=``, ``track=``) by functions with the same contract, e.g. in tests.
 
-Run ``python -m otolith.position_eval --seeds 1 2 3 --duration 60 --png fig11.png``.
+The one harness of the comparison: ``otolith bench position --seeds 1-10 --duration 60
+[--preset NAME] [--factory-calibration] [--param position_model.FIELD=VALUE]... [--json F]
+[--plot F]``. (The Rust integration test ``crates/otolith/tests/position.rs`` also checks the
+position models against the true orientation.)
 """
 
 from __future__ import annotations
 
-import argparse
+import json
 from typing import Any, Callable, Dict, Mapping, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["METHODS", "CHECK_TIMES_S", "run_position_eval", "write_position_plot", "format_table", "main"]
+__all__ = ["METHODS", "CHECK_TIMES_S", "run_position_eval", "write_position_plot", "format_table", "summary_json"]
 
 #: The position methods, as named by ``otolith.track(..., position=...)``.
 METHODS = ("neck", "torso", "integrate")
@@ -55,6 +58,7 @@ def _session_errors(
     method: str,
     track: Callable[..., Mapping[str, Any]],
     params: Optional[Mapping[str, Any]],
+    factory_calibration: bool,
 ) -> np.ndarray:
     """``|p_est − p_true|`` at every sample of one simulated session, m."""
     truth = np.asarray(session["truth_position"], dtype=np.float64)
@@ -63,6 +67,8 @@ def _session_errors(
         kwargs["temperature_c"] = session["temperature_c"]
     if params is not None:
         kwargs["params"] = dict(params)
+    if factory_calibration:
+        kwargs["calibration"] = json.loads(session["factory_calibration"])
     output = track(session["gyro"], session["accel"], session.get("mag"), **kwargs)
     estimate = np.asarray(output["position"], dtype=np.float64)
     if estimate.shape != truth.shape or truth.ndim != 2 or truth.shape[1] != 3:
@@ -80,6 +86,8 @@ def run_position_eval(
     *,
     methods: Sequence[str] = METHODS,
     params: Optional[Mapping[str, Any]] = None,
+    preset: str = "default",
+    factory_calibration: bool = False,
     simulate: Optional[Callable[..., Mapping[str, Any]]] = None,
     track: Optional[Callable[..., Mapping[str, Any]]] = None,
 ) -> dict:
@@ -91,6 +99,10 @@ def run_position_eval(
     duration_s : session length, s (the "60 s" error is taken at the end when shorter).
     methods : position methods to compare (default all three).
     params : tracker parameters passed to ``track`` (e.g. ``{"position_model": {...}}``).
+    preset : the simulator preset of the sessions.
+    factory_calibration : give the tracker what the device's factory ships (gyro scale,
+        accelerometer offset: the session's ``factory_calibration``); otherwise it knows
+        nothing of the device.
     simulate, track : stand-ins for ``otolith.simulate`` and ``otolith.track``.
 
     Returns
@@ -123,10 +135,10 @@ def run_position_eval(
         m: {"per_time": {t: [] for t in CHECK_TIMES_S}, "rms": [], "curves": []} for m in methods
     }
     for seed in seeds:
-        session = simulate(seed=seed, duration_s=duration_s)
+        session = simulate(seed=seed, duration_s=duration_s, preset=preset)
         t_s = np.asarray(session["t_s"], dtype=np.float64)
         for method in methods:
-            errors = _session_errors(session, method, track, params)
+            errors = _session_errors(session, method, track, params, factory_calibration)
             record = per_method[method]
             for time_s in CHECK_TIMES_S:
                 record["per_time"][time_s].append(_error_at(t_s, errors, time_s))
@@ -148,6 +160,9 @@ def run_position_eval(
     return {
         "seeds": seeds,
         "duration_s": float(duration_s),
+        "preset": preset,
+        "factory_calibration": bool(factory_calibration),
+        "params": dict(params or {}),
         "check_times_s": list(CHECK_TIMES_S),
         "t_s": plot_t,
         "position": position,
@@ -206,19 +221,11 @@ def format_table(result: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Command line: prints the table and optionally writes the plot."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
-    parser.add_argument("--duration", type=float, default=60.0, help="session length, s")
-    parser.add_argument("--png", help="write the error-over-time plot here")
-    args = parser.parse_args(argv)
-    result = run_position_eval(args.seeds, args.duration)
-    print(format_table(result))
-    if args.png:
-        write_position_plot(result, args.png)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+def summary_json(result: Mapping[str, Any]) -> str:
+    """The result as JSON text: everything but the plotting curves (``t_s``, ``error_m``)."""
+    summary = {key: value for key, value in result.items() if key not in ("t_s", "position")}
+    summary["position"] = {
+        method: {key: value for key, value in figures.items() if key != "error_m"}
+        for method, figures in result["position"].items()
+    }
+    return json.dumps(summary, indent=2, sort_keys=True) + "\n"

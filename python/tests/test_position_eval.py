@@ -5,6 +5,8 @@ tracker whose errors are known in closed form, and, when the binding provides
 from __future__ import annotations
 
 
+import json
+
 import numpy as np
 import pytest
 
@@ -25,7 +27,7 @@ NECK_BOUND_60S_M = 0.5
 INTEGRATE_MIN_60S_M = 25.0
 
 
-def stand_in_simulate(seed, duration_s):
+def stand_in_simulate(seed, duration_s, preset="default"):
     n = int(round(duration_s * RATE_HZ))
     t = np.arange(n) / RATE_HZ
     rng = np.random.default_rng(seed)
@@ -40,6 +42,7 @@ def stand_in_simulate(seed, duration_s):
         "truth_quaternions": np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
         "truth_position": truth,
         "seed": seed,
+        "factory_calibration": '{"format": "otolith-device-calibration", "version": 1}',
     }
 
 
@@ -58,9 +61,11 @@ class StandInTrack:
     def __init__(self):
         self.calls = []
         self.sessions = {}
+        self.presets = []
 
-    def __call__(self, gyro, accel, mag, *, t_s, position, params=None, temperature_c=None):
-        self.calls.append({"position": position, "params": params, "n": len(t_s), "has_mag": mag is not None})
+    def __call__(self, gyro, accel, mag, *, t_s, position, params=None, temperature_c=None, calibration=None):
+        self.calls.append({"position": position, "params": params, "n": len(t_s), "has_mag": mag is not None,
+                           "calibration": calibration})
         seed = self.sessions[id(gyro)]
         session = stand_in_simulate(seed, len(t_s) / RATE_HZ)
         estimate = session["truth_position"].copy()
@@ -71,7 +76,8 @@ class StandInTrack:
 def run_stand_in(seeds, duration_s, **kwargs):
     track = StandInTrack()
 
-    def simulate(seed, duration_s):
+    def simulate(seed, duration_s, preset):
+        track.presets.append(preset)
         session = stand_in_simulate(seed, duration_s)
         track.sessions[id(session["gyro"])] = seed
         return session
@@ -127,6 +133,33 @@ def test_bad_arguments_are_rejected():
         run_stand_in([], 5.0)
     with pytest.raises(ValueError, match="duration_s"):
         run_stand_in([1], float("nan"))
+
+
+def test_preset_and_factory_calibration_reach_the_simulator_and_the_tracker():
+    _, track = run_stand_in([1], 5.0, methods=["neck"], preset="slow", factory_calibration=True)
+    assert track.presets == ["slow"]
+    assert track.calls[0]["calibration"] == {"format": "otolith-device-calibration", "version": 1}
+    _, track = run_stand_in([1], 5.0, methods=["neck"])
+    assert track.presets == ["default"] and track.calls[0]["calibration"] is None
+
+
+def test_bench_position_prints_the_table_and_writes_json_and_plot(tmp_path, capsys):
+    from otolith.cli import main
+
+    json_path, png = tmp_path / "position.json", tmp_path / "fig11.png"
+    args = ["bench", "position", "--seeds", "1,2", "--duration", "12", "--json", str(json_path), "--plot", str(png),
+            "--param", "position_model.torso_length_m=0.55"]
+    assert main(args) == 0
+    assert "integrate" in capsys.readouterr().out
+    result = json.loads(json_path.read_text())
+    assert result["seeds"] == [1, 2] and result["params"] == {"position_model": {"torso_length_m": 0.55}}
+    for method in pe.METHODS:
+        assert len(result["position"][method]["error_10s_m_per_seed"]) == 2
+        assert "error_m" not in result["position"][method]
+    assert result["position"]["integrate"]["error_10s_m"] > 10 * result["position"]["torso"]["error_10s_m"]
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(args) == 2, "an existing output is replaced only with --force"
+    assert "exists" in capsys.readouterr().err
 
 
 def test_a_bad_position_shape_is_an_error():

@@ -58,7 +58,7 @@
 //!   as eq. 16 (within 0.1 mm, seeds 1–10), with longer time constants better (position RMS
 //!   0.286 → 0.272 m on leaning sessions with τ_v = 3 s; `otolith bench position`).
 //!
-//! ## What to expect (otolith-sim, DK1-class IMU, `examples/position_eval.rs`)
+//! ## What to expect (otolith-sim, DK1-class IMU, `otolith bench position`)
 //! With accelerometer offsets up to ±50 mg, double integration is off by 60–720 m after a
 //! minute while the kinematic model stays within 0.2 m (the paper: > 500 m and < 1.1 m).
 //! The accelerometer's information about a seated torso is below these errors, so the

@@ -2,8 +2,8 @@
 //!
 //! The paper reports that after one minute double integration is off by more than 500 m
 //! while the kinematic model stays within 1.1 m. The bounds below come from measurement
-//! (`cargo run --release -p otolith --example position_eval -- 1-10 60 [--truth]`, default
-//! `PositionParams`, otolith-sim default sessions: 400 µg/√Hz, offsets up to ±50 mg, 3°
+//! (`otolith bench position --seeds 1-10`, and this module's runs with the true orientation;
+//! default `PositionParams`, otolith-sim default sessions: 400 µg/√Hz, offsets up to ±50 mg, 3°
 //! torso lean) with margin; the measured values are given next to each.
 
 mod position_support;

@@ -1,5 +1,6 @@
-//! Position evaluation on simulated sessions (the paper's Fig. 11 comparison), shared by
-//! the `position` integration test and the `position_eval` example.
+//! Position evaluation on simulated sessions (the paper's Fig. 11 comparison) for the
+//! `position` integration test, with the tracker's or the true orientation (the user-facing
+//! harness is `otolith bench position`, through the Python binding).
 //!
 //! For each seed a seated session is simulated (`otolith_sim::SimConfig::default()`:
 //! DK1-class IMU, accelerometer noise 400 µg/√Hz and offsets up to ±50 mg, torso lean) and
