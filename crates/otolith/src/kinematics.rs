@@ -55,8 +55,10 @@
 //!   to the *estimated* torso, and when that is off by `ε` the centripetal acceleration of a
 //!   torso turning at `ω₁` pushes the error further at the rate `|ω₁|`. With ideal sensors
 //!   and no decay the model is then exact; with the default short `τ_v` it measures the same
-//!   as eq. 16 (within 0.1 mm, seeds 1–10), with longer time constants better (position RMS
-//!   0.286 → 0.272 m on leaning sessions with τ_v = 3 s; `otolith bench position`).
+//!   as eq. 16 (within 0.1 mm at 60 s, seeds 1–10), with longer time constants better
+//!   (τ_v = 3 s, τ_r = 10 s, τ_β = 10 s, τ_o = 100 s, 10° leans of period 4 s, seeds 1–5:
+//!   mean RMS error 0.286 → 0.272 m with the tracker's orientation, 0.077 → 0.041 m with
+//!   the true orientation and ideal sensors).
 //!
 //! ## What to expect (otolith-sim, DK1-class IMU, `otolith bench position`)
 //! With accelerometer offsets up to ±50 mg, double integration is off by 60–720 m after a
