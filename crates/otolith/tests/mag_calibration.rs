@@ -10,21 +10,18 @@ use otolith::mag_calibration::{
 use otolith::Error;
 use proptest::prelude::*;
 
-/// Small deterministic generator (SplitMix64) so that tests need no extra dependency.
-struct Rng(u64);
+/// Deterministic draws from the simulator's SplitMix64 (the workspace's one generator; these
+/// tests' draws are its raw outputs, as they were when the generator was written here).
+struct Rng(otolith_sim::rng::SplitMix64);
 
 impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+    fn new(seed: u64) -> Self {
+        Self(otolith_sim::rng::SplitMix64::new(seed))
     }
 
     /// Uniform in [0, 1).
     fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        (self.0.next_u64() >> 11) as f64 / (1u64 << 53) as f64
     }
 
     /// Uniform in [low, high).
@@ -224,7 +221,7 @@ proptest! {
             soft_iron(Vector3::new(l1, l2, l3), &rotation),
             NOISE_UT,
         );
-        let mut rng = Rng(seed);
+        let mut rng = Rng::new(seed);
         let points = sphere_readings(&magnetometer, field_ut, 200, &mut rng);
         let fit = fit_ellipsoid(&points).unwrap();
         let truth = magnetometer.truth();
@@ -251,7 +248,7 @@ proptest! {
 /// 0.1 µT noise), printed with `--nocapture`.
 #[test]
 fn ellipsoid_fit_accuracy_survey() {
-    let mut rng = Rng(2024);
+    let mut rng = Rng::new(2024);
     let (mut worst_offset, mut worst_soft, mut sum_offset, mut sum_soft) =
         (0.0f64, 0.0f64, 0.0, 0.0);
     const CASES: usize = 300;
@@ -285,7 +282,7 @@ fn ellipsoid_fit_accuracy_survey() {
 
 #[test]
 fn ellipsoid_fit_errors() {
-    let mut rng = Rng(11);
+    let mut rng = Rng::new(11);
     let magnetometer = random_magnetometer(&mut rng);
     let points = sphere_readings(&magnetometer, 45.0, 8, &mut rng);
     assert_eq!(
@@ -326,7 +323,7 @@ fn ellipsoid_fit_errors() {
 #[test]
 fn sphere_through_four_on_noisy_sphere() {
     // Four well-separated readings of a magnetometer without soft iron.
-    let mut rng = Rng(5);
+    let mut rng = Rng::new(5);
     let magnetometer =
         Magnetometer::new(Vector3::new(12.0, -30.0, 7.0), Matrix3::identity(), NOISE_UT);
     let directions = [
@@ -346,7 +343,7 @@ fn sphere_through_four_on_noisy_sphere() {
 
 #[test]
 fn auto_calibration_converges_on_tumbling_device() {
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     let magnetometer = random_magnetometer(&mut rng);
     let field = world_field(48.0, 60.0);
     let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
@@ -383,7 +380,7 @@ fn auto_calibration_converges_on_tumbling_device() {
 
 #[test]
 fn auto_calibration_ignores_non_finite_readings() {
-    let mut rng = Rng(8);
+    let mut rng = Rng::new(8);
     let magnetometer = random_magnetometer(&mut rng);
     let field = world_field(30.0, 45.0);
     let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
@@ -410,7 +407,7 @@ fn auto_calibration_ignores_non_finite_readings() {
 #[test]
 fn auto_calibration_rejects_a_small_cap_of_directions() {
     // The device only wobbles within 25° of one orientation: the fit would extrapolate.
-    let mut rng = Rng(9);
+    let mut rng = Rng::new(9);
     let magnetometer = random_magnetometer(&mut rng);
     let field = world_field(48.0, 60.0);
     let base = rng.rotation();
@@ -436,7 +433,7 @@ fn auto_calibration_rejects_a_small_cap_of_directions() {
 
 #[test]
 fn auto_calibration_rejects_garbage() {
-    let mut rng = Rng(10);
+    let mut rng = Rng::new(10);
     let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
     for k in 0..20_000 {
         let raw = if k % 2 == 0 {
@@ -456,7 +453,7 @@ fn auto_calibration_rejects_garbage() {
 
 #[test]
 fn auto_calibration_follows_a_change_of_hard_iron() {
-    let mut rng = Rng(12);
+    let mut rng = Rng::new(12);
     let before = random_magnetometer(&mut rng);
     let field = world_field(40.0, 65.0);
     let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
@@ -482,7 +479,7 @@ fn auto_calibration_follows_a_change_of_hard_iron() {
 #[test]
 fn auto_calibration_under_head_motion() {
     // Full yaw, pitch ±60°, roll ±30°, field inclination 60°: directions cover a broad cap.
-    let mut rng = Rng(13);
+    let mut rng = Rng::new(13);
     let magnetometer = random_magnetometer(&mut rng);
     let field = world_field(48.0, 60.0);
     let head = |t: f64, pitch_deg: f64, roll_deg: f64| {
@@ -522,7 +519,7 @@ fn auto_calibration_under_head_motion() {
 #[test]
 fn auto_calibration_with_four_point_sphere() {
     let params = AutoMagCalibrationParams { use_ellipsoid: false, ..Default::default() };
-    let mut rng = Rng(14);
+    let mut rng = Rng::new(14);
     // Hard iron only: the four-point sphere suffices.
     let clean = Magnetometer::new(Vector3::new(-25.0, 14.0, 40.0), Matrix3::identity(), NOISE_UT);
     let field = world_field(50.0, 60.0);
@@ -547,7 +544,7 @@ fn auto_calibration_with_four_point_sphere() {
 
 #[test]
 fn auto_calibration_keeps_a_good_saved_calibration() {
-    let mut rng = Rng(15);
+    let mut rng = Rng::new(15);
     let magnetometer = random_magnetometer(&mut rng);
     let field = world_field(45.0, 60.0);
     let truth = magnetometer.truth();

@@ -26,27 +26,11 @@ fn band_limited(sigma: f64, dt_s: f64) -> f64 {
     sigma * sqrt(alpha / (2.0 - alpha))
 }
 
-/// SplitMix64 with Box–Muller normals: deterministic noise without dependencies.
-struct Rng(u64);
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let u1 = 1.0 - self.uniform();
-        let u2 = self.uniform();
-        sqrt(-2.0 * crate::math::ln(u1)) * crate::math::cos(core::f64::consts::TAU * u2)
-    }
-    fn noise3(&mut self, sigma: f64) -> Vector3<f64> {
-        Vector3::new(self.normal(), self.normal(), self.normal()) * sigma
-    }
+/// Deterministic noise: the simulator's generator (the one generator of the workspace).
+use otolith_sim::rng::Rng;
+
+fn noise3(rng: &mut Rng, sigma: f64) -> Vector3<f64> {
+    Vector3::new(rng.gaussian(), rng.gaussian(), rng.gaussian()) * sigma
 }
 
 /// A simulated IMU: orientation, bias as a function of temperature, white noise.
@@ -81,7 +65,7 @@ fn constant_bias(_t: f64) -> Vector3<f64> {
 impl Sim {
     fn new(seed: u64) -> Self {
         Self {
-            rng: Rng(seed),
+            rng: Rng::new(seed),
             world_from_sensor: UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3),
             t_s: 0.0,
             temperature_c: 25.0,
@@ -106,8 +90,8 @@ impl Sim {
         let accel = self
             .world_from_sensor
             .inverse_transform_vector(&Vector3::new(0.0, 0.0, G))
-            + self.rng.noise3(self.accel_noise);
-        let gyro = omega + (self.bias)(self.temperature_c) + self.rng.noise3(self.gyro_noise);
+            + noise3(&mut self.rng, self.accel_noise);
+        let gyro = omega + (self.bias)(self.temperature_c) + noise3(&mut self.rng, self.gyro_noise);
         (gyro, accel, dt)
     }
 
@@ -1051,7 +1035,7 @@ mod text {
     fn mutated_text_never_panics() {
         let text: String = awkward().to_text();
         let bytes = text.as_bytes();
-        let mut rng = Rng(99);
+        let mut rng = Rng::new(99);
         let alphabet = b"0123456789.-+eE \nNaNinf#binendscale_";
         for _ in 0..5000 {
             let mut mutated = bytes.to_vec();
