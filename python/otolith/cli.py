@@ -326,7 +326,7 @@ def _command_bench_soak(args: argparse.Namespace) -> int:
     print(f"soak: {result['samples']} samples ({args.hours:g} h simulated, preset {args.preset}, seed {args.seed}) "
           f"in {result['wall_s']:.0f} s wall, peak RSS {result['peak_rss_mb']:.0f} MB")
     print(f"  max |‖q‖ − 1| {result['max_norm_error']:.2e}, NaN outputs {result['nan_count']}")
-    for name in ("heading_error_deg", "inclination_error_deg"):
+    for name in ("heading_error_deg", "heading_wander_deg", "inclination_error_deg"):
         e = result[name]
         print(f"  {name} after {result['settle_s']:g} s: max {e['max']:.3f}, final {e['final']:.3f}, rms {e['rms']:.3f}")
     if args.json:

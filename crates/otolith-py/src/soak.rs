@@ -7,13 +7,15 @@ use crate::params::params_from_dict;
 use crate::to_python_error;
 use otolith::frames::error_angles;
 use otolith::Tracker;
-use otolith_sim::{Session, SimConfig};
+use otolith_sim::{HeadingWander, Session, SimConfig};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::time::Instant;
 
 const SAMPLES_PER_CHECK: u64 = 1 << 20;
+/// The heading wander is taken from the median over this long after `settle_s`, s.
+const WANDER_MEDIAN_S: f64 = 60.0;
 
 /// Running max, last and RMS of an angle, rad.
 #[derive(Default)]
@@ -46,7 +48,10 @@ impl AngleStats {
 /// with `params` (defaults: nothing of the simulator's truth is given to it). Returns
 /// `samples`, `max_norm_error` (max | |q| − 1 |), `nan_count` (outputs with a non-finite
 /// component), `heading_error_deg` and `inclination_error_deg` {max, final, rms} over the
-/// samples after the first `settle_s` seconds, `wall_s`, and `simulated_s`.
+/// samples after the first `settle_s` seconds, `heading_wander_deg` {max, final, rms} (the
+/// heading error minus its median over the minute after `settle_s`: a constant heading
+/// offset, which a magnetometer nobody calibrated leaves, is not wander;
+/// [`otolith_sim::heading_wander`]), `wall_s`, and `simulated_s`.
 /// `progress(done, total)` is called every 2^20 samples.
 #[pyfunction]
 #[pyo3(signature = (hours, *, seed=1, preset="default", params=None, settle_s=60.0, progress=None))]
@@ -73,12 +78,13 @@ pub(crate) fn soak<'py>(
     let mut tracker = Tracker::new(params).map_err(to_python_error)?;
     let total = config.sample_count() as u64;
     let started = Instant::now();
-    let (samples, max_norm_error, nan_count, heading, inclination) = py.detach(|| -> PyResult<_> {
+    let (samples, max_norm_error, nan_count, heading, inclination, wander) = py.detach(|| -> PyResult<_> {
         let mut samples = 0u64;
         let mut max_norm_error = 0.0f64;
         let mut nan_count = 0u64;
         let mut heading = AngleStats::default();
         let mut inclination = AngleStats::default();
+        let mut wander = HeadingWander::new((settle_s, settle_s + WANDER_MEDIAN_S));
         for (sample, truth) in Session::new(&config) {
             let q = tracker.update(&sample).world_from_sensor;
             samples += 1;
@@ -89,6 +95,7 @@ pub(crate) fn soak<'py>(
                     heading.add(error.heading_rad);
                     inclination.add(error.inclination_rad);
                 }
+                wander.add(sample.t_s, &q, &truth.world_from_sensor);
             } else {
                 nan_count += 1;
             }
@@ -102,7 +109,8 @@ pub(crate) fn soak<'py>(
                 })?;
             }
         }
-        Ok((samples, max_norm_error, nan_count, heading, inclination))
+        let wander = (wander.max_rad(), wander.last_rad(), wander.rms_rad());
+        Ok((samples, max_norm_error, nan_count, heading, inclination, wander))
     })?;
     let dict = PyDict::new(py);
     dict.set_item("samples", samples)?;
@@ -112,6 +120,11 @@ pub(crate) fn soak<'py>(
     dict.set_item("settle_s", settle_s)?;
     dict.set_item("heading_error_deg", heading.dict(py)?)?;
     dict.set_item("inclination_error_deg", inclination.dict(py)?)?;
+    let wander_dict = PyDict::new(py);
+    wander_dict.set_item("max", wander.0.to_degrees())?;
+    wander_dict.set_item("final", wander.1.to_degrees())?;
+    wander_dict.set_item("rms", wander.2.to_degrees())?;
+    dict.set_item("heading_wander_deg", wander_dict)?;
     dict.set_item("wall_s", started.elapsed().as_secs_f64())?;
     dict.set_item("counts", crate::track::counts_dict(py, &tracker.state().counts)?)?;
     Ok(dict)

@@ -12,10 +12,10 @@
 //!
 //! and the calibration is plausible while fewer than [`MIN_POINTS`] readings are held or
 //! their spread is at most `max_spread_fraction`. Being recent, the test recovers when a
-//! temporary disturbance (a magnet attached for a while) ends; until a calibration is known
-//! (given, accepted, or the raw readings consistent over all the orientations the in-use
-//! calibrator kept) the tracker does not use the magnetometer beyond the start alignment,
-//! since a small range of orientations can hide a hard-iron offset.
+//! temporary disturbance (a magnet attached for a while) ends. Until a calibration is known
+//! (given, accepted, or verified: see [`crate::tracker`]) the tracker also requires all the
+//! orientations the in-use calibrator kept to agree (`max_kept_spread_fraction`), since a
+//! small range of orientations can hide a hard-iron offset.
 
 use crate::error::require_positive;
 use crate::mag_calibration::MagCalibration;
@@ -37,7 +37,10 @@ pub struct MagPlausibilityParams {
     /// A reading is kept when it is at least this far from the previous kept one, µT.
     /// Default 5.0.
     pub separation_ut: f64,
-    /// EXPERIMENT: kept-spread verification (0 = off). Default 0.2.
+    /// Until a calibration is verified, the in-use calibrator's kept readings must not
+    /// spread by more than this fraction for a raw reading to correct heading; 0 turns the
+    /// magnitude-spread verification off (only the orientation-aided check verifies a raw
+    /// magnetometer then). Default 0.2.
     pub max_kept_spread_fraction: f64,
 }
 
@@ -51,7 +54,8 @@ impl MagPlausibilityParams {
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), Error> {
         require_positive("mag_plausibility.max_spread_fraction", self.max_spread_fraction)?;
-        require_positive("mag_plausibility.separation_ut", self.separation_ut)
+        require_positive("mag_plausibility.separation_ut", self.separation_ut)?;
+        crate::error::require_non_negative("mag_plausibility.max_kept_spread_fraction", self.max_kept_spread_fraction)
     }
 }
 

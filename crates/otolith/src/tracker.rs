@@ -9,19 +9,27 @@
 //!    replaced by the previous rate and counted.
 //! 3. Dead reckoning `q ← q ⊗ exp(φ)` (eq. 2, [`crate::gyro_integration`]).
 //! 4. Tilt correction from the accelerometer (eq. 8–10, [`crate::tilt`]).
-//! 5. Magnetometer: in-use calibration ([`crate::mag_calibration`]) and yaw correction
-//!    against a learned reference field (eq. 11–12, [`crate::yaw`]).
+//! 5. Magnetometer: in-use calibration ([`crate::mag_calibration`]: magnitude-only fits and
+//!    the orientation-aided fit, which uses the estimate without its yaw corrections,
+//!    `rotation_about_up(−ψ) ⊗ q` with ψ the rotation yaw correction applied in total) and
+//!    yaw correction against a learned reference field (eq. 11–12, [`crate::yaw`]).
 //!
 //! The estimate starts from the first usable accelerometer sample (level, heading 0 in the
 //! start frame) and, when a magnetometer reading comes with it or shortly after, its
 //! heading is aligned with magnetic north (+y). A magnetometer calibration is used for
-//! heading only once it is shown *plausible* ([`crate::mag_plausibility`]: the corrected
-//! magnitudes of recent readings taken in different orientations agree); a raw
-//! magnetometer with hard iron fails this as soon as the head moves, and the gyro alone
-//! carries the heading until a calibration is accepted. An accepted calibration never turns the
-//! heading in one step: when the previous calibration was plausible the reference heading
-//! is kept and the heading moves to what the new calibration says at the rate bound of yaw
-//! correction; otherwise the reference field is made anew from the estimate of the moment.
+//! heading only once it is *verified* (given, accepted, the raw readings' magnitudes
+//! consistent over the calibrator's kept orientations, or the raw readings one constant
+//! world field under the gyro's orientation — the orientation-aided window check, which also
+//! withdraws a magnitude-only verification it contradicts) and *plausible*
+//! ([`crate::mag_plausibility`]: the corrected magnitudes of recent readings agree); until
+//! then the gyro alone carries the heading. The orientation-aided fit replaces only a
+//! calibration that is not verified, and refines its own. An accepted calibration never
+//! turns the heading in one step: when the reference was made with a trusted calibration
+//! (given, orientation-aided, or the raw readings shown consistent) it is kept and the
+//! heading moves to what the new calibration says at the rate bound of yaw correction;
+//! otherwise it is made anew — for an orientation-aided fit from the world field at the
+//! start of the fit's first window (the gyro's drift since then is undone), else from the
+//! estimate of the moment — so the heading the user has is held.
 //!
 //! `update` never fails and never returns NaN: bad sensors are skipped and counted.
 
