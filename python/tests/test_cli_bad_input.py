@@ -179,7 +179,7 @@ def test_bench_soak_writes_the_documented_json(tmp_path, capsys):
     result = json.loads(json_path.read_text())
     assert result["samples"] == 72_000 and result["nan_count"] == 0
     assert result["max_norm_error"] < 1e-12
-    for name in ("heading_error_deg", "inclination_error_deg"):
+    for name in ("heading_error_deg", "heading_wander_deg", "inclination_error_deg"):
         assert set(result[name]) == {"max", "final", "rms"}
         assert 0.0 <= result[name]["rms"] <= result[name]["max"] <= 180.0
     assert result["inclination_error_deg"]["max"] < 10.0
