@@ -46,7 +46,7 @@ test-python: build $(CHROMIUM) $(PLAYWRIGHT_CORE)
 	$(BIN)/python -m pytest -q python/tests
 
 bench:
-	cargo bench -p otolith --bench update
+	cargo bench -p otolith --bench update --bench prediction
 
 clean:
 	rm -rf $(VENV) target out
