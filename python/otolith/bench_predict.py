@@ -1,5 +1,8 @@
 """Prediction benchmark in the paper's protocol (LaValle et al. 2014, sec. VII).
 
+The one prediction harness (``otolith bench predict``; also ``python -m
+otolith.bench_predict``): the Rust crate has no second one.
+
 A prediction made at sample ``i`` (time ``t_i``) for ``t_i + h`` is compared with
 
 * the tracker's own estimate at ``t_i + h`` (slerped between the neighbouring samples):
@@ -259,11 +262,9 @@ def prediction_errors(
     return result
 
 
-def _library_default_method() -> Optional[str]:
-    try:
-        from . import default_params
-    except ImportError:  # the package without its binding
-        return None
+def _library_default_method() -> str:
+    from . import default_params
+
     return default_params()["prediction"]["method"]
 
 

@@ -165,18 +165,47 @@ def test_real_binding_on_the_simulator_ranks_the_methods():
 
 
 # Issue 11's target: on the still preset the default method's jitter at most this times
-# that of no prediction (measured 1.07 at 20 ms, seed 1, 30 s).
+# that of no prediction at every horizon a user would use (measured 1.00 at 20-100 ms with
+# the default horizon shortening, seed 1, 30 s; 1.06/1.51 at 20/40 ms without it).
 STILL_JITTER_RATIO_BOUND = 1.2
+USER_HORIZONS_S = (0.02, 0.05)
 
 
 def test_jitter_on_the_still_preset_stays_near_no_prediction():
     import otolith
 
     sim = otolith.simulate(seed=1, duration_s=30.0, preset="still")
-    result = bp.run_predict_bench({"still": sim}, horizons_s=[0.02])
-    row = result["results"]["still"]["20ms"]
+    result = bp.run_predict_bench({"still": sim}, horizons_s=USER_HORIZONS_S)
     default = result["default_method"]
     assert default == otolith.default_params()["prediction"]["method"]
-    assert all(row[m]["jitter_deg"] > 0.0 for m in bp.METHODS)
-    assert row[default]["jitter_deg"] <= STILL_JITTER_RATIO_BOUND * row["none"]["jitter_deg"]
-    assert row["constant_acceleration"]["jitter_deg"] > row["none"]["jitter_deg"]
+    for horizon in USER_HORIZONS_S:
+        row = result["results"]["still"][bp.horizon_key(horizon)]
+        assert all(row[m]["jitter_deg"] > 0.0 for m in bp.METHODS)
+        assert row[default]["jitter_deg"] <= STILL_JITTER_RATIO_BOUND * row["none"]["jitter_deg"], horizon
+
+
+def test_without_horizon_shortening_the_still_jitter_grows():
+    # What the shortening earns: constant acceleration's jitter without it, well above
+    # no prediction's at 50 ms.
+    import otolith
+
+    sim = otolith.simulate(seed=1, duration_s=30.0, preset="still")
+    params = otolith.default_params()
+    params["prediction"]["slow_rate_rad_s"] = 0.0
+    result = bp.run_predict_bench({"still": sim}, horizons_s=[0.05], params=params)
+    row = result["results"]["still"]["50ms"]
+    assert row["constant_acceleration"]["jitter_deg"] > 2.0 * row["none"]["jitter_deg"]
+    assert row["adaptive"]["jitter_deg"] > row["none"]["jitter_deg"]
+
+
+# Issue 11's accuracy target on the BROAD rotation trials at 20 ms: the default method's
+# mean error at most this fraction of constant acceleration's (measured 0.736).
+BROAD_MEAN_RATIO_BOUND = 0.75
+
+
+def test_broad_rotation_accuracy_at_20ms(broad_dir):
+    datasets, missing = bp.broad_rotation_datasets(broad_dir)
+    assert datasets, f"no BROAD rotation trial in {broad_dir} (missing: {missing})"
+    result = bp.run_predict_bench(datasets, horizons_s=[0.02], methods=["constant_acceleration", "adaptive"])
+    summary = result["summary"]["20ms"]
+    assert summary["adaptive"]["mean_deg"] <= BROAD_MEAN_RATIO_BOUND * summary["constant_acceleration"]["mean_deg"]

@@ -75,37 +75,73 @@ impl Named for IntegrationMethod {
 named_serde!(IntegrationMethod);
 
 /// The exact exponential of a rotation vector φ (rad): the unit quaternion
-/// `(cos(|φ|/2), sin(|φ|/2) φ/|φ|)` (eq. 1), with a Taylor series for small |φ| so that the
-/// result is exact to rounding and never divides by zero.
+/// `(cos(|φ|/2), sin(|φ|/2) φ/|φ|)` (eq. 1). The crate's one quaternion exponential (the
+/// tracker's steps, the predictor's realised rotations and predictions). Below 0.5 rad,
+/// the size of a step, by the Taylor series of `cos(θ/2)` and `sin(θ/2)/θ` (through `θ⁸`
+/// below 0.1 rad, `θ¹²` below 0.5 rad: the first omitted term is below 1e-19), which is
+/// exact to rounding, never divides by zero and is cheaper than `sin` and `cos`; above by
+/// `sin` and `cos`.
 #[inline]
 pub fn exp(rotation_vector: &Vector3<f64>) -> UnitQuaternion<f64> {
-    let angle_squared = rotation_vector.norm_squared();
-    // sin(θ/2)/θ and cos(θ/2) by series below 1e-4 rad, where θ⁴ terms are < 1e-17.
-    let (w, sin_half_over_angle) = if angle_squared < 1e-8 {
-        (1.0 - angle_squared / 8.0, 0.5 - angle_squared / 48.0)
+    let x = rotation_vector.norm_squared();
+    // cos(θ/2) = Σ yⁿ/(2n)!, sin(θ/2)/θ = ½ Σ yⁿ/(2n+1)!, y = −θ²/4.
+    let y = -0.25 * x;
+    let (w, sin_half_over_angle) = if x < 0.01 {
+        let cos = 1.0 + y * (1.0 / 2.0 + y * (1.0 / 24.0 + y * (1.0 / 720.0 + y * (1.0 / 40_320.0))));
+        let sinc = 1.0 + y * (1.0 / 6.0 + y * (1.0 / 120.0 + y * (1.0 / 5_040.0 + y * (1.0 / 362_880.0))));
+        (cos, 0.5 * sinc)
+    } else if x < 0.25 {
+        let cos = 1.0
+            + y * (1.0 / 2.0
+                + y * (1.0 / 24.0
+                    + y * (1.0 / 720.0 + y * (1.0 / 40_320.0 + y * (1.0 / 3_628_800.0 + y * (1.0 / 479_001_600.0))))));
+        let sinc = 1.0
+            + y * (1.0 / 6.0
+                + y * (1.0 / 120.0
+                    + y * (1.0 / 5_040.0
+                        + y * (1.0 / 362_880.0 + y * (1.0 / 39_916_800.0 + y * (1.0 / 6_227_020_800.0))))));
+        (cos, 0.5 * sinc)
     } else {
-        let angle = math::sqrt(angle_squared);
+        let angle = math::sqrt(x);
         let half = 0.5 * angle;
         (math::cos(half), math::sin(half) / angle)
     };
     let v = rotation_vector * sin_half_over_angle;
-    let q = Quaternion::new(w, v.x, v.y, v.z);
-    // Renormalise: the series and rounding leave |q| = 1 ± 1e-16; keep it exact.
-    UnitQuaternion::new_normalize(q)
+    // Unit to rounding (|q| = 1 ± 2e-16, the series' truncation below 1e-19): no division
+    // to renormalise it (the products of many steps are renormalised by their users).
+    UnitQuaternion::new_unchecked(Quaternion::new(w, v.x, v.y, v.z))
+}
+
+/// The rotation angle (rad, in [0, π]) of a unit quaternion `q` (to rounding): `2 asin |v|`
+/// by its series below `|v| = 0.05` (≈ 5.7°; the first omitted term is below 1e-20 of the
+/// result), `2 atan2(|v|, |w|)` above. The norm of [`log`]`(q)`, without its division.
+#[inline]
+pub fn rotation_angle(q: &Quaternion<f64>) -> f64 {
+    let s2 = q.imag().norm_squared();
+    let s = math::sqrt(s2);
+    if s2 < 0.0025 {
+        // asin s = s Σ (2n)!/(4ⁿ (n!)² (2n+1)) s²ⁿ.
+        2.0 * s
+            * (1.0
+                + s2 * (1.0 / 6.0
+                    + s2 * (3.0 / 40.0
+                        + s2 * (5.0 / 112.0 + s2 * (35.0 / 1152.0 + s2 * (63.0 / 2816.0 + s2 * (231.0 / 13312.0)))))))
+    } else {
+        2.0 * math::atan2(s, q.scalar().abs())
+    }
 }
 
 /// The rotation vector (rad) of a unit quaternion: the inverse of [`exp`], taking the
 /// shorter of q and −q so the angle is in [0, π].
 #[inline]
 pub fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
-    let (w, v) = if q.w < 0.0 { (-q.w, -q.vector()) } else { (q.w, q.vector().into_owned()) };
+    let v = if q.w < 0.0 { -q.vector() } else { q.vector().into_owned() };
     let sin_half = v.norm();
     if sin_half < 1e-9 {
         // θ ≈ 2 sin(θ/2) for small angles.
         return v * 2.0;
     }
-    let angle = 2.0 * math::atan2(sin_half, w);
-    v * (angle / sin_half)
+    v * (rotation_angle(q.quaternion()) / sin_half)
 }
 
 /// The rotation vector of one step from rates ω₀, ω₁ (rad/s) over `dt_s`.
@@ -159,10 +195,20 @@ mod tests {
     #[test]
     fn exp_is_safe_and_exact_near_zero() {
         assert_eq!(exp(&Vector3::zeros()), UnitQuaternion::identity());
-        for &angle in &[1e-3, 1e-4, 0.99e-4, 1e-6, 1e-12] {
+        for &angle in &[0.9, 0.49, 0.51, 0.099, 0.101, 1e-3, 1e-4, 0.99e-4, 1e-6, 1e-12] {
             let v = Vector3::new(angle, -0.5 * angle, 0.25 * angle);
             let expected = UnitQuaternion::from_scaled_axis(v);
             assert!(exp(&v).angle_to(&expected) < EXACT, "angle {angle}");
+        }
+    }
+
+    #[test]
+    fn rotation_angle_is_the_norm_of_log() {
+        for &angle in &[0.0, 1e-9, 0.05, 0.0999, 0.1001, 0.5, 3.0] {
+            let v = Vector3::new(0.6, -0.8, 0.0) * angle;
+            let q = exp(&v);
+            assert!((rotation_angle(&q) - angle).abs() < EXACT, "angle {angle}");
+            assert!((rotation_angle(&-q.into_inner()) - angle).abs() < EXACT, "angle {angle}, -q");
         }
     }
 

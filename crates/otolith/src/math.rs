@@ -75,6 +75,15 @@ pub fn gain_from_time_constant(dt_s: f64, time_constant_s: f64) -> f64 {
         // 1 − e⁻ˣ by its series (every sample calls this): the first omitted term, x⁶/720,
         // is below 1e-17 of the result here.
         x * (1.0 - 0.5 * x * (1.0 - x / 3.0 * (1.0 - 0.25 * x * (1.0 - 0.2 * x))))
+    } else if x < 0.05 {
+        // The same series through x¹⁰/10! (intervals of tens of ms, e.g. the predictor's
+        // checkpoints): the first omitted term is below 1e-20 of the result.
+        const INVERSE: [f64; 9] = [1.0 / 2.0, 1.0 / 3.0, 1.0 / 4.0, 1.0 / 5.0, 1.0 / 6.0, 1.0 / 7.0, 1.0 / 8.0, 1.0 / 9.0, 1.0 / 10.0];
+        let mut inner = 1.0;
+        for c in INVERSE.iter().rev() {
+            inner = 1.0 - x * c * inner;
+        }
+        x * inner
     } else {
         -exp_m1(-x)
     }
@@ -110,7 +119,7 @@ mod tests {
     #[test]
     fn gain_series_matches_the_exponential() {
         const RELATIVE_TOLERANCE: f64 = 1e-15;
-        for &x in &[1e-9, 1e-6, 1e-4, 0.99e-3, 1e-3, 0.01, 0.5] {
+        for &x in &[1e-9, 1e-6, 1e-4, 0.99e-3, 1e-3, 0.01, 0.0499, 0.05, 0.5] {
             // −expm1(−x): the exact value without the cancellation of 1 − exp(−x).
             let exact = -libm::expm1(-x);
             assert!((gain_from_time_constant(x, 1.0) - exact).abs() <= RELATIVE_TOLERANCE * exact, "x = {x}");

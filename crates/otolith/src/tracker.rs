@@ -329,7 +329,7 @@ impl Tracker {
             mag_calibrated: params.initial_mag_calibration.is_some(),
             mag_calibrator: AutoMagCalibrator::new(params.mag_calibration.clone())?,
             since_mag_calibration_s: f64::INFINITY,
-            predictor: Predictor::new(params.prediction)?,
+            predictor: Predictor::for_integration(params.prediction, params.integration)?,
             position: match params.position {
                 Some(method) => Some(PositionEstimator::new(method, params.position_model)?),
                 None => None,

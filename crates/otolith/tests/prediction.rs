@@ -6,6 +6,7 @@
 use otolith::prediction::{
     integrate_rate_profile, MotionEstimate, PredictionMethod, PredictionParams, Predictor, LONG_HORIZON_S,
 };
+use otolith::gyro_integration::IntegrationMethod;
 use otolith::{Error, Params, Tracker, UnitQuaternion, Vector3};
 
 /// The sub-stepped integration against a fine RK4 solution, rad.
@@ -96,7 +97,9 @@ fn rate_and_acceleration_are_estimated_at_variable_sample_times() {
         let c = 2.0 * std::f64::consts::PI * 1.5 * (2.0 * std::f64::consts::PI * 1.5 * t).cos();
         Vector3::new(3.0 * c, -2.0 * c, 1.0 * c)
     };
-    let mut predictor = Predictor::new(PredictionParams { order: 3, ..PredictionParams::default() }).unwrap();
+    // Readings are rates at their time stamps here (not means over the interval before).
+    let params = PredictionParams { order: 3, ..PredictionParams::default() };
+    let mut predictor = Predictor::for_integration(params, IntegrationMethod::ConingCorrected).unwrap();
     let mut t = 0.0;
     let mut state = 12345u64;
     for _ in 0..2000 {
@@ -157,7 +160,7 @@ fn predictions_stay_unit_and_finite_on_wild_input() {
 fn a_gap_clears_the_history() {
     let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
     for i in 0..50 {
-        predictor.observe(i as f64 * 0.001, &Vector3::new(1.0, 0.0, 0.0));
+        predictor.observe(i as f64 * 0.001, &Vector3::new(1.0 + 1e-3 * i as f64, 0.0, 0.0));
     }
     assert_eq!(predictor.history_len(), 50);
     predictor.observe(10.0, &Vector3::new(0.0, 1.0, 0.0));

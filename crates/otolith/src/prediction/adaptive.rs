@@ -3,7 +3,7 @@
 //!
 //! # The adaptive method
 //! Three ideas, each measured on recorded and simulated head motion
-//! (`examples/prediction_eval.rs`):
+//! (`otolith bench predict`):
 //!
 //! 1. **Heads decelerate.** Extrapolating the current acceleration over 50–100 ms
 //!    overshoots: the acceleration of a head (or a hand) reverses within a few tens of
@@ -53,30 +53,36 @@
 //! one. At most [`CHECKPOINT_CAPACITY`] checkpoints are kept. `score_interval_s = 0` makes
 //! every sample a checkpoint.
 //!
-//! The window experts' fits use the running sums of [`super::fit`].
+//! The window experts' fits use the running sums of [`super::fit`], and each window's fit
+//! operator is kept while its sample times repeat (a steady rate), so that a fit is a few
+//! multiply-adds; the experts are scored on the realised rotation vector by the BCH
+//! formula to second order, and the learned gains are solved (nalgebra's Cholesky) every
+//! `GAIN_SOLVE_INTERVAL` (8) learning steps.
 //!
-//! So `observe` costs O(1) per sample — the gyro integration and the running sums, about
-//! 40 ns — plus, per checkpoint, the five window fits, the damping update, the scoring of
-//! the six experts and the learning at the four anchors, about 0.45 µs: about 0.1 µs per
-//! sample at 1000 Hz with the default `score_interval_s` (0.15 µs at 5 ms). `predict`
-//! makes its fit (the adaptive experts' in O(1), the paper's methods' over the samples in
-//! `window_s`) and sub-steps the integration: a few tenths of a µs.
+//! So `observe` costs O(1) per sample — the gyro integration and the running sums — plus,
+//! per checkpoint, the five window fits, the damping update, the scoring of the six experts
+//! and the learning at the four anchors, about 0.6 µs: about 30 ns per sample at 1000 Hz
+//! with the default `score_interval_s` (`cargo bench -p otolith --bench prediction`).
+//! `predict` makes its fit (the adaptive experts' in O(1), the paper's methods' over the
+//! samples in `window_s`) and sub-steps the integration.
 //!
-//! Measured (`examples/prediction_eval.rs`, the paper's protocol against the tracker's own
-//! estimate, gyro-only tracker so that only the prediction error remains): on seven BROAD
-//! rotation trials (285.7 Hz, hand motion up to ~1450 °/s) the average error at
-//! 20/40/60/100 ms is 0.153/0.839/2.14/5.79° against 0.209/1.28/3.63/12.2° for constant
-//! acceleration; on the simulator's fast preset (1000 Hz) 0.007/0.037/0.112/0.469° against
-//! 0.011/0.046/0.125/0.494° (with checkpoints at every sample, `score_interval_s = 0`:
-//! 0.152/0.834/2.13/5.79° and 0.007/0.037/0.112/0.469°).
+//! # Defaults and measurements
+//! `selection_power`, `learn_ridge` and `score_time_constant_s` were chosen by
+//! leave-one-trial-out cross-validation over the seven BROAD rotation trials (286 Hz, hand
+//! motion up to ~1450 °/s; `otolith bench predict --data DIR`, the paper's protocol
+//! against the tracker's own estimate): for each trial, the setting of a grid that was best
+//! on the other six (mean error relative to constant acceleration's, plus any excess of the
+//! worst case over constant acceleration's) scored on it. At 20 ms the adaptive method's
+//! mean/worst error is 0.179°/7.03° in-sample and 0.178°/7.21° cross-validated, against
+//! 0.243°/6.22° for constant acceleration: 26 % lower on average, with a lower worst case
+//! on six trials of seven and a higher one on the seventh (a one-sample dip of the gyro).
 
-use super::fit::ZERO_SUMS;
+use super::fit::{FitOperator, ZERO_SUMS};
 use super::profile::{damped_big_g, MotionEstimate};
-use super::series::{average_gain, exp_quaternion, rotation_angle};
 use super::{Predictor, IDENTITY};
 use crate::gyro_integration;
-use crate::math;
-use nalgebra::{Matrix3x4, Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
+use crate::math::{self, gain_from_time_constant};
+use nalgebra::{Matrix3x4, Matrix4, UnitQuaternion, Vector3, Vector4};
 
 /// Checkpoints of the adaptive method kept for the online scoring and learning (a fixed
 /// ring buffer): 0.64 s at the default `score_interval_s`, beyond the longest learned
@@ -113,13 +119,27 @@ pub(super) const CHECKPOINT_TOLERANCE: f64 = 1e-3;
 /// The window fits (rate, acceleration) of the adaptive experts at one time.
 pub(super) type ExpertFits = [(Vector3<f64>, Vector3<f64>); ADAPTIVE_WINDOWS];
 
+/// Where each expert window started at the last fit, and its fit operator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct WindowCursor {
+    /// First sample (sequence number) of each window.
+    pub(super) start: [u64; ADAPTIVE_WINDOWS],
+    /// The newest sample (sequence number) then.
+    pub(super) newest: u64,
+    /// Each window's fit operator, kept while its sample times repeat.
+    pub(super) operators: [FitOperator; ADAPTIVE_WINDOWS],
+}
+
+pub(super) const NEW_CURSOR: WindowCursor =
+    WindowCursor { start: [0; ADAPTIVE_WINDOWS], newest: 0, operators: [FitOperator::ZERO; ADAPTIVE_WINDOWS] };
+
 /// What the adaptive method knew at one of its checkpoints (see `score_interval_s`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Checkpoint {
     /// Time of the sample the checkpoint was taken at, s.
     pub(super) t_s: f64,
-    /// The gyro-integrated orientation at that sample (see [`Stored::attitude`]).
-    pub(super) attitude: Quaternion<f64>,
+    /// The gyro-integrated orientation at that sample (see `Predictor::attitude`).
+    pub(super) attitude: UnitQuaternion<f64>,
     /// Rate and acceleration of each window expert at this time.
     pub(super) experts: ExpertFits,
     /// Damping time at this time, s.
@@ -140,24 +160,18 @@ pub(super) struct LearnedAnchor {
     pub(super) normal: Matrix4<f64>,
     /// `⟨x y⟩` (rad²).
     pub(super) moment: Vector4<f64>,
-    /// The gains solved from `normal` and `moment`, valid when `solved`.
+    /// The gains solved from `normal` and `moment`: at the first learning step and then
+    /// every [`GAIN_SOLVE_INTERVAL`] steps (the sums change over `learn_time_constant_s`,
+    /// seconds; the gains in between differ by far less than their noise).
     pub(super) gains: Vector4<f64>,
-    /// Whether `gains` is up to date (the solve is done when the gains are needed).
-    pub(super) solved: bool,
+    /// Learning steps taken.
+    pub(super) steps: u64,
     /// Next checkpoint (sequence number) to learn from.
     pub(super) next_sequence: u64,
 }
 
-impl LearnedAnchor {
-    /// The current gains (solved now if the sums changed since the last solve).
-    pub(super) fn gains(&self, ridge: f64) -> Vector4<f64> {
-        if self.solved {
-            self.gains
-        } else {
-            solve_gains(&self.normal, &self.moment, ridge)
-        }
-    }
-}
+/// Learning steps (checkpoints) between two solves of an anchor's gains.
+pub(super) const GAIN_SOLVE_INTERVAL: u64 = 8;
 
 /// The physical prior of the learned gains: damped constant acceleration, short window.
 pub(super) const PRIOR_GAINS: Vector4<f64> = Vector4::new(1.0, 1.0, 0.0, 0.0);
@@ -178,39 +192,52 @@ pub(super) fn anchor_bracket(horizon_s: f64) -> (usize, usize, f64) {
 }
 
 impl Predictor {
-    /// The window experts' fits at the newest sample from the prefix sums, with each
-    /// window's first sample searched from `starts` on (and updated).
-    pub(super) fn expert_fits(&self, starts: &mut [u64; ADAPTIVE_WINDOWS]) -> ExpertFits {
+    /// The window experts' fits at the newest sample from the prefix sums, with the
+    /// windows' first samples and fit operators taken from `cursor` (and updated).
+    pub(super) fn expert_fits(&self, cursor: &mut WindowCursor) -> ExpertFits {
         let mut out = EMPTY_CHECKPOINT.experts;
         let Some(newest) = self.samples.newest() else { return out };
-        let t_now = newest.t_s;
+        let t_now = self.now_s;
         let newest_sequence = self.samples.pushed - 1;
         let lowest = self.prefix_start.max(self.samples.oldest_sequence());
         let scale = self.windows_s[LONG_WINDOW];
         let shift = -(t_now - self.origin_s) * self.prefix_scale;
-        for (k, (fit, start)) in out.iter_mut().zip(starts.iter_mut()).enumerate() {
+        let moved = newest_sequence.saturating_sub(cursor.newest);
+        cursor.newest = newest_sequence;
+        let young = |sequence: u64, window: f64| self.samples.get(sequence).is_some_and(|s| t_now - s.t_s < window);
+        for (k, fit) in out.iter_mut().enumerate() {
             let window = self.windows_s[k];
-            let mut first = (*start).max(lowest);
-            while first < newest_sequence && self.samples.get(first).is_some_and(|s| t_now - s.t_s >= window) {
+            // At a steady rate the window moved with the samples; else a few steps more.
+            let mut first = (cursor.start[k] + moved).clamp(lowest, newest_sequence);
+            while first < newest_sequence && !young(first, window) {
                 first += 1;
             }
-            *start = first;
+            while first > lowest && young(first - 1, window) {
+                first -= 1;
+            }
+            cursor.start[k] = first;
             let before = if first <= self.prefix_start {
                 ZERO_SUMS
             } else {
                 self.samples.get(first - 1).map_or(self.dropped_prefix, |s| s.prefix)
             };
-            *fit = newest.prefix.minus(&before).shifted(shift).solve(scale);
+            let sums = newest.prefix.minus(&before).shifted(shift);
+            let operator = &mut cursor.operators[k];
+            if !operator.fits(&sums.m) {
+                *operator = sums.operator();
+            }
+            *fit = operator.apply(&sums.r, scale);
         }
         out
     }
 
     /// Records the experts' fits and the damping at the newest sample, the starting point of
     /// predictions scored and learned from later.
-    pub(super) fn checkpoint(&mut self, t_s: f64, attitude: Quaternion<f64>) {
-        let mut starts = self.window_start;
-        let experts = self.expert_fits(&mut starts);
-        self.window_start = starts;
+    pub(super) fn checkpoint(&mut self, t_s: f64) {
+        let attitude = self.attitude;
+        let mut cursor = self.windows;
+        let experts = self.expert_fits(&mut cursor);
+        self.windows = cursor;
         if let Some(previous_s) = self.checkpoints.newest().map(|c| c.t_s) {
             self.update_damping(t_s - previous_s, t_s, &experts[SHORT_WINDOW].1);
         }
@@ -234,7 +261,7 @@ impl Predictor {
         };
         let lag = t_s - lagged.t_s;
         let lagged_product = acceleration.dot(&lagged.experts[SHORT_WINDOW].1);
-        let gain = average_gain(dt, self.params.damping_time_constant_s);
+        let gain = gain_from_time_constant(dt, self.params.damping_time_constant_s);
         self.accel_power += gain * (acceleration.norm_squared() - self.accel_power);
         self.accel_lagged += gain * (lagged_product - self.accel_lagged);
         self.lag_s += gain * (lag - self.lag_s);
@@ -266,7 +293,8 @@ impl Predictor {
 
     /// Scores every expert on the checkpoints' predictions that have now reached the score
     /// horizon (`t_s`, `attitude`: the newest sample).
-    pub(super) fn score_experts(&mut self, t_s: f64, attitude: &Quaternion<f64>) {
+    pub(super) fn score_experts(&mut self, t_s: f64) {
+        let attitude = self.attitude;
         self.next_score_sequence = self.next_score_sequence.max(self.checkpoints.oldest_sequence());
         loop {
             let sequence = self.next_score_sequence;
@@ -275,16 +303,17 @@ impl Predictor {
             if horizon < self.params.score_horizon_s {
                 break;
             }
-            let gains = self.solved_learned_gains(horizon);
-            let Some(entry) = self.checkpoints.get(sequence) else { break };
-            let realised = entry.attitude.conjugate() * attitude;
+            let gains = self.learned_gains(horizon);
+            let realised = gyro_integration::log(&(entry.attitude.inverse() * attitude));
             let spacing = self.checkpoint_spacing(sequence, entry.t_s);
-            let gain = average_gain(spacing, self.params.score_time_constant_s);
+            let gain = gain_from_time_constant(spacing, self.params.score_time_constant_s);
             let big_g = damped_big_g(horizon, Some(entry.damping_s));
             for (k, score) in self.scores.iter_mut().enumerate() {
                 let estimate = expert_profile(&entry.experts, entry.damping_s, k, &gains);
-                let predicted = exp_quaternion(&estimate.rotation_vector_approx_with(horizon, big_g));
-                let error = rotation_angle(&(predicted.conjugate() * realised));
+                let predicted = estimate.rotation_vector_approx_with(horizon, big_g);
+                // The angle of exp(φ)⁻¹ exp(ρ) = exp(ρ − φ − ½ φ × ρ + …) (BCH to second
+                // order; the third-order terms are below |φ|²/12 of it: 0.3 % at 0.2 rad).
+                let error = (realised - predicted - predicted.cross(&realised) * 0.5).norm();
                 *score += gain * (error - *score);
             }
             self.next_score_sequence = sequence + 1;
@@ -293,7 +322,8 @@ impl Predictor {
 
     /// Learns the gains of the learned expert at each anchor horizon from the checkpoints
     /// that have now reached it (`t_s`, `attitude`: the newest sample).
-    pub(super) fn learn(&mut self, t_s: f64, attitude: &Quaternion<f64>) {
+    pub(super) fn learn(&mut self, t_s: f64) {
+        let attitude = self.attitude;
         let oldest = self.checkpoints.oldest_sequence();
         for (anchor, &anchor_s) in self.anchors.iter_mut().zip(&LEARNED_HORIZONS_S) {
             anchor.next_sequence = anchor.next_sequence.max(oldest);
@@ -307,9 +337,8 @@ impl Predictor {
                     .checkpoints
                     .get(anchor.next_sequence + 1)
                     .map_or(self.params.score_interval_s, |next| next.t_s - entry.t_s);
-                let gain = average_gain(spacing, self.params.learn_time_constant_s);
-                let realised = UnitQuaternion::new_unchecked(entry.attitude.conjugate() * attitude);
-                let realised = gyro_integration::log(&realised);
+                let gain = gain_from_time_constant(spacing, self.params.learn_time_constant_s);
+                let realised = gyro_integration::log(&(entry.attitude.inverse() * attitude));
                 let (rate_s, accel_s) = entry.experts[SHORT_WINDOW];
                 let (rate_l, accel_l) = entry.experts[LONG_WINDOW];
                 let big_g = damped_big_g(horizon, Some(entry.damping_s));
@@ -323,39 +352,27 @@ impl Predictor {
                 let moment = x.tr_mul(&target);
                 anchor.normal += (normal - anchor.normal) * gain;
                 anchor.moment += (moment - anchor.moment) * gain;
-                anchor.solved = false;
+                if anchor.steps % GAIN_SOLVE_INTERVAL == 0 {
+                    anchor.gains = solve_gains(&anchor.normal, &anchor.moment, self.params.learn_ridge);
+                }
+                anchor.steps += 1;
                 anchor.next_sequence += 1;
             }
         }
     }
 
-    /// Solves (and keeps) the gains of the anchors that horizon `h` needs, then returns the
-    /// interpolated gains.
-    pub(super) fn solved_learned_gains(&mut self, horizon_s: f64) -> Vector4<f64> {
-        let (a, b, _) = anchor_bracket(horizon_s);
-        for m in [a, b] {
-            let anchor = &mut self.anchors[m];
-            if !anchor.solved {
-                anchor.gains = solve_gains(&anchor.normal, &anchor.moment, self.params.learn_ridge);
-                anchor.solved = true;
-            }
-        }
-        self.learned_gains(horizon_s)
-    }
-
     /// The learned gains for horizon `h`: interpolated between anchors, held beyond.
     pub(super) fn learned_gains(&self, horizon_s: f64) -> Vector4<f64> {
-        let ridge = self.params.learn_ridge;
         match anchor_bracket(horizon_s) {
-            (a, b, f) if a != b => self.anchors[a].gains(ridge) * (1.0 - f) + self.anchors[b].gains(ridge) * f,
-            (a, _, _) => self.anchors[a].gains(ridge),
+            (a, b, f) if a != b => self.anchors[a].gains * (1.0 - f) + self.anchors[b].gains * f,
+            (a, _, _) => self.anchors[a].gains,
         }
     }
 
     /// The window experts' fits at the newest sample (zero before any sample).
     pub(super) fn current_experts(&self) -> ExpertFits {
-        let mut starts = self.window_start;
-        self.expert_fits(&mut starts)
+        let mut cursor = self.windows;
+        self.expert_fits(&mut cursor)
     }
 
     /// The adaptive method's profile now: the best expert's, or the score-weighted blend.
@@ -413,8 +430,7 @@ impl Predictor {
     pub fn learned_gains_at_anchors(&self) -> [[f64; FEATURES]; ANCHORS] {
         let mut out = [[0.0; FEATURES]; ANCHORS];
         for (o, a) in out.iter_mut().zip(&self.anchors) {
-            let g = a.gains(self.params.learn_ridge);
-            *o = [g[0], g[1], g[2], g[3]];
+            *o = [a.gains[0], a.gains[1], a.gains[2], a.gains[3]];
         }
         out
     }
@@ -454,55 +470,21 @@ pub(super) fn expert_profile(experts: &ExpertFits, damping_s: f64, k: usize, gai
     MotionEstimate { rate: rate_s * c[0] + rate_l * c[2], acceleration: accel_s * c[1] + accel_l * c[3], damping_s }
 }
 
-/// Ridge-regularised least squares `(R + μI) c = r + μ c₀`, `μ = ridge · tr(R)/4`, by an
-/// LDLᵀ factorisation (the matrix is symmetric positive definite); the prior `c₀` when it
-/// fails.
+/// Ridge-regularised least squares `(R + μI) c = r + μ c₀`, `μ = ridge · tr(R)/4`, by
+/// nalgebra's Cholesky factorisation (the matrix is symmetric positive definite); the prior
+/// `c₀` when it fails.
 pub(super) fn solve_gains(normal: &Matrix4<f64>, moment: &Vector4<f64>, ridge: f64) -> Vector4<f64> {
-    pub(super) const N: usize = FEATURES;
-    let mu = ridge * normal.trace() / N as f64 + 1e-30;
-    let mut a = [[0.0; N]; N];
-    let mut b = [0.0; N];
-    for i in 0..N {
-        for j in 0..N {
-            a[i][j] = normal[(i, j)];
-        }
-        a[i][i] += mu;
-        b[i] = moment[i] + PRIOR_GAINS[i] * mu;
-    }
-    // a = L D Lᵀ in place: a[i][j] (j < i) holds L, a[j][j] holds D.
-    for j in 0..N {
-        let mut d = a[j][j];
-        for k in 0..j {
-            d -= a[j][k] * a[j][k] * a[k][k];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return PRIOR_GAINS;
-        }
-        a[j][j] = d;
-        for i in j + 1..N {
-            let mut l = a[i][j];
-            for k in 0..j {
-                l -= a[i][k] * a[j][k] * a[k][k];
+    let mu = ridge * normal.trace() / FEATURES as f64 + 1e-30;
+    let regularised = normal + Matrix4::from_diagonal_element(mu);
+    match regularised.cholesky() {
+        Some(factor) => {
+            let c = factor.solve(&(moment + PRIOR_GAINS * mu));
+            if c.iter().all(|v| v.is_finite()) {
+                c
+            } else {
+                PRIOR_GAINS
             }
-            a[i][j] = l / d;
         }
-    }
-    for i in 0..N {
-        for k in 0..i {
-            b[i] -= a[i][k] * b[k];
-        }
-    }
-    for i in (0..N).rev() {
-        b[i] /= a[i][i];
-        for k in i + 1..N {
-            b[i] -= a[k][i] * b[k];
-        }
-    }
-    let c = Vector4::new(b[0], b[1], b[2], b[3]);
-    if c.iter().all(|v| v.is_finite()) {
-        c
-    } else {
-        PRIOR_GAINS
+        None => PRIOR_GAINS,
     }
 }
-

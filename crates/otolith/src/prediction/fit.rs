@@ -16,10 +16,10 @@
 //! origin `t₀` moves to the newest sample once it is `W_max` old (the sums are then rebuilt
 //! over the longest window, so that `|u| ≤ 1` and cancellation stays at the rounding
 //! level). A window's sums are the difference of two prefix sums, moved to the newest time
-//! by the binomial expansion, and solved by an LDLᵀ factorisation of the 3×3 normal
+//! by the binomial expansion, and solved by a Cholesky factorisation of the 3×3 normal
 //! equations: O(1) per window instead of O(samples in it).
 
-use nalgebra::Vector3;
+use nalgebra::{SMatrix, Vector3};
 
 /// Largest polynomial order of the Savitzky–Golay fits.
 pub const MAX_ORDER: usize = 3;
@@ -28,12 +28,13 @@ pub const MAX_ORDER: usize = 3;
 #[derive(Clone, Copy)]
 pub(super) struct FitSums {
     pub(super) moments: [f64; 2 * MAX_ORDER + 1],
-    pub(super) rhs: [[f64; 3]; MAX_ORDER + 1],
+    pub(super) rhs: [Vector3<f64>; MAX_ORDER + 1],
     pub(super) count: usize,
 }
 
 impl FitSums {
-    pub(super) const EMPTY: FitSums = FitSums { moments: [0.0; 2 * MAX_ORDER + 1], rhs: [[0.0; 3]; MAX_ORDER + 1], count: 0 };
+    pub(super) const EMPTY: FitSums =
+        FitSums { moments: [0.0; 2 * MAX_ORDER + 1], rhs: [Vector3::new(0.0, 0.0, 0.0); MAX_ORDER + 1], count: 0 };
 
     /// Adds a sample to the sums a fit of order `ORDER` (or lower) uses.
     #[inline(always)]
@@ -45,32 +46,16 @@ impl FitSums {
         }
         let mut power = 1.0;
         for row in self.rhs[..=ORDER].iter_mut() {
-            for axis in 0..3 {
-                row[axis] += power * rate[axis];
-            }
+            *row += rate * power;
             power *= u;
         }
         self.count += 1;
     }
 
     /// Value and derivative (per second) at `u = 0`, lowering the order when the samples
-    /// do not determine it.
+    /// do not determine it (see [`FitOperator::new`]).
     pub(super) fn solve(&self, order: usize, scale_s: f64) -> (Vector3<f64>, Vector3<f64>) {
-        if self.count == 0 {
-            return (Vector3::zeros(), Vector3::zeros());
-        }
-        let mut order = order.min(self.count - 1);
-        loop {
-            if let Some(c) = solve_normal_equations(&self.moments, &self.rhs, order) {
-                let value = Vector3::new(c[0][0], c[0][1], c[0][2]);
-                let slope = if order >= 1 { Vector3::new(c[1][0], c[1][1], c[1][2]) / scale_s } else { Vector3::zeros() };
-                return (value, slope);
-            }
-            if order == 0 {
-                return (Vector3::zeros(), Vector3::zeros());
-            }
-            order -= 1;
-        }
+        FitOperator::new(&self.moments[..=2 * order.min(MAX_ORDER)], order, self.count as f64).apply(&self.rhs, scale_s)
     }
 }
 
@@ -125,42 +110,9 @@ impl QuadraticSums {
         }
     }
 
-    /// Value and derivative (per second; `u` is time over `scale_s`) at `u = 0` of the
-    /// fitted quadratic (an LDLᵀ solve of the 3×3 normal equations), with the order lowered
-    /// when the samples do not determine it (the rule of [`solve_normal_equations`]: fewer
-    /// than order + 1 samples, or a pivot below `1e-12 Σ1`).
-    pub(super) fn solve(&self, scale_s: f64) -> (Vector3<f64>, Vector3<f64>) {
-        let [m0, m1, m2, m3, m4] = self.m;
-        let [r0, r1, r2] = self.r;
-        if m0 < 0.5 {
-            return (Vector3::zeros(), Vector3::zeros());
-        }
-        let tiny = 1e-12 * m0;
-        let inverse_m0 = 1.0 / m0;
-        let mean = r0 * inverse_m0;
-        let l10 = m1 * inverse_m0;
-        let d1 = m2 - l10 * m1;
-        if m0 < 1.5 || d1 <= tiny || d1.is_nan() {
-            return (mean, Vector3::zeros());
-        }
-        let inverse_d1 = 1.0 / d1;
-        let l20 = m2 * inverse_m0;
-        let l21 = (m3 - l20 * m1) * inverse_d1;
-        let d2 = m4 - l20 * m2 - l21 * l21 * d1;
-        let y1 = r1 - r0 * l10;
-        let (c0, c1) = if m0 < 2.5 || d2 <= tiny || d2.is_nan() {
-            let c1 = y1 * inverse_d1;
-            (mean - c1 * l10, c1)
-        } else {
-            let c2 = (r2 - r0 * l20 - y1 * l21) * (1.0 / d2);
-            let c1 = y1 * inverse_d1 - c2 * l21;
-            (mean - c1 * l10 - c2 * l20, c1)
-        };
-        if c0.iter().chain(c1.iter()).all(|v| v.is_finite()) {
-            (c0, c1 * (1.0 / scale_s))
-        } else {
-            (Vector3::zeros(), Vector3::zeros())
-        }
+    /// The operator of the fitted quadratic (see [`FitOperator::new`]).
+    pub(super) fn operator(&self) -> FitOperator {
+        FitOperator::new(&self.m, 2, self.m[0])
     }
 }
 
@@ -213,58 +165,103 @@ where
     out
 }
 
-/// Solves the `(order+1)²` normal equations `Σ u^{i+j} c_j = Σ u^i ω` for the three axes
-/// by Gaussian elimination with partial pivoting; `None` when (nearly) singular.
-pub(super) fn solve_normal_equations(
-    moments: &[f64; 2 * MAX_ORDER + 1],
-    rhs: &[[f64; 3]; MAX_ORDER + 1],
-    order: usize,
-) -> Option<[[f64; 3]; MAX_ORDER + 1]> {
-    let n = order + 1;
-    let mut a = [[0.0; MAX_ORDER + 1]; MAX_ORDER + 1];
-    let mut b = [[0.0; 3]; MAX_ORDER + 1];
-    for i in 0..n {
-        a[i][..n].copy_from_slice(&moments[i..i + n]);
-        b[i] = rhs[i];
+/// The linear map from the right-hand sides `rhs[i] = Σ uⁱ ω` (per axis) of a
+/// least-squares polynomial fit to its value and slope (per unit `u`) at `u = 0`: the first
+/// two rows of the inverse of the Hankel matrix `G_ij = Σ u^{i+j}` (zero beyond the order).
+/// It depends on the sample times only, so a fit over a window whose times repeat (a steady
+/// sample rate) reuses it ([`FitOperator::fits`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct FitOperator {
+    /// The moments `Σ uᵏ` it was made from.
+    moments: [f64; 2 * MAX_ORDER + 1],
+    value: [f64; MAX_ORDER + 1],
+    slope: [f64; MAX_ORDER + 1],
+}
+
+/// Moments closer than `SAME_MOMENTS · (|m| + Σ1)` give the same [`FitOperator`]: the
+/// prefix sums they are differences of carry rounding errors of ~1e-14 Σ1, so the fits then
+/// differ by about as much as two computations of the same fit.
+const SAME_MOMENTS: f64 = 1e-11;
+
+impl FitOperator {
+    /// No samples: a zero fit.
+    pub(super) const ZERO: FitOperator =
+        FitOperator { moments: [0.0; 2 * MAX_ORDER + 1], value: [0.0; MAX_ORDER + 1], slope: [0.0; MAX_ORDER + 1] };
+
+    /// The operator of a fit of order `order` to `count` samples with the moments
+    /// `moments[k] = Σ uᵏ` (k = 0…2·order), by nalgebra's Cholesky factorisation, with the
+    /// order lowered while the samples do not determine it (fewer than order + 1 samples,
+    /// or a pivot `L_kk²` below `1e-12 count`: repeated times). Zero without samples.
+    pub(super) fn new(moments: &[f64], order: usize, count: f64) -> Self {
+        let mut out = Self::ZERO;
+        out.moments[..moments.len()].copy_from_slice(moments);
+        if count < 0.5 {
+            return out;
+        }
+        // At most count − 1 (count is a whole number of samples, held as a float by the sums).
+        let mut order = order.min(MAX_ORDER).min((count - 0.5) as usize);
+        let tiny = 1e-12 * count;
+        loop {
+            let solved = match order {
+                0 => inverse_rows::<1>(moments, tiny),
+                1 => inverse_rows::<2>(moments, tiny),
+                2 => inverse_rows::<3>(moments, tiny),
+                _ => inverse_rows::<4>(moments, tiny),
+            };
+            if let Some((value, slope)) = solved {
+                out.value = value;
+                out.slope = slope;
+                return out;
+            }
+            if order == 0 {
+                return out;
+            }
+            order -= 1;
+        }
     }
-    let scale = moments[0];
-    for col in 0..n {
-        let mut pivot = col;
-        for row in col + 1..n {
-            if a[row][col].abs() > a[pivot][col].abs() {
-                pivot = row;
-            }
-        }
-        // Relative to the sample count: a singular design (repeated times) fails here.
-        if a[pivot][col].abs() <= 1e-12 * scale {
-            return None;
-        }
-        a.swap(col, pivot);
-        b.swap(col, pivot);
-        for row in col + 1..n {
-            let factor = a[row][col] / a[col][col];
-            for k in col..n {
-                a[row][k] -= factor * a[col][k];
-            }
-            for axis in 0..3 {
-                b[row][axis] -= factor * b[col][axis];
-            }
-        }
+
+    /// Whether this operator is the one of the moments `moments` (to rounding).
+    pub(super) fn fits(&self, moments: &[f64]) -> bool {
+        let tolerance = SAME_MOMENTS * moments[0];
+        moments[0] == self.moments[0]
+            && moments.iter().zip(&self.moments).all(|(a, b)| (a - b).abs() <= SAME_MOMENTS * a.abs() + tolerance)
     }
-    let mut x = [[0.0; 3]; MAX_ORDER + 1];
-    for row in (0..n).rev() {
-        for axis in 0..3 {
-            let mut sum = b[row][axis];
-            for k in row + 1..n {
-                sum -= a[row][k] * x[k][axis];
-            }
-            x[row][axis] = sum / a[row][row];
+
+    /// Value and derivative (per second; `u` is time over `scale_s`) at `u = 0`.
+    #[inline]
+    pub(super) fn apply(&self, rhs: &[Vector3<f64>], scale_s: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let mut value = Vector3::zeros();
+        let mut slope = Vector3::zeros();
+        for ((r, v), s) in rhs.iter().zip(&self.value).zip(&self.slope) {
+            value += r * *v;
+            slope += r * *s;
         }
-    }
-    if x[..n].iter().flatten().all(|v| v.is_finite()) {
-        Some(x)
-    } else {
-        None
+        (value, slope * (1.0 / scale_s))
     }
 }
 
+/// Rows 0 and 1 of the inverse of the `N × N` Hankel matrix of `moments`; `None` when a
+/// pivot is below `tiny` or the inverse is not finite.
+fn inverse_rows<const N: usize>(moments: &[f64], tiny: f64) -> Option<([f64; MAX_ORDER + 1], [f64; MAX_ORDER + 1])> {
+    let gram = SMatrix::<f64, N, N>::from_fn(|i, j| moments[i + j]);
+    let factor = gram.cholesky()?;
+    if (0..N).any(|k| {
+        let l = factor.l_dirty()[(k, k)];
+        !(l * l > tiny)
+    }) {
+        return None;
+    }
+    let inverse = factor.inverse();
+    if !inverse.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let mut value = [0.0; MAX_ORDER + 1];
+    let mut slope = [0.0; MAX_ORDER + 1];
+    for i in 0..N {
+        value[i] = inverse[(0, i)];
+        if N > 1 {
+            slope[i] = inverse[(1, i)];
+        }
+    }
+    Some((value, slope))
+}

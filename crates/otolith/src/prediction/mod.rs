@@ -23,18 +23,41 @@
 //! | [`fit`] | the Savitzky–Golay fits of `ω̂` and `α̂` and their solvers |
 //! | [`adaptive`] | the adaptive method: damping, window experts, learned expert, checkpoints |
 //! | `ring` | the fixed ring buffer of samples and checkpoints |
-//! | `series` | series forms of the quaternion exponential, gains and angles used per sample |
 //!
 //! # Shortening the horizon for slow rotations
 //! Noise in ω̂ and α̂ makes the predicted view shake when the head is nearly still. As in the
-//! paper, the horizon can be shortened for slow rotations: with `slow_rate_rad_s = r_s > 0`,
+//! paper, the horizon is shortened for slow rotations: with `slow_rate_rad_s = r_s > 0`,
 //! the horizon used is `h · s(|ω̂|/r_s)` with the smooth ramp `s(x) = 3x² − 2x³` for
-//! `x < 1` and `1` above. Off (`r_s = 0`) by default, since it costs accuracy.
+//! `x < 1` and `1` above (`r_s = 0` turns it off). Measured with `otolith bench predict`
+//! (`jitter_deg`: the RMS sample-to-sample change of the prediction minus that of the
+//! estimate it predicts, below 30 °/s; simulator seed 1, 30 s), the adaptive method's
+//! jitter over no prediction's at 20/40/60/100 ms:
+//!
+//! | `r_s`, rad/s | `still` preset | `slow` preset | BROAD rotation, 20 ms mean/worst |
+//! | --- | --- | --- | --- |
+//! | 0 | 1.06/1.51/2.64/6.40 | 1.07/1.56/2.60/5.37 | 0.1789°/7.03° |
+//! | 0.05 | 1.00/1.00/1.00/1.00 | 1.00/1.04/1.19/1.77 | 0.1787°/7.03° |
+//! | 0.1 (default) | 1.00/1.00/1.00/1.00 | 0.99/1.01/1.09/1.50 | 0.1786°/7.03° |
+//!
+//! The moving samples of BROAD turn faster than `r_s`, so its accuracy is unchanged.
+//!
+//! # What is predicted
+//! The tracker's own estimate `h` later (the paper's evaluation): the predictor follows the
+//! tracker's integration rule ([`Predictor::for_integration`]). With the default
+//! [`IntegrationMethod::Euler`] a reading is the mean rate over the interval ending at it,
+//! so the fits place it at the middle of that interval, half a sample before its time
+//! stamp, and the realised rotations the adaptive method learns from are integrated by the
+//! same rule as the estimate. Measured on the seven BROAD rotation trials (286 Hz,
+//! `otolith bench predict`, 20 ms): the adaptive method's mean error 0.219° → 0.173° (the
+//! fit placed at the time stamp, and realised rotations by the coning rule, made it
+//! predict a rotation the estimate does not make).
 //!
 //! # Inputs and failure modes
 //! [`Predictor::observe`] takes the calibrated sensor-frame rate of a good sample with its
 //! time; a sample with a non-finite value or a time not after the previous one is ignored,
-//! and a gap longer than `max_gap_s` clears the history. [`Predictor::predict`] rejects a
+//! and a gap longer than `max_gap_s` clears the history. A reading equal on every axis to
+//! the previous one is a held (re-sent) value: integrated, as the tracker does, but not
+//! fitted (BROAD has a few during motion, e.g. four equal readings at 349 °/s). [`Predictor::predict`] rejects a
 //! negative or non-finite horizon (`Error::InvalidParameter { field: "horizon_s", .. }`),
 //! flags a horizon above [`LONG_HORIZON_S`] as `long_horizon`, and always returns a unit
 //! quaternion: with no sample observed yet it returns the current orientation.
@@ -44,7 +67,6 @@ pub mod fit;
 pub mod params;
 pub mod profile;
 mod ring;
-mod series;
 #[cfg(test)]
 mod tests;
 
@@ -54,13 +76,12 @@ pub use params::{PredictionMethod, PredictionParams};
 pub use profile::{integrate_rate_profile, MotionEstimate};
 
 use adaptive::{
-    Checkpoint, LearnedAnchor, ANCHORS, CHECKPOINT_TOLERANCE, DEFAULT_EXPERT, EMPTY_CHECKPOINT, LONG_WINDOW,
+    Checkpoint, LearnedAnchor, WindowCursor, ANCHORS, NEW_CURSOR, CHECKPOINT_TOLERANCE, DEFAULT_EXPERT, EMPTY_CHECKPOINT, LONG_WINDOW,
     PRIOR_GAINS,
 };
 use fit::{fit_nested, QuadraticSums, ZERO_SUMS};
 use ring::Ring;
-use series::{exp_quaternion, renormalised};
-
+use crate::gyro_integration::{self, IntegrationMethod};
 use crate::Error;
 use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
 
@@ -85,27 +106,37 @@ pub struct Prediction {
 /// One observed sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Stored {
-    /// Sample time, s.
+    /// Time the reading stands for, s: the sample time, or with Euler integration the middle
+    /// of the interval the reading averages (see [`Predictor::for_integration`]).
     t_s: f64,
     /// Calibrated rate, rad/s.
     rate: Vector3<f64>,
-    /// Gyro-integrated orientation since the history started (local frame; unit to
-    /// rounding, renormalised at each checkpoint and every 64 samples): the realised
-    /// rotation between two samples is `attitude_a⁻¹ attitude_b`.
-    attitude: Quaternion<f64>,
     /// The quadratic-fit sums of the samples from `Predictor::prefix_start` to this one, in
     /// `u = (t − origin_s)/W_max`; a window's sums are the difference of two of these.
     prefix: QuadraticSums,
 }
 
-const IDENTITY: Quaternion<f64> = Quaternion::new(1.0, 0.0, 0.0, 0.0);
+const IDENTITY: UnitQuaternion<f64> = UnitQuaternion::new_unchecked(Quaternion::new(1.0, 0.0, 0.0, 0.0));
 
-const EMPTY_SAMPLE: Stored = Stored { t_s: 0.0, rate: Vector3::new(0.0, 0.0, 0.0), attitude: IDENTITY, prefix: ZERO_SUMS };
+const EMPTY_SAMPLE: Stored = Stored { t_s: 0.0, rate: Vector3::new(0.0, 0.0, 0.0), prefix: ZERO_SUMS };
 
 /// Recent rates and what the adaptive method has learned about the motion.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Predictor {
     params: PredictionParams,
+    /// The tracker's integration rule, which the realised rotations and the readings' times
+    /// follow.
+    integration: IntegrationMethod,
+    /// Time of the newest sample, s (NaN before the first).
+    now_s: f64,
+    /// Rate of the newest sample, rad/s.
+    rate: Vector3<f64>,
+    /// Gyro-integrated orientation since the history started (local frame; unit to
+    /// rounding, renormalised at each checkpoint and every 64 samples): the realised
+    /// rotation between two checkpoints or samples is `attitude_a⁻¹ attitude_b`.
+    attitude: UnitQuaternion<f64>,
+    /// Samples integrated since the history started.
+    integrated: u64,
     windows_s: [f64; ADAPTIVE_WINDOWS],
     samples: Ring<Stored, HISTORY_CAPACITY>,
     /// Origin of the prefix sums' time `u = (t − origin_s)/W_max`, s; moved to the newest
@@ -118,8 +149,8 @@ pub struct Predictor {
     /// Prefix sums of the newest sample dropped from the full history (zero if none was
     /// dropped since `prefix_start`).
     dropped_prefix: QuadraticSums,
-    /// First sample (sequence number) of each expert window at the newest checkpoint.
-    window_start: [u64; ADAPTIVE_WINDOWS],
+    /// The expert windows at the newest checkpoint.
+    windows: WindowCursor,
     checkpoints: Ring<Checkpoint, CHECKPOINT_CAPACITY>,
     /// Time from which the next checkpoint is due, s.
     next_checkpoint_s: f64,
@@ -137,8 +168,20 @@ pub struct Predictor {
 }
 
 impl Predictor {
-    /// A predictor with validated parameters and no history.
+    /// A predictor with validated parameters and no history, for a tracker integrating the
+    /// gyro by the default [`IntegrationMethod`].
     pub fn new(params: PredictionParams) -> Result<Self, Error> {
+        Self::for_integration(params, IntegrationMethod::default())
+    }
+
+    /// A predictor for a tracker integrating the gyro by `integration`: it predicts that
+    /// tracker's estimate. Its realised rotations are integrated by the same rule, and a
+    /// reading stands for the time that rule gives it: with [`IntegrationMethod::Euler`] a
+    /// reading is the mean rate over the interval ending at it, so it is fitted at the
+    /// middle of that interval (half a sample before its time stamp: at 286 Hz and 100 rad/s²
+    /// the constant-acceleration prediction over 20 ms would otherwise lag by 0.1°); with
+    /// the other rules at its time stamp.
+    pub fn for_integration(params: PredictionParams, integration: IntegrationMethod) -> Result<Self, Error> {
         params.validate()?;
         let mut scores = [1.0; ADAPTIVE_EXPERTS];
         scores[DEFAULT_EXPERT] = 0.999;
@@ -146,18 +189,23 @@ impl Predictor {
             normal: Matrix4::zeros(),
             moment: Vector4::zeros(),
             gains: PRIOR_GAINS,
-            solved: true,
+            steps: 0,
             next_sequence: 0,
         };
         Ok(Self {
             params,
+            integration,
+            now_s: f64::NAN,
+            rate: Vector3::zeros(),
+            attitude: IDENTITY,
+            integrated: 0,
             windows_s: params.adaptive_windows_s(),
             samples: Ring::new(EMPTY_SAMPLE),
             origin_s: 0.0,
             prefix_scale: 1.0 / params.adaptive_window_max_s,
             prefix_start: 0,
             dropped_prefix: ZERO_SUMS,
-            window_start: [0; ADAPTIVE_WINDOWS],
+            windows: NEW_CURSOR,
             checkpoints: Ring::new(EMPTY_CHECKPOINT),
             next_checkpoint_s: f64::NEG_INFINITY,
             next_event_s: f64::INFINITY,
@@ -180,6 +228,9 @@ impl Predictor {
     pub fn reset(&mut self) {
         self.samples.clear();
         self.checkpoints.clear();
+        self.now_s = f64::NAN;
+        self.attitude = IDENTITY;
+        self.integrated = 0;
         let next = self.checkpoints.pushed;
         for anchor in self.anchors.iter_mut() {
             anchor.next_sequence = next;
@@ -191,7 +242,7 @@ impl Predictor {
 
     /// Forgets everything: as new.
     pub fn reset_learning(&mut self) {
-        if let Ok(fresh) = Self::new(self.params) {
+        if let Ok(fresh) = Self::for_integration(self.params, self.integration) {
             *self = fresh;
         }
     }
@@ -203,7 +254,7 @@ impl Predictor {
 
     /// Time of the newest observed sample, s.
     pub fn last_time_s(&self) -> Option<f64> {
-        self.samples.newest().map(|s| s.t_s)
+        (!self.now_s.is_nan()).then_some(self.now_s)
     }
 
     /// Feeds one calibrated sensor-frame rate (rad/s) at time `t_s` (s). Samples with a
@@ -213,39 +264,46 @@ impl Predictor {
         if !t_s.is_finite() || !rate.iter().all(|v| v.is_finite()) {
             return;
         }
-        let mut attitude = IDENTITY;
-        if let Some(last) = self.samples.newest().map(|s| (s.t_s, s.rate, s.attitude)) {
-            let dt = t_s - last.0;
+        let mut reading_s = t_s;
+        let mut held = false;
+        if !self.now_s.is_nan() {
+            let dt = t_s - self.now_s;
             if dt <= 0.0 {
                 return;
             }
             if dt > self.params.max_gap_s {
                 self.reset();
             } else {
-                // The coning-corrected step of `gyro_integration::rotation_vector`,
-                // `(ω₀ + ω₁)Δt/2 + (ω₀Δt × ω₁Δt)/12`; renormalised at checkpoints and every
-                // 64 samples.
-                let phi = (last.1 + rate) * (0.5 * dt) + last.1.cross(rate) * (dt * dt * (1.0 / 12.0));
-                attitude = last.2 * exp_quaternion(&phi);
-                if self.samples.pushed % 64 == 0 {
-                    attitude = renormalised(attitude);
+                // The tracker's step; renormalised at checkpoints and every 64 samples.
+                let phi = gyro_integration::rotation_vector(self.integration, &self.rate, rate, dt);
+                self.attitude *= gyro_integration::exp(&phi);
+                self.integrated += 1;
+                if self.integrated % 64 == 0 {
+                    self.attitude.renormalize_fast();
                 }
+                if self.integration == IntegrationMethod::Euler {
+                    reading_s -= 0.5 * dt;
+                }
+                // A reading equal on every axis to the previous one is a held (re-sent)
+                // value, not a measurement: integrated as the tracker does, not fitted.
+                held = *rate == self.rate;
             }
         }
-        self.store(t_s, rate, attitude);
+        self.now_s = t_s;
+        self.rate = *rate;
+        if !held {
+            self.store(reading_s, rate);
+        }
 
         // The first sample of a history is a checkpoint, then one every `score_interval_s`.
         let tolerance = CHECKPOINT_TOLERANCE * self.params.score_interval_s;
         if self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance {
-            attitude = renormalised(attitude);
-            if let Some(newest) = self.samples.get_mut(self.samples.pushed - 1) {
-                newest.attitude = attitude;
-            }
-            self.checkpoint(t_s, attitude);
+            self.attitude.renormalize_fast();
+            self.checkpoint(t_s);
         }
         if t_s >= self.next_event_s {
-            self.score_experts(t_s, &attitude);
-            self.learn(t_s, &attitude);
+            self.score_experts(t_s);
+            self.learn(t_s);
             self.update_next_event();
         }
     }
@@ -267,7 +325,7 @@ impl Predictor {
     }
 
     /// Stores a sample with its prefix sums (moving their origin when due).
-    fn store(&mut self, t_s: f64, rate: &Vector3<f64>, attitude: Quaternion<f64>) {
+    fn store(&mut self, t_s: f64, rate: &Vector3<f64>) {
         let longest = self.windows_s[LONG_WINDOW];
         if self.samples.len == HISTORY_CAPACITY {
             let dropped = self.samples.oldest_sequence();
@@ -282,7 +340,7 @@ impl Predictor {
             }
             _ => (true, ZERO_SUMS),
         };
-        self.samples.push(Stored { t_s, rate: *rate, attitude, prefix });
+        self.samples.push(Stored { t_s, rate: *rate, prefix });
         if rebase {
             self.rebase_prefix(t_s);
         }

@@ -70,7 +70,8 @@ pub struct PredictionParams {
     /// acceleration). Default 2.
     pub order: usize,
     /// Below this rate the horizon is shortened by a smooth ramp, rad/s; 0 turns it off.
-    /// Default 0 (off).
+    /// Default 0.1 (≈ 6 °/s): it keeps the prediction's jitter at that of no prediction
+    /// while the head is still (see the module documentation of `prediction`).
     pub slow_rate_rad_s: f64,
     /// A gap between samples longer than this clears the history, s. Default 0.1.
     pub max_gap_s: f64,
@@ -80,15 +81,16 @@ pub struct PredictionParams {
     pub adaptive_window_max_s: f64,
     /// Horizon at which the experts are scored, s. Default 0.02.
     pub score_horizon_s: f64,
-    /// Time constant of the experts' error averages, s. Default 0.5.
+    /// Time constant of the experts' error averages, s. Default 0.15 (chosen with
+    /// `selection_power` and `learn_ridge` by leave-one-trial-out cross-validation over the
+    /// BROAD rotation trials, see the module documentation of `adaptive`).
     pub score_time_constant_s: f64,
     /// Interval between the adaptive method's checkpoints, s (finite, ≥ 0): the experts'
     /// fits and the damping estimate are updated, and the predictions that are scored and
     /// learned from are made, at samples this far apart instead of at every sample (see
     /// the module documentation), which keeps [`Predictor::observe`](super::Predictor::observe) cheap; 0 makes every
-    /// sample a checkpoint (the costliest). Default 0.01: about 0.1 µs per sample at
-    /// 1000 Hz, and within 1 % of the accuracy of checkpoints at every sample (0.005:
-    /// 0.15 µs, within 0.4 %).
+    /// sample a checkpoint (the costliest). Default 0.02: a checkpoint costs about 0.6 µs,
+    /// so about 30 ns per sample at 1000 Hz; 0.01 is 0.5 % more accurate on BROAD.
     pub score_interval_s: f64,
     /// Lag of the acceleration autocorrelation that sets the damping time, s. Default 0.02.
     pub damping_lag_s: f64,
@@ -106,11 +108,11 @@ pub struct PredictionParams {
     /// Time constant of the learned expert's least-squares averages, s. Default 5.
     pub learn_time_constant_s: f64,
     /// Relative ridge weight pulling the learned gains toward the physical model
-    /// (dimensionless, ≥ 0). Default 0.03.
+    /// (dimensionless, ≥ 0). Default 0.01.
     pub learn_ridge: f64,
     /// How sharply the experts are selected: the profile is the average of the experts'
     /// profiles weighted by `score^−p`; `f64::INFINITY` takes the best expert alone.
-    /// Default 8.
+    /// Default 4.
     pub selection_power: f64,
 }
 
@@ -120,13 +122,13 @@ impl Default for PredictionParams {
             method: PredictionMethod::default(),
             window_s: 0.02,
             order: 2,
-            slow_rate_rad_s: 0.0,
+            slow_rate_rad_s: 0.1,
             max_gap_s: 0.1,
             adaptive_window_min_s: 0.008,
             adaptive_window_max_s: 0.07,
             score_horizon_s: 0.02,
-            score_time_constant_s: 0.5,
-            score_interval_s: 0.01,
+            score_time_constant_s: 0.15,
+            score_interval_s: 0.02,
             damping_lag_s: 0.02,
             damping_time_constant_s: 2.0,
             damping_prior_s: 0.3,
@@ -134,8 +136,8 @@ impl Default for PredictionParams {
             damping_min_s: 0.01,
             damping_max_s: 2.0,
             learn_time_constant_s: 5.0,
-            learn_ridge: 0.03,
-            selection_power: 8.0,
+            learn_ridge: 0.01,
+            selection_power: 4.0,
         }
     }
 }

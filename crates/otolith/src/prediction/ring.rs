@@ -1,4 +1,11 @@
 //! A fixed ring buffer (no allocation) of the predictor's samples and checkpoints.
+//!
+//! Written here rather than taken from a crate: the predictor finds items again by a
+//! sequence number that counts every push and survives `clear` (the windows, checkpoints
+//! and anchors hold such numbers across pushes), and rewrites prefix sums in place. The
+//! `no_std`, allocation-free rings of the field (`heapless::HistoryBuffer`, `Deque`) index
+//! from the oldest or newest item only, so this numbering would still be kept on top of
+//! one; with it the whole structure is the 60 lines below.
 
 /// A fixed ring buffer of the newest `N` items, numbered by a sequence that counts every
 /// push (so that an item can be found again while it is kept).

@@ -1,6 +1,5 @@
 use super::*;
 use super::profile::{damped_big_g, damped_g};
-use super::series::{average_gain, rotation_angle};
 
 const EXACT: f64 = 1e-9;
 
@@ -14,8 +13,9 @@ fn feed(predictor: &mut Predictor, rate_hz: f64, seconds: f64, rate: impl Fn(f64
 
 #[test]
 fn the_fit_is_exact_for_a_polynomial_at_variable_rate() {
-    // ω = a + b t + c t² is reproduced exactly by the order-2 fit at any sample times.
-    let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+    // ω = a + b t + c t² is reproduced exactly by the order-2 fit at any sample times
+    // (readings as rates at their time stamps).
+    let mut predictor = Predictor::for_integration(PredictionParams::default(), IntegrationMethod::ConingCorrected).unwrap();
     let mut t = 0.0;
     let omega = |t: f64| Vector3::new(0.3 + 2.0 * t - 4.0 * t * t, -1.0 + 0.5 * t, 0.2 * t * t);
     for i in 0..200 {
@@ -26,6 +26,38 @@ fn the_fit_is_exact_for_a_polynomial_at_variable_rate() {
     let expected_slope = Vector3::new(2.0 - 8.0 * t, 0.5, 0.4 * t);
     assert!((value - omega(t)).norm() < EXACT);
     assert!((slope - expected_slope).norm() < 1e-7);
+}
+
+#[test]
+fn with_euler_integration_a_reading_stands_for_the_middle_of_its_interval() {
+    // A reading is the mean rate over the interval ending at it: for a linear rate
+    // ω = a + b t that is ω at the middle, and the fit gives ω and b at the newest time.
+    let mut predictor = Predictor::for_integration(PredictionParams::default(), IntegrationMethod::Euler).unwrap();
+    let omega = |t: f64| Vector3::new(0.3 + 2.0 * t, -1.0 + 0.5 * t, 0.2 * t);
+    let mut t = 0.0;
+    for i in 0..200 {
+        let dt = 0.0005 + 0.0015 * ((i * 7919) % 13) as f64 / 13.0;
+        t += dt;
+        predictor.observe(t, &omega(t - 0.5 * dt));
+    }
+    let (value, slope) = predictor.main_fit();
+    assert!((value - omega(t)).norm() < EXACT);
+    assert!((slope - Vector3::new(2.0, 0.5, 0.2)).norm() < 1e-7);
+}
+
+#[test]
+fn a_held_reading_is_integrated_but_not_fitted() {
+    let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+    let rate = Vector3::new(1.0, 0.0, 0.0);
+    for i in 0..10 {
+        predictor.observe(i as f64 * 0.001, &(rate * (1.0 + i as f64)));
+    }
+    let fitted = predictor.history_len();
+    let held = rate * 10.0;
+    predictor.observe(0.010, &held);
+    predictor.observe(0.011, &held);
+    assert_eq!(predictor.history_len(), fitted, "held readings are not fitted");
+    assert_eq!(predictor.last_time_s(), Some(0.011));
 }
 
 #[test]
@@ -139,19 +171,3 @@ fn the_score_interval_is_validated() {
     assert!(PredictionParams { score_interval_s: 0.0, ..PredictionParams::default() }.validate().is_ok());
 }
 
-#[test]
-fn the_series_helpers_meet_the_functions() {
-    for &x in &[0.0, 1e-9, 1e-4, 0.003, 0.0099, 0.01, 0.1, 0.2499, 0.25, 1.0] {
-        let phi = Vector3::new(0.6, -0.48, 0.64) * x;
-        let q = exp_quaternion(&phi);
-        let reference = UnitQuaternion::from_scaled_axis(phi);
-        assert!((q - reference.into_inner()).norm() < 4e-16, "exp {x}");
-        let angle = rotation_angle(&q);
-        assert!((angle - x).abs() <= 1e-15 * (1.0 + x), "angle {x}: {angle}");
-    }
-    for &dt in &[0.0, 1e-5, 0.001, 0.005, 0.0249, 0.025, 0.1] {
-        let tau = 0.5;
-        let exact = -libm::expm1(-dt / tau);
-        assert!((average_gain(dt, tau) - exact).abs() <= 2e-16 * exact, "gain {dt}");
-    }
-}
