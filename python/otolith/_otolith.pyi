@@ -13,6 +13,9 @@ __version__: str
 CALIBRATION_FORMAT: str
 CALIBRATION_VERSION: int
 SIMULATOR_PRESETS: list[str]
+OUTPUT_FRAMES: list[str]
+RECENTRE_MODES: list[str]
+MAG_FIT_METHODS: list[str]
 
 class OtolithError(ValueError): ...
 

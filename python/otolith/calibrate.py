@@ -40,7 +40,8 @@ PROGRESS_INTERVAL_S = 5.0
 #: Readings used for a progress estimate (a subsample of those so far).
 PROGRESS_POINTS = 1500
 
-METHODS = ("ellipsoid", "four_point_sphere")
+#: The fits tried on the readings (names from the core: `MagFitMethod::OF_READINGS`).
+METHODS = tuple(_otolith.MAG_FIT_METHODS)
 
 
 class CalibrationRefused(ValueError):

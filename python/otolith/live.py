@@ -217,9 +217,9 @@ def add_commands(commands, benches, parse_param) -> None:
                       help="jsonl:PATH | jsonl:- | opentrack:[HOST:]PORT[@RATE] | ws:[HOST:]PORT "
                            "(repeatable; default jsonl:-)")
     live.add_argument("--predict", type=float, metavar="S", help="also output where the head will be S seconds later")
-    live.add_argument("--frame", choices=["enu", "openxr", "unity"], default="enu", help="output convention")
+    live.add_argument("--frame", choices=_otolith.OUTPUT_FRAMES, default="enu", help="output convention")
     live.add_argument("--mount", metavar="W,X,Y,Z", help="head_from_sensor rotation (default identity)")
-    live.add_argument("--recentre", choices=["yaw", "full"], default="yaw",
+    live.add_argument("--recentre", choices=_otolith.RECENTRE_MODES, default="yaw",
                       help="what Enter, SIGUSR1 or the page's button reset (default yaw)")
     live.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     live.add_argument("--columns", help="header of a header-less text stream, e.g. gyro_x,gyro_y,gyro_z,accel_x,...")

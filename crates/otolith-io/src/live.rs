@@ -17,6 +17,7 @@ use crate::Control;
 use otolith::frames::rotation_about_up;
 use otolith::tracker::Counts;
 use otolith::{Params, Tracker, UnitQuaternion, Vector3};
+use otolith::serde_forms::{Named, OneOf};
 use std::sync::atomic::Ordering;
 use std::sync::mpsc::RecvTimeoutError;
 use std::sync::Arc;
@@ -29,6 +30,26 @@ pub enum Recentre {
     Yaw,
     /// The whole orientation: the current pose becomes the identity.
     Full,
+}
+
+impl Named for Recentre {
+    const WHAT: &'static str = "recentre mode";
+    const ALL: &'static [Self] = &[Self::Yaw, Self::Full];
+    /// The `--recentre` name (the one name table).
+    fn name(self) -> &'static str {
+        match self {
+            Self::Yaw => "yaw",
+            Self::Full => "full",
+        }
+    }
+}
+
+impl Recentre {
+    /// From the `--recentre` name.
+    pub fn from_name(name: &str) -> Result<Self, String> {
+        <Self as Named>::from_name(name)
+            .ok_or_else(|| format!("--recentre: {name:?} is not {}", OneOf::<Self>(core::marker::PhantomData)))
+    }
 }
 
 /// Everything a live run needs.

@@ -17,7 +17,9 @@
 //!   positive nose up, roll positive left ear down (LibOVR's y-up convention, which
 //!   opentrack's Rift trackers pass on unchanged). Position: x right, y up, z back, cm.
 
+use core::marker::PhantomData;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use otolith::serde_forms::{Named, OneOf};
 
 /// The output convention of orientations (and positions).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -30,24 +32,28 @@ pub enum OutputFrame {
     Unity,
 }
 
-impl OutputFrame {
-    /// From the `--frame` name.
-    pub fn from_name(name: &str) -> Result<Self, String> {
-        match name {
-            "enu" => Ok(Self::Enu),
-            "openxr" => Ok(Self::OpenXr),
-            "unity" => Ok(Self::Unity),
-            _ => Err(format!("--frame: {name:?} is not enu, openxr or unity")),
-        }
-    }
-
-    /// The `--frame` name.
-    pub fn name(self) -> &'static str {
+impl Named for OutputFrame {
+    const WHAT: &'static str = "output frame";
+    const ALL: &'static [Self] = &[Self::Enu, Self::OpenXr, Self::Unity];
+    /// The `--frame` name (the one name table).
+    fn name(self) -> &'static str {
         match self {
             Self::Enu => "enu",
             Self::OpenXr => "openxr",
             Self::Unity => "unity",
         }
+    }
+}
+
+impl OutputFrame {
+    /// From the `--frame` name.
+    pub fn from_name(name: &str) -> Result<Self, String> {
+        <Self as Named>::from_name(name).ok_or_else(|| format!("--frame: {name:?} is not {}", OneOf::<Self>(PhantomData)))
+    }
+
+    /// The `--frame` name.
+    pub fn name(self) -> &'static str {
+        Named::name(self)
     }
 
     /// The `world_from_head` ENU orientation in this convention, w first.
@@ -126,6 +132,19 @@ mod tests {
 
     fn turn(axis: Vector3<f64>, angle_deg: f64) -> UnitQuaternion<f64> {
         UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle_deg.to_radians())
+    }
+
+    #[test]
+    fn frames_and_recentre_modes_are_named_once() {
+        for &frame in <OutputFrame as Named>::ALL {
+            assert_eq!(OutputFrame::from_name(frame.name()), Ok(frame));
+        }
+        let error = OutputFrame::from_name("xyz").unwrap_err();
+        assert!(error.contains("\"enu\", \"openxr\", \"unity\""), "{error}");
+        for &mode in <crate::Recentre as Named>::ALL {
+            assert_eq!(crate::Recentre::from_name(Named::name(mode)), Ok(mode));
+        }
+        assert!(crate::Recentre::from_name("pitch").unwrap_err().contains("\"yaw\", \"full\""));
     }
 
     #[test]

@@ -7,8 +7,9 @@
 
 use crate::to_python_error;
 use numpy::PyReadonlyArray2;
-use otolith::device_calibration::{DeviceCalibration, MagFitMethod, MagSection};
-use otolith::mag_calibration::{direction_coverage, fit_ellipsoid, fit_four_point_sphere, MagCalibration};
+use otolith::device_calibration::{DeviceCalibration, MagFitMethod};
+use crate::params::method_by_name;
+use otolith::mag_calibration::{direction_coverage, MagCalibration};
 use otolith::Vector3;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -88,17 +89,8 @@ fn points_of(points: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<Vector3<f64>>> 
 #[pyfunction]
 pub(crate) fn fit_mag(py: Python<'_>, points: PyReadonlyArray2<'_, f64>, method: &str) -> PyResult<String> {
     let points = points_of(&points)?;
-    let section = py
-        .detach(|| match method {
-            "ellipsoid" => Ok(fit_ellipsoid(&points).map(|fit| MagSection::from_fit(&fit, MagFitMethod::Ellipsoid))),
-            "four_point_sphere" => Ok(fit_four_point_sphere(&points)
-                .map(|fit| MagSection::from_fit(&fit, MagFitMethod::FourPointSphere))),
-            _ => Err(()),
-        })
-        .map_err(|()| {
-            PyValueError::new_err(format!("unknown fit `{method}`: use \"ellipsoid\" or \"four_point_sphere\""))
-        })?
-        .map_err(to_python_error)?;
+    let method = method_by_name::<MagFitMethod>(method)?;
+    let section = py.detach(|| method.fit(&points)).map_err(to_python_error)?;
     serde_json::to_string(&section).map_err(|error| PyValueError::new_err(error.to_string()))
 }
 

@@ -42,6 +42,11 @@ pub(crate) fn to_python_error(error: otolith::Error) -> PyErr {
     }
 }
 
+/// Every name of a named enum, in order (for the CLI's choices).
+fn names<T: otolith::serde_forms::Named>() -> Vec<&'static str> {
+    T::ALL.iter().map(|v| v.name()).collect()
+}
+
 #[pymodule]
 fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -69,6 +74,12 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("CALIBRATION_FORMAT", otolith::device_calibration::FORMAT_NAME)?;
     m.add("CALIBRATION_VERSION", otolith::device_calibration::FORMAT_VERSION)?;
     m.add("SIMULATOR_PRESETS", otolith_sim::PRESET_NAMES.to_vec())?;
+    m.add("OUTPUT_FRAMES", names::<otolith_io::output_frame::OutputFrame>())?;
+    m.add("RECENTRE_MODES", names::<otolith_io::Recentre>())?;
+    m.add(
+        "MAG_FIT_METHODS",
+        otolith::device_calibration::MagFitMethod::OF_READINGS.map(otolith::serde_forms::Named::name).to_vec(),
+    )?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

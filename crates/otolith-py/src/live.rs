@@ -172,11 +172,7 @@ pub(crate) fn live<'py>(
     if let Some(mount) = mount {
         config.mount = parse_mount(mount).map_err(value_error)?;
     }
-    config.recentre = match recentre {
-        "yaw" => Recentre::Yaw,
-        "full" => Recentre::Full,
-        other => return Err(PyValueError::new_err(format!("--recentre: {other:?} is not yaw or full"))),
-    };
+    config.recentre = Recentre::from_name(recentre).map_err(value_error)?;
     config.duration_s = duration_s;
     config.quiet_after_s = quiet_after_s;
     config.source_options.columns = columns.map(Columns::parse).transpose().map_err(|e| value_error(format!("--columns: {e}")))?;

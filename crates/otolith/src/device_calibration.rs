@@ -33,7 +33,11 @@
 //! The module needs `alloc` (the bias table is a list).
 
 use crate::gyro_calibration::{BiasBin, BiasEstimate, GyroCalibration, GyroCalibrationParams};
-use crate::mag_calibration::{AutoMagCalibrationParams, EllipsoidFit, MagCalibration, MAX_ELLIPSOID_AXIS_RATIO};
+use crate::mag_calibration::{
+    fit_ellipsoid, fit_four_point_sphere, AutoMagCalibrationParams, EllipsoidFit, MagCalibration,
+    MAX_ELLIPSOID_AXIS_RATIO,
+};
+use crate::serde_forms::{named_serde, Named};
 use crate::{Error, Matrix3, Params, Vector3};
 use alloc::vec::Vec;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -146,8 +150,7 @@ pub struct MagSection {
 }
 
 /// Which fit produced a magnetometer calibration.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MagFitMethod {
     /// Least-squares ellipsoid over many readings (hard and soft iron).
     Ellipsoid,
@@ -156,6 +159,40 @@ pub enum MagFitMethod {
     /// The tracker's automatic in-use calibration.
     InUse,
 }
+
+impl MagFitMethod {
+    /// The fits of a set of readings (what `otolith calibrate` tries).
+    pub const OF_READINGS: [MagFitMethod; 2] = [MagFitMethod::Ellipsoid, MagFitMethod::FourPointSphere];
+
+    /// This fit of raw readings (µT, sensor frame) as a `mag` section. Errors: the fit's
+    /// (too few or degenerate readings, a rejected fit), or `InvalidParameter` for
+    /// [`MagFitMethod::InUse`], which is not a fit of a given set of readings.
+    pub fn fit(self, points: &[Vector3<f64>]) -> Result<MagSection, Error> {
+        let fit = match self {
+            MagFitMethod::Ellipsoid => fit_ellipsoid(points)?,
+            MagFitMethod::FourPointSphere => fit_four_point_sphere(points)?,
+            MagFitMethod::InUse => {
+                return Err(invalid("method", "in_use is the tracker's own calibration, not a fit of readings"))
+            }
+        };
+        Ok(MagSection::from_fit(&fit, self))
+    }
+}
+
+impl Named for MagFitMethod {
+    const WHAT: &'static str = "magnetometer fit";
+    const ALL: &'static [Self] = &[MagFitMethod::Ellipsoid, MagFitMethod::FourPointSphere, MagFitMethod::InUse];
+    /// The name in files and bindings (the one name table).
+    fn name(self) -> &'static str {
+        match self {
+            MagFitMethod::Ellipsoid => "ellipsoid",
+            MagFitMethod::FourPointSphere => "four_point_sphere",
+            MagFitMethod::InUse => "in_use",
+        }
+    }
+}
+
+named_serde!(MagFitMethod);
 
 /// The quality measures of a magnetometer fit ([`EllipsoidFit`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -741,6 +778,19 @@ mod tests {
         let first = DeviceCalibration::new().improved_by(&learned);
         assert_eq!(first, DeviceCalibration { mag: learned.mag.clone(), gyro: GyroSection { scale: None, ..learned.gyro.clone() }, ..DeviceCalibration::new() });
         assert_eq!(saved.improved_by(&DeviceCalibration::new()), saved);
+    }
+
+    #[test]
+    fn fit_methods_are_written_by_their_one_name() {
+        for &method in <MagFitMethod as Named>::ALL {
+            let json = serde_json::to_string(&method).unwrap();
+            assert_eq!(json, alloc::format!("\"{}\"", method.name()));
+            assert_eq!(serde_json::from_str::<MagFitMethod>(&json).unwrap(), method);
+        }
+        assert!(serde_json::from_str::<MagFitMethod>("\"sphere\"").is_err());
+        let points = [Vector3::new(1.0, 0.0, 0.0); 10];
+        assert!(matches!(MagFitMethod::InUse.fit(&points), Err(Error::InvalidParameter { field: "method", .. })));
+        assert!(MagFitMethod::Ellipsoid.fit(&points).is_err(), "degenerate readings are an error, not a fit");
     }
 
     #[test]
