@@ -254,18 +254,7 @@ fn every_value_is_finite() {
             let mut values = vec![sample.t_s, sample.temperature_c.unwrap(), truth.temperature_c];
             values.extend(sample.gyro.iter().chain(&sample.accel).chain(sample.mag.iter().flatten()));
             values.extend(truth.world_from_sensor.coords.iter().chain(truth.world_from_torso.coords.iter()));
-            for v in [
-                &truth.angular_velocity_sensor,
-                &truth.angular_velocity_world,
-                &truth.angular_acceleration_sensor,
-                &truth.head_position,
-                &truth.head_velocity,
-                &truth.head_acceleration,
-                &truth.specific_force_sensor,
-                &truth.torso_angular_velocity_world,
-                &truth.gyro_bias,
-                &truth.magnetic_field_world,
-            ] {
+            for v in common::truth_vectors(truth) {
                 values.extend(v.iter());
             }
             assert!(values.iter().all(|v| v.is_finite()), "non-finite value at t = {}", sample.t_s);

@@ -69,6 +69,22 @@ pub fn mean(values: impl Iterator<Item = f64>) -> f64 {
     sum / count as f64
 }
 
+/// Every vector of a truth record (the one list of them in the tests).
+pub fn truth_vectors(truth: &Truth) -> [&Vector3<f64>; 10] {
+    [
+        &truth.angular_velocity_sensor,
+        &truth.angular_velocity_world,
+        &truth.angular_acceleration_sensor,
+        &truth.head_position,
+        &truth.head_velocity,
+        &truth.head_acceleration,
+        &truth.specific_force_sensor,
+        &truth.torso_angular_velocity_world,
+        &truth.gyro_bias,
+        &truth.magnetic_field_world,
+    ]
+}
+
 /// Every number of a recording's samples and truth, as bits (for bit-identity checks).
 pub fn all_bits(recording: &Recording) -> Vec<u64> {
     let mut bits = Vec::new();
@@ -83,18 +99,7 @@ pub fn all_bits(recording: &Recording) -> Vec<u64> {
         bits.push(sample.temperature_c.unwrap_or(f64::NAN).to_bits());
         bits.extend(truth.world_from_sensor.coords.iter().map(|x| x.to_bits()));
         bits.extend(truth.world_from_torso.coords.iter().map(|x| x.to_bits()));
-        for v in [
-            &truth.angular_velocity_sensor,
-            &truth.angular_velocity_world,
-            &truth.angular_acceleration_sensor,
-            &truth.head_position,
-            &truth.head_velocity,
-            &truth.head_acceleration,
-            &truth.specific_force_sensor,
-            &truth.torso_angular_velocity_world,
-            &truth.gyro_bias,
-            &truth.magnetic_field_world,
-        ] {
+        for v in truth_vectors(truth) {
             push3(&mut bits, v);
         }
         bits.push(truth.temperature_c.to_bits());
