@@ -35,7 +35,7 @@ from typing import Optional
 
 import numpy as np
 
-from . import simulate, track
+from . import position_eval, simulate, track
 from .metrics import error_angles
 from .recording import atomic_write
 
@@ -73,11 +73,10 @@ def run_demo(seed: int = 1, duration_s: float = 60.0, preset: str = "default") -
     position = {}
     full = {**RUNS["tilt_yaw"], "gyro_scale": session["gyro_scale"], "accel_offset_mps2": session["accel_offset"],
             "initial_mag_calibration": session["mag_calibration"]}
-    for method in POSITION_METHODS:
-        result = track(session["gyro"], session["accel"], session["mag"], t_s=session["t_s"],
-                       temperature_c=session["temperature_c"], params=full, position=method)
-        error = np.linalg.norm(result["position"] - session["truth_position"], axis=1)
-        position[method] = {f"error_{int(at)}s_m": _at(session["t_s"], error, at) for at in POSITION_TIMES_S}
+    for method in position_eval.METHODS:
+        error = position_eval.session_errors(session, method, params=full)
+        position[method] = {f"error_{int(at)}s_m": _at(session["t_s"], error, at)
+                            for at in position_eval.CHECK_TIMES_S}
         series[f"position_{method}"] = error
     from .bench_predict import run_predict_bench
     from .calibration_eval import CASES, run_cases
@@ -101,8 +100,6 @@ CALIBRATION_CASES = {
 }
 
 
-POSITION_METHODS = ("neck", "torso", "integrate")
-POSITION_TIMES_S = (10.0, 60.0)
 
 
 def _at(t_s: np.ndarray, values: np.ndarray, at_s: float) -> Optional[float]:
@@ -167,23 +164,12 @@ def write_plot(result: dict, path: Path, overwrite: bool = True) -> Path:
 
 
 def write_position_plot(result: dict, path: Path, overwrite: bool = True) -> Path:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """The session's position error per model over time (paper Fig. 11), at full rate."""
     series = result["_series"]
-    figure, axis = plt.subplots(figsize=(9, 4))
-    for method in POSITION_METHODS:
-        axis.semilogy(series["t_s"], np.maximum(series[f"position_{method}"], 1e-4), label=method, linewidth=1)
-    axis.set_xlabel("time (s)")
-    axis.set_ylabel("position error (m)")
-    axis.set_title("Head position error: neck, torso–head model, double integration (paper Fig. 11)")
-    axis.grid(True, which="both", alpha=0.3)
-    axis.legend(loc="upper left")
-    figure.tight_layout()
-    atomic_write(path, lambda f: figure.savefig(f, format="png", dpi=110), overwrite=overwrite, binary=True)
-    plt.close(figure)
-    return path
+    curves = {"t_s": series["t_s"], "seeds": [result["seed"]],
+              "position": {method: {"error_m": series[f"position_{method}"][None, :]}
+                           for method in position_eval.METHODS}}
+    return position_eval.write_position_plot(curves, path, overwrite=overwrite)
 
 
 def write_calibration_plot(result: dict, path: Path, overwrite: bool = True) -> Path:

@@ -33,7 +33,8 @@ from typing import Any, Callable, Dict, Mapping, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["METHODS", "CHECK_TIMES_S", "run_position_eval", "write_position_plot", "format_table", "summary_json"]
+__all__ = ["METHODS", "CHECK_TIMES_S", "session_errors", "run_position_eval", "write_position_plot", "format_table",
+           "summary_json"]
 
 #: The position methods, as named by ``otolith.track(..., position=...)``.
 METHODS = ("neck", "torso", "integrate")
@@ -53,14 +54,20 @@ def _key(time_s: float) -> str:
     return f"error_{time_s:g}s_m"
 
 
-def _session_errors(
+def session_errors(
     session: Mapping[str, Any],
     method: str,
-    track: Callable[..., Mapping[str, Any]],
-    params: Optional[Mapping[str, Any]],
-    factory_calibration: bool,
+    *,
+    params: Optional[Mapping[str, Any]] = None,
+    factory_calibration: bool = False,
+    track: Optional[Callable[..., Mapping[str, Any]]] = None,
 ) -> np.ndarray:
-    """``|p_est − p_true|`` at every sample of one simulated session, m."""
+    """``|p_est − p_true|`` at every sample of one simulated session (a dict of
+    ``otolith.simulate``), m: the tracker with ``params`` and position ``method``."""
+    if track is None:
+        import otolith
+
+        track = otolith.track
     truth = np.asarray(session["truth_position"], dtype=np.float64)
     kwargs: Dict[str, Any] = {"t_s": session["t_s"], "position": method}
     if session.get("temperature_c") is not None:
@@ -138,7 +145,8 @@ def run_position_eval(
         session = simulate(seed=seed, duration_s=duration_s, preset=preset)
         t_s = np.asarray(session["t_s"], dtype=np.float64)
         for method in methods:
-            errors = _session_errors(session, method, track, params, factory_calibration)
+            errors = session_errors(session, method, params=params, factory_calibration=factory_calibration,
+                                    track=track)
             record = per_method[method]
             for time_s in CHECK_TIMES_S:
                 record["per_time"][time_s].append(_error_at(t_s, errors, time_s))
@@ -169,16 +177,20 @@ def run_position_eval(
     }
 
 
-def write_position_plot(result: Mapping[str, Any], png: Any) -> Any:
+def write_position_plot(result: Mapping[str, Any], png: Any, overwrite: bool = True) -> Any:
     """Plots the error over time of each method on a log scale (the paper's Fig. 11).
 
-    One line per method: the median over the seeds, with the range of the seeds shaded.
-    Writes ``png`` (a path) with matplotlib's Agg backend and returns it.
+    ``result``: ``t_s`` (M,) and, per method, ``position.<method>.error_m`` (n_seeds, M), as
+    :func:`run_position_eval` returns. One line per method: the median over the seeds, with
+    the range of the seeds shaded. Writes ``png`` (a path; an existing regular file only
+    with ``overwrite``) with matplotlib's Agg backend and returns it.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from .recording import atomic_write
 
     t_s = np.asarray(result["t_s"])
     colours = {"neck": "tab:green", "torso": "tab:blue", "integrate": "tab:red"}
@@ -205,7 +217,7 @@ def write_position_plot(result: Mapping[str, Any], png: Any) -> Any:
     axes.set_title(f"Position error, {len(seeds)} simulated seated session(s) (cf. paper Fig. 11)")
     axes.legend(loc="lower right", fontsize="small")
     figure.tight_layout()
-    figure.savefig(png)
+    atomic_write(png, lambda handle: figure.savefig(handle, format="png"), overwrite=overwrite, binary=True)
     plt.close(figure)
     return png
 
