@@ -7,8 +7,9 @@
 
 use crate::to_python_error;
 use numpy::PyReadonlyArray2;
-use otolith::device_calibration::{DeviceCalibration, MagFitMethod, MagSection};
-use otolith::mag_calibration::{direction_coverage, fit_ellipsoid, fit_four_point_sphere, MagCalibration};
+use otolith::device_calibration::{DeviceCalibration, MagFitMethod};
+use crate::params::method_by_name;
+use otolith::mag_calibration::{direction_coverage, MagCalibration};
 use otolith::Vector3;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -59,6 +60,19 @@ pub(crate) fn merge_calibrations(texts: Vec<String>, sources: Vec<String>) -> Py
     to_json(&merged)
 }
 
+/// The calibration to save over `saved` (JSON, or None when there is no file yet) after a
+/// session that learned `learned` (JSON): `DeviceCalibration::improved_by`, the one rule
+/// (better magnetometer fit, bias table merged per bin, the rest kept). Both are validated;
+/// returns the result as JSON. Raises ValueError naming the input and the field.
+#[pyfunction]
+#[pyo3(signature = (saved, learned))]
+pub(crate) fn improve_calibration(saved: Option<&str>, learned: &str) -> PyResult<String> {
+    let saved = saved.map(|text| parse(text, "saved calibration")).transpose()?.unwrap_or_default();
+    let improved = saved.improved_by(&parse(learned, "learned calibration")?);
+    improved.validate().map_err(to_python_error)?;
+    to_json(&improved)
+}
+
 fn points_of(points: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<Vector3<f64>>> {
     let array = points.as_array();
     if array.ncols() != 3 {
@@ -75,17 +89,8 @@ fn points_of(points: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<Vector3<f64>>> 
 #[pyfunction]
 pub(crate) fn fit_mag(py: Python<'_>, points: PyReadonlyArray2<'_, f64>, method: &str) -> PyResult<String> {
     let points = points_of(&points)?;
-    let section = py
-        .detach(|| match method {
-            "ellipsoid" => Ok(fit_ellipsoid(&points).map(|fit| MagSection::from_fit(&fit, MagFitMethod::Ellipsoid))),
-            "four_point_sphere" => Ok(fit_four_point_sphere(&points)
-                .map(|fit| MagSection::from_fit(&fit, MagFitMethod::FourPointSphere))),
-            _ => Err(()),
-        })
-        .map_err(|()| {
-            PyValueError::new_err(format!("unknown fit `{method}`: use \"ellipsoid\" or \"four_point_sphere\""))
-        })?
-        .map_err(to_python_error)?;
+    let method = method_by_name::<MagFitMethod>(method)?;
+    let section = py.detach(|| method.fit(&points)).map_err(to_python_error)?;
     serde_json::to_string(&section).map_err(|error| PyValueError::new_err(error.to_string()))
 }
 
