@@ -313,6 +313,21 @@ def _command_bench_soak(args: argparse.Namespace) -> int:
     return 0 if result["nan_count"] == 0 else 1
 
 
+def _command_bench_speed(args: argparse.Namespace) -> int:
+    from . import bench_speed
+    from .recording import atomic_write, check_output
+
+    if args.json:
+        check_output(args.json, args.force)
+    result = bench_speed.run(args.seconds, preset=args.preset, seed=args.seed, params=_params(args.param),
+                             stages=args.stages, repeats=args.repeats)
+    print(bench_speed.report(result))
+    if args.json:
+        atomic_write(args.json, lambda handle: json.dump(result, handle, indent=2), overwrite=args.force)
+        print(f"json: {args.json}")
+    return 0 if result["over_20us"] == 0 else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="otolith", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
@@ -400,6 +415,18 @@ def build_parser() -> argparse.ArgumentParser:
     soak.add_argument("--json", help="write the figures as JSON")
     soak.add_argument("--force", action="store_true", help="replace an existing JSON file")
     soak.set_defaults(run=_command_bench_soak)
+    speed = benches.add_parser("speed", help="cost of each tracker update over a simulated session: mean, p50, "
+                                              "p99, p99.9, max; --stages: per stage")
+    speed.add_argument("--seconds", type=float, default=600.0, help="simulated session length, s (default 600)")
+    speed.add_argument("--seed", type=int, default=1)
+    speed.add_argument("--preset", default="fast", choices=SIMULATOR_PRESETS)
+    speed.add_argument("--repeats", type=int, default=3, help="untimed passes for the mean (best of; default 3)")
+    speed.add_argument("--stages", action="store_true", help="also the cost of each stage (one switched off at a time)")
+    speed.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",
+                       help="set a tracker parameter (repeatable)")
+    speed.add_argument("--json", help="write the figures as JSON")
+    speed.add_argument("--force", action="store_true", help="replace an existing JSON file")
+    speed.set_defaults(run=_command_bench_speed)
     calibration = benches.add_parser("calibration", help="heading after otolith calibrate: spin preset → "
                                                          "calibration file + factory file → default preset")
     calibration.add_argument("--seeds", default="1-10", help="seeds, FIRST-LAST or comma-separated (default 1-10)")

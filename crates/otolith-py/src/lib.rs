@@ -10,6 +10,7 @@ mod params;
 mod recording;
 mod simulate;
 mod soak;
+mod speed;
 mod track;
 mod tracker;
 
@@ -52,6 +53,7 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(track::track, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(soak::soak, m)?)?;
+    m.add_function(wrap_pyfunction!(speed::speed, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::merge_calibrations, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::fit_mag, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::mag_coverage, m)?)?;

@@ -1,13 +1,25 @@
-//! Cost of one 9D tracker update, and of a batch of 1 000 000 samples.
+//! Cost of one 9D tracker update, with prediction on (the default), on two streams:
 //!
-//! `cargo bench -p otolith --bench update`. The stream is synthetic head motion with a
-//! magnetometer reading every fifth sample (≈ 220 Hz at 1 kHz, like the DK1).
+//! * `tracker/update_9d`: synthetic motion in a constant magnetic field (a magnetometer
+//!   reading every fifth sample, ≈ 220 Hz at 1 kHz like the DK1): the field seen by the
+//!   sensor barely changes, so the in-use magnetometer calibration keeps few points and
+//!   almost never fits. Kept for comparison with earlier figures.
+//! * `tracker/update_9d_rotating`: the simulator's `fast` preset (the paper's head turns,
+//!   a magnetometer with hard and soft iron at 220 Hz): the field turns in the sensor
+//!   frame, so points are kept, fits run and get accepted, the reference field is made
+//!   and re-learned. Each pass over its 60 s starts a new tracker, so the average includes
+//!   the start-up (collection, fits, plausibility checks) every 60 s — the costly part.
+//!
+//! `cargo bench -p otolith --bench update` (`make bench`). The per-update distribution
+//! (p50 … max) is `otolith bench speed` (docs/speed.md).
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use otolith::{Params, Sample, Tracker, Vector3, STANDARD_GRAVITY};
+use otolith_sim::{simulate, SimConfig};
 use std::hint::black_box;
+use std::time::{Duration, Instant};
 
-fn stream(n: usize) -> Vec<Sample> {
+fn constant_field_stream(n: usize) -> Vec<Sample> {
     let field = Vector3::new(0.0, 20.0, -40.0);
     (0..n)
         .map(|i| {
@@ -25,8 +37,30 @@ fn stream(n: usize) -> Vec<Sample> {
         .collect()
 }
 
+/// Length of the rotating-field stream, s: one tracker's life in the benchmark.
+pub const ROTATING_STREAM_S: f64 = 60.0;
+
+/// The simulator's `fast` session (head turns, hard and soft iron), seed 1.
+fn rotating_field_stream() -> Vec<Sample> {
+    simulate(&SimConfig::fast().with_duration_s(ROTATING_STREAM_S)).samples
+}
+
+/// Times `iterations` updates over `samples`, starting a new tracker at each pass.
+fn run_passes(samples: &[Sample], position: &mut usize, tracker: &mut Tracker, iterations: u64) -> Duration {
+    let started = Instant::now();
+    for _ in 0..iterations {
+        if *position == samples.len() {
+            *position = 0;
+            tracker.reset();
+        }
+        black_box(tracker.update(black_box(&samples[*position])));
+        *position += 1;
+    }
+    started.elapsed()
+}
+
 fn bench(c: &mut Criterion) {
-    let samples = stream(10_000);
+    let samples = constant_field_stream(10_000);
     let mut group = c.benchmark_group("tracker");
     group.throughput(Throughput::Elements(1));
     group.bench_function("update_9d", |b| {
@@ -47,9 +81,16 @@ fn bench(c: &mut Criterion) {
             black_box(tracker.update(black_box(&s)))
         })
     });
+
+    let rotating = rotating_field_stream();
+    group.bench_function("update_9d_rotating", |b| {
+        let mut tracker = Tracker::new(Params::default()).unwrap();
+        let mut position = 0usize;
+        b.iter_custom(|iterations| run_passes(&rotating, &mut position, &mut tracker, iterations))
+    });
     group.finish();
 
-    let million = stream(1_000_000);
+    let million = constant_field_stream(1_000_000);
     let mut group = c.benchmark_group("batch");
     group.sample_size(10);
     group.throughput(Throughput::Elements(million.len() as u64));
