@@ -4,8 +4,9 @@ A simulated session (default: the ``fast`` preset, head turns with a hard- and s
 magnetometer, so the in-use calibration collects points and fits, and the reference field
 is made) is held in memory and streamed through a tracker with the default parameters
 (prediction on). Every update is timed alone: the distribution (p50, p99, p99.9, max) and
-the number of updates above 20 µs. The mean comes from untimed passes (the best of
-``repeats``), without the clock's cost.
+the number of updates above 20 µs. The session is run ``repeats`` times and each update's
+time is its minimum over the runs (the tracker is deterministic: the same update each
+time), so that preemptions on a busy machine do not count as the tracker's cost.
 
 ``stages=True`` also runs the same stream with one stage switched off at a time: the
 difference of means is that stage's cost (a stage's work that another stage's output
@@ -50,8 +51,8 @@ def run(seconds: float = 600.0, *, preset: str = "fast", seed: int = 1, params: 
     params = params or {}
     result = _otolith.speed(seconds, seed=seed, preset=preset, params=params, repeats=repeats)
     result["max_update_ns"] = MAX_UPDATE_NS
+    result["repeats"] = repeats
     if stages:
-        # Stages are compared on shorter untimed runs of the same session.
         full = result["mean_ns"]
         costs = {}
         for name, change in STAGES.items():
@@ -69,9 +70,10 @@ def report(result: dict) -> str:
     lines = [
         f"speed: {result['samples']} updates ({result['seconds']:g} s of the {result['preset']} preset, seed "
         f"{result['seed']}, 1 kHz, magnetometer 220 Hz)",
-        f"  mean {result['mean_ns']:.0f} ns per update (untimed); timed: mean {result['timed_mean_ns']:.0f}, "
-        f"p50 {result['p50_ns']}, p99 {result['p99_ns']}, p99.9 {result['p999_ns']}, max {result['max_ns']} ns "
-        f"(at t = {result['max_at_s']:.3f} s; clock read {result['clock_ns']:.0f} ns included)",
+        f"  per update (minimum of {result['repeats']} runs, clock read of {result['clock_ns']:.0f} ns included): "
+        f"mean {result['mean_ns']:.0f}, p50 {result['p50_ns']}, p99 {result['p99_ns']}, p99.9 {result['p999_ns']}, "
+        f"max {result['max_ns']} ns (at t = {result['max_at_s']:.3f} s)",
+        f"  untimed runs: {result['untimed_mean_ns']:.0f} ns per update (best of {result['repeats']})",
         f"  updates over {result['max_update_ns'] / 1000:g} µs: {result['over_20us']}",
         f"  size_of: Tracker {result['tracker_bytes']} B, State {result['state_bytes']} B",
     ]

@@ -252,6 +252,8 @@ pub(crate) fn track<'py>(
     if let Some(text) = calibration {
         tracker.set_calibration(&crate::calibration::parse(text, "calibration")?).map_err(to_python_error)?;
     }
+    // A batch without predictions does not pay for the predictor's history.
+    tracker.set_prediction_history(predict_s.is_some());
     let input = batch_input(&gyro, &accel, mag.as_ref(), t_s.as_ref(), rate_hz, temperature_c.as_ref())?;
     let n = input.len();
     let (output, predicted, positions) = py.detach(|| {

@@ -80,9 +80,16 @@ named_serde!(IntegrationMethod);
 #[inline]
 pub fn exp(rotation_vector: &Vector3<f64>) -> UnitQuaternion<f64> {
     let angle_squared = rotation_vector.norm_squared();
-    // sin(θ/2)/θ and cos(θ/2) by series below 1e-4 rad, where θ⁴ terms are < 1e-17.
-    let (w, sin_half_over_angle) = if angle_squared < 1e-8 {
-        (1.0 - angle_squared / 8.0, 0.5 - angle_squared / 48.0)
+    // cos(θ/2) and sin(θ/2)/θ by their series (in h = θ²/4, through h⁴) below 0.05 rad —
+    // every step of head motion at 1 kHz: the first omitted terms, h⁵/10! and h⁵/(2·11!),
+    // are below 1e-22, so this is the exact value to rounding without a sin or cos.
+    let (w, sin_half_over_angle) = if angle_squared < 0.0025 {
+        let h = 0.25 * angle_squared;
+        // Reciprocals are constants: multiplications, no division at run time.
+        (
+            1.0 - 0.5 * h * (1.0 - h * (1.0 / 12.0) * (1.0 - h * (1.0 / 30.0) * (1.0 - h * (1.0 / 56.0)))),
+            0.5 * (1.0 - h * (1.0 / 6.0) * (1.0 - h * (1.0 / 20.0) * (1.0 - h * (1.0 / 42.0) * (1.0 - h * (1.0 / 72.0))))),
+        )
     } else {
         let angle = math::sqrt(angle_squared);
         let half = 0.5 * angle;

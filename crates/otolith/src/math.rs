@@ -80,6 +80,32 @@ pub fn gain_from_time_constant(dt_s: f64, time_constant_s: f64) -> f64 {
     }
 }
 
+/// Relative change of Δt below which a [`CachedGain`] is reused: its gain is then that of a
+/// time constant off by at most this fraction, far below anything measurable.
+pub const GAIN_DT_TOLERANCE: f64 = 1e-9;
+
+/// [`gain_from_time_constant`] for one fixed time constant, kept with the Δt it was computed
+/// for: a stream sampled at a steady rate computes its `expm1` once instead of every sample
+/// (timestamps `i/f` give Δt that differ in the last bits, hence the tolerance).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CachedGain {
+    dt_s: f64,
+    gain: f64,
+}
+
+impl CachedGain {
+    /// The gain for `dt_s` (> 0) and `time_constant_s`, recomputed when `dt_s` moved by more
+    /// than [`GAIN_DT_TOLERANCE`] (relative) since the last computation.
+    #[inline]
+    pub fn get(&mut self, dt_s: f64, time_constant_s: f64) -> f64 {
+        if !((dt_s - self.dt_s).abs() <= GAIN_DT_TOLERANCE * self.dt_s) {
+            self.dt_s = dt_s;
+            self.gain = gain_from_time_constant(dt_s, time_constant_s);
+        }
+        self.gain
+    }
+}
+
 /// `eˣ − 1` for f64 without the cancellation of `exp(x) − 1` near 0, with or without `std`.
 #[inline(always)]
 pub fn exp_m1(x: f64) -> f64 {
@@ -114,6 +140,15 @@ mod tests {
             // −expm1(−x): the exact value without the cancellation of 1 − exp(−x).
             let exact = -libm::expm1(-x);
             assert!((gain_from_time_constant(x, 1.0) - exact).abs() <= RELATIVE_TOLERANCE * exact, "x = {x}");
+        }
+    }
+
+    #[test]
+    fn cached_gain_follows_a_changing_dt() {
+        let mut cached = CachedGain::default();
+        for dt in [0.001, 0.001 * (1.0 + 1e-12), 0.002, 0.0005, 0.001] {
+            let exact = gain_from_time_constant(dt, 0.1);
+            assert!((cached.get(dt, 0.1) - exact).abs() <= 2.0 * GAIN_DT_TOLERANCE * exact, "dt = {dt}");
         }
     }
 

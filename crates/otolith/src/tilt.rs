@@ -136,6 +136,8 @@ pub struct TiltState {
     pub error_rad: f64,
     /// The rotation vector the last sample applied, rad, world frame (zero if unused).
     pub last_correction_world: Vector3<f64>,
+    /// The change test's low-pass gain for the last Δt.
+    pub change_gain: math::CachedGain,
 }
 
 impl Default for TiltState {
@@ -149,6 +151,7 @@ impl Default for TiltState {
             filtered_accel_world: None,
             error_rad: 0.0,
             last_correction_world: Vector3::zeros(),
+            change_gain: math::CachedGain::default(),
         }
     }
 }
@@ -212,7 +215,15 @@ pub fn tilt_error(accel_world: &Vector3<f64>) -> (f64, Option<Vector3<f64>>) {
     let norm = accel_world.norm();
     let axis = Vector3::new(accel_world.y, -accel_world.x, 0.0); // â × (0, 0, 1)
     let axis_norm = axis.norm();
-    let angle = math::atan2(axis_norm, accel_world.z);
+    let angle = if accel_world.z > 0.0 && axis_norm < 0.01 * accel_world.z {
+        // The usual case, a small angle: atan r = r − r³/3 + r⁵/5 − r⁷/7 + r⁹/9 for
+        // r = tan φ < 0.01 (the first omitted term, r¹¹/11, is below 1e-22 of φ).
+        let r = axis_norm / accel_world.z;
+        let r2 = r * r;
+        r * (1.0 - r2 * (1.0 / 3.0 - r2 * (1.0 / 5.0 - r2 * (1.0 / 7.0 - r2 * (1.0 / 9.0)))))
+    } else {
+        math::atan2(axis_norm, accel_world.z)
+    };
     if axis_norm <= 1e-12 * norm.max(1e-300) {
         (angle, None)
     } else {
@@ -234,7 +245,7 @@ pub fn correct(
     let accel_world = world_from_sensor * accel; // eq. 8
     let filtered = state.filtered_accel_world.get_or_insert(accel_world);
     let change = (accel_world - *filtered).norm();
-    *filtered += (accel_world - *filtered) * math::gain_from_time_constant(dt_s, params.change_time_constant_s);
+    *filtered += (accel_world - *filtered) * state.change_gain.get(dt_s, params.change_time_constant_s);
 
     // Every sample enters the average: eq. 9 cancels linear acceleration only over all of
     // them (leaving out the large readings of an acceleration would leave its deceleration in).
@@ -259,9 +270,17 @@ pub fn correct(
         angle
     };
     state.last_correction_world = axis * step;
-    let half = 0.5 * step;
-    let s = math::sin(half);
-    let correction = UnitQuaternion::new_normalize(Quaternion::new(math::cos(half), axis.x * s, axis.y * s, 0.0));
+    let correction = if params.time_constant_s > 0.0 || gravity_world.z <= 0.0 {
+        let half = 0.5 * step;
+        let s = math::sin(half);
+        Quaternion::new(math::cos(half), axis.x * s, axis.y * s, 0.0)
+    } else {
+        // The whole correction, the shortest rotation taking ĝ to up, without trigonometry:
+        // `(|ĝ| + ĝ·up, ĝ × up)` normalised is `(cos(φ/2), sin(φ/2) t)` (half-angle formulas;
+        // exact for φ < 90°, where |ĝ| + ĝ_z does not cancel).
+        Quaternion::new(gravity_world.norm() + gravity_world.z, gravity_world.y, -gravity_world.x, 0.0)
+    };
+    let correction = UnitQuaternion::new_normalize(correction);
     (UnitQuaternion::new_normalize((correction * world_from_sensor).into_inner()), TiltVerdict::Used)
 }
 
@@ -270,6 +289,15 @@ mod tests {
     use super::*;
 
     const ANGLE_TOLERANCE: f64 = 1e-9;
+
+    #[test]
+    fn small_tilt_errors_match_atan2() {
+        for angle in [1e-12, 1e-6, 1e-4, 3e-3, 0.0099, 0.02, 0.5] {
+            let a = Vector3::new(math::sin(angle) * 0.6, math::sin(angle) * 0.8, math::cos(angle)) * 9.81;
+            let exact = math::atan2(Vector3::new(a.y, -a.x, 0.0).norm(), a.z);
+            assert!((tilt_error(&a).0 - exact).abs() <= 4.0 * f64::EPSILON * exact, "angle {angle}");
+        }
+    }
 
     #[test]
     fn tilt_error_of_a_tipped_reading() {

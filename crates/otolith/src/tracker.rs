@@ -282,6 +282,12 @@ pub struct State {
     pub mag_calibrator: AutoMagCalibrator,
     /// Time since the calibrator was last fed a reading, s.
     pub since_mag_calibration_s: f64,
+    /// The spread fraction of the calibrator's kept points under `mag_calibration`
+    /// ([`mag_plausibility::spread_fraction`]), while it is still valid: it changes only
+    /// when the calibrator is fed (at most every `mag_calibration_interval_s`) or the
+    /// calibration changes, so it is not recomputed over all kept points at every reading.
+    /// `None` when it must be computed again.
+    pub kept_spread_fraction: Option<Option<f64>>,
     /// Recent rates for prediction.
     pub predictor: Predictor,
     /// Head position model, when enabled.
@@ -297,6 +303,9 @@ pub struct State {
 pub struct Tracker {
     params: Params,
     state: State,
+    /// Whether recent rates are kept for [`Tracker::predict`] (see
+    /// [`Tracker::set_prediction_history`]).
+    prediction_history: bool,
 }
 
 impl Tracker {
@@ -304,7 +313,7 @@ impl Tracker {
     pub fn new(params: Params) -> Result<Self, Error> {
         params.validate()?;
         let state = Self::initial_state(&params)?;
-        Ok(Self { params, state })
+        Ok(Self { params, state, prediction_history: true })
     }
 
     fn initial_state(params: &Params) -> Result<State, Error> {
@@ -329,6 +338,7 @@ impl Tracker {
             mag_calibrated: params.initial_mag_calibration.is_some(),
             mag_calibrator: AutoMagCalibrator::new(params.mag_calibration.clone())?,
             since_mag_calibration_s: f64::INFINITY,
+            kept_spread_fraction: None,
             predictor: Predictor::new(params.prediction)?,
             position: match params.position {
                 Some(method) => Some(PositionEstimator::new(method, params.position_model)?),
@@ -395,6 +405,7 @@ impl Tracker {
         if let Some(mag) = calibration.mag_calibration() {
             params.initial_mag_calibration = Some(mag);
             state.mag_calibration = mag;
+            state.kept_spread_fraction = None;
             state.mag_calibrated = true;
             // Never a step: the reference field is made anew with the heading of the moment
             // (before the first sample, the heading alignment then points it north).
@@ -481,6 +492,17 @@ impl Tracker {
         Ok(prediction)
     }
 
+    /// Whether the tracker keeps the recent rates prediction needs (default true). A batch
+    /// that predicts nothing turns this off to save the predictor's per-sample cost; the
+    /// orientation is the same either way, and without history [`Tracker::predict`]
+    /// returns the current orientation.
+    pub fn set_prediction_history(&mut self, keep: bool) {
+        self.prediction_history = keep;
+        if !keep {
+            self.state.predictor.reset();
+        }
+    }
+
     /// The current orientation in the output frame, if initialised.
     pub fn orientation(&self) -> Option<UnitQuaternion<f64>> {
         self.state.world_from_sensor.map(|q| self.state.output_from_world * q)
@@ -537,7 +559,7 @@ impl Tracker {
         let gyro_good = is_finite3(&sample.gyro) && sample.gyro.amax() < params.gyro_range_rad_s;
         let accel_good = is_finite3(&sample.accel)
             && sample.accel.amax() < params.accel_range_mps2
-            && sample.accel.norm() > 1e-3;
+            && sample.accel.norm_squared() > 1e-6;
         let temperature_c = sample.temperature_c.filter(|t| t.is_finite());
         let previous_rate = state.rate;
         let rate = if gyro_good {
@@ -599,7 +621,7 @@ impl Tracker {
             let correction = q.inverse() * state.tilt.last_correction_world;
             Self::learn_motion_bias(params, state, &correction);
         }
-        if gyro_good {
+        if gyro_good && self.prediction_history {
             state.predictor.observe(sample.t_s, &rate);
         }
 
@@ -629,6 +651,8 @@ impl Tracker {
         }
         if params.auto_mag_calibration && state.since_mag_calibration_s >= params.mag_calibration_interval_s {
             state.since_mag_calibration_s = 0.0;
+            // The kept points may change, and with them their spread.
+            state.kept_spread_fraction = None;
             if let Some(calibration) = state.mag_calibrator.observe(&raw) {
                 state.mag_calibration = calibration;
                 state.mag_calibrated = true;
@@ -648,15 +672,20 @@ impl Tracker {
         // the raw readings shown consistent over the calibrator's kept orientations) so must
         // all those kept orientations: a raw magnetometer can look consistent over a small
         // range of orientations.
+        let mut kept_spread = None;
         if !state.mag_verified {
-            let spread = mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points());
+            let spread = *state.kept_spread_fraction.get_or_insert_with(|| {
+                mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points())
+            });
+            kept_spread = Some(spread);
             state.mag_verified = state.mag_calibrated
                 || (state.mag_calibrator.point_count() >= 2 * mag_plausibility::MIN_POINTS
                     && spread.is_some_and(|spread| spread <= params.mag_plausibility.max_spread_fraction));
         }
         let plausible = state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw)
             && (state.mag_verified
-                || mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points())
+                || kept_spread
+                    .flatten()
                     .is_none_or(|spread| spread <= params.mag_plausibility.max_kept_spread_fraction));
         let Some(q) = state.world_from_sensor else { return false };
         let mag = state.mag_calibration.correct(&raw);

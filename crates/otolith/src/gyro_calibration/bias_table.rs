@@ -28,7 +28,6 @@
 //! no-temperature estimate, else the table at the last temperature observed, else zero.
 
 use super::{GyroCalibration, MAX_BIAS_MAGNITUDE_RAD_S};
-use crate::math::gain_from_time_constant;
 use crate::sample::is_finite3;
 use crate::Error;
 use nalgebra::Vector3;
@@ -66,7 +65,7 @@ pub struct BiasEstimate {
 impl GyroCalibration {
     /// Moves the estimate for `temperature_c` towards the short-term mean gyro.
     pub(super) fn learn(&mut self, temperature_c: Option<f64>, dt_s: f64) {
-        let forgetting = gain_from_time_constant(dt_s, self.params.bias_time_constant_s);
+        let forgetting = self.forgetting_gain.get(dt_s, self.params.bias_time_constant_s);
         let prior_s = self.params.bias_prior_weight_s;
         // Running mean of prior and data, then exponential forgetting.
         let gain = |weight_s: f64| forgetting.max(dt_s / (prior_s + weight_s + dt_s));
@@ -79,11 +78,8 @@ impl GyroCalibration {
                 };
                 if self.bins[i].weight_s <= 0.0 {
                     // A new node on the current b(T): b(T) stays unchanged everywhere.
-                    self.bins[i] = BiasBin {
-                        temperature_c: t,
-                        bias: self.table_bias(t),
-                        weight_s: 0.0,
-                    };
+                    let bias = self.table_bias(t);
+                    self.put_bin(i, BiasBin { temperature_c: t, bias, weight_s: 0.0 });
                 }
                 let bin = &mut self.bins[i];
                 // Node temperature and bias follow the rest data together.
@@ -96,6 +92,7 @@ impl GyroCalibration {
                 }
                 bin.bias += gain * (target - bin.bias);
                 bin.weight_s += dt_s;
+                self.filled |= 1 << i;
             }
             None => {
                 if self.no_temperature_weight_s <= 0.0 {
@@ -129,7 +126,8 @@ impl GyroCalibration {
     /// The table interpolated at `t` (finite), else the no-temperature estimate, else zero.
     pub(super) fn table_bias(&self, t: f64) -> Vector3<f64> {
         let n = self.params.bin_count;
-        let filled = |i: usize| self.bins[i].weight_s > 0.0;
+        let mask = self.filled;
+        let filled = |i: usize| mask >> i & 1 == 1;
         // The bin holding t, clamped to the table; nodes lie inside their bins, so the
         // nearest filled nodes below and above t are found from there.
         let p = (t - self.params.temperature_min_c) / self.params.bin_width_c;
@@ -140,8 +138,16 @@ impl GyroCalibration {
         } else {
             p as usize
         };
-        let below = |end: usize| (0..end).rev().find(|&i| filled(i));
-        let above = |start: usize| (start..n).find(|&i| filled(i));
+        // The highest filled bin below `end`, the lowest at or above `start` (bins at or
+        // above `n` are never filled).
+        let below = |end: usize| {
+            let lower = mask & ((1u128 << end) - 1);
+            (lower != 0).then(|| 127 - lower.leading_zeros() as usize)
+        };
+        let above = |start: usize| {
+            let upper = if start >= MAX_BIN_COUNT { 0 } else { mask >> start };
+            (upper != 0).then(|| start + upper.trailing_zeros() as usize)
+        };
         let (lower, upper) = if filled(home) {
             if t >= self.bins[home].temperature_c {
                 (Some(home), above(home + 1))
@@ -165,6 +171,16 @@ impl GyroCalibration {
                     Vector3::zeros()
                 }
             }
+        }
+    }
+
+    /// Stores `bin` as bin `i` and keeps the filled mask in step.
+    pub(super) fn put_bin(&mut self, i: usize, bin: BiasBin) {
+        self.bins[i] = bin;
+        if bin.weight_s > 0.0 {
+            self.filled |= 1 << i;
+        } else {
+            self.filled &= !(1 << i);
         }
     }
 
@@ -227,9 +243,10 @@ impl GyroCalibration {
             taken[i] = true;
         }
         self.bins = [EMPTY_BIN; MAX_BIN_COUNT];
+        self.filled = 0;
         for bin in bins {
             if let Some(i) = self.bin_index(bin.temperature_c) {
-                self.bins[i] = *bin;
+                self.put_bin(i, *bin);
             }
         }
         Ok(())
@@ -244,7 +261,7 @@ impl GyroCalibration {
                 field: "gyro_calibration.bias_table",
                 reason,
             })?;
-        self.bins[i] = bin;
+        self.put_bin(i, bin);
         Ok(())
     }
 

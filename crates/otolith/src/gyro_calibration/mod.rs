@@ -122,6 +122,11 @@ pub struct GyroCalibration {
     scale_inverse: Matrix3<f64>,
     /// Bin `i`'s estimate; empty while its weight is 0.
     bins: [BiasBin; MAX_BIN_COUNT],
+    /// Bit `i` set while bin `i` is filled (weight > 0): the interpolation finds the filled
+    /// neighbours of a temperature in O(1) instead of scanning the table every sample.
+    filled: u128,
+    /// The gain of the bias table's forgetting for the last Δt.
+    forgetting_gain: crate::math::CachedGain,
     no_temperature_bias: Vector3<f64>,
     no_temperature_weight_s: f64,
     last_temperature_c: Option<f64>,
@@ -140,6 +145,8 @@ impl GyroCalibration {
             scale: Matrix3::identity(),
             scale_inverse: Matrix3::identity(),
             bins: [EMPTY_BIN; MAX_BIN_COUNT],
+            filled: 0,
+            forgetting_gain: crate::math::CachedGain::default(),
             no_temperature_bias: Vector3::zeros(),
             no_temperature_weight_s: 0.0,
             last_temperature_c: None,
@@ -198,6 +205,7 @@ impl GyroCalibration {
     /// [`GyroCalibration::set_bias_table`]); keeps `K`, the parameters and rest detection.
     pub fn reset_learned(&mut self) {
         self.bins = [EMPTY_BIN; MAX_BIN_COUNT];
+        self.filled = 0;
         self.no_temperature_bias = Vector3::zeros();
         self.no_temperature_weight_s = 0.0;
         self.learned_s = 0.0;

@@ -36,7 +36,7 @@
 //! rate that changes at more than `rest_gyro_threshold_rad_s / rest_window_s` per second.
 
 use super::GyroCalibrationParams;
-use crate::math::gain_from_time_constant;
+use crate::math::CachedGain;
 use nalgebra::Vector3;
 
 /// At rest the accelerometer must read standard gravity within this relative tolerance.
@@ -105,6 +105,10 @@ pub(super) struct RestDetector {
     accel_trend: TrendFit,
     pub(super) still_s: f64,
     pub(super) at_rest: bool,
+    /// Gains of the short-term means, of the band limit and of the trends' forgetting.
+    mean_gain: CachedGain,
+    band_gain: CachedGain,
+    window_gain: CachedGain,
 }
 
 impl RestDetector {
@@ -123,11 +127,14 @@ impl RestDetector {
             accel_trend: TrendFit::new(Vector3::zeros()),
             still_s: 0.0,
             at_rest: false,
+            mean_gain: CachedGain::default(),
+            band_gain: CachedGain::default(),
+            window_gain: CachedGain::default(),
         }
     }
 
     fn start(&mut self, gyro: &Vector3<f64>, accel: &Vector3<f64>, dt_s: f64) {
-        *self = Self::new();
+        *self = Self { mean_gain: self.mean_gain, band_gain: self.band_gain, window_gain: self.window_gain, ..Self::new() };
         self.started = true;
         self.age_s = dt_s;
         self.band_gyro = *gyro;
@@ -155,10 +162,10 @@ impl RestDetector {
             self.start(gyro, accel, dt_s);
             return false;
         }
-        let exp_gain = gain_from_time_constant(dt_s, p.rest_filter_time_constant_s);
+        let exp_gain = self.mean_gain.get(dt_s, p.rest_filter_time_constant_s);
 
         // Band-limited readings: their noise does not depend on the rate.
-        let band_gain = gain_from_time_constant(dt_s, p.rest_noise_time_constant_s);
+        let band_gain = self.band_gain.get(dt_s, p.rest_noise_time_constant_s);
         self.band_gyro += band_gain * (gyro - self.band_gyro);
         self.band_accel += band_gain * (accel - self.band_accel);
 
@@ -192,7 +199,7 @@ impl RestDetector {
         }
 
         // Trends of the raw signals over the still period (memory one window).
-        let keep = 1.0 - gain_from_time_constant(dt_s, p.rest_window_s);
+        let keep = 1.0 - self.window_gain.get(dt_s, p.rest_window_s);
         self.gyro_trend.add(gyro, dt_s, keep);
         self.accel_trend.add(accel, dt_s, keep);
         self.still_s += dt_s;

@@ -165,7 +165,7 @@ impl GyroCalibration {
                         return Err(parse("two `bin` lines fall in the same bin"));
                     }
                     taken[i] = true;
-                    calibration.bins[i] = bin;
+                    calibration.put_bin(i, bin);
                 }
                 _ => return Err(parse("unexpected line")),
             }
