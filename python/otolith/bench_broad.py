@@ -18,6 +18,7 @@ Result layout (``json``-ready; missing values are ``None``)::
       "groups": {group: {filter: {"total_deg", "heading_deg", "inclination_deg",
                                   "score_deg", "n_trials"}}},
       "speed_us_per_sample": {filter: float},
+      "speed_ratio_to_vqf": {filter: float or null},  # VQF's µs/sample (9D or 6D) / the filter's
       "missing_trials": [trial, ...],          # listed in trials.json, no data file
       "peers_not_installed": [filter, ...],    # requested, package not importable
       "filters_unavailable": {filter: reason}, # requested but not run (incl. the above)
@@ -87,6 +88,15 @@ def is_9d(key: str) -> bool:
     return key.endswith("_9d")
 
 
+def speed_ratio_to_vqf(speed: dict, key: str) -> Optional[float]:
+    """How many times faster filter ``key`` ran than VQF with the same sensors (9D or 6D), from
+    ``speed_us_per_sample`` (every filter ran on the same trials, one after the other);
+    ``None`` without VQF's figure."""
+    vqf = speed.get("vqf_9d" if is_9d(key) else "vqf_6d")
+    value = speed.get(key)
+    return vqf / value if vqf and value else None
+
+
 def _score(key: str, values: dict) -> Optional[float]:
     return values["total_deg"] if is_9d(key) else values["inclination_deg"]
 
@@ -98,7 +108,9 @@ def default_otolith_runner(params=None) -> Runner:
     track = otolith.track
 
     def run(gyro, accel, mag, rate_hz):
-        return np.asarray(track(gyro, accel, mag, rate_hz=rate_hz, params=params)["quaternions"], dtype=float)
+        # Only the orientations are scored: no per-sample diagnostics arrays (nor prediction).
+        return np.asarray(track(gyro, accel, mag, rate_hz=rate_hz, params=params, diagnostics=False)["quaternions"],
+                          dtype=float)
 
     return run
 
@@ -325,6 +337,7 @@ def run_broad_bench(
         "filters": _add_ratios(trial_results, runners),
         "groups": groups,
         "speed_us_per_sample": speed,
+        "speed_ratio_to_vqf": {f: speed_ratio_to_vqf(speed, f) for f in speed},
         "missing_trials": list(missing),
         "peers_not_installed": not_installed,
         "filters_unavailable": unavailable,
@@ -406,9 +419,10 @@ def format_tables(result: dict) -> str:
     speed = result.get("speed_us_per_sample", {})
     if speed:
         width = max(len("filter"), *(len(f) for f in speed))
-        lines.append(f"{'filter':<{width}}  µs/sample (wall clock of the whole batch / samples)")
+        lines.append(f"{'filter':<{width}}  µs/sample (wall clock of the whole batch / samples)  × VQF "
+                     "(VQF's µs/sample on the same trials / this one's)")
         for f, value in speed.items():
-            lines.append(f"{f:<{width}}  {_fmt(value, 2):>9}")
+            lines.append(f"{f:<{width}}  {_fmt(value, 2):>9}  {_fmt(speed_ratio_to_vqf(speed, f), 2):>5}")
         lines.append("")
     if result.get("missing_trials"):
         lines.append(f"missing trials ({len(result['missing_trials'])}): " + ", ".join(result["missing_trials"]))

@@ -14,17 +14,6 @@ use nalgebra::Vector3;
 /// ([`AutoMagCalibrationParams::capacity`] may be smaller).
 pub const MAX_CAPACITY: usize = 64;
 
-/// A fit attempt between two of its steps.
-#[derive(Debug, Clone, PartialEq)]
-enum PendingFit {
-    /// The ellipsoid (or four-point sphere) fit, not yet checked.
-    Fitted(Result<EllipsoidFit, Error>),
-    /// A fit that passed the quality tests, to compare with the calibration in use.
-    Accepted(EllipsoidFit),
-    /// A fit rejected for its residual: its worst point is to be discarded.
-    Discard(EllipsoidFit),
-}
-
 /// Automatic in-use magnetometer calibration (paper sec. VI: "the four points can even be
 /// obtained automatically during live use").
 ///
@@ -58,12 +47,6 @@ enum PendingFit {
 ///   one half the kept points are discarded and collection restarts (the calibration in use
 ///   stays until a better one is published). The test is then disarmed until a calibration
 ///   is published or set, so that collection can proceed.
-/// * **Cost.** An attempt costs tens of µs (a 9×9 eigen decomposition, the residuals and
-///   coverage of every kept point, perhaps a sphere fit), too much for one tracker update.
-///   It is spread over the readings that follow: the reading that triggers it fits the
-///   ellipsoid; the next checks its quality (and tries the sphere); the next compares it
-///   with the calibration in use and publishes it, or discards the worst point. While an
-///   attempt is under way readings are not collected, so every step sees the same points.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AutoMagCalibrator {
     params: AutoMagCalibrationParams,
@@ -76,8 +59,6 @@ pub struct AutoMagCalibrator {
     len: usize,
     changed_since_attempt: bool,
     readings_since_attempt: usize,
-    /// The fit attempt under way: one step per reading (see "Cost" in the type docs).
-    pending: Option<PendingFit>,
     current: Option<MagCalibration>,
     current_field_strength_ut: f64,
     current_fit: Option<EllipsoidFit>,
@@ -112,7 +93,6 @@ impl AutoMagCalibrator {
             len: 0,
             changed_since_attempt: false,
             readings_since_attempt: 0,
-            pending: None,
             current: None,
             current_field_strength_ut: 0.0,
             current_fit: None,
@@ -171,9 +151,6 @@ impl AutoMagCalibrator {
             self.ignored_readings += 1;
             return None;
         }
-        if let Some(pending) = self.pending.take() {
-            return self.continue_attempt(pending);
-        }
         self.track_mismatch(raw_mag);
         if self.keep(raw_mag) {
             self.changed_since_attempt = true;
@@ -187,14 +164,7 @@ impl AutoMagCalibrator {
         }
         self.readings_since_attempt = 0;
         self.changed_since_attempt = false;
-        self.fits_attempted += 1;
-        self.pending = Some(PendingFit::Fitted(self.fit()));
-        None
-    }
-
-    /// Whether a fit attempt is under way (readings are then not collected).
-    pub fn fit_pending(&self) -> bool {
-        self.pending.is_some()
+        self.attempt_fit()
     }
 
     /// Number of kept points.
@@ -364,8 +334,9 @@ impl AutoMagCalibrator {
         self.points[index] = self.points[moved];
         self.nearest_distance_squared[index] = self.nearest_distance_squared[moved];
         self.nearest_index[index] = self.nearest_index[moved];
-        // Only the points whose nearest neighbour was the removed one look again (O(n) each);
-        // the others keep theirs, renamed when it was the moved point.
+        // Removing a point brings no other point nearer: only the points whose nearest
+        // neighbour was the removed one look again (O(n) each, not O(n²) in all); the others
+        // keep theirs, renamed when it was the moved point.
         for m in 0..self.len {
             if self.nearest_index[m] == index {
                 self.refresh_nearest(m);
@@ -447,25 +418,9 @@ impl AutoMagCalibrator {
     }
 
     /// One fit attempt with the acceptance and publication rules.
-    /// The next step of a fit attempt (see "Cost" in the type docs); returns the calibration
-    /// when the last step publishes one.
-    fn continue_attempt(&mut self, pending: PendingFit) -> Option<MagCalibration> {
-        match pending {
-            PendingFit::Fitted(fit) => {
-                self.pending = self.check(fit);
-                None
-            }
-            PendingFit::Discard(fit) => {
-                self.discard_worst(&fit);
-                None
-            }
-            PendingFit::Accepted(fit) => self.publish_if_better(fit),
-        }
-    }
-
-    /// The quality tests of a fit (with the sphere as fallback); the next step, if any.
-    fn check(&mut self, fit: Result<EllipsoidFit, Error>) -> Option<PendingFit> {
-        let fit = match fit {
+    fn attempt_fit(&mut self) -> Option<MagCalibration> {
+        self.fits_attempted += 1;
+        let fit = match self.fit() {
             Ok(fit) => fit,
             Err(error) => match self.sphere_fallback() {
                 Some(fit) => fit,
@@ -477,23 +432,22 @@ impl AutoMagCalibrator {
             },
         };
         self.last_fit = Some(fit);
-        match self.quality_failure(&fit, self.params.min_coverage) {
-            None => Some(PendingFit::Accepted(fit)),
+        let fit = match self.quality_failure(&fit, self.params.min_coverage) {
+            None => fit,
             Some(failure) => match self.sphere_fallback() {
-                Some(sphere) => Some(PendingFit::Accepted(sphere)),
+                Some(sphere) => sphere,
                 None => {
                     let residual_failed = fit.calibration.is_valid()
                         && !at_most(fit.relative_rms_residual(), self.params.max_rms_residual_fraction);
+                    if residual_failed {
+                        self.discard_worst(&fit);
+                    }
                     self.rejected_fits += 1;
                     self.last_rejection = Some(failure);
-                    residual_failed.then_some(PendingFit::Discard(fit))
+                    return None;
                 }
             },
-        }
-    }
-
-    /// Publishes an accepted fit when there is no calibration yet or it beats the one in use.
-    fn publish_if_better(&mut self, fit: EllipsoidFit) -> Option<MagCalibration> {
+        };
         if let Some(current) = self.current {
             let field = self.current_field_strength_ut;
             let current_relative =
