@@ -38,14 +38,7 @@ pub(crate) fn simulate<'py>(
     mag_rate_hz: Option<f64>,
     mag_disturbances: Option<Vec<(f64, f64, [f64; 3])>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mut config = SimConfig::preset(preset)
-        .ok_or_else(|| {
-            PyValueError::new_err(format!(
-                "unknown preset `{preset}`: use one of {}",
-                otolith_sim::PRESET_NAMES.join(", ")
-            ))
-        })?
-    .reseeded(seed);
+    let mut config = preset_config(preset, seed)?;
     if let Some(duration_s) = duration_s {
         config.duration_s = duration_s;
     }
@@ -98,4 +91,19 @@ pub(crate) fn simulate<'py>(
     dict.set_item("truth_position", rows(n, |i| truth[i].head_position.into()).into_pyarray(py))?;
     dict.set_item("truth_torso_quaternions", rows(n, |i| wxyz(&truth[i].world_from_torso)).into_pyarray(py))?;
     Ok(dict)
+}
+
+/// The simulator's preset `preset` with seed `seed`; an unknown name is a `ValueError` that
+/// lists the presets.
+pub(crate) fn preset_config(preset: &str, seed: u64) -> PyResult<SimConfig> {
+    SimConfig::preset(preset).map(|config| config.reseeded(seed)).ok_or_else(|| {
+        PyValueError::new_err(format!("unknown preset `{preset}`: use one of {}", otolith_sim::PRESET_NAMES.join(", ")))
+    })
+}
+
+/// [`preset_config`] for a session of `duration_s`, validated.
+pub(crate) fn session_config(preset: &str, seed: u64, duration_s: f64) -> PyResult<SimConfig> {
+    let config = preset_config(preset, seed)?.with_duration_s(duration_s);
+    config.validate().map_err(|e| PyValueError::new_err(format!("simulator configuration: {e}")))?;
+    Ok(config)
 }

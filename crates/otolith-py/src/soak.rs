@@ -7,7 +7,7 @@ use crate::params::params_from_dict;
 use crate::to_python_error;
 use otolith::frames::error_angles;
 use otolith::Tracker;
-use otolith_sim::{Session, SimConfig};
+use otolith_sim::Session;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -62,13 +62,7 @@ pub(crate) fn soak<'py>(
     if !(hours.is_finite() && hours > 0.0) {
         return Err(PyValueError::new_err(format!("--hours must be a finite number > 0, got {hours}")));
     }
-    let config = SimConfig::preset(preset)
-        .ok_or_else(|| {
-            PyValueError::new_err(format!("unknown preset `{preset}`: use one of {}", otolith_sim::PRESET_NAMES.join(", ")))
-        })?
-        .reseeded(seed)
-        .with_duration_s(hours * 3600.0);
-    config.validate().map_err(|e| PyValueError::new_err(format!("simulator configuration: {e}")))?;
+    let config = crate::simulate::session_config(preset, seed, hours * 3600.0)?;
     let params = params_from_dict(params.as_ref())?;
     let mut tracker = Tracker::new(params).map_err(to_python_error)?;
     let total = config.sample_count() as u64;

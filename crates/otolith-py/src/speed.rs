@@ -12,7 +12,7 @@
 use crate::params::params_from_dict;
 use crate::to_python_error;
 use otolith::{Sample, Tracker};
-use otolith_sim::{simulate, SimConfig};
+use otolith_sim::simulate;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -56,13 +56,7 @@ pub(crate) fn speed<'py>(
     if !(seconds.is_finite() && seconds > 0.0) {
         return Err(PyValueError::new_err(format!("--seconds must be a finite number > 0, got {seconds}")));
     }
-    let config = SimConfig::preset(preset)
-        .ok_or_else(|| {
-            PyValueError::new_err(format!("unknown preset `{preset}`: use one of {}", otolith_sim::PRESET_NAMES.join(", ")))
-        })?
-        .reseeded(seed)
-        .with_duration_s(seconds);
-    config.validate().map_err(|e| PyValueError::new_err(format!("simulator configuration: {e}")))?;
+    let config = crate::simulate::session_config(preset, seed, seconds)?;
     let params = params_from_dict(params.as_ref())?;
     let mut tracker = Tracker::new(params).map_err(to_python_error)?;
     let result = py.detach(|| {
