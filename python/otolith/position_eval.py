@@ -33,11 +33,13 @@ from typing import Any, Callable, Dict, Mapping, Optional, Sequence
 
 import numpy as np
 
+from . import _otolith
+
 __all__ = ["METHODS", "CHECK_TIMES_S", "session_errors", "run_position_eval", "write_position_plot", "format_table",
            "summary_json"]
 
-#: The position methods, as named by ``otolith.track(..., position=...)``.
-METHODS = ("neck", "torso", "integrate")
+#: The position methods, as named by ``otolith.track(..., position=...)`` (the core's names).
+METHODS = tuple(_otolith.POSITION_METHODS)
 #: The times at which the error is reported, s (the paper's 10 s and one minute).
 CHECK_TIMES_S = (10.0, 60.0)
 #: Error curves kept for plotting are resampled to this rate, Hz.

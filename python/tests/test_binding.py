@@ -149,3 +149,18 @@ def test_diagnostics_false_skips_the_per_sample_arrays_only(session):
     assert lean["counts"] == full["counts"]
     for name in ("sample_skipped", "at_rest", "tilt_error_rad", "mag_reference_count"):
         assert name in full and name not in lean
+
+
+def test_the_binding_s_name_lists_are_the_names_the_core_accepts(session):
+    from otolith import _otolith
+
+    n = 200
+    gyro, accel = session["gyro"][:n], session["accel"][:n]
+    for name in _otolith.POSITION_METHODS:
+        assert otolith.track(gyro, accel, rate_hz=1000.0, position=name)["position"].shape == (n, 3)
+    result = otolith.track(gyro, accel, rate_hz=1000.0, predict_s=0.02, predict_methods=_otolith.PREDICTION_METHODS)
+    assert set(result["predicted"]) == set(_otolith.PREDICTION_METHODS)
+    for name in _otolith.INTEGRATION_METHODS:
+        otolith.track(gyro, accel, rate_hz=1000.0, params={"integration": name})
+    with pytest.raises(ValueError, match="one of"):
+        otolith.track(gyro, accel, rate_hz=1000.0, position="walk")

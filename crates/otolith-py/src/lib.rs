@@ -74,6 +74,9 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("CALIBRATION_FORMAT", otolith::device_calibration::FORMAT_NAME)?;
     m.add("CALIBRATION_VERSION", otolith::device_calibration::FORMAT_VERSION)?;
     m.add("SIMULATOR_PRESETS", otolith_sim::PRESET_NAMES.to_vec())?;
+    m.add("POSITION_METHODS", names::<otolith::kinematics::PositionMethod>())?;
+    m.add("PREDICTION_METHODS", names::<otolith::prediction::PredictionMethod>())?;
+    m.add("INTEGRATION_METHODS", names::<otolith::gyro_integration::IntegrationMethod>())?;
     m.add("OUTPUT_FRAMES", names::<otolith_io::output_frame::OutputFrame>())?;
     m.add("RECENTRE_MODES", names::<otolith_io::Recentre>())?;
     m.add(
