@@ -50,7 +50,7 @@ pub const FORMAT_VERSION: u32 = 1;
 
 /// Direction coverage, in `[0, 1]`, a magnetometer fit must gain over a saved one to
 /// replace it on coverage alone; within this margin the lower RMS residual wins
-/// ([`DeviceCalibration::improved_by`]). Coverage is the larger lever on heading error.
+/// ([`DeviceCalibration::improved_by`]).
 pub const COVERAGE_MARGIN: f64 = 0.02;
 
 // ---------------------------------------------------------------------------------------

@@ -146,8 +146,8 @@ pub struct PositionParams {
     pub torso_length_m: f64,
     /// Largest lean of the torso from vertical, rad, in (0, π/2]. Default 0.5236 (30°).
     pub max_torso_lean_rad: f64,
-    /// Time constant `τ_v` of the decay of the torso's velocity, s; > 0, `INFINITY` for no
-    /// decay. Default 0.3.
+    /// Time constant `τ_v` of the decay of the torso's velocity (its rate, and the radial
+    /// part eq. 16 would discard), s; > 0, `INFINITY` for no decay. Default 0.3.
     pub velocity_decay_time_constant_s: f64,
     /// Time constant `τ_r` of the torso's return toward upright, s; > 0, `INFINITY` for no
     /// return. Default 1.0.
