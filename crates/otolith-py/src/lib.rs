@@ -10,6 +10,7 @@ mod params;
 mod recording;
 mod simulate;
 mod soak;
+mod speed;
 mod track;
 mod tracker;
 
@@ -42,6 +43,11 @@ pub(crate) fn to_python_error(error: otolith::Error) -> PyErr {
     }
 }
 
+/// Every name of a named enum, in order (for the CLI's choices).
+fn names<T: otolith::serde_forms::Named>() -> Vec<&'static str> {
+    T::ALL.iter().map(|v| v.name()).collect()
+}
+
 #[pymodule]
 fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -52,6 +58,7 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(track::track, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(soak::soak, m)?)?;
+    m.add_function(wrap_pyfunction!(speed::speed, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::merge_calibrations, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::improve_calibration, m)?)?;
     m.add_function(wrap_pyfunction!(calibration::fit_mag, m)?)?;
@@ -69,6 +76,15 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("CALIBRATION_FORMAT", otolith::device_calibration::FORMAT_NAME)?;
     m.add("CALIBRATION_VERSION", otolith::device_calibration::FORMAT_VERSION)?;
     m.add("SIMULATOR_PRESETS", otolith_sim::PRESET_NAMES.to_vec())?;
+    m.add("POSITION_METHODS", names::<otolith::kinematics::PositionMethod>())?;
+    m.add("PREDICTION_METHODS", names::<otolith::prediction::PredictionMethod>())?;
+    m.add("INTEGRATION_METHODS", names::<otolith::gyro_integration::IntegrationMethod>())?;
+    m.add("OUTPUT_FRAMES", names::<otolith_io::output_frame::OutputFrame>())?;
+    m.add("RECENTRE_MODES", names::<otolith_io::Recentre>())?;
+    m.add(
+        "MAG_FIT_METHODS",
+        otolith::device_calibration::MagFitMethod::OF_READINGS.map(otolith::serde_forms::Named::name).to_vec(),
+    )?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -75,8 +75,43 @@ pub fn gain_from_time_constant(dt_s: f64, time_constant_s: f64) -> f64 {
         // 1 − e⁻ˣ by its series (every sample calls this): the first omitted term, x⁶/720,
         // is below 1e-17 of the result here.
         x * (1.0 - 0.5 * x * (1.0 - x / 3.0 * (1.0 - 0.25 * x * (1.0 - 0.2 * x))))
+    } else if x < 0.05 {
+        // The same series through x¹⁰/10! (intervals of tens of ms, e.g. the predictor's
+        // checkpoints): the first omitted term is below 1e-20 of the result.
+        const INVERSE: [f64; 9] = [1.0 / 2.0, 1.0 / 3.0, 1.0 / 4.0, 1.0 / 5.0, 1.0 / 6.0, 1.0 / 7.0, 1.0 / 8.0, 1.0 / 9.0, 1.0 / 10.0];
+        let mut inner = 1.0;
+        for c in INVERSE.iter().rev() {
+            inner = 1.0 - x * c * inner;
+        }
+        x * inner
     } else {
         -exp_m1(-x)
+    }
+}
+
+/// Relative change of Δt below which a [`CachedGain`] is reused: its gain is then that of a
+/// time constant off by at most this fraction, far below anything measurable.
+pub const GAIN_DT_TOLERANCE: f64 = 1e-9;
+
+/// [`gain_from_time_constant`] for one fixed time constant, kept with the Δt it was computed
+/// for: a stream sampled at a steady rate computes its `expm1` once instead of every sample
+/// (timestamps `i/f` give Δt that differ in the last bits, hence the tolerance).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CachedGain {
+    dt_s: f64,
+    gain: f64,
+}
+
+impl CachedGain {
+    /// The gain for `dt_s` (> 0) and `time_constant_s`, recomputed when `dt_s` moved by more
+    /// than [`GAIN_DT_TOLERANCE`] (relative) since the last computation.
+    #[inline]
+    pub fn get(&mut self, dt_s: f64, time_constant_s: f64) -> f64 {
+        if !((dt_s - self.dt_s).abs() <= GAIN_DT_TOLERANCE * self.dt_s) {
+            self.dt_s = dt_s;
+            self.gain = gain_from_time_constant(dt_s, time_constant_s);
+        }
+        self.gain
     }
 }
 
@@ -110,10 +145,19 @@ mod tests {
     #[test]
     fn gain_series_matches_the_exponential() {
         const RELATIVE_TOLERANCE: f64 = 1e-15;
-        for &x in &[1e-9, 1e-6, 1e-4, 0.99e-3, 1e-3, 0.01, 0.5] {
+        for &x in &[1e-9, 1e-6, 1e-4, 0.99e-3, 1e-3, 0.01, 0.0499, 0.05, 0.5] {
             // −expm1(−x): the exact value without the cancellation of 1 − exp(−x).
             let exact = -libm::expm1(-x);
             assert!((gain_from_time_constant(x, 1.0) - exact).abs() <= RELATIVE_TOLERANCE * exact, "x = {x}");
+        }
+    }
+
+    #[test]
+    fn cached_gain_follows_a_changing_dt() {
+        let mut cached = CachedGain::default();
+        for dt in [0.001, 0.001 * (1.0 + 1e-12), 0.002, 0.0005, 0.001] {
+            let exact = gain_from_time_constant(dt, 0.1);
+            assert!((cached.get(dt, 0.1) - exact).abs() <= 2.0 * GAIN_DT_TOLERANCE * exact, "dt = {dt}");
         }
     }
 

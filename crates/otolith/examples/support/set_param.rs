@@ -1,4 +1,4 @@
-//! `--set NAME=VALUE` for the examples, through the parameters' serde form: any field,
+//! `--set NAME=VALUE` for the examples (`heading_eval`), through the parameters' serde form: any field,
 //! nested by dots (`tilt.time_constant_s=2`), no hand-kept list of names.
 
 use serde::de::DeserializeOwned;
