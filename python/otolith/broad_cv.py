@@ -1,26 +1,33 @@
 """Leave-one-trial-out cross-validation of otolith's defaults on BROAD.
 
 Defaults tuned on the BROAD trials and scored on the same trials look better than they
-are. This module scores every trial with parameters chosen *without* it:
+are. This module scores every trial with parameters chosen *without* it.
 
-1. :data:`CANDIDATE_GRID` is a small grid of parameter overrides over the knobs that
-   matter (it must contain the current defaults; :func:`candidates` checks that against
-   ``otolith.default_params()``).
-2. Every candidate is run once on every trial, for each otolith filter (``otolith_9d``,
-   ``otolith_6d``): the *score matrix* ``S[filter][candidate, trial]`` (degrees; 9D by
-   total error, 6D by inclination error). The runs are in Rust with the GIL released,
-   two at a time.
-3. Selection is arithmetic on that matrix. The criterion of a candidate on a set of trials
-   is the **mean over trials and filters of the log score**, i.e. the log of the
-   geometric-mean score. For a fixed set of trials VQF's scores are constants, so this
-   ranks candidates exactly as the geometric-mean *ratio to VQF* does, without needing
-   VQF. A geometric mean, not the mean, because the trials differ tenfold in difficulty
-   (0.4° to 7°): the mean is decided by the few hardest trials, while a ratio counts a
-   halving on an easy trial as much as on a hard one — "helps every kind of trial".
-   Both filters share one set of parameters, so they are selected jointly.
-4. For each held-out trial the candidate minimising the criterion over the *other* trials
-   scores it (the cross-validated score). The candidate minimising it over *all* trials is
-   what the procedure picks as defaults. Ties go to the current defaults.
+1. :data:`CV_STAGES` lists the knobs that matter, in stages. Each stage names its knobs
+   by their serde path (``"tilt.average_time_constant_s"``: the path in
+   ``otolith.default_params()``) with the values tried, which must include the current
+   default (:func:`candidates` checks that); a new knob is one line. A stage also names
+   the filters whose scores choose its knobs, and its search: ``"product"`` tries every
+   combination of its values, ``"coordinate"`` one pass of coordinate descent (knob by
+   knob, in order, each set to its best value given the others).
+2. The stages are chosen in order, each given the choices of the earlier ones: first the
+   knobs that both filters share (tilt, gyro bias, integration; 9D and 6D together), then
+   the yaw knobs, which do nothing without a magnetometer, on 9D alone. A stage's knobs
+   must not change the filters it is not chosen on (so their runs are shared).
+3. Every parameter set met is run once on every trial for each filter it concerns (the
+   runs are in Rust with the GIL released, two at a time) and scored (degrees; 9D by
+   total error, 6D by inclination error). Selection is arithmetic on those scores. The
+   criterion of a candidate on a set of trials is the **mean over trials and filters of
+   the log score**, i.e. the log of the geometric-mean score. For a fixed set of trials
+   VQF's scores are constants, so this ranks candidates exactly as the geometric-mean
+   *ratio to VQF* does, without needing VQF. A geometric mean, not the mean, because the
+   trials differ tenfold in difficulty (0.4° to 7°): the mean is decided by the few
+   hardest trials, while a ratio counts a halving on an easy trial as much as on a hard
+   one — "helps every kind of trial".
+4. For each held-out trial the whole selection (every stage) is made on the *other*
+   trials, and its parameters score the held-out trial (the cross-validated score). The
+   selection on *all* trials is what the procedure picks as defaults. Ties go to the
+   current defaults.
 
 A candidate that fails or yields no finite score on a trial has criterion +inf on any set
 of trials containing it.
@@ -29,10 +36,12 @@ of trials containing it.
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import os
 import sys
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping, Optional, Sequence, TextIO, Union
 
@@ -42,33 +51,61 @@ from . import broad
 from .metrics import broad_errors
 
 __all__ = [
-    "CANDIDATE_GRID",
+    "Stage",
+    "CV_STAGES",
     "CV_FILTERS",
     "candidates",
     "nested_params",
     "leave_one_out",
-    "score_matrix",
+    "select",
+    "Runs",
     "cross_validate",
     "summarise_ratios",
 ]
 
-# The knobs that matter for orientation, each with the values tried; the candidates are
-# their product (18). Every axis must hold the current default. A new knob that matters
-# (e.g. of yaw correction) joins here, keeping the product small (≤ 30).
-CANDIDATE_GRID: dict[str, tuple] = {
-    # gyro integration: "euler" takes a reading as the mean rate over the interval ending
-    # at it (a real MEMS gyro's decimated output), "coning" as the rate at that instant
-    "integration": ("euler", "coning"),
-    # the accelerometer's low-pass in the almost-inertial frame, s: how much linear
-    # acceleration is averaged out against how much gyro drift gets through
-    "tilt.average_time_constant_s": (2.0, 3.0, 4.0),
-    # gyro bias estimated during motion from the tilt corrections, s (None: off)
-    "motion_bias_time_constant_s": (None, 20.0, 60.0),
-}
-
 CV_FILTERS = ("otolith_9d", "otolith_6d")
 # The peer each otolith filter's ratio is taken to (same dimension).
 REFERENCE_FILTER = {"otolith_9d": "vqf_9d", "otolith_6d": "vqf_6d"}
+
+
+@dataclass(frozen=True)
+class Stage:
+    """Knobs chosen together: ``grid`` maps a serde path to the values tried."""
+
+    name: str
+    grid: Mapping[str, tuple]
+    filters: tuple = CV_FILTERS
+    search: str = "product"  # or "coordinate"
+
+    def __post_init__(self):
+        if self.search not in ("product", "coordinate"):
+            raise ValueError(f"stage {self.name}: search must be 'product' or 'coordinate', not {self.search!r}")
+        if not self.grid or not set(self.filters) <= set(CV_FILTERS) or not self.filters:
+            raise ValueError(f"stage {self.name}: needs knobs and filters among {CV_FILTERS}")
+
+
+CV_STAGES: tuple = (
+    Stage("tilt and gyro bias", {
+        # gyro integration: "euler" takes a reading as the mean rate over the interval
+        # ending at it (a real MEMS gyro's decimated output), "coning" as the rate then
+        "integration": ("euler", "coning"),
+        # the accelerometer's low-pass in the almost-inertial frame, s: how much linear
+        # acceleration is averaged out against how much gyro drift gets through
+        "tilt.average_time_constant_s": (3.0, 3.5, 4.0),
+        # gyro bias during motion from the tilt corrections: steady-state time constant, s
+        # (None: off)
+        "motion_bias.time_constant_s": (None, 10.0, 20.0, 40.0),
+    }),
+    Stage("yaw", {
+        "yaw.time_constant_s": (10.0, 20.0, 40.0),
+        "yaw.max_correction_rate_rad_s": (0.0175, 0.035, 0.07),
+        "yaw.field_time_constant_s": (30.0, 60.0, 120.0),
+        "yaw.magnitude_tolerance": (0.05, 0.1, 0.2),
+        "yaw.dip_tolerance_rad": (0.07, 0.14, 0.28),
+        "yaw.max_rejection_s": (30.0, 60.0, 120.0),
+        "mag_plausibility.max_spread_fraction": (0.03, 0.06, 0.12),
+    }, filters=("otolith_9d",), search="coordinate"),
+)
 
 
 def nested_params(dotted: Mapping[str, object]) -> dict:
@@ -96,29 +133,33 @@ def _same(a, b) -> bool:
     return a == b
 
 
-def candidates(grid: Mapping[str, Sequence] = CANDIDATE_GRID, defaults: Optional[Mapping] = None) -> tuple[list, int]:
-    """The grid's candidates (dotted-name dicts) and the index of the current defaults.
-
-    ``defaults`` is a nested parameter dict (``otolith.default_params()`` when ``None``);
-    a grid axis that does not hold its default value is a ``ValueError``.
-    """
+def default_point(grid: Mapping[str, Sequence], defaults: Optional[Mapping] = None) -> dict:
+    """The current defaults of the grid's knobs (dotted); a knob that is not a parameter, or
+    whose values do not hold its default, is a ``ValueError``. ``defaults`` is a nested
+    parameter dict (``otolith.default_params()`` when ``None``)."""
     if defaults is None:
         import otolith
 
         defaults = otolith.default_params()
-    names = list(grid)
-    default_point = {}
-    for name in names:
+    point = {}
+    for name in grid:
         try:
             value = _lookup(defaults, name)
         except (KeyError, TypeError):
             raise ValueError(f"candidate grid: {name} is not a parameter") from None
         if not any(_same(value, v) for v in grid[name]):
             raise ValueError(f"candidate grid: {name} does not hold the current default {value!r}")
-        default_point[name] = value
+        point[name] = next(v for v in grid[name] if _same(value, v))
+    return point
+
+
+def candidates(grid: Mapping[str, Sequence], defaults: Optional[Mapping] = None) -> tuple[list, int]:
+    """Every combination of the grid's values (dotted-name dicts) and the index of the
+    current defaults (see :func:`default_point`)."""
+    point = default_point(grid, defaults)
+    names = list(grid)
     out = [dict(zip(names, values)) for values in itertools.product(*(grid[n] for n in names))]
-    default_index = next(i for i, c in enumerate(out)
-                         if all(_same(c[n], default_point[n]) for n in names))
+    default_index = next(i for i, c in enumerate(out) if all(_same(c[n], point[n]) for n in names))
     return out, default_index
 
 
@@ -141,6 +182,20 @@ def _pick(criterion: np.ndarray, default_index: int) -> int:
     return best
 
 
+def _criterion(matrices: Sequence[np.ndarray], trials: np.ndarray) -> np.ndarray:
+    """Per candidate: the mean over filters and the selected trials (boolean mask) of the
+    log score; +inf where any of those runs failed."""
+    logs = [_log_scores(m)[:, trials] for m in matrices]
+    if not logs:
+        raise ValueError("no score matrix")
+    if any(m.shape != logs[0].shape for m in logs):
+        raise ValueError("score matrices differ in shape")
+    joint = sum(logs) / len(logs)
+    failed = ~np.isfinite(joint)
+    mean = np.where(failed, 0.0, joint).sum(axis=1) / max(joint.shape[1], 1)
+    return np.where(failed.any(axis=1), np.inf, mean)
+
+
 def leave_one_out(matrices: Sequence[np.ndarray], default_index: int = 0) -> tuple[np.ndarray, int, np.ndarray]:
     """Selection on (C, T) score matrices (one per filter, same candidates and trials).
 
@@ -148,25 +203,14 @@ def leave_one_out(matrices: Sequence[np.ndarray], default_index: int = 0) -> tup
     minimising the criterion (mean log score over filters and the trials other than t),
     the candidate minimising it over all trials, and that all-trial criterion per candidate.
     """
-    logs = [_log_scores(m) for m in matrices]
-    if not logs:
-        raise ValueError("no score matrix")
-    shape = logs[0].shape
-    if any(m.shape != shape for m in logs):
-        raise ValueError("score matrices differ in shape")
-    n_candidates, n_trials = shape
-    joint = sum(logs) / len(logs)  # (C, T): mean over filters
-    failed = ~np.isfinite(joint)
-    finite = np.where(failed, 0.0, joint)
-    total, failures = finite.sum(axis=1), failed.sum(axis=1)
-
-    def criterion(sum_, count, n):
-        return np.where(count > 0, np.inf, sum_ / max(n, 1))
-
-    all_criterion = criterion(total, failures, n_trials)
+    n_trials = np.asarray(matrices[0]).shape[1] if matrices else 0
+    everything = np.ones(n_trials, dtype=bool)
+    all_criterion = _criterion(matrices, everything)
     held_out = np.empty(n_trials, dtype=int)
     for t in range(n_trials):
-        held_out[t] = _pick(criterion(total - finite[:, t], failures - failed[:, t], n_trials - 1), default_index)
+        others = everything.copy()
+        others[t] = False
+        held_out[t] = _pick(_criterion(matrices, others), default_index)
     return held_out, _pick(all_criterion, default_index), all_criterion
 
 
@@ -211,47 +255,87 @@ def _workers() -> int:
     return max(1, min(2, os.cpu_count() or 1))  # the shared machines have 2 cores
 
 
-def score_matrix(
-    data_dir,
-    trials: Sequence[str],
-    candidate_list: Sequence[Mapping[str, object]],
-    filters: Sequence[str] = CV_FILTERS,
-    progress: Union[bool, TextIO] = True,
-    workers: Optional[int] = None,
-) -> dict[str, np.ndarray]:
-    """Run every candidate on every trial for each filter: ``{filter: (C, T) scores, °}``.
+class Runs:
+    """Every (filter, parameters) pair run once on every trial, kept: ``scores(filter,
+    params)`` is the (T,) score array, NaN where a run failed.
 
-    A run that fails or scores non-finite gives NaN.
+    ``knobs[filter]`` are the knobs that change that filter (those of the stages chosen on
+    it); the others are left out of its runs, which the stages then share.
     """
-    import otolith
 
-    stream = sys.stderr if progress is True else (progress or None)
-    index = broad.load_index(data_dir)
-    loaded = [broad.load_trial(broad.trial_path(data_dir, name), groups=index.trials[name].groups) for name in trials]
-    jobs = [(f, c, t) for f in filters for c in range(len(candidate_list)) for t in range(len(loaded))]
-    params = [nested_params(c) for c in candidate_list]
+    def __init__(self, data_dir, trials: Sequence[str], stages: Sequence[Stage] = CV_STAGES,
+                 progress: Union[bool, TextIO] = True, workers: Optional[int] = None):
+        self.trials = list(trials)
+        self.stream = sys.stderr if progress is True else (progress or None)
+        self.workers = workers or _workers()
+        index = broad.load_index(data_dir)
+        self.loaded = [broad.load_trial(broad.trial_path(data_dir, name), groups=index.trials[name].groups)
+                       for name in self.trials]
+        self.knobs = {f: [k for s in stages if f in s.filters for k in s.grid] for f in CV_FILTERS}
+        self.done: dict = {}
 
-    def run(job):
-        f, c, t = job
-        trial = loaded[t]
-        mag = trial.mag if f.endswith("_9d") else None
-        try:
-            quat = otolith.track(trial.gyro, trial.accel, mag, rate_hz=trial.rate_hz, params=params[c])["quaternions"]
-            errors = broad_errors(np.asarray(quat, dtype=float), trial.quat_ref, trial.movement)
-        except Exception as exc:  # a candidate that breaks the tracker scores NaN, reported
-            if stream is not None:
-                stream.write(f"cv: {f} candidate {c} on {trials[t]} FAILED: {type(exc).__name__}: {exc}\n")
-            return job, math.nan
-        return job, errors.total_deg if f.endswith("_9d") else errors.inclination_deg
+    def key(self, f: str, params: Mapping[str, object]) -> str:
+        return json.dumps({k: params[k] for k in self.knobs[f] if k in params}, sort_keys=True)
 
-    out = {f: np.full((len(candidate_list), len(loaded)), np.nan) for f in filters}
-    with ThreadPoolExecutor(max_workers=workers or _workers()) as pool:
-        for done, ((f, c, t), score) in enumerate(pool.map(run, jobs), start=1):
-            out[f][c, t] = score
-            if stream is not None and (done % 50 == 0 or done == len(jobs)):
-                stream.write(f"cv: {done}/{len(jobs)} runs\n")
-                stream.flush()
-    return out
+    def ensure(self, pairs: Iterable[tuple]) -> None:
+        """Runs the (filter, params) pairs not run yet, two runs at a time."""
+        import otolith
+
+        todo = {}
+        for f, params in pairs:
+            key = self.key(f, params)
+            if (f, key) not in self.done and (f, key) not in todo:
+                todo[(f, key)] = nested_params(json.loads(key))
+        if not todo:
+            return
+        jobs = [(f, key, t) for (f, key) in todo for t in range(len(self.loaded))]
+        out = {pair: np.full(len(self.loaded), np.nan) for pair in todo}
+
+        def run(job):
+            f, key, t = job
+            trial = self.loaded[t]
+            mag = trial.mag if f.endswith("_9d") else None
+            try:
+                quat = otolith.track(trial.gyro, trial.accel, mag, rate_hz=trial.rate_hz, params=todo[(f, key)],
+                                     diagnostics=False)["quaternions"]
+                errors = broad_errors(np.asarray(quat, dtype=float), trial.quat_ref, trial.movement)
+            except Exception as exc:  # a candidate that breaks the tracker scores NaN, reported
+                if self.stream is not None:
+                    self.stream.write(f"cv: {f} {key} on {self.trials[t]} FAILED: {type(exc).__name__}: {exc}\n")
+                return job, math.nan
+            return job, errors.total_deg if f.endswith("_9d") else errors.inclination_deg
+
+        with ThreadPoolExecutor(max_workers=self.workers) as pool:
+            for (f, key, t), score in pool.map(run, jobs):
+                out[(f, key)][t] = score
+        self.done.update(out)
+        if self.stream is not None:
+            self.stream.write(f"cv: {len(self.done)} parameter sets run on {len(self.loaded)} trials\n")
+            self.stream.flush()
+
+    def scores(self, f: str, params: Mapping[str, object]) -> np.ndarray:
+        self.ensure([(f, params)])
+        return self.done[(f, self.key(f, params))]
+
+
+def select(stages: Sequence[Stage], runs: Runs, trials: np.ndarray, defaults: Mapping[str, object]) -> dict:
+    """The parameters (dotted) the stages choose on the trials of the boolean mask
+    ``trials``, starting from ``defaults`` (every stage knob's current default)."""
+    chosen = dict(defaults)
+    for stage in stages:
+        if stage.search == "product":
+            options, default_index = candidates(stage.grid, nested_params(defaults))
+            groups = [(list(stage.grid), options, default_index)]
+        else:  # one pass of coordinate descent, knob by knob
+            groups = [([name], [{name: v} for v in values], next(i for i, v in enumerate(values)
+                                                               if _same(v, defaults[name])))
+                      for name, values in stage.grid.items()]
+        for _, options, default_index in groups:
+            trial_sets = [{**chosen, **option} for option in options]
+            runs.ensure((f, p) for f in stage.filters for p in trial_sets)
+            matrices = [np.array([runs.scores(f, p) for p in trial_sets]) for f in stage.filters]
+            chosen = trial_sets[_pick(_criterion(matrices, trials), default_index)]
+    return chosen
 
 
 def cross_validate(
@@ -259,23 +343,27 @@ def cross_validate(
     trials: Sequence[str],
     reference_scores: Mapping[str, Mapping[str, Optional[float]]],
     filters: Iterable[str] = CV_FILTERS,
-    grid: Mapping[str, Sequence] = CANDIDATE_GRID,
+    stages: Optional[Sequence[Stage]] = None,
     progress: Union[bool, TextIO] = True,
     workers: Optional[int] = None,
-    matrix: Optional[Mapping[str, np.ndarray]] = None,
+    runs: Optional[Runs] = None,
 ) -> dict:
     """The cross-validation result (JSON-ready); see the module docstring.
 
     ``reference_scores`` is ``{peer: {trial: score}}`` (``vqf_9d``, ``vqf_6d``) for the
-    ratios; ``matrix`` (``{filter: (C, T)}``) skips the runs (e.g. a cached matrix).
+    ratios; ``stages`` defaults to :data:`CV_STAGES`, keeping those chosen on ``filters``
+    (and only those filters in them); ``runs`` (a :class:`Runs`) reuses runs already made.
     Layout::
 
-        {"grid": {...}, "candidates": [{dotted: value}], "default_candidate": i,
-         "selected_candidate": i,            # the all-trial pick: what the defaults should be
-         "criterion": "...", "criterion_all": [per candidate],
-         "matrix": {filter: {trial: [score per candidate]}},
-         "trials": {trial: {"candidate": i, filter: {"score_deg", "ratio_to_vqf",
-                                                    "in_sample_score_deg", "in_sample_ratio_to_vqf"}}},
+        {"stages": [{"name", "filters", "search", "grid"}],
+         "defaults": {knob: default}, "selected": {knob: value},   # the all-trial pick
+         "changed_from_defaults": {knob: [default, selected]}, "defaults_are_selected": bool,
+         "changed_from_defaults_params": {knob: selected},
+         "criterion": "...", "parameter_sets_run": n,
+         "runs": [{"filter", "params": {knob: value, differing from the defaults}, "scores": {trial: score}}],
+         "trials": {trial: {"params": {knob: value chosen without it, differing from the defaults},
+                            filter: {"score_deg", "ratio_to_vqf", "in_sample_score_deg",
+                                     "in_sample_ratio_to_vqf"}}},
          "filters": {filter: {"cross_validated": summary, "in_sample": summary,
                               "defaults": summary}}}
 
@@ -285,25 +373,38 @@ def cross_validate(
     filters = [f for f in filters if f in CV_FILTERS]
     if not filters:
         raise ValueError("cross-validation needs otolith_9d and/or otolith_6d")
+    stages = [Stage(s.name, s.grid, tuple(f for f in s.filters if f in filters), s.search)
+              for s in (CV_STAGES if stages is None else stages) if set(s.filters) & set(filters)]
     trials = list(trials)
     if len(trials) < 2:
         raise ValueError("cross-validation needs at least 2 trials")
-    candidate_list, default_index = candidates(grid)
-    if matrix is None:
-        matrix = score_matrix(data_dir, trials, candidate_list, filters, progress=progress, workers=workers)
-    held_out, picked, criterion_all = leave_one_out([matrix[f] for f in filters], default_index)
+    defaults = {}
+    for stage in stages:
+        defaults.update(default_point(stage.grid))
+    if runs is None:
+        runs = Runs(data_dir, trials, stages, progress=progress, workers=workers)
+    everything = np.ones(len(trials), dtype=bool)
+    picked = select(stages, runs, everything, defaults)
+    held_out = []
+    for k in range(len(trials)):
+        others = everything.copy()
+        others[k] = False
+        held_out.append(select(stages, runs, others, defaults))
 
     def finite(x):
         return float(x) if x is not None and math.isfinite(x) else None
 
-    per_trial: dict = {t: {"candidate": int(held_out[k])} for k, t in enumerate(trials)}
+    def changes(params):
+        return {n: v for n, v in params.items() if not _same(v, defaults[n])}
+
+    per_trial: dict = {t: {"params": changes(held_out[k])} for k, t in enumerate(trials)}
     summaries: dict = {}
     for f in filters:
         reference = reference_scores.get(REFERENCE_FILTER[f], {})
         columns = {
-            "cross_validated": {t: finite(matrix[f][held_out[k], k]) for k, t in enumerate(trials)},
-            "in_sample": {t: finite(matrix[f][picked, k]) for k, t in enumerate(trials)},
-            "defaults": {t: finite(matrix[f][default_index, k]) for k, t in enumerate(trials)},
+            "cross_validated": {t: finite(runs.scores(f, held_out[k])[k]) for k, t in enumerate(trials)},
+            "in_sample": {t: finite(runs.scores(f, picked)[k]) for k, t in enumerate(trials)},
+            "defaults": {t: finite(runs.scores(f, defaults)[k]) for k, t in enumerate(trials)},
         }
         summaries[f] = {name: summarise_ratios(scores, reference) for name, scores in columns.items()}
         for t in trials:
@@ -314,15 +415,19 @@ def cross_validate(
                 "in_sample_ratio_to_vqf": summaries[f]["in_sample"]["ratio_to_vqf"][t],
             }
     return {
-        "grid": {name: list(values) for name, values in grid.items()},
-        "candidates": candidate_list,
-        "default_candidate": default_index,
-        "selected_candidate": picked,
-        "defaults_are_selected": picked == default_index,
+        "stages": [{"name": s.name, "filters": list(s.filters), "search": s.search,
+                    "grid": {n: list(v) for n, v in s.grid.items()}} for s in stages],
+        "defaults": defaults,
+        "selected": picked,
+        "changed_from_defaults": {n: [defaults[n], v] for n, v in changes(picked).items()},
+        "changed_from_defaults_params": changes(picked),
+        "defaults_are_selected": not changes(picked),
         "criterion": "mean over filters and trials of log(score): log geometric-mean score, "
                      "ranked as the geometric-mean ratio to VQF",
-        "criterion_all": [finite(c) for c in criterion_all],
-        "matrix": {f: {t: [finite(v) for v in matrix[f][:, k]] for k, t in enumerate(trials)} for f in filters},
+        "parameter_sets_run": len(runs.done),
+        "runs": [{"filter": f, "params": changes({**defaults, **json.loads(key)}),
+                  "scores": {t: finite(v) for t, v in zip(trials, values)}}
+                 for (f, key), values in runs.done.items()],
         "trials": per_trial,
         "filters": summaries,
     }
@@ -331,12 +436,13 @@ def cross_validate(
 def format_cv_table(cv: dict) -> str:
     """In-sample (all-trial pick), defaults and cross-validated figures per filter, beside VQF."""
     lines = ["cross-validation (leave one trial out; " + cv["criterion"] + ")"]
-    names = list(cv["grid"])
-    chosen = cv["candidates"][cv["selected_candidate"]]
-    lines.append("all-trial pick: candidate %d (%s)%s" % (
-        cv["selected_candidate"], ", ".join(f"{n}={chosen[n]}" for n in names),
-        "" if cv["defaults_are_selected"] else f"; the defaults are candidate {cv['default_candidate']}: "
-                                                "change them only if the cross-validated figures improve"))
+    for stage in cv["stages"]:
+        lines.append(f"  stage {stage['name']} ({stage['search']}, chosen on {', '.join(stage['filters'])}): "
+                     + ", ".join(f"{k} in {list(v)}" for k, v in stage["grid"].items()))
+    changed = cv["changed_from_defaults"]
+    lines.append("all-trial pick: " + ("the defaults" if not changed else
+                                       ", ".join(f"{k}={v[1]} (default {v[0]})" for k, v in changed.items())
+                                       + "; change the defaults only if the cross-validated figures improve"))
     header = f"{'filter':<11} {'figures':<16} {'mean°':>7} {'VQF mean°':>9} {'geomean ratio':>13} {'worst ratio':>11}  worst trial"
     lines.append(header)
     lines.append("-" * len(header))
@@ -352,9 +458,11 @@ def format_cv_table(cv: dict) -> str:
             lines.append(f"{f:<11} {name.replace('_', '-'):<16} {fmt(s['mean_score_deg']):>7} "
                          f"{fmt(s['mean_reference_deg']):>9} {fmt(s['geomean_ratio_to_vqf'], 3):>13} "
                          f"{fmt(s['worst_ratio_to_vqf'], 3):>11}  {s['worst_trial'] or '-'}")
-    held = [v["candidate"] for v in cv["trials"].values()]
-    lines.append(f"held-out picks: {len(set(held))} distinct candidate(s); "
-                 f"{sum(h == cv['selected_candidate'] for h in held)}/{len(held)} folds pick the all-trial pick")
+    held = [json.dumps(v["params"], sort_keys=True) for v in cv["trials"].values()]
+    picked = json.dumps(cv["changed_from_defaults_params"], sort_keys=True)
+    lines.append(f"held-out picks: {len(set(held))} distinct parameter set(s); "
+                 f"{sum(h == picked for h in held)}/{len(held)} folds pick the all-trial pick; "
+                 f"{cv['parameter_sets_run']} parameter sets run")
     return "\n".join(lines) + "\n"
 
 

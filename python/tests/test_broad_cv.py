@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from otolith import bench_broad, broad_cv, peers
-from otolith.broad_cv import candidates, cross_validate, leave_one_out, summarise_ratios
+from otolith.broad_cv import CV_STAGES, Stage, candidates, cross_validate, leave_one_out, select, summarise_ratios
 
 EXACT = 1e-12
 
@@ -75,10 +75,56 @@ def test_candidate_grid_holds_the_defaults():
         "tilt": {"time_constant_s": 2.0}, "max_dt_s": 0.2}
 
 
-def test_the_project_grid_is_small_and_holds_the_real_defaults():
-    found, default_index = candidates()  # checked against otolith.default_params()
-    assert len(found) <= 30
-    assert len({json.dumps(c, sort_keys=True) for c in found}) == len(found)
+def test_the_project_stages_are_small_and_hold_the_real_defaults():
+    knobs = []
+    for stage in CV_STAGES:  # each checked against otolith.default_params()
+        found, default_index = candidates(stage.grid)
+        size = len(found) if stage.search == "product" else 1 + sum(len(v) - 1 for v in stage.grid.values())
+        assert size <= 30, stage.name
+        assert len({json.dumps(c, sort_keys=True) for c in found}) == len(found)
+        knobs += list(stage.grid)
+    assert len(knobs) == len(set(knobs)), "a knob belongs to one stage"
+    assert any(k.startswith("yaw.") for k in knobs), "the yaw design constants are cross-validated"
+
+
+class FakeRuns:
+    """Scores from a formula instead of tracker runs (``select`` needs only ``ensure`` and
+    ``scores``); counts the distinct parameter sets asked for."""
+
+    def __init__(self, score):
+        self.score, self.asked = score, set()
+
+    def ensure(self, pairs):
+        for f, params in pairs:
+            self.asked.add((f, json.dumps(params, sort_keys=True)))
+
+    def scores(self, f, params):
+        return np.array([self.score(f, params, t) for t in range(4)], dtype=float)
+
+
+def test_stages_are_chosen_in_order_and_coordinate_descent_goes_knob_by_knob():
+    shared = Stage("shared", {"a": (1.0, 2.0)})
+    yaw = Stage("yaw", {"b": (0.0, 1.0, 2.0), "c": (0.0, 5.0)}, filters=("otolith_9d",), search="coordinate")
+    defaults = {"a": 1.0, "b": 0.0, "c": 0.0}
+
+    def score(f, p, t):
+        # 6D prefers a = 2 everywhere; 9D prefers b = 1 given a = 2, and c = 5 always but on trial 3.
+        six = 1.0 if p["a"] == 2.0 else 2.0
+        if f == "otolith_6d":
+            return six
+        nine = 1.0 + abs(p["b"] - (1.0 if p["a"] == 2.0 else 2.0))
+        return nine * (0.5 if p["c"] == 5.0 and t != 3 else 1.0) * (4.0 if p["c"] == 5.0 and t == 3 else 1.0)
+
+    runs = FakeRuns(score)
+    everything = np.ones(4, dtype=bool)
+    assert select([shared, yaw], runs, everything, defaults) == {"a": 2.0, "b": 1.0, "c": 5.0}
+    without_3 = everything.copy()
+    without_3[3] = False
+    assert select([shared, yaw], runs, without_3, defaults)["c"] == 5.0
+    only_3 = ~without_3
+    assert select([shared, yaw], runs, only_3, defaults)["c"] == 0.0
+    # the yaw stage ran 9D only
+    assert not any(f == "otolith_6d" and json.loads(p)["b"] != 0.0 for f, p in runs.asked)
 
 
 def test_three_broad_trials_two_candidates(broad_dir, monkeypatch, tmp_path):
@@ -88,20 +134,21 @@ def test_three_broad_trials_two_candidates(broad_dir, monkeypatch, tmp_path):
 
     available, _ = list_trials(broad_dir)
     chosen = available[:3]
-    grid = {"tilt.average_time_constant_s": (2.0, 3.0)}
-    monkeypatch.setattr(broad_cv, "CANDIDATE_GRID", grid)
+    stages = [Stage("tilt", {"tilt.average_time_constant_s": (2.0, 3.0)}),
+              Stage("yaw", {"yaw.time_constant_s": (20.0, 40.0)}, filters=("otolith_9d",), search="coordinate")]
+    monkeypatch.setattr(broad_cv, "CV_STAGES", tuple(stages))
     result = bench_broad.run_broad_bench(broad_dir, ["otolith_9d", "otolith_6d", "vqf_9d", "vqf_6d"],
                                          trials=chosen, progress=False)
     cv = cross_validate(broad_dir, chosen, {p: {t: result["trials"][t][p]["score_deg"] for t in chosen}
-                                            for p in ("vqf_9d", "vqf_6d")}, grid=grid, progress=False)
-    _, default_index = candidates(grid)
+                                            for p in ("vqf_9d", "vqf_6d")}, stages=stages, progress=False)
+    runs = {(r["filter"], json.dumps(r["params"], sort_keys=True)): r["scores"] for r in cv["runs"]}
     for f in ("otolith_9d", "otolith_6d"):
         for t in chosen:
-            # The defaults' column of the matrix is the ordinary run.
-            assert cv["matrix"][f][t][default_index] == pytest.approx(result["trials"][t][f]["score_deg"], abs=1e-9)
+            # The defaults' run is the ordinary run.
+            assert runs[(f, "{}")][t] == pytest.approx(result["trials"][t][f]["score_deg"], abs=1e-9)
             entry = cv["trials"][t][f]
-            pick = cv["trials"][t]["candidate"]
-            assert entry["score_deg"] == cv["matrix"][f][t][pick]
+            params = {k: v for k, v in cv["trials"][t]["params"].items() if f == "otolith_9d" or not k.startswith("yaw.")}
+            assert entry["score_deg"] == runs[(f, json.dumps(params, sort_keys=True))][t]
             vqf = result["trials"][t][bench_broad.reference_filter(f)]["score_deg"]
             assert entry["ratio_to_vqf"] == pytest.approx(entry["score_deg"] / vqf, abs=EXACT)
             assert result["trials"][t][f]["ratio_to_vqf"] == pytest.approx(
@@ -132,10 +179,10 @@ def test_cli_cv_on_synthetic_trials(tmp_path):
     assert status == 0
     result = json.loads(out.read_text())
     cv = result["cv"]
-    n_candidates = len(candidates()[0])
-    assert len(cv["candidates"]) == n_candidates and set(cv["filters"]) == {"otolith_9d", "otolith_6d"}
+    assert [s["name"] for s in cv["stages"]] == [s.name for s in broad_cv.CV_STAGES]
+    assert set(cv["filters"]) == {"otolith_9d", "otolith_6d"}
     for trial, entry in cv["trials"].items():
-        assert 0 <= entry["candidate"] < n_candidates
-        assert len(cv["matrix"]["otolith_6d"][trial]) == n_candidates
+        assert set(entry["params"]) <= set(cv["defaults"])
         assert entry["otolith_9d"]["ratio_to_vqf"] is None  # VQF not run: no ratio
+    assert all(len(r["scores"]) == len(cv["trials"]) for r in cv["runs"])
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -12,10 +12,9 @@
 //! turns only as the gyro errs, so it is almost inertial; and it is never turned by a
 //! correction. The accelerometer is rotated into it, `a_I = G ⊗ a` (eq. 8), and low-passed
 //! there by a second-order Butterworth filter with time constant τ
-//! (`average_time_constant_s`; cutoff `ω_c = √2/τ` rad/s, so the delay at low frequencies
-//! is τ; bilinear transform with pre-warping, so the filter is the same at any rate). During
-//! the first τ seconds the filter holds the running mean of `a_I` instead (it settles at
-//! once from the first sample).
+//! (`average_time_constant_s`; [`crate::low_pass`]: its delay at low frequencies is τ, it
+//! is the same at any rate, and during the first τ seconds it holds the running mean of
+//! `a_I`, so it settles at once from the first sample).
 //!
 //! The low-passed gravity in the world frame, `ĝ = C ⊗ LP(a_I) = q ⊗ G* ⊗ LP(a_I)`, gives
 //! the tilt error `φ = ∠(ĝ, up)` about the horizontal tilt axis `t = ĝ × up` (the paper's
@@ -32,6 +31,7 @@
 //! enters the average, which eq. 9 needs whole).
 
 use crate::error::{require_non_negative, require_positive};
+use crate::low_pass::{LowPass, LowPassCoefficients};
 use crate::{math, Error, STANDARD_GRAVITY};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
@@ -84,52 +84,16 @@ impl TiltParams {
     }
 }
 
-/// Coefficients of the second-order Butterworth low-pass for one Δt (direct form II
-/// transposed: `y = b₀x + s₁; s₁ ← b₁x − a₁y + s₂; s₂ ← b₂x − a₂y`, with `b₂ = b₀`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LowPassCoefficients {
-    /// The Δt they were computed for, s.
-    pub dt_s: f64,
-    /// `b₀ (= b₂)`, `b₁`, `a₁`, `a₂`.
-    pub b0: f64,
-    /// See `b0`.
-    pub b1: f64,
-    /// See `b0`.
-    pub a1: f64,
-    /// See `b0`.
-    pub a2: f64,
-}
-
-impl LowPassCoefficients {
-    /// Butterworth, cutoff `ω_c = √2/τ`, bilinear transform pre-warped at the cutoff:
-    /// `K = tan(ω_c Δt/2)`, `b₀ = K²/D`, `b₁ = 2b₀`, `a₁ = 2(K² − 1)/D`,
-    /// `a₂ = (1 − √2K + K²)/D`, `D = 1 + √2K + K²`.
-    pub fn new(time_constant_s: f64, dt_s: f64) -> Self {
-        let sqrt2 = core::f64::consts::SQRT_2;
-        // Below Nyquist whatever τ and Δt (ω_c Δt/2 < π/2).
-        let half_angle = (sqrt2 / time_constant_s * dt_s * 0.5).min(1.5);
-        let k = math::tan(half_angle);
-        let k2 = k * k;
-        let d = 1.0 + sqrt2 * k + k2;
-        let b0 = k2 / d;
-        Self { dt_s, b0, b1: 2.0 * b0, a1: 2.0 * (k2 - 1.0) / d, a2: (1.0 - sqrt2 * k + k2) / d }
-    }
-}
-
 /// What tilt correction remembers between samples.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TiltState {
     /// `G`: the gyro's dead reckoning alone, `inertial_from_sensor`.
     pub inertial_from_sensor: UnitQuaternion<f64>,
-    /// The low-passed accelerometer in the almost-inertial frame, m/s² (`None` before the
-    /// first good sample).
-    pub gravity_inertial: Option<Vector3<f64>>,
-    /// The two filter states `s₁`, `s₂` (m/s², inertial frame).
-    pub filter_state: [Vector3<f64>; 2],
+    /// The low-passed accelerometer in the almost-inertial frame, m/s² (its output is
+    /// `None` before the first good sample).
+    pub gravity_inertial: LowPass<Vector3<f64>>,
     /// Coefficients for the last Δt (recomputed when Δt changes by more than 1 %).
     pub coefficients: Option<LowPassCoefficients>,
-    /// Seconds of samples averaged (drives the running mean at the start).
-    pub averaged_s: f64,
     /// Low-passed world-frame accelerometer for the change test, m/s².
     pub filtered_accel_world: Option<Vector3<f64>>,
     /// Tilt error φ of the last sample, rad.
@@ -142,10 +106,8 @@ impl Default for TiltState {
     fn default() -> Self {
         Self {
             inertial_from_sensor: UnitQuaternion::identity(),
-            gravity_inertial: None,
-            filter_state: [Vector3::zeros(); 2],
+            gravity_inertial: LowPass::new(Vector3::zeros()),
             coefficients: None,
-            averaged_s: 0.0,
             filtered_accel_world: None,
             error_rad: 0.0,
             last_correction_world: Vector3::zeros(),
@@ -164,33 +126,8 @@ impl TiltState {
     /// Feeds one accelerometer sample in the inertial frame into the low-pass.
     fn average(&mut self, params: &TiltParams, accel_inertial: &Vector3<f64>, dt_s: f64) -> Vector3<f64> {
         let tau = params.average_time_constant_s;
-        let coefficients = match self.coefficients {
-            Some(c) if (dt_s - c.dt_s).abs() <= 0.01 * c.dt_s => c,
-            _ => *self.coefficients.insert(LowPassCoefficients::new(tau, dt_s)),
-        };
-        let Some(previous) = self.gravity_inertial else {
-            self.averaged_s = dt_s;
-            self.hold(&coefficients, accel_inertial);
-            return *self.gravity_inertial.insert(*accel_inertial);
-        };
-        self.averaged_s += dt_s;
-        if self.averaged_s <= tau {
-            // The start: the running mean, held as the filter's steady state.
-            let mean = previous + (accel_inertial - previous) * (dt_s / self.averaged_s);
-            self.hold(&coefficients, &mean);
-            return *self.gravity_inertial.insert(mean);
-        }
-        let c = coefficients;
-        let [s1, s2] = self.filter_state;
-        let y = accel_inertial * c.b0 + s1;
-        self.filter_state = [accel_inertial * c.b1 - y * c.a1 + s2, accel_inertial * c.b0 - y * c.a2];
-        *self.gravity_inertial.insert(y)
-    }
-
-    /// Sets the filter to the steady state of a constant input `value`.
-    fn hold(&mut self, c: &LowPassCoefficients, value: &Vector3<f64>) {
-        let s2 = value * (c.b0 - c.a2);
-        self.filter_state = [value * (c.b1 - c.a1) + s2, s2];
+        let coefficients = *self.coefficients.insert(LowPassCoefficients::for_dt(self.coefficients, tau, dt_s));
+        self.gravity_inertial.update(&coefficients, tau, *accel_inertial, dt_s)
     }
 }
 

@@ -35,6 +35,7 @@ use crate::prediction::{Prediction, PredictionMethod, PredictionParams, Predicto
 use crate::sample::{is_finite3, Sample};
 use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
 use crate::mag_plausibility::{self, MagPlausibility, MagPlausibilityParams};
+use crate::motion_bias::{Evidence, MotionBiasParams, MotionBiasState};
 use crate::yaw::{self, YawParams, YawState, YawVerdict};
 use crate::{math, Error};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
@@ -53,18 +54,10 @@ pub struct Params {
     pub yaw_correction: bool,
     /// Learn the gyro bias while at rest (sec. III). Default true.
     pub learn_gyro_bias: bool,
-    /// Also estimate the gyro bias during motion from the tilt corrections (an integral
-    /// term: the correction a drifting gyro keeps needing is its bias; beyond the paper).
-    /// Time constant of that estimate, s; `None` disables it. Default 20 s: chosen by
-    /// cross-validation on BROAD (`otolith bench broad --cv`) over `None`, 20 and 60 s.
-    /// Yaw corrections do not feed it: that measured worse (9D total 3.32° against 2.52°).
-    pub motion_bias_time_constant_s: Option<f64>,
-    /// Largest gyro bias the motion estimate may reach, rad/s. Default 0.035 (2 °/s).
-    pub max_motion_bias_rad_s: f64,
-    /// The motion estimate learns only while the angular rate is below this, rad/s: during
-    /// fast turns the corrections mostly answer scale errors and linear acceleration.
-    /// Default 0.2 (tuned on BROAD, all trials).
-    pub max_rate_for_motion_bias_rad_s: f64,
+    /// The gyro bias estimated during motion from the tilt corrections
+    /// ([`crate::motion_bias`]; beyond the paper). Yaw corrections do not feed it: that
+    /// measured worse (9D total 3.32° against 2.52°).
+    pub motion_bias: MotionBiasParams,
     /// Calibrate the magnetometer automatically during use (sec. VI). Default true.
     pub auto_mag_calibration: bool,
     /// Tilt correction parameters.
@@ -121,9 +114,7 @@ impl Default for Params {
             tilt_correction: true,
             yaw_correction: true,
             learn_gyro_bias: true,
-            motion_bias_time_constant_s: Some(20.0),
-            max_motion_bias_rad_s: 0.035,
-            max_rate_for_motion_bias_rad_s: 0.2,
+            motion_bias: MotionBiasParams::default(),
             auto_mag_calibration: true,
             tilt: TiltParams::default(),
             yaw: YawParams::default(),
@@ -170,11 +161,7 @@ impl Params {
                 });
             }
         }
-        if let Some(tau) = self.motion_bias_time_constant_s {
-            require_positive("motion_bias_time_constant_s", tau)?;
-        }
-        crate::error::require_non_negative("max_motion_bias_rad_s", self.max_motion_bias_rad_s)?;
-        require_positive("max_rate_for_motion_bias_rad_s", self.max_rate_for_motion_bias_rad_s)?;
+        self.motion_bias.validate()?;
         if !(is_finite3(&self.accel_offset_mps2) && self.accel_offset_mps2.amax() <= self.accel_range_mps2) {
             // An offset beyond the accelerometer's range is not an offset of that accelerometer.
             return Err(Error::InvalidParameter { field: "accel_offset_mps2", reason: "must be finite and within accel_range_mps2" });
@@ -256,9 +243,9 @@ pub struct State {
     pub last_t_s: Option<f64>,
     /// Calibrated sensor-frame rate of the last sample, rad/s.
     pub rate: Vector3<f64>,
-    /// Gyro bias estimated during motion from the corrections, rad/s, sensor frame; it is
-    /// subtracted after the calibration of `gyro_calibration`.
-    pub motion_bias: Vector3<f64>,
+    /// Gyro bias estimated during motion from the corrections (its `bias`, rad/s, sensor
+    /// frame, is subtracted after the calibration of `gyro_calibration`).
+    pub motion_bias: MotionBiasState,
     /// Time since the estimate was initialised, s.
     pub elapsed_s: f64,
     /// Whether the heading has been aligned with the magnetic field.
@@ -317,7 +304,7 @@ impl Tracker {
             world_from_sensor: None,
             last_t_s: None,
             rate: Vector3::zeros(),
-            motion_bias: Vector3::zeros(),
+            motion_bias: MotionBiasState::new(&params.motion_bias),
             elapsed_s: 0.0,
             heading_aligned: false,
             mag_plausibility: MagPlausibility::default(),
@@ -437,7 +424,7 @@ impl Tracker {
         s.world_from_sensor = None;
         s.last_t_s = None;
         s.rate = Vector3::zeros();
-        s.motion_bias = Vector3::zeros();
+        s.motion_bias = MotionBiasState::new(&self.params.motion_bias);
         s.elapsed_s = 0.0;
         s.heading_aligned = false;
         s.tilt = TiltState::default();
@@ -545,7 +532,7 @@ impl Tracker {
                 diagnostics.at_rest =
                     state.gyro_calibration.observe(&sample.gyro, &sample.accel, temperature_c, dt);
             }
-            state.gyro_calibration.correct(&sample.gyro, temperature_c) - state.motion_bias
+            state.gyro_calibration.correct(&sample.gyro, temperature_c) - state.motion_bias.bias
         } else {
             state.counts.gyro_rejected += 1;
             diagnostics.gyro_rejected = true;
@@ -581,10 +568,12 @@ impl Tracker {
         }
 
         // 4. Tilt correction (eq. 8–10).
+        let mut corrected_tilt = false;
         if accel_good {
             if params.tilt_correction && dt > 0.0 {
                 let (corrected, verdict) = tilt::correct(&params.tilt, &mut state.tilt, &q, &sample.accel, dt);
                 q = corrected;
+                corrected_tilt = verdict == TiltVerdict::Used;
                 if verdict != TiltVerdict::Used {
                     state.counts.accel_rejected += 1;
                     diagnostics.accel_rejected = true;
@@ -595,9 +584,17 @@ impl Tracker {
             diagnostics.accel_rejected = true;
         }
         state.world_from_sensor = Some(q);
-        if params.tilt_correction && accel_good {
-            let correction = q.inverse() * state.tilt.last_correction_world;
-            Self::learn_motion_bias(params, state, &correction);
+        if dt > 0.0 {
+            // While tilt averages from the start (its first τ), corrections remove the
+            // initial error, not a drift.
+            let evidence = if diagnostics.at_rest {
+                Evidence::Rest { gain: math::gain_from_time_constant(dt, params.gyro_calibration.bias_time_constant_s) }
+            } else if corrected_tilt && state.elapsed_s >= params.tilt.average_time_constant_s {
+                Evidence::Correction(state.tilt.last_correction_world)
+            } else {
+                Evidence::Nothing
+            };
+            state.motion_bias.update(&params.motion_bias, params.tilt.average_time_constant_s, &q, evidence, dt);
         }
         if gyro_good {
             state.predictor.observe(sample.t_s, &rate);
@@ -672,23 +669,6 @@ impl Tracker {
         state.world_from_sensor = Some(corrected);
         diagnostics.yaw_error_rad = state.yaw.error_rad;
         matches!(verdict, YawVerdict::Used | YawVerdict::Anchoring | YawVerdict::NewField)
-    }
-
-    /// The integral term: a correction `c` (rad, sensor frame) undoes a drift the gyro bias
-    /// caused, so the bias estimate moves by `−c/τ`, which makes the drift it explains
-    /// decay with time constant τ. Bounded by `max_motion_bias_rad_s`.
-    fn learn_motion_bias(params: &Params, state: &mut State, correction_sensor: &Vector3<f64>) {
-        let Some(tau) = params.motion_bias_time_constant_s else { return };
-        if state.elapsed_s < params.tilt.average_time_constant_s
-            || state.rate.norm() > params.max_rate_for_motion_bias_rad_s
-        {
-            // While tilt averages from the start (its first τ), corrections remove the
-            // initial error, not a drift; fast turns mislead.
-            return;
-        }
-        let bias = state.motion_bias - correction_sensor / tau;
-        let norm = bias.norm();
-        state.motion_bias = if norm > params.max_motion_bias_rad_s { bias * (params.max_motion_bias_rad_s / norm) } else { bias };
     }
 
     fn output(state: &State, mut diagnostics: Diagnostics) -> Output {

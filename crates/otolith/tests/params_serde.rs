@@ -23,7 +23,7 @@ fn defaults_round_trip_through_json() {
 fn every_field_round_trips() {
     let mut params = Params::default();
     params.integration = IntegrationMethod::Trapezoidal;
-    params.motion_bias_time_constant_s = Some(20.0);
+    params.motion_bias.time_constant_s = Some(60.0);
     params.accel_offset_mps2 = Vector3::new(0.1, -0.2, 0.3);
     params.gyro_scale = Some(Matrix3::new(1.01, 0.002, 0.0, -0.001, 0.99, 0.003, 0.0, 0.0, 1.0));
     params.initial_mag_calibration = Some(otolith::mag_calibration::MagCalibration {

@@ -1,0 +1,220 @@
+//! Gyro bias during motion, from the tilt corrections (beyond the paper, which learns the
+//! bias at rest only, sec. III).
+//!
+//! Model: after the calibration of [`crate::gyro_calibration`] the gyro keeps a residual
+//! bias `b` (rad/s, sensor frame). The estimate integrates `ω − b̂`, so it turns by
+//! `R (b − b̂)` per second beyond the head's motion (world frame; `R` is the rotation
+//! matrix of `world_from_sensor`). Tilt correction ([`crate::tilt`]) gives the estimate the
+//! inclination of the gravity low-passed in the almost-inertial frame (low-pass `LP`, time
+//! constant τ, [`crate::low_pass`]), so the correction `c` it applies in one sample (a
+//! horizontal world-frame rotation vector, rad) answers that drift *through the low-pass*:
+//!
+//! ```text
+//! −c_xy/Δt = LP(R (b − b̂))_xy + n = LP(R)_xy b − LP(R b̂)_xy + n
+//! z := −c_xy/Δt + LP(R b̂)_xy = H b + n,          H = LP(R)_xy  (2×3)
+//! ```
+//!
+//! where `n` is what linear acceleration and gyro scale errors leave after the low-pass.
+//! `z` measures the bias *now*: the low-pass's memory of the estimate's own earlier values
+//! is taken out (`LP(R b̂)`), so learning adds no delay to the loop, and the drift is mapped
+//! to the sensor frame through the orientations the low-pass remembers (`LP(R)`), not the
+//! present one. During fast rotation `LP(R)` averages many orientations and shrinks, so the
+//! corrections say little about the bias, as they should (the drift of a constant bias then
+//! cancels itself); no rate gate is needed. The world-vertical component is not observed,
+//! but it changes as the head turns.
+//!
+//! Estimator: a Kalman filter over `b` (random walk). `n` is low-passed, correlated over
+//! about 2τ, so its spread σ (`noise_rad_s`) counts as white noise of density `σ²·2τ`:
+//! per sample `r = σ²·2τ/Δt`. The random walk's density `q = σ²·2τ/T²` makes a fully
+//! observed axis follow the bias with time constant `T` (`time_constant_s`) in steady
+//! state (continuous-time gain `√(q/r_density)` = 1/T); with the prior spread σ₀
+//! (`initial_sigma_rad_s`, also the cap of each axis' variance) it learns faster at first.
+//! The estimate is bounded by `max_bias_rad_s`.
+//!
+//! At rest the bias table learns the whole bias with time constant `bias_time_constant_s`;
+//! the motion estimate then decays with the same gain, so that their sum follows the rest
+//! readings as the table alone would, and so does its variance.
+
+use crate::error::require_positive;
+use crate::low_pass::{LowPass, LowPassCoefficients};
+use crate::Error;
+use nalgebra::{Matrix2, Matrix3, Matrix3x2, UnitQuaternion, Vector2, Vector3};
+
+const DEGREE: f64 = core::f64::consts::PI / 180.0;
+
+/// Parameters of the motion bias estimate. Units in the names.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MotionBiasParams {
+    /// Steady-state time constant `T` with which a fully observed axis follows the bias, s;
+    /// `None` disables the estimate. Default 20 s (chosen by cross-validation on BROAD,
+    /// `otolith bench broad --cv`).
+    pub time_constant_s: Option<f64>,
+    /// Spread σ of the correction rate that is not bias (low-passed linear acceleration,
+    /// gyro scale error), rad/s. Default 0.1 °/s.
+    pub noise_rad_s: f64,
+    /// Prior spread σ₀ of the residual bias, and the largest spread of each axis, rad/s.
+    /// Default 0.5 °/s.
+    pub initial_sigma_rad_s: f64,
+    /// Largest bias the estimate may reach, rad/s. Default 0.035 (2 °/s).
+    pub max_bias_rad_s: f64,
+}
+
+impl Default for MotionBiasParams {
+    fn default() -> Self {
+        Self { time_constant_s: Some(20.0), noise_rad_s: 0.1 * DEGREE, initial_sigma_rad_s: 0.5 * DEGREE, max_bias_rad_s: 0.035 }
+    }
+}
+
+impl MotionBiasParams {
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), Error> {
+        if let Some(tau) = self.time_constant_s {
+            require_positive("motion_bias.time_constant_s", tau)?;
+        }
+        require_positive("motion_bias.noise_rad_s", self.noise_rad_s)?;
+        require_positive("motion_bias.initial_sigma_rad_s", self.initial_sigma_rad_s)?;
+        crate::error::require_non_negative("motion_bias.max_bias_rad_s", self.max_bias_rad_s)
+    }
+}
+
+/// What one sample tells the motion bias estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Evidence {
+    /// Tilt correction applied this world-frame rotation vector, rad.
+    Correction(Vector3<f64>),
+    /// At rest: the bias table learns with this gain per sample.
+    Rest {
+        /// The table's gain `1 − exp(−Δt/τ_bias)`.
+        gain: f64,
+    },
+    /// Nothing to learn (the low-passes still advance).
+    Nothing,
+}
+
+/// The motion bias estimate and what it remembers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionBiasState {
+    /// The estimated residual bias `b̂`, rad/s, sensor frame; subtracted from the calibrated
+    /// gyro.
+    pub bias: Vector3<f64>,
+    /// Its covariance, (rad/s)².
+    pub covariance: Matrix3<f64>,
+    /// `LP(R)`.
+    pub rotation: LowPass<Matrix3<f64>>,
+    /// `LP(R b̂)`, rad/s, world frame.
+    pub bias_world: LowPass<Vector3<f64>>,
+    /// Low-pass coefficients for the last Δt.
+    pub coefficients: Option<LowPassCoefficients>,
+}
+
+impl MotionBiasState {
+    /// No bias, the prior spread.
+    pub fn new(params: &MotionBiasParams) -> Self {
+        Self {
+            bias: Vector3::zeros(),
+            covariance: Matrix3::identity() * (params.initial_sigma_rad_s * params.initial_sigma_rad_s),
+            rotation: LowPass::new(Matrix3::zeros()),
+            bias_world: LowPass::new(Vector3::zeros()),
+            coefficients: None,
+        }
+    }
+
+    /// One sample over `dt_s` > 0: `world_from_sensor` is the estimate after this sample's
+    /// tilt correction, `average_time_constant_s` the tilt low-pass' τ.
+    pub fn update(
+        &mut self,
+        params: &MotionBiasParams,
+        average_time_constant_s: f64,
+        world_from_sensor: &UnitQuaternion<f64>,
+        evidence: Evidence,
+        dt_s: f64,
+    ) {
+        let Some(time_constant_s) = params.time_constant_s else { return };
+        let tau = average_time_constant_s;
+        let c = *self.coefficients.insert(LowPassCoefficients::for_dt(self.coefficients, tau, dt_s));
+        let rotation = world_from_sensor.to_rotation_matrix().into_inner();
+        let low_rotation = self.rotation.update(&c, tau, rotation, dt_s);
+        let low_bias_world = self.bias_world.update(&c, tau, rotation * self.bias, dt_s);
+
+        // Random walk, each axis' variance capped at the prior.
+        let noise_density = params.noise_rad_s * params.noise_rad_s * 2.0 * tau;
+        let walk = noise_density / (time_constant_s * time_constant_s) * dt_s;
+        let cap = params.initial_sigma_rad_s * params.initial_sigma_rad_s;
+        for axis in 0..3 {
+            if self.covariance[(axis, axis)] < cap {
+                self.covariance[(axis, axis)] += walk;
+            }
+        }
+        match evidence {
+            Evidence::Nothing => {}
+            Evidence::Rest { gain } => {
+                let keep = 1.0 - gain;
+                self.bias *= keep;
+                self.covariance *= keep * keep;
+            }
+            Evidence::Correction(correction_world) => {
+                let h = low_rotation.fixed_rows::<2>(0).into_owned();
+                let z = Vector2::new(-correction_world.x, -correction_world.y) / dt_s
+                    + Vector2::new(low_bias_world.x, low_bias_world.y);
+                let innovation = z - h * self.bias;
+                let ph: Matrix3x2<f64> = self.covariance * h.transpose();
+                let s = h * ph + Matrix2::identity() * (noise_density / dt_s);
+                let Some(s_inverse) = s.try_inverse() else { return };
+                let gain = ph * s_inverse;
+                let bias = self.bias + gain * innovation;
+                let covariance = self.covariance - gain * ph.transpose();
+                self.covariance = (covariance + covariance.transpose()) * 0.5;
+                let norm = bias.norm();
+                self.bias = if norm > params.max_bias_rad_s { bias * (params.max_bias_rad_s / norm) } else { bias };
+            }
+        }
+        if !(self.covariance.iter().all(|x| x.is_finite()) && crate::sample::is_finite3(&self.bias)) {
+            // Cannot happen with finite inputs (the innovation's covariance is at least the
+            // measurement noise); never let it reach the estimate.
+            *self = Self::new(params);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Sample, Tracker, STANDARD_GRAVITY};
+
+    /// The head keeps turning (never at rest) about an axis that wanders, with a gyro bias of
+    /// about 0.5 °/s on every axis: the estimate finds the whole bias, the component along
+    /// gravity included, since every sensor axis is horizontal at some time.
+    #[test]
+    fn a_constant_bias_is_found_while_the_head_turns() {
+        const RATE_HZ: f64 = 200.0;
+        const RELATIVE_TOLERANCE: f64 = 0.1;
+        let bias = Vector3::new(0.010, -0.008, 0.006);
+        let mut tracker = Tracker::new(crate::Params::default()).unwrap();
+        let mut truth = UnitQuaternion::identity();
+        let dt = 1.0 / RATE_HZ;
+        for i in 0..(400.0 * RATE_HZ) as usize {
+            let t = i as f64 * dt;
+            let rate = Vector3::new((0.1 * t).sin(), (0.13 * t).cos(), 0.5 * (0.07 * t).sin()) * 0.3;
+            truth *= UnitQuaternion::from_scaled_axis(rate * dt);
+            let accel = truth.inverse() * Vector3::new(0.0, 0.0, STANDARD_GRAVITY);
+            let output = tracker.update(&Sample { t_s: t, gyro: rate + bias, accel, mag: None, temperature_c: None });
+            assert!(!output.diagnostics.at_rest);
+        }
+        let estimate = tracker.state().motion_bias.bias;
+        assert!((estimate - bias).norm() < RELATIVE_TOLERANCE * bias.norm(), "{estimate:?}");
+    }
+
+    /// At rest the estimate hands over to the bias table: it decays with the table's gain.
+    #[test]
+    fn rest_decays_the_estimate() {
+        let params = MotionBiasParams::default();
+        let mut state = MotionBiasState::new(&params);
+        state.bias = Vector3::new(0.01, 0.0, 0.0);
+        let q = UnitQuaternion::identity();
+        for _ in 0..100 {
+            state.update(&params, 3.0, &q, Evidence::Rest { gain: 0.01 }, 0.01);
+        }
+        assert!((state.bias.x - 0.01 * 0.99f64.powi(100)).abs() < 1e-12);
+    }
+}
