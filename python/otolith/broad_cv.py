@@ -11,8 +11,9 @@ are. This module scores every trial with parameters chosen *without* it.
    combination of its values, ``"coordinate"`` one pass of coordinate descent (knob by
    knob, in order, each set to its best value given the others).
 2. The stages are chosen in order, each given the choices of the earlier ones: first the
-   knobs that both filters share (tilt, gyro bias, integration; 9D and 6D together), then
-   the yaw knobs, which do nothing without a magnetometer, on 9D alone. A stage's knobs
+   knobs that both filters share (integration and tilt, then the gyro bias during motion;
+   9D and 6D together), then the yaw knobs, which do nothing without a magnetometer, on 9D
+   alone. A stage's knobs
    must not change the filters it is not chosen on (so their runs are shared).
 3. Every parameter set met is run once on every trial for each filter it concerns (the
    runs are in Rust with the GIL released, two at a time) and scored (degrees; 9D by
@@ -85,16 +86,19 @@ class Stage:
 
 
 CV_STAGES: tuple = (
-    Stage("tilt and gyro bias", {
+    Stage("tilt", {
         # gyro integration: "euler" takes a reading as the mean rate over the interval
         # ending at it (a real MEMS gyro's decimated output), "coning" as the rate then
         "integration": ("euler", "coning"),
         # the accelerometer's low-pass in the almost-inertial frame, s: how much linear
         # acceleration is averaged out against how much gyro drift gets through
         "tilt.average_time_constant_s": (3.0, 3.5, 4.0),
-        # gyro bias during motion from the tilt corrections: steady-state time constant, s
-        # (None: off)
+    }),
+    Stage("gyro bias during motion", {
+        # steady-state time constant of the estimate from the tilt corrections, s (None: off)
         "motion_bias.time_constant_s": (None, 10.0, 20.0, 40.0),
+        # the gyro scale error that makes a fast turn's drift count as noise, not bias
+        "motion_bias.scale_error": (0.0, 0.003, 0.01),
     }),
     Stage("yaw", {
         "yaw.time_constant_s": (10.0, 20.0, 40.0),

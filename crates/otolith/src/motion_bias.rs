@@ -29,7 +29,9 @@
 //! observed axis follow the bias with time constant `T` (`time_constant_s`) in steady
 //! state (continuous-time gain `√(q/r_density)` = 1/T); with the prior spread σ₀
 //! (`initial_sigma_rad_s`, also the cap of each axis' variance) it learns faster at first.
-//! The estimate is bounded by `max_bias_rad_s`.
+//! A gyro scale error `s` (`scale_error`) makes a turn at rate ω drift by up to `s·ω`,
+//! which is not bias: the spread becomes `√(σ² + s²·LP(|ω|²))`. The estimate is bounded
+//! by `max_bias_rad_s`.
 //!
 //! At rest the bias table learns the whole bias with time constant `bias_time_constant_s`;
 //! the motion estimate then decays with the same gain, so that their sum follows the rest
@@ -47,8 +49,8 @@ const DEGREE: f64 = core::f64::consts::PI / 180.0;
 #[serde(default, deny_unknown_fields)]
 pub struct MotionBiasParams {
     /// Steady-state time constant `T` with which a fully observed axis follows the bias, s;
-    /// `None` disables the estimate. Default 20 s (chosen by cross-validation on BROAD,
-    /// `otolith bench broad --cv`).
+    /// `None` disables the estimate. Default 10 s (chosen by cross-validation on BROAD,
+    /// `otolith bench broad --cv`, over off, 10, 20 and 40 s).
     pub time_constant_s: Option<f64>,
     /// Spread σ of the correction rate that is not bias (low-passed linear acceleration,
     /// gyro scale error), rad/s. Default 0.1 °/s.
@@ -58,11 +60,16 @@ pub struct MotionBiasParams {
     pub initial_sigma_rad_s: f64,
     /// Largest bias the estimate may reach, rad/s. Default 0.035 (2 °/s).
     pub max_bias_rad_s: f64,
+    /// Relative gyro scale error `s` that remains after calibration: a turn at rate ω
+    /// drifts by up to `s·ω`, which is not bias, so the measurement spread is
+    /// `√(σ² + s²·LP(|ω|²))`. Default 0 (chosen by cross-validation over 0, 0.003 and
+    /// 0.01: the drift a fast turn leaves is mostly learned usefully).
+    pub scale_error: f64,
 }
 
 impl Default for MotionBiasParams {
     fn default() -> Self {
-        Self { time_constant_s: Some(20.0), noise_rad_s: 0.1 * DEGREE, initial_sigma_rad_s: 0.5 * DEGREE, max_bias_rad_s: 0.035 }
+        Self { time_constant_s: Some(10.0), noise_rad_s: 0.1 * DEGREE, initial_sigma_rad_s: 0.5 * DEGREE, max_bias_rad_s: 0.035, scale_error: 0.0 }
     }
 }
 
@@ -74,7 +81,8 @@ impl MotionBiasParams {
         }
         require_positive("motion_bias.noise_rad_s", self.noise_rad_s)?;
         require_positive("motion_bias.initial_sigma_rad_s", self.initial_sigma_rad_s)?;
-        crate::error::require_non_negative("motion_bias.max_bias_rad_s", self.max_bias_rad_s)
+        crate::error::require_non_negative("motion_bias.max_bias_rad_s", self.max_bias_rad_s)?;
+        crate::error::require_non_negative("motion_bias.scale_error", self.scale_error)
     }
 }
 
@@ -104,6 +112,8 @@ pub struct MotionBiasState {
     pub rotation: LowPass<Matrix3<f64>>,
     /// `LP(R b̂)`, rad/s, world frame.
     pub bias_world: LowPass<Vector3<f64>>,
+    /// `LP(|ω|²)`, (rad/s)².
+    pub rate_sq: LowPass<f64>,
     /// Low-pass coefficients for the last Δt.
     pub coefficients: Option<LowPassCoefficients>,
 }
@@ -116,17 +126,20 @@ impl MotionBiasState {
             covariance: Matrix3::identity() * (params.initial_sigma_rad_s * params.initial_sigma_rad_s),
             rotation: LowPass::new(Matrix3::zeros()),
             bias_world: LowPass::new(Vector3::zeros()),
+            rate_sq: LowPass::new(0.0),
             coefficients: None,
         }
     }
 
     /// One sample over `dt_s` > 0: `world_from_sensor` is the estimate after this sample's
-    /// tilt correction, `average_time_constant_s` the tilt low-pass' τ.
+    /// tilt correction, `rate` the calibrated gyro (rad/s), `average_time_constant_s` the
+    /// tilt low-pass' τ.
     pub fn update(
         &mut self,
         params: &MotionBiasParams,
         average_time_constant_s: f64,
         world_from_sensor: &UnitQuaternion<f64>,
+        rate: &Vector3<f64>,
         evidence: Evidence,
         dt_s: f64,
     ) {
@@ -136,6 +149,7 @@ impl MotionBiasState {
         let rotation = world_from_sensor.to_rotation_matrix().into_inner();
         let low_rotation = self.rotation.update(&c, tau, rotation, dt_s);
         let low_bias_world = self.bias_world.update(&c, tau, rotation * self.bias, dt_s);
+        let low_rate_sq = self.rate_sq.update(&c, tau, rate.norm_squared(), dt_s);
 
         // Random walk, each axis' variance capped at the prior.
         let noise_density = params.noise_rad_s * params.noise_rad_s * 2.0 * tau;
@@ -159,7 +173,9 @@ impl MotionBiasState {
                     + Vector2::new(low_bias_world.x, low_bias_world.y);
                 let innovation = z - h * self.bias;
                 let ph: Matrix3x2<f64> = self.covariance * h.transpose();
-                let s = h * ph + Matrix2::identity() * (noise_density / dt_s);
+                let spread_sq = params.noise_rad_s * params.noise_rad_s
+                    + params.scale_error * params.scale_error * low_rate_sq.max(0.0);
+                let s = h * ph + Matrix2::identity() * (spread_sq * 2.0 * tau / dt_s);
                 let Some(s_inverse) = s.try_inverse() else { return };
                 let gain = ph * s_inverse;
                 let bias = self.bias + gain * innovation;
@@ -213,7 +229,7 @@ mod tests {
         state.bias = Vector3::new(0.01, 0.0, 0.0);
         let q = UnitQuaternion::identity();
         for _ in 0..100 {
-            state.update(&params, 3.0, &q, Evidence::Rest { gain: 0.01 }, 0.01);
+            state.update(&params, 3.0, &q, &Vector3::zeros(), Evidence::Rest { gain: 0.01 }, 0.01);
         }
         assert!((state.bias.x - 0.01 * 0.99f64.powi(100)).abs() < 1e-12);
     }

@@ -594,7 +594,7 @@ impl Tracker {
             } else {
                 Evidence::Nothing
             };
-            state.motion_bias.update(&params.motion_bias, params.tilt.average_time_constant_s, &q, evidence, dt);
+            state.motion_bias.update(&params.motion_bias, params.tilt.average_time_constant_s, &q, &rate, evidence, dt);
         }
         if gyro_good {
             state.predictor.observe(sample.t_s, &rate);
