@@ -13,6 +13,12 @@ __version__: str
 CALIBRATION_FORMAT: str
 CALIBRATION_VERSION: int
 SIMULATOR_PRESETS: list[str]
+POSITION_METHODS: list[str]
+PREDICTION_METHODS: list[str]
+INTEGRATION_METHODS: list[str]
+OUTPUT_FRAMES: list[str]
+RECENTRE_MODES: list[str]
+MAG_FIT_METHODS: list[str]
 
 class OtolithError(ValueError): ...
 

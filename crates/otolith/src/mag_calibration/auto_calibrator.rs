@@ -330,9 +330,19 @@ impl AutoMagCalibrator {
             return;
         }
         self.len -= 1;
-        self.points[index] = self.points[self.len];
+        let moved = self.len;
+        self.points[index] = self.points[moved];
+        self.nearest_distance_squared[index] = self.nearest_distance_squared[moved];
+        self.nearest_index[index] = self.nearest_index[moved];
+        // Removing a point brings no other point nearer: only the points whose nearest
+        // neighbour was the removed one look again (O(n) each, not O(n²) in all); the others
+        // keep theirs, renamed when it was the moved point.
         for m in 0..self.len {
-            self.refresh_nearest(m);
+            if self.nearest_index[m] == index {
+                self.refresh_nearest(m);
+            } else if self.nearest_index[m] == moved {
+                self.nearest_index[m] = index;
+            }
         }
     }
 
