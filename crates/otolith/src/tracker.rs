@@ -326,7 +326,7 @@ impl Tracker {
             mag_calibrator: AutoMagCalibrator::new(params.mag_calibration.clone())?,
             since_mag_calibration_s: f64::INFINITY,
             kept_spread_fraction: None,
-            predictor: Predictor::new(params.prediction)?,
+            predictor: Predictor::for_integration(params.prediction, params.integration)?,
             position: match params.position {
                 Some(method) => Some(PositionEstimator::new(method, params.position_model)?),
                 None => None,
