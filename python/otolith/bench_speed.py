@@ -32,7 +32,7 @@ STAGES: dict[str, dict] = {
     "gyro calibration (rest detection, bias table)": {"learn_gyro_bias": False},
 }
 BARE = {"prediction": {"method": "none"}, "yaw_correction": False, "tilt_correction": False,
-        "learn_gyro_bias": False, "motion_bias_time_constant_s": None}
+        "learn_gyro_bias": False, "motion_bias": {"time_constant_s": None}}
 
 
 def _merged(base: dict, change: dict) -> dict:
