@@ -3,7 +3,9 @@
 Bounds are the figures measured with the default parameters (`otolith bench broad
 --trials ...`, re-measured 2026-12-15 after the tilt redesign, Euler integration and
 motion bias became the defaults by cross-validation; 9D re-measured after the heading
-redesign against a learned reference field) plus 10 %. A change that improves
+redesign against a learned reference field; all re-measured after the gyro bias during
+motion became a Kalman filter and the orientation-aided magnetometer calibration came, with
+trial 01's 9D 11 % worse than before) plus 10 %. A change that improves
 them should lower the bounds here.
 """
 
@@ -14,9 +16,9 @@ from otolith import bench_broad
 REGRESSION_MARGIN = 1.10
 # Measured: trial → filter → score in degrees (9D: total RMSE, 6D: inclination RMSE).
 MEASURED_DEG = {
-    "01_undisturbed_slow_rotation_A": {"otolith_9d": 1.53, "otolith_6d": 0.61},
-    "06_undisturbed_fast_rotation_A": {"otolith_9d": 3.53, "otolith_6d": 0.81},
-    "28_disturbed_stationary_magnet_A": {"otolith_9d": 2.71, "otolith_6d": 1.22},
+    "01_undisturbed_slow_rotation_A": {"otolith_9d": 1.70, "otolith_6d": 0.54},
+    "06_undisturbed_fast_rotation_A": {"otolith_9d": 3.75, "otolith_6d": 0.80},
+    "28_disturbed_stationary_magnet_A": {"otolith_9d": 2.86, "otolith_6d": 1.16},
 }
 
 

@@ -3,13 +3,12 @@
 //! and magnetometer calibration given, as in `otolith demo`).
 //!
 //! Measured (seed 1, `otolith demo`, the same figures to 4 digits): final total error
-//! 3.3521° / 0.7269° / 0.4182°; inclination RMSE 1.6386° / 0.1423° / 0.1423°.
+//! 3.3521° / 1.7161° / 0.6984°; inclination RMSE 1.6386° / 0.1059° / 0.1059°.
 //!
-//! With both corrections the heading is held near where the first magnetometer reading
-//! aligned it (1.56° off on this seed: one reading's noise); before the rest detector
-//! learned the bias during the session's still start (2026-12-15), the unlearned bias
-//! happened to drift it back to 0.56° by the end. Over 60 s the learned-bias gyro drifts
-//! less than that alignment error, so tilt alone ends closer than tilt and yaw here.
+//! With both corrections the heading is held to the reference field the magnetometer
+//! gives (heading RMSE 0.50°); tilt alone lets it drift with the gyro's residual bias
+//! (0.93°; on this seed the motion bias estimate raises that drift, on seeds 2 and 3 it
+//! lowers it).
 
 use otolith::frames::error_angles;
 use otolith::mag_calibration::MagCalibration;
