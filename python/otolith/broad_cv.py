@@ -101,6 +101,11 @@ CV_STAGES: tuple = (
         "motion_bias.scale_error": (0.0, 0.003, 0.01),
     }),
     Stage("yaw", {
+        # the magnetometer's delay behind the gyro, s (BROAD's: 2.5 samples at 286 Hz by the
+        # optical reference), and whether it is learned from there
+        "mag_delay.initial_s": (0.0, 0.005, 0.00875, 0.0125),
+        "mag_delay.learn": (False, True),
+        "yaw.max_kept_innovation_rad": (0.0, 0.1, 0.2, 0.4),
         "yaw.time_constant_s": (10.0, 20.0, 40.0),
         "yaw.max_correction_rate_rad_s": (0.0175, 0.035, 0.07),
         "yaw.field_time_constant_s": (30.0, 60.0, 120.0),

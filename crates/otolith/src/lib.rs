@@ -35,6 +35,7 @@ pub mod gyro_integration;
 pub mod kinematics;
 pub mod low_pass;
 pub mod mag_calibration;
+pub mod mag_delay;
 pub mod mag_plausibility;
 pub mod motion_bias;
 pub mod math;

@@ -42,6 +42,7 @@ use crate::mag_calibration::{AidedMagCalibrationParams, AidedMagCalibrator, Auto
 use crate::prediction::{Prediction, PredictionMethod, PredictionParams, Predictor};
 use crate::sample::{is_finite3, Sample};
 use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
+use crate::mag_delay::{MagDelayParams, MagDelayState};
 use crate::mag_plausibility::{self, MagPlausibility, MagPlausibilityParams};
 use crate::motion_bias::{Evidence, MotionBiasParams, MotionBiasState};
 use crate::yaw::{self, YawParams, YawState, YawVerdict};
@@ -114,6 +115,10 @@ pub struct Params {
     /// The first magnetometer reading may arrive this long after the first sample and still
     /// set the initial heading, s. Default 0.5.
     pub heading_alignment_window_s: f64,
+    /// How long a magnetometer reading lags the gyro reading that comes with it, learned in
+    /// use ([`crate::mag_delay`]): the reading is compared with the orientation of that long
+    /// ago, `q(t − d) = q(t) ⊗ exp(−ω d)`.
+    pub mag_delay: MagDelayParams,
     /// When the magnetometer calibration in use is plausible enough for heading.
     pub mag_plausibility: MagPlausibilityParams,
 }
@@ -143,6 +148,7 @@ impl Default for Params {
             accel_range_mps2: 16.0 * crate::STANDARD_GRAVITY,
             mag_range_ut: 4900.0,
             heading_alignment_window_s: 0.5,
+            mag_delay: MagDelayParams::default(),
             mag_calibration_interval_s: 0.05,
             mag_plausibility: MagPlausibilityParams::default(),
         }
@@ -185,6 +191,7 @@ impl Params {
         require_positive("mag_range_ut", self.mag_range_ut)?;
         crate::error::require_non_negative("mag_calibration_interval_s", self.mag_calibration_interval_s)?;
         crate::error::require_non_negative("heading_alignment_window_s", self.heading_alignment_window_s)?;
+        self.mag_delay.validate()?;
         self.mag_plausibility.validate()
     }
 }
@@ -263,6 +270,8 @@ pub struct State {
     pub elapsed_s: f64,
     /// Whether the heading has been aligned with the magnetic field.
     pub heading_aligned: bool,
+    /// The magnetometer's delay behind the gyro, as learned so far.
+    pub mag_delay: MagDelayState,
     /// Whether the magnetometer calibration in use is plausible for heading.
     pub mag_plausibility: MagPlausibility,
     /// Whether the calibration in use is known good: given, accepted, or (the identity of
@@ -341,6 +350,7 @@ impl Tracker {
             motion_bias: MotionBiasState::new(&params.motion_bias),
             elapsed_s: 0.0,
             heading_aligned: false,
+            mag_delay: MagDelayState::new(&params.mag_delay),
             mag_plausibility: MagPlausibility::default(),
             mag_verified: params.initial_mag_calibration.is_some(),
             mag_confirmed: false,
@@ -677,6 +687,8 @@ impl Tracker {
         if !is_finite3(&raw) || raw.amax() >= params.mag_range_ut || !params.yaw_correction {
             return false;
         }
+        // The reading's sensor frame is that of `mag_delay_s` ago: `q(t − d) = q(t) ⊗ mag_delay`.
+        let mag_delay = gyro_integration::exp(&(-state.mag_delay.delay_s * state.rate));
         if params.auto_mag_calibration && state.since_mag_calibration_s >= params.mag_calibration_interval_s {
             state.since_mag_calibration_s = 0.0;
             // The kept points may change, and with them their spread.
@@ -685,11 +697,12 @@ impl Tracker {
                 // Once the orientation-aided fit is in use, magnitude-only fits (which
                 // cannot see the soft iron over a seated user's range) do not replace it.
                 if !state.aided_mag_in_use {
-                    Self::adopt_mag_calibration(params, state, calibration, false);
+                    Self::adopt_mag_calibration(params, state, calibration, false, &raw, &mag_delay);
                 }
             }
             let settled = state.elapsed_s >= params.tilt.average_time_constant_s;
             if let (true, true, Some(q)) = (params.aided_mag_calibration.enabled, settled, state.world_from_sensor) {
+                let q = q * mag_delay;
                 let windows = state.aided_mag_calibrator.window_counts();
                 let published = state.aided_mag_calibrator.observe(&raw, &q, state.yaw_applied_rad, state.elapsed_s);
                 // A window just closed: does the calibration in use agree with the gyro?
@@ -709,7 +722,7 @@ impl Tracker {
                 // good, and refines its own.
                 let replaces = !state.mag_verified || state.aided_mag_in_use;
                 if let Some(fit) = published.filter(|_| replaces) {
-                    let fresh_reference = !Self::adopt_mag_calibration(params, state, fit.calibration, true);
+                    let fresh_reference = !Self::adopt_mag_calibration(params, state, fit.calibration, true, &raw, &mag_delay);
                     if fresh_reference {
                         // The heading of the first kept window's start: the gyro's drift
                         // since then is undone (rate-bounded), not inherited.
@@ -741,7 +754,7 @@ impl Tracker {
                 || (spread_verification
                     && kept_spread.flatten().is_none_or(|spread| spread <= params.mag_plausibility.max_kept_spread_fraction)));
         let Some(q) = state.world_from_sensor else { return false };
-        let mag = state.mag_calibration.correct(&raw);
+        let mag = mag_delay * state.mag_calibration.correct(&raw);
         if !is_finite3(&mag) {
             return false;
         }
@@ -750,7 +763,13 @@ impl Tracker {
             state.heading_aligned = true;
             state.yaw.align_north();
         }
+        let interval = state.yaw.since_mag_s.min(params.yaw.max_mag_interval_s);
         let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag, plausible);
+        if verdict == YawVerdict::Used && state.mag_verified {
+            // A reference that corrected the heading with a verified calibration is confirmed.
+            state.yaw.reference_confirmed = true;
+            state.mag_delay.observe(&params.mag_delay, &(q * mag), &(q * state.rate), state.yaw.error_rad, interval);
+        }
         state.world_from_sensor = Some(corrected);
         state.yaw_applied_rad = math::wrap_angle(state.yaw_applied_rad + state.yaw.last_correction_rad);
         diagnostics.yaw_error_rad = state.yaw.error_rad;
@@ -765,7 +784,25 @@ impl Tracker {
     /// moment, so the heading the user has is held (moving it to the new calibration's north
     /// would turn the view by up to the raw magnetometer's tens of degrees).
     /// Returns whether the reference heading was kept.
-    fn adopt_mag_calibration(params: &Params, state: &mut State, calibration: MagCalibration, aided: bool) -> bool {
+    fn adopt_mag_calibration(
+        params: &Params,
+        state: &mut State,
+        calibration: MagCalibration,
+        aided: bool,
+        raw: &Vector3<f64>,
+        mag_delay: &UnitQuaternion<f64>,
+    ) -> bool {
+        // The new calibration's heading innovation against the reference, with this reading.
+        let innovation = match (state.yaw.reference, state.world_from_sensor) {
+            (Some(reference), Some(q)) => {
+                let field_world = q * (mag_delay * calibration.correct(raw));
+                is_finite3(&field_world)
+                    .then(|| math::wrap_angle(math::atan2(field_world.y, field_world.x) - reference.heading_rad).abs())
+            }
+            _ => None,
+        };
+        let consistent = state.yaw.reference_confirmed
+            && innovation.is_some_and(|innovation| innovation <= params.yaw.max_kept_innovation_rad);
         // Trusted: given, orientation-aided, or the identity shown consistent with the gyro.
         let trusted = state.aided_mag_in_use
             || params.initial_mag_calibration.is_some()
@@ -775,7 +812,7 @@ impl Tracker {
         state.mag_verified = true;
         state.aided_mag_in_use |= aided;
         state.counts.mag_calibrations += 1;
-        let keep = state.mag_plausibility.plausible && trusted;
+        let keep = (state.mag_plausibility.plausible && trusted) || consistent;
         if keep {
             state.yaw.relearn_field_shape();
         } else {

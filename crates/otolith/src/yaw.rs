@@ -73,6 +73,11 @@ pub struct YawParams {
     /// The longest interval between magnetometer readings credited to one correction, s.
     /// Default 0.1.
     pub max_mag_interval_s: f64,
+    /// A new magnetometer calibration keeps a confirmed reference heading (one that
+    /// corrected the heading with a verified calibration) when its heading innovation
+    /// against it is at most this, rad: the heading then returns to the reference at the
+    /// rate bound, undoing the gyro's drift, instead of keeping it. Default 0.2 (11°).
+    pub max_kept_innovation_rad: f64,
 }
 
 impl Default for YawParams {
@@ -87,6 +92,7 @@ impl Default for YawParams {
             min_horizontal_field_ut: 3.0,
             max_rejection_s: 60.0,
             max_mag_interval_s: 0.1,
+            max_kept_innovation_rad: 0.2,
         }
     }
 }
@@ -102,7 +108,8 @@ impl YawParams {
         require_positive("yaw.magnitude_tolerance", self.magnitude_tolerance)?;
         require_non_negative("yaw.min_horizontal_field_ut", self.min_horizontal_field_ut)?;
         require_positive("yaw.max_rejection_s", self.max_rejection_s)?;
-        require_positive("yaw.max_mag_interval_s", self.max_mag_interval_s)
+        require_positive("yaw.max_mag_interval_s", self.max_mag_interval_s)?;
+        require_non_negative("yaw.max_kept_innovation_rad", self.max_kept_innovation_rad)
     }
 }
 
@@ -164,6 +171,8 @@ pub struct YawState {
     pub candidate: Option<FieldShape>,
     /// The next reading gives the reference its magnitude and dip (after a new calibration).
     pub relearn_shape: bool,
+    /// The reference corrected the heading with a verified calibration (set by the tracker).
+    pub reference_confirmed: bool,
     /// While the next reference is anchored, the estimate is turned so that the reference
     /// heading is north (+y): the heading alignment, averaged over `anchor_s`.
     pub align_north: bool,
@@ -183,6 +192,7 @@ impl YawState {
         self.reference = None;
         self.candidate = None;
         self.relearn_shape = false;
+        self.reference_confirmed = false;
         self.align_north = false;
     }
 
