@@ -5,7 +5,9 @@ Bounds are the figures measured with the default parameters (`otolith bench broa
 motion bias became the defaults by cross-validation; 9D re-measured after the heading
 redesign against a learned reference field; all re-measured after the gyro bias during
 motion became a Kalman filter and the orientation-aided magnetometer calibration came, with
-trial 01's 9D 11 % worse than before) plus 10 %. A change that improves
+trial 01's 9D 11 % worse than before; 9D re-measured after the magnetometer delay and the
+yaw constants chosen by cross-validation: 01 1.70 -> 1.78, 06 3.75 -> 3.54, 28 2.86 -> 3.63,
+the 21-trial mean 2.06 -> 1.86) plus 10 %. A change that improves
 them should lower the bounds here.
 """
 
@@ -16,9 +18,9 @@ from otolith import bench_broad
 REGRESSION_MARGIN = 1.10
 # Measured: trial → filter → score in degrees (9D: total RMSE, 6D: inclination RMSE).
 MEASURED_DEG = {
-    "01_undisturbed_slow_rotation_A": {"otolith_9d": 1.70, "otolith_6d": 0.54},
-    "06_undisturbed_fast_rotation_A": {"otolith_9d": 3.75, "otolith_6d": 0.80},
-    "28_disturbed_stationary_magnet_A": {"otolith_9d": 2.86, "otolith_6d": 1.16},
+    "01_undisturbed_slow_rotation_A": {"otolith_9d": 1.78, "otolith_6d": 0.54},
+    "06_undisturbed_fast_rotation_A": {"otolith_9d": 3.54, "otolith_6d": 0.80},
+    "28_disturbed_stationary_magnet_A": {"otolith_9d": 3.63, "otolith_6d": 1.16},
 }
 
 

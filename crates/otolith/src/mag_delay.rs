@@ -32,7 +32,9 @@ use nalgebra::Vector3;
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MagDelayParams {
-    /// The delay assumed at the start, s. Default 0.0.
+    /// The delay assumed at the start (without learning: throughout), s. Default 0.00875
+    /// (BROAD's IMU, 2.5 samples at 286 Hz, as the optical reference shows it; chosen by
+    /// `otolith bench broad --cv` over 0, 5, 8.75 and 12.5 ms).
     pub initial_s: f64,
     /// Learn the delay from the heading innovations. Default false: on BROAD it learns
     /// 11–14 ms on the undisturbed trials where the optical reference says 9 ms, and is
@@ -50,7 +52,7 @@ pub struct MagDelayParams {
 
 impl Default for MagDelayParams {
     fn default() -> Self {
-        Self { initial_s: 0.0, learn: false, prior_sigma_s: 0.01, noise_rad: 0.05, random_walk_s: 1e-4, max_s: 0.05 }
+        Self { initial_s: 0.00875, learn: false, prior_sigma_s: 0.01, noise_rad: 0.05, random_walk_s: 1e-4, max_s: 0.05 }
     }
 }
 

@@ -50,17 +50,18 @@ pub const ALIGNMENT_RATE_RAD_S: f64 = 0.35;
 pub struct YawParams {
     /// Time constant τ of the yaw correction, s. Default 20.0.
     pub time_constant_s: f64,
-    /// Largest rate at which yaw correction turns the heading, rad/s. Default 0.035
-    /// (2 °/s): a large error is removed over seconds, never in one step.
+    /// Largest rate at which yaw correction turns the heading, rad/s. Default 0.07
+    /// (4 °/s, chosen by `otolith bench broad --cv`): a large error is removed over
+    /// seconds, never in one step.
     pub max_correction_rate_rad_s: f64,
     /// The reference heading is averaged over this long after the reference is made, s.
     /// Default 1.0.
     pub anchor_s: f64,
     /// Time constant with which the reference magnitude and dip follow accepted readings,
-    /// s. Default 60.0.
+    /// s. Default 30.0 (chosen by `otolith bench broad --cv`).
     pub field_time_constant_s: f64,
     /// A reading whose dip differs from the reference's by more than this is disturbed,
-    /// rad. Default 0.14 (8°).
+    /// rad. Default 0.28 (16°, chosen by `otolith bench broad --cv`).
     pub dip_tolerance_rad: f64,
     /// A reading whose magnitude differs from the reference's by more than this fraction is
     /// disturbed. Default 0.1.
@@ -84,10 +85,10 @@ impl Default for YawParams {
     fn default() -> Self {
         Self {
             time_constant_s: 20.0,
-            max_correction_rate_rad_s: 0.035,
+            max_correction_rate_rad_s: 0.07,
             anchor_s: 1.0,
-            field_time_constant_s: 60.0,
-            dip_tolerance_rad: 0.14,
+            field_time_constant_s: 30.0,
+            dip_tolerance_rad: 0.28,
             magnitude_tolerance: 0.1,
             min_horizontal_field_ut: 3.0,
             max_rejection_s: 60.0,
