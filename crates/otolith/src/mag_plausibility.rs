@@ -12,10 +12,12 @@
 //!
 //! and the calibration is plausible while fewer than [`MIN_POINTS`] readings are held or
 //! their spread is at most `max_spread_fraction`. Being recent, the test recovers when a
-//! temporary disturbance (a magnet attached for a while) ends. Until a calibration is known
-//! (given, accepted, or verified: see [`crate::tracker`]) the tracker also requires all the
-//! orientations the in-use calibrator kept to agree (`max_kept_spread_fraction`), since a
-//! small range of orientations can hide a hard-iron offset.
+//! temporary disturbance (a magnet attached for a while) ends. A calibration not yet known
+//! (given, accepted, or verified by the gyro: see [`crate::tracker`]) is verified by
+//! magnitudes ([`verifies`]) only over the in-use calibrator's kept readings, and only when
+//! their directions cover the sphere well (`min_verification_coverage`): over a cap of
+//! directions of half-angle θ a hard iron `h` along the field changes the magnitudes by
+//! about `|h| θ²/2` but turns the heading by up to `|h| θ / F_horizontal`.
 
 use crate::error::require_positive;
 use crate::mag_calibration::MagCalibration;
@@ -37,16 +39,19 @@ pub struct MagPlausibilityParams {
     /// A reading is kept when it is at least this far from the previous kept one, µT.
     /// Default 5.0.
     pub separation_ut: f64,
-    /// Until a calibration is verified, the in-use calibrator's kept readings must not
-    /// spread by more than this fraction for a raw reading to correct heading; 0 turns the
-    /// magnitude-spread verification off (only the orientation-aided check verifies a raw
-    /// magnetometer then). Default 0.2.
-    pub max_kept_spread_fraction: f64,
+    /// Until a calibration is verified, the in-use calibrator's kept readings verify it by
+    /// their magnitudes (spread at most `max_spread_fraction`) only when their corrected
+    /// directions cover at least this much of the sphere
+    /// ([`crate::mag_calibration::direction_coverage`], in `[0, 1]`): over a cap of
+    /// directions a hard iron along the field changes the magnitudes only to second order
+    /// in the cap's size but the heading to first order. Above 1 turns the magnitude
+    /// verification off. Default 0.5 (a seated user's range covers about 0.25).
+    pub min_verification_coverage: f64,
 }
 
 impl Default for MagPlausibilityParams {
     fn default() -> Self {
-        Self { max_spread_fraction: 0.06, separation_ut: 5.0, max_kept_spread_fraction: 0.2 }
+        Self { max_spread_fraction: 0.06, separation_ut: 5.0, min_verification_coverage: 0.5 }
     }
 }
 
@@ -55,7 +60,7 @@ impl MagPlausibilityParams {
     pub fn validate(&self) -> Result<(), Error> {
         require_positive("mag_plausibility.max_spread_fraction", self.max_spread_fraction)?;
         require_positive("mag_plausibility.separation_ut", self.separation_ut)?;
-        crate::error::require_non_negative("mag_plausibility.max_kept_spread_fraction", self.max_kept_spread_fraction)
+        crate::error::require_non_negative("mag_plausibility.min_verification_coverage", self.min_verification_coverage)
     }
 }
 
@@ -123,6 +128,17 @@ pub fn spread_fraction(calibration: &MagCalibration, points: &[Vector3<f64>]) ->
         return None;
     }
     Some(math::sqrt((sum_squares / n - mean * mean).max(0.0)) / mean)
+}
+
+/// Whether the raw readings `points` (the in-use calibrator's kept ones) verify
+/// `calibration` by their magnitudes: at least `2 MIN_POINTS` of them, their corrected
+/// magnitudes spread by at most `max_spread_fraction`, and their corrected directions
+/// covering at least `min_verification_coverage` of the sphere.
+pub fn verifies(params: &MagPlausibilityParams, calibration: &MagCalibration, points: &[Vector3<f64>]) -> bool {
+    points.len() >= 2 * MIN_POINTS
+        && params.min_verification_coverage <= 1.0
+        && spread_fraction(calibration, points).is_some_and(|spread| spread <= params.max_spread_fraction)
+        && crate::mag_calibration::direction_coverage(calibration, points) >= params.min_verification_coverage
 }
 
 #[cfg(test)]

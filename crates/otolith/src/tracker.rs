@@ -17,10 +17,13 @@
 //! The estimate starts from the first usable accelerometer sample (level, heading 0 in the
 //! start frame) and, when a magnetometer reading comes with it or shortly after, its
 //! heading is aligned with magnetic north (+y). A magnetometer calibration is used for
-//! heading only once it is *verified* (given, accepted, the raw readings' magnitudes
-//! consistent over the calibrator's kept orientations, or the raw readings one constant
-//! world field under the gyro's orientation — the orientation-aided window check, which also
-//! withdraws a magnitude-only verification it contradicts) and *plausible*
+//! heading only once it is *verified* (given; accepted; or, for the raw readings of a
+//! magnetometer that needs none, one constant world field under the gyro's orientation —
+//! the orientation-aided check, on the open window within seconds of turning and on each
+//! closed window, which also withdraws an open window's verification it contradicts — or
+//! of consistent magnitudes over kept readings that cover the sphere of directions well
+//! (`mag_plausibility.min_verification_coverage`): over a small range a hard iron changes
+//! the magnitudes only to second order, the heading to first) and *plausible*
 //! ([`crate::mag_plausibility`]: the corrected magnitudes of recent readings agree); until
 //! then the gyro alone carries the heading. The orientation-aided fit replaces only a
 //! calibration that is not verified, and refines its own. An accepted calibration never
@@ -294,12 +297,6 @@ pub struct State {
     /// rad, wrapped: `rotation_about_up(−ψ) ⊗ q` is the estimate of the gyro and tilt
     /// correction alone, which the orientation-aided calibrator uses.
     pub yaw_applied_rad: f64,
-    /// The spread fraction of the calibrator's kept points under `mag_calibration`
-    /// ([`mag_plausibility::spread_fraction`]), while it is still valid: it changes only
-    /// when the calibrator is fed (at most every `mag_calibration_interval_s`) or the
-    /// calibration changes, so it is not recomputed over all kept points at every reading.
-    /// `None` when it must be computed again.
-    pub kept_spread_fraction: Option<Option<f64>>,
     /// Recent rates for prediction.
     pub predictor: Predictor,
     /// Head position model, when enabled.
@@ -354,7 +351,6 @@ impl Tracker {
             aided_mag_calibrator: AidedMagCalibrator::new(params.aided_mag_calibration)?,
             aided_mag_in_use: false,
             yaw_applied_rad: 0.0,
-            kept_spread_fraction: None,
             predictor: Predictor::for_integration(params.prediction, params.integration)?,
             position: match params.position {
                 Some(method) => Some(PositionEstimator::new(method, params.position_model)?),
@@ -421,7 +417,6 @@ impl Tracker {
         if let Some(mag) = calibration.mag_calibration() {
             params.initial_mag_calibration = Some(mag);
             state.mag_calibration = mag;
-            state.kept_spread_fraction = None;
             state.mag_calibrated = true;
             // Never a step: the reference field is made anew with the heading of the moment
             // (before the first sample, the heading alignment then points it north).
@@ -679,8 +674,6 @@ impl Tracker {
         }
         if params.auto_mag_calibration && state.since_mag_calibration_s >= params.mag_calibration_interval_s {
             state.since_mag_calibration_s = 0.0;
-            // The kept points may change, and with them their spread.
-            state.kept_spread_fraction = None;
             if let Some(calibration) = state.mag_calibrator.observe(&raw) {
                 // Once the orientation-aided fit is in use, magnitude-only fits (which
                 // cannot see the soft iron over a seated user's range) do not replace it.
@@ -688,8 +681,22 @@ impl Tracker {
                     Self::adopt_mag_calibration(params, state, calibration, false);
                 }
             }
-            let settled = state.elapsed_s >= params.tilt.average_time_constant_s;
-            if let (true, true, Some(q)) = (params.aided_mag_calibration.enabled, settled, state.world_from_sensor) {
+            if !state.mag_verified {
+                // A raw magnetometer that needs no calibration, shown so by its magnitudes
+                // once the kept readings cover the sphere of directions well enough that an
+                // uncorrected hard iron would spread them (over a cap it changes them only
+                // to second order in the cap's size).
+                state.mag_verified = mag_plausibility::verifies(
+                    &params.mag_plausibility,
+                    &state.mag_calibration,
+                    state.mag_calibrator.points(),
+                );
+            }
+            // During fast rotation the reading's time is not the orientation's to within the
+            // magnetometer's sampling (1 ms at 8 rad/s turns a 50 µT field by 0.4 µT).
+            let usable = state.elapsed_s >= params.tilt.average_time_constant_s
+                && state.rate.norm() <= params.aided_mag_calibration.max_rate_rad_s;
+            if let (true, true, Some(q)) = (params.aided_mag_calibration.enabled, usable, state.world_from_sensor) {
                 let windows = state.aided_mag_calibrator.window_counts();
                 let published = state.aided_mag_calibrator.observe(&raw, &q, state.yaw_applied_rad, state.elapsed_s);
                 // A window just closed: does the calibration in use agree with the gyro?
@@ -700,10 +707,17 @@ impl Tracker {
                     state.mag_verified = true;
                     state.mag_confirmed = true;
                 } else if agrees == Some(false) && !state.mag_calibrated && !state.mag_confirmed {
-                    // The raw magnetometer looked consistent by its magnitudes only. (Once
+                    // The raw magnetometer was verified by a part of a window only. (Once
                     // confirmed, a later disagreement is a disturbance — a magnet attached
                     // for a while — which the yaw correction's field test rejects.)
                     state.mag_verified = false;
+                } else if !state.mag_verified
+                    && state.aided_mag_calibrator.open_window_agrees_with(&state.mag_calibration) == Some(true)
+                {
+                    // A magnetometer that needs no calibration, shown so by the window
+                    // still open: its readings are one world field under the gyro's
+                    // orientation as soon as the head has turned enough to tell.
+                    state.mag_verified = true;
                 }
                 // The orientation-aided fit replaces a calibration in use that is not known
                 // good, and refines its own.
@@ -722,24 +736,12 @@ impl Tracker {
             }
         }
         // Recent readings must agree, and the calibration must be known (`mag_verified`).
-        // Until then only the start alignment uses the magnetometer, and (unless
-        // `max_kept_spread_fraction` is 0) a raw reading while all the calibrator's kept
-        // orientations agree: a raw magnetometer can look consistent over the orientations
-        // of the first seconds and still be tens of degrees off elsewhere.
-        let spread_verification = params.mag_plausibility.max_kept_spread_fraction > 0.0;
-        let mut kept_spread = None;
-        if !state.mag_verified && spread_verification {
-            let spread = *state.kept_spread_fraction.get_or_insert_with(|| {
-                mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points())
-            });
-            kept_spread = Some(spread);
-            state.mag_verified = state.mag_calibrator.point_count() >= 2 * mag_plausibility::MIN_POINTS
-                && spread.is_some_and(|spread| spread <= params.mag_plausibility.max_spread_fraction);
-        }
-        let plausible = state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw)
-            && (state.mag_verified
-                || (spread_verification
-                    && kept_spread.flatten().is_none_or(|spread| spread <= params.mag_plausibility.max_kept_spread_fraction)));
+        // Until then only the start alignment uses the magnetometer: a raw magnetometer's
+        // magnitudes can agree over the orientations of the first seconds (a hard iron
+        // along the field changes them only to second order in the rotation) and its
+        // heading still be tens of degrees off elsewhere (first order).
+        let plausible =
+            state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw) && state.mag_verified;
         let Some(q) = state.world_from_sensor else { return false };
         let mag = state.mag_calibration.correct(&raw);
         if !is_finite3(&mag) {

@@ -28,7 +28,10 @@ fn wander_deg(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth])
 #[test]
 fn an_uncalibrated_magnetometer_holds_heading_better_than_the_gyro_alone() {
     // Seed 1: before the orientation-aided calibration, 9D wandered 3.96° against 6D's 1.79°.
-    for seed in [1, 3] {
+    // Seeds 11, 24 and 30 (out of sample for the defaults): while the raw magnetometer was
+    // verified by its magnitudes over the first seconds' orientations, 9D wandered 2.3°,
+    // 1.9° and 2.3° (seed 30's 6D: 0.25°) over 300 s.
+    for seed in [1, 3, 11, 24, 30] {
         let recording = simulate(&SimConfig::default().reseeded(seed).with_duration_s(SESSION_S));
         let params = Params {
             gyro_scale: Some(recording.gyro_scale),

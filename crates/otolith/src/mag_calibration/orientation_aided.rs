@@ -85,6 +85,18 @@ pub struct AidedMagCalibrationParams {
     /// A window judges a calibration ([`AidedMagCalibrator::agrees_with`]) only when the
     /// RMS spread of its orientations is at least this, rad. Default 0.2.
     pub min_check_spread_rad: f64,
+    /// The open window judges a calibration that is not yet verified
+    /// ([`AidedMagCalibrator::open_window_agrees_with`]) once it holds this many readings
+    /// (and has seen `min_check_spread_rad` of rotation). Default 100 (5 s at the tracker's
+    /// 20 Hz feed).
+    pub min_check_readings: u32,
+    /// The open window verifies a calibration only when it leaves at most this fraction of
+    /// the field as RMS residual beyond the window's own best fit. Default 0.02 (1 µT in a 50 µT field: about 1° of heading).
+    pub max_open_check_excess_fraction: f64,
+    /// Readings taken while the gyro turns faster than this are not used, rad/s: the
+    /// magnetometer's sampling delay then turns the reading against the orientation by
+    /// more than its noise. Default 2.0.
+    pub max_rate_rad_s: f64,
     /// Consecutive windows that disagree with the published calibration before fitting
     /// starts again (fewer are a transient disturbance, left out). Default 3.
     pub restart_windows: u32,
@@ -105,6 +117,9 @@ impl Default for AidedMagCalibrationParams {
             uncertainty_improvement_ratio: 0.5,
             max_soft_iron_deviation: 0.5,
             min_check_spread_rad: 0.2,
+            min_check_readings: 100,
+            max_rate_rad_s: 2.0,
+            max_open_check_excess_fraction: 0.02,
             restart_windows: 3,
         }
     }
@@ -119,6 +134,14 @@ impl AidedMagCalibrationParams {
         require_positive("aided_mag_calibration.max_uncertainty_rad", self.max_uncertainty_rad)?;
         require_positive("aided_mag_calibration.max_soft_iron_deviation", self.max_soft_iron_deviation)?;
         require_positive("aided_mag_calibration.min_check_spread_rad", self.min_check_spread_rad)?;
+        require_positive("aided_mag_calibration.max_rate_rad_s", self.max_rate_rad_s)?;
+        require_positive("aided_mag_calibration.max_open_check_excess_fraction", self.max_open_check_excess_fraction)?;
+        if self.min_check_readings < 20 {
+            return Err(Error::InvalidParameter {
+                field: "aided_mag_calibration.min_check_readings",
+                reason: "must be at least 20",
+            });
+        }
         if self.min_window_readings < 20 {
             return Err(Error::InvalidParameter {
                 field: "aided_mag_calibration.min_window_readings",
@@ -153,6 +176,42 @@ struct WindowCheck {
     marginal_s: f64,
     readings: f64,
     field_ut: f64,
+}
+
+impl WindowCheck {
+    /// Whether `calibration`'s corrected readings, in the world frame of the gyro's
+    /// orientation, are one constant field within `max_residual_fraction` of it.
+    fn agrees_with(&self, calibration: &MagCalibration, max_residual_fraction: f64) -> bool {
+        self.rms_residual_ut(calibration).is_some_and(|rms| rms <= max_residual_fraction * self.field_ut)
+    }
+
+    /// RMS residual per component of the window's readings corrected by `calibration`
+    /// about one constant world field, µT; `None` for a calibration without scale.
+    fn rms_residual_ut(&self, calibration: &MagCalibration) -> Option<f64> {
+        let s = &calibration.soft_iron;
+        let trace = s.trace();
+        if !(trace > 0.0) {
+            return None;
+        }
+        let c = s * (3.0 / trace);
+        let d = c * calibration.offset;
+        let y = CalibrationVector::from_column_slice(&[
+            c[(0, 0)] - 1.0, c[(0, 1)], c[(0, 2)], c[(1, 0)], c[(1, 1)] - 1.0, c[(1, 2)], c[(2, 0)], c[(2, 1)], d.x, d.y, d.z,
+        ]);
+        let residual = (self.marginal_s + 2.0 * self.marginal_g.dot(&y) + (y.transpose() * self.marginal * y)[0]).max(0.0);
+        Some(math::sqrt(residual / (3.0 * self.readings)))
+    }
+}
+
+/// A window's information with its own field eliminated ([`AidedMagCalibrator::window_information`]).
+struct WindowInformation {
+    window: FirstWindow,
+    marginal: CalibrationMatrix,
+    marginal_g: CalibrationVector,
+    marginal_s: f64,
+    own_rms: f64,
+    field_ut: f64,
+    check: Option<WindowCheck>,
 }
 
 /// A published orientation-aided fit.
@@ -265,19 +324,7 @@ impl AidedMagCalibrator {
     /// with the head), a calibrated one passes.
     pub fn agrees_with(&self, calibration: &MagCalibration) -> Option<bool> {
         let check = self.check.as_ref()?;
-        let s = &calibration.soft_iron;
-        let trace = s.trace();
-        if !(trace > 0.0) {
-            return Some(false);
-        }
-        let c = s * (3.0 / trace);
-        let d = c * calibration.offset;
-        let y = CalibrationVector::from_column_slice(&[
-            c[(0, 0)] - 1.0, c[(0, 1)], c[(0, 2)], c[(1, 0)], c[(1, 1)] - 1.0, c[(1, 2)], c[(2, 0)], c[(2, 1)], d.x, d.y, d.z,
-        ]);
-        let residual = (check.marginal_s + 2.0 * check.marginal_g.dot(&y) + (y.transpose() * check.marginal * y)[0]).max(0.0);
-        let rms = math::sqrt(residual / (3.0 * check.readings));
-        Some(rms <= self.params.max_window_residual_fraction * check.field_ut)
+        Some(check.agrees_with(calibration, self.params.max_window_residual_fraction))
     }
 
     /// Windows kept and dropped so far.
@@ -359,18 +406,17 @@ impl AidedMagCalibrator {
         self.window_n += 1;
     }
 
-    /// Closes the open window: checks it, folds it into the information, and fits.
-    fn close_window(&mut self) -> Option<AidedFit> {
-        if self.window_n < self.params.min_window_readings {
-            return None;
-        }
+    /// The open window's information on `(E, d)` with its own field eliminated (Schur
+    /// complement), its own best fit's RMS residual and field, and whether it saw enough
+    /// rotation to judge a calibration; `None` when its field is not determined.
+    fn window_information(&self) -> Option<WindowInformation> {
         let n = f64::from(self.window_n);
         let h_cc = self.window_h.fixed_view::<CALIBRATION, CALIBRATION>(0, 0).into_owned();
         let h_cf = self.window_h.fixed_view::<CALIBRATION, FIELD>(0, CALIBRATION).into_owned();
         let h_ff = self.window_h.fixed_view::<FIELD, FIELD>(CALIBRATION, CALIBRATION).into_owned();
         let g_c = self.window_g.fixed_view::<CALIBRATION, 1>(0, 0).into_owned();
         let g_f = self.window_g.fixed_view::<FIELD, 1>(CALIBRATION, 0).into_owned();
-        let Some(h_ff_inverse) = h_ff.cholesky().map(|c| c.inverse()) else { return None };
+        let h_ff_inverse = h_ff.cholesky().map(|c| c.inverse())?;
         let gain = h_cf * h_ff_inverse;
         let marginal = h_cc - gain * h_cf.transpose();
         let marginal_g = g_c - gain * g_f;
@@ -379,7 +425,7 @@ impl AidedMagCalibrator {
         // The window's own best fit (with a small ridge for what it alone cannot see).
         let ridge = 1e-6 * marginal.trace() / CALIBRATION as f64 + 1e-12;
         let regularised = marginal + CalibrationMatrix::identity() * ridge;
-        let Some(own) = regularised.cholesky().map(|c| c.solve(&(-marginal_g))) else { return None };
+        let own = regularised.cholesky().map(|c| c.solve(&(-marginal_g)))?;
         let own_residual = (marginal_s + 2.0 * marginal_g.dot(&own) + (own.transpose() * marginal * own)[0]).max(0.0);
         let own_rms = math::sqrt(own_residual / (3.0 * n));
         let field = -(h_ff_inverse * (g_f + h_cf.transpose() * own));
@@ -387,9 +433,47 @@ impl AidedMagCalibrator {
         // Enough rotation that an uncorrected hard iron would show: the information on d
         // per reading, (1/n) tr(M_dd), is the orientations' spread, rad².
         let spread: f64 = (8..11).map(|i| marginal[(i, i)]).sum::<f64>() / n;
-        self.check = (spread >= self.params.min_check_spread_rad * self.params.min_check_spread_rad).then_some(
-            WindowCheck { marginal, marginal_g, marginal_s, readings: n, field_ut },
-        );
+        let check = (spread >= self.params.min_check_spread_rad * self.params.min_check_spread_rad)
+            .then_some(WindowCheck { marginal, marginal_g, marginal_s, readings: n, field_ut });
+        Some(WindowInformation {
+            window: FirstWindow { h_ff_inverse, h_cf, g_f, yaw_applied_rad: self.window_yaw_applied_rad },
+            marginal,
+            marginal_g,
+            marginal_s,
+            own_rms,
+            field_ut,
+            check,
+        })
+    }
+
+    /// Whether the *open* window, once it holds `min_check_readings` readings and has seen
+    /// enough rotation (`min_check_spread_rad`), agrees with `calibration` (as
+    /// [`Self::agrees_with`] for a closed window); `None` before. A magnetometer that needs
+    /// no calibration is shown so seconds after the head starts to turn, instead of when the
+    /// first window closes. Costs a few 16×16 operations: call it at most once per reading
+    /// fed.
+    pub fn open_window_agrees_with(&self, calibration: &MagCalibration) -> Option<bool> {
+        if self.window_start_s.is_none() || self.window_n < self.params.min_check_readings {
+            return None;
+        }
+        let information = self.window_information()?;
+        let check = information.check?;
+        // Stricter than a closed window's test: the calibration may leave only
+        // `max_open_check_excess_fraction · F` of residual beyond the window's own best fit
+        // (a small hard iron over the first seconds' rotation adds little residual).
+        let excess = (check.rms_residual_ut(calibration)?.powi(2) - information.own_rms.powi(2)).max(0.0);
+        Some(math::sqrt(excess) <= self.params.max_open_check_excess_fraction * check.field_ut)
+    }
+
+    /// Closes the open window: checks it, folds it into the information, and fits.
+    fn close_window(&mut self) -> Option<AidedFit> {
+        if self.window_n < self.params.min_window_readings {
+            return None;
+        }
+        let n = f64::from(self.window_n);
+        let information = self.window_information()?;
+        let WindowInformation { window, marginal, marginal_g, marginal_s, own_rms, field_ut, check } = information;
+        self.check = check;
         if !(own_rms.is_finite() && own_rms <= self.params.max_window_residual_fraction * field_ut) {
             self.windows_dropped += 1;
             return None;
@@ -417,7 +501,6 @@ impl AidedMagCalibrator {
             self.published = None;
             self.last = None;
         }
-        let window = FirstWindow { h_ff_inverse, h_cf, g_f, yaw_applied_rad: self.window_yaw_applied_rad };
         self.first.get_or_insert(window);
         self.last_window = Some(window);
         let decay = math::exp(-self.params.window_s / self.params.memory_s);
