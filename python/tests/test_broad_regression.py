@@ -5,8 +5,11 @@ Bounds are the figures measured with the default parameters (`otolith bench broa
 motion bias became the defaults by cross-validation; 9D re-measured after the heading
 redesign against a learned reference field; all re-measured after the gyro bias during
 motion became a Kalman filter and the orientation-aided magnetometer calibration came, with
-trial 01's 9D 11 % worse than before) plus 10 %. A change that improves
-them should lower the bounds here.
+trial 01's 9D 11 % worse than before; 9D re-measured after a raw magnetometer is no
+longer used for heading before the gyro or well-covered magnitudes verify it: trial 01
+1.70 -> 1.47, 06 3.75 -> 3.61, 28 2.86 -> 3.36, its stationary magnet's readings keeping the
+magnitudes from verifying it during 40-85 s of fast rotation) plus 10 %. A change that
+improves them should lower the bounds here.
 """
 
 import pytest
@@ -16,9 +19,9 @@ from otolith import bench_broad
 REGRESSION_MARGIN = 1.10
 # Measured: trial → filter → score in degrees (9D: total RMSE, 6D: inclination RMSE).
 MEASURED_DEG = {
-    "01_undisturbed_slow_rotation_A": {"otolith_9d": 1.70, "otolith_6d": 0.54},
-    "06_undisturbed_fast_rotation_A": {"otolith_9d": 3.75, "otolith_6d": 0.80},
-    "28_disturbed_stationary_magnet_A": {"otolith_9d": 2.86, "otolith_6d": 1.16},
+    "01_undisturbed_slow_rotation_A": {"otolith_9d": 1.47, "otolith_6d": 0.54},
+    "06_undisturbed_fast_rotation_A": {"otolith_9d": 3.61, "otolith_6d": 0.80},
+    "28_disturbed_stationary_magnet_A": {"otolith_9d": 3.36, "otolith_6d": 1.16},
 }
 
 
