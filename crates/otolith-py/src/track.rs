@@ -3,19 +3,22 @@
 
 use crate::params::{method_by_name, params_from_dict};
 use crate::to_python_error;
-use numpy::ndarray::{Array1, Array2, ArrayView1, ArrayView2};
+use numpy::ndarray::{Array1, Array2, ArrayView, ArrayView2, Dimension};
+use std::borrow::Cow;
 use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
 use otolith::kinematics::PositionMethod;
 use otolith::prediction::PredictionMethod;
-use otolith::{Diagnostics, Output, Sample, Tracker, Vector3};
+use otolith::tracker::Counts;
+use otolith::{Diagnostics, Output, Sample, Tracker, UnitQuaternion, Vector3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 /// Per-sample outputs of a batch, one row each.
 pub(crate) struct BatchOutput {
-    pub quaternions: Array2<f64>,
-    pub angular_velocity_world: Array2<f64>,
+    /// Rows `w, x, y, z` (contiguous: one store per sample, no per-element index checks).
+    pub quaternions: Vec<[f64; 4]>,
+    pub angular_velocity_world: Vec<[f64; 3]>,
     /// Whether the per-sample diagnostics below are kept.
     pub with_diagnostics: bool,
     pub sample_skipped: Array1<bool>,
@@ -26,7 +29,6 @@ pub(crate) struct BatchOutput {
     pub tilt_error_rad: Array1<f64>,
     pub yaw_error_rad: Array1<f64>,
     pub mag_reference_count: Array1<u32>,
-    pub last: Option<Diagnostics>,
 }
 
 impl BatchOutput {
@@ -34,8 +36,8 @@ impl BatchOutput {
     fn new(n: usize, with_diagnostics: bool) -> Self {
         let m = if with_diagnostics { n } else { 0 };
         Self {
-            quaternions: Array2::zeros((n, 4)),
-            angular_velocity_world: Array2::zeros((n, 3)),
+            quaternions: vec![[0.0; 4]; n],
+            angular_velocity_world: vec![[0.0; 3]; n],
             with_diagnostics,
             sample_skipped: Array1::from_elem(m, false),
             gyro_rejected: Array1::from_elem(m, false),
@@ -45,23 +47,23 @@ impl BatchOutput {
             tilt_error_rad: Array1::zeros(m),
             yaw_error_rad: Array1::zeros(m),
             mag_reference_count: Array1::zeros(m),
-            last: None,
         }
     }
 
+    /// Row `i`: the orientation and angular velocity (output frame).
+    fn set_motion(&mut self, i: usize, world_from_sensor: &UnitQuaternion<f64>, angular_velocity_world: &Vector3<f64>) {
+        let q = world_from_sensor;
+        self.quaternions[i] = [q.w, q.i, q.j, q.k];
+        self.angular_velocity_world[i] = (*angular_velocity_world).into();
+    }
+
+    /// Row `i` from a whole output, with its diagnostics when kept.
     fn set(&mut self, i: usize, output: &Output) {
-        let q = &output.world_from_sensor;
-        for (j, value) in [q.w, q.i, q.j, q.k].into_iter().enumerate() {
-            self.quaternions[(i, j)] = value;
-        }
-        for j in 0..3 {
-            self.angular_velocity_world[(i, j)] = output.angular_velocity_world[j];
-        }
-        let d = &output.diagnostics;
-        self.last = Some(*d);
+        self.set_motion(i, &output.world_from_sensor, &output.angular_velocity_world);
         if !self.with_diagnostics {
             return;
         }
+        let d = &output.diagnostics;
         self.sample_skipped[i] = d.sample_skipped;
         self.gyro_rejected[i] = d.gyro_rejected;
         self.accel_rejected[i] = d.accel_rejected;
@@ -72,11 +74,12 @@ impl BatchOutput {
         self.mag_reference_count[i] = d.mag_reference_count as u32;
     }
 
-    pub(crate) fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    /// The arrays as a dict, with the counts at the end of the batch.
+    pub(crate) fn into_dict<'py>(self, py: Python<'py>, counts: &Counts) -> PyResult<Bound<'py, PyDict>> {
         let dict = PyDict::new(py);
-        dict.set_item("quaternions", self.quaternions.into_pyarray(py))?;
-        dict.set_item("angular_velocity_world", self.angular_velocity_world.into_pyarray(py))?;
-        dict.set_item("counts", counts_dict(py, &self.last.map(|d| d.counts).unwrap_or_default())?)?;
+        dict.set_item("quaternions", rows_array(self.quaternions).into_pyarray(py))?;
+        dict.set_item("angular_velocity_world", rows_array(self.angular_velocity_world).into_pyarray(py))?;
+        dict.set_item("counts", counts_dict(py, counts)?)?;
         if !self.with_diagnostics {
             return Ok(dict);
         }
@@ -90,6 +93,12 @@ impl BatchOutput {
         dict.set_item("mag_reference_count", self.mag_reference_count.into_pyarray(py))?;
         Ok(dict)
     }
+}
+
+/// Rows of `N` values as an (rows, N) array, without copying.
+fn rows_array<const N: usize>(rows: Vec<[f64; N]>) -> Array2<f64> {
+    let n = rows.len();
+    Array2::from_shape_vec((n, N), rows.into_flattened()).expect("n rows of N values")
 }
 
 /// One sample's diagnostics as a dict (the per-sample `Tracker.update` path).
@@ -125,28 +134,40 @@ pub(crate) fn mag_reading(mag: Vector3<f64>) -> Option<Vector3<f64>> {
     (!(mag.x.is_nan() && mag.y.is_nan() && mag.z.is_nan())).then_some(mag)
 }
 
-/// The inputs of a batch, borrowed from numpy.
+/// The inputs of a batch, borrowed from numpy (copied only when not contiguous): rows of
+/// three values one after the other.
 pub(crate) struct BatchInput<'a> {
-    pub gyro: ArrayView2<'a, f64>,
-    pub accel: ArrayView2<'a, f64>,
-    pub mag: Option<ArrayView2<'a, f64>>,
-    pub t_s: Option<ArrayView1<'a, f64>>,
+    pub gyro: Cow<'a, [f64]>,
+    pub accel: Cow<'a, [f64]>,
+    pub mag: Option<Cow<'a, [f64]>>,
+    pub t_s: Option<Cow<'a, [f64]>>,
     pub rate_hz: f64,
-    pub temperature_c: Option<ArrayView1<'a, f64>>,
+    pub temperature_c: Option<Cow<'a, [f64]>>,
+}
+
+/// The values of an array in row-major order: borrowed when it is contiguous.
+fn values<'a, D: Dimension>(array: ArrayView<'a, f64, D>) -> Cow<'a, [f64]> {
+    match array.to_slice() {
+        Some(values) => Cow::Borrowed(values),
+        None => Cow::Owned(array.iter().copied().collect()),
+    }
 }
 
 impl BatchInput<'_> {
     pub(crate) fn len(&self) -> usize {
-        self.gyro.nrows()
+        self.gyro.len() / 3
     }
 
     pub(crate) fn sample(&self, i: usize) -> Sample {
-        let row = |a: &ArrayView2<'_, f64>| Vector3::new(a[(i, 0)], a[(i, 1)], a[(i, 2)]);
+        let row = |values: &[f64]| {
+            let row = &values[3 * i..3 * i + 3];
+            Vector3::new(row[0], row[1], row[2])
+        };
         let t_s = match &self.t_s {
             Some(t) => t[i],
             None => i as f64 / self.rate_hz,
         };
-        let mag = self.mag.as_ref().map(row).and_then(mag_reading);
+        let mag = self.mag.as_deref().map(row).and_then(mag_reading);
         Sample {
             t_s,
             gyro: row(&self.gyro),
@@ -204,7 +225,14 @@ pub(crate) fn batch_input<'a>(
         (false, None) => return Err(PyValueError::new_err("give either `rate_hz` or `t_s`")),
         (true, Some(_)) => return Err(PyValueError::new_err("give `rate_hz` or `t_s`, not both")),
     };
-    Ok(BatchInput { gyro, accel, mag, t_s, rate_hz, temperature_c })
+    Ok(BatchInput {
+        gyro: values(gyro),
+        accel: values(accel),
+        mag: mag.map(values),
+        t_s: t_s.map(values),
+        rate_hz,
+        temperature_c: temperature_c.map(values),
+    })
 }
 
 /// Tracks a whole recording. See `otolith.track` for the documentation.
@@ -258,17 +286,27 @@ pub(crate) fn track<'py>(
     let n = input.len();
     let (output, predicted, positions) = py.detach(|| {
         let mut output = BatchOutput::new(n, diagnostics);
-        let mut predicted: Vec<Array2<f64>> = methods.iter().map(|_| Array2::zeros((n, 4))).collect();
+        let mut predicted: Vec<Vec<[f64; 4]>> = methods.iter().map(|_| vec![[0.0; 4]; n]).collect();
         let mut positions = Array2::<f64>::zeros((if with_position { n } else { 0 }, 3));
         let horizon = predict_s.unwrap_or(0.0);
         for i in 0..n {
-            let o = tracker.update(&input.sample(i));
+            let sample = input.sample(i);
+            if !(diagnostics || with_position) {
+                // Only the orientation is asked for: no per-sample Output.
+                tracker.advance(&sample);
+                let q = tracker.orientation().unwrap_or_else(UnitQuaternion::identity);
+                output.set_motion(i, &q, &tracker.angular_velocity_world());
+                for ((_, method), array) in methods.iter().zip(predicted.iter_mut()) {
+                    let q = tracker.predict_with(*method, horizon).map_or(q, |p| p.world_from_sensor);
+                    array[i] = [q.w, q.i, q.j, q.k];
+                }
+                continue;
+            }
+            let o = tracker.update(&sample);
             output.set(i, &o);
             for ((_, method), array) in methods.iter().zip(predicted.iter_mut()) {
                 let q = tracker.predict_with(*method, horizon).map_or(o.world_from_sensor, |p| p.world_from_sensor);
-                for (j, value) in [q.w, q.i, q.j, q.k].into_iter().enumerate() {
-                    array[(i, j)] = value;
-                }
+                array[i] = [q.w, q.i, q.j, q.k];
             }
             if let Some(p) = o.position {
                 for j in 0..3 {
@@ -279,16 +317,16 @@ pub(crate) fn track<'py>(
         (output, predicted, positions)
     });
     let t = match &input.t_s {
-        Some(t) => t.to_owned(),
+        Some(t) => Array1::from(t.to_vec()),
         None => Array1::from_iter((0..n).map(|i| i as f64 / input.rate_hz)),
     };
-    let dict = output.into_dict(py)?;
+    let dict = output.into_dict(py, &tracker.state().counts)?;
     dict.set_item("t_s", t.into_pyarray(py))?;
     dict.set_item("calibration_json", crate::calibration::to_json(&tracker.calibration())?)?;
     if predict_s.is_some() {
         let by_method = PyDict::new(py);
         for ((name, _), array) in methods.iter().zip(predicted) {
-            by_method.set_item(name, array.into_pyarray(py))?;
+            by_method.set_item(name, rows_array(array).into_pyarray(py))?;
         }
         dict.set_item("predicted", by_method)?;
         dict.set_item("predict_s", predict_s)?;

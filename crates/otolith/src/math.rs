@@ -54,6 +54,11 @@ pub fn clamp_unit(x: f64) -> f64 {
 #[inline]
 pub fn wrap_angle(angle: f64) -> f64 {
     use core::f64::consts::{PI, TAU};
+    if angle > -PI && angle <= PI {
+        // Already wrapped, the common case (a sum of a wrapped angle and a small step):
+        // `%` would return it unchanged, through a call to `fmod` (≈ 25 instructions).
+        return angle;
+    }
     let mut a = angle % TAU;
     if a > PI {
         a -= TAU;

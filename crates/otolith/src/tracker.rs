@@ -523,13 +523,42 @@ impl Tracker {
 
     /// The current orientation in the output frame, if initialised.
     pub fn orientation(&self) -> Option<UnitQuaternion<f64>> {
-        self.state.world_from_sensor.map(|q| self.state.output_from_world * q)
+        self.state.world_from_sensor.map(|q| in_output_frame(&self.state, &q))
+    }
+
+    /// The calibrated angular velocity of the last sample in the output frame, rad/s (as in
+    /// [`Output::angular_velocity_world`]; with the identity orientation before the first
+    /// sample).
+    pub fn angular_velocity_world(&self) -> Vector3<f64> {
+        in_output_frame(&self.state, &self.state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity))
+            * self.state.rate
     }
 
     /// Processes one sample. Never fails; never returns NaN or a non-unit quaternion.
     pub fn update(&mut self, sample: &Sample) -> Output {
+        let diagnostics = self.process(sample);
+        Self::output(&self.state, diagnostics)
+    }
+
+    /// Processes one sample as [`Tracker::update`] does (the state afterwards is the same)
+    /// without building its [`Output`]: for a caller that reads only
+    /// [`Tracker::orientation`] and [`Tracker::angular_velocity_world`] afterwards, such as
+    /// the Python batch without per-sample diagnostics. The diagnostics cost about 60
+    /// instructions of the ≈ 3500 of a 9D update (callgrind, BROAD, docs/speed.md).
+    pub fn advance(&mut self, sample: &Sample) {
+        let _ = self.process(sample);
+    }
+
+    /// One sample through the pipeline; returns its diagnostics but for the fields
+    /// [`Tracker::output`] fills from the state (`counts`, `tilt_error_rad`,
+    /// `mag_reference_count`). Inlined into [`Tracker::update`] and [`Tracker::advance`], so
+    /// that the latter drops the diagnostics' stores.
+    #[inline(always)]
+    fn process(&mut self, sample: &Sample) -> Diagnostics {
         let params = &self.params;
-        let sample = &Sample { accel: sample.accel - params.accel_offset_mps2, ..*sample };
+        // The sample's other fields are read in place (copying the whole sample measured
+        // 20 instructions).
+        let accel = sample.accel - params.accel_offset_mps2;
         let state = &mut self.state;
         state.counts.samples += 1;
         let mut diagnostics = Diagnostics {
@@ -538,10 +567,10 @@ impl Tracker {
             accel_rejected: false,
             mag_rejected: false,
             at_rest: false,
-            tilt_error_rad: state.tilt.error_rad,
+            tilt_error_rad: 0.0,
             yaw_error_rad: state.yaw.error_rad,
             mag_reference_count: 0,
-            counts: state.counts,
+            counts: Counts::default(),
         };
 
         // 1. Time.
@@ -569,21 +598,21 @@ impl Tracker {
         let Some(dt) = dt else {
             state.counts.skipped_samples += 1;
             diagnostics.sample_skipped = true;
-            return Self::output(state, diagnostics);
+            return diagnostics;
         };
         state.last_t_s = Some(sample.t_s);
 
         // 2. Gyro.
         let gyro_good = is_finite3(&sample.gyro) && sample.gyro.amax() < params.gyro_range_rad_s;
-        let accel_good = is_finite3(&sample.accel)
-            && sample.accel.amax() < params.accel_range_mps2
-            && sample.accel.norm_squared() > 1e-6;
+        let accel_good = is_finite3(&accel)
+            && accel.amax() < params.accel_range_mps2
+            && accel.norm_squared() > 1e-6;
         let temperature_c = sample.temperature_c.filter(|t| t.is_finite());
         let previous_rate = state.rate;
         let rate = if gyro_good {
             if params.learn_gyro_bias && accel_good && dt > 0.0 {
                 diagnostics.at_rest =
-                    state.gyro_calibration.observe(&sample.gyro, &sample.accel, temperature_c, dt);
+                    state.gyro_calibration.observe_valid(&sample.gyro, &accel, temperature_c, dt);
             }
             state.gyro_calibration.correct(&sample.gyro, temperature_c) - state.motion_bias.bias
         } else {
@@ -596,15 +625,15 @@ impl Tracker {
         // Initialise from the first usable accelerometer sample.
         let Some(mut q) = state.world_from_sensor else {
             if accel_good {
-                state.world_from_sensor = Some(level_from_accel(&sample.accel));
+                state.world_from_sensor = Some(level_from_accel(&accel));
                 state.tilt = TiltState::default();
             } else {
                 state.counts.accel_rejected += 1;
                 diagnostics.accel_rejected = true;
             }
-            let mag_used = Self::magnetometer(params, state, sample, &mut diagnostics);
+            let mag_used = Self::magnetometer(params, state, sample.mag, &mut diagnostics);
             diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
-            return Self::output(state, diagnostics);
+            return diagnostics;
         };
         state.elapsed_s += dt;
 
@@ -624,7 +653,7 @@ impl Tracker {
         let mut corrected_tilt = false;
         if accel_good {
             if params.tilt_correction && dt > 0.0 {
-                let (corrected, verdict) = tilt::correct(&params.tilt, &mut state.tilt, &q, &sample.accel, dt);
+                let (corrected, verdict) = tilt::correct(&params.tilt, &mut state.tilt, &q, &accel, dt);
                 q = corrected;
                 corrected_tilt = verdict == TiltVerdict::Used;
                 if verdict != TiltVerdict::Used {
@@ -656,7 +685,7 @@ impl Tracker {
         // 5. Magnetometer (eq. 11–12).
         yaw::advance(&mut state.yaw, dt);
         state.since_mag_calibration_s += dt;
-        let mag_used = Self::magnetometer(params, state, sample, &mut diagnostics);
+        let mag_used = Self::magnetometer(params, state, sample.mag, &mut diagnostics);
         diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
         if diagnostics.mag_rejected {
             state.counts.mag_rejected += 1;
@@ -664,16 +693,16 @@ impl Tracker {
 
         // 6. Position (sec. VIII).
         if let (Some(position), Some(q)) = (state.position.as_mut(), state.world_from_sensor) {
-            let accel = accel_good.then_some(&sample.accel);
+            let accel = accel_good.then_some(&accel);
             position.update(&q, &(q * rate), accel, dt);
         }
-        Self::output(state, diagnostics)
+        diagnostics
     }
 
     /// Calibration, heading alignment and yaw correction for this sample's magnetometer
     /// reading; returns whether the reading was used.
-    fn magnetometer(params: &Params, state: &mut State, sample: &Sample, diagnostics: &mut Diagnostics) -> bool {
-        let Some(raw) = sample.mag else { return false };
+    fn magnetometer(params: &Params, state: &mut State, mag: Option<Vector3<f64>>, diagnostics: &mut Diagnostics) -> bool {
+        let Some(raw) = mag else { return false };
         if !is_finite3(&raw) || raw.amax() >= params.mag_range_ut || !params.yaw_correction {
             return false;
         }
@@ -789,14 +818,26 @@ impl Tracker {
         diagnostics.counts = state.counts;
         diagnostics.tilt_error_rad = state.tilt.error_rad;
         diagnostics.mag_reference_count = state.yaw.reference_count();
-        let world_from_sensor = state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity);
-        let output_from_sensor = state.output_from_world * world_from_sensor;
+        let output_from_sensor =
+            in_output_frame(state, &state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity));
         Output {
             world_from_sensor: output_from_sensor,
             angular_velocity_world: output_from_sensor * state.rate,
             position: state.position.as_ref().map(|p| p.position_in(&state.output_from_world)),
             diagnostics,
         }
+    }
+}
+
+/// `output_from_world ⊗ world_from_sensor`; without a recentring (the identity, as in every
+/// batch) the orientation itself, which the product would give to rounding (the sign of a
+/// zero), without its 28 flops.
+#[inline]
+fn in_output_frame(state: &State, world_from_sensor: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+    if state.output_from_world == UnitQuaternion::identity() {
+        *world_from_sensor
+    } else {
+        state.output_from_world * world_from_sensor
     }
 }
 

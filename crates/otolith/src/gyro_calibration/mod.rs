@@ -120,6 +120,8 @@ pub struct GyroCalibration {
     params: GyroCalibrationParams,
     scale: Matrix3<f64>,
     scale_inverse: Matrix3<f64>,
+    /// Whether `K⁻¹` is the identity (no factory scale): the correction skips the product.
+    scale_is_identity: bool,
     /// Bin `i`'s estimate; empty while its weight is 0.
     bins: [BiasBin; MAX_BIN_COUNT],
     /// Bit `i` set while bin `i` is filled (weight > 0): the interpolation finds the filled
@@ -144,6 +146,7 @@ impl GyroCalibration {
             params,
             scale: Matrix3::identity(),
             scale_inverse: Matrix3::identity(),
+            scale_is_identity: true,
             bins: [EMPTY_BIN; MAX_BIN_COUNT],
             filled: 0,
             forgetting_gain: crate::math::CachedGain::default(),
@@ -164,8 +167,15 @@ impl GyroCalibration {
 
     /// The corrected rate `ω = K⁻¹ (ω̃ − b(T))`, rad/s, from a raw reading `ω̃` in rad/s.
     /// `temperature_c` selects the bias as in [`GyroCalibration::bias`].
+    #[inline]
     pub fn correct(&self, raw_gyro: &Vector3<f64>, temperature_c: Option<f64>) -> Vector3<f64> {
-        self.scale_inverse * (raw_gyro - self.bias(temperature_c))
+        let unbiased = raw_gyro - self.bias(temperature_c);
+        if self.scale_is_identity {
+            // `I · v` is `v` (to the sign of a zero), without its 15 flops.
+            unbiased
+        } else {
+            self.scale_inverse * unbiased
+        }
     }
 
     /// Feeds rest detection and the bias table with one finite, unsaturated sample; returns
@@ -186,7 +196,19 @@ impl GyroCalibration {
         if !(is_finite3(raw_gyro) && is_finite3(accel) && dt_s.is_finite() && dt_s > 0.0) {
             return self.detector.at_rest;
         }
-        let temperature_c = temperature_c.filter(|t| t.is_finite());
+        self.observe_valid(raw_gyro, accel, temperature_c.filter(|t| t.is_finite()), dt_s)
+    }
+
+    /// [`GyroCalibration::observe`] for a sample already known valid (the tracker checked
+    /// it): finite vectors and temperature, `dt_s` finite and > 0.
+    #[inline]
+    pub(crate) fn observe_valid(
+        &mut self,
+        raw_gyro: &Vector3<f64>,
+        accel: &Vector3<f64>,
+        temperature_c: Option<f64>,
+        dt_s: f64,
+    ) -> bool {
         if temperature_c.is_some() {
             self.last_temperature_c = temperature_c;
         }
@@ -226,6 +248,7 @@ impl GyroCalibration {
         })?;
         self.scale = k;
         self.scale_inverse = inverse;
+        self.scale_is_identity = inverse == Matrix3::identity();
         Ok(())
     }
 

@@ -170,8 +170,9 @@ impl RestDetector {
         self.band_accel += band_gain * (accel - self.band_accel);
 
         // Short-term means (cumulative averages until one time constant of data).
+        let settled_s = 2.0 * (p.rest_filter_time_constant_s + p.rest_window_s);
         self.age_s += dt_s;
-        let gain = exp_gain.max(dt_s / self.age_s);
+        let gain = averaging_gain(exp_gain, dt_s, self.age_s, settled_s);
         let gyro_deviation = self.band_gyro - self.mean_gyro;
         let accel_deviation = self.band_accel - self.mean_accel;
         self.mean_gyro += gain * gyro_deviation;
@@ -179,7 +180,7 @@ impl RestDetector {
 
         // Spreads around them.
         self.spread_age_s += dt_s;
-        let spread_gain = exp_gain.max(dt_s / self.spread_age_s);
+        let spread_gain = averaging_gain(exp_gain, dt_s, self.spread_age_s, settled_s);
         self.gyro_spread_sq += spread_gain * (gyro_deviation.norm_squared() - self.gyro_spread_sq);
         self.accel_spread_sq +=
             spread_gain * (accel_deviation.norm_squared() - self.accel_spread_sq);
@@ -219,6 +220,20 @@ impl RestDetector {
         }
         self.at_rest = steady;
         steady
+    }
+}
+
+/// `max(exp_gain, Δt/age)`: a cumulative average that becomes a low-pass with gain
+/// `exp_gain = 1 − exp(−Δt/τ)` once it holds more than τ of data. From `age ≥ settled_s =
+/// 2(τ + rest_window_s)` on (and Δt ≤ `rest_window_s`, else detection restarts) the maximum
+/// is `exp_gain` by a factor of two, `Δt/age < Δt/(2(τ + Δt)) < 1 − exp(−Δt/τ)`, so the
+/// division is skipped and the result is the same.
+#[inline]
+fn averaging_gain(exp_gain: f64, dt_s: f64, age_s: f64, settled_s: f64) -> f64 {
+    if age_s >= settled_s {
+        exp_gain
+    } else {
+        exp_gain.max(dt_s / age_s)
     }
 }
 
