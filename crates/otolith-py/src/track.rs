@@ -158,6 +158,7 @@ impl BatchInput<'_> {
         self.gyro.len() / 3
     }
 
+    #[inline]
     pub(crate) fn sample(&self, i: usize) -> Sample {
         let row = |values: &[f64]| {
             let row = &values[3 * i..3 * i + 3];

@@ -834,7 +834,9 @@ impl Tracker {
 /// zero), without its 28 flops.
 #[inline]
 fn in_output_frame(state: &State, world_from_sensor: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
-    if state.output_from_world == UnitQuaternion::identity() {
+    let r = &state.output_from_world;
+    // Compared component by component (nalgebra's `==` iterates: 22 instructions, not 8).
+    if r.w == 1.0 && r.i == 0.0 && r.j == 0.0 && r.k == 0.0 {
         *world_from_sensor
     } else {
         state.output_from_world * world_from_sensor
