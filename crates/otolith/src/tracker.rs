@@ -543,8 +543,10 @@ impl Tracker {
     /// Processes one sample as [`Tracker::update`] does (the state afterwards is the same)
     /// without building its [`Output`]: for a caller that reads only
     /// [`Tracker::orientation`] and [`Tracker::angular_velocity_world`] afterwards, such as
-    /// the Python batch without per-sample diagnostics. The diagnostics cost about 60
-    /// instructions of the ≈ 3500 of a 9D update (callgrind, BROAD, docs/speed.md).
+    /// the Python batch without per-sample diagnostics. `update` costs about 100
+    /// instructions more (3155 against 3055 per 9D sample of BROAD, callgrind), of which
+    /// the output-frame orientation and angular velocity that such a caller reads are about
+    /// 60 (docs/speed.md).
     pub fn advance(&mut self, sample: &Sample) {
         let _ = self.process(sample);
     }
