@@ -428,7 +428,8 @@ mod tests {
         let mut state = YawState::default();
         let truth = UnitQuaternion::identity();
         let (q, _) = feed(&params, &mut state, truth, &truth, &FIELD, params.anchor_s + 0.1);
-        let error = 1.0;
+        // Beyond ω_max τ the rate bound, not the gain, limits the correction.
+        let error = 3.0;
         let seconds = 5.0;
         let (estimate, _) = feed(&params, &mut state, rotation_about_up(error) * q, &truth, &FIELD, seconds);
         let removed = error - estimate.angle_to(&truth);
