@@ -69,6 +69,9 @@ __all__ = [
     "broad_dataset",
     "broad_rotation_datasets",
     "horizon_key",
+    "CV_GRID",
+    "cross_validate",
+    "format_cv_table",
 ]
 
 METHODS = ("none", "constant_rate", "constant_acceleration", "adaptive")
@@ -337,6 +340,122 @@ def run_predict_bench(
             "params": None if params is None else json.loads(json.dumps(params, default=str)),
         },
     }
+
+
+# --------------------------------------------------------------------------- cross-validation
+
+# The adaptive method's knobs chosen by leave-one-trial-out cross-validation (dotted
+# parameter names; each list holds the current default).
+CV_GRID = {
+    "prediction.adaptive_disagreement_rad": (float("inf"), 0.05, 0.07, 0.1, 0.14, 0.2),
+}
+CV_REFERENCE_METHOD = "constant_acceleration"
+
+
+def _cv_criterion(mean: np.ndarray, worst: np.ndarray, ref_mean: np.ndarray, ref_worst: np.ndarray) -> np.ndarray:
+    """Per candidate and trial: the mean and the worst error, each over the reference
+    method's (issue 11 has a target on each), plus the excess of the worst over the
+    reference's worst (0 when not higher: a missed target counts twice)."""
+    worst_ratio = worst / ref_worst
+    return mean / ref_mean + worst_ratio + np.maximum(worst_ratio - 1.0, 0.0)
+
+
+def cross_validate(
+    datasets: Mapping[str, Mapping[str, Any]],
+    grid: Mapping[str, Sequence] = CV_GRID,
+    horizon_s: float = 0.02,
+    *,
+    track: Optional[TrackFn] = None,
+    progress: Optional[Callable[[str], None]] = None,
+) -> dict:
+    """Leave-one-trial-out choice of the adaptive method's knobs in ``grid``.
+
+    Every combination of the grid runs on every dataset at ``horizon_s``; a candidate's
+    criterion on a trial is its mean error over constant acceleration's, plus its worst error
+    over constant acceleration's worst, plus the excess of that ratio over 1. For each trial, the candidate
+    with the lowest criterion summed over the *other* trials scores it (cross-validated);
+    the in-sample pick minimises it over all trials. Returns ``{"grid", "candidates",
+    "default_index", "in_sample_pick", "held_out_pick": {trial: index}, "per_trial":
+    {trial: {"reference": {mean, worst}, "default", "in_sample", "cross_validated": {mean,
+    worst}}}, "summary": {reference, default, in_sample, cross_validated: {mean_deg,
+    max_deg}}, "per_candidate": [{mean_deg, max_deg, mean_deg_per_trial, max_deg_per_trial,
+    criterion}]}`` (means
+    averaged over the trials, worsts the largest).
+    """
+    from .broad_cv import candidates as grid_candidates, nested_params
+
+    if len(datasets) < 2:
+        raise ValueError("cross-validation needs at least 2 datasets")
+    options, default_index = grid_candidates(grid)
+    names = list(datasets)
+    shape = (len(options), len(names))
+    mean, worst = np.full(shape, np.nan), np.full(shape, np.nan)
+    ref_mean, ref_worst = np.full(len(names), np.nan), np.full(len(names), np.nan)
+    for c, option in enumerate(options):
+        methods = ["adaptive"] + ([CV_REFERENCE_METHOD] if c == 0 else [])
+        for t, name in enumerate(names):
+            errors = prediction_errors(datasets[name], horizon_s, methods, track=track,
+                                       params=nested_params(option), name=name)
+            counted = errors["movement"]
+            mean[c, t], worst[c, t] = _stats(errors["estimate"]["adaptive"], counted)
+            if c == 0:
+                ref_mean[t], ref_worst[t] = _stats(errors["estimate"][CV_REFERENCE_METHOD], counted)
+                if not ref_mean[t] > 0.0:
+                    raise ValueError(f"cross-validation: dataset {name!r} has no motion sample to score")
+        if progress:
+            progress(f"cv: candidate {c + 1}/{len(options)} {option}")
+    criterion = _cv_criterion(mean, worst, ref_mean[None, :], ref_worst[None, :])
+
+    def pick(trials: np.ndarray) -> int:
+        total = criterion[:, trials].sum(axis=1)
+        best = int(np.argmin(total))
+        return default_index if total[default_index] <= total[best] + 1e-12 else best
+
+    everything = np.ones(len(names), dtype=bool)
+    in_sample = pick(everything)
+    held_out = []
+    for t in range(len(names)):
+        others = everything.copy()
+        others[t] = False
+        held_out.append(pick(others))
+    rows = {"reference": (ref_mean, ref_worst),
+            "default": (mean[default_index], worst[default_index]),
+            "in_sample": (mean[in_sample], worst[in_sample]),
+            "cross_validated": (mean[held_out, range(len(names))], worst[held_out, range(len(names))])}
+    per_trial = {name: {row: {"mean_deg": float(m[t]), "max_deg": float(w[t])} for row, (m, w) in rows.items()}
+                 for t, name in enumerate(names)}
+    summary = {row: {"mean_deg": float(np.mean(m)), "max_deg": float(np.max(w))} for row, (m, w) in rows.items()}
+    return {
+        "horizon_s": horizon_s,
+        "reference_method": CV_REFERENCE_METHOD,
+        "grid": {k: list(v) for k, v in grid.items()},
+        "candidates": options,
+        "default_index": default_index,
+        "in_sample_pick": in_sample,
+        "held_out_pick": dict(zip(names, held_out)),
+        "per_trial": per_trial,
+        "summary": summary,
+        "per_candidate": [{"mean_deg": float(np.mean(mean[c])), "max_deg": float(np.max(worst[c])),
+                           "mean_deg_per_trial": dict(zip(names, map(float, mean[c]))),
+                           "max_deg_per_trial": dict(zip(names, map(float, worst[c]))),
+                           "criterion": float(criterion[c].sum())} for c in range(len(options))],
+    }
+
+
+def format_cv_table(cv: Mapping[str, Any]) -> str:
+    """Per trial and overall: constant acceleration, the adaptive method at the defaults, at
+    the in-sample pick and cross-validated (mean / worst error, degrees)."""
+    rows = ("reference", "default", "in_sample", "cross_validated")
+    labels = {"reference": cv["reference_method"], "default": "adaptive, defaults",
+              "in_sample": "adaptive, in-sample pick", "cross_validated": "adaptive, cross-validated"}
+    lines = [f"cross-validation at {horizon_key(cv['horizon_s'])} (leave one trial out over {len(cv['candidates'])} "
+             f"candidates): average / worst error, degrees",
+             f"in-sample pick: {cv['candidates'][cv['in_sample_pick']]}"
+             + ("" if cv["in_sample_pick"] != cv["default_index"] else " (the defaults)")]
+    lines.append(f"{'trial':<44}" + "".join(f"{labels[r]:>28}" for r in rows))
+    for name, entry in list(cv["per_trial"].items()) + [("all (average / worst)", cv["summary"])]:
+        lines.append(f"{name:<44}" + "".join(f"{_fmt(entry[r]['mean_deg'], entry[r]['max_deg']):>28}" for r in rows))
+    return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------- output

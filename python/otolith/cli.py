@@ -299,6 +299,11 @@ def _command_bench_predict(args: argparse.Namespace) -> int:
     for reference in ("estimate", "truth_motion"):
         print(bench_predict.format_table(result, reference))
         print()
+    if args.cv:
+        result["cv"] = bench_predict.cross_validate(datasets, horizon_s=horizons[0],
+                                                    progress=lambda line: print(line, file=sys.stderr))
+        print(bench_predict.format_cv_table(result["cv"]))
+        print()
     if args.json:
         bench_predict.write_json(result, args.json, overwrite=args.force)
         print(f"json: {args.json}")
@@ -424,6 +429,9 @@ def build_parser() -> argparse.ArgumentParser:
     predict.add_argument("--duration", type=float, default=60.0, help="simulated session length, s")
     predict.add_argument("--horizon", default="0.02,0.04,0.06,0.1", help="horizons, s, comma-separated")
     predict.add_argument("--json", help="write the results as JSON")
+    predict.add_argument("--cv", action="store_true",
+                         help="also choose the adaptive method's knobs by leave-one-dataset-out cross-validation at the "
+                              "first horizon (see otolith.bench_predict.CV_GRID) and report the held-out figures")
     predict.add_argument("--plot", help="write the paper's Fig. 9 (3 s window) for the first dataset")
     predict.add_argument("--force", action="store_true", help="replace existing output files")
     predict.set_defaults(run=_command_bench_predict)

@@ -198,8 +198,10 @@ def test_without_horizon_shortening_the_still_jitter_grows():
     assert row["adaptive"]["jitter_deg"] > row["none"]["jitter_deg"]
 
 
-# Issue 11's accuracy target on the BROAD rotation trials at 20 ms: the default method's
-# mean error at most this fraction of constant acceleration's (measured 0.736).
+# Issue 11's accuracy targets on the BROAD rotation trials at 20 ms: the default method's
+# mean error at most this fraction of constant acceleration's (measured 0.741), and its
+# worst case no higher than constant acceleration's, on every trial (measured 4.82° against
+# 6.22° over the trials; on each trial 0.37–0.95 of constant acceleration's).
 BROAD_MEAN_RATIO_BOUND = 0.75
 
 
@@ -209,3 +211,26 @@ def test_broad_rotation_accuracy_at_20ms(broad_dir):
     result = bp.run_predict_bench(datasets, horizons_s=[0.02], methods=["constant_acceleration", "adaptive"])
     summary = result["summary"]["20ms"]
     assert summary["adaptive"]["mean_deg"] <= BROAD_MEAN_RATIO_BOUND * summary["constant_acceleration"]["mean_deg"]
+    for name, row in result["results"].items():
+        assert row["20ms"]["adaptive"]["max_deg"] <= row["20ms"]["constant_acceleration"]["max_deg"], name
+
+
+def test_cross_validation_layout_and_picks():
+    # The stand-in ignores the parameters: every candidate scores alike, so the defaults
+    # are picked, in sample and for every held-out dataset.
+    import otolith
+
+    datasets = {"a": spin_dataset(1.0), "b": spin_dataset(1.5)}
+    default = otolith.default_params()["prediction"]["adaptive_disagreement_rad"]
+    grid = {"prediction.adaptive_disagreement_rad": (0.05, default)}
+    cv = bp.cross_validate(datasets, grid, track=stand_in_track)
+    json.dumps(cv)
+    assert len(cv["candidates"]) == 2
+    assert cv["in_sample_pick"] == cv["default_index"]
+    assert set(cv["held_out_pick"].values()) == {cv["default_index"]}
+    assert set(cv["per_trial"]) == {"a", "b"}
+    summary = cv["summary"]
+    assert summary["cross_validated"] == summary["default"]
+    assert "cross-validated" in bp.format_cv_table(cv)
+    with pytest.raises(ValueError, match="at least 2"):
+        bp.cross_validate({"a": spin_dataset(1.0)}, grid, track=stand_in_track)

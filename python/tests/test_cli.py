@@ -90,6 +90,17 @@ def test_bench_predict_writes_the_documented_json(tmp_path, capsys):
     assert "horizon" in capsys.readouterr().err
 
 
+def test_bench_predict_cross_validates_over_datasets(tmp_path, capsys):
+    json_path = tmp_path / "predict.json"
+    assert main(["bench", "predict", "--sim", "fast", "--sim", "default", "--duration", "6", "--horizon", "0.02",
+                 "--cv", "--json", str(json_path)]) == 0
+    assert "cross-validated" in capsys.readouterr().out
+    cv = json.loads(json_path.read_text())["cv"]
+    assert set(cv["held_out_pick"]) == set(cv["per_trial"]) == {"sim_fast_seed1", "sim_default_seed1"}
+    for row in ("reference", "default", "in_sample", "cross_validated"):
+        assert cv["summary"][row]["mean_deg"] <= cv["summary"][row]["max_deg"]
+
+
 def test_live_stream_tracks_line_by_line_and_skips_malformed_lines(tmp_path):
     import io
 

@@ -650,7 +650,7 @@ impl Tracker {
             state.motion_bias.update(&params.motion_bias, params.tilt.average_time_constant_s, &q, &rate, evidence, dt);
         }
         if gyro_good && self.prediction_history {
-            state.predictor.observe(sample.t_s, &rate);
+            state.predictor.observe_reading(sample.t_s, &rate, &sample.gyro);
         }
 
         // 5. Magnetometer (eq. 11–12).

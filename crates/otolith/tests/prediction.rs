@@ -171,6 +171,37 @@ fn a_gap_clears_the_history() {
 }
 
 #[test]
+fn the_tracker_passes_held_gyro_readings_as_held() {
+    // The tracker's calibrated rate changes at every sample (the gyro bias is re-estimated),
+    // so a re-sent raw reading is recognised from the raw values: integrated, not fitted.
+    let mut tracker = Tracker::new(Params::default()).unwrap();
+    let accel = Vector3::new(0.0, 0.0, 9.81);
+    let rate_hz = 100.0;
+    let sample = |t_s: f64, gyro: Vector3<f64>| otolith::Sample { t_s, gyro, accel, mag: None, temperature_c: None };
+    let moving = |t: f64| Vector3::new(2.0 * (3.0 * t).sin(), 0.5, 0.0);
+    // 20 s of motion (the bias estimates are running), then a gap that clears the
+    // prediction history and 10 samples.
+    for i in 0..2000 {
+        let t = i as f64 / rate_hz;
+        tracker.update(&sample(t, moving(t)));
+    }
+    for i in 0..10 {
+        let t = 21.0 + i as f64 / rate_hz;
+        tracker.update(&sample(t, moving(t)));
+    }
+    let fitted = tracker.state().predictor.history_len();
+    assert_eq!(fitted, 10);
+    let held = Vector3::new(1.5, 0.5, 0.0);
+    let mut calibrated = Vec::new();
+    for i in 10..14 {
+        tracker.update(&sample(21.0 + i as f64 / rate_hz, held));
+        calibrated.push(tracker.state().rate);
+    }
+    assert!(calibrated.windows(2).any(|w| w[0] != w[1]), "the premise: calibrated rates differ");
+    assert_eq!(tracker.state().predictor.history_len(), fitted + 1, "only the first of four equal readings is fitted");
+}
+
+#[test]
 fn the_slow_rotation_ramp_shortens_the_horizon() {
     let params = PredictionParams {
         method: PredictionMethod::ConstantRate,

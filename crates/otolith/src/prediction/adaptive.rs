@@ -38,6 +38,18 @@
 //!    gains act on the first-order part; the prediction is integrated on SO(3) from the
 //!    equivalent profile `ω_e + α_e T(1 − e^{−τ/T})`, `ω_e = c₁ω̂_s + c₃ω̂_l`,
 //!    `α_e = c₂α̂_s + c₄α̂_l`, so that coning is accounted for.
+//! 4. **No quadratic extrapolates a kink.** Where the rate changes abruptly (a knock, a
+//!    hand stopping short), the newest samples drag the short windows' quadratics into a
+//!    large, short-lived acceleration that the next samples do not continue: the worst
+//!    predictions of every method come from such instants (BROAD trial 09 at 38.6 s: the rate
+//!    jumps by 66 °/s in one sample, the window experts predict 2.5–7.2° of rotation over
+//!    20 ms where 1.6° follows). Under a smooth motion the windows' quadratics agree (they
+//!    are exact for a constant acceleration), so their disagreement measures how far the
+//!    motion is from the model: with `d` the distance of the shortest and longest windows'
+//!    first-order rotations over the horizon, `|(ω̂₀ − ω̂_l) h + (α̂₀ − α̂_l) G(h)|`, the
+//!    profile's acceleration is scaled by `1/(1 + (d/d₀)⁴)`, `d₀ = adaptive_disagreement_rad`
+//!    (the fourth power leaves the common small disagreements alone; the square was worse
+//!    on the mean at the same worst case).
 //!
 //! # Checkpoints and cost
 //! A prediction made at `t` can only be scored, or learned from, once `t + h` has been
@@ -70,12 +82,17 @@
 //! `selection_power`, `learn_ridge` and `score_time_constant_s` were chosen by
 //! leave-one-trial-out cross-validation over the seven BROAD rotation trials (286 Hz, hand
 //! motion up to ~1450 °/s; `otolith bench predict --data DIR`, the paper's protocol
-//! against the tracker's own estimate): for each trial, the setting of a grid that was best
-//! on the other six (mean error relative to constant acceleration's, plus any excess of the
-//! worst case over constant acceleration's) scored on it. At 20 ms the adaptive method's
-//! mean/worst error is 0.179°/7.03° in-sample and 0.178°/7.21° cross-validated, against
-//! 0.243°/6.22° for constant acceleration: 26 % lower on average, with a lower worst case
-//! on six trials of seven and a higher one on the seventh (a one-sample dip of the gyro).
+//! against the tracker's own estimate), and so was `adaptive_disagreement_rad`
+//! (`otolith bench predict --data DIR --cv --horizon 0.02`, grid ∞, 0.05, 0.07, 0.1, 0.14,
+//! 0.2 rad): for each trial, the setting best on the other six scores it, the criterion
+//! being the mean and the worst error each over constant acceleration's, plus the excess of
+//! the worst over constant acceleration's. At 20 ms the adaptive method's mean/worst error
+//! is 0.180°/4.82° (in-sample pick 0.1 rad) against 0.243°/6.22° for constant acceleration:
+//! 26 % lower on average and a lower worst case on every trial (without the shrink
+//! 0.179°/7.03°, higher on trial 09). The worst case is sensitive to `d₀`: trial 09's
+//! kink wants it small, trial 07's genuine fast starts large (07's worst is 3.54° at
+//! 0.1, 6.12° at 0.07, 8.24° at 0.05), so cross-validated the figures are 0.195°/8.24°
+//! (the fold holding 07 out picks 0.05; the other six folds pick 0.1).
 
 use super::fit::{FitOperator, ZERO_SUMS};
 use super::profile::{damped_big_g, MotionEstimate};
@@ -384,7 +401,9 @@ impl Predictor {
         let best = self.selected_expert();
         let power = self.params.selection_power;
         if power == f64::INFINITY {
-            return expert_profile(&experts, damping_s, best, &gains);
+            let mut out = expert_profile(&experts, damping_s, best, &gains);
+            self.shrink_on_disagreement(&mut out, &experts);
+            return out;
         }
         // Weights relative to the best score, so that the powers cannot overflow.
         let mut blend = MotionEstimate { damping_s: Some(damping_s), ..MotionEstimate::default() };
@@ -400,13 +419,34 @@ impl Predictor {
             blend.acceleration += estimate.acceleration * weight;
             total += weight;
         }
-        if total > 0.0 {
+        let mut out = if total > 0.0 {
             blend.rate /= total;
             blend.acceleration /= total;
             blend
         } else {
             expert_profile(&experts, damping_s, best, &gains)
+        };
+        self.shrink_on_disagreement(&mut out, &experts);
+        out
+    }
+
+    /// Shrinks the profile's acceleration where the shortest and longest windows disagree
+    /// (idea 4 of the module documentation): by `1/(1 + (d/d₀)⁴)`, `d` the distance of their
+    /// first-order rotations over the score horizon (a property of the motion now, the same
+    /// for every horizon predicted), `d₀ = adaptive_disagreement_rad`.
+    fn shrink_on_disagreement(&self, estimate: &mut MotionEstimate, experts: &ExpertFits) {
+        let scale = self.params.adaptive_disagreement_rad;
+        if !scale.is_finite() {
+            return;
         }
+        let horizon_s = self.params.score_horizon_s;
+        let big_g = damped_big_g(horizon_s, estimate.damping_s);
+        let (rate_short, accel_short) = experts[0];
+        let (rate_long, accel_long) = experts[LONG_WINDOW];
+        let distance = ((rate_short - rate_long) * horizon_s + (accel_short - accel_long) * big_g).norm();
+        let x = distance / scale;
+        let x2 = x * x;
+        estimate.acceleration *= 1.0 / (1.0 + x2 * x2);
     }
 
     /// Index of the adaptive expert that predicts now: `0 … ADAPTIVE_WINDOWS − 1` are the

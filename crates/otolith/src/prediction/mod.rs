@@ -39,7 +39,9 @@
 //! | 0.05 | 1.00/1.00/1.00/1.00 | 1.00/1.04/1.19/1.77 | 0.1787°/7.03° |
 //! | 0.1 (default) | 1.00/1.00/1.00/1.00 | 0.99/1.01/1.09/1.50 | 0.1786°/7.03° |
 //!
-//! The moving samples of BROAD turn faster than `r_s`, so its accuracy is unchanged.
+//! The moving samples of BROAD turn faster than `r_s`, so its accuracy is unchanged (the
+//! BROAD column was measured before the adaptive method's disagreement shrink and the
+//! tracker's held readings; with both, 0.180°/4.82°, and the jitter ratios are unchanged).
 //!
 //! # What is predicted
 //! The tracker's own estimate `h` later (the paper's evaluation): the predictor follows the
@@ -57,7 +59,11 @@
 //! time; a sample with a non-finite value or a time not after the previous one is ignored,
 //! and a gap longer than `max_gap_s` clears the history. A reading equal on every axis to
 //! the previous one is a held (re-sent) value: integrated, as the tracker does, but not
-//! fitted (BROAD has a few during motion, e.g. four equal readings at 349 °/s). [`Predictor::predict`] rejects a
+//! fitted (BROAD has a few during motion, e.g. four equal readings at 349 °/s). The tracker
+//! compares its raw readings ([`Predictor::observe_reading`]): its calibrated rates differ at
+//! every sample as the gyro bias is re-estimated, so comparing them found no held reading,
+//! and trial 06's four were fitted as a rate that stops and jumps (the adaptive method's
+//! worst there 7.46° → 4.82° at 20 ms, constant acceleration's 5.94° → 5.05°). [`Predictor::predict`] rejects a
 //! negative or non-finite horizon (`Error::InvalidParameter { field: "horizon_s", .. }`),
 //! flags a horizon above [`LONG_HORIZON_S`] as `long_horizon`, and always returns a unit
 //! quaternion: with no sample observed yet it returns the current orientation.
@@ -131,6 +137,8 @@ pub struct Predictor {
     now_s: f64,
     /// Rate of the newest sample, rad/s.
     rate: Vector3<f64>,
+    /// Raw gyro reading of the newest sample (see [`Predictor::observe_reading`]).
+    reading: Vector3<f64>,
     /// Gyro-integrated orientation since the history started (local frame; unit to
     /// rounding, renormalised at each checkpoint and every 64 samples): the realised
     /// rotation between two checkpoints or samples is `attitude_a⁻¹ attitude_b`.
@@ -197,6 +205,7 @@ impl Predictor {
             integration,
             now_s: f64::NAN,
             rate: Vector3::zeros(),
+            reading: Vector3::zeros(),
             attitude: IDENTITY,
             integrated: 0,
             windows_s: params.adaptive_windows_s(),
@@ -259,8 +268,17 @@ impl Predictor {
 
     /// Feeds one calibrated sensor-frame rate (rad/s) at time `t_s` (s). Samples with a
     /// non-finite value or a time not after the previous sample are ignored; a gap above
-    /// `max_gap_s` clears the history first.
+    /// `max_gap_s` clears the history first. A rate equal to the previous one is a held
+    /// reading (see [`Self::observe_reading`]).
     pub fn observe(&mut self, t_s: f64, rate: &Vector3<f64>) {
+        self.observe_reading(t_s, rate, rate);
+    }
+
+    /// [`Self::observe`] with the raw gyro reading the rate was calibrated from: a reading
+    /// equal on every axis to the previous one is a held (re-sent) value. The tracker passes
+    /// it because its calibrated rates differ from sample to sample (the gyro bias is
+    /// re-estimated at every sample), so a held reading is only seen in the raw values.
+    pub fn observe_reading(&mut self, t_s: f64, rate: &Vector3<f64>, reading: &Vector3<f64>) {
         if !t_s.is_finite() || !rate.iter().all(|v| v.is_finite()) {
             return;
         }
@@ -286,11 +304,12 @@ impl Predictor {
                 }
                 // A reading equal on every axis to the previous one is a held (re-sent)
                 // value, not a measurement: integrated as the tracker does, not fitted.
-                held = *rate == self.rate;
+                held = *reading == self.reading;
             }
         }
         self.now_s = t_s;
         self.rate = *rate;
+        self.reading = *reading;
         if !held {
             self.store(reading_s, rate);
         }

@@ -171,3 +171,24 @@ fn the_score_interval_is_validated() {
     assert!(PredictionParams { score_interval_s: 0.0, ..PredictionParams::default() }.validate().is_ok());
 }
 
+
+#[test]
+fn a_kink_in_the_rate_shrinks_the_adaptive_acceleration() {
+    let shrunk = PredictionParams::default();
+    assert!(shrunk.adaptive_disagreement_rad.is_finite(), "on by default");
+    let kept = PredictionParams { adaptive_disagreement_rad: f64::INFINITY, ..shrunk };
+    let acceleration = |params: PredictionParams, rate: &dyn Fn(f64) -> Vector3<f64>, seconds: f64| {
+        let mut predictor = Predictor::new(params).unwrap();
+        feed(&mut predictor, 1000.0, seconds, rate);
+        predictor.estimate(PredictionMethod::Adaptive, 0.02).unwrap().acceleration
+    };
+    // A steady acceleration: every window's quadratic is exact, they agree, nothing shrinks.
+    let steady = |t: f64| Vector3::new(2.0 * t, 0.5, 0.0);
+    let (a, b) = (acceleration(shrunk, &steady, 3.0), acceleration(kept, &steady, 3.0));
+    assert!((a - b).norm() < EXACT * b.norm().max(1.0), "{a} vs {b}");
+    // The same, then the rate turning at 1000 rad/s² for 4 ms: the short window follows,
+    // the long one does not, and the extrapolated acceleration is cut.
+    let kinked = |t: f64| steady(t) + Vector3::new(1000.0 * (t - 2.996).max(0.0), 0.0, 0.0);
+    let (a, b) = (acceleration(shrunk, &kinked, 3.0), acceleration(kept, &kinked, 3.0));
+    assert!(a.norm() < 0.2 * b.norm(), "{a} vs {b}");
+}
