@@ -404,31 +404,90 @@ fn auto_calibration_ignores_non_finite_readings() {
     assert!(spread <= AUTO_MAGNITUDE_TOLERANCE);
 }
 
+/// Seeds the small-cap rejection (and the seated acceptance) is checked on: acceptance must
+/// not depend on the draw.
+const SMALL_CAP_SEEDS: u64 = 30;
+/// A seated user's sphere fit: its hard iron within this fraction of `F`. The soft iron a
+/// sphere cannot see moves its centre over these directions by up to 2.1 times its
+/// deviation `‖S − I‖_F` times `F` (first order): up to 11 % for eigenvalues within 3 %. The
+/// tracker's orientation-aided fit is the one that gets it right for a seated user.
+const SEATED_OFFSET_TOLERANCE: f64 = 0.11;
+
 #[test]
 fn auto_calibration_rejects_a_small_cap_of_directions() {
     // The device only wobbles within 25° of one orientation: the fit would extrapolate.
-    let mut rng = Rng::new(9);
-    let magnetometer = random_magnetometer(&mut rng);
-    let field = world_field(48.0, 60.0);
-    let base = rng.rotation();
-    let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
-    for k in 0..40_000 {
-        let t = k as f64 / 220.0;
-        let wobble = UnitQuaternion::from_euler_angles(
-            25f64.to_radians() * (0.9 * t).sin(),
-            25f64.to_radians() * (0.37 * t).cos(),
-            25f64.to_radians() * (0.23 * t).sin(),
-        );
-        let q = base * wobble;
-        assert_eq!(calibrator.observe(&magnetometer.read(&(q.inverse() * field), &mut rng)), None);
+    let mut accepted = Vec::new();
+    for seed in 0..SMALL_CAP_SEEDS {
+        let mut rng = Rng::new(9 + 1000 * seed);
+        let magnetometer = random_magnetometer(&mut rng);
+        let field = world_field(48.0, 60.0);
+        let base = rng.rotation();
+        let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+        let mut published = None;
+        for k in 0..40_000 {
+            let t = k as f64 / 220.0;
+            let wobble = UnitQuaternion::from_euler_angles(
+                25f64.to_radians() * (0.9 * t).sin(),
+                25f64.to_radians() * (0.37 * t).cos(),
+                25f64.to_radians() * (0.23 * t).sin(),
+            );
+            let q = base * wobble;
+            if let Some(calibration) = calibrator.observe(&magnetometer.read(&(q.inverse() * field), &mut rng)) {
+                published.get_or_insert((k, calibration, calibrator.current_fit().copied()));
+            }
+        }
+        assert!(calibrator.point_count() >= AutoMagCalibrationParams::default().min_points);
+        assert!(calibrator.rejected_fits() > 0);
+        if let Some((k, calibration, fit)) = published {
+            let (offset_error, _) = fit_errors(&calibration, &magnetometer.truth(), 48.0);
+            println!(
+                "seed {seed}: accepted at reading {k}: offset error/F {offset_error:.3}, coverage {:?}, uncertainty/F {:?}, axis ratio {:?}",
+                fit.map(|f| f.coverage),
+                fit.map(|f| f.relative_offset_uncertainty()),
+                fit.map(|f| f.axis_ratio())
+            );
+            accepted.push(seed);
+        } else {
+            assert!(matches!(
+                calibrator.last_rejection(),
+                Some(Error::PoorFit { .. } | Error::Degenerate { .. })
+            ));
+        }
     }
-    assert!(calibrator.point_count() >= AutoMagCalibrationParams::default().min_points);
-    assert!(calibrator.rejected_fits() > 0);
-    assert_eq!(calibrator.current(), None);
-    assert!(matches!(
-        calibrator.last_rejection(),
-        Some(Error::PoorFit { .. } | Error::Degenerate { .. })
-    ));
+    assert!(accepted.is_empty(), "a 25° cap was accepted on seeds {accepted:?}");
+}
+
+#[test]
+fn auto_calibration_gives_a_seated_user_the_hard_iron() {
+    // Yaw ±90°, pitch ±40° (issue 8's seated user), field dip 60°, soft iron within 3 %: at
+    // least the hard iron is accepted (the least-squares sphere), on every seed.
+    let mut refused = Vec::new();
+    for seed in 0..SMALL_CAP_SEEDS {
+        let mut rng = Rng::new(31 + 1000 * seed);
+        let hard_iron = Vector3::new(rng.range(-50.0, 50.0), rng.range(-50.0, 50.0), rng.range(-50.0, 50.0));
+        let eigenvalues = Vector3::new(rng.range(0.97, 1.03), rng.range(0.97, 1.03), rng.range(0.97, 1.03));
+        let magnetometer = Magnetometer::new(hard_iron, soft_iron(eigenvalues, &rng.rotation()), NOISE_UT);
+        let field = world_field(48.0, 60.0);
+        let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+        for k in 0..40_000 {
+            let t = k as f64 / 220.0;
+            let head = UnitQuaternion::from_euler_angles(
+                40f64.to_radians() * (0.37 * t).sin(),
+                0.0,
+                90f64.to_radians() * (0.21 * t).sin(),
+            );
+            let _ = calibrator.observe(&magnetometer.read(&(head.inverse() * field), &mut rng));
+        }
+        match calibrator.current() {
+            Some(calibration) => {
+                let (offset_error, _) = fit_errors(&calibration, &magnetometer.truth(), 48.0);
+                println!("seed {seed}: seated hard iron off {:.2} % of F", 100.0 * offset_error);
+                assert!(offset_error <= SEATED_OFFSET_TOLERANCE, "seed {seed}: offset error/F {offset_error:.3}");
+            }
+            None => refused.push((seed, calibrator.last_rejection().cloned())),
+        }
+    }
+    assert!(refused.is_empty(), "a seated user's motion was refused: {refused:?}");
 }
 
 #[test]

@@ -28,7 +28,9 @@ pub const MAX_CAPACITY: usize = 64;
 ///   sphere). It is **accepted** when it is numerically sound, its field strength is within
 ///   `[min_field_ut, max_field_ut]`, its axis ratio at most `max_axis_ratio`, its relative
 ///   RMS residual at most `max_rms_residual_fraction`, its coverage at least
-///   `min_coverage` and its relative offset uncertainty at most
+///   `min_coverage`, its mean direction length at most `max_mean_direction_length` (the
+///   directions not one-sided: a small cap's fit extrapolates, whatever its residual) and
+///   its relative offset uncertainty at most
 ///   `max_offset_uncertainty_fraction`; otherwise it is **rejected** and counted. When the
 ///   residual test fails, the kept point with the largest residual is discarded (so that
 ///   outliers, e.g. from a passing magnet, do not block later fits).
@@ -405,6 +407,13 @@ impl AutoMagCalibrator {
                 reason: "direction coverage",
                 value: fit.coverage,
                 limit: min_coverage,
+            });
+        }
+        if !at_most(fit.mean_direction_length, p.max_mean_direction_length) {
+            return Some(Error::PoorFit {
+                reason: "directions one-sided (mean direction length)",
+                value: fit.mean_direction_length,
+                limit: p.max_mean_direction_length,
             });
         }
         if !at_most(fit.relative_offset_uncertainty(), p.max_offset_uncertainty_fraction) {

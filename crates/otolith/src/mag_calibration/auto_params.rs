@@ -33,6 +33,13 @@ pub struct AutoMagCalibrationParams {
     /// sphere's centre but not for the ellipsoid's nine parameters. The offset-uncertainty and
     /// residual tests still apply. 0 tries no sphere. Default 0.2.
     pub min_sphere_coverage: f64,
+    /// Largest accepted [`EllipsoidFit::mean_direction_length`](super::EllipsoidFit::mean_direction_length),
+    /// in `(0, 1]`: a fit of one-sided directions extrapolates, and neither the residual nor
+    /// the offset uncertainty shows it (the soft iron a sphere cannot see moves its centre
+    /// by up to about twice the soft-iron deviation times `F` over such directions).
+    /// Default 0.88: a device wobbling ±25° about one orientation (0.91) is refused, a
+    /// seated user's yaw ±90° and pitch ±40° (0.81 at a field dip of 60°, 0.87 at 75°) is not.
+    pub max_mean_direction_length: f64,
     /// Largest accepted [`EllipsoidFit::offset_uncertainty_ut`](super::EllipsoidFit::offset_uncertainty_ut) as a fraction of the field
     /// strength. With 0.1 µT noise and 64 points this accepts caps of directions down to
     /// about 75° half-angle (offset errors up to about 1.5 %). Default 0.01.
@@ -77,6 +84,7 @@ impl Default for AutoMagCalibrationParams {
             max_rms_residual_fraction: 0.03,
             min_coverage: 0.3,
             min_sphere_coverage: 0.2,
+            max_mean_direction_length: 0.88,
             max_offset_uncertainty_fraction: 0.01,
             min_field_ut: 10.0,
             max_field_ut: 200.0,
@@ -131,6 +139,12 @@ impl AutoMagCalibrationParams {
             return Err(Error::InvalidParameter {
                 field: "mag_calibration.min_coverage",
                 reason: "must be in [0, 1]",
+            });
+        }
+        if !(self.max_mean_direction_length > 0.0 && self.max_mean_direction_length <= 1.0) {
+            return Err(Error::InvalidParameter {
+                field: "mag_calibration.max_mean_direction_length",
+                reason: "must be in (0, 1]",
             });
         }
         require_positive(

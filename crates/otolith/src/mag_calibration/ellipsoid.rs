@@ -59,6 +59,9 @@ pub struct EllipsoidFit {
     pub rms_residual_ut: f64,
     /// [`direction_coverage`] of the fitted points, in `[0, 1]`.
     pub coverage: f64,
+    /// [`mean_direction_length`](super::mean_direction_length) of the fitted points, in
+    /// `[0, 1]`: near 1 when they are one-sided (a small cap of directions).
+    pub mean_direction_length: f64,
     /// Semi-axes of the raw-reading ellipsoid, µT, ascending (all equal to `F` for a sphere
     /// fit).
     pub radii_ut: Vector3<f64>,
@@ -100,6 +103,7 @@ impl EllipsoidFit {
             field_strength_ut,
             rms_residual_ut: corrected_rms_residual_ut(&calibration, field_strength_ut, points),
             coverage: direction_coverage(&calibration, points),
+            mean_direction_length: super::mean_direction_length(&calibration, points),
             radii_ut,
             offset_uncertainty_ut,
             point_count: points.len(),

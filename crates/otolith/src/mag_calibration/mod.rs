@@ -59,7 +59,7 @@ pub use ellipsoid::{
 pub use least_squares_sphere::{fit_sphere, LEAST_SQUARES_SPHERE_MIN_POINTS};
 pub use model::{MagCalibration, MAX_SOFT_IRON_GAIN};
 pub use orientation_aided::{AidedFit, AidedMagCalibrationParams, AidedMagCalibrator};
-pub use quality::{corrected_rms_residual_ut, direction_coverage, COVERAGE_CELLS};
+pub use quality::{corrected_rms_residual_ut, direction_coverage, mean_direction_length, COVERAGE_CELLS};
 pub use sphere::{fit_four_point_sphere, sphere_through_four, SphereFit, FOUR_POINT_MIN_NORMALIZED_VOLUME};
 
 #[cfg(test)]
