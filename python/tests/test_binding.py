@@ -164,3 +164,16 @@ def test_the_binding_s_name_lists_are_the_names_the_core_accepts(session):
         otolith.track(gyro, accel, rate_hz=1000.0, params={"integration": name})
     with pytest.raises(ValueError, match="one of"):
         otolith.track(gyro, accel, rate_hz=1000.0, position="walk")
+
+
+def test_non_contiguous_inputs_give_the_same_result(session):
+    from otolith import _otolith
+
+    columns = {name: np.asfortranarray(session[name]) for name in ("gyro", "accel", "mag")}
+    t_s = session["t_s"].repeat(2)[::2]  # a strided view
+    assert not columns["gyro"].flags["C_CONTIGUOUS"] and not t_s.flags["C_CONTIGUOUS"]
+    strided = _otolith.track(columns["gyro"], columns["accel"], columns["mag"], t_s=t_s, diagnostics=False)
+    contiguous = otolith.track(session["gyro"], session["accel"], session["mag"], t_s=session["t_s"],
+                               diagnostics=False)
+    assert np.array_equal(strided["quaternions"], contiguous["quaternions"])
+    assert np.array_equal(strided["t_s"], contiguous["t_s"])
