@@ -215,8 +215,13 @@ def run_broad_bench(
     trials: Optional[Iterable[str]] = None,
     progress: Union[bool, TextIO] = True,
     otolith_runner: Optional[Runner] = None,
+    speed_repeats: int = 1,
 ) -> dict:
     """Run ``filters`` on the BROAD trials found in ``data_dir``; see the module docstring.
+
+    ``speed_repeats`` (≥ 1): each filter runs this many times on each trial, one right after
+    the other, and its time there is the fastest run (the first run is the one scored), so
+    that on a busy machine a preemption does not count as the filter's cost.
 
     ``trials`` restricts the run to these names (of ``trials.json``); a name
     not in ``trials.json`` is a ``ValueError``. Listed trials without a data
@@ -227,6 +232,8 @@ def run_broad_bench(
     gets no value for it) and the run goes on; callers should treat a
     non-empty ``failures`` as an error.
     """
+    if not (isinstance(speed_repeats, int) and speed_repeats >= 1):
+        raise ValueError(f"speed_repeats must be an integer >= 1, got {speed_repeats!r}")
     data_dir = Path(data_dir)
     filters = list(dict.fromkeys(filters))  # unique, in the order given
     known = known_filters()
@@ -298,9 +305,14 @@ def run_broad_bench(
         for f, (runner, uses_mag) in runners.items():
             out.status(f"{prefix} {f} ...")
             try:
+                mag = trial.mag if uses_mag else None
                 start = time.perf_counter()
-                quat = runner(trial.gyro, trial.accel, trial.mag if uses_mag else None, trial.rate_hz)
+                quat = runner(trial.gyro, trial.accel, mag, trial.rate_hz)
                 elapsed = time.perf_counter() - start
+                for _ in range(speed_repeats - 1):
+                    start = time.perf_counter()
+                    runner(trial.gyro, trial.accel, mag, trial.rate_hz)
+                    elapsed = min(elapsed, time.perf_counter() - start)
                 quat = np.asarray(quat, dtype=float)
                 if quat.shape != (trial.n_samples, 4):
                     raise ValueError(f"returned shape {quat.shape}, expected ({trial.n_samples}, 4)")
@@ -359,6 +371,7 @@ def run_broad_bench(
         "meta": {
             "data_dir": str(data_dir),
             "filters": filters,
+            "speed_repeats": speed_repeats,
             "trials_run": list(trial_results),
             "group_levels": {g.name: g.level for g in index.groups},
             "versions": _package_versions(),
@@ -456,7 +469,9 @@ def format_tables(result: dict) -> str:
     speed = result.get("speed_us_per_sample", {})
     if speed:
         width = max(len("filter"), *(len(f) for f in speed))
-        lines.append(f"{'filter':<{width}}  µs/sample (wall clock of the whole batch / samples)  × VQF "
+        repeats = result.get("meta", {}).get("speed_repeats", 1)
+        fastest = f", the fastest of {repeats} runs per trial" if repeats > 1 else ""
+        lines.append(f"{'filter':<{width}}  µs/sample (wall clock of the whole batch / samples{fastest})  × VQF "
                      "(VQF's µs/sample on the same trials / this one's)")
         for f, value in speed.items():
             lines.append(f"{f:<{width}}  {_fmt(value, 2):>9}  {_fmt(speed_ratio_to_vqf(speed, f), 2):>5}")

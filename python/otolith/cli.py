@@ -257,7 +257,7 @@ def _command_bench_broad(args: argparse.Namespace) -> int:
             raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)")
     filters = args.filters.split(",") if args.filters else list(bench_broad.known_filters())
     result = bench_broad.run_broad_bench(data, filters, trials=args.trials.split(",") if args.trials else None,
-                                         progress=not args.quiet)
+                                         progress=not args.quiet, speed_repeats=args.speed_repeats)
     if args.cv:
         bench_broad.add_cross_validation(result, progress=not args.quiet)
     print(bench_broad.format_tables(result))
@@ -413,6 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="also score every trial with defaults chosen without it (leave one trial out "
                             "over a small parameter grid; see otolith.broad_cv)")
     broad.add_argument("--ratio-plot", help="write the per-trial ratio-to-VQF plot PNG (with --cv: also cross-validated)")
+    broad.add_argument("--speed-repeats", type=int, default=1, metavar="N",
+                       help="time each filter on each trial as the fastest of N runs (default 1): "
+                            "the speed table then holds on a busy machine")
     broad.add_argument("--quiet", action="store_true", help="no progress display")
     broad.add_argument("--force", action="store_true", help="replace existing output files")
     broad.set_defaults(run=_command_bench_broad)

@@ -207,3 +207,23 @@ def test_damaged_trial_file_is_reported_and_the_rest_go_on(synthetic_broad):
     assert result["failures"][0]["trial"] == YAW_TRIAL and result["failures"][0]["filter"] is None
     assert list(result["trials"]) == [TILT_TRIAL]
     assert f"FAILED: reading {YAW_TRIAL}" in format_tables(result)
+
+
+def test_speed_repeats_time_the_fastest_run_and_score_the_first(synthetic_broad):
+    calls = []
+
+    def counting_runner(gyro, accel, mag, rate_hz):
+        calls.append(gyro.shape[0])
+        return identity_runner(gyro, accel, mag, rate_hz)
+
+    once = run_broad_bench(synthetic_broad, ["otolith_9d"], progress=False, otolith_runner=counting_runner)
+    runs_once = len(calls)
+    thrice = run_broad_bench(synthetic_broad, ["otolith_9d"], progress=False, otolith_runner=counting_runner,
+                             speed_repeats=3)
+    assert len(calls) - runs_once == 3 * runs_once
+    assert thrice["meta"]["speed_repeats"] == 3
+    assert thrice["trials"][YAW_TRIAL]["otolith_9d"]["total_deg"] == once["trials"][YAW_TRIAL]["otolith_9d"]["total_deg"]
+    assert thrice["speed_us_per_sample"]["otolith_9d"] > 0
+    with pytest.raises(ValueError, match="speed_repeats"):
+        run_broad_bench(synthetic_broad, ["otolith_9d"], progress=False, otolith_runner=counting_runner,
+                        speed_repeats=0)
