@@ -17,10 +17,13 @@
 //! The estimate starts from the first usable accelerometer sample (level, heading 0 in the
 //! start frame) and, when a magnetometer reading comes with it or shortly after, its
 //! heading is aligned with magnetic north (+y). A magnetometer calibration is used for
-//! heading only once it is *verified* (given, accepted, the raw readings' magnitudes
-//! consistent over the calibrator's kept orientations, or the raw readings one constant
-//! world field under the gyro's orientation — the orientation-aided window check, which also
-//! withdraws a magnitude-only verification it contradicts) and *plausible*
+//! heading only once it is *verified* (given; accepted; or, for the raw readings of a
+//! magnetometer that needs none, one constant world field under the gyro's orientation —
+//! the orientation-aided check, on the open window within seconds of turning and on each
+//! closed window, which also withdraws an open window's verification it contradicts — or
+//! of consistent magnitudes over kept readings that cover the sphere of directions well
+//! (`mag_plausibility.min_verification_coverage`): over a small range a hard iron changes
+//! the magnitudes only to second order, the heading to first) and *plausible*
 //! ([`crate::mag_plausibility`]: the corrected magnitudes of recent readings agree); until
 //! then the gyro alone carries the heading. The orientation-aided fit replaces only a
 //! calibration that is not verified, and refines its own. An accepted calibration never
@@ -294,12 +297,6 @@ pub struct State {
     /// rad, wrapped: `rotation_about_up(−ψ) ⊗ q` is the estimate of the gyro and tilt
     /// correction alone, which the orientation-aided calibrator uses.
     pub yaw_applied_rad: f64,
-    /// The spread fraction of the calibrator's kept points under `mag_calibration`
-    /// ([`mag_plausibility::spread_fraction`]), while it is still valid: it changes only
-    /// when the calibrator is fed (at most every `mag_calibration_interval_s`) or the
-    /// calibration changes, so it is not recomputed over all kept points at every reading.
-    /// `None` when it must be computed again.
-    pub kept_spread_fraction: Option<Option<f64>>,
     /// Recent rates for prediction.
     pub predictor: Predictor,
     /// Head position model, when enabled.
@@ -354,7 +351,6 @@ impl Tracker {
             aided_mag_calibrator: AidedMagCalibrator::new(params.aided_mag_calibration)?,
             aided_mag_in_use: false,
             yaw_applied_rad: 0.0,
-            kept_spread_fraction: None,
             predictor: Predictor::for_integration(params.prediction, params.integration)?,
             position: match params.position {
                 Some(method) => Some(PositionEstimator::new(method, params.position_model)?),
@@ -421,7 +417,6 @@ impl Tracker {
         if let Some(mag) = calibration.mag_calibration() {
             params.initial_mag_calibration = Some(mag);
             state.mag_calibration = mag;
-            state.kept_spread_fraction = None;
             state.mag_calibrated = true;
             // Never a step: the reference field is made anew with the heading of the moment
             // (before the first sample, the heading alignment then points it north).
@@ -523,13 +518,44 @@ impl Tracker {
 
     /// The current orientation in the output frame, if initialised.
     pub fn orientation(&self) -> Option<UnitQuaternion<f64>> {
-        self.state.world_from_sensor.map(|q| self.state.output_from_world * q)
+        self.state.world_from_sensor.map(|q| in_output_frame(&self.state, &q))
+    }
+
+    /// The calibrated angular velocity of the last sample in the output frame, rad/s (as in
+    /// [`Output::angular_velocity_world`]; with the identity orientation before the first
+    /// sample).
+    pub fn angular_velocity_world(&self) -> Vector3<f64> {
+        in_output_frame(&self.state, &self.state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity))
+            * self.state.rate
     }
 
     /// Processes one sample. Never fails; never returns NaN or a non-unit quaternion.
     pub fn update(&mut self, sample: &Sample) -> Output {
+        let diagnostics = self.process(sample);
+        Self::output(&self.state, diagnostics)
+    }
+
+    /// Processes one sample as [`Tracker::update`] does (the state afterwards is the same)
+    /// without building its [`Output`]: for a caller that reads only
+    /// [`Tracker::orientation`] and [`Tracker::angular_velocity_world`] afterwards, such as
+    /// the Python batch without per-sample diagnostics. `update` costs about 100
+    /// instructions more (3155 against 3055 per 9D sample of BROAD, callgrind), of which
+    /// the output-frame orientation and angular velocity that such a caller reads are about
+    /// 60 (docs/speed.md).
+    pub fn advance(&mut self, sample: &Sample) {
+        let _ = self.process(sample);
+    }
+
+    /// One sample through the pipeline; returns its diagnostics but for the fields
+    /// [`Tracker::output`] fills from the state (`counts`, `tilt_error_rad`,
+    /// `mag_reference_count`). Inlined into [`Tracker::update`] and [`Tracker::advance`], so
+    /// that the latter drops the diagnostics' stores.
+    #[inline(always)]
+    fn process(&mut self, sample: &Sample) -> Diagnostics {
         let params = &self.params;
-        let sample = &Sample { accel: sample.accel - params.accel_offset_mps2, ..*sample };
+        // The sample's other fields are read in place (copying the whole sample measured
+        // 20 instructions).
+        let accel = sample.accel - params.accel_offset_mps2;
         let state = &mut self.state;
         state.counts.samples += 1;
         let mut diagnostics = Diagnostics {
@@ -538,10 +564,10 @@ impl Tracker {
             accel_rejected: false,
             mag_rejected: false,
             at_rest: false,
-            tilt_error_rad: state.tilt.error_rad,
+            tilt_error_rad: 0.0,
             yaw_error_rad: state.yaw.error_rad,
             mag_reference_count: 0,
-            counts: state.counts,
+            counts: Counts::default(),
         };
 
         // 1. Time.
@@ -569,21 +595,21 @@ impl Tracker {
         let Some(dt) = dt else {
             state.counts.skipped_samples += 1;
             diagnostics.sample_skipped = true;
-            return Self::output(state, diagnostics);
+            return diagnostics;
         };
         state.last_t_s = Some(sample.t_s);
 
         // 2. Gyro.
         let gyro_good = is_finite3(&sample.gyro) && sample.gyro.amax() < params.gyro_range_rad_s;
-        let accel_good = is_finite3(&sample.accel)
-            && sample.accel.amax() < params.accel_range_mps2
-            && sample.accel.norm_squared() > 1e-6;
+        let accel_good = is_finite3(&accel)
+            && accel.amax() < params.accel_range_mps2
+            && accel.norm_squared() > 1e-6;
         let temperature_c = sample.temperature_c.filter(|t| t.is_finite());
         let previous_rate = state.rate;
         let rate = if gyro_good {
             if params.learn_gyro_bias && accel_good && dt > 0.0 {
                 diagnostics.at_rest =
-                    state.gyro_calibration.observe(&sample.gyro, &sample.accel, temperature_c, dt);
+                    state.gyro_calibration.observe_valid(&sample.gyro, &accel, temperature_c, dt);
             }
             state.gyro_calibration.correct(&sample.gyro, temperature_c) - state.motion_bias.bias
         } else {
@@ -596,15 +622,15 @@ impl Tracker {
         // Initialise from the first usable accelerometer sample.
         let Some(mut q) = state.world_from_sensor else {
             if accel_good {
-                state.world_from_sensor = Some(level_from_accel(&sample.accel));
+                state.world_from_sensor = Some(level_from_accel(&accel));
                 state.tilt = TiltState::default();
             } else {
                 state.counts.accel_rejected += 1;
                 diagnostics.accel_rejected = true;
             }
-            let mag_used = Self::magnetometer(params, state, sample, &mut diagnostics);
+            let mag_used = Self::magnetometer(params, state, sample.mag, &mut diagnostics);
             diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
-            return Self::output(state, diagnostics);
+            return diagnostics;
         };
         state.elapsed_s += dt;
 
@@ -624,7 +650,7 @@ impl Tracker {
         let mut corrected_tilt = false;
         if accel_good {
             if params.tilt_correction && dt > 0.0 {
-                let (corrected, verdict) = tilt::correct(&params.tilt, &mut state.tilt, &q, &sample.accel, dt);
+                let (corrected, verdict) = tilt::correct(&params.tilt, &mut state.tilt, &q, &accel, dt);
                 q = corrected;
                 corrected_tilt = verdict == TiltVerdict::Used;
                 if verdict != TiltVerdict::Used {
@@ -656,7 +682,7 @@ impl Tracker {
         // 5. Magnetometer (eq. 11–12).
         yaw::advance(&mut state.yaw, dt);
         state.since_mag_calibration_s += dt;
-        let mag_used = Self::magnetometer(params, state, sample, &mut diagnostics);
+        let mag_used = Self::magnetometer(params, state, sample.mag, &mut diagnostics);
         diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
         if diagnostics.mag_rejected {
             state.counts.mag_rejected += 1;
@@ -664,23 +690,21 @@ impl Tracker {
 
         // 6. Position (sec. VIII).
         if let (Some(position), Some(q)) = (state.position.as_mut(), state.world_from_sensor) {
-            let accel = accel_good.then_some(&sample.accel);
+            let accel = accel_good.then_some(&accel);
             position.update(&q, &(q * rate), accel, dt);
         }
-        Self::output(state, diagnostics)
+        diagnostics
     }
 
     /// Calibration, heading alignment and yaw correction for this sample's magnetometer
     /// reading; returns whether the reading was used.
-    fn magnetometer(params: &Params, state: &mut State, sample: &Sample, diagnostics: &mut Diagnostics) -> bool {
-        let Some(raw) = sample.mag else { return false };
+    fn magnetometer(params: &Params, state: &mut State, mag: Option<Vector3<f64>>, diagnostics: &mut Diagnostics) -> bool {
+        let Some(raw) = mag else { return false };
         if !is_finite3(&raw) || raw.amax() >= params.mag_range_ut || !params.yaw_correction {
             return false;
         }
         if params.auto_mag_calibration && state.since_mag_calibration_s >= params.mag_calibration_interval_s {
             state.since_mag_calibration_s = 0.0;
-            // The kept points may change, and with them their spread.
-            state.kept_spread_fraction = None;
             if let Some(calibration) = state.mag_calibrator.observe(&raw) {
                 // Once the orientation-aided fit is in use, magnitude-only fits (which
                 // cannot see the soft iron over a seated user's range) do not replace it.
@@ -688,8 +712,22 @@ impl Tracker {
                     Self::adopt_mag_calibration(params, state, calibration, false);
                 }
             }
-            let settled = state.elapsed_s >= params.tilt.average_time_constant_s;
-            if let (true, true, Some(q)) = (params.aided_mag_calibration.enabled, settled, state.world_from_sensor) {
+            if !state.mag_verified {
+                // A raw magnetometer that needs no calibration, shown so by its magnitudes
+                // once the kept readings cover the sphere of directions well enough that an
+                // uncorrected hard iron would spread them (over a cap it changes them only
+                // to second order in the cap's size).
+                state.mag_verified = mag_plausibility::verifies(
+                    &params.mag_plausibility,
+                    &state.mag_calibration,
+                    state.mag_calibrator.points(),
+                );
+            }
+            // During fast rotation the reading's time is not the orientation's to within the
+            // magnetometer's sampling (1 ms at 8 rad/s turns a 50 µT field by 0.4 µT).
+            let usable = state.elapsed_s >= params.tilt.average_time_constant_s
+                && state.rate.norm() <= params.aided_mag_calibration.max_rate_rad_s;
+            if let (true, true, Some(q)) = (params.aided_mag_calibration.enabled, usable, state.world_from_sensor) {
                 let windows = state.aided_mag_calibrator.window_counts();
                 let published = state.aided_mag_calibrator.observe(&raw, &q, state.yaw_applied_rad, state.elapsed_s);
                 // A window just closed: does the calibration in use agree with the gyro?
@@ -700,10 +738,17 @@ impl Tracker {
                     state.mag_verified = true;
                     state.mag_confirmed = true;
                 } else if agrees == Some(false) && !state.mag_calibrated && !state.mag_confirmed {
-                    // The raw magnetometer looked consistent by its magnitudes only. (Once
+                    // The raw magnetometer was verified by a part of a window only. (Once
                     // confirmed, a later disagreement is a disturbance — a magnet attached
                     // for a while — which the yaw correction's field test rejects.)
                     state.mag_verified = false;
+                } else if !state.mag_verified
+                    && state.aided_mag_calibrator.open_window_agrees_with(&state.mag_calibration) == Some(true)
+                {
+                    // A magnetometer that needs no calibration, shown so by the window
+                    // still open: its readings are one world field under the gyro's
+                    // orientation as soon as the head has turned enough to tell.
+                    state.mag_verified = true;
                 }
                 // The orientation-aided fit replaces a calibration in use that is not known
                 // good, and refines its own.
@@ -722,24 +767,12 @@ impl Tracker {
             }
         }
         // Recent readings must agree, and the calibration must be known (`mag_verified`).
-        // Until then only the start alignment uses the magnetometer, and (unless
-        // `max_kept_spread_fraction` is 0) a raw reading while all the calibrator's kept
-        // orientations agree: a raw magnetometer can look consistent over the orientations
-        // of the first seconds and still be tens of degrees off elsewhere.
-        let spread_verification = params.mag_plausibility.max_kept_spread_fraction > 0.0;
-        let mut kept_spread = None;
-        if !state.mag_verified && spread_verification {
-            let spread = *state.kept_spread_fraction.get_or_insert_with(|| {
-                mag_plausibility::spread_fraction(&state.mag_calibration, state.mag_calibrator.points())
-            });
-            kept_spread = Some(spread);
-            state.mag_verified = state.mag_calibrator.point_count() >= 2 * mag_plausibility::MIN_POINTS
-                && spread.is_some_and(|spread| spread <= params.mag_plausibility.max_spread_fraction);
-        }
-        let plausible = state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw)
-            && (state.mag_verified
-                || (spread_verification
-                    && kept_spread.flatten().is_none_or(|spread| spread <= params.mag_plausibility.max_kept_spread_fraction)));
+        // Until then only the start alignment uses the magnetometer: a raw magnetometer's
+        // magnitudes can agree over the orientations of the first seconds (a hard iron
+        // along the field changes them only to second order in the rotation) and its
+        // heading still be tens of degrees off elsewhere (first order).
+        let plausible =
+            state.mag_plausibility.observe(&params.mag_plausibility, &state.mag_calibration, &raw) && state.mag_verified;
         let Some(q) = state.world_from_sensor else { return false };
         let mag = state.mag_calibration.correct(&raw);
         if !is_finite3(&mag) {
@@ -789,14 +822,28 @@ impl Tracker {
         diagnostics.counts = state.counts;
         diagnostics.tilt_error_rad = state.tilt.error_rad;
         diagnostics.mag_reference_count = state.yaw.reference_count();
-        let world_from_sensor = state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity);
-        let output_from_sensor = state.output_from_world * world_from_sensor;
+        let output_from_sensor =
+            in_output_frame(state, &state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity));
         Output {
             world_from_sensor: output_from_sensor,
             angular_velocity_world: output_from_sensor * state.rate,
             position: state.position.as_ref().map(|p| p.position_in(&state.output_from_world)),
             diagnostics,
         }
+    }
+}
+
+/// `output_from_world ⊗ world_from_sensor`; without a recentring (the identity, as in every
+/// batch) the orientation itself, which the product would give to rounding (the sign of a
+/// zero), without its 28 flops.
+#[inline]
+fn in_output_frame(state: &State, world_from_sensor: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+    let r = &state.output_from_world;
+    // Compared component by component (nalgebra's `==` iterates: 22 instructions, not 8).
+    if r.w == 1.0 && r.i == 0.0 && r.j == 0.0 && r.k == 0.0 {
+        *world_from_sensor
+    } else {
+        state.output_from_world * world_from_sensor
     }
 }
 
