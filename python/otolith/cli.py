@@ -257,7 +257,7 @@ def _command_bench_broad(args: argparse.Namespace) -> int:
             raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)")
     filters = args.filters.split(",") if args.filters else list(bench_broad.known_filters())
     result = bench_broad.run_broad_bench(data, filters, trials=args.trials.split(",") if args.trials else None,
-                                         progress=not args.quiet)
+                                         progress=not args.quiet, speed_repeats=args.speed_repeats)
     if args.cv:
         bench_broad.add_cross_validation(result, progress=not args.quiet)
     print(bench_broad.format_tables(result))
@@ -298,6 +298,11 @@ def _command_bench_predict(args: argparse.Namespace) -> int:
     result = bench_predict.run_predict_bench(datasets, horizons)
     for reference in ("estimate", "truth_motion"):
         print(bench_predict.format_table(result, reference))
+        print()
+    if args.cv:
+        result["cv"] = bench_predict.cross_validate(datasets, horizon_s=horizons[0],
+                                                    progress=lambda line: print(line, file=sys.stderr))
+        print(bench_predict.format_cv_table(result["cv"]))
         print()
     if args.json:
         bench_predict.write_json(result, args.json, overwrite=args.force)
@@ -413,6 +418,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="also score every trial with defaults chosen without it (leave one trial out "
                             "over a small parameter grid; see otolith.broad_cv)")
     broad.add_argument("--ratio-plot", help="write the per-trial ratio-to-VQF plot PNG (with --cv: also cross-validated)")
+    broad.add_argument("--speed-repeats", type=int, default=1, metavar="N",
+                       help="time each filter on each trial as the fastest of N runs (default 1): "
+                            "the speed table then holds on a busy machine")
     broad.add_argument("--quiet", action="store_true", help="no progress display")
     broad.add_argument("--force", action="store_true", help="replace existing output files")
     broad.set_defaults(run=_command_bench_broad)
@@ -424,6 +432,9 @@ def build_parser() -> argparse.ArgumentParser:
     predict.add_argument("--duration", type=float, default=60.0, help="simulated session length, s")
     predict.add_argument("--horizon", default="0.02,0.04,0.06,0.1", help="horizons, s, comma-separated")
     predict.add_argument("--json", help="write the results as JSON")
+    predict.add_argument("--cv", action="store_true",
+                         help="also choose the adaptive method's knobs by leave-one-dataset-out cross-validation at the "
+                              "first horizon (see otolith.bench_predict.CV_GRID) and report the held-out figures")
     predict.add_argument("--plot", help="write the paper's Fig. 9 (3 s window) for the first dataset")
     predict.add_argument("--force", action="store_true", help="replace existing output files")
     predict.set_defaults(run=_command_bench_predict)
