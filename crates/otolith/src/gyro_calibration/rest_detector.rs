@@ -144,10 +144,13 @@ impl RestDetector {
         self.restart_still_period();
     }
 
+    /// A new still period: the trends restart from the current means. Only their
+    /// references are set here; their sums are cleared by the first sample that enters them
+    /// (`still_s == 0` until then), since a moving device restarts at every sample.
     fn restart_still_period(&mut self) {
         self.still_s = 0.0;
-        self.gyro_trend = TrendFit::new(self.mean_gyro);
-        self.accel_trend = TrendFit::new(self.mean_accel);
+        self.gyro_trend.reference = self.mean_gyro;
+        self.accel_trend.reference = self.mean_accel;
     }
 
     /// One sample; returns whether the device is at rest now.
@@ -201,6 +204,10 @@ impl RestDetector {
 
         // Trends of the raw signals over the still period (memory one window).
         let keep = 1.0 - self.window_gain.get(dt_s, p.rest_window_s);
+        if self.still_s == 0.0 {
+            self.gyro_trend = TrendFit::new(self.gyro_trend.reference);
+            self.accel_trend = TrendFit::new(self.accel_trend.reference);
+        }
         self.gyro_trend.add(gyro, dt_s, keep);
         self.accel_trend.add(accel, dt_s, keep);
         self.still_s += dt_s;
