@@ -75,6 +75,12 @@
 //! per checkpoint, the five window fits, the damping update, the scoring of the six experts
 //! and the learning at the four anchors, about 0.6 µs: about 30 ns per sample at 1000 Hz
 //! with the default `score_interval_s` (`cargo bench -p otolith --bench prediction`).
+//! Counted by callgrind on the simulator's `fast` preset (1000 Hz, 60 s), `observe` takes
+//! about 695 instructions per sample: storing the sample with its prefix sums 106, their
+//! rebase every `W_max` 72, the learning 142, the checkpoints 122 (of which the window
+//! fits 87), the scoring 56, the gyro integration and the rest about 200. What would cut
+//! it: the window sums made at checkpoints from the stored rates (no per-sample prefix
+//! sums or rebase), and the learning anchors on the checkpoint grid (fewer events).
 //! `predict` makes its fit (the adaptive experts' in O(1), the paper's methods' over the
 //! samples in `window_s`) and sub-steps the integration.
 //!
