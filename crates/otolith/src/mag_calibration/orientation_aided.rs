@@ -461,7 +461,8 @@ impl AidedMagCalibrator {
         // Stricter than a closed window's test: the calibration may leave only
         // `max_open_check_excess_fraction · F` of residual beyond the window's own best fit
         // (a small hard iron over the first seconds' rotation adds little residual).
-        let excess = (check.rms_residual_ut(calibration)?.powi(2) - information.own_rms.powi(2)).max(0.0);
+        let rms = check.rms_residual_ut(calibration)?;
+        let excess = (rms * rms - information.own_rms * information.own_rms).max(0.0);
         Some(math::sqrt(excess) <= self.params.max_open_check_excess_fraction * check.field_ut)
     }
 
