@@ -6,7 +6,9 @@
 //! frequencies is τ; bilinear transform pre-warped at the cutoff, so the filter is the same
 //! at any rate. During the first τ seconds the output is the running mean of the input
 //! instead (held as the filter's steady state), so it settles from the first sample.
-//! Direct form II transposed: `y = b₀x + s₁; s₁ ← b₁x − a₁y + s₂; s₂ ← b₂x − a₂y`, `b₂ = b₀`.
+//! Direct form I, `y = b₀(x + x₂) + b₁x₁ − a₁y₁ − a₂y₂` (`b₂ = b₀`) over the last two inputs
+//! and outputs: its state does not depend on the coefficients, so when Δt changes (a
+//! caller that steps at a new rate) the filter goes on without a transient.
 
 use crate::math;
 use core::ops::{Add, Mul, Sub};
@@ -54,10 +56,10 @@ impl LowPassCoefficients {
 /// One low-passed signal (a vector or a matrix): its output and filter state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LowPass<T> {
-    /// The output (`None` before the first sample).
+    /// The output `y₁` (`None` before the first sample).
     pub output: Option<T>,
-    /// The two filter states `s₁`, `s₂`.
-    pub filter_state: [T; 2],
+    /// The inputs `x₁`, `x₂` and the output `y₂` before it.
+    pub history: [T; 3],
     /// Seconds of input averaged (drives the running mean at the start).
     pub averaged_s: f64,
 }
@@ -68,7 +70,7 @@ where
 {
     /// An empty filter; `zero` is the signal's zero.
     pub fn new(zero: T) -> Self {
-        Self { output: None, filter_state: [zero; 2], averaged_s: 0.0 }
+        Self { output: None, history: [zero; 3], averaged_s: 0.0 }
     }
 
     /// Feeds one sample `x` over `dt_s` with time constant `time_constant_s` (whose
@@ -77,25 +79,25 @@ where
     pub fn update(&mut self, c: &LowPassCoefficients, time_constant_s: f64, x: T, dt_s: f64) -> T {
         let Some(previous) = self.output else {
             self.averaged_s = dt_s;
-            self.hold(c, x);
+            self.hold(x);
             return *self.output.insert(x);
         };
         self.averaged_s += dt_s;
         if self.averaged_s <= time_constant_s {
             // The start: the running mean, held as the filter's steady state.
             let mean = previous + (x - previous) * (dt_s / self.averaged_s);
-            self.hold(c, mean);
+            self.hold(mean);
             return *self.output.insert(mean);
         }
-        let [s1, s2] = self.filter_state;
-        let y = x * c.b0 + s1;
-        self.filter_state = [x * c.b1 - y * c.a1 + s2, x * c.b0 - y * c.a2];
+        let [x1, x2, y2] = self.history;
+        let y = (x + x2) * c.b0 + x1 * c.b1 - previous * c.a1 - y2 * c.a2;
+        self.history = [x, x1, previous];
         *self.output.insert(y)
     }
 
-    /// Sets the filter to the steady state of a constant input `value`.
-    fn hold(&mut self, c: &LowPassCoefficients, value: T) {
-        let s2 = value * (c.b0 - c.a2);
-        self.filter_state = [value * (c.b1 - c.a1) + s2, s2];
+    /// Sets the filter to the steady state of a constant input `value` (whatever the
+    /// coefficients: the DC gain is 1).
+    fn hold(&mut self, value: T) {
+        self.history = [value; 3];
     }
 }

@@ -6,12 +6,13 @@
 //! `R (b − b̂)` per second beyond the head's motion (world frame; `R` is the rotation
 //! matrix of `world_from_sensor`). Tilt correction ([`crate::tilt`]) gives the estimate the
 //! inclination of the gravity low-passed in the almost-inertial frame (low-pass `LP`, time
-//! constant τ, [`crate::low_pass`]), so the correction `c` it applies in one sample (a
-//! horizontal world-frame rotation vector, rad) answers that drift *through the low-pass*:
+//! constant τ, [`crate::low_pass`]), so the correction `c` it applies (a horizontal
+//! world-frame rotation vector, rad, made every `Δt_c` = tilt's `correction_interval_s`)
+//! answers that drift *through the low-pass*:
 //!
 //! ```text
-//! −c_xy/Δt = LP(R (b − b̂))_xy + n = LP(R)_xy b − LP(R b̂)_xy + n
-//! z := −c_xy/Δt + LP(R b̂)_xy = H b + n,          H = LP(R)_xy  (2×3)
+//! −c_xy/Δt_c = LP(R (b − b̂))_xy + n = LP(R)_xy b − LP(R b̂)_xy + n
+//! z := −c_xy/Δt_c + LP(R b̂)_xy = H b + n,          H = LP(R)_xy  (2×3)
 //! ```
 //!
 //! where `n` is what linear acceleration and gyro scale errors leave after the low-pass.
@@ -25,7 +26,7 @@
 //!
 //! Estimator: a Kalman filter over `b` (random walk). `n` is low-passed, correlated over
 //! about 2τ, so its spread σ (`noise_rad_s`) counts as white noise of density `σ²·2τ`:
-//! per sample `r = σ²·2τ/Δt`. The random walk's density `q = σ²·2τ/T²` makes a fully
+//! per correction `r = σ²·2τ/Δt_c`. The random walk's density `q = σ²·2τ/T²` makes a fully
 //! observed axis follow the bias with time constant `T` (`time_constant_s`) in steady
 //! state (continuous-time gain `√(q/r_density)` = 1/T); with the prior spread σ₀
 //! (`initial_sigma_rad_s`, also the cap of each axis' variance) it learns faster at first.
@@ -36,6 +37,12 @@
 //! At rest the bias table learns the whole bias with time constant `bias_time_constant_s`;
 //! the motion estimate then decays with the same gain, so that their sum follows the rest
 //! readings as the table alone would, and so does its variance.
+//!
+//! Rate: the filter steps at each tilt correction (and every `Δt_c` without one, e.g. at
+//! rest), not at every sample: `LP(R)`, `LP(R b̂)` (cutoff `√2/τ` rad/s) take the
+//! orientation of the step's sample, `LP(|ω|²)` the mean over the step; the random walk and
+//! the rest decays are those of the step's seconds. All constants are in seconds, so the
+//! estimate does not depend on the sample rate.
 
 use crate::error::require_positive;
 use crate::low_pass::{LowPass, LowPassCoefficients};
@@ -89,8 +96,14 @@ impl MotionBiasParams {
 /// What one sample tells the motion bias estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Evidence {
-    /// Tilt correction applied this world-frame rotation vector, rad.
-    Correction(Vector3<f64>),
+    /// Tilt correction applied this world-frame rotation vector, rad, answering the drift
+    /// of the last `over_s` seconds (since its previous correction).
+    Correction {
+        /// The rotation vector, rad, world frame.
+        world: Vector3<f64>,
+        /// The seconds it answers, > 0.
+        over_s: f64,
+    },
     /// At rest: the bias table learns with this gain per sample.
     Rest {
         /// The table's gain `1 − exp(−Δt/τ_bias)`.
@@ -114,8 +127,14 @@ pub struct MotionBiasState {
     pub bias_world: LowPass<Vector3<f64>>,
     /// `LP(|ω|²)`, (rad/s)².
     pub rate_sq: LowPass<f64>,
-    /// Low-pass coefficients for the last Δt.
+    /// Low-pass coefficients for the last step's length.
     pub coefficients: Option<LowPassCoefficients>,
+    /// Seconds since the last step.
+    pub pending_s: f64,
+    /// `Σ |ω|² Δt` since the last step, rad²/s.
+    pub pending_rate_sq: f64,
+    /// The product of the rest decays `1 − gain` since the last step.
+    pub pending_keep: f64,
 }
 
 impl MotionBiasState {
@@ -128,28 +147,65 @@ impl MotionBiasState {
             bias_world: LowPass::new(Vector3::zeros()),
             rate_sq: LowPass::new(0.0),
             coefficients: None,
+            pending_s: 0.0,
+            pending_rate_sq: 0.0,
+            pending_keep: 1.0,
         }
     }
 
     /// One sample over `dt_s` > 0: `world_from_sensor` is the estimate after this sample's
     /// tilt correction, `rate` the calibrated gyro (rad/s), `average_time_constant_s` the
-    /// tilt low-pass' τ.
+    /// tilt low-pass' τ. The filter steps (low-passes, random walk, rest decay) at each tilt
+    /// correction, which it then takes as a measurement, and otherwise every
+    /// `interval_s` (tilt's `correction_interval_s`); in between a sample only adds to sums.
+    #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
         params: &MotionBiasParams,
         average_time_constant_s: f64,
+        interval_s: f64,
         world_from_sensor: &UnitQuaternion<f64>,
         rate: &Vector3<f64>,
         evidence: Evidence,
         dt_s: f64,
     ) {
         let Some(time_constant_s) = params.time_constant_s else { return };
-        let tau = average_time_constant_s;
+        self.pending_s += dt_s;
+        self.pending_rate_sq += rate.norm_squared() * dt_s;
+        let measurement = match evidence {
+            Evidence::Correction { world, over_s } => Some((world, over_s)),
+            Evidence::Rest { gain } => {
+                self.pending_keep *= 1.0 - gain;
+                None
+            }
+            Evidence::Nothing => None,
+        };
+        // Half a sample early, as tilt's intervals.
+        if measurement.is_none() && self.pending_s < interval_s - 0.5 * dt_s {
+            return;
+        }
+        self.step(params, average_time_constant_s, time_constant_s, world_from_sensor);
+        if let Some((correction_world, over_s)) = measurement {
+            self.measure(params, average_time_constant_s, &correction_world, over_s);
+        }
+        if !(self.covariance.iter().all(|x| x.is_finite()) && crate::sample::is_finite3(&self.bias)) {
+            // Cannot happen with finite inputs (the innovation's covariance is at least the
+            // measurement noise); never let it reach the estimate.
+            *self = Self::new(params);
+        }
+    }
+
+    /// Advances the low-passes (with the orientation of this sample and the mean `|ω|²`),
+    /// the random walk and the rest decay over the pending seconds.
+    fn step(&mut self, params: &MotionBiasParams, tau: f64, time_constant_s: f64, world_from_sensor: &UnitQuaternion<f64>) {
+        let dt_s = core::mem::take(&mut self.pending_s);
+        let rate_sq = core::mem::take(&mut self.pending_rate_sq) / dt_s;
+        let keep = core::mem::replace(&mut self.pending_keep, 1.0);
         let c = *self.coefficients.insert(LowPassCoefficients::for_dt(self.coefficients, tau, dt_s));
         let rotation = world_from_sensor.to_rotation_matrix().into_inner();
-        let low_rotation = self.rotation.update(&c, tau, rotation, dt_s);
-        let low_bias_world = self.bias_world.update(&c, tau, rotation * self.bias, dt_s);
-        let low_rate_sq = self.rate_sq.update(&c, tau, rate.norm_squared(), dt_s);
+        self.rotation.update(&c, tau, rotation, dt_s);
+        self.bias_world.update(&c, tau, rotation * self.bias, dt_s);
+        self.rate_sq.update(&c, tau, rate_sq, dt_s);
 
         // Random walk, each axis' variance capped at the prior.
         let noise_density = params.noise_rad_s * params.noise_rad_s * 2.0 * tau;
@@ -160,36 +216,34 @@ impl MotionBiasState {
                 self.covariance[(axis, axis)] += walk;
             }
         }
-        match evidence {
-            Evidence::Nothing => {}
-            Evidence::Rest { gain } => {
-                let keep = 1.0 - gain;
-                self.bias *= keep;
-                self.covariance *= keep * keep;
-            }
-            Evidence::Correction(correction_world) => {
-                let h = low_rotation.fixed_rows::<2>(0).into_owned();
-                let z = Vector2::new(-correction_world.x, -correction_world.y) / dt_s
-                    + Vector2::new(low_bias_world.x, low_bias_world.y);
-                let innovation = z - h * self.bias;
-                let ph: Matrix3x2<f64> = self.covariance * h.transpose();
-                let spread_sq = params.noise_rad_s * params.noise_rad_s
-                    + params.scale_error * params.scale_error * low_rate_sq.max(0.0);
-                let s = h * ph + Matrix2::identity() * (spread_sq * 2.0 * tau / dt_s);
-                let Some(s_inverse) = s.try_inverse() else { return };
-                let gain = ph * s_inverse;
-                let bias = self.bias + gain * innovation;
-                let covariance = self.covariance - gain * ph.transpose();
-                self.covariance = (covariance + covariance.transpose()) * 0.5;
-                let norm = bias.norm();
-                self.bias = if norm > params.max_bias_rad_s { bias * (params.max_bias_rad_s / norm) } else { bias };
-            }
+        if keep != 1.0 {
+            self.bias *= keep;
+            self.covariance *= keep * keep;
         }
-        if !(self.covariance.iter().all(|x| x.is_finite()) && crate::sample::is_finite3(&self.bias)) {
-            // Cannot happen with finite inputs (the innovation's covariance is at least the
-            // measurement noise); never let it reach the estimate.
-            *self = Self::new(params);
-        }
+    }
+
+    /// The Kalman update for a tilt correction answering `over_s` seconds of drift.
+    fn measure(&mut self, params: &MotionBiasParams, tau: f64, correction_world: &Vector3<f64>, over_s: f64) {
+        let (Some(low_rotation), Some(low_bias_world), Some(low_rate_sq)) =
+            (self.rotation.output, self.bias_world.output, self.rate_sq.output)
+        else {
+            return;
+        };
+        let h = low_rotation.fixed_rows::<2>(0).into_owned();
+        let z = Vector2::new(-correction_world.x, -correction_world.y) / over_s
+            + Vector2::new(low_bias_world.x, low_bias_world.y);
+        let innovation = z - h * self.bias;
+        let ph: Matrix3x2<f64> = self.covariance * h.transpose();
+        let spread_sq =
+            params.noise_rad_s * params.noise_rad_s + params.scale_error * params.scale_error * low_rate_sq.max(0.0);
+        let s = h * ph + Matrix2::identity() * (spread_sq * 2.0 * tau / over_s);
+        let Some(s_inverse) = s.try_inverse() else { return };
+        let gain = ph * s_inverse;
+        let bias = self.bias + gain * innovation;
+        let covariance = self.covariance - gain * ph.transpose();
+        self.covariance = (covariance + covariance.transpose()) * 0.5;
+        let norm = bias.norm();
+        self.bias = if norm > params.max_bias_rad_s { bias * (params.max_bias_rad_s / norm) } else { bias };
     }
 }
 
@@ -229,7 +283,7 @@ mod tests {
         state.bias = Vector3::new(0.01, 0.0, 0.0);
         let q = UnitQuaternion::identity();
         for _ in 0..100 {
-            state.update(&params, 3.0, &q, &Vector3::zeros(), Evidence::Rest { gain: 0.01 }, 0.01);
+            state.update(&params, 3.0, 0.01, &q, &Vector3::zeros(), Evidence::Rest { gain: 0.01 }, 0.01);
         }
         assert!((state.bias.x - 0.01 * 0.99f64.powi(100)).abs() < 1e-12);
     }

@@ -27,8 +27,20 @@
 //!
 //! As the paper says, samples that "differ significantly from the previous measurements"
 //! are not trusted: at a sample whose norm is far from g, or that differs strongly from the
-//! recent (low-passed, world-frame) accelerometer, no correction is made (the sample still
-//! enters the average, which eq. 9 needs whole).
+//! recent (low-passed) accelerometer, no correction is made (the sample still enters the
+//! average, which eq. 9 needs whole). The change test compares in the frame *I*, where a
+//! correction of `C` cannot look like a change of the reading.
+//!
+//! Rate (beyond the paper): the low-pass and the correction run every
+//! `correction_interval_s` (default 10 ms), not at every sample. Each sample's `a_I` enters
+//! a sum, and the low-pass takes the interval's mean over the interval's length (the
+//! average of eq. 9 still holds every sample); the correction is then made at the first
+//! sample the gates pass. Between corrections `C` does not turn (bar yaw, about up), so the
+//! estimate's inclination error is what the low-pass moved in one interval: a cutoff of
+//! `√2/τ` rad/s moves it by a few µrad per 10 ms. During the low-pass' first τ, while its
+//! running mean still moves fast (from the first reading's error), both run at every
+//! sample. The interval is in seconds, so the corrections are the same at any sample rate;
+//! 0 corrects at every sample.
 
 use crate::error::{require_non_negative, require_positive};
 use crate::low_pass::{LowPass, LowPassCoefficients};
@@ -57,6 +69,9 @@ pub struct TiltParams {
     /// Time constant τ of the second-order low-pass of the accelerometer in the
     /// almost-inertial frame, s (its delay at low frequencies). Default 3.0.
     pub average_time_constant_s: f64,
+    /// Interval at which the low-pass is advanced and the correction made, s; 0 does both
+    /// at every sample. Default 0.01 (100 Hz: the low-pass moves by µrad per interval).
+    pub correction_interval_s: f64,
 }
 
 impl Default for TiltParams {
@@ -68,6 +83,7 @@ impl Default for TiltParams {
             change_time_constant_s: 0.1,
             gravity_mps2: STANDARD_GRAVITY,
             average_time_constant_s: 3.0,
+            correction_interval_s: 0.01,
         }
     }
 }
@@ -80,7 +96,8 @@ impl TiltParams {
         require_positive("tilt.change_threshold_mps2", self.change_threshold_mps2)?;
         require_positive("tilt.change_time_constant_s", self.change_time_constant_s)?;
         require_positive("tilt.gravity_mps2", self.gravity_mps2)?;
-        require_positive("tilt.average_time_constant_s", self.average_time_constant_s)
+        require_positive("tilt.average_time_constant_s", self.average_time_constant_s)?;
+        require_non_negative("tilt.correction_interval_s", self.correction_interval_s)
     }
 }
 
@@ -92,14 +109,30 @@ pub struct TiltState {
     /// The low-passed accelerometer in the almost-inertial frame, m/s² (its output is
     /// `None` before the first good sample).
     pub gravity_inertial: LowPass<Vector3<f64>>,
-    /// Coefficients for the last Δt (recomputed when Δt changes by more than 1 %).
+    /// Coefficients for the last interval (recomputed when it changes by more than 1 %).
     pub coefficients: Option<LowPassCoefficients>,
-    /// Low-passed world-frame accelerometer for the change test, m/s².
-    pub filtered_accel_world: Option<Vector3<f64>>,
-    /// Tilt error φ of the last sample, rad.
+    /// Low-passed accelerometer in the almost-inertial frame for the change test, m/s².
+    pub filtered_accel_inertial: Option<Vector3<f64>>,
+    /// `Σ a_I Δt` of the samples not yet given to the low-pass, m/s.
+    pub pending_accel_inertial: Vector3<f64>,
+    /// Seconds of samples not yet given to the low-pass.
+    pub pending_s: f64,
+    /// Seconds since the last correction (or the start).
+    pub since_correction_s: f64,
+    /// The low-pass moved since the last correction: the next sample the gates pass corrects.
+    pub correction_due: bool,
+    /// How far the low-pass moved at its last step, m/s², and the fraction of that step to
+    /// lead by (see [`correct`]).
+    pub gravity_inertial_step: Vector3<f64>,
+    /// See `gravity_inertial_step`.
+    pub lead: f64,
+    /// Tilt error φ at the last correction (or the last due sample), rad.
     pub error_rad: f64,
-    /// The rotation vector the last sample applied, rad, world frame (zero if unused).
+    /// The rotation vector the last sample applied, rad, world frame (zero if none).
     pub last_correction_world: Vector3<f64>,
+    /// The seconds the last sample's correction answers (since the correction before it);
+    /// 0 when the last sample made none.
+    pub last_correction_s: f64,
     /// The change test's low-pass gain for the last Δt.
     pub change_gain: math::CachedGain,
 }
@@ -110,9 +143,16 @@ impl Default for TiltState {
             inertial_from_sensor: UnitQuaternion::identity(),
             gravity_inertial: LowPass::new(Vector3::zeros()),
             coefficients: None,
-            filtered_accel_world: None,
+            filtered_accel_inertial: None,
+            pending_accel_inertial: Vector3::zeros(),
+            pending_s: 0.0,
+            since_correction_s: 0.0,
+            correction_due: false,
+            gravity_inertial_step: Vector3::zeros(),
+            lead: 0.0,
             error_rad: 0.0,
             last_correction_world: Vector3::zeros(),
+            last_correction_s: 0.0,
             change_gain: math::CachedGain::default(),
         }
     }
@@ -126,11 +166,36 @@ impl TiltState {
             UnitQuaternion::new_normalize(self.inertial_from_sensor.into_inner() * gyro_step.into_inner());
     }
 
-    /// Feeds one accelerometer sample in the inertial frame into the low-pass.
+    /// Feeds the mean of `a_I` over `dt_s` into the low-pass.
     fn average(&mut self, params: &TiltParams, accel_inertial: &Vector3<f64>, dt_s: f64) -> Vector3<f64> {
         let tau = params.average_time_constant_s;
         let coefficients = *self.coefficients.insert(LowPassCoefficients::for_dt(self.coefficients, tau, dt_s));
         self.gravity_inertial.update(&coefficients, tau, *accel_inertial, dt_s)
+    }
+
+    /// Adds one sample's `a_I` over `dt_s`; when an interval is complete, gives its mean to
+    /// the low-pass and makes a correction due.
+    #[inline]
+    fn accumulate(&mut self, params: &TiltParams, accel_inertial: &Vector3<f64>, dt_s: f64) {
+        self.pending_accel_inertial += accel_inertial * dt_s;
+        self.pending_s += dt_s;
+        self.since_correction_s += dt_s;
+        // Half a sample early, so that rounding in Σ Δt never adds a sample to an interval;
+        // and at every sample during the low-pass' start, while its running mean moves fast.
+        if self.pending_s >= params.correction_interval_s - 0.5 * dt_s
+            || self.gravity_inertial.averaged_s < params.average_time_constant_s
+        {
+            let mean = self.pending_accel_inertial / self.pending_s;
+            let previous = self.gravity_inertial.output;
+            let output = self.average(params, &mean, self.pending_s);
+            self.gravity_inertial_step = previous.map_or(Vector3::zeros(), |previous| output - previous);
+            // The correction holds for the next interval's samples, over which the low-pass
+            // would move on by (j/n) of a step at its j-th of n samples: lead by their mean.
+            self.lead = 0.5 * (1.0 - dt_s / self.pending_s);
+            self.pending_accel_inertial = Vector3::zeros();
+            self.pending_s = 0.0;
+            self.correction_due = true;
+        }
     }
 }
 
@@ -169,8 +234,9 @@ pub fn tilt_error(accel_world: &Vector3<f64>) -> (f64, Option<Vector3<f64>>) {
 }
 
 /// Applies one accelerometer sample (finite, non-zero, unsaturated; m/s², sensor frame) to
-/// `world_from_sensor` over `dt_s`, returning the corrected estimate and the verdict. The
-/// dead-reckoning step of this sample must have been given to [`TiltState::advance`].
+/// `world_from_sensor` over `dt_s`, returning the estimate (corrected when a correction was
+/// due and the sample passes the gates) and the sample's verdict. The dead-reckoning step of
+/// this sample must have been given to [`TiltState::advance`].
 pub fn correct(
     params: &TiltParams,
     state: &mut TiltState,
@@ -179,30 +245,44 @@ pub fn correct(
     dt_s: f64,
 ) -> (UnitQuaternion<f64>, TiltVerdict) {
     state.last_correction_world = Vector3::zeros();
-    let accel_world = world_from_sensor * accel; // eq. 8
-    let filtered = state.filtered_accel_world.get_or_insert(accel_world);
-    let change = (accel_world - *filtered).norm();
-    *filtered += (accel_world - *filtered) * state.change_gain.get(dt_s, params.change_time_constant_s);
+    state.last_correction_s = 0.0;
+    let accel_inertial = state.inertial_from_sensor * accel; // eq. 8, in I
+    let filtered = state.filtered_accel_inertial.get_or_insert(accel_inertial);
+    let change_squared = (accel_inertial - *filtered).norm_squared();
+    *filtered += (accel_inertial - *filtered) * state.change_gain.get(dt_s, params.change_time_constant_s);
 
     // Every sample enters the average: eq. 9 cancels linear acceleration only over all of
     // them (leaving out the large readings of an acceleration would leave its deceleration in).
-    let accel_inertial = state.inertial_from_sensor * accel;
-    let gravity_inertial = state.average(params, &accel_inertial, dt_s);
+    state.accumulate(params, &accel_inertial, dt_s);
+    let verdict = if !within(accel.norm_squared(), params.gravity_mps2, params.norm_tolerance_mps2) {
+        TiltVerdict::NormRejected
+    } else if change_squared > params.change_threshold_mps2 * params.change_threshold_mps2 {
+        TiltVerdict::ChangeRejected
+    } else {
+        TiltVerdict::Used
+    };
+    if !state.correction_due {
+        return (*world_from_sensor, verdict);
+    }
+    let Some(gravity_inertial) = state.gravity_inertial.output else {
+        return (*world_from_sensor, verdict);
+    };
+    let gravity_inertial = gravity_inertial + state.gravity_inertial_step * state.lead;
     // ĝ = C ⊗ LP(a_I), C = q ⊗ G*.
     let gravity_world = world_from_sensor * (state.inertial_from_sensor.inverse() * gravity_inertial);
     let (angle, axis) = tilt_error(&gravity_world);
     state.error_rad = angle;
-    if (accel.norm() - params.gravity_mps2).abs() > params.norm_tolerance_mps2 {
-        return (*world_from_sensor, TiltVerdict::NormRejected);
+    if verdict != TiltVerdict::Used {
+        return (*world_from_sensor, verdict);
     }
-    if change > params.change_threshold_mps2 {
-        return (*world_from_sensor, TiltVerdict::ChangeRejected);
-    }
+    state.correction_due = false;
+    state.last_correction_s = core::mem::take(&mut state.since_correction_s);
     let Some(axis) = axis else {
-        return (*world_from_sensor, TiltVerdict::Used);
+        return (*world_from_sensor, verdict);
     };
     let step = if params.time_constant_s > 0.0 {
-        math::gain_from_time_constant(dt_s, params.time_constant_s) * angle // eq. 10: α φ
+        // eq. 10: α φ, with α for the time since the last correction.
+        math::gain_from_time_constant(state.last_correction_s, params.time_constant_s) * angle
     } else {
         angle
     };
@@ -218,7 +298,16 @@ pub fn correct(
         Quaternion::new(gravity_world.norm() + gravity_world.z, gravity_world.y, -gravity_world.x, 0.0)
     };
     let correction = UnitQuaternion::new_normalize(correction);
-    (UnitQuaternion::new_normalize((correction * world_from_sensor).into_inner()), TiltVerdict::Used)
+    (UnitQuaternion::new_normalize((correction * world_from_sensor).into_inner()), verdict)
+}
+
+/// Whether a vector of squared norm `norm_squared` has a norm within `tolerance` of
+/// `expected` (all ≥ 0), without a square root.
+#[inline]
+fn within(norm_squared: f64, expected: f64, tolerance: f64) -> bool {
+    let low = (expected - tolerance).max(0.0);
+    let high = expected + tolerance;
+    (low * low..=high * high).contains(&norm_squared)
 }
 
 #[cfg(test)]
@@ -250,8 +339,8 @@ mod tests {
     }
 
     /// An estimate knocked off (as a correction would turn it; the inertial frame does not
-    /// turn) is put back at once by the whole correction: a correction never fights the
-    /// average.
+    /// turn) is put back by the next whole correction, within one interval: a correction
+    /// never fights the average.
     #[test]
     fn a_knocked_estimate_is_put_back_at_once() {
         let params = TiltParams::default();
@@ -271,7 +360,7 @@ mod tests {
             }
             q
         };
-        let after = angle_at(&mut state, q, dt);
+        let after = angle_at(&mut state, q, params.correction_interval_s);
         assert!(after.angle() < 1e-6, "{}", after.angle());
     }
 

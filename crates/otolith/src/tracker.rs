@@ -621,12 +621,15 @@ impl Tracker {
         }
 
         // 4. Tilt correction (eq. 8–10).
-        let mut corrected_tilt = false;
+        let mut tilt_correction = None;
         if accel_good {
             if params.tilt_correction && dt > 0.0 {
                 let (corrected, verdict) = tilt::correct(&params.tilt, &mut state.tilt, &q, &sample.accel, dt);
                 q = corrected;
-                corrected_tilt = verdict == TiltVerdict::Used;
+                tilt_correction = (state.tilt.last_correction_s > 0.0).then_some(Evidence::Correction {
+                    world: state.tilt.last_correction_world,
+                    over_s: state.tilt.last_correction_s,
+                });
                 if verdict != TiltVerdict::Used {
                     state.counts.accel_rejected += 1;
                     diagnostics.accel_rejected = true;
@@ -642,12 +645,20 @@ impl Tracker {
             // initial error, not a drift.
             let evidence = if diagnostics.at_rest {
                 Evidence::Rest { gain: math::gain_from_time_constant(dt, params.gyro_calibration.bias_time_constant_s) }
-            } else if corrected_tilt && state.elapsed_s >= params.tilt.average_time_constant_s {
-                Evidence::Correction(state.tilt.last_correction_world)
+            } else if state.elapsed_s >= params.tilt.average_time_constant_s {
+                tilt_correction.unwrap_or(Evidence::Nothing)
             } else {
                 Evidence::Nothing
             };
-            state.motion_bias.update(&params.motion_bias, params.tilt.average_time_constant_s, &q, &rate, evidence, dt);
+            state.motion_bias.update(
+                &params.motion_bias,
+                params.tilt.average_time_constant_s,
+                params.tilt.correction_interval_s,
+                &q,
+                &rate,
+                evidence,
+                dt,
+            );
         }
         if gyro_good && self.prediction_history {
             state.predictor.observe(sample.t_s, &rate);
