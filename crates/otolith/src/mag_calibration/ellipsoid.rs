@@ -113,7 +113,7 @@ impl EllipsoidFit {
 /// conditioning: choose `reference` inside the ellipsoid, e.g. near the centre of the data,
 /// and `scale_ut` about the spread of the data). Each point adds the row
 /// `d = [x², y², z², 2xy, 2xz, 2yz, 2x, 2y, 2z]` of the scaled coordinates to `Σ d dᵀ`
-/// and `Σ d`; [`EllipsoidAccumulator::remove`] subtracts it again, so a sliding set can be
+/// (its lower triangle) and `Σ d`; [`EllipsoidAccumulator::remove`] subtracts it again, so a sliding set can be
 /// kept without refitting from scratch.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EllipsoidAccumulator {
@@ -157,6 +157,19 @@ impl EllipsoidAccumulator {
         ])
     }
 
+    /// Adds `sign` (±1) times the point's row to the sums: the lower triangle of `Σ d dᵀ`
+    /// only, the part the eigenvalues and the Cholesky factor read.
+    fn accumulate(&mut self, point: &Vector3<f64>, sign: f64) {
+        let d = self.row(point);
+        for column in 0..9 {
+            let scaled = sign * d[column];
+            for row in column..9 {
+                self.normal[(row, column)] += d[row] * scaled;
+            }
+        }
+        self.rhs += d * sign;
+    }
+
     /// Adds one point, µT.
     ///
     /// # Errors
@@ -165,9 +178,7 @@ impl EllipsoidAccumulator {
         if !point.iter().all(|v| v.is_finite()) {
             return Err(Error::Degenerate { reason: "non-finite magnetometer point" });
         }
-        let d = self.row(point);
-        self.normal += d * d.transpose();
-        self.rhs += d;
+        self.accumulate(point, 1.0);
         self.count += 1;
         Ok(())
     }
@@ -183,9 +194,7 @@ impl EllipsoidAccumulator {
         if self.count == 0 {
             return Err(Error::Degenerate { reason: "no point to remove" });
         }
-        let d = self.row(point);
-        self.normal -= d * d.transpose();
-        self.rhs -= d;
+        self.accumulate(point, -1.0);
         self.count -= 1;
         Ok(())
     }
@@ -214,23 +223,21 @@ impl EllipsoidAccumulator {
         if self.count < ELLIPSOID_MIN_POINTS {
             return Err(Error::TooFewPoints { needed: ELLIPSOID_MIN_POINTS, got: self.count });
         }
-        let eigen = self.normal.symmetric_eigen();
-        let largest = eigen.eigenvalues.max();
-        let smallest = eigen.eigenvalues.min();
+        // The eigenvalues alone for the condition test (the eigenvectors would cost three
+        // times as much); the solve and the covariance from the Cholesky factor.
+        let eigenvalues = self.normal.symmetric_eigenvalues();
+        let largest = eigenvalues.max();
+        let smallest = eigenvalues.min();
         if !(largest.is_finite() && smallest.is_finite() && largest > 0.0) {
             return Err(Error::Degenerate { reason: "ellipsoid normal equations are not finite" });
         }
+        let undetermined =
+            Error::Degenerate { reason: "points do not determine an ellipsoid (coplanar, collinear or repeated)" };
         if smallest <= NORMAL_MATRIX_MIN_CONDITION * largest {
-            return Err(Error::Degenerate {
-                reason: "points do not determine an ellipsoid (coplanar, collinear or repeated)",
-            });
+            return Err(undetermined);
         }
-        // v = U Λ⁻¹ Uᵀ b
-        let mut coefficients = eigen.eigenvectors.transpose() * self.rhs;
-        for k in 0..9 {
-            coefficients[k] /= eigen.eigenvalues[k];
-        }
-        let v = eigen.eigenvectors * coefficients;
+        let factor = self.normal.cholesky().ok_or(undetermined)?;
+        let v = factor.solve(&self.rhs);
         // Algebraic residual |D v − 1|² = n − vᵀb at the solution (vᵀ N v = vᵀ b).
         let residual_squared = (self.count as f64 - v.dot(&self.rhs)).max(0.0);
         let quadratic = Matrix3::new(v[0], v[3], v[4], v[3], v[1], v[5], v[4], v[5], v[2]);
@@ -269,7 +276,7 @@ impl EllipsoidAccumulator {
         let soft_iron = 0.5 * (soft_iron + soft_iron.transpose());
         let offset_uncertainty_ut = self.scale_ut
             * offset_standard_deviation(
-                &eigen,
+                &factor,
                 &inverse,
                 &center_scaled,
                 residual_squared,
@@ -300,7 +307,7 @@ impl EllipsoidAccumulator {
 /// from the least-squares covariance `σ² N⁻¹` of the quadric coefficients, with `σ²` the
 /// algebraic residual per degree of freedom. ∞ when there is no degree of freedom left.
 fn offset_standard_deviation(
-    normal_eigen: &nalgebra::SymmetricEigen<f64, nalgebra::Const<9>>,
+    normal_factor: &nalgebra::Cholesky<f64, nalgebra::Const<9>>,
     quadratic_inverse: &Matrix3<f64>,
     center: &Vector3<f64>,
     residual_squared: f64,
@@ -327,13 +334,11 @@ fn offset_standard_deviation(
     for (k, d) in derivatives.iter().enumerate() {
         jacobian.set_column(k, &(-(quadratic_inverse * d)));
     }
-    // J N⁻¹ Jᵀ = (J U) Λ⁻¹ (J U)ᵀ.
-    let projected = jacobian * normal_eigen.eigenvectors;
-    let mut covariance = Matrix3::zeros();
-    for k in 0..9 {
-        let column = projected.column(k);
-        covariance += column * column.transpose() / normal_eigen.eigenvalues[k];
-    }
+    // J N⁻¹ Jᵀ = XᵀX with L X = Jᵀ (N = L Lᵀ).
+    let Some(projected) = normal_factor.l_dirty().solve_lower_triangular(&jacobian.transpose()) else {
+        return f64::INFINITY;
+    };
+    let covariance = projected.transpose() * projected;
     let largest = (variance * covariance).symmetric_eigenvalues().max();
     if largest.is_finite() {
         math::sqrt(largest.max(0.0))
