@@ -3,7 +3,7 @@
 //! and magnetometer calibration given, as in `otolith demo`).
 //!
 //! Measured (seed 1, `otolith demo`, the same figures to 4 digits): final total error
-//! 3.3521° / 1.7161° / 0.6984°; inclination RMSE 1.6386° / 0.1059° / 0.1059°.
+//! 3.3521° / 1.7217° / 0.7003°; inclination RMSE 1.6386° / 0.1061° / 0.1061°.
 //!
 //! With both corrections the heading is held to the reference field the magnetometer
 //! gives (heading RMSE 0.50°); tilt alone lets it drift with the gyro's residual bias
