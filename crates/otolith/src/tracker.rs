@@ -667,7 +667,6 @@ impl Tracker {
         // 5. Magnetometer (eq. 11–12).
         yaw::advance(&mut state.yaw, dt);
         state.since_mag_calibration_s += dt;
-        Self::resume_mag_calibration(params, state);
         let mag_used = Self::magnetometer(params, state, sample, &mut diagnostics);
         diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
         if diagnostics.mag_rejected {
@@ -693,9 +692,12 @@ impl Tracker {
             state.since_mag_calibration_s = 0.0;
             // The kept points may change, and with them their spread.
             state.kept_spread_fraction = None;
-            // A fit attempt it decides on runs in the next updates (`resume_mag_calibration`).
-            if let Some(calibration) = state.mag_calibrator.collect(&raw) {
-                Self::adopt_auto_mag_calibration(params, state, calibration);
+            if let Some(calibration) = state.mag_calibrator.observe(&raw) {
+                // Once the orientation-aided fit is in use, magnitude-only fits (which
+                // cannot see the soft iron over a seated user's range) do not replace it.
+                if !state.aided_mag_in_use {
+                    Self::adopt_mag_calibration(params, state, calibration, false);
+                }
             }
             let settled = state.elapsed_s >= params.tilt.average_time_constant_s;
             if let (true, true, Some(q)) = (params.aided_mag_calibration.enabled, settled, state.world_from_sensor) {
@@ -764,30 +766,6 @@ impl Tracker {
         state.yaw_applied_rad = math::wrap_angle(state.yaw_applied_rad + state.yaw.last_correction_rad);
         diagnostics.yaw_error_rad = state.yaw.error_rad;
         matches!(verdict, YawVerdict::Used | YawVerdict::Anchoring | YawVerdict::NewField)
-    }
-
-    /// One step of the in-use calibrator's fit attempt, if one is in progress: the fit of
-    /// the kept points, or then its tests and publication. Spread over two updates after
-    /// the feed that decided it, so that no update pays for all of it (issue 11: no update
-    /// over 20 µs); it ends long before the next feed.
-    fn resume_mag_calibration(params: &Params, state: &mut State) {
-        if !state.mag_calibrator.attempt_in_progress() {
-            return;
-        }
-        // The tests may discard a kept point, and with it change their spread.
-        state.kept_spread_fraction = None;
-        if let Some(calibration) = state.mag_calibrator.resume() {
-            Self::adopt_auto_mag_calibration(params, state, calibration);
-        }
-    }
-
-    /// Puts a calibration the in-use (magnitude-only) calibrator published in use, unless
-    /// the orientation-aided fit is: magnitude-only fits cannot see the soft iron over a
-    /// seated user's range, so they do not replace it.
-    fn adopt_auto_mag_calibration(params: &Params, state: &mut State, calibration: MagCalibration) {
-        if !state.aided_mag_in_use {
-            Self::adopt_mag_calibration(params, state, calibration, false);
-        }
     }
 
     /// Puts a newly accepted calibration in use. Never a step: a reference heading made with

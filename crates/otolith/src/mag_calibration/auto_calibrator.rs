@@ -14,17 +14,6 @@ use nalgebra::Vector3;
 /// ([`AutoMagCalibrationParams::capacity`] may be smaller).
 pub const MAX_CAPACITY: usize = 64;
 
-/// Where a fit attempt stands (see [`AutoMagCalibrator::resume`]).
-#[derive(Debug, Clone, PartialEq)]
-enum Attempt {
-    /// None in progress.
-    Idle,
-    /// Decided, not yet fitted.
-    Due,
-    /// Fitted, not yet tested and published.
-    Fitted(Result<EllipsoidFit, Error>),
-}
-
 /// Automatic in-use magnetometer calibration (paper sec. VI: "the four points can even be
 /// obtained automatically during live use").
 ///
@@ -36,11 +25,7 @@ enum Attempt {
 ///   [`MAX_CAPACITY`] points.
 /// * **Fitting.** Every `refit_interval` readings, if the kept set changed since the last
 ///   attempt and holds at least `min_points`, a fit is attempted (ellipsoid or four-point
-///   sphere). [`AutoMagCalibrator::observe`] makes the attempt at once; a caller with a
-///   per-sample time budget (the tracker) uses [`AutoMagCalibrator::collect`] and
-///   [`AutoMagCalibrator::resume`], which make it in two steps on the calls that follow
-///   (the fit; then the tests, the sphere fallback and publication), so that no single call
-///   pays for all of it. It is **accepted** when it is numerically sound, its field strength is within
+///   sphere). It is **accepted** when it is numerically sound, its field strength is within
 ///   `[min_field_ut, max_field_ut]`, its axis ratio at most `max_axis_ratio`, its relative
 ///   RMS residual at most `max_rms_residual_fraction`, its coverage at least
 ///   `min_coverage` and its relative offset uncertainty at most
@@ -72,7 +57,6 @@ pub struct AutoMagCalibrator {
     /// Index of that nearest point.
     nearest_index: [usize; MAX_CAPACITY],
     len: usize,
-    attempt: Attempt,
     changed_since_attempt: bool,
     readings_since_attempt: usize,
     current: Option<MagCalibration>,
@@ -107,7 +91,6 @@ impl AutoMagCalibrator {
             nearest_distance_squared: [f64::INFINITY; MAX_CAPACITY],
             nearest_index: [0; MAX_CAPACITY],
             len: 0,
-            attempt: Attempt::Idle,
             changed_since_attempt: false,
             readings_since_attempt: 0,
             current: None,
@@ -164,25 +147,9 @@ impl AutoMagCalibrator {
     /// Takes one raw reading, µT. Returns `Some` exactly when a new calibration was just
     /// accepted and published (see the rules in the type documentation). Never allocates.
     pub fn observe(&mut self, raw_mag: &Vector3<f64>) -> Option<MagCalibration> {
-        let mut published = self.collect(raw_mag);
-        while self.attempt_in_progress() {
-            published = self.resume().or(published);
-        }
-        published
-    }
-
-    /// [`AutoMagCalibrator::observe`] without the fit attempt it may decide on: that is
-    /// left to the next calls of [`AutoMagCalibrator::resume`]. An attempt still in
-    /// progress is finished first (so that the points it fits stay the same); returns what
-    /// it published.
-    pub fn collect(&mut self, raw_mag: &Vector3<f64>) -> Option<MagCalibration> {
-        let mut published = None;
-        while self.attempt_in_progress() {
-            published = self.resume().or(published);
-        }
         if !raw_mag.iter().all(|v| v.is_finite()) {
             self.ignored_readings += 1;
-            return published;
+            return None;
         }
         self.track_mismatch(raw_mag);
         if self.keep(raw_mag) {
@@ -193,32 +160,11 @@ impl AutoMagCalibrator {
             || !self.changed_since_attempt
             || self.len < self.params.min_points
         {
-            return published;
+            return None;
         }
         self.readings_since_attempt = 0;
         self.changed_since_attempt = false;
-        self.attempt = Attempt::Due;
-        published
-    }
-
-    /// Whether a fit attempt is in progress ([`AutoMagCalibrator::resume`] has work).
-    pub fn attempt_in_progress(&self) -> bool {
-        self.attempt != Attempt::Idle
-    }
-
-    /// One step of the fit attempt in progress, if any: the fit, or then its tests and
-    /// publication (which may discard a kept point). Returns `Some` exactly when a new
-    /// calibration was published.
-    pub fn resume(&mut self) -> Option<MagCalibration> {
-        match core::mem::replace(&mut self.attempt, Attempt::Idle) {
-            Attempt::Idle => None,
-            Attempt::Due => {
-                self.fits_attempted += 1;
-                self.attempt = Attempt::Fitted(self.fit());
-                None
-            }
-            Attempt::Fitted(fit) => self.finish_attempt(fit),
-        }
+        self.attempt_fit()
     }
 
     /// Number of kept points.
@@ -471,9 +417,10 @@ impl AutoMagCalibrator {
         None
     }
 
-    /// The acceptance and publication rules for an attempt's fit.
-    fn finish_attempt(&mut self, fit: Result<EllipsoidFit, Error>) -> Option<MagCalibration> {
-        let fit = match fit {
+    /// One fit attempt with the acceptance and publication rules.
+    fn attempt_fit(&mut self) -> Option<MagCalibration> {
+        self.fits_attempted += 1;
+        let fit = match self.fit() {
             Ok(fit) => fit,
             Err(error) => match self.sphere_fallback() {
                 Some(fit) => fit,
@@ -544,34 +491,6 @@ impl AutoMagCalibrator {
 mod tests {
     use super::*;
     use crate::math;
-
-    /// The attempt made in steps (`collect`, then `resume` on later calls) publishes the
-    /// same calibrations as `observe`, two calls later.
-    #[test]
-    fn an_attempt_in_steps_publishes_what_observe_does() {
-        let params = AutoMagCalibrationParams { refit_interval: 20, ..Default::default() };
-        let mut at_once = AutoMagCalibrator::new(params.clone()).unwrap();
-        let mut in_steps = AutoMagCalibrator::new(params).unwrap();
-        let soft = nalgebra::Matrix3::new(1.1, 0.05, 0.0, 0.05, 0.9, 0.02, 0.0, 0.02, 1.0);
-        let offset = Vector3::new(12.0, -7.0, 20.0);
-        let mut published = (0, 0);
-        for k in 0..3000 {
-            let t = k as f64 * 0.01;
-            let z = math::cos(t * 0.37);
-            let r = math::sqrt(1.0 - z * z);
-            let reading = soft * Vector3::new(r * math::cos(t * 5.0), r * math::sin(t * 5.0), z) * 45.0 + offset;
-            published.0 += usize::from(at_once.observe(&reading).is_some());
-            published.1 += usize::from(in_steps.collect(&reading).is_some());
-            for _ in 0..2 {
-                published.1 += usize::from(in_steps.resume().is_some());
-            }
-            assert!(!in_steps.attempt_in_progress());
-            assert_eq!(at_once.current(), in_steps.current());
-            assert_eq!(at_once.points(), in_steps.points());
-        }
-        assert!(published.0 > 0);
-        assert_eq!(published.0, published.1);
-    }
 
     #[test]
     fn kept_points_stay_separated_and_nearest_distances_consistent() {
