@@ -50,17 +50,18 @@ pub const ALIGNMENT_RATE_RAD_S: f64 = 0.35;
 pub struct YawParams {
     /// Time constant τ of the yaw correction, s. Default 20.0.
     pub time_constant_s: f64,
-    /// Largest rate at which yaw correction turns the heading, rad/s. Default 0.035
-    /// (2 °/s): a large error is removed over seconds, never in one step.
+    /// Largest rate at which yaw correction turns the heading, rad/s. Default 0.07
+    /// (4 °/s, chosen by `otolith bench broad --cv`): a large error is removed over
+    /// seconds, never in one step.
     pub max_correction_rate_rad_s: f64,
     /// The reference heading is averaged over this long after the reference is made, s.
     /// Default 1.0.
     pub anchor_s: f64,
     /// Time constant with which the reference magnitude and dip follow accepted readings,
-    /// s. Default 60.0.
+    /// s. Default 30.0 (chosen by `otolith bench broad --cv`).
     pub field_time_constant_s: f64,
     /// A reading whose dip differs from the reference's by more than this is disturbed,
-    /// rad. Default 0.14 (8°).
+    /// rad. Default 0.28 (16°, chosen by `otolith bench broad --cv`).
     pub dip_tolerance_rad: f64,
     /// A reading whose magnitude differs from the reference's by more than this fraction is
     /// disturbed. Default 0.1.
@@ -73,20 +74,26 @@ pub struct YawParams {
     /// The longest interval between magnetometer readings credited to one correction, s.
     /// Default 0.1.
     pub max_mag_interval_s: f64,
+    /// A new magnetometer calibration keeps a confirmed reference heading (one that
+    /// corrected the heading with a verified calibration) when its heading innovation
+    /// against it is at most this, rad: the heading then returns to the reference at the
+    /// rate bound, undoing the gyro's drift, instead of keeping it. Default 0.2 (11°).
+    pub max_kept_innovation_rad: f64,
 }
 
 impl Default for YawParams {
     fn default() -> Self {
         Self {
             time_constant_s: 20.0,
-            max_correction_rate_rad_s: 0.035,
+            max_correction_rate_rad_s: 0.07,
             anchor_s: 1.0,
-            field_time_constant_s: 60.0,
-            dip_tolerance_rad: 0.14,
+            field_time_constant_s: 30.0,
+            dip_tolerance_rad: 0.28,
             magnitude_tolerance: 0.1,
             min_horizontal_field_ut: 3.0,
             max_rejection_s: 60.0,
             max_mag_interval_s: 0.1,
+            max_kept_innovation_rad: 0.2,
         }
     }
 }
@@ -102,7 +109,8 @@ impl YawParams {
         require_positive("yaw.magnitude_tolerance", self.magnitude_tolerance)?;
         require_non_negative("yaw.min_horizontal_field_ut", self.min_horizontal_field_ut)?;
         require_positive("yaw.max_rejection_s", self.max_rejection_s)?;
-        require_positive("yaw.max_mag_interval_s", self.max_mag_interval_s)
+        require_positive("yaw.max_mag_interval_s", self.max_mag_interval_s)?;
+        require_non_negative("yaw.max_kept_innovation_rad", self.max_kept_innovation_rad)
     }
 }
 
@@ -164,6 +172,8 @@ pub struct YawState {
     pub candidate: Option<FieldShape>,
     /// The next reading gives the reference its magnitude and dip (after a new calibration).
     pub relearn_shape: bool,
+    /// The reference corrected the heading with a verified calibration (set by the tracker).
+    pub reference_confirmed: bool,
     /// While the next reference is anchored, the estimate is turned so that the reference
     /// heading is north (+y): the heading alignment, averaged over `anchor_s`.
     pub align_north: bool,
@@ -183,6 +193,7 @@ impl YawState {
         self.reference = None;
         self.candidate = None;
         self.relearn_shape = false;
+        self.reference_confirmed = false;
         self.align_north = false;
     }
 
@@ -417,7 +428,8 @@ mod tests {
         let mut state = YawState::default();
         let truth = UnitQuaternion::identity();
         let (q, _) = feed(&params, &mut state, truth, &truth, &FIELD, params.anchor_s + 0.1);
-        let error = 1.0;
+        // Beyond ω_max τ the rate bound, not the gain, limits the correction.
+        let error = 3.0;
         let seconds = 5.0;
         let (estimate, _) = feed(&params, &mut state, rotation_about_up(error) * q, &truth, &FIELD, seconds);
         let removed = error - estimate.angle_to(&truth);
