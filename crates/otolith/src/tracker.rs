@@ -724,7 +724,8 @@ impl Tracker {
         if !is_finite3(&raw) || raw.amax() >= params.mag_range_ut || !params.yaw_correction {
             return false;
         }
-        // The reading's sensor frame is that of `mag_delay_s` ago: `q(t − d) = q(t) ⊗ mag_delay`.
+        // The reading's sensor frame is that of the magnetometer's delay d ago (`crate::mag_delay`):
+        // `q(t − d) = q(t) ⊗ mag_delay`.
         let mag_delay = gyro_integration::exp(&(-state.mag_delay.delay_s * state.rate));
         if params.auto_mag_calibration && state.since_mag_calibration_s >= params.mag_calibration_interval_s {
             state.since_mag_calibration_s = 0.0;
@@ -826,7 +827,10 @@ impl Tracker {
     /// (the heading moves to what the new calibration says at the rate bound); one made
     /// with a raw magnetometer or a magnitude-only fit is made anew from the estimate of the
     /// moment, so the heading the user has is held (moving it to the new calibration's north
-    /// would turn the view by up to the raw magnetometer's tens of degrees).
+    /// would turn the view by up to the raw magnetometer's tens of degrees). A confirmed
+    /// reference (one that corrected the heading with a verified calibration) is also kept
+    /// when the new calibration's heading innovation against it, with this reading `raw`, is
+    /// within `yaw.max_kept_innovation_rad`: re-made, it would keep the gyro's drift.
     /// Returns whether the reference heading was kept.
     fn adopt_mag_calibration(
         params: &Params,
