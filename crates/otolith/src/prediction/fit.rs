@@ -13,9 +13,9 @@
 //!
 //! The window experts' quadratic fits use running sums: each stored sample carries the
 //! prefix sums of the normal-equation terms (`Σuᵏ`, `Σuᵏω`) in `u = (t − t₀)/W_max`, whose
-//! origin `t₀` moves to the newest sample once it is `W_max` old (the sums are then rebuilt
-//! over the longest window, so that `|u| ≤ 1` and cancellation stays at the rounding
-//! level). A window's sums are the difference of two prefix sums, moved to the newest time
+//! origin `t₀` moves to the newest sample once it is 4 `W_max` old (the sums are then rebuilt
+//! over the longest window, so that `|u| ≤ 4` and cancellation stays near the rounding
+//! level: ~1e-5 of the shortest window's acceleration). A window's sums are the difference of two prefix sums, moved to the newest time
 //! by the binomial expansion, and solved by a Cholesky factorisation of the 3×3 normal
 //! equations: O(1) per window instead of O(samples in it).
 

@@ -94,6 +94,11 @@ use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
 /// Samples kept for the fits (a fixed ring buffer). Windows longer than this many samples
 /// are truncated to it.
 pub const HISTORY_CAPACITY: usize = 128;
+
+/// The prefix sums' origin moves once it is `REBASE_WINDOWS · W_max` old: each rebase
+/// re-sums the longest window, so rarer rebases cost less per sample, while `|u| ≤
+/// REBASE_WINDOWS` keeps the cancellation of the window differences near rounding.
+const REBASE_WINDOWS: f64 = 4.0;
 /// A horizon above this (s) is allowed but flagged as `long_horizon`.
 pub const LONG_HORIZON_S: f64 = 1.0;
 
@@ -148,7 +153,7 @@ pub struct Predictor {
     windows_s: [f64; ADAPTIVE_WINDOWS],
     samples: Ring<Stored, HISTORY_CAPACITY>,
     /// Origin of the prefix sums' time `u = (t − origin_s)/W_max`, s; moved to the newest
-    /// sample once it is `W_max` old (so that `|u| ≤ 1` where it is used).
+    /// sample once it is `REBASE_WINDOWS · W_max` old (so that `|u| ≤ 4` where it is used).
     origin_s: f64,
     /// `1/W_max`, 1/s.
     prefix_scale: f64,
@@ -354,7 +359,7 @@ impl Predictor {
             };
         }
         let (rebase, prefix) = match self.samples.newest() {
-            Some(newest) if t_s - self.origin_s <= longest => {
+            Some(newest) if t_s - self.origin_s <= REBASE_WINDOWS * longest => {
                 (false, newest.prefix.plus((t_s - self.origin_s) * self.prefix_scale, rate))
             }
             _ => (true, ZERO_SUMS),

@@ -139,8 +139,9 @@ fn the_running_sum_fits_match_the_direct_fits() {
             }
         }
         // Rounding of the prefix-sum differences, largest for the shortest window (a
-        // few samples): ~1e-10 of the rate and ~1e-8 of the acceleration.
-        assert!(worst.0 < 1e-9 && worst.1 < 2e-7, "{rate_hz} Hz: {worst:?}");
+        // few samples) with the origin up to `REBASE_WINDOWS` (4) longest windows back:
+        // ~5e-8 of the rate and ~1e-5 of the acceleration, far below the gyro noise.
+        assert!(worst.0 < 2e-7 && worst.1 < 4e-5, "{rate_hz} Hz: {worst:?}");
     }
 }
 
