@@ -77,10 +77,12 @@
 //! with the default `score_interval_s` (`cargo bench -p otolith --bench prediction`).
 //! Counted by callgrind on the simulator's `fast` preset (1000 Hz, 60 s), `observe` takes
 //! about 695 instructions per sample: storing the sample with its prefix sums 106, their
-//! rebase every `W_max` 72, the learning 142, the checkpoints 122 (of which the window
-//! fits 87), the scoring 56, the gyro integration and the rest about 200. What would cut
-//! it: the window sums made at checkpoints from the stored rates (no per-sample prefix
-//! sums or rebase), and the learning anchors on the checkpoint grid (fewer events).
+//! rebase 72 when made every `W_max` (made every 4 `W_max` now, which cuts the whole
+//! update from 2164 to 2120), the learning 142, the checkpoints 122 (of which the window
+//! fits 87), the scoring 56, the gyro integration and the rest about 200. The window sums
+//! made at checkpoints in one pass over the stored rates (no per-sample prefix sums or
+//! rebase) were measured dearer at 1000 Hz (2209 per update: 70 samples summed every 20);
+//! the learning anchors on the checkpoint grid (fewer events) are untried.
 //! `predict` makes its fit (the adaptive experts' in O(1), the paper's methods' over the
 //! samples in `window_s`) and sub-steps the integration.
 //!
