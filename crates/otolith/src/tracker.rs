@@ -115,6 +115,11 @@ pub struct Params {
     /// The in-use magnetometer calibration is fed at most one reading per this interval, s:
     /// neighbouring readings at 220 Hz add cost, not information. Default 0.05.
     pub mag_calibration_interval_s: f64,
+    /// The calibration a new one replaced, when it was known good, is put back once the
+    /// readings it explains and the current one does not outweigh the converse by this
+    /// much reading time, s (a magnet attached to the head and taken off again: the fit
+    /// of the attached magnet is then wrong, the one before it right). Default 2.0.
+    pub mag_calibration_revert_s: f64,
     /// The first magnetometer reading may arrive this long after the first sample and still
     /// set the initial heading, s. Default 0.5.
     pub heading_alignment_window_s: f64,
@@ -153,6 +158,7 @@ impl Default for Params {
             heading_alignment_window_s: 0.5,
             mag_delay: MagDelayParams::default(),
             mag_calibration_interval_s: 0.05,
+            mag_calibration_revert_s: 2.0,
             mag_plausibility: MagPlausibilityParams::default(),
         }
     }
@@ -193,6 +199,7 @@ impl Params {
         require_positive("accel_range_mps2", self.accel_range_mps2)?;
         require_positive("mag_range_ut", self.mag_range_ut)?;
         crate::error::require_non_negative("mag_calibration_interval_s", self.mag_calibration_interval_s)?;
+        require_positive("mag_calibration_revert_s", self.mag_calibration_revert_s)?;
         crate::error::require_non_negative("heading_alignment_window_s", self.heading_alignment_window_s)?;
         self.mag_delay.validate()?;
         self.mag_plausibility.validate()
@@ -293,6 +300,12 @@ pub struct State {
     pub mag_calibration: MagCalibration,
     /// Whether `mag_calibration` came from a fit or the parameters (not the identity).
     pub mag_calibrated: bool,
+    /// The calibration in use before the last one was accepted, when it was known good
+    /// (`mag_verified`), and whether it came from a fit or the parameters.
+    pub previous_mag_calibration: Option<(MagCalibration, bool)>,
+    /// Reading time (s, fed to the calibrator) in which the previous calibration fitted
+    /// the reference field and the current one did not, less the converse, at least 0.
+    pub previous_mag_evidence_s: f64,
     /// The in-use magnetometer calibrator.
     pub mag_calibrator: AutoMagCalibrator,
     /// Time since the calibrator was last fed a reading, s.
@@ -356,6 +369,8 @@ impl Tracker {
             gyro_calibration,
             mag_calibration,
             mag_calibrated: params.initial_mag_calibration.is_some(),
+            previous_mag_calibration: None,
+            previous_mag_evidence_s: 0.0,
             mag_calibrator: AutoMagCalibrator::new(params.mag_calibration.clone())?,
             since_mag_calibration_s: f64::INFINITY,
             aided_mag_calibrator: AidedMagCalibrator::new(params.aided_mag_calibration)?,
@@ -428,6 +443,7 @@ impl Tracker {
             params.initial_mag_calibration = Some(mag);
             state.mag_calibration = mag;
             state.mag_calibrated = true;
+            state.previous_mag_calibration = None;
             // Never a step: the reference field is made anew with the heading of the moment
             // (before the first sample, the heading alignment then points it north).
             state.yaw.invalidate_reference();
@@ -728,7 +744,9 @@ impl Tracker {
         // `q(t − d) = q(t) ⊗ mag_delay`.
         let mag_delay = gyro_integration::exp(&(-state.mag_delay.delay_s * state.rate));
         if params.auto_mag_calibration && state.since_mag_calibration_s >= params.mag_calibration_interval_s {
+            let fed_interval_s = state.since_mag_calibration_s.min(params.yaw.max_mag_interval_s);
             state.since_mag_calibration_s = 0.0;
+            Self::weigh_previous_mag_calibration(params, state, &raw, &mag_delay, fed_interval_s);
             if let Some(calibration) = state.mag_calibrator.observe(&raw) {
                 // Once the orientation-aided fit is in use, magnitude-only fits (which
                 // cannot see the soft iron over a seated user's range) do not replace it.
@@ -821,6 +839,50 @@ impl Tracker {
         matches!(verdict, YawVerdict::Used | YawVerdict::Anchoring | YawVerdict::NewField)
     }
 
+    /// Weighs the previous calibration against the one in use on this reading `raw`: the
+    /// evidence grows by `interval_s` when only the previous one's corrected reading fits
+    /// the reference field (`yaw::YawState::fits_reference`), shrinks by it when only the
+    /// current one's does (both or neither: no evidence), and once it reaches
+    /// `mag_calibration_revert_s` the two swap places. A hard iron that changes and changes
+    /// back (a magnet attached to the head, then taken off) thus gets its calibration back
+    /// within seconds instead of waiting for a new fit; the reference field, heading and
+    /// shape, stays (both calibrations are known good against it).
+    fn weigh_previous_mag_calibration(
+        params: &Params,
+        state: &mut State,
+        raw: &Vector3<f64>,
+        mag_delay: &UnitQuaternion<f64>,
+        interval_s: f64,
+    ) {
+        let (Some((previous, previous_calibrated)), Some(q)) = (state.previous_mag_calibration, state.world_from_sensor)
+        else {
+            return;
+        };
+        let q = q * mag_delay;
+        let fits = |calibration: &MagCalibration| state.yaw.fits_reference(&params.yaw, &(q * calibration.correct(raw)));
+        let evidence = match (fits(&previous), fits(&state.mag_calibration)) {
+            (Some(true), Some(false)) => interval_s,
+            (Some(false), Some(true)) => -interval_s,
+            _ => return,
+        };
+        state.previous_mag_evidence_s = (state.previous_mag_evidence_s + evidence).max(0.0);
+        if state.previous_mag_evidence_s < params.mag_calibration_revert_s {
+            return;
+        }
+        state.previous_mag_calibration = Some((state.mag_calibration, state.mag_calibrated));
+        state.previous_mag_evidence_s = 0.0;
+        state.mag_calibration = previous;
+        state.mag_calibrated = previous_calibrated;
+        state.mag_plausibility.evaluate(&params.mag_plausibility, &previous);
+        // The orientation-aided calibrator's open window spans the change: it is no
+        // judgement of either calibration (it would unverify a raw magnetometer).
+        state.aided_mag_calibrator.drop_window();
+        // Later magnitude-only fits are judged against the calibration put back.
+        if let Some(reference) = state.yaw.reference {
+            let _ = state.mag_calibrator.set_current(previous, reference.shape.magnitude_ut);
+        }
+    }
+
     /// Puts a newly accepted calibration in use. Never a step: a reference heading made with
     /// a calibration that was given, orientation-aided or shown consistent with the gyro's
     /// orientation, and is still plausible, is kept
@@ -855,6 +917,12 @@ impl Tracker {
         let trusted = state.aided_mag_in_use
             || params.initial_mag_calibration.is_some()
             || (state.mag_verified && !state.mag_calibrated);
+        // The calibration replaced stays at hand when it was known good (see
+        // `weigh_previous_mag_calibration`): verified, or it corrected the heading while
+        // verified (a raw magnetometer that a window with a magnet attached unverified).
+        let known_good = state.mag_verified || state.yaw.reference_confirmed;
+        state.previous_mag_calibration = known_good.then_some((state.mag_calibration, state.mag_calibrated));
+        state.previous_mag_evidence_s = 0.0;
         state.mag_calibration = calibration;
         state.mag_calibrated = true;
         state.mag_verified = true;

@@ -235,6 +235,15 @@ impl YawState {
     pub fn reference_count(&self) -> usize {
         usize::from(self.reference.is_some())
     }
+
+    /// Whether a world-frame reading (µT) would pass the disturbance test against the
+    /// anchored reference field (magnitude and dip within the tolerances, horizontal part
+    /// strong enough to carry heading); `None` without an anchored reference. Changes nothing.
+    pub fn fits_reference(&self, params: &YawParams, field_world: &Vector3<f64>) -> Option<bool> {
+        let reference = self.reference.as_ref().filter(|r| r.shape.age_s >= params.anchor_s)?;
+        let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
+        Some(horizontal >= params.min_horizontal_field_ut.max(1e-9) && reference.shape.matches(&FieldShape::of(field_world), params))
+    }
 }
 
 /// Why a reading was or was not used for yaw correction.
