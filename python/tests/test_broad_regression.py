@@ -10,7 +10,8 @@ longer used for heading before the gyro or well-covered magnitudes verify it: tr
 1.70 -> 1.47, 06 3.75 -> 3.61, 28 2.86 -> 3.36, its stationary magnet's readings keeping the
 magnitudes from verifying it during 40-85 s of fast rotation; then after the magnetometer
 delay and the yaw constants chosen by cross-validation: 01 1.47 -> 1.57, 06 3.61 -> 3.40,
-28 3.36 -> 3.98, the 21-trial mean 2.11 -> 1.93) plus 10 %. A change that
+28 3.36 -> 3.98, the 21-trial mean 2.11 -> 1.93; trial 35 added after the calibration
+before an attached magnet's fit is put back once the magnet is off, 2.12 -> 1.61) plus 10 %. A change that
 improves them should lower the bounds here.
 """
 
@@ -24,6 +25,7 @@ MEASURED_DEG = {
     "01_undisturbed_slow_rotation_A": {"otolith_9d": 1.57, "otolith_6d": 0.54},
     "06_undisturbed_fast_rotation_A": {"otolith_9d": 3.40, "otolith_6d": 0.80},
     "28_disturbed_stationary_magnet_A": {"otolith_9d": 3.98, "otolith_6d": 1.16},
+    "35_disturbed_attached_magnet_4cm": {"otolith_9d": 1.61, "otolith_6d": 0.63},
 }
 
 

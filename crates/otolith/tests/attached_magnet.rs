@@ -1,0 +1,110 @@
+//! A magnet attached to the head and taken off again (BROAD trials 32–36): a hard iron that
+//! moves with the sensor, `m̃ = m̃₀ + o` while attached (µT, sensor frame). The in-use
+//! calibration may fit it while it is on; once it is off, that fit is wrong and the one
+//! before it right again, and the tracker must put the one before it back
+//! (`Params::mag_calibration_revert_s`) rather than drift with the gyro until a new fit.
+//!
+//! The simulated device's true magnetometer calibration is handed to the tracker here (the
+//! calibration known good before the magnet), so the test isolates what happens after it.
+
+use nalgebra::Vector3;
+use otolith::mag_calibration::MagCalibration;
+use otolith::{Params, Tracker};
+use otolith_sim::heading_wander::signed_heading_error;
+use otolith_sim::{simulate, SimConfig};
+
+/// The attached magnet's field at the sensor, µT: 8 µT mostly along the sensor's z, as BROAD
+/// trial 35's magnet at 4 cm (0.7, 0.3, −7.9 µT by its stationary start).
+const MAGNET_UT: Vector3<f64> = Vector3::new(0.7, 0.3, -7.9);
+const SESSION_S: f64 = 120.0;
+/// The calibration put back must be the one given, to rounding.
+const CALIBRATION_TOLERANCE: f64 = 1e-12;
+/// Heading error RMSE over the last 30 s after the magnet is off, degrees (measured 0.29°;
+/// 0.73° when the magnet's fit is kept).
+const HEADING_BOUND_DEG: f64 = 0.5;
+
+fn true_calibration(recording: &otolith_sim::Recording) -> MagCalibration {
+    MagCalibration { offset: recording.mag_hard_iron, soft_iron: recording.mag_soft_iron.try_inverse().unwrap() }
+}
+
+/// Tracks seed 1 for 10 s with the given calibration, then as if the in-use calibration had
+/// fitted the magnet while it was on (BROAD 35: a sphere fit 34 s after it was attached),
+/// with the given one kept as the previous, the magnet now off. Returns the time after
+/// which the given calibration was back (if it was), the heading error RMSE over the last
+/// 30 s (degrees), and the final state.
+fn after_the_magnet(revert_s: f64) -> (Option<f64>, f64, otolith::State, MagCalibration) {
+    let recording = simulate(&SimConfig::default().reseeded(1).with_duration_s(SESSION_S));
+    let given = true_calibration(&recording);
+    let params = Params {
+        gyro_scale: Some(recording.gyro_scale),
+        accel_offset_mps2: recording.accel_offset,
+        initial_mag_calibration: Some(given),
+        mag_calibration_revert_s: revert_s,
+        ..Params::default()
+    };
+    let mut tracker = Tracker::new(params).unwrap();
+    let settle = (10.0 * recording.samples.len() as f64 / SESSION_S) as usize;
+    for sample in &recording.samples[..settle] {
+        tracker.update(sample);
+    }
+    let mut state = tracker.state().clone();
+    let with_magnet = MagCalibration { offset: given.offset + given.soft_iron.try_inverse().unwrap() * MAGNET_UT, ..given };
+    assert!(state.mag_verified && state.yaw.reference.is_some());
+    state.previous_mag_calibration = Some((given, true));
+    state.mag_calibration = with_magnet;
+    tracker.set_state(state);
+    let start_s = recording.samples[settle].t_s;
+
+    let mut squared = 0.0;
+    let mut counted = 0usize;
+    let mut reverted_after_s = None;
+    for (sample, truth) in recording.samples[settle..].iter().zip(&recording.truth[settle..]) {
+        let output = tracker.update(sample);
+        if reverted_after_s.is_none() && tracker.state().mag_calibration == given {
+            reverted_after_s = Some(sample.t_s - start_s);
+        }
+        if sample.t_s >= SESSION_S - 30.0 {
+            squared += signed_heading_error(&output.world_from_sensor, &truth.world_from_sensor).powi(2);
+            counted += 1;
+        }
+    }
+    (reverted_after_s, (squared / counted as f64).sqrt().to_degrees(), tracker.state().clone(), with_magnet)
+}
+
+#[test]
+fn a_wrong_calibration_made_with_a_magnet_attached_is_replaced_by_the_previous_one_once_it_is_off() {
+    let revert_s = Params::default().mag_calibration_revert_s;
+    let (reverted_after_s, heading_rmse_deg, state, with_magnet) = after_the_magnet(revert_s);
+    let (kept, kept_rmse_deg, _, _) = after_the_magnet(1e9);
+    println!(
+        "put back after {reverted_after_s:?} s; heading RMSE over the last 30 s {heading_rmse_deg:.3}° \
+         (never put back: {kept_rmse_deg:.3}°)"
+    );
+    let reverted_after_s = reverted_after_s.expect("the calibration before the magnet is put back");
+    // The evidence needs `mag_calibration_revert_s` of readings that only the previous one
+    // explains; the magnet's fit still explains some orientations (where the magnet is
+    // across the field), so allow three times that.
+    assert!(reverted_after_s <= 3.0 * revert_s, "put back after {reverted_after_s} s");
+    let (previous, _) = state.previous_mag_calibration.unwrap();
+    assert!((previous.offset - with_magnet.offset).norm() < CALIBRATION_TOLERANCE, "the magnet's fit becomes the previous one");
+    assert!(heading_rmse_deg < HEADING_BOUND_DEG, "heading RMSE {heading_rmse_deg:.3}°");
+    assert!(kept.is_none());
+    assert!(kept_rmse_deg > heading_rmse_deg, "the magnet's fit kept: {kept_rmse_deg:.3}°");
+}
+
+#[test]
+fn a_calibration_that_explains_the_readings_is_not_swapped_for_the_previous_one() {
+    let recording = simulate(&SimConfig::default().reseeded(2).with_duration_s(60.0));
+    let given = true_calibration(&recording);
+    let params = Params { initial_mag_calibration: Some(given), ..Params::default() };
+    let mut tracker = Tracker::new(params).unwrap();
+    let mut state = tracker.state().clone();
+    // A previous calibration 8 µT off (the magnet's fit, the magnet now off).
+    let with_magnet = MagCalibration { offset: given.offset + given.soft_iron.try_inverse().unwrap() * MAGNET_UT, ..given };
+    state.previous_mag_calibration = Some((with_magnet, true));
+    tracker.set_state(state);
+    for sample in &recording.samples {
+        tracker.update(sample);
+        assert_ne!(tracker.state().mag_calibration, with_magnet, "swapped at {} s", sample.t_s);
+    }
+}
