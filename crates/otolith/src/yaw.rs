@@ -132,6 +132,13 @@ impl FieldShape {
         Self { magnitude_ut: field_world.norm(), dip_rad: dip(field_world), age_s: 0.0, readings: 1 }
     }
 
+    /// [`FieldShape::of`] with the field's horizontal magnitude `√(x² + y²)` already
+    /// computed, µT (the same dip, without its square root again).
+    #[inline]
+    fn with_horizontal(field_world: &Vector3<f64>, horizontal: f64) -> Self {
+        Self { magnitude_ut: field_world.norm(), dip_rad: math::atan2(-field_world.z, horizontal), age_s: 0.0, readings: 1 }
+    }
+
     /// Counts one more reading of `interval` and returns its weight in a running mean.
     fn count(&mut self, interval: f64) -> f64 {
         self.age_s += interval;
@@ -289,7 +296,7 @@ pub fn correct(
         return (*world_from_sensor, YawVerdict::WeakField);
     }
     let (cos, sin) = (field_world.x / horizontal, field_world.y / horizontal);
-    let shape = FieldShape::of(&field_world);
+    let shape = FieldShape::with_horizontal(&field_world, horizontal);
 
     let Some(reference) = state.reference.as_mut() else {
         state.reference = Some(ReferenceField { heading_rad: math::atan2(sin, cos), anchor_sum: [cos, sin], shape });

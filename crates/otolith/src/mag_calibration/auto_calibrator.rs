@@ -59,6 +59,9 @@ pub struct AutoMagCalibrator {
     /// Index of that nearest point.
     nearest_index: [usize; MAX_CAPACITY],
     len: usize,
+    /// The kept point nearest the last dropped reading: the next reading, close to it, is
+    /// usually within the separation of the same point (tested first, it ends the search).
+    hint: usize,
     changed_since_attempt: bool,
     readings_since_attempt: usize,
     current: Option<MagCalibration>,
@@ -93,6 +96,7 @@ impl AutoMagCalibrator {
             nearest_distance_squared: [f64::INFINITY; MAX_CAPACITY],
             nearest_index: [0; MAX_CAPACITY],
             len: 0,
+            hint: 0,
             changed_since_attempt: false,
             readings_since_attempt: 0,
             current: None,
@@ -256,16 +260,22 @@ impl AutoMagCalibrator {
 
     /// Applies the collection rule; true when the kept set changed.
     fn keep(&mut self, reading: &Vector3<f64>) -> bool {
-        // Squared distances throughout: no square root per kept point and reading.
+        // Squared distances throughout: no square root per kept point and reading. A reading
+        // within the separation of any kept point is dropped, whichever point that is: the
+        // search ends at the first such point, the hint's tried first.
+        let separation_squared = self.params.min_separation_ut * self.params.min_separation_ut;
+        if self.hint < self.len && (reading - self.points[self.hint]).norm_squared() <= separation_squared {
+            return false;
+        }
         let mut distances = [0.0; MAX_CAPACITY];
         let mut nearest = f64::INFINITY;
         for m in 0..self.len {
             distances[m] = (reading - self.points[m]).norm_squared();
+            if distances[m] <= separation_squared {
+                self.hint = m;
+                return false;
+            }
             nearest = nearest.min(distances[m]);
-        }
-        let separation = self.params.min_separation_ut;
-        if nearest <= separation * separation {
-            return false;
         }
         if self.len < self.params.capacity {
             self.len += 1;
