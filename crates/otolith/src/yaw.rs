@@ -249,7 +249,10 @@ impl YawState {
     pub fn fits_reference(&self, params: &YawParams, field_world: &Vector3<f64>) -> Option<bool> {
         let reference = self.reference.as_ref().filter(|r| r.shape.age_s >= params.anchor_s)?;
         let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
-        Some(horizontal >= params.min_horizontal_field_ut.max(1e-9) && reference.shape.matches(&FieldShape::of(field_world), params))
+        Some(
+            horizontal >= params.min_horizontal_field_ut.max(1e-9)
+                && reference.shape.matches(&FieldShape::with_horizontal(field_world, horizontal), params),
+        )
     }
 }
 
