@@ -159,7 +159,7 @@ pub(crate) fn live<'py>(
         (Some(text), None, None) => SourceSpec::parse(text).map_err(value_error)?,
         (None, Some(gyro), Some(accel)) => {
             let input = batch_input(&gyro, &accel, mag.as_ref(), t_s.as_ref(), None, temperature_c.as_ref())?;
-            let samples: Vec<Sample> = (0..input.len()).map(|i| input.sample(i)).collect();
+            let samples: Vec<Sample> = input.samples().collect();
             SourceSpec::Memory(Arc::new(samples), pace(speed)?)
         }
         _ => return Err(PyValueError::new_err("give a source string, or gyro and accel arrays")),

@@ -36,8 +36,9 @@ impl BatchOutput {
     fn new(n: usize, with_diagnostics: bool) -> Self {
         let m = if with_diagnostics { n } else { 0 };
         Self {
-            quaternions: vec![[0.0; 4]; n],
-            angular_velocity_world: vec![[0.0; 3]; n],
+            // Filled by `push_motion` (not zeroed first).
+            quaternions: Vec::with_capacity(n),
+            angular_velocity_world: Vec::with_capacity(n),
             with_diagnostics,
             sample_skipped: Array1::from_elem(m, false),
             gyro_rejected: Array1::from_elem(m, false),
@@ -50,16 +51,15 @@ impl BatchOutput {
         }
     }
 
-    /// Row `i`: the orientation and angular velocity (output frame).
-    fn set_motion(&mut self, i: usize, world_from_sensor: &UnitQuaternion<f64>, angular_velocity_world: &Vector3<f64>) {
-        let q = world_from_sensor;
-        self.quaternions[i] = [q.w, q.i, q.j, q.k];
-        self.angular_velocity_world[i] = (*angular_velocity_world).into();
+    /// The next row: the orientation and angular velocity (output frame).
+    fn push_motion(&mut self, world_from_sensor: &UnitQuaternion<f64>, angular_velocity_world: &Vector3<f64>) {
+        self.quaternions.push(quaternion_row(world_from_sensor));
+        self.angular_velocity_world.push((*angular_velocity_world).into());
     }
 
-    /// Row `i` from a whole output, with its diagnostics when kept.
-    fn set(&mut self, i: usize, output: &Output) {
-        self.set_motion(i, &output.world_from_sensor, &output.angular_velocity_world);
+    /// The next row, `i`, from a whole output, with its diagnostics when kept.
+    fn push(&mut self, i: usize, output: &Output) {
+        self.push_motion(&output.world_from_sensor, &output.angular_velocity_world);
         if !self.with_diagnostics {
             return;
         }
@@ -93,6 +93,12 @@ impl BatchOutput {
         dict.set_item("mag_reference_count", self.mag_reference_count.into_pyarray(py))?;
         Ok(dict)
     }
+}
+
+/// A quaternion as a row `w, x, y, z`.
+#[inline]
+fn quaternion_row(q: &UnitQuaternion<f64>) -> [f64; 4] {
+    [q.w, q.i, q.j, q.k]
 }
 
 /// Rows of `N` values as an (rows, N) array, without copying.
@@ -158,24 +164,25 @@ impl BatchInput<'_> {
         self.gyro.len() / 3
     }
 
-    #[inline]
-    pub(crate) fn sample(&self, i: usize) -> Sample {
-        let row = |values: &[f64]| {
-            let row = &values[3 * i..3 * i + 3];
-            Vector3::new(row[0], row[1], row[2])
-        };
-        let t_s = match &self.t_s {
-            Some(t) => t[i],
-            None => i as f64 / self.rate_hz,
-        };
-        let mag = self.mag.as_deref().map(row).and_then(mag_reading);
-        Sample {
-            t_s,
-            gyro: row(&self.gyro),
-            accel: row(&self.accel),
-            mag,
-            temperature_c: self.temperature_c.as_ref().map(|t| t[i]),
+    /// The samples in order. Rows are taken by iterators over the checked inputs, not by
+    /// index (no bounds checks per sample).
+    pub(crate) fn samples(&self) -> impl Iterator<Item = Sample> + '_ {
+        fn rows(values: &[f64]) -> impl Iterator<Item = Vector3<f64>> + '_ {
+            values.chunks_exact(3).map(|row| Vector3::new(row[0], row[1], row[2]))
         }
+        let mut mag = self.mag.as_deref().map(rows);
+        let mut t_s = self.t_s.as_deref().map(|t| t.iter());
+        let mut temperature_c = self.temperature_c.as_deref().map(|t| t.iter());
+        rows(&self.gyro).zip(rows(&self.accel)).enumerate().map(move |(i, (gyro, accel))| Sample {
+            t_s: match t_s.as_mut() {
+                Some(t) => t.next().copied().unwrap_or(f64::NAN),
+                None => i as f64 / self.rate_hz,
+            },
+            gyro,
+            accel,
+            mag: mag.as_mut().and_then(|m| m.next()).and_then(mag_reading),
+            temperature_c: temperature_c.as_mut().and_then(|t| t.next().copied()),
+        })
     }
 }
 
@@ -287,27 +294,26 @@ pub(crate) fn track<'py>(
     let n = input.len();
     let (output, predicted, positions) = py.detach(|| {
         let mut output = BatchOutput::new(n, diagnostics);
-        let mut predicted: Vec<Vec<[f64; 4]>> = methods.iter().map(|_| vec![[0.0; 4]; n]).collect();
+        let mut predicted: Vec<Vec<[f64; 4]>> = methods.iter().map(|_| Vec::with_capacity(n)).collect();
         let mut positions = Array2::<f64>::zeros((if with_position { n } else { 0 }, 3));
         let horizon = predict_s.unwrap_or(0.0);
-        for i in 0..n {
-            let sample = input.sample(i);
+        for (i, sample) in input.samples().enumerate() {
             if !(diagnostics || with_position) {
                 // Only the orientation is asked for: no per-sample Output.
                 tracker.advance(&sample);
-                let q = tracker.orientation().unwrap_or_else(UnitQuaternion::identity);
-                output.set_motion(i, &q, &tracker.angular_velocity_world());
+                let (q, angular_velocity_world) = tracker.motion();
+                output.push_motion(&q, &angular_velocity_world);
                 for ((_, method), array) in methods.iter().zip(predicted.iter_mut()) {
                     let q = tracker.predict_with(*method, horizon).map_or(q, |p| p.world_from_sensor);
-                    array[i] = [q.w, q.i, q.j, q.k];
+                    array.push(quaternion_row(&q));
                 }
                 continue;
             }
             let o = tracker.update(&sample);
-            output.set(i, &o);
+            output.push(i, &o);
             for ((_, method), array) in methods.iter().zip(predicted.iter_mut()) {
                 let q = tracker.predict_with(*method, horizon).map_or(o.world_from_sensor, |p| p.world_from_sensor);
-                array[i] = [q.w, q.i, q.j, q.k];
+                array.push(quaternion_row(&q));
             }
             if let Some(p) = o.position {
                 for j in 0..3 {

@@ -174,7 +174,24 @@ pub fn step(
     dt_s: f64,
 ) -> UnitQuaternion<f64> {
     let delta = exp(&rotation_vector(method, previous_rate, rate, dt_s));
-    UnitQuaternion::new_normalize(world_from_sensor.into_inner() * delta.into_inner())
+    unit_product(world_from_sensor, &delta)
+}
+
+/// `a ⊗ b` of two unit quaternions, renormalised. The product is unit to a few ulp,
+/// `|p|² = 1 + ε`, and one Newton step for `1/√(1 + ε)`, the factor `(3 − |p|²)/2`, takes
+/// it back to unit to rounding (its error is `3ε²/8`) without the square root and the
+/// division of an exact normalisation, which sit on the per-sample dependency chain of the
+/// estimate (dead reckoning, tilt's inertial frame, corrections). A product further from
+/// unit (`|ε| > 1e-9`: an input that was not unit) is normalised exactly.
+#[inline]
+pub fn unit_product(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+    let p = a.into_inner() * b.into_inner();
+    let norm_squared = p.norm_squared();
+    if (norm_squared - 1.0).abs() <= 1e-9 {
+        UnitQuaternion::new_unchecked(p * (1.5 - 0.5 * norm_squared))
+    } else {
+        UnitQuaternion::new_normalize(p)
+    }
 }
 
 #[cfg(test)]
@@ -218,6 +235,22 @@ mod tests {
         assert!((log(&exp(&v)) - v).norm() < EXACT);
         let tiny = Vector3::new(1e-11, 0.0, -2e-11);
         assert!((log(&exp(&tiny)) - tiny).norm() < 1e-20);
+    }
+
+    #[test]
+    fn unit_product_stays_unit_and_matches_the_exact_normalisation() {
+        const ROUNDING: f64 = 4.0 * f64::EPSILON;
+        let step = exp(&Vector3::new(0.003, -0.002, 0.001));
+        let mut q = UnitQuaternion::from_euler_angles(0.3, -1.2, 2.0);
+        for _ in 0..1_000_000 {
+            q = unit_product(&q, &step);
+        }
+        assert!((q.into_inner().norm() - 1.0).abs() < ROUNDING);
+        let exact = UnitQuaternion::new_normalize(q.into_inner() * step.into_inner());
+        assert!((unit_product(&q, &step).into_inner() - exact.into_inner()).norm() < ROUNDING);
+        // An input far from unit is normalised exactly.
+        let far = UnitQuaternion::new_unchecked(q.into_inner() * 1.01);
+        assert!((unit_product(&far, &step).into_inner().norm() - 1.0).abs() < ROUNDING);
     }
 
     #[test]

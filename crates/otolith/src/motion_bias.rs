@@ -47,7 +47,7 @@
 use crate::error::require_positive;
 use crate::low_pass::{LowPass, LowPassCoefficients};
 use crate::Error;
-use nalgebra::{Matrix2, Matrix3, Matrix3x2, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, UnitQuaternion, Vector2, Vector3};
 
 const DEGREE: f64 = core::f64::consts::PI / 180.0;
 
@@ -121,10 +121,12 @@ pub struct MotionBiasState {
     pub bias: Vector3<f64>,
     /// Its covariance, (rad/s)².
     pub covariance: Matrix3<f64>,
-    /// `LP(R)`.
-    pub rotation: LowPass<Matrix3<f64>>,
-    /// `LP(R b̂)`, rad/s, world frame.
-    pub bias_world: LowPass<Vector3<f64>>,
+    /// `H = LP(R)_xy`: the low-pass of the rotation matrix's x and y rows, the only ones the
+    /// measurement uses (the low-pass works element by element, so these are those of
+    /// `LP(R)`, without the third row's cost).
+    pub rotation: LowPass<Matrix2x3<f64>>,
+    /// `LP(R b̂)_xy`, rad/s, world frame (horizontal components, as `rotation`).
+    pub bias_world: LowPass<Vector2<f64>>,
     /// `LP(|ω|²)`, (rad/s)².
     pub rate_sq: LowPass<f64>,
     /// Low-pass coefficients for the last step's length.
@@ -143,8 +145,8 @@ impl MotionBiasState {
         Self {
             bias: Vector3::zeros(),
             covariance: Matrix3::identity() * (params.initial_sigma_rad_s * params.initial_sigma_rad_s),
-            rotation: LowPass::new(Matrix3::zeros()),
-            bias_world: LowPass::new(Vector3::zeros()),
+            rotation: LowPass::new(Matrix2x3::zeros()),
+            bias_world: LowPass::new(Vector2::zeros()),
             rate_sq: LowPass::new(0.0),
             coefficients: None,
             pending_s: 0.0,
@@ -185,9 +187,10 @@ impl MotionBiasState {
             return;
         }
         self.step(params, average_time_constant_s, time_constant_s, world_from_sensor);
-        if let Some((correction_world, over_s)) = measurement {
-            self.measure(params, average_time_constant_s, &correction_world, over_s);
-        }
+        let Some((correction_world, over_s)) = measurement else { return };
+        self.measure(params, average_time_constant_s, &correction_world, over_s);
+        // Checked after a measurement only: a step alone keeps finite values finite (it adds
+        // the finite random walk and scales by rest decays in [0, 1]).
         if !(self.covariance.iter().all(|x| x.is_finite()) && crate::sample::is_finite3(&self.bias)) {
             // Cannot happen with finite inputs (the innovation's covariance is at least the
             // measurement noise); never let it reach the estimate.
@@ -202,7 +205,7 @@ impl MotionBiasState {
         let rate_sq = core::mem::take(&mut self.pending_rate_sq) / dt_s;
         let keep = core::mem::replace(&mut self.pending_keep, 1.0);
         let c = *self.coefficients.insert(LowPassCoefficients::for_dt(self.coefficients, tau, dt_s));
-        let rotation = world_from_sensor.to_rotation_matrix().into_inner();
+        let rotation: Matrix2x3<f64> = world_from_sensor.to_rotation_matrix().into_inner().fixed_rows::<2>(0).into_owned();
         self.rotation.update(&c, tau, rotation, dt_s);
         self.bias_world.update(&c, tau, rotation * self.bias, dt_s);
         self.rate_sq.update(&c, tau, rate_sq, dt_s);
@@ -229,9 +232,8 @@ impl MotionBiasState {
         else {
             return;
         };
-        let h = low_rotation.fixed_rows::<2>(0).into_owned();
-        let z = Vector2::new(-correction_world.x, -correction_world.y) / over_s
-            + Vector2::new(low_bias_world.x, low_bias_world.y);
+        let h = low_rotation;
+        let z = Vector2::new(-correction_world.x, -correction_world.y) / over_s + low_bias_world;
         let innovation = z - h * self.bias;
         let ph: Matrix3x2<f64> = self.covariance * h.transpose();
         let spread_sq =

@@ -162,8 +162,7 @@ impl TiltState {
     /// Advances `G` by one dead-reckoning step (the rotation `exp(φ)` the estimate made).
     #[inline]
     pub fn advance(&mut self, gyro_step: &UnitQuaternion<f64>) {
-        self.inertial_from_sensor =
-            UnitQuaternion::new_normalize(self.inertial_from_sensor.into_inner() * gyro_step.into_inner());
+        self.inertial_from_sensor = crate::gyro_integration::unit_product(&self.inertial_from_sensor, gyro_step);
     }
 
     /// Feeds the mean of `a_I` over `dt_s` into the low-pass.
@@ -298,7 +297,7 @@ pub fn correct(
         Quaternion::new(gravity_world.norm() + gravity_world.z, gravity_world.y, -gravity_world.x, 0.0)
     };
     let correction = UnitQuaternion::new_normalize(correction);
-    (UnitQuaternion::new_normalize((correction * world_from_sensor).into_inner()), verdict)
+    (crate::gyro_integration::unit_product(&correction, world_from_sensor), verdict)
 }
 
 /// Whether a vector of squared norm `norm_squared` has a norm within `tolerance` of

@@ -535,8 +535,15 @@ impl Tracker {
     /// [`Output::angular_velocity_world`]; with the identity orientation before the first
     /// sample).
     pub fn angular_velocity_world(&self) -> Vector3<f64> {
-        in_output_frame(&self.state, &self.state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity))
-            * self.state.rate
+        self.motion().1
+    }
+
+    /// The orientation and the angular velocity as [`Output`] has them (output frame; the
+    /// identity orientation before the first sample), for a caller of
+    /// [`Tracker::advance`] that reads both: one output-frame change instead of two.
+    #[inline]
+    pub fn motion(&self) -> (UnitQuaternion<f64>, Vector3<f64>) {
+        output_motion(&self.state)
     }
 
     /// Processes one sample. Never fails; never returns NaN or a non-unit quaternion.
@@ -546,8 +553,8 @@ impl Tracker {
     }
 
     /// Processes one sample as [`Tracker::update`] does (the state afterwards is the same)
-    /// without building its [`Output`]: for a caller that reads only
-    /// [`Tracker::orientation`] and [`Tracker::angular_velocity_world`] afterwards, such as
+    /// without building its [`Output`]: for a caller that reads only [`Tracker::motion`]
+    /// (or [`Tracker::orientation`], [`Tracker::angular_velocity_world`]) afterwards, such as
     /// the Python batch without per-sample diagnostics. `update` costs about 100
     /// instructions more (3155 against 3055 per 9D sample of BROAD, callgrind), of which
     /// the output-frame orientation and angular velocity that such a caller reads are about
@@ -652,7 +659,7 @@ impl Tracker {
                 &rate,
                 dt,
             ));
-            q = UnitQuaternion::new_normalize(q.into_inner() * delta.into_inner());
+            q = gyro_integration::unit_product(&q, &delta);
             state.tilt.advance(&delta);
         }
 
@@ -703,10 +710,14 @@ impl Tracker {
         // 5. Magnetometer (eq. 11–12).
         yaw::advance(&mut state.yaw, dt);
         state.since_mag_calibration_s += dt;
-        let mag_used = Self::magnetometer(params, state, sample.mag, &mut diagnostics);
-        diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
-        if diagnostics.mag_rejected {
-            state.counts.mag_rejected += 1;
+        if let Some(mag) = sample.mag {
+            // Tested here, not in `magnetometer`: a 6D sample then makes no call (20
+            // instructions).
+            let mag_used = Self::magnetometer(params, state, Some(mag), &mut diagnostics);
+            diagnostics.mag_rejected = !mag_used;
+            if diagnostics.mag_rejected {
+                state.counts.mag_rejected += 1;
+            }
         }
 
         // 6. Position (sec. VIII).
@@ -874,15 +885,22 @@ impl Tracker {
         diagnostics.counts = state.counts;
         diagnostics.tilt_error_rad = state.tilt.error_rad;
         diagnostics.mag_reference_count = state.yaw.reference_count();
-        let output_from_sensor =
-            in_output_frame(state, &state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity));
+        let (world_from_sensor, angular_velocity_world) = output_motion(state);
         Output {
-            world_from_sensor: output_from_sensor,
-            angular_velocity_world: output_from_sensor * state.rate,
+            world_from_sensor,
+            angular_velocity_world,
             position: state.position.as_ref().map(|p| p.position_in(&state.output_from_world)),
             diagnostics,
         }
     }
+}
+
+/// The orientation (the identity before the first sample) and the calibrated angular
+/// velocity of the last sample, in the output frame.
+#[inline]
+fn output_motion(state: &State) -> (UnitQuaternion<f64>, Vector3<f64>) {
+    let q = in_output_frame(state, &state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity));
+    (q, q * state.rate)
 }
 
 /// `output_from_world ⊗ world_from_sensor`; without a recentring (the identity, as in every
