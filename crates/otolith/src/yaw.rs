@@ -132,6 +132,13 @@ impl FieldShape {
         Self { magnitude_ut: field_world.norm(), dip_rad: dip(field_world), age_s: 0.0, readings: 1 }
     }
 
+    /// [`FieldShape::of`] with the field's horizontal magnitude `√(x² + y²)` already
+    /// computed, µT (the same dip, without its square root again).
+    #[inline]
+    fn with_horizontal(field_world: &Vector3<f64>, horizontal: f64) -> Self {
+        Self { magnitude_ut: field_world.norm(), dip_rad: math::atan2(-field_world.z, horizontal), age_s: 0.0, readings: 1 }
+    }
+
     /// Counts one more reading of `interval` and returns its weight in a running mean.
     fn count(&mut self, interval: f64) -> f64 {
         self.age_s += interval;
@@ -235,6 +242,15 @@ impl YawState {
     pub fn reference_count(&self) -> usize {
         usize::from(self.reference.is_some())
     }
+
+    /// Whether a world-frame reading (µT) would pass the disturbance test against the
+    /// anchored reference field (magnitude and dip within the tolerances, horizontal part
+    /// strong enough to carry heading); `None` without an anchored reference. Changes nothing.
+    pub fn fits_reference(&self, params: &YawParams, field_world: &Vector3<f64>) -> Option<bool> {
+        let reference = self.reference.as_ref().filter(|r| r.shape.age_s >= params.anchor_s)?;
+        let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
+        Some(horizontal >= params.min_horizontal_field_ut.max(1e-9) && reference.shape.matches(&FieldShape::of(field_world), params))
+    }
 }
 
 /// Why a reading was or was not used for yaw correction.
@@ -289,7 +305,7 @@ pub fn correct(
         return (*world_from_sensor, YawVerdict::WeakField);
     }
     let (cos, sin) = (field_world.x / horizontal, field_world.y / horizontal);
-    let shape = FieldShape::of(&field_world);
+    let shape = FieldShape::with_horizontal(&field_world, horizontal);
 
     let Some(reference) = state.reference.as_mut() else {
         state.reference = Some(ReferenceField { heading_rad: math::atan2(sin, cos), anchor_sum: [cos, sin], shape });
