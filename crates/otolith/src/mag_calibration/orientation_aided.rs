@@ -26,8 +26,11 @@
 //!   just another field), `D_w` (µT/s) the heading drift of `Rₖ` within the window.
 //!
 //! The residual is linear in `y = (E₁₁ E₁₂ E₁₃ E₂₁ E₂₂ E₂₃ E₃₁ E₃₂ | d | B_w | D_w)`, 16
-//! unknowns (`E₃₃ = −E₁₁ − E₂₂`): `rₖ = Rₖ m̃ₖ + Jₖ y`. Each reading adds `JₖᵀJₖ`, `Jₖᵀ bₖ`
-//! and `|bₖ|²` to the window's normal equations (no allocation: fixed 16×16 sums). When the
+//! unknowns (`E₃₃ = −E₁₁ − E₂₂`): `rₖ = Rₖ m̃ₖ + Jₖ y`. The window's normal equations are
+//! `Σ JₖᵀJₖ`, `Σ Jₖᵀ bₖ` and `Σ |bₖ|²`; as `Rₖ` is a rotation (`RᵀR = I`) their entries are
+//! sums of `m̃ m̃ᵀ`, `m̃`, `m̃_j R`, `R`, `t m̃_j R`, `t R`, `t`, `t²` ([`WindowSums`]: 75 products
+//! a reading instead of the 3×16 Jacobian's 768), built into the 16×16 system when the
+//! window is solved (no allocation: fixed sums). When the
 //! window closes, its own field unknowns are eliminated (Schur complement), leaving 11×11
 //! information on `(E, d)`, which is added to the information of earlier windows, decayed
 //! with time constant `memory_s` (a changed device is learned anew). A window whose own
@@ -53,6 +56,10 @@ const UNKNOWNS: usize = 16;
 const CALIBRATION: usize = 11;
 /// Unknowns of a window's field: `B_w` and `D_w`.
 const FIELD: usize = UNKNOWNS - CALIBRATION;
+
+/// Relative margin below `min_check_spread_rad²` under which the closed-form spread ends an
+/// open-window check early (it and the full computation differ by rounding, ~1e-13).
+const SPREAD_MARGIN: f64 = 1e-6;
 
 type WindowMatrix = SMatrix<f64, UNKNOWNS, UNKNOWNS>;
 type WindowVector = SVector<f64, UNKNOWNS>;
@@ -158,6 +165,41 @@ impl AidedMagCalibrationParams {
     }
 }
 
+/// The open window's sums over its readings, from which its normal equations are built
+/// ([`AidedMagCalibrator::normal_equations`]); `t` is the time since the window opened, s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct WindowSums {
+    /// `Σ m̃ m̃ᵀ`, µT².
+    mm: Matrix3<f64>,
+    /// `Σ m̃`, µT.
+    m: Vector3<f64>,
+    /// `Σ m̃_j R` for j = 0, 1, 2.
+    mr: [Matrix3<f64>; 3],
+    /// `Σ R`.
+    r: Matrix3<f64>,
+    /// `Σ t m̃_j R`, the rows of x and y (the drift is horizontal).
+    tmr: [SMatrix<f64, 2, 3>; 3],
+    /// `Σ t R`, the rows of x and y.
+    tr: SMatrix<f64, 2, 3>,
+    /// `Σ t`.
+    t: f64,
+    /// `Σ t²`.
+    tt: f64,
+}
+
+impl WindowSums {
+    const ZERO: Self = Self {
+        mm: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        m: Vector3::new(0.0, 0.0, 0.0),
+        mr: [Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0); 3],
+        r: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        tmr: [SMatrix::<f64, 2, 3>::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0); 3],
+        tr: SMatrix::<f64, 2, 3>::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        t: 0.0,
+        tt: 0.0,
+    };
+}
+
 /// What the first kept window leaves for recomputing its field under a later fit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct FirstWindow {
@@ -237,9 +279,7 @@ pub struct AidedFit {
 #[derive(Debug, Clone, PartialEq)]
 pub struct AidedMagCalibrator {
     params: AidedMagCalibrationParams,
-    window_h: WindowMatrix,
-    window_g: WindowVector,
-    window_s: f64,
+    window: WindowSums,
     window_n: u32,
     window_start_s: Option<f64>,
     window_yaw_applied_rad: f64,
@@ -273,9 +313,7 @@ impl AidedMagCalibrator {
     fn fresh(params: AidedMagCalibrationParams) -> Self {
         Self {
             params,
-            window_h: WindowMatrix::zeros(),
-            window_g: WindowVector::zeros(),
-            window_s: 0.0,
+            window: WindowSums::ZERO,
             window_n: 0,
             window_start_s: None,
             window_yaw_applied_rad: 0.0,
@@ -372,38 +410,91 @@ impl AidedMagCalibrator {
     fn open_window(&mut self, t_s: f64, yaw_applied_rad: f64) {
         self.window_start_s = Some(t_s);
         self.window_yaw_applied_rad = yaw_applied_rad;
-        self.window_h = WindowMatrix::zeros();
-        self.window_g = WindowVector::zeros();
-        self.window_s = 0.0;
+        self.window = WindowSums::ZERO;
         self.window_n = 0;
     }
 
-    /// Adds one reading's equations `bₖ + Jₖ y` (see the module documentation).
+    /// Adds one reading's equations `bₖ + Jₖ y` (see the module documentation) to the
+    /// window's sums.
     fn add(&mut self, raw: &Vector3<f64>, world_from_sensor: &UnitQuaternion<f64>, since_start_s: f64) {
         let r = world_from_sensor.to_rotation_matrix().into_inner();
-        let b = r * raw;
-        let mut jacobian = SMatrix::<f64, 3, UNKNOWNS>::zeros();
-        for i in 0..3 {
-            for j in 0..3 {
-                let column = 3 * i + j;
-                if column < 8 {
-                    // ∂(R E m̃)/∂E_ij = R[:, i] m̃_j; E₃₃ = −E₁₁ − E₂₂.
-                    let mut derivative = r.column(i) * raw[j];
-                    if column == 0 || column == 4 {
-                        derivative -= r.column(2) * raw[2];
-                    }
-                    jacobian.fixed_view_mut::<3, 1>(0, column).copy_from(&derivative);
-                }
-            }
+        let sums = &mut self.window;
+        sums.mm += raw * raw.transpose();
+        sums.m += raw;
+        sums.r += r;
+        let horizontal = r.fixed_rows::<2>(0) * since_start_s;
+        sums.tr += horizontal;
+        for j in 0..3 {
+            sums.mr[j] += r * raw[j];
+            sums.tmr[j] += horizontal * raw[j];
         }
-        jacobian.fixed_view_mut::<3, 3>(0, 8).copy_from(&(-r));
-        jacobian.fixed_view_mut::<3, 3>(0, 11).copy_from(&(-Matrix3::identity()));
-        jacobian[(0, 14)] = -since_start_s;
-        jacobian[(1, 15)] = -since_start_s;
-        self.window_h += jacobian.transpose() * jacobian;
-        self.window_g += jacobian.transpose() * b;
-        self.window_s += b.norm_squared();
+        sums.t += since_start_s;
+        sums.tt += since_start_s * since_start_s;
         self.window_n += 1;
+    }
+
+    /// The open window's normal equations `(Σ JᵀJ, Σ Jᵀb, Σ |b|²)` from its sums. The
+    /// Jacobian's columns are `R a_c` for the 11 calibration unknowns, with
+    /// `a_c = m̃_j e_i − [c ∈ {0, 4}] m̃₂ e₂` for `E_ij` (`c = 3i + j`, `E₃₃ = −E₁₁ − E₂₂`) and
+    /// `a = −e_k` for `d_k`; `−e_l` for `B_l`; `−t e_l` for `D_l`; and `b = R m̃`. With
+    /// `RᵀR = I`, `(R a)·(R a') = a·a'` and `(R a)·b = a·m̃`.
+    fn normal_equations(&self) -> (WindowMatrix, WindowVector, f64) {
+        let s = &self.window;
+        let n = f64::from(self.window_n);
+        let mut h = WindowMatrix::zeros();
+        let mut g = WindowVector::zeros();
+        let unknown = |c: usize| (c / 3, c % 3, c == 0 || c == 4);
+        for c in 0..8 {
+            let (i, j, trace_c) = unknown(c);
+            for c2 in c..8 {
+                let (i2, j2, trace_c2) = unknown(c2);
+                let mut v = if i == i2 { s.mm[(j, j2)] } else { 0.0 };
+                if trace_c2 && i == 2 {
+                    v -= s.mm[(j, 2)];
+                }
+                if trace_c && i2 == 2 {
+                    v -= s.mm[(2, j2)];
+                }
+                if trace_c && trace_c2 {
+                    v += s.mm[(2, 2)];
+                }
+                h[(c, c2)] = v;
+            }
+            for k in 0..3 {
+                let mut v = if i == k { -s.m[j] } else { 0.0 };
+                if trace_c && k == 2 {
+                    v += s.m[2];
+                }
+                h[(c, 8 + k)] = v;
+            }
+            for l in 0..3 {
+                h[(c, 11 + l)] = -s.mr[j][(l, i)] + if trace_c { s.mr[2][(l, 2)] } else { 0.0 };
+            }
+            for l in 0..2 {
+                h[(c, 14 + l)] = -s.tmr[j][(l, i)] + if trace_c { s.tmr[2][(l, 2)] } else { 0.0 };
+            }
+            g[c] = s.mm[(i, j)] - if trace_c { s.mm[(2, 2)] } else { 0.0 };
+        }
+        for k in 0..3 {
+            h[(8 + k, 8 + k)] = n;
+            for l in 0..3 {
+                h[(8 + k, 11 + l)] = s.r[(l, k)];
+            }
+            for l in 0..2 {
+                h[(8 + k, 14 + l)] = s.tr[(l, k)];
+            }
+            g[8 + k] = -s.m[k];
+            h[(11 + k, 11 + k)] = n;
+            // Σ b = Σ R m̃ = Σ_j (Σ m̃_j R) e_j.
+            g[11 + k] = -(s.mr[0][(k, 0)] + s.mr[1][(k, 1)] + s.mr[2][(k, 2)]);
+        }
+        for l in 0..2 {
+            h[(11 + l, 14 + l)] = s.t;
+            h[(14 + l, 14 + l)] = s.tt;
+            g[14 + l] = -(s.tmr[0][(l, 0)] + s.tmr[1][(l, 1)] + s.tmr[2][(l, 2)]);
+        }
+        h.fill_lower_triangle_with_upper_triangle();
+        (h, g, s.mm.trace())
     }
 
     /// The open window's information on `(E, d)` with its own field eliminated (Schur
@@ -411,16 +502,17 @@ impl AidedMagCalibrator {
     /// rotation to judge a calibration; `None` when its field is not determined.
     fn window_information(&self) -> Option<WindowInformation> {
         let n = f64::from(self.window_n);
-        let h_cc = self.window_h.fixed_view::<CALIBRATION, CALIBRATION>(0, 0).into_owned();
-        let h_cf = self.window_h.fixed_view::<CALIBRATION, FIELD>(0, CALIBRATION).into_owned();
-        let h_ff = self.window_h.fixed_view::<FIELD, FIELD>(CALIBRATION, CALIBRATION).into_owned();
-        let g_c = self.window_g.fixed_view::<CALIBRATION, 1>(0, 0).into_owned();
-        let g_f = self.window_g.fixed_view::<FIELD, 1>(CALIBRATION, 0).into_owned();
+        let (window_h, window_g, window_s) = self.normal_equations();
+        let h_cc = window_h.fixed_view::<CALIBRATION, CALIBRATION>(0, 0).into_owned();
+        let h_cf = window_h.fixed_view::<CALIBRATION, FIELD>(0, CALIBRATION).into_owned();
+        let h_ff = window_h.fixed_view::<FIELD, FIELD>(CALIBRATION, CALIBRATION).into_owned();
+        let g_c = window_g.fixed_view::<CALIBRATION, 1>(0, 0).into_owned();
+        let g_f = window_g.fixed_view::<FIELD, 1>(CALIBRATION, 0).into_owned();
         let h_ff_inverse = h_ff.cholesky().map(|c| c.inverse())?;
         let gain = h_cf * h_ff_inverse;
         let marginal = h_cc - gain * h_cf.transpose();
         let marginal_g = g_c - gain * g_f;
-        let marginal_s = self.window_s - (g_f.transpose() * h_ff_inverse * g_f)[0];
+        let marginal_s = window_s - (g_f.transpose() * h_ff_inverse * g_f)[0];
 
         // The window's own best fit (with a small ridge for what it alone cannot see).
         let ridge = 1e-6 * marginal.trace() / CALIBRATION as f64 + 1e-12;
@@ -456,6 +548,13 @@ impl AidedMagCalibrator {
         if self.window_start_s.is_none() || self.window_n < self.params.min_check_readings {
             return None;
         }
+        // Most calls come before the window has turned enough: its spread, in closed form,
+        // ends them before the 16×16 system is built and solved (with a margin, so that the
+        // full test decides every case near the limit: the same answers).
+        let min_spread = self.params.min_check_spread_rad * self.params.min_check_spread_rad;
+        if self.orientation_spread().is_some_and(|spread| spread < (1.0 - SPREAD_MARGIN) * min_spread) {
+            return None;
+        }
         let information = self.window_information()?;
         let check = information.check?;
         // Stricter than a closed window's test: the calibration may leave only
@@ -464,6 +563,30 @@ impl AidedMagCalibrator {
         let rms = check.rms_residual_ut(calibration)?;
         let excess = (rms * rms - information.own_rms * information.own_rms).max(0.0);
         Some(math::sqrt(excess) <= self.params.max_open_check_excess_fraction * check.field_ut)
+    }
+
+    /// The open window's orientation spread `(1/n) tr(M_dd)` ([`Self::window_information`]'s
+    /// `spread`, rad²) from its sums alone: the field unknowns' block of the normal
+    /// equations is `n I` for `B`, `t` between `B_x, D_x` and `B_y, D_y`, `Σt²` for `D`, so the
+    /// Schur complement's `d` diagonal is `n − vᵀ H_ff⁻¹ v` in closed form, `v` the `d`–field
+    /// entries (`Σ R`, `Σ t R`). `None` when the field block is singular.
+    fn orientation_spread(&self) -> Option<f64> {
+        let s = &self.window;
+        let n = f64::from(self.window_n);
+        let determinant = n * s.tt - s.t * s.t;
+        if !(determinant > 0.0 && n > 0.0) {
+            return None;
+        }
+        let mut trace = 0.0;
+        for k in 0..3 {
+            let mut explained = s.r[(2, k)] * s.r[(2, k)] / n;
+            for l in 0..2 {
+                let (a, b) = (s.r[(l, k)], s.tr[(l, k)]);
+                explained += (s.tt * a * a - 2.0 * s.t * a * b + n * b * b) / determinant;
+            }
+            trace += n - explained;
+        }
+        Some(trace / n)
     }
 
     /// Closes the open window: checks it, folds it into the information, and fits.
@@ -605,6 +728,57 @@ mod tests {
         let scale = math::cbrt(truth.soft_iron.determinant());
         assert!((fit.calibration.offset - hard).norm() < HARD_IRON_TOLERANCE_UT, "{:?}", fit.calibration.offset);
         assert!((fit.calibration.soft_iron - truth.soft_iron / scale).norm() < SOFT_IRON_TOLERANCE, "{}", fit.calibration.soft_iron);
+    }
+
+    #[test]
+    fn the_window_sums_give_the_jacobians_normal_equations() {
+        let mut calibrator = AidedMagCalibrator::new(AidedMagCalibrationParams::default()).unwrap();
+        let (mut h, mut g, mut s) = (WindowMatrix::zeros(), WindowVector::zeros(), 0.0);
+        for k in 0..50 {
+            let t = k as f64 * READING_INTERVAL_S;
+            let r = head(t);
+            let raw = Vector3::new(20.0 + t, -7.0 * t, 33.0 - 2.0 * t);
+            calibrator.add(&raw, &r, t);
+            // The Jacobian written out (module docs): ∂(R E m̃)/∂E_ij = R[:, i] m̃_j with
+            // E₃₃ = −E₁₁ − E₂₂; −R for d; −I for B; −t e_x, −t e_y for D.
+            let r = r.to_rotation_matrix().into_inner();
+            let mut jacobian = SMatrix::<f64, 3, UNKNOWNS>::zeros();
+            for column in 0..8 {
+                let (i, j) = (column / 3, column % 3);
+                let mut derivative = r.column(i) * raw[j];
+                if column == 0 || column == 4 {
+                    derivative -= r.column(2) * raw[2];
+                }
+                jacobian.fixed_view_mut::<3, 1>(0, column).copy_from(&derivative);
+            }
+            jacobian.fixed_view_mut::<3, 3>(0, 8).copy_from(&(-r));
+            jacobian.fixed_view_mut::<3, 3>(0, 11).copy_from(&(-Matrix3::identity()));
+            jacobian[(0, 14)] = -t;
+            jacobian[(1, 15)] = -t;
+            let b = r * raw;
+            h += jacobian.transpose() * jacobian;
+            g += jacobian.transpose() * b;
+            s += b.norm_squared();
+        }
+        let (sums_h, sums_g, sums_s) = calibrator.normal_equations();
+        // Equal up to the rotation matrices' rounding (RᵀR = I to 1e-16).
+        assert!((sums_h - h).amax() <= 1e-12 * h.amax(), "{}", (sums_h - h).amax());
+        assert!((sums_g - g).amax() <= 1e-12 * g.amax(), "{}", (sums_g - g).amax());
+        assert!((sums_s - s).abs() <= 1e-12 * s);
+    }
+
+    #[test]
+    fn the_closed_form_spread_is_the_window_informations() {
+        let mut calibrator = AidedMagCalibrator::new(AidedMagCalibrationParams::default()).unwrap();
+        for k in 0..200 {
+            let t = k as f64 * READING_INTERVAL_S;
+            calibrator.add(&(head(t).inverse() * FIELD), &head(t), t);
+        }
+        let information = calibrator.window_information().unwrap();
+        let n = f64::from(calibrator.window_n);
+        let spread: f64 = (8..11).map(|i| information.marginal[(i, i)]).sum::<f64>() / n;
+        let closed_form = calibrator.orientation_spread().unwrap();
+        assert!((closed_form - spread).abs() <= 1e-9 * spread, "{closed_form} vs {spread}");
     }
 
     #[test]
