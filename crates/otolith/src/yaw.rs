@@ -36,7 +36,7 @@
 
 use crate::error::{require_non_negative, require_positive};
 use crate::frames::rotation_about_up;
-use crate::{math, Error};
+use crate::{gyro_integration, math, Error};
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// While the start alignment is averaged (`anchor_s`), the heading moves at most this fast
@@ -168,6 +168,55 @@ pub struct ReferenceField {
     anchor_sum: [f64; 2],
     /// Magnitude and dip; `age_s` is the time since the reference was made.
     pub shape: FieldShape,
+    /// `(cos θ_r, sin θ_r)` and the `θ_r` they are of ([`ReferenceField::direction`]).
+    direction: [f64; 3],
+}
+
+impl ReferenceField {
+    fn new(heading_rad: f64, anchor_sum: [f64; 2], shape: FieldShape) -> Self {
+        Self { heading_rad, anchor_sum, shape, direction: [f64::INFINITY, 1.0, 0.0] }
+    }
+
+    /// `(cos θ_r, sin θ_r)`, computed again only when `heading_rad` changed (while
+    /// anchoring, or set from outside): not for every reading.
+    fn direction(&mut self) -> (f64, f64) {
+        if self.direction[0] != self.heading_rad {
+            self.direction = [self.heading_rad, math::cos(self.heading_rad), math::sin(self.heading_rad)];
+        }
+        (self.direction[1], self.direction[2])
+    }
+
+    /// The heading error `ε = θ − θ_r` in (−π, π] of the unit horizontal direction
+    /// `(cos θ, sin θ)`: the angle of its cross and dot products with the reference's
+    /// direction, by the arctangent's series when it is small (the usual case: ≈ 20
+    /// instructions instead of `atan2`'s ≈ 130).
+    fn heading_error(&mut self, cos: f64, sin: f64) -> f64 {
+        let (cos_r, sin_r) = self.direction();
+        let cross = cos_r * sin - sin_r * cos;
+        let dot = cos_r * cos + sin_r * sin;
+        if dot > 0.0 && cross.abs() <= SMALL_TANGENT * dot {
+            atan_of_small(cross / dot)
+        } else {
+            math::atan2(cross, dot)
+        }
+    }
+}
+
+/// Tangents up to this magnitude take [`atan_of_small`].
+const SMALL_TANGENT: f64 = 0.1;
+
+/// `atan t` for `|t| ≤` [`SMALL_TANGENT`] by its series `Σ (−1)ᵏ t²ᵏ⁺¹/(2k+1)` through
+/// `t¹⁵/15`: the first omitted term, `t¹⁷/17`, is below 6e-18 of the result.
+#[inline]
+fn atan_of_small(t: f64) -> f64 {
+    const INVERSE_ODD: [f64; 8] =
+        [1.0, 1.0 / 3.0, 1.0 / 5.0, 1.0 / 7.0, 1.0 / 9.0, 1.0 / 11.0, 1.0 / 13.0, 1.0 / 15.0];
+    let t2 = t * t;
+    let mut sum = 0.0;
+    for c in INVERSE_ODD.iter().rev() {
+        sum = c - t2 * sum;
+    }
+    t * sum
 }
 
 /// What yaw correction remembers between readings.
@@ -231,11 +280,11 @@ impl YawState {
             return;
         }
         let (cos, sin) = (heading_field.x / horizontal, heading_field.y / horizontal);
-        self.reference = Some(ReferenceField {
-            heading_rad: math::atan2(sin, cos),
-            anchor_sum: [cos, sin],
-            shape: FieldShape { age_s: params.anchor_s, ..new },
-        });
+        self.reference = Some(ReferenceField::new(
+            math::atan2(sin, cos),
+            [cos, sin],
+            FieldShape { age_s: params.anchor_s, ..new },
+        ));
     }
 
     /// How many reference fields are held (0 or 1).
@@ -299,7 +348,7 @@ pub fn correct(
     let shape = FieldShape::with_horizontal(&field_world, horizontal);
 
     let Some(reference) = state.reference.as_mut() else {
-        state.reference = Some(ReferenceField { heading_rad: math::atan2(sin, cos), anchor_sum: [cos, sin], shape });
+        state.reference = Some(ReferenceField::new(math::atan2(sin, cos), [cos, sin], shape));
         state.candidate = None;
         return (anchor(state, world_from_sensor, f64::INFINITY), YawVerdict::Anchoring);
     };
@@ -352,12 +401,14 @@ pub fn correct(
         reference.heading_rad = core::f64::consts::FRAC_PI_2;
     }
 
-    let error = math::wrap_angle(math::atan2(sin, cos) - reference.heading_rad);
+    let error = reference.heading_error(cos, sin);
     state.error_rad = error;
     let limit = params.max_correction_rate_rad_s * interval;
     let correction = (-math::gain_from_time_constant(interval, params.time_constant_s) * error).clamp(-limit, limit);
     state.last_correction_rad = correction;
-    let corrected = rotation_about_up(correction) * world_from_sensor; // eq. 12
+    // eq. 12; the rotation about up by the exponential's series (|c| ≤ ω_max Δt_mag is small):
+    // `rotation_about_up` to rounding, without `sin` and `cos`.
+    let corrected = gyro_integration::exp(&Vector3::new(0.0, 0.0, correction)) * world_from_sensor;
     (UnitQuaternion::new_normalize(corrected.into_inner()), YawVerdict::Used)
 }
 
@@ -407,6 +458,20 @@ mod tests {
             verdict = v;
         }
         (estimate, verdict)
+    }
+
+    #[test]
+    fn the_heading_error_is_the_wrapped_difference_of_headings() {
+        let shape = FieldShape::of(&FIELD);
+        for (theta, theta_r) in [(0.3, 0.29), (1.0, -2.0), (3.1, -3.1), (-1.5, 1.5), (0.0, 0.05), (2.0, 2.0)] {
+            let mut reference = ReferenceField::new(theta_r, [1.0, 0.0], shape);
+            let error = reference.heading_error(math::cos(theta), math::sin(theta));
+            let expected = math::wrap_angle(theta - theta_r);
+            assert!((error - expected).abs() < ANGLE_TOLERANCE, "{theta} - {theta_r}: {error} vs {expected}");
+        }
+        for t in [1e-9, -0.03, 0.0999, -0.1] {
+            assert!((atan_of_small(t) - math::atan(t)).abs() <= 2.0 * f64::EPSILON * t.abs(), "{t}");
+        }
     }
 
     #[test]
