@@ -310,7 +310,8 @@ pub struct State {
     /// Whether `mag_calibration` came from a fit or the parameters (not the identity).
     pub mag_calibrated: bool,
     /// The calibration in use before the last one was accepted, when it was known good
-    /// (`mag_verified`), and whether it came from a fit or the parameters.
+    /// (verified, or it corrected the heading while verified), and whether it came from a
+    /// fit or the parameters.
     pub previous_mag_calibration: Option<(MagCalibration, bool)>,
     /// Reading time (s, fed to the calibrator) in which the previous calibration fitted
     /// the reference field and the current one did not, less the converse, at least 0.
