@@ -347,7 +347,7 @@ def run_predict_bench(
 # The adaptive method's knobs chosen by leave-one-trial-out cross-validation (dotted
 # parameter names; each list holds the current default).
 CV_GRID = {
-    "prediction.adaptive_disagreement_rad": (float("inf"), 0.05, 0.07, 0.1, 0.14, 0.2),
+    "prediction.adaptive_disagreement_ratio": (float("inf"), 2.0, 3.0, 4.0, 6.0, 8.0),
 }
 CV_REFERENCE_METHOD = "constant_acceleration"
 

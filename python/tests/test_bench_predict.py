@@ -221,8 +221,8 @@ def test_cross_validation_layout_and_picks():
     import otolith
 
     datasets = {"a": spin_dataset(1.0), "b": spin_dataset(1.5)}
-    default = otolith.default_params()["prediction"]["adaptive_disagreement_rad"]
-    grid = {"prediction.adaptive_disagreement_rad": (0.05, default)}
+    default = otolith.default_params()["prediction"]["adaptive_disagreement_ratio"]
+    grid = {"prediction.adaptive_disagreement_ratio": (0.05, default)}
     cv = bp.cross_validate(datasets, grid, track=stand_in_track)
     json.dumps(cv)
     assert len(cv["candidates"]) == 2

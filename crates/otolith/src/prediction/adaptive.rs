@@ -46,10 +46,18 @@
 //!    20 ms where 1.6° follows). Under a smooth motion the windows' quadratics agree (they
 //!    are exact for a constant acceleration), so their disagreement measures how far the
 //!    motion is from the model: with `d` the distance of the shortest and longest windows'
-//!    first-order rotations over the horizon, `|(ω̂₀ − ω̂_l) h + (α̂₀ − α̂_l) G(h)|`, the
-//!    profile's acceleration is scaled by `1/(1 + (d/d₀)⁴)`, `d₀ = adaptive_disagreement_rad`
-//!    (the fourth power leaves the common small disagreements alone; the square was worse
-//!    on the mean at the same worst case).
+//!    first-order rotations over the score horizon, `|(ω̂₀ − ω̂_l) h + (α̂₀ − α̂_l) G(h)|`,
+//!    the profile's acceleration is scaled by `1/(1 + (d/(k d̄))⁴)`, `k =
+//!    adaptive_disagreement_ratio`, with `d̄ = (⟨d²⟩ + d_f²)^½` the RMS disagreement of the
+//!    recent motion (an exponential average over the checkpoints, time constant
+//!    `damping_time_constant_s`, bias-corrected while young; `d_f = 1e-6 rad` keeps the
+//!    rounding of an exactly polynomial rate from counting). A kink is a disagreement far
+//!    beyond what *this* motion usually shows; the fourth power leaves the common ones
+//!    alone. The scale is relative because an absolute `d₀` (rad) cannot serve slow and
+//!    fast motion both: trial 09's kink (a 100 °/s motion) wanted `d₀ ≤ 0.05 rad`, trial
+//!    07's genuine reversals at ~1000 °/s (the rate turning at ~750 rad/s² for 35 ms, at
+//!    115.33 s) are cut by it to 8.2° of error; relative to each motion's own `d̄` one
+//!    ratio serves both.
 //!
 //! # Checkpoints and cost
 //! A prediction made at `t` can only be scored, or learned from, once `t + h` has been
@@ -90,17 +98,23 @@
 //! `selection_power`, `learn_ridge` and `score_time_constant_s` were chosen by
 //! leave-one-trial-out cross-validation over the seven BROAD rotation trials (286 Hz, hand
 //! motion up to ~1450 °/s; `otolith bench predict --data DIR`, the paper's protocol
-//! against the tracker's own estimate), and so was `adaptive_disagreement_rad`
-//! (`otolith bench predict --data DIR --cv --horizon 0.02`, grid ∞, 0.05, 0.07, 0.1, 0.14,
-//! 0.2 rad): for each trial, the setting best on the other six scores it, the criterion
-//! being the mean and the worst error each over constant acceleration's, plus the excess of
-//! the worst over constant acceleration's. At 20 ms the adaptive method's mean/worst error
-//! is 0.180°/4.82° (in-sample pick 0.1 rad) against 0.243°/6.22° for constant acceleration:
-//! 26 % lower on average and a lower worst case on every trial (without the shrink
-//! 0.179°/7.03°, higher on trial 09). The worst case is sensitive to `d₀`: trial 09's
-//! kink wants it small, trial 07's genuine fast starts large (07's worst is 3.54° at
-//! 0.1, 6.12° at 0.07, 8.24° at 0.05), so cross-validated the figures are 0.195°/8.24°
-//! (the fold holding 07 out picks 0.05; the other six folds pick 0.1).
+//! against the tracker's own estimate), and so was `adaptive_disagreement_ratio`
+//! (`otolith bench predict --data DIR --cv --horizon 0.02`, grid ∞, 2, 3, 4, 6, 8): for
+//! each trial, the setting best on the other six scores it, the criterion being the mean
+//! and the worst error each over constant acceleration's, plus the excess of the worst over
+//! constant acceleration's. At 20 ms (constant acceleration 0.2425°/6.22°):
+//!
+//! | shrink | in sample (pick) | cross-validated (picks) |
+//! | --- | --- | --- |
+//! | none | 0.1785°/7.03° (trial 09's kink) | — |
+//! | absolute `d₀` (grid ∞, 0.05 … 0.2 rad; before) | 0.1797°/4.82° (0.1 rad) | 0.1950°/8.24° (0.1; 0.05 without trial 07) |
+//! | relative `k` (now) | 0.1798°/5.16° (4) | 0.1814°/5.16° (4; 3 without trial 07) |
+//!
+//! Cross-validated the mean is 25.2 % below constant acceleration's and the worst case is
+//! lower on every trial. Per `k` (mean/worst over the trials; worst trial): 2 — 0.2026°/7.90°
+//! (07, a reversal cut); 3 — 0.1839°/4.91°; 4 — 0.1798°/5.16° (09); 6 — 0.1785°/6.53° (09);
+//! 8 — 0.1784°/6.86° (09). With the absolute `d₀` the picks' worst cases ranged
+//! 4.82–8.24°, now 4.91–5.16°.
 
 use super::fit::{FitOperator, ZERO_SUMS};
 use super::profile::{damped_big_g, MotionEstimate};
@@ -195,6 +209,11 @@ pub(super) struct LearnedAnchor {
     pub(super) next_sequence: u64,
 }
 
+/// Added (in quadrature) to the usual disagreement `d̄`, rad: far below any gyro's noise over
+/// a horizon (≈ 1e-4 rad), it only keeps the rounding-level disagreements of an exactly
+/// polynomial rate from counting as kinks.
+pub(super) const DISAGREEMENT_FLOOR_RAD: f64 = 1e-6;
+
 /// Learning steps (checkpoints) between two solves of an anchor's gains.
 pub(super) const GAIN_SOLVE_INTERVAL: u64 = 8;
 
@@ -263,10 +282,18 @@ impl Predictor {
         let mut cursor = self.windows;
         let experts = self.expert_fits(&mut cursor);
         self.windows = cursor;
-        if let Some(previous_s) = self.checkpoints.newest().map(|c| c.t_s) {
+        let previous_s = self.checkpoints.newest().map(|c| c.t_s);
+        if let Some(previous_s) = previous_s {
             self.update_damping(t_s - previous_s, t_s, &experts[SHORT_WINDOW].1);
         }
         let damping_s = self.damping_s();
+        if let Some(previous_s) = previous_s {
+            // The motion's usual disagreement, over the damping estimate's time constant.
+            let d = disagreement(&self.params, &experts, Some(damping_s));
+            let gain = gain_from_time_constant(t_s - previous_s, self.params.damping_time_constant_s);
+            self.disagreement_power += gain * (d * d - self.disagreement_power);
+            self.disagreement_weight += gain * (1.0 - self.disagreement_weight);
+        }
         self.checkpoints.push(Checkpoint { t_s, attitude, experts, damping_s });
         self.update_next_event();
         // Keep to the schedule (its rate does not depend on the sample rate), but never
@@ -439,20 +466,21 @@ impl Predictor {
     }
 
     /// Shrinks the profile's acceleration where the shortest and longest windows disagree
-    /// (idea 4 of the module documentation): by `1/(1 + (d/d₀)⁴)`, `d` the distance of their
-    /// first-order rotations over the score horizon (a property of the motion now, the same
-    /// for every horizon predicted), `d₀ = adaptive_disagreement_rad`.
+    /// far more than the motion usually makes them (idea 4 of the module documentation): by
+    /// `1/(1 + (d/(k d̄))⁴)`, `d` their disagreement now (a property of the motion, the same
+    /// for every horizon predicted), `d̄` its RMS over the recent checkpoints, `k =
+    /// adaptive_disagreement_ratio`. Left alone before the first average.
     fn shrink_on_disagreement(&self, estimate: &mut MotionEstimate, experts: &ExpertFits) {
-        let scale = self.params.adaptive_disagreement_rad;
-        if !scale.is_finite() {
+        let ratio = self.params.adaptive_disagreement_ratio;
+        if !ratio.is_finite() || self.disagreement_weight <= 0.0 {
             return;
         }
-        let horizon_s = self.params.score_horizon_s;
-        let big_g = damped_big_g(horizon_s, estimate.damping_s);
-        let (rate_short, accel_short) = experts[0];
-        let (rate_long, accel_long) = experts[LONG_WINDOW];
-        let distance = ((rate_short - rate_long) * horizon_s + (accel_short - accel_long) * big_g).norm();
-        let x = distance / scale;
+        let distance = disagreement(&self.params, experts, estimate.damping_s);
+        if distance <= 0.0 {
+            return;
+        }
+        let usual = (self.disagreement_power / self.disagreement_weight + DISAGREEMENT_FLOOR_RAD * DISAGREEMENT_FLOOR_RAD).sqrt();
+        let x = distance / (ratio * usual);
         let x2 = x * x;
         estimate.acceleration *= 1.0 / (1.0 + x2 * x2);
     }
@@ -482,6 +510,16 @@ impl Predictor {
         }
         out
     }
+}
+
+/// The disagreement `d` of the shortest and longest windows (rad): the distance of their
+/// first-order rotations over the score horizon `h_s`, `|(ω̂₀ − ω̂_l) h_s + (α̂₀ − α̂_l) G(h_s)|`.
+pub(super) fn disagreement(params: &super::PredictionParams, experts: &ExpertFits, damping_s: Option<f64>) -> f64 {
+    let horizon_s = params.score_horizon_s;
+    let big_g = damped_big_g(horizon_s, damping_s);
+    let (rate_short, accel_short) = experts[0];
+    let (rate_long, accel_long) = experts[LONG_WINDOW];
+    ((rate_short - rate_long) * horizon_s + (accel_short - accel_long) * big_g).norm()
 }
 
 /// `x^p` for `x > 0`: by repeated squaring when `p` is a whole number up to 64 (as the

@@ -41,7 +41,7 @@
 //!
 //! The moving samples of BROAD turn faster than `r_s`, so its accuracy is unchanged (the
 //! BROAD column was measured before the adaptive method's disagreement shrink and the
-//! tracker's held readings; with both, 0.180°/4.82°, and the jitter ratios are unchanged).
+//! tracker's held readings; with both, 0.180°/5.16°, and the jitter ratios are unchanged).
 //!
 //! # What is predicted
 //! The tracker's own estimate `h` later (the paper's evaluation): the predictor follows the
@@ -173,6 +173,11 @@ pub struct Predictor {
     accel_power: f64,
     accel_lagged: f64,
     lag_s: f64,
+    /// Exponentially averaged squared disagreement `d²` of the windows (rad², see
+    /// `adaptive_disagreement_ratio`), and the weight that average has gathered (< 1, for
+    /// the bias correction of a young average).
+    disagreement_power: f64,
+    disagreement_weight: f64,
     /// Averaged angular error of each expert at the score horizon, rad.
     scores: [f64; ADAPTIVE_EXPERTS],
     /// Next checkpoint (sequence number) to score.
@@ -226,6 +231,8 @@ impl Predictor {
             accel_power: 0.0,
             accel_lagged: 0.0,
             lag_s: params.damping_lag_s,
+            disagreement_power: 0.0,
+            disagreement_weight: 0.0,
             scores,
             next_score_sequence: 0,
             anchors: [anchor; ANCHORS],

@@ -79,12 +79,14 @@ pub struct PredictionParams {
     pub adaptive_window_min_s: f64,
     /// Longest window of the adaptive method's experts, s (≥ the shortest). Default 0.07.
     pub adaptive_window_max_s: f64,
-    /// Disagreement scale `d₀` of the adaptive method, rad: where the shortest and longest
-    /// windows' rotations over the horizon differ by `d`, the profile's acceleration is
-    /// shrunk by `1/(1 + (d/d₀)⁴)` (a kink in the rate, which no quadratic extrapolates; see
-    /// the module documentation of `adaptive`); `f64::INFINITY` turns it off. Default 0.1
-    /// (≈ 5.7°, chosen by leave-one-trial-out cross-validation on the BROAD rotation trials).
-    pub adaptive_disagreement_rad: f64,
+    /// Disagreement ratio `k` of the adaptive method (dimensionless): where the shortest and
+    /// longest windows' rotations over the horizon differ by `d`, the profile's acceleration
+    /// is shrunk by `1/(1 + (d/(k d̄))⁴)`, `d̄` the RMS of `d` over the recent motion (a kink
+    /// in the rate, which no quadratic extrapolates, disagrees far more than this motion
+    /// usually does; see the module documentation of `adaptive`); `f64::INFINITY` turns it
+    /// off. Default 4 (chosen by leave-one-trial-out cross-validation on the BROAD rotation
+    /// trials).
+    pub adaptive_disagreement_ratio: f64,
     /// Horizon at which the experts are scored, s. Default 0.02.
     pub score_horizon_s: f64,
     /// Time constant of the experts' error averages, s. Default 0.15 (chosen with
@@ -132,7 +134,7 @@ impl Default for PredictionParams {
             max_gap_s: 0.1,
             adaptive_window_min_s: 0.008,
             adaptive_window_max_s: 0.07,
-            adaptive_disagreement_rad: 0.1,
+            adaptive_disagreement_ratio: 4.0,
             score_horizon_s: 0.02,
             score_time_constant_s: 0.15,
             score_interval_s: 0.02,
@@ -166,9 +168,9 @@ impl PredictionParams {
                 reason: "must be >= adaptive_window_min_s",
             });
         }
-        if self.adaptive_disagreement_rad.is_nan() || self.adaptive_disagreement_rad <= 0.0 {
+        if self.adaptive_disagreement_ratio.is_nan() || self.adaptive_disagreement_ratio <= 0.0 {
             return Err(Error::InvalidParameter {
-                field: "prediction.adaptive_disagreement_rad",
+                field: "prediction.adaptive_disagreement_ratio",
                 reason: "must be > 0 (may be infinite)",
             });
         }

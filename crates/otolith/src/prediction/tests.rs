@@ -176,8 +176,8 @@ fn the_score_interval_is_validated() {
 #[test]
 fn a_kink_in_the_rate_shrinks_the_adaptive_acceleration() {
     let shrunk = PredictionParams::default();
-    assert!(shrunk.adaptive_disagreement_rad.is_finite(), "on by default");
-    let kept = PredictionParams { adaptive_disagreement_rad: f64::INFINITY, ..shrunk };
+    assert!(shrunk.adaptive_disagreement_ratio.is_finite(), "on by default");
+    let kept = PredictionParams { adaptive_disagreement_ratio: f64::INFINITY, ..shrunk };
     let acceleration = |params: PredictionParams, rate: &dyn Fn(f64) -> Vector3<f64>, seconds: f64| {
         let mut predictor = Predictor::new(params).unwrap();
         feed(&mut predictor, 1000.0, seconds, rate);
