@@ -479,7 +479,7 @@ impl Predictor {
         if distance <= 0.0 {
             return;
         }
-        let usual = (self.disagreement_power / self.disagreement_weight + DISAGREEMENT_FLOOR_RAD * DISAGREEMENT_FLOOR_RAD).sqrt();
+        let usual = math::sqrt(self.disagreement_power / self.disagreement_weight + DISAGREEMENT_FLOOR_RAD * DISAGREEMENT_FLOOR_RAD);
         let x = distance / (ratio * usual);
         let x2 = x * x;
         estimate.acceleration *= 1.0 / (1.0 + x2 * x2);
