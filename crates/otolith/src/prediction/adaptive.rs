@@ -77,7 +77,12 @@
 //! operator is kept while its sample times repeat (a steady rate), so that a fit is a few
 //! multiply-adds; the experts are scored on the realised rotation vector by the BCH
 //! formula to second order, and the learned gains are solved (nalgebra's Cholesky) every
-//! `GAIN_SOLVE_INTERVAL` (8) learning steps.
+//! `GAIN_SOLVE_INTERVAL` (8) learning steps. An anchor of horizon `h` learns from every
+//! `⌊h/score_interval_s⌋`-th checkpoint (20, 40, 70, 100 ms: every 1st, 2nd, 3rd, 5th at
+//! the default 20 ms), so that the realised rotations it learns from do not overlap (pairs
+//! that overlap share most of their rotation: the skipped ones add little), each pair
+//! standing for the time to the next; `⟨x xᵀ⟩` is accumulated as its upper triangle, and
+//! the 20 ms anchor reuses the scoring's realised rotation of the same checkpoint.
 //!
 //! So `observe` costs O(1) per sample — the gyro integration and the running sums — plus,
 //! per checkpoint, the five window fits, the damping update, the scoring of the six experts
@@ -87,10 +92,13 @@
 //! about 695 instructions per sample: storing the sample with its prefix sums 106, their
 //! rebase 72 when made every `W_max` (made every 4 `W_max` now, which cuts the whole
 //! update from 2164 to 2120), the learning 142, the checkpoints 122 (of which the window
-//! fits 87), the scoring 56, the gyro integration and the rest about 200. The window sums
-//! made at checkpoints in one pass over the stored rates (no per-sample prefix sums or
-//! rebase) were measured dearer at 1000 Hz (2209 per update: 70 samples summed every 20);
-//! the learning anchors on the checkpoint grid (fewer events) are untried.
+//! fits 87), the scoring 56, the gyro integration and the rest about 200. The learning's
+//! strides, the symmetric accumulation and the shared realised rotation (above) cut
+//! `observe` from 654 to 567 instructions per sample (`update_profile 60`; BROAD 20 ms
+//! adaptive 0.1798°/5.16° unchanged to 5e-5° of mean, 40–100 ms means within 0.2 %).
+//! The window sums made at checkpoints in one pass over the stored rates (no per-sample
+//! prefix sums or rebase) were measured dearer at 1000 Hz (2209 per update: 70 samples
+//! summed every 20).
 //! `predict` makes its fit (the adaptive experts' in O(1), the paper's methods' over the
 //! samples in `window_s`) and sub-steps the integration.
 //!
@@ -121,7 +129,7 @@ use super::profile::{damped_big_g, MotionEstimate};
 use super::{Predictor, IDENTITY};
 use crate::gyro_integration;
 use crate::math::{self, gain_from_time_constant};
-use nalgebra::{Matrix3x4, Matrix4, UnitQuaternion, Vector3, Vector4};
+use nalgebra::{Matrix4, UnitQuaternion, Vector3, Vector4};
 
 /// Checkpoints of the adaptive method kept for the online scoring and learning (a fixed
 /// ring buffer): 0.64 s at the default `score_interval_s`, beyond the longest learned
@@ -345,8 +353,12 @@ impl Predictor {
 
     /// Scores every expert on the checkpoints' predictions that have now reached the score
     /// horizon (`t_s`, `attitude`: the newest sample).
-    pub(super) fn score_experts(&mut self, t_s: f64) {
+    ///
+    /// Returns the last scored checkpoint's sequence number and realised rotation vector,
+    /// which the learning at the same horizon reuses.
+    pub(super) fn score_experts(&mut self, t_s: f64) -> Option<(u64, Vector3<f64>)> {
         let attitude = self.attitude;
+        let mut last = None;
         self.next_score_sequence = self.next_score_sequence.max(self.checkpoints.oldest_sequence());
         loop {
             let sequence = self.next_score_sequence;
@@ -368,29 +380,44 @@ impl Predictor {
                 let error = (realised - predicted - predicted.cross(&realised) * 0.5).norm();
                 *score += gain * (error - *score);
             }
+            last = Some((sequence, realised));
             self.next_score_sequence = sequence + 1;
         }
+        last
     }
 
     /// Learns the gains of the learned expert at each anchor horizon from the checkpoints
-    /// that have now reached it (`t_s`, `attitude`: the newest sample).
-    pub(super) fn learn(&mut self, t_s: f64) {
+    /// that have now reached it (`t_s`, `attitude`: the newest sample); `scored`: the
+    /// checkpoint just scored and its realised rotation (see [`Self::score_experts`]).
+    ///
+    /// An anchor of horizon `h` learns from every `n`-th checkpoint, `n = ⌊h/interval⌋`
+    /// ([`Self::learning_strides`]): pairs whose horizons overlap share most of their
+    /// realised rotation, so the skipped ones add little, and each pair stands for the `n`
+    /// intervals to the next one it learns from (the time constant is unchanged).
+    pub(super) fn learn(&mut self, t_s: f64, scored: Option<(u64, Vector3<f64>)>) {
         let attitude = self.attitude;
         let oldest = self.checkpoints.oldest_sequence();
-        for (anchor, &anchor_s) in self.anchors.iter_mut().zip(&LEARNED_HORIZONS_S) {
-            anchor.next_sequence = anchor.next_sequence.max(oldest);
+        let strides = self.learning_strides;
+        for ((anchor, &anchor_s), &stride) in self.anchors.iter_mut().zip(&LEARNED_HORIZONS_S).zip(&strides) {
+            if anchor.next_sequence < oldest {
+                // Keep to the anchor's own grid of checkpoints.
+                anchor.next_sequence += (oldest - anchor.next_sequence).div_ceil(stride) * stride;
+            }
             while let Some(entry) = self.checkpoints.get(anchor.next_sequence) {
                 let horizon = t_s - entry.t_s;
                 if horizon < anchor_s {
                     break;
                 }
-                // Each learning pair stands for the time to the next checkpoint.
+                // Each learning pair stands for the time to the next pair's checkpoint.
                 let spacing = self
                     .checkpoints
-                    .get(anchor.next_sequence + 1)
-                    .map_or(self.params.score_interval_s, |next| next.t_s - entry.t_s);
+                    .get(anchor.next_sequence + stride)
+                    .map_or(self.params.score_interval_s * stride as f64, |next| next.t_s - entry.t_s);
                 let gain = gain_from_time_constant(spacing, self.params.learn_time_constant_s);
-                let realised = gyro_integration::log(&(entry.attitude.inverse() * attitude));
+                let realised = match scored {
+                    Some((sequence, realised)) if sequence == anchor.next_sequence => realised,
+                    _ => gyro_integration::log(&(entry.attitude.inverse() * attitude)),
+                };
                 let (rate_s, accel_s) = entry.experts[SHORT_WINDOW];
                 let (rate_l, accel_l) = entry.experts[LONG_WINDOW];
                 let big_g = damped_big_g(horizon, Some(entry.damping_s));
@@ -399,18 +426,37 @@ impl Predictor {
                 // Remove the leading coning term: the gains model the first-order part.
                 let target = realised - short_rotation.cross(&short_acceleration) / 6.0;
                 // Rows: axes; columns: the features (ω_s h, α_s G, ω_l h, α_l G).
-                let x = Matrix3x4::from_columns(&[short_rotation, short_acceleration, rate_l * horizon, accel_l * big_g]);
-                let normal = x.tr_mul(&x);
-                let moment = x.tr_mul(&target);
-                anchor.normal += (normal - anchor.normal) * gain;
-                anchor.moment += (moment - anchor.moment) * gain;
+                let x = [short_rotation, short_acceleration, rate_l * horizon, accel_l * big_g];
+                // ⟨x xᵀ⟩ is symmetric: the upper triangle, mirrored.
+                for i in 0..FEATURES {
+                    for j in i..FEATURES {
+                        let entry = &mut anchor.normal[(i, j)];
+                        *entry += (x[i].dot(&x[j]) - *entry) * gain;
+                        anchor.normal[(j, i)] = anchor.normal[(i, j)];
+                    }
+                    anchor.moment[i] += (x[i].dot(&target) - anchor.moment[i]) * gain;
+                }
                 if anchor.steps % GAIN_SOLVE_INTERVAL == 0 {
                     anchor.gains = solve_gains(&anchor.normal, &anchor.moment, self.params.learn_ridge);
                 }
                 anchor.steps += 1;
-                anchor.next_sequence += 1;
+                anchor.next_sequence += stride;
             }
         }
+    }
+
+    /// Each anchor's learning stride in checkpoints, `max(1, ⌊h/interval⌋)` (1 with
+    /// `score_interval_s = 0`; see [`Self::learn`]).
+    pub(super) fn strides_for(params: &super::PredictionParams) -> [u64; ANCHORS] {
+        let interval = params.score_interval_s;
+        LEARNED_HORIZONS_S.map(|h| {
+            if interval > 0.0 {
+                // The cast truncates: the floor of a positive value.
+                ((h / interval) * (1.0 + CHECKPOINT_TOLERANCE)).clamp(1.0, CHECKPOINT_CAPACITY as f64) as u64
+            } else {
+                1
+            }
+        })
     }
 
     /// The learned gains for horizon `h`: interpolated between anchors, held beyond.

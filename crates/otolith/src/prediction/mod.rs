@@ -183,6 +183,8 @@ pub struct Predictor {
     /// Next checkpoint (sequence number) to score.
     next_score_sequence: u64,
     anchors: [LearnedAnchor; ANCHORS],
+    /// Checkpoints between two learning pairs of each anchor (see `Predictor::learn`).
+    learning_strides: [u64; ANCHORS],
 }
 
 impl Predictor {
@@ -236,6 +238,7 @@ impl Predictor {
             scores,
             next_score_sequence: 0,
             anchors: [anchor; ANCHORS],
+            learning_strides: Self::strides_for(&params),
         })
     }
 
@@ -333,8 +336,8 @@ impl Predictor {
             self.checkpoint(t_s);
         }
         if t_s >= self.next_event_s {
-            self.score_experts(t_s);
-            self.learn(t_s);
+            let scored = self.score_experts(t_s);
+            self.learn(t_s, scored);
             self.update_next_event();
         }
     }

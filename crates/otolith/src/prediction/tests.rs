@@ -193,3 +193,17 @@ fn a_kink_in_the_rate_shrinks_the_adaptive_acceleration() {
     let (a, b) = (acceleration(shrunk, &kinked, 3.0), acceleration(kept, &kinked, 3.0));
     assert!(a.norm() < 0.2 * b.norm(), "{a} vs {b}");
 }
+
+#[test]
+fn each_anchor_learns_from_checkpoints_whose_horizons_do_not_overlap() {
+    // 20/40/70/100 ms over 20 ms checkpoints: every 1st, 2nd, 3rd, 5th; every one when each
+    // sample is a checkpoint.
+    assert_eq!(Predictor::strides_for(&PredictionParams::default()), [1, 2, 3, 5]);
+    let every_sample = PredictionParams { score_interval_s: 0.0, ..PredictionParams::default() };
+    assert_eq!(Predictor::strides_for(&every_sample), [1; ANCHORS]);
+    // The 100 ms anchor learns from a fifth of the checkpoints the 20 ms one does.
+    let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
+    feed(&mut predictor, 1000.0, 2.0, |t| Vector3::new((5.0 * t).sin(), 0.2, 0.0));
+    let (short, long) = (predictor.anchors[0].steps, predictor.anchors[ANCHORS - 1].steps);
+    assert!(short.abs_diff(5 * long) <= 5, "{short} vs {long}");
+}
