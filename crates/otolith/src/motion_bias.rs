@@ -161,6 +161,9 @@ impl MotionBiasState {
     /// correction, which it then takes as a measurement, and otherwise every
     /// `interval_s` (tilt's `correction_interval_s`); in between a sample only adds to sums.
     #[allow(clippy::too_many_arguments)]
+    // Inlined into its one per-sample call site (the call's register saves and arguments
+    // in memory measured about 20 instructions a sample, docs/speed.md).
+    #[inline]
     pub fn update(
         &mut self,
         params: &MotionBiasParams,

@@ -236,6 +236,9 @@ pub fn tilt_error(accel_world: &Vector3<f64>) -> (f64, Option<Vector3<f64>>) {
 /// `world_from_sensor` over `dt_s`, returning the estimate (corrected when a correction was
 /// due and the sample passes the gates) and the sample's verdict. The dead-reckoning step of
 /// this sample must have been given to [`TiltState::advance`].
+// Inlined into its one per-sample call site (the call's register saves and arguments
+// in memory measured about 20 instructions a sample, docs/speed.md).
+#[inline]
 pub fn correct(
     params: &TiltParams,
     state: &mut TiltState,

@@ -154,6 +154,9 @@ impl RestDetector {
     }
 
     /// One sample; returns whether the device is at rest now.
+    // Inlined into its one per-sample call site (the call's register saves and arguments
+    // in memory measured about 20 instructions a sample, docs/speed.md).
+    #[inline]
     pub(super) fn update(
         &mut self,
         p: &GyroCalibrationParams,
