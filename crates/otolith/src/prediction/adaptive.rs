@@ -391,7 +391,7 @@ impl Predictor {
     /// checkpoint just scored and its realised rotation (see [`Self::score_experts`]).
     ///
     /// An anchor of horizon `h` learns from every `n`-th checkpoint, `n = ⌊h/interval⌋`
-    /// ([`Self::learning_strides`]): pairs whose horizons overlap share most of their
+    /// ([`Self::strides_for`]): pairs whose horizons overlap share most of their
     /// realised rotation, so the skipped ones add little, and each pair stands for the `n`
     /// intervals to the next one it learns from (the time constant is unchanged).
     pub(super) fn learn(&mut self, t_s: f64, scored: Option<(u64, Vector3<f64>)>) {
