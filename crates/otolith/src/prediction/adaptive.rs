@@ -46,10 +46,18 @@
 //!    20 ms where 1.6° follows). Under a smooth motion the windows' quadratics agree (they
 //!    are exact for a constant acceleration), so their disagreement measures how far the
 //!    motion is from the model: with `d` the distance of the shortest and longest windows'
-//!    first-order rotations over the horizon, `|(ω̂₀ − ω̂_l) h + (α̂₀ − α̂_l) G(h)|`, the
-//!    profile's acceleration is scaled by `1/(1 + (d/d₀)⁴)`, `d₀ = adaptive_disagreement_rad`
-//!    (the fourth power leaves the common small disagreements alone; the square was worse
-//!    on the mean at the same worst case).
+//!    first-order rotations over the score horizon, `|(ω̂₀ − ω̂_l) h + (α̂₀ − α̂_l) G(h)|`,
+//!    the profile's acceleration is scaled by `1/(1 + (d/(k d̄))⁴)`, `k =
+//!    adaptive_disagreement_ratio`, with `d̄ = (⟨d²⟩ + d_f²)^½` the RMS disagreement of the
+//!    recent motion (an exponential average over the checkpoints, time constant
+//!    `damping_time_constant_s`, bias-corrected while young; `d_f = 1e-6 rad` keeps the
+//!    rounding of an exactly polynomial rate from counting). A kink is a disagreement far
+//!    beyond what *this* motion usually shows; the fourth power leaves the common ones
+//!    alone. The scale is relative because an absolute `d₀` (rad) cannot serve slow and
+//!    fast motion both: trial 09's kink (a 100 °/s motion) wanted `d₀ ≤ 0.05 rad`, trial
+//!    07's genuine reversals at ~1000 °/s (the rate turning at ~750 rad/s² for 35 ms, at
+//!    115.33 s) are cut by it to 8.2° of error; relative to each motion's own `d̄` one
+//!    ratio serves both.
 //!
 //! # Checkpoints and cost
 //! A prediction made at `t` can only be scored, or learned from, once `t + h` has been
@@ -69,7 +77,12 @@
 //! operator is kept while its sample times repeat (a steady rate), so that a fit is a few
 //! multiply-adds; the experts are scored on the realised rotation vector by the BCH
 //! formula to second order, and the learned gains are solved (nalgebra's Cholesky) every
-//! `GAIN_SOLVE_INTERVAL` (8) learning steps.
+//! `GAIN_SOLVE_INTERVAL` (8) learning steps. An anchor of horizon `h` learns from every
+//! `⌊h/score_interval_s⌋`-th checkpoint (20, 40, 70, 100 ms: every 1st, 2nd, 3rd, 5th at
+//! the default 20 ms), so that the realised rotations it learns from do not overlap (pairs
+//! that overlap share most of their rotation: the skipped ones add little), each pair
+//! standing for the time to the next; `⟨x xᵀ⟩` is accumulated as its upper triangle, and
+//! the 20 ms anchor reuses the scoring's realised rotation of the same checkpoint.
 //!
 //! So `observe` costs O(1) per sample — the gyro integration and the running sums — plus,
 //! per checkpoint, the five window fits, the damping update, the scoring of the six experts
@@ -79,10 +92,13 @@
 //! about 695 instructions per sample: storing the sample with its prefix sums 106, their
 //! rebase 72 when made every `W_max` (made every 4 `W_max` now, which cuts the whole
 //! update from 2164 to 2120), the learning 142, the checkpoints 122 (of which the window
-//! fits 87), the scoring 56, the gyro integration and the rest about 200. The window sums
-//! made at checkpoints in one pass over the stored rates (no per-sample prefix sums or
-//! rebase) were measured dearer at 1000 Hz (2209 per update: 70 samples summed every 20);
-//! the learning anchors on the checkpoint grid (fewer events) are untried.
+//! fits 87), the scoring 56, the gyro integration and the rest about 200. The learning's
+//! strides, the symmetric accumulation and the shared realised rotation (above) cut
+//! `observe` from 654 to 567 instructions per sample (`update_profile 60`; BROAD 20 ms
+//! adaptive 0.1798°/5.16° unchanged to 5e-5° of mean, 40–100 ms means within 0.2 %).
+//! The window sums made at checkpoints in one pass over the stored rates (no per-sample
+//! prefix sums or rebase) were measured dearer at 1000 Hz (2209 per update: 70 samples
+//! summed every 20).
 //! `predict` makes its fit (the adaptive experts' in O(1), the paper's methods' over the
 //! samples in `window_s`) and sub-steps the integration.
 //!
@@ -90,24 +106,30 @@
 //! `selection_power`, `learn_ridge` and `score_time_constant_s` were chosen by
 //! leave-one-trial-out cross-validation over the seven BROAD rotation trials (286 Hz, hand
 //! motion up to ~1450 °/s; `otolith bench predict --data DIR`, the paper's protocol
-//! against the tracker's own estimate), and so was `adaptive_disagreement_rad`
-//! (`otolith bench predict --data DIR --cv --horizon 0.02`, grid ∞, 0.05, 0.07, 0.1, 0.14,
-//! 0.2 rad): for each trial, the setting best on the other six scores it, the criterion
-//! being the mean and the worst error each over constant acceleration's, plus the excess of
-//! the worst over constant acceleration's. At 20 ms the adaptive method's mean/worst error
-//! is 0.180°/4.82° (in-sample pick 0.1 rad) against 0.243°/6.22° for constant acceleration:
-//! 26 % lower on average and a lower worst case on every trial (without the shrink
-//! 0.179°/7.03°, higher on trial 09). The worst case is sensitive to `d₀`: trial 09's
-//! kink wants it small, trial 07's genuine fast starts large (07's worst is 3.54° at
-//! 0.1, 6.12° at 0.07, 8.24° at 0.05), so cross-validated the figures are 0.195°/8.24°
-//! (the fold holding 07 out picks 0.05; the other six folds pick 0.1).
+//! against the tracker's own estimate), and so was `adaptive_disagreement_ratio`
+//! (`otolith bench predict --data DIR --cv --horizon 0.02`, grid ∞, 2, 3, 4, 6, 8): for
+//! each trial, the setting best on the other six scores it, the criterion being the mean
+//! and the worst error each over constant acceleration's, plus the excess of the worst over
+//! constant acceleration's. At 20 ms (constant acceleration 0.2425°/6.22°):
+//!
+//! | shrink | in sample (pick) | cross-validated (picks) |
+//! | --- | --- | --- |
+//! | none | 0.1785°/7.03° (trial 09's kink) | — |
+//! | absolute `d₀` (grid ∞, 0.05 … 0.2 rad; before) | 0.1797°/4.82° (0.1 rad) | 0.1950°/8.24° (0.1; 0.05 without trial 07) |
+//! | relative `k` (now) | 0.1798°/5.16° (4) | 0.1814°/5.16° (4; 3 without trial 07) |
+//!
+//! Cross-validated the mean is 25.2 % below constant acceleration's and the worst case is
+//! lower on every trial. Per `k` (mean/worst over the trials; worst trial): 2 — 0.2026°/7.90°
+//! (07, a reversal cut); 3 — 0.1839°/4.91°; 4 — 0.1798°/5.16° (09); 6 — 0.1785°/6.53° (09);
+//! 8 — 0.1784°/6.86° (09). With the absolute `d₀` the picks' worst cases ranged
+//! 4.82–8.24°, now 4.91–5.16°.
 
 use super::fit::{FitOperator, ZERO_SUMS};
 use super::profile::{damped_big_g, MotionEstimate};
 use super::{Predictor, IDENTITY};
 use crate::gyro_integration;
 use crate::math::{self, gain_from_time_constant};
-use nalgebra::{Matrix3x4, Matrix4, UnitQuaternion, Vector3, Vector4};
+use nalgebra::{Matrix4, UnitQuaternion, Vector3, Vector4};
 
 /// Checkpoints of the adaptive method kept for the online scoring and learning (a fixed
 /// ring buffer): 0.64 s at the default `score_interval_s`, beyond the longest learned
@@ -195,6 +217,11 @@ pub(super) struct LearnedAnchor {
     pub(super) next_sequence: u64,
 }
 
+/// Added (in quadrature) to the usual disagreement `d̄`, rad: far below any gyro's noise over
+/// a horizon (≈ 1e-4 rad), it only keeps the rounding-level disagreements of an exactly
+/// polynomial rate from counting as kinks.
+pub(super) const DISAGREEMENT_FLOOR_RAD: f64 = 1e-6;
+
 /// Learning steps (checkpoints) between two solves of an anchor's gains.
 pub(super) const GAIN_SOLVE_INTERVAL: u64 = 8;
 
@@ -263,10 +290,18 @@ impl Predictor {
         let mut cursor = self.windows;
         let experts = self.expert_fits(&mut cursor);
         self.windows = cursor;
-        if let Some(previous_s) = self.checkpoints.newest().map(|c| c.t_s) {
+        let previous_s = self.checkpoints.newest().map(|c| c.t_s);
+        if let Some(previous_s) = previous_s {
             self.update_damping(t_s - previous_s, t_s, &experts[SHORT_WINDOW].1);
         }
         let damping_s = self.damping_s();
+        if let Some(previous_s) = previous_s {
+            // The motion's usual disagreement, over the damping estimate's time constant.
+            let d = disagreement(&self.params, &experts, Some(damping_s));
+            let gain = gain_from_time_constant(t_s - previous_s, self.params.damping_time_constant_s);
+            self.disagreement_power += gain * (d * d - self.disagreement_power);
+            self.disagreement_weight += gain * (1.0 - self.disagreement_weight);
+        }
         self.checkpoints.push(Checkpoint { t_s, attitude, experts, damping_s });
         self.update_next_event();
         // Keep to the schedule (its rate does not depend on the sample rate), but never
@@ -318,8 +353,12 @@ impl Predictor {
 
     /// Scores every expert on the checkpoints' predictions that have now reached the score
     /// horizon (`t_s`, `attitude`: the newest sample).
-    pub(super) fn score_experts(&mut self, t_s: f64) {
+    ///
+    /// Returns the last scored checkpoint's sequence number and realised rotation vector,
+    /// which the learning at the same horizon reuses.
+    pub(super) fn score_experts(&mut self, t_s: f64) -> Option<(u64, Vector3<f64>)> {
         let attitude = self.attitude;
+        let mut last = None;
         self.next_score_sequence = self.next_score_sequence.max(self.checkpoints.oldest_sequence());
         loop {
             let sequence = self.next_score_sequence;
@@ -341,29 +380,44 @@ impl Predictor {
                 let error = (realised - predicted - predicted.cross(&realised) * 0.5).norm();
                 *score += gain * (error - *score);
             }
+            last = Some((sequence, realised));
             self.next_score_sequence = sequence + 1;
         }
+        last
     }
 
     /// Learns the gains of the learned expert at each anchor horizon from the checkpoints
-    /// that have now reached it (`t_s`, `attitude`: the newest sample).
-    pub(super) fn learn(&mut self, t_s: f64) {
+    /// that have now reached it (`t_s`, `attitude`: the newest sample); `scored`: the
+    /// checkpoint just scored and its realised rotation (see [`Self::score_experts`]).
+    ///
+    /// An anchor of horizon `h` learns from every `n`-th checkpoint, `n = ⌊h/interval⌋`
+    /// ([`Self::strides_for`]): pairs whose horizons overlap share most of their
+    /// realised rotation, so the skipped ones add little, and each pair stands for the `n`
+    /// intervals to the next one it learns from (the time constant is unchanged).
+    pub(super) fn learn(&mut self, t_s: f64, scored: Option<(u64, Vector3<f64>)>) {
         let attitude = self.attitude;
         let oldest = self.checkpoints.oldest_sequence();
-        for (anchor, &anchor_s) in self.anchors.iter_mut().zip(&LEARNED_HORIZONS_S) {
-            anchor.next_sequence = anchor.next_sequence.max(oldest);
+        let strides = self.learning_strides;
+        for ((anchor, &anchor_s), &stride) in self.anchors.iter_mut().zip(&LEARNED_HORIZONS_S).zip(&strides) {
+            if anchor.next_sequence < oldest {
+                // Keep to the anchor's own grid of checkpoints.
+                anchor.next_sequence += (oldest - anchor.next_sequence).div_ceil(stride) * stride;
+            }
             while let Some(entry) = self.checkpoints.get(anchor.next_sequence) {
                 let horizon = t_s - entry.t_s;
                 if horizon < anchor_s {
                     break;
                 }
-                // Each learning pair stands for the time to the next checkpoint.
+                // Each learning pair stands for the time to the next pair's checkpoint.
                 let spacing = self
                     .checkpoints
-                    .get(anchor.next_sequence + 1)
-                    .map_or(self.params.score_interval_s, |next| next.t_s - entry.t_s);
+                    .get(anchor.next_sequence + stride)
+                    .map_or(self.params.score_interval_s * stride as f64, |next| next.t_s - entry.t_s);
                 let gain = gain_from_time_constant(spacing, self.params.learn_time_constant_s);
-                let realised = gyro_integration::log(&(entry.attitude.inverse() * attitude));
+                let realised = match scored {
+                    Some((sequence, realised)) if sequence == anchor.next_sequence => realised,
+                    _ => gyro_integration::log(&(entry.attitude.inverse() * attitude)),
+                };
                 let (rate_s, accel_s) = entry.experts[SHORT_WINDOW];
                 let (rate_l, accel_l) = entry.experts[LONG_WINDOW];
                 let big_g = damped_big_g(horizon, Some(entry.damping_s));
@@ -372,18 +426,37 @@ impl Predictor {
                 // Remove the leading coning term: the gains model the first-order part.
                 let target = realised - short_rotation.cross(&short_acceleration) / 6.0;
                 // Rows: axes; columns: the features (ω_s h, α_s G, ω_l h, α_l G).
-                let x = Matrix3x4::from_columns(&[short_rotation, short_acceleration, rate_l * horizon, accel_l * big_g]);
-                let normal = x.tr_mul(&x);
-                let moment = x.tr_mul(&target);
-                anchor.normal += (normal - anchor.normal) * gain;
-                anchor.moment += (moment - anchor.moment) * gain;
+                let x = [short_rotation, short_acceleration, rate_l * horizon, accel_l * big_g];
+                // ⟨x xᵀ⟩ is symmetric: the upper triangle, mirrored.
+                for i in 0..FEATURES {
+                    for j in i..FEATURES {
+                        let entry = &mut anchor.normal[(i, j)];
+                        *entry += (x[i].dot(&x[j]) - *entry) * gain;
+                        anchor.normal[(j, i)] = anchor.normal[(i, j)];
+                    }
+                    anchor.moment[i] += (x[i].dot(&target) - anchor.moment[i]) * gain;
+                }
                 if anchor.steps % GAIN_SOLVE_INTERVAL == 0 {
                     anchor.gains = solve_gains(&anchor.normal, &anchor.moment, self.params.learn_ridge);
                 }
                 anchor.steps += 1;
-                anchor.next_sequence += 1;
+                anchor.next_sequence += stride;
             }
         }
+    }
+
+    /// Each anchor's learning stride in checkpoints, `max(1, ⌊h/interval⌋)` (1 with
+    /// `score_interval_s = 0`; see [`Self::learn`]).
+    pub(super) fn strides_for(params: &super::PredictionParams) -> [u64; ANCHORS] {
+        let interval = params.score_interval_s;
+        LEARNED_HORIZONS_S.map(|h| {
+            if interval > 0.0 {
+                // The cast truncates: the floor of a positive value.
+                ((h / interval) * (1.0 + CHECKPOINT_TOLERANCE)).clamp(1.0, CHECKPOINT_CAPACITY as f64) as u64
+            } else {
+                1
+            }
+        })
     }
 
     /// The learned gains for horizon `h`: interpolated between anchors, held beyond.
@@ -439,20 +512,21 @@ impl Predictor {
     }
 
     /// Shrinks the profile's acceleration where the shortest and longest windows disagree
-    /// (idea 4 of the module documentation): by `1/(1 + (d/d₀)⁴)`, `d` the distance of their
-    /// first-order rotations over the score horizon (a property of the motion now, the same
-    /// for every horizon predicted), `d₀ = adaptive_disagreement_rad`.
+    /// far more than the motion usually makes them (idea 4 of the module documentation): by
+    /// `1/(1 + (d/(k d̄))⁴)`, `d` their disagreement now (a property of the motion, the same
+    /// for every horizon predicted), `d̄` its RMS over the recent checkpoints, `k =
+    /// adaptive_disagreement_ratio`. Left alone before the first average.
     fn shrink_on_disagreement(&self, estimate: &mut MotionEstimate, experts: &ExpertFits) {
-        let scale = self.params.adaptive_disagreement_rad;
-        if !scale.is_finite() {
+        let ratio = self.params.adaptive_disagreement_ratio;
+        if !ratio.is_finite() || self.disagreement_weight <= 0.0 {
             return;
         }
-        let horizon_s = self.params.score_horizon_s;
-        let big_g = damped_big_g(horizon_s, estimate.damping_s);
-        let (rate_short, accel_short) = experts[0];
-        let (rate_long, accel_long) = experts[LONG_WINDOW];
-        let distance = ((rate_short - rate_long) * horizon_s + (accel_short - accel_long) * big_g).norm();
-        let x = distance / scale;
+        let distance = disagreement(&self.params, experts, estimate.damping_s);
+        if distance <= 0.0 {
+            return;
+        }
+        let usual = math::sqrt(self.disagreement_power / self.disagreement_weight + DISAGREEMENT_FLOOR_RAD * DISAGREEMENT_FLOOR_RAD);
+        let x = distance / (ratio * usual);
         let x2 = x * x;
         estimate.acceleration *= 1.0 / (1.0 + x2 * x2);
     }
@@ -482,6 +556,16 @@ impl Predictor {
         }
         out
     }
+}
+
+/// The disagreement `d` of the shortest and longest windows (rad): the distance of their
+/// first-order rotations over the score horizon `h_s`, `|(ω̂₀ − ω̂_l) h_s + (α̂₀ − α̂_l) G(h_s)|`.
+pub(super) fn disagreement(params: &super::PredictionParams, experts: &ExpertFits, damping_s: Option<f64>) -> f64 {
+    let horizon_s = params.score_horizon_s;
+    let big_g = damped_big_g(horizon_s, damping_s);
+    let (rate_short, accel_short) = experts[0];
+    let (rate_long, accel_long) = experts[LONG_WINDOW];
+    ((rate_short - rate_long) * horizon_s + (accel_short - accel_long) * big_g).norm()
 }
 
 /// `x^p` for `x > 0`: by repeated squaring when `p` is a whole number up to 64 (as the
