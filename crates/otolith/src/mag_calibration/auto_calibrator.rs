@@ -59,8 +59,8 @@ pub struct AutoMagCalibrator {
     /// Index of that nearest point.
     nearest_index: [usize; MAX_CAPACITY],
     len: usize,
-    /// The kept point nearest the last dropped reading: the next reading, close to it, is
-    /// usually within the separation of the same point (tested first, it ends the search).
+    /// A kept point within the separation of the last dropped reading: the next reading,
+    /// close to it, usually is too (tested first, it ends the search).
     hint: usize,
     changed_since_attempt: bool,
     readings_since_attempt: usize,
