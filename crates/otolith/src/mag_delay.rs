@@ -26,7 +26,7 @@
 
 use crate::error::{require_non_negative, require_positive};
 use crate::Error;
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 
 /// Parameters of the magnetometer delay estimate. Units in the names.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -84,25 +84,30 @@ impl MagDelayState {
         Self { delay_s: params.initial_s, variance_s2: params.prior_sigma_s * params.prior_sigma_s }
     }
 
-    /// Learns from the yaw innovation `error_rad` (ε) of a used reading whose world-frame
-    /// field is `field_world` (µT, turned back by the current `d̂`), with the world-frame
-    /// rate `rate_world` (rad/s), `interval_s` after the previous reading.
+    /// Learns from the yaw innovation `error_rad` (ε) of a used reading `mag` (µT, sensor
+    /// frame, turned back by the current `d̂`) under the estimate `world_from_sensor`, with
+    /// the calibrated sensor-frame rate `rate` (rad/s), `interval_s` after the previous
+    /// reading. Without `learn` it returns at once: the two rotations into the world frame
+    /// (about 80 instructions a reading) are made only when the delay is learned.
     pub fn observe(
         &mut self,
         params: &MagDelayParams,
-        field_world: &Vector3<f64>,
-        rate_world: &Vector3<f64>,
+        world_from_sensor: &UnitQuaternion<f64>,
+        mag: &Vector3<f64>,
+        rate: &Vector3<f64>,
         error_rad: f64,
         interval_s: f64,
     ) {
         if !params.learn {
             return;
         }
+        let field_world = world_from_sensor * mag;
+        let rate_world = world_from_sensor * rate;
         let horizontal_squared = field_world.x * field_world.x + field_world.y * field_world.y;
         if !(horizontal_squared > 0.0) || !error_rad.is_finite() {
             return;
         }
-        let h = rate_world.cross(field_world);
+        let h = rate_world.cross(&field_world);
         let g = (field_world.x * h.y - field_world.y * h.x) / horizontal_squared;
         if !g.is_finite() {
             return;
@@ -121,7 +126,6 @@ impl MagDelayState {
 mod tests {
     use super::*;
     use crate::gyro_integration;
-    use nalgebra::UnitQuaternion;
 
     const FIELD: Vector3<f64> = Vector3::new(0.0, 15.0, -41.0); // BROAD's: 44 µT, dip 70°
 
@@ -160,17 +164,16 @@ mod tests {
             let lag = (true_delay / dt).round() as usize;
             let Some(old) = history.len().checked_sub(lag + 1).map(|i| history[i]) else { continue };
             let m = old.inverse() * FIELD;
-            let field_world = q * (gyro_integration::exp(&(-state.delay_s * rate)) * m);
-            let error = crate::math::wrap_angle(heading(&field_world) - heading(&FIELD));
-            state.observe(&params, &field_world, &(q * rate), error, dt);
+            let mag = gyro_integration::exp(&(-state.delay_s * rate)) * m;
+            let error = crate::math::wrap_angle(heading(&(q * mag)) - heading(&FIELD));
+            state.observe(&params, &q, &mag, &rate, error, dt);
         }
         let learned = state.delay_s;
         assert!((learned - (true_delay / dt).round() * dt).abs() < 1e-3, "learned {learned} s");
         // Held still, the estimate does not move.
         let before = state.delay_s;
         for _ in 0..1000 {
-            let f = q * (q.inverse() * FIELD);
-            state.observe(&params, &f, &Vector3::zeros(), 0.02, dt);
+            state.observe(&params, &q, &(q.inverse() * FIELD), &Vector3::zeros(), 0.02, dt);
         }
         assert_eq!(state.delay_s, before);
     }

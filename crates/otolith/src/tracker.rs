@@ -852,10 +852,7 @@ impl Tracker {
         if verdict == YawVerdict::Used && state.mag_verified {
             // A reference that corrected the heading with a verified calibration is confirmed.
             state.yaw.reference_confirmed = true;
-            if params.mag_delay.learn {
-                // Two rotations a reading (80 instructions): only when the delay is learned.
-                state.mag_delay.observe(&params.mag_delay, &(q * mag), &(q * state.rate), state.yaw.error_rad, interval);
-            }
+            state.mag_delay.observe(&params.mag_delay, &q, &mag, &state.rate, state.yaw.error_rad, interval);
         }
         state.world_from_sensor = Some(corrected);
         state.yaw_applied_rad = math::wrap_angle(state.yaw_applied_rad + state.yaw.last_correction_rad);
