@@ -373,7 +373,8 @@ def cross_validate(
     Every combination of the grid runs on every dataset at ``horizon_s``; a candidate's
     criterion on a trial is its mean error over constant acceleration's, plus its worst error
     over constant acceleration's worst, plus the excess of that ratio over 1. For each trial, the candidate
-    with the lowest criterion summed over the *other* trials scores it (cross-validated);
+    with the lowest criterion averaged over the *other* trials scores it (cross-validated,
+    ``broad_cv.leave_one_out_of``);
     the in-sample pick minimises it over all trials. Returns ``{"grid", "candidates",
     "default_index", "in_sample_pick", "held_out_pick": {trial: index}, "per_trial":
     {trial: {"reference": {mean, worst}, "default", "in_sample", "cross_validated": {mean,
@@ -382,7 +383,7 @@ def cross_validate(
     criterion}]}`` (means
     averaged over the trials, worsts the largest).
     """
-    from .broad_cv import candidates as grid_candidates, nested_params
+    from .broad_cv import candidates as grid_candidates, leave_one_out_of, nested_params
 
     if len(datasets) < 2:
         raise ValueError("cross-validation needs at least 2 datasets")
@@ -405,19 +406,8 @@ def cross_validate(
         if progress:
             progress(f"cv: candidate {c + 1}/{len(options)} {option}")
     criterion = _cv_criterion(mean, worst, ref_mean[None, :], ref_worst[None, :])
-
-    def pick(trials: np.ndarray) -> int:
-        total = criterion[:, trials].sum(axis=1)
-        best = int(np.argmin(total))
-        return default_index if total[default_index] <= total[best] + 1e-12 else best
-
-    everything = np.ones(len(names), dtype=bool)
-    in_sample = pick(everything)
-    held_out = []
-    for t in range(len(names)):
-        others = everything.copy()
-        others[t] = False
-        held_out.append(pick(others))
+    held_out_picks, in_sample, _ = leave_one_out_of(criterion, default_index)
+    held_out = [int(c) for c in held_out_picks]
     rows = {"reference": (ref_mean, ref_worst),
             "default": (mean[default_index], worst[default_index]),
             "in_sample": (mean[in_sample], worst[in_sample]),

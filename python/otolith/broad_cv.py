@@ -191,36 +191,56 @@ def _pick(criterion: np.ndarray, default_index: int) -> int:
     return best
 
 
-def _criterion(matrices: Sequence[np.ndarray], trials: np.ndarray) -> np.ndarray:
-    """Per candidate: the mean over filters and the selected trials (boolean mask) of the
-    log score; +inf where any of those runs failed."""
-    logs = [_log_scores(m)[:, trials] for m in matrices]
+def _joint_log_scores(matrices: Sequence[np.ndarray]) -> np.ndarray:
+    """(C, T): per candidate and trial, the mean over filters of the log score; +inf where
+    any filter's run failed."""
+    logs = [_log_scores(m) for m in matrices]
     if not logs:
         raise ValueError("no score matrix")
     if any(m.shape != logs[0].shape for m in logs):
         raise ValueError("score matrices differ in shape")
-    joint = sum(logs) / len(logs)
-    failed = ~np.isfinite(joint)
-    mean = np.where(failed, 0.0, joint).sum(axis=1) / max(joint.shape[1], 1)
+    return sum(logs) / len(logs)
+
+
+def _mean_criterion(per_trial: np.ndarray, trials: np.ndarray) -> np.ndarray:
+    """Per candidate: the mean of a (C, T) per-trial criterion over the selected trials
+    (boolean mask); +inf where any of them is not finite (a failed run)."""
+    selected = per_trial[:, trials]
+    failed = ~np.isfinite(selected)
+    mean = np.where(failed, 0.0, selected).sum(axis=1) / max(selected.shape[1], 1)
     return np.where(failed.any(axis=1), np.inf, mean)
 
 
-def leave_one_out(matrices: Sequence[np.ndarray], default_index: int = 0) -> tuple[np.ndarray, int, np.ndarray]:
-    """Selection on (C, T) score matrices (one per filter, same candidates and trials).
+def _criterion(matrices: Sequence[np.ndarray], trials: np.ndarray) -> np.ndarray:
+    """Per candidate: the mean over filters and the selected trials (boolean mask) of the
+    log score; +inf where any of those runs failed."""
+    return _mean_criterion(_joint_log_scores(matrices), trials)
+
+
+def leave_one_out_of(per_trial: np.ndarray, default_index: int = 0) -> tuple[np.ndarray, int, np.ndarray]:
+    """Leave-one-trial-out selection on a (C, T) per-trial criterion (lower is better; a
+    non-finite entry is a failed run), the defaults (``default_index``) kept on a tie.
 
     Returns ``(held_out_pick, all_pick, criterion_all)``: for each trial t the candidate
-    minimising the criterion (mean log score over filters and the trials other than t),
-    the candidate minimising it over all trials, and that all-trial criterion per candidate.
+    minimising the criterion's mean over the trials other than t, the candidate minimising
+    it over all trials, and that all-trial mean per candidate.
     """
-    n_trials = np.asarray(matrices[0]).shape[1] if matrices else 0
+    per_trial = np.asarray(per_trial, dtype=float)
+    n_trials = per_trial.shape[1]
     everything = np.ones(n_trials, dtype=bool)
-    all_criterion = _criterion(matrices, everything)
+    all_criterion = _mean_criterion(per_trial, everything)
     held_out = np.empty(n_trials, dtype=int)
     for t in range(n_trials):
         others = everything.copy()
         others[t] = False
-        held_out[t] = _pick(_criterion(matrices, others), default_index)
+        held_out[t] = _pick(_mean_criterion(per_trial, others), default_index)
     return held_out, _pick(all_criterion, default_index), all_criterion
+
+
+def leave_one_out(matrices: Sequence[np.ndarray], default_index: int = 0) -> tuple[np.ndarray, int, np.ndarray]:
+    """Selection on (C, T) score matrices (one per filter, same candidates and trials): the
+    criterion is the mean log score over filters and trials (``leave_one_out_of``)."""
+    return leave_one_out_of(_joint_log_scores(matrices), default_index)
 
 
 def summarise_ratios(scores: Mapping[str, Optional[float]], reference: Mapping[str, Optional[float]]) -> dict:
