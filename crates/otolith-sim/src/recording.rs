@@ -8,6 +8,7 @@
 use crate::config::SimConfig;
 use crate::head_moves::HeadMove;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use otolith::mag_calibration::MagCalibration;
 use otolith::Sample;
 
 /// The true state at one sample.
@@ -101,6 +102,27 @@ impl Recording {
     pub fn ideal_mag(&self, truth: &Truth) -> Vector3<f64> {
         self.mag_soft_iron * truth.world_from_sensor.inverse_transform_vector(&truth.magnetic_field_world)
             + self.mag_hard_iron
+    }
+
+    /// The device's true magnetometer calibration, `m = S⁻¹ (m̃ − h)` (what no user has).
+    pub fn true_mag_calibration(&self) -> MagCalibration {
+        MagCalibration {
+            offset: self.mag_hard_iron,
+            soft_iron: self.mag_soft_iron.try_inverse().unwrap_or_else(Matrix3::identity),
+        }
+    }
+
+    /// A calibration as a user routine leaves it: the true one ([`Self::true_mag_calibration`])
+    /// with a residual soft iron `residual_soft_iron` (applied after it: corrected
+    /// `= residual · S⁻¹ (m̃ − h − residual_hard_iron_ut)`) and a hard-iron offset off by
+    /// `residual_hard_iron_ut`, µT (a strap or the electronics changed since).
+    pub fn mag_calibration_with_residual(
+        &self,
+        residual_soft_iron: &Matrix3<f64>,
+        residual_hard_iron_ut: &Vector3<f64>,
+    ) -> MagCalibration {
+        let truth = self.true_mag_calibration();
+        MagCalibration { offset: truth.offset + residual_hard_iron_ut, soft_iron: residual_soft_iron * truth.soft_iron }
     }
 
     /// The noise-free, unquantised gyro reading `K ω + b(T)` for `truth`, rad/s.

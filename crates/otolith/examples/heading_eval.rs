@@ -2,13 +2,18 @@
 //!
 //! ```text
 //! cargo run --release -p otolith --example heading_eval -- [--seeds=1-10] [--duration=300]
-//!     [--preset=default|slow|fast|still] [--true-mag-calibration] [--set=FIELD.PATH=VALUE]...
+//!     [--preset=default|slow|fast|still] [--true-mag-calibration]
+//!     [--given-soft-iron-residual=F] [--given-hard-iron-residual-ut=X] [--set=FIELD.PATH=VALUE]...
 //! ```
 //!
 //! Each seed's session is tracked twice with default parameters, the factory gyro scale
 //! and accelerometer offset given (as a headset ships them) and **no magnetometer
 //! calibration** unless `--true-mag-calibration` (the simulator's true hard and soft iron:
-//! an upper bound, not a user's device): once in 9D and once in 6D (magnetometer removed).
+//! an upper bound, not a user's device), or, with `--given-soft-iron-residual` and/or
+//! `--given-hard-iron-residual-ut`, a given calibration as a user routine leaves it: the true
+//! one with a residual soft iron `diag(1 + F, 1 − F, 1)` and the hard iron off by `X` µT
+//! along `(1, −1, 1)/√3` (`Recording::mag_calibration_with_residual`): once in 9D and once in
+//! 6D (magnetometer removed).
 //!
 //! Per session it prints, in degrees: the heading *wander* — the signed heading error minus
 //! its median over 5–15 s, RMSE over t ≥ 5 s — for 9D and 6D; the absolute heading error
@@ -113,6 +118,7 @@ fn main() -> ExitCode {
     let mut duration_s = 300.0;
     let mut preset = "default".to_string();
     let mut true_mag = false;
+    let (mut soft_residual, mut hard_residual_ut) = (None::<f64>, None::<f64>);
     let mut verbose = false;
     let mut base = Params::default();
     for argument in std::env::args().skip(1) {
@@ -129,6 +135,10 @@ fn main() -> ExitCode {
         } else if argument == "--true-mag-calibration" {
             true_mag = true;
             Ok(())
+        } else if let Some(v) = argument.strip_prefix("--given-soft-iron-residual=") {
+            v.parse().map(|f| soft_residual = Some(f)).map_err(|_| format!("--given-soft-iron-residual: `{v}`"))
+        } else if let Some(v) = argument.strip_prefix("--given-hard-iron-residual-ut=") {
+            v.parse().map(|x| hard_residual_ut = Some(x)).map_err(|_| format!("--given-hard-iron-residual-ut: `{v}`"))
         } else if let Some(v) = argument.strip_prefix("--set=") {
             set_param(&mut base, v)
         } else {
@@ -153,23 +163,37 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    let residual = (soft_residual.is_some() || hard_residual_ut.is_some()).then(|| {
+        let f = soft_residual.unwrap_or(0.0);
+        let soft = otolith::Matrix3::from_diagonal(&otolith::Vector3::new(1.0 + f, 1.0 - f, 1.0));
+        (soft, otolith::Vector3::new(1.0, -1.0, 1.0) * (hard_residual_ut.unwrap_or(0.0) / 3f64.sqrt()))
+    });
     println!(
         "preset {preset}, {duration_s} s, factory gyro scale + accel offset, {}",
-        if true_mag { "TRUE magnetometer calibration given" } else { "no magnetometer calibration" }
+        match (true_mag, residual.is_some()) {
+            (_, true) => format!(
+                "given magnetometer calibration: truth with soft-iron residual {} and hard iron off {} µT",
+                soft_residual.unwrap_or(0.0),
+                hard_residual_ut.unwrap_or(0.0)
+            ),
+            (true, false) => "TRUE magnetometer calibration given".to_string(),
+            (false, false) => "no magnetometer calibration".to_string(),
+        }
     );
     println!("seed  wander9D  wander6D  9D/6D  heading9D  final9D  step9D  calibrations");
     let (mut sum9, mut sum6, mut worst9, mut worst_ratio) = (0.0, 0.0, 0.0f64, 0.0f64);
     let mut failing = Vec::new();
     for &seed in &seeds {
         let recording = simulate(&config.clone().reseeded(seed).with_duration_s(duration_s));
-        let true_calibration = MagCalibration {
-            offset: recording.mag_hard_iron,
-            soft_iron: recording.mag_soft_iron.try_inverse().expect("invertible soft iron"),
+        let true_calibration = recording.true_mag_calibration();
+        let given = match &residual {
+            Some((soft, hard)) => Some(recording.mag_calibration_with_residual(soft, hard)),
+            None => true_mag.then_some(true_calibration),
         };
         let params = Params {
             gyro_scale: Some(recording.gyro_scale),
             accel_offset_mps2: recording.accel_offset,
-            initial_mag_calibration: true_mag.then_some(true_calibration),
+            initial_mag_calibration: given,
             ..base.clone()
         };
         let nine = run(&params, &recording.samples, &recording.truth, &true_calibration);

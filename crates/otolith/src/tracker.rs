@@ -671,8 +671,9 @@ impl Tracker {
                 state.counts.accel_rejected += 1;
                 diagnostics.accel_rejected = true;
             }
-            let mag_used = Self::magnetometer(params, state, sample.mag, &mut diagnostics);
-            diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
+            if let Some(mag) = sample.mag {
+                Self::magnetometer_counted(params, state, mag, &mut diagnostics);
+            }
             return diagnostics;
         };
         state.elapsed_s += dt;
@@ -739,11 +740,7 @@ impl Tracker {
         if let Some(mag) = sample.mag {
             // Tested here, not in `magnetometer`: a 6D sample then makes no call (20
             // instructions).
-            let mag_used = Self::magnetometer(params, state, Some(mag), &mut diagnostics);
-            diagnostics.mag_rejected = !mag_used;
-            if diagnostics.mag_rejected {
-                state.counts.mag_rejected += 1;
-            }
+            Self::magnetometer_counted(params, state, mag, &mut diagnostics);
         }
 
         // 6. Position (sec. VIII).
@@ -754,10 +751,19 @@ impl Tracker {
         diagnostics
     }
 
+    /// [`Self::magnetometer`] for this sample's reading, a reading not used flagged and
+    /// counted (on every path: before the estimate exists too).
+    #[inline(always)]
+    fn magnetometer_counted(params: &Params, state: &mut State, mag: Vector3<f64>, diagnostics: &mut Diagnostics) {
+        diagnostics.mag_rejected = !Self::magnetometer(params, state, mag, diagnostics);
+        if diagnostics.mag_rejected {
+            state.counts.mag_rejected += 1;
+        }
+    }
+
     /// Calibration, heading alignment and yaw correction for this sample's magnetometer
     /// reading; returns whether the reading was used.
-    fn magnetometer(params: &Params, state: &mut State, mag: Option<Vector3<f64>>, diagnostics: &mut Diagnostics) -> bool {
-        let Some(raw) = mag else { return false };
+    fn magnetometer(params: &Params, state: &mut State, raw: Vector3<f64>, diagnostics: &mut Diagnostics) -> bool {
         if !is_finite3(&raw) || raw.amax() >= params.mag_range_ut || !params.yaw_correction {
             return false;
         }
@@ -770,8 +776,13 @@ impl Tracker {
             Self::weigh_previous_mag_calibration(params, state, &raw, &mag_delay, fed_interval_s);
             if let Some(calibration) = state.mag_calibrator.observe(&raw) {
                 // Once the orientation-aided fit is in use, magnitude-only fits (which
-                // cannot see the soft iron over a seated user's range) do not replace it.
-                if !state.aided_mag_in_use {
+                // cannot see the soft iron over a seated user's range) do not replace it;
+                // nor a given calibration, unless the gyro's orientation shows it better.
+                let refines_given = || {
+                    !Self::given_mag_calibration_in_use(params, state)
+                        || state.aided_mag_calibrator.beats(&calibration, &state.mag_calibration) == Some(true)
+                };
+                if !state.aided_mag_in_use && refines_given() {
                     Self::adopt_mag_calibration(params, state, calibration, false, &raw, &mag_delay);
                 }
             }
@@ -815,9 +826,20 @@ impl Tracker {
                     state.mag_verified = true;
                 }
                 // The orientation-aided fit replaces a calibration in use that is not known
-                // good, and refines its own.
+                // good, and refines its own; a given one (a user routine's file: residual
+                // soft iron, a hard iron changed since) once it beats it by a margin
+                // (`AidedMagCalibrator::refinement_of`), the given one kept as the previous.
                 let replaces = !state.mag_verified || state.aided_mag_in_use;
-                if let Some(fit) = published.filter(|_| replaces) {
+                let fit = match published {
+                    Some(fit) if replaces => Some(fit),
+                    _ if state.aided_mag_calibrator.window_counts() != windows
+                        && Self::given_mag_calibration_in_use(params, state) =>
+                    {
+                        state.aided_mag_calibrator.refinement_of(&state.mag_calibration)
+                    }
+                    _ => None,
+                };
+                if let Some(fit) = fit {
                     let fresh_reference = !Self::adopt_mag_calibration(params, state, fit.calibration, true, &raw, &mag_delay);
                     if fresh_reference {
                         // The heading of the first kept window's start: the gyro's drift
@@ -858,6 +880,12 @@ impl Tracker {
         state.yaw_applied_rad = math::wrap_angle(state.yaw_applied_rad + state.yaw.last_correction_rad);
         diagnostics.yaw_error_rad = state.yaw.error_rad;
         matches!(verdict, YawVerdict::Used | YawVerdict::Anchoring | YawVerdict::NewField)
+    }
+
+    /// Whether the calibration in use is the one given (`initial_mag_calibration`, or loaded
+    /// by [`Tracker::set_calibration`]), not yet refined in use.
+    fn given_mag_calibration_in_use(params: &Params, state: &State) -> bool {
+        !state.aided_mag_in_use && params.initial_mag_calibration == Some(state.mag_calibration)
     }
 
     /// Weighs the previous calibration against the one in use on this reading `raw`: the
@@ -942,7 +970,14 @@ impl Tracker {
         // `weigh_previous_mag_calibration`): verified, or it corrected the heading while
         // verified (a raw magnetometer that a window with a magnet attached unverified).
         let known_good = state.mag_verified || state.yaw.reference_confirmed;
-        state.previous_mag_calibration = known_good.then_some((state.mag_calibration, state.mag_calibrated));
+        // A given calibration (the user's) stays the one at hand once refined in use: the
+        // refinements replace one another, and a refinement that learned a magnet attached
+        // to the head for a while is then put back to what the user gave.
+        let given_is_previous = state.aided_mag_in_use
+            && state.previous_mag_calibration.is_some_and(|(previous, _)| Some(previous) == params.initial_mag_calibration);
+        if !given_is_previous {
+            state.previous_mag_calibration = known_good.then_some((state.mag_calibration, state.mag_calibrated));
+        }
         state.previous_mag_evidence_s = 0.0;
         state.mag_calibration = calibration;
         state.mag_calibrated = true;

@@ -105,3 +105,25 @@ fn no_usable_accelerometer_at_start_keeps_waiting_without_nan() {
     tracker.update(&still(0.011));
     assert!(tracker.orientation().is_some());
 }
+
+#[test]
+fn a_magnetometer_reading_not_used_is_counted_before_the_estimate_exists_too() {
+    // The first sample initialises the estimate on a path of its own; the counts must agree
+    // with the per-sample flag there as on every later sample.
+    for (name, first) in [
+        ("saturated mag", Sample { mag: Some(Vector3::new(1e7, 0.0, 0.0)), ..still(0.0) }),
+        ("zero accel", Sample { accel: Vector3::zeros(), ..still(0.0) }),
+    ] {
+        let mut tracker = Tracker::new(Params::default()).unwrap();
+        let output = tracker.update(&first);
+        assert!(output.diagnostics.mag_rejected, "{name}: the reading was used");
+        assert_eq!(output.diagnostics.counts.mag_rejected, 1, "{name}: the rejection was not counted");
+    }
+    let mut tracker = Tracker::new(Params::default()).unwrap();
+    let mut flagged = 0;
+    for k in 0..200 {
+        let output = tracker.update(&still(k as f64 / RATE_HZ));
+        flagged += u64::from(output.diagnostics.mag_rejected);
+        assert_eq!(output.diagnostics.counts.mag_rejected, flagged, "sample {k}: counts and flags disagree");
+    }
+}

@@ -43,6 +43,17 @@
 //! most `max_uncertainty_rad` for a fit to be published; a later fit is published when its
 //! uncertainty is below `uncertainty_improvement_ratio` times that of the published one.
 //! The published calibration is `S = C / (det C)^⅓`, `h = C⁻¹ d` ([`MagCalibration`]).
+//!
+//! ## Refining a given calibration
+//! A calibration given in advance (a user routine's file) is judged on the same information:
+//! any calibration `y` leaves the residual `r(y) = s + 2 gᵀy + yᵀ H y` (µT², summed over the
+//! readings, decayed), least at the fit `ŷ`. A candidate `c` beats the given `y_g`
+//! ([`AidedMagCalibrator::beats`]) when the excess `r(y_g) − r(c)` is significant —
+//! at least [`REFINEMENT_SIGNIFICANCE`] times the residual variance per equation `σ̂²` — and
+//! large enough to matter: its RMS per reading, as a fraction of the field,
+//! `√((r(y_g) − r(c)) / n) / F`, is at least `min_refinement_rad` (an error of the field's
+//! direction of that many radians). [`AidedMagCalibrator::refinement_of`] publishes the
+//! last fit as a refinement of a given calibration by that test.
 
 use super::MagCalibration;
 use crate::error::require_positive;
@@ -60,6 +71,11 @@ const FIELD: usize = UNKNOWNS - CALIBRATION;
 /// Relative margin below `min_check_spread_rad²` under which the closed-form spread ends an
 /// open-window check early (it and the full computation differ by rounding, ~1e-13).
 const SPREAD_MARGIN: f64 = 1e-6;
+
+/// A candidate beats a given calibration only when the residual it saves is at least this
+/// many times the residual variance per equation (a χ² test with the calibration's 11
+/// unknowns: noise alone exceeds 25 with probability below 1 %).
+pub const REFINEMENT_SIGNIFICANCE: f64 = 25.0;
 
 type WindowMatrix = SMatrix<f64, UNKNOWNS, UNKNOWNS>;
 type WindowVector = SVector<f64, UNKNOWNS>;
@@ -110,6 +126,11 @@ pub struct AidedMagCalibrationParams {
     /// Largest accepted soft-iron deviation `‖E‖_F` (a larger one is not a magnetometer's
     /// soft iron but a bad fit). Default 0.5.
     pub max_soft_iron_deviation: f64,
+    /// A calibration given in advance is replaced by an in-use one only when the gyro's
+    /// orientation shows the given one off by at least this: the RMS, per reading, of the
+    /// world-field residual it leaves beyond the new one's, as a fraction of the field,
+    /// rad ([`AidedMagCalibrator::beats`]). Default 0.005 (0.3°).
+    pub min_refinement_rad: f64,
 }
 
 impl Default for AidedMagCalibrationParams {
@@ -128,6 +149,7 @@ impl Default for AidedMagCalibrationParams {
             max_rate_rad_s: 2.0,
             max_open_check_excess_fraction: 0.02,
             restart_windows: 3,
+            min_refinement_rad: 0.005,
         }
     }
 }
@@ -143,6 +165,7 @@ impl AidedMagCalibrationParams {
         require_positive("aided_mag_calibration.min_check_spread_rad", self.min_check_spread_rad)?;
         require_positive("aided_mag_calibration.max_rate_rad_s", self.max_rate_rad_s)?;
         require_positive("aided_mag_calibration.max_open_check_excess_fraction", self.max_open_check_excess_fraction)?;
+        require_positive("aided_mag_calibration.min_refinement_rad", self.min_refinement_rad)?;
         if self.min_check_readings < 20 {
             return Err(Error::InvalidParameter {
                 field: "aided_mag_calibration.min_check_readings",
@@ -230,19 +253,30 @@ impl WindowCheck {
     /// RMS residual per component of the window's readings corrected by `calibration`
     /// about one constant world field, µT; `None` for a calibration without scale.
     fn rms_residual_ut(&self, calibration: &MagCalibration) -> Option<f64> {
-        let s = &calibration.soft_iron;
-        let trace = s.trace();
-        if !(trace > 0.0) {
-            return None;
-        }
-        let c = s * (3.0 / trace);
-        let d = c * calibration.offset;
-        let y = CalibrationVector::from_column_slice(&[
-            c[(0, 0)] - 1.0, c[(0, 1)], c[(0, 2)], c[(1, 0)], c[(1, 1)] - 1.0, c[(1, 2)], c[(2, 0)], c[(2, 1)], d.x, d.y, d.z,
-        ]);
-        let residual = (self.marginal_s + 2.0 * self.marginal_g.dot(&y) + (y.transpose() * self.marginal * y)[0]).max(0.0);
+        let residual = residual_of(&self.marginal, &self.marginal_g, self.marginal_s, &unknowns_of(calibration)?);
         Some(math::sqrt(residual / (3.0 * self.readings)))
     }
+}
+
+/// The calibration unknowns `y = (E, d)` of `calibration`, its matrix scaled to `tr C = 3`
+/// (the model's `tr E = 0`); `None` for a calibration without scale.
+fn unknowns_of(calibration: &MagCalibration) -> Option<CalibrationVector> {
+    let s = &calibration.soft_iron;
+    let trace = s.trace();
+    if !(trace > 0.0) {
+        return None;
+    }
+    let c = s * (3.0 / trace);
+    let d = c * calibration.offset;
+    Some(CalibrationVector::from_column_slice(&[
+        c[(0, 0)] - 1.0, c[(0, 1)], c[(0, 2)], c[(1, 0)], c[(1, 1)] - 1.0, c[(1, 2)], c[(2, 0)], c[(2, 1)], d.x, d.y, d.z,
+    ]))
+}
+
+/// The residual `s + 2 gᵀy + yᵀ H y` (µT², at least 0) that the unknowns `y` leave on the
+/// information `(H, g, s)`.
+fn residual_of(h: &CalibrationMatrix, g: &CalibrationVector, s: f64, y: &CalibrationVector) -> f64 {
+    (s + 2.0 * g.dot(y) + (y.transpose() * h * y)[0]).max(0.0)
 }
 
 /// A window's information with its own field eliminated ([`AidedMagCalibrator::window_information`]).
@@ -374,6 +408,39 @@ impl AidedMagCalibrator {
     /// calibration (the data changed).
     pub fn restarts(&self) -> u64 {
         self.restarts
+    }
+
+    /// Whether `candidate` explains the kept windows better than `given` by the margins of
+    /// the module documentation ("Refining a given calibration"): the residual it saves is
+    /// significant ([`REFINEMENT_SIGNIFICANCE`] · σ̂²) and its RMS per reading is at least
+    /// `min_refinement_rad` of the field. `None` without kept windows.
+    pub fn beats(&self, candidate: &MagCalibration, given: &MagCalibration) -> Option<bool> {
+        let equations = 3.0 * self.information_n - CALIBRATION as f64;
+        if !(equations > 0.0 && self.field_sum > 0.0) {
+            return None;
+        }
+        let residual = |calibration| {
+            unknowns_of(calibration).map(|y| residual_of(&self.information, &self.information_g, self.information_s, &y))
+        };
+        let (candidate_residual, given_residual) = (residual(candidate)?, residual(given)?);
+        let saved = given_residual - candidate_residual;
+        let variance = candidate_residual / equations;
+        let field_ut = self.field_sum / self.information_n;
+        let margin_ut = self.params.min_refinement_rad * field_ut;
+        Some(saved >= REFINEMENT_SIGNIFICANCE * variance && saved >= margin_ut * margin_ut * self.information_n)
+    }
+
+    /// The last fit, published now, when it is within the publication limits
+    /// (`max_uncertainty_rad`) and [`Self::beats`] the `given` calibration in use; later
+    /// fits are then published by the usual rule against it. `None` otherwise.
+    pub fn refinement_of(&mut self, given: &MagCalibration) -> Option<AidedFit> {
+        let fit = self.last?;
+        let publishable = fit.calibration.is_valid() && fit.uncertainty_rad <= self.params.max_uncertainty_rad;
+        if !(publishable && self.beats(&fit.calibration, given) == Some(true)) {
+            return None;
+        }
+        self.published = Some(fit);
+        Some(fit)
     }
 
     /// Takes one raw reading (finite, µT) with the tracker's estimate `world_from_sensor`
