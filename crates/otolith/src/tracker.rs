@@ -26,7 +26,11 @@
 //! the magnitudes only to second order, the heading to first) and *plausible*
 //! ([`crate::mag_plausibility`]: the corrected magnitudes of recent readings agree); until
 //! then the gyro alone carries the heading. The orientation-aided fit replaces only a
-//! calibration that is not verified, and refines its own. An accepted calibration never
+//! calibration that is not verified, and refines its own; a given calibration (a user
+//! routine's file) is replaced, by it or by a magnitude-only fit, only once the gyro's
+//! orientation shows the new one better by a margin ([`AidedMagCalibrator::beats`]), the
+//! given one then kept as the previous below while refinements replace one another. An
+//! accepted calibration never
 //! turns the heading in one step: when the reference was made with a trusted calibration
 //! (given, orientation-aided, or the raw readings shown consistent) it is kept and the
 //! heading moves to what the new calibration says at the rate bound of yaw correction;
