@@ -19,8 +19,9 @@ fn rows<const N: usize>(n: usize, mut row: impl FnMut(usize) -> [f64; N]) -> Arr
 
 /// A simulated seated session (see the crate `otolith-sim`).
 ///
-/// `preset` is one of `SIMULATOR_PRESETS` ("default", "slow", "fast", "still", "spin";
-/// the same seed is the same simulated device in every preset). `mag_disturbances` is a list of
+/// `preset` is one of `SIMULATOR_PRESETS` ("default", "slow", "fast", "still", "spin", and the
+/// stand-ins for BROAD's absent trial kinds "combined", "magnet", "room", "vibration"; the
+/// same seed is the same simulated device in every preset). `mag_disturbances` is a list of
 /// `(start_s, duration_s, [x, y, z] µT world-frame extra field)`.
 /// Returns `factory_calibration` (the JSON of a device calibration file with what the
 /// device's factory ships: gyro scale and accelerometer offset) and arrays: `t_s`, `gyro` (rad/s), `accel` (m/s²), `mag` (µT, NaN rows between

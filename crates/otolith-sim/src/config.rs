@@ -4,13 +4,19 @@
 //! the magnetometer reads at `mag_rate_hz` on the same clock (see [`mod@crate::simulate`]).
 //! Everything random derives from `seed`.
 
+use crate::magnetic_field::Magnet;
 use crate::motion_config::MotionConfig;
 use crate::sensor_config::SensorConfig;
 use nalgebra::Vector3;
 use otolith::Error;
 
 /// Names of the presets of [`SimConfig::preset`].
-pub const PRESET_NAMES: [&str; 5] = ["default", "slow", "fast", "still", "spin"];
+pub const PRESET_NAMES: [&str; 9] =
+    ["default", "slow", "fast", "still", "spin", "combined", "magnet", "room", "vibration"];
+
+/// The presets that stand in for the BROAD trial kinds absent from `../shared/broad`
+/// (what `otolith bench sim` scores).
+pub const BROAD_PROXY_PRESETS: [&str; 4] = ["combined", "magnet", "room", "vibration"];
 
 /// A temporary extra magnetic field (a magnet, a steel object near the head).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,6 +54,8 @@ pub struct SimConfig {
     pub sensors: SensorConfig,
     /// Temporary world-frame field disturbances.
     pub mag_disturbances: Vec<MagDisturbance>,
+    /// Stationary magnets: a field that varies with the head's position.
+    pub magnets: Vec<Magnet>,
 }
 
 impl Default for SimConfig {
@@ -62,6 +70,7 @@ impl Default for SimConfig {
             motion: MotionConfig::default(),
             sensors: SensorConfig::default(),
             mag_disturbances: Vec::new(),
+            magnets: Vec::new(),
         }
     }
 }
@@ -89,13 +98,49 @@ impl SimConfig {
         Self { motion: MotionConfig::spin(), duration_s: 45.0, ..Self::default() }
     }
 
+    /// BROAD's fast combined rotation and translation with breaks (trials 21–23; 08 for
+    /// the breaks): 150 s of [`MotionConfig::combined`], three 10 s breaks.
+    pub fn combined() -> Self {
+        Self { motion: MotionConfig::combined(), duration_s: 150.0, ..Self::default() }
+    }
+
+    /// BROAD's stationary magnet (trials 28–31): 120 s of medium-speed combined motion
+    /// ([`MotionConfig::medium_combined`]) past a small magnet (0.54 A·m², about a 1 cm³
+    /// neodymium magnet) 33 cm from the head's neutral position: the field reaches tens of
+    /// µT where the head comes close and changes with position everywhere.
+    pub fn magnet() -> Self {
+        let magnet = Magnet {
+            position_m: nalgebra::Vector3::new(0.25, 0.2, -0.05),
+            moment_am2: nalgebra::Vector3::new(0.3, -0.2, 0.4),
+        };
+        Self { motion: MotionConfig::medium_combined(), duration_s: 120.0, magnets: vec![magnet], ..Self::default() }
+    }
+
+    /// A room whose field varies where the head moves (building steel about 1 m away,
+    /// modelled as a 9 A·m² dipole 1.1 m away): where the head moves its magnitude
+    /// changes by ~4 % and its heading by 3–4° (BROAD's undisturbed trials 02, 06, 11, 14
+    /// and 15: ~8 % and ~3.3°); 120 s of medium-speed combined motion.
+    pub fn room() -> Self {
+        let steel = Magnet {
+            position_m: nalgebra::Vector3::new(-0.8, 0.6, -0.4),
+            moment_am2: nalgebra::Vector3::new(6.0, 3.0, -6.0),
+        };
+        Self { motion: MotionConfig::medium_combined(), duration_s: 120.0, magnets: vec![steel], ..Self::default() }
+    }
+
+    /// BROAD's phone vibration (trials 26–27): 120 s of [`MotionConfig::vibration`].
+    pub fn vibration() -> Self {
+        Self { motion: MotionConfig::vibration(), duration_s: 120.0, ..Self::default() }
+    }
+
     /// The preset called `name` (one of [`PRESET_NAMES`]), or `None`.
     ///
-    /// Presets differ only in the motion (and `spin` in its length): the sensor errors
+    /// Presets differ only in the motion, the length and stationary magnets: the sensor errors
     /// (gyro `K` and `b(T)`, accelerometer offset, hard and soft iron) and the magnetic
     /// environment are drawn from the seed alone, so `preset("spin")` and
     /// `preset("default")` with the same seed simulate the same device in the same room. A
-    /// magnetometer calibration made from one applies to the other.
+    /// magnetometer calibration made from one applies to the other (and to `magnet` and
+    /// `room`, the same device in a room with a magnet in it).
     pub fn preset(name: &str) -> Option<Self> {
         Some(match name {
             "default" => Self::default(),
@@ -103,6 +148,10 @@ impl SimConfig {
             "fast" => Self::fast(),
             "still" => Self::still(),
             "spin" => Self::spin(),
+            "combined" => Self::combined(),
+            "magnet" => Self::magnet(),
+            "room" => Self::room(),
+            "vibration" => Self::vibration(),
             _ => return None,
         })
     }
@@ -150,6 +199,11 @@ impl SimConfig {
                 && disturbance.field_ut.iter().all(|v| v.is_finite());
             if !finite || disturbance.duration_s < 0.0 {
                 return bad("mag_disturbances", "must be finite with duration_s >= 0");
+            }
+        }
+        for magnet in &self.magnets {
+            if !magnet.position_m.iter().chain(magnet.moment_am2.iter()).all(|v| v.is_finite()) {
+                return bad("magnets", "must be finite");
             }
         }
         self.motion.validate()?;

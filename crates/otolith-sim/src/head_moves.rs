@@ -12,8 +12,10 @@
 //! targets the first long enough is taken, else the longest, and `v` is then lowered to
 //! what its angle allows. The acceleration is drawn in `[max(π v²/(2θ), 0.4 a_max), a_max]`.
 //! After a move of duration `T` comes a pause of `T · p/(1 − p) · U(0.5, 1.5)` for pause
-//! fraction `p`.
+//! fraction `p`. A move that would overlap a break of the [`Activity`] waits (a hold)
+//! until the break and its fades are over.
 
+use crate::activity::Activity;
 use crate::kinematics::Kinematics;
 use crate::neck_angles::NeckAngles;
 use crate::profile::MoveProfile;
@@ -85,8 +87,9 @@ pub(crate) struct HeadMoves {
 }
 
 impl HeadMoves {
-    /// Plans moves from `first_move_s` until `end_s` (the neck is at identity before).
-    pub fn plan(budget: &MoveBudget, first_move_s: f64, end_s: f64, rng: &mut Rng) -> Self {
+    /// Plans moves from `first_move_s` until `end_s` (the neck is at identity before),
+    /// outside the breaks of `activity`.
+    pub fn plan(budget: &MoveBudget, activity: &Activity, first_move_s: f64, end_s: f64, rng: &mut Rng) -> Self {
         let mut pose = UnitQuaternion::identity();
         let hold = |start_s: f64, pose: UnitQuaternion<f64>| Segment {
             start_s,
@@ -121,6 +124,11 @@ impl HeadMoves {
                 .min(budget.acceleration_max);
             let acceleration = rng.uniform_in(lowest, budget.acceleration_max);
             let profile = MoveProfile::new(angle, peak_rate, acceleration);
+            let start_s = activity.next_free_s(t, profile.duration_s());
+            if start_s > t {
+                segments.push(hold(t, pose));
+                t = start_s;
+            }
             let end_pose = pose * UnitQuaternion::from_axis_angle(&axis, profile.distance());
             segments.push(Segment { start_s: t, start_pose: pose, axis, profile: Some(profile) });
             moves.push(HeadMove {

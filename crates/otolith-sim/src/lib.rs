@@ -46,6 +46,7 @@
 //! * timing and randomness: [`simulate`](mod@simulate), [`rng`].
 
 pub mod accel_model;
+pub mod activity;
 pub mod body;
 pub mod config;
 pub mod digitise;
@@ -65,8 +66,11 @@ pub mod sensor_config;
 pub mod simulate;
 pub mod temperature;
 pub mod trajectory;
+pub mod translation;
+pub mod vibration;
 
-pub use config::{MagDisturbance, SimConfig, PRESET_NAMES};
+pub use config::{MagDisturbance, SimConfig, BROAD_PROXY_PRESETS, PRESET_NAMES};
+pub use magnetic_field::Magnet;
 pub use head_moves::HeadMove;
 pub use heading_wander::{HeadingWander, WANDER_WINDOW_S};
 pub use motion_config::MotionConfig;

@@ -56,6 +56,26 @@ pub struct MotionConfig {
     pub neck_to_eye_up_m: f64,
     /// Forward offset of the eyes' midpoint from the neck base in the upright head, m.
     pub neck_to_eye_forward_m: f64,
+    /// Period of the breaks, s: a break ends every `break_every_s` after the first move
+    /// (`f64::INFINITY`: no breaks; see [`crate::activity`]). Must exceed
+    /// `break_s + 2 fade_in_s`.
+    pub break_every_s: f64,
+    /// Length of each break, s: the head perfectly still, no moves, tremor or lean.
+    pub break_s: f64,
+    /// Peak displacement of the body's translation per world axis, m (0: none; see
+    /// [`crate::translation`]).
+    pub translation_amplitude_m: f64,
+    /// Lowest translation frequency, Hz.
+    pub translation_min_hz: f64,
+    /// Highest translation frequency, Hz.
+    pub translation_max_hz: f64,
+    /// Peak linear acceleration of an attached vibrating phone, m/s² (0: none; see
+    /// [`crate::vibration`]).
+    pub vibration_accel_m_s2: f64,
+    /// Frequency of the vibration, Hz.
+    pub vibration_hz: f64,
+    /// Peak rotation of the vibration about the sensor's x axis, degrees.
+    pub vibration_rotation_deg: f64,
 }
 
 impl Default for MotionConfig {
@@ -82,6 +102,14 @@ impl Default for MotionConfig {
             torso_length_m: 0.6,
             neck_to_eye_up_m: 0.12,
             neck_to_eye_forward_m: 0.08,
+            break_every_s: f64::INFINITY,
+            break_s: 0.0,
+            translation_amplitude_m: 0.0,
+            translation_min_hz: 0.3,
+            translation_max_hz: 1.0,
+            vibration_accel_m_s2: 0.0,
+            vibration_hz: 170.0,
+            vibration_rotation_deg: 0.0,
         }
     }
 }
@@ -132,6 +160,42 @@ impl MotionConfig {
         }
     }
 
+    /// BROAD's medium-speed trials: peaks 80–160 °/s, ≤ 700 °/s².
+    pub fn medium() -> Self {
+        Self {
+            peak_rate_min_dps: 80.0,
+            peak_rate_max_dps: 160.0,
+            max_angular_accel_dps2: 700.0,
+            ..Self::default()
+        }
+    }
+
+    /// BROAD's fast combined rotation and translation with breaks (trials 21–23 and 08):
+    /// the [`fast`](Self::fast) head moves while the body is carried ±0.15 m per axis at
+    /// 0.4–1.2 Hz (up to ~8 m/s² per axis), with a 10 s break every 40 s.
+    pub fn combined() -> Self {
+        Self {
+            translation_amplitude_m: 0.15,
+            translation_min_hz: 0.4,
+            translation_max_hz: 1.2,
+            break_every_s: 40.0,
+            break_s: 10.0,
+            ..Self::fast()
+        }
+    }
+
+    /// BROAD's medium-speed combined motion (trials 28–38): [`medium`](Self::medium) head
+    /// moves, the body carried ±0.2 m per axis at 0.2–0.8 Hz.
+    pub fn medium_combined() -> Self {
+        Self { translation_amplitude_m: 0.2, translation_min_hz: 0.2, translation_max_hz: 0.8, ..Self::medium() }
+    }
+
+    /// BROAD's phone vibration (trials 26–27): [`medium`](Self::medium) head moves with
+    /// a phone vibrating on the headset at 170 Hz, 5 m/s² and 0.01° (11 °/s at the gyro).
+    pub fn vibration() -> Self {
+        Self { vibration_accel_m_s2: 5.0, vibration_hz: 170.0, vibration_rotation_deg: 0.01, ..Self::medium() }
+    }
+
     /// Worst-case tremor and lean rate (°/s) and acceleration (°/s²) for these parameters,
     /// before any random draw; what is left of the rate and acceleration bounds goes to the
     /// moves.
@@ -161,7 +225,10 @@ impl MotionConfig {
         if self.initial_rest_s.is_nan() || self.initial_rest_s < 0.0 {
             return bad("motion.initial_rest_s", "must be >= 0 (INFINITY for no motion)");
         }
-        let positive: [(&'static str, f64); 7] = [
+        let positive: [(&'static str, f64); 10] = [
+            ("motion.break_every_s", if self.break_every_s == f64::INFINITY { 1.0 } else { self.break_every_s }),
+            ("motion.translation_min_hz", self.translation_min_hz),
+            ("motion.vibration_hz", self.vibration_hz),
             ("motion.fade_in_s", self.fade_in_s),
             ("motion.peak_rate_max_dps", self.peak_rate_max_dps),
             ("motion.max_angular_accel_dps2", self.max_angular_accel_dps2),
@@ -175,7 +242,11 @@ impl MotionConfig {
                 return bad(field, "must be finite and > 0");
             }
         }
-        let non_negative: [(&'static str, f64); 10] = [
+        let non_negative: [(&'static str, f64); 14] = [
+            ("motion.break_s", self.break_s),
+            ("motion.translation_amplitude_m", self.translation_amplitude_m),
+            ("motion.vibration_accel_m_s2", self.vibration_accel_m_s2),
+            ("motion.vibration_rotation_deg", self.vibration_rotation_deg),
             ("motion.peak_rate_min_dps", self.peak_rate_min_dps),
             ("motion.max_yaw_deg", self.max_yaw_deg),
             ("motion.max_pitch_deg", self.max_pitch_deg),
@@ -197,6 +268,12 @@ impl MotionConfig {
         }
         if self.peak_rate_min_dps > self.peak_rate_max_dps {
             return bad("motion.peak_rate_min_dps", "must be <= peak_rate_max_dps");
+        }
+        if self.translation_min_hz > self.translation_max_hz {
+            return bad("motion.translation_min_hz", "must be <= translation_max_hz");
+        }
+        if self.break_every_s.is_finite() && self.break_every_s <= self.break_s + 2.0 * self.fade_in_s {
+            return bad("motion.break_every_s", "must exceed break_s + 2 fade_in_s");
         }
         if self.tremor_min_hz > self.tremor_max_hz {
             return bad("motion.tremor_min_hz", "must be <= tremor_max_hz");

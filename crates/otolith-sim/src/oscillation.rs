@@ -58,11 +58,15 @@ impl Oscillation {
 
     /// The value faded in by `envelope`, with its derivatives.
     pub fn faded_at(&self, envelope: &Envelope, t_s: f64) -> Derivatives {
-        let fade = envelope.at(t_s);
-        if fade.value == 0.0 && fade.rate == 0.0 && fade.acceleration == 0.0 {
+        self.gated_at(&envelope.at(t_s), t_s)
+    }
+
+    /// The value times the gate `gate` (its value at `t_s` with derivatives).
+    pub fn gated_at(&self, gate: &Derivatives, t_s: f64) -> Derivatives {
+        if gate.value == 0.0 && gate.rate == 0.0 && gate.acceleration == 0.0 {
             return Derivatives::default();
         }
-        fade.times(&self.at(t_s))
+        gate.times(&self.at(t_s))
     }
 
     /// Upper bounds of `|g|`, `|g'|` and `|g''|` (rad, rad/s, rad/s²).

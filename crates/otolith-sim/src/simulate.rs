@@ -122,6 +122,7 @@ impl Session {
             environment: MagneticEnvironment::draw(
                 &config.sensors,
                 &config.mag_disturbances,
+                &config.magnets,
                 &mut Rng::stream(seed, stream::ENVIRONMENT),
             ),
             temperature: TemperatureModel::new(&config.sensors),
@@ -151,7 +152,7 @@ impl Iterator for Session {
         let angular_velocity_sensor = state.head.angular_velocity;
         let temperature_c = self.temperature.at(t_s);
         let specific_force_sensor = self.accel.specific_force(&world_from_sensor, &state.eye.acceleration);
-        let magnetic_field_world = self.environment.at(t_s);
+        let magnetic_field_world = self.environment.at(t_s, &state.eye.position);
 
         let mut sample = Sample::new(
             t_s,

@@ -7,10 +7,14 @@
 //! * neck `torso_from_head = M(t) ⊗ Rz(τ_z(t)) ⊗ Rx(τ_x(t)) ⊗ Ry(τ_y(t))`: the planned moves
 //!   `M` ([`crate::head_moves`]) and a tremor of three sinusoids per axis in the tremor band;
 //! * head `world_from_sensor = world_from_torso ⊗ torso_from_head`;
-//! * the eyes' midpoint (and the IMU) from the two-link body ([`crate::body`]).
+//! * the eyes' midpoint (and the IMU) from the two-link body ([`crate::body`]), carried by
+//!   the body's [`Translation`] when the config has one;
+//! * optionally a [`Vibration`] of the whole rigid body (rotation after the head's, and a
+//!   displacement).
 //!
-//! Lean and tremor are multiplied by a smoother-step envelope that fades them in after the
-//! initial rest; moves start once it is complete. All rates and accelerations come from
+//! Lean, tremor, translation and vibration are multiplied by the [`Activity`] gate: a
+//! smoother-step envelope that fades them in after the initial rest (and out and back in
+//! around breaks, during which no move is planned either); moves start once it is complete. All rates and accelerations come from
 //! [`Kinematics`] composition, so they are exact derivatives of the orientation.
 //!
 //! Bounds: moves only run after the fade-in, so they share the rate and acceleration
@@ -24,6 +28,7 @@
 //! limits are shrunk by twice the tremor's total angle plus 0.25° so that tremor and the
 //! discrete path check cannot push the neck angles past them.
 
+use crate::activity::Activity;
 use crate::body::{PointMotion, TwoLinkBody};
 use crate::head_moves::{HeadMove, HeadMoves, MoveBudget};
 use crate::kinematics::Kinematics;
@@ -32,6 +37,8 @@ use crate::neck_angles::NeckAngles;
 use crate::oscillation::Oscillation;
 use crate::profile::{Derivatives, Envelope};
 use crate::rng::Rng;
+use crate::translation::Translation;
+use crate::vibration::Vibration;
 use nalgebra::{Unit, UnitQuaternion, Vector3};
 
 /// Sinusoids per tremor axis.
@@ -57,9 +64,11 @@ pub struct Trajectory {
     lean_forward: Oscillation,
     lean_side: Oscillation,
     tremor: [Oscillation; 3],
-    envelope: Envelope,
+    activity: Activity,
     moves: HeadMoves,
     body: TwoLinkBody,
+    translation: Option<Translation>,
+    vibration: Option<Vibration>,
 }
 
 impl Trajectory {
@@ -102,15 +111,25 @@ impl Trajectory {
             pause_fraction: config.pause_fraction,
         };
         let first_move_s = config.initial_rest_s + config.fade_in_s;
-        let moves = HeadMoves::plan(&budget, first_move_s, duration_s, rng);
+        let activity = Activity::new(envelope, first_move_s, config.break_every_s, config.break_s);
+        let moves = HeadMoves::plan(&budget, &activity, first_move_s, duration_s, rng);
+        // Drawn after the moves, and only when present: the other presets' plans stay as they were.
+        let translation = (config.translation_amplitude_m > 0.0).then(|| {
+            Translation::random(rng, config.translation_amplitude_m, config.translation_min_hz, config.translation_max_hz)
+        });
+        let vibration = (config.vibration_accel_m_s2 > 0.0 || config.vibration_rotation_deg > 0.0).then(|| {
+            Vibration::random(rng, config.vibration_accel_m_s2, config.vibration_hz, config.vibration_rotation_deg.to_radians())
+        });
         Self {
             heading: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), config.torso_heading_deg.to_radians()),
             lean_forward,
             lean_side,
             tremor,
-            envelope,
+            activity,
             moves,
             body: TwoLinkBody::new(config.torso_length_m, config.neck_to_eye_forward_m, config.neck_to_eye_up_m),
+            translation,
+            vibration,
         }
     }
 
@@ -124,7 +143,8 @@ impl Trajectory {
         let axis_motion = |axis: &Unit<Vector3<f64>>, angle: Derivatives| {
             Kinematics::about_axis(axis, angle.value, angle.rate, angle.acceleration)
         };
-        let fade = |oscillation: &Oscillation| oscillation.faded_at(&self.envelope, t_s);
+        let gate = self.activity.at(t_s);
+        let fade = |oscillation: &Oscillation| oscillation.gated_at(&gate, t_s);
         let torso = Kinematics::fixed(self.heading)
             .then(&axis_motion(&Vector3::x_axis(), fade(&self.lean_forward).negated()))
             .then(&axis_motion(&Vector3::y_axis(), fade(&self.lean_side)));
@@ -134,8 +154,21 @@ impl Trajectory {
             .then(&axis_motion(&Vector3::z_axis(), fade(&self.tremor[0])))
             .then(&axis_motion(&Vector3::x_axis(), fade(&self.tremor[1])))
             .then(&axis_motion(&Vector3::y_axis(), fade(&self.tremor[2])));
-        let head = torso.then(&neck);
-        BodyState { torso, head, eye: self.body.eye_point(&torso, &head) }
+        let mut head = torso.then(&neck);
+        if let Some(vibration) = &self.vibration {
+            head = head.then(&vibration.rotation(&self.activity, t_s));
+        }
+        let mut eye = self.body.eye_point(&torso, &head);
+        let carried = [
+            self.translation.as_ref().map(|translation| translation.at(&self.activity, t_s)),
+            self.vibration.as_ref().map(|vibration| vibration.displacement(&self.activity, t_s)),
+        ];
+        for motion in carried.into_iter().flatten() {
+            eye.position += motion.position;
+            eye.velocity += motion.velocity;
+            eye.acceleration += motion.acceleration;
+        }
+        BodyState { torso, head, eye }
     }
 }
 

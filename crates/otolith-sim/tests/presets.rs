@@ -39,7 +39,10 @@ fn same_seed_same_device_in_every_preset() {
             assert_eq!(other.accel_offset, reference.accel_offset, "{name}");
             assert_eq!(other.mag_hard_iron, reference.mag_hard_iron, "{name}");
             assert_eq!(other.mag_soft_iron, reference.mag_soft_iron, "{name}");
-            assert_eq!(other.magnetic_field_world, reference.magnetic_field_world, "{name}");
+            // The same room too, unless the preset puts a magnet in it.
+            if other.config.magnets.is_empty() {
+                assert_eq!(other.magnetic_field_world, reference.magnetic_field_world, "{name}");
+            }
         }
         // A different seed is a different device.
         let different = simulate(&short("default", seed + 100));
