@@ -240,6 +240,27 @@ def _seeds(text: str) -> list[int]:
         raise ValueError(f"--seeds wants FIRST-LAST or a comma-separated list, got {text!r}") from None
 
 
+def _command_bench_sim(args: argparse.Namespace) -> int:
+    from . import bench_sim
+    from .recording import check_output
+
+    if args.json:
+        check_output(args.json, args.force)  # before the run, not after it
+    filters = args.filters.split(",") if args.filters else list(bench_sim.FILTERS)
+    presets = args.presets.split(",") if args.presets else list(bench_sim.PROXY_PRESETS)
+    unknown = [p for p in presets if p not in SIMULATOR_PRESETS]
+    if unknown:
+        raise ValueError(f"--presets: unknown preset {unknown[0]!r}: use some of {', '.join(SIMULATOR_PRESETS)}")
+    note = None if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
+    result = bench_sim.run_sim_bench(presets, _seeds(args.seeds), filters, duration_s=args.duration,
+                                     rate_hz=args.rate_hz, params=_params(args.param) or None, progress=note)
+    print(bench_sim.format_table(result))
+    if args.json:
+        bench_sim.write_json(result, args.json, overwrite=args.force)
+        print(f"json: {args.json}")
+    return 0
+
+
 def _command_bench_broad(args: argparse.Namespace) -> int:
     from . import bench_broad
 
@@ -426,6 +447,19 @@ def build_parser() -> argparse.ArgumentParser:
     broad.add_argument("--quiet", action="store_true", help="no progress display")
     broad.add_argument("--force", action="store_true", help="replace existing output files")
     broad.set_defaults(run=_command_bench_broad)
+    simbench = benches.add_parser("sim", help="otolith and VQF on simulated stand-ins for BROAD's absent trial "
+                                              "kinds (combined motion, magnet, room field, vibration)")
+    simbench.add_argument("--presets", help="comma-separated presets (default: combined,magnet,room,vibration)")
+    simbench.add_argument("--seeds", default="1-5", help="seeds, FIRST-LAST or comma-separated (default 1-5)")
+    simbench.add_argument("--filters", help="comma-separated filter keys (default: otolith_9d,otolith_6d,vqf_9d,vqf_6d)")
+    simbench.add_argument("--duration", type=float, help="session length, s (default: each preset's)")
+    simbench.add_argument("--rate-hz", type=float, default=285.714, help="sample rate of every sensor (default: BROAD's)")
+    simbench.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",
+                          help="set an otolith parameter (repeatable)")
+    simbench.add_argument("--json", help="write the results as JSON")
+    simbench.add_argument("--quiet", action="store_true", help="no progress lines")
+    simbench.add_argument("--force", action="store_true", help="replace an existing JSON file")
+    simbench.set_defaults(run=_command_bench_sim)
     predict = benches.add_parser("predict", help="prediction error per method and horizon (paper sec. VII)")
     predict.add_argument("--data", help="BROAD folder: add its rotation trials")
     predict.add_argument("--sim", action="append", choices=["default", "still", "slow", "fast"],

@@ -37,8 +37,8 @@ pub fn has_mag_reading(index: usize, rate_hz: f64, mag_rate_hz: f64) -> bool {
     if mag_rate_hz <= 0.0 {
         return false;
     }
-    if index == 0 {
-        return true;
+    if index == 0 || mag_rate_hz >= rate_hz {
+        return true; // (i f_m / f with f_m = f can round below i: every sample reads)
     }
     let reading = |i: usize| (i as f64 * mag_rate_hz / rate_hz).floor();
     reading(index) != reading(index - 1)
