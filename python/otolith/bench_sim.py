@@ -14,8 +14,8 @@ The data are made BROAD-like before any filter sees them: sampled at BROAD's
 device's true scale matrix and the accelerometer by its true offset (a factory-calibrated
 IMU, gyro bias left in), and the magnetometer by its true hard and soft iron (BROAD's
 magnetometer data are calibrated). Every filter gets the same arrays and its own
-defaults. Samples before :data:`SCORED_AFTER_S` (the initial rest and fade-in) are not
-scored, as BROAD's ``movement`` mask leaves out the trial's start.
+defaults. As in BROAD, each stand-in starts with 30 s of rest, and the samples are scored
+from the first motion on (BROAD's ``movement`` mask leaves out the trial's initial rest).
 
 The presets are a test, not training data: nothing in otolith is tuned on them.
 
@@ -46,7 +46,7 @@ from .broad_cv import summarise_ratios
 from .metrics import broad_errors
 from .recording import atomic_write
 
-__all__ = ["PROXY_PRESETS", "FILTERS", "BROAD_RATE_HZ", "SCORED_AFTER_S", "broad_like", "run_sim_bench",
+__all__ = ["PROXY_PRESETS", "FILTERS", "BROAD_RATE_HZ", "broad_like", "movement", "run_sim_bench",
            "format_table", "write_json"]
 
 #: The presets that stand in for BROAD's absent trial kinds (otolith_sim::BROAD_PROXY_PRESETS).
@@ -55,8 +55,6 @@ PROXY_PRESETS = ("combined", "magnet", "room", "vibration")
 FILTERS = ("otolith_9d", "otolith_6d", "vqf_9d", "vqf_6d")
 #: BROAD's sample rate, Hz (gyro, accelerometer and magnetometer alike).
 BROAD_RATE_HZ = 285.714
-#: Samples before this time are not scored, s: the simulator's 2 s initial rest and 1 s fade-in.
-SCORED_AFTER_S = 3.0
 
 
 def broad_like(session: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -71,6 +69,17 @@ def broad_like(session: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     hard_iron, soft_iron_inverse = session["mag_calibration"]
     mag = (np.asarray(session["mag"], dtype=float) - np.asarray(hard_iron)) @ np.asarray(soft_iron_inverse).T
     return gyro, accel, mag
+
+
+def movement(session: dict) -> np.ndarray:
+    """BROAD's ``movement`` mask for a simulated session: every sample from the first at
+    which the head truly turns (the end of the initial rest) on."""
+    rate = np.linalg.norm(np.asarray(session["truth_angular_velocity_sensor"], dtype=float), axis=1)
+    moving = np.flatnonzero(rate > 0.0)
+    mask = np.zeros(rate.shape[0], dtype=bool)
+    if moving.size:
+        mask[moving[0]:] = True
+    return mask
 
 
 def _runner(key: str, params) -> Callable:
@@ -96,12 +105,12 @@ def run_sim_bench(presets: Iterable[str] = PROXY_PRESETS, seeds: Iterable[int] =
         for seed in seeds:
             session = simulate(seed=seed, duration_s=duration_s, preset=preset, rate_hz=rate_hz, mag_rate_hz=rate_hz)
             gyro, accel, mag = broad_like(session)
-            movement = np.asarray(session["t_s"]) >= SCORED_AFTER_S
+            scored = movement(session)
             truth = np.asarray(session["truth_quaternions"], dtype=float)
             results = {}
             for key in filters:
                 quaternions = runners[key](gyro, accel, mag, rate_hz)
-                errors = broad_errors(quaternions, truth, movement).as_dict()
+                errors = broad_errors(quaternions, truth, scored).as_dict()
                 values = {k: errors[k] for k in ("total_deg", "heading_deg", "inclination_deg")}
                 values["score_deg"] = _score(key, values)
                 results[key] = values
@@ -125,7 +134,7 @@ def run_sim_bench(presets: Iterable[str] = PROXY_PRESETS, seeds: Iterable[int] =
         "presets": by_preset,
         "filters": {key: summary(every, key) for key in filters},
         "meta": {"seeds": seeds, "presets": presets, "duration_s": duration_s, "rate_hz": rate_hz,
-                 "filters": filters, "params": params or {}, "scored_after_s": SCORED_AFTER_S},
+                 "filters": filters, "params": params or {}},
     }
 
 

@@ -418,8 +418,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim = commands.add_parser("simulate", help="write a simulated recording as otolith CSV")
     sim.add_argument("-o", "--output", required=True)
     sim.add_argument("--seed", type=int, default=1)
-    sim.add_argument("--duration", type=float, help="session length, s (default: the preset's, 60; spin 45; combined 150; "
-                          "magnet, room, vibration 120)")
+    sim.add_argument("--duration", type=float, help="session length, s (default: the preset's, 60; spin 45; combined 180; "
+                          "magnet, room, vibration 150)")
     sim.add_argument("--preset", default="default", choices=list(SIMULATOR_PRESETS),
                      help="motion; every preset of one seed is the same device (spin: a calibration routine; "
                           "combined, magnet, room, vibration: BROAD's absent trial kinds, docs/simulator.md)")

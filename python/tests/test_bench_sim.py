@@ -7,10 +7,12 @@ import json
 import numpy as np
 
 from otolith import simulate
-from otolith.bench_sim import broad_like, format_table, run_sim_bench
+from otolith.bench_sim import broad_like, format_table, movement, run_sim_bench
 from otolith.cli import main
 
-SHORT_S = 20.0
+# BROAD's 30 s of initial rest, then 15 s of motion.
+SHORT_S = 45.0
+INITIAL_REST_S = 30.0
 EXACT = 1e-12
 # Every filter tracks a 20 s simulated session to within a few degrees.
 SANE_SCORE_DEG = 5.0
@@ -27,6 +29,13 @@ def test_broad_like_undoes_the_device_errors():
     assert abs(np.linalg.norm(accel, axis=1).mean() - 9.80665) < 0.05
     raw_gyro = np.asarray(session["gyro"])
     assert np.allclose(gyro @ np.asarray(session["gyro_scale"]).T, raw_gyro, atol=EXACT)
+
+
+def test_scoring_starts_with_the_motion():
+    session = simulate(seed=1, duration_s=SHORT_S, preset="vibration", rate_hz=285.714, mag_rate_hz=285.714)
+    mask = movement(session)
+    t_s = np.asarray(session["t_s"])
+    assert not mask[t_s <= INITIAL_REST_S].any() and mask[t_s > INITIAL_REST_S + 0.01].all()
 
 
 def test_bench_scores_every_filter_and_takes_ratios_to_vqf():
@@ -52,7 +61,7 @@ def test_bench_scores_every_filter_and_takes_ratios_to_vqf():
 
 def test_cli_writes_json_and_refuses_to_overwrite(tmp_path, capsys):
     out = tmp_path / "sim.json"
-    args = ["bench", "sim", "--presets", "vibration", "--seeds", "3", "--duration", "10", "--quiet",
+    args = ["bench", "sim", "--presets", "vibration", "--seeds", "3", "--duration", "40", "--quiet",
             "--filters", "otolith_6d,vqf_6d", "--json", str(out)]
     assert main(args) == 0
     result = json.loads(out.read_text())

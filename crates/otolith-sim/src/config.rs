@@ -99,12 +99,13 @@ impl SimConfig {
     }
 
     /// BROAD's fast combined rotation and translation with breaks (trials 21–23; 08 for
-    /// the breaks): 150 s of [`MotionConfig::combined`], three 10 s breaks.
+    /// the breaks): 30 s still, then 150 s of [`MotionConfig::combined`] with three 10 s
+    /// breaks.
     pub fn combined() -> Self {
-        Self { motion: MotionConfig::combined(), duration_s: 150.0, ..Self::default() }
+        Self { motion: MotionConfig::combined(), duration_s: 180.0, ..Self::default() }
     }
 
-    /// BROAD's stationary magnet (trials 28–31): 120 s of medium-speed combined motion
+    /// BROAD's stationary magnet (trials 28–31): 30 s still, then 120 s of medium-speed combined motion
     /// ([`MotionConfig::medium_combined`]) past a small magnet (0.54 A·m², about a 1 cm³
     /// neodymium magnet) 33 cm from the head's neutral position: the field reaches tens of
     /// µT where the head comes close and changes with position everywhere.
@@ -113,24 +114,25 @@ impl SimConfig {
             position_m: nalgebra::Vector3::new(0.25, 0.2, -0.05),
             moment_am2: nalgebra::Vector3::new(0.3, -0.2, 0.4),
         };
-        Self { motion: MotionConfig::medium_combined(), duration_s: 120.0, magnets: vec![magnet], ..Self::default() }
+        Self { motion: MotionConfig::medium_combined(), duration_s: 150.0, magnets: vec![magnet], ..Self::default() }
     }
 
     /// A room whose field varies where the head moves (building steel about 1 m away,
-    /// modelled as a 9 A·m² dipole 1.1 m away): where the head moves its magnitude
-    /// changes by ~4 % and its heading by 3–4° (BROAD's undisturbed trials 02, 06, 11, 14
-    /// and 15: ~8 % and ~3.3°); 120 s of medium-speed combined motion.
+    /// modelled as a 12 A·m² dipole 1.1 m away): where the head moves its magnitude
+    /// changes by 3–6 % and its heading by 4–5° (BROAD's undisturbed trials 02, 06, 11, 14
+    /// and 15: ~8 % and ~3.3°); 30 s still, then 120 s of medium-speed combined motion.
     pub fn room() -> Self {
         let steel = Magnet {
             position_m: nalgebra::Vector3::new(-0.8, 0.6, -0.4),
-            moment_am2: nalgebra::Vector3::new(6.0, 3.0, -6.0),
+            moment_am2: nalgebra::Vector3::new(8.0, 4.0, -8.0),
         };
-        Self { motion: MotionConfig::medium_combined(), duration_s: 120.0, magnets: vec![steel], ..Self::default() }
+        Self { motion: MotionConfig::medium_combined(), duration_s: 150.0, magnets: vec![steel], ..Self::default() }
     }
 
-    /// BROAD's phone vibration (trials 26–27): 120 s of [`MotionConfig::vibration`].
+    /// BROAD's phone vibration (trials 26–27): 30 s still, then 120 s of
+    /// [`MotionConfig::vibration`].
     pub fn vibration() -> Self {
-        Self { motion: MotionConfig::vibration(), duration_s: 120.0, ..Self::default() }
+        Self { motion: MotionConfig::vibration(), duration_s: 150.0, ..Self::default() }
     }
 
     /// The preset called `name` (one of [`PRESET_NAMES`]), or `None`.

@@ -170,11 +170,17 @@ impl MotionConfig {
         }
     }
 
+    /// Time still at the start of the BROAD stand-ins, s: BROAD's trials begin with 30–45 s
+    /// of rest (the motion, and the scoring, start after it).
+    pub const BROAD_INITIAL_REST_S: f64 = 30.0;
+
     /// BROAD's fast combined rotation and translation with breaks (trials 21–23 and 08):
     /// the [`fast`](Self::fast) head moves while the body is carried ±0.15 m per axis at
-    /// 0.4–1.2 Hz (up to ~8 m/s² per axis), with a 10 s break every 40 s.
+    /// 0.4–1.2 Hz (up to ~8 m/s² per axis), with a 10 s break every 40 s, after BROAD's
+    /// initial rest.
     pub fn combined() -> Self {
         Self {
+            initial_rest_s: Self::BROAD_INITIAL_REST_S,
             translation_amplitude_m: 0.15,
             translation_min_hz: 0.4,
             translation_max_hz: 1.2,
@@ -185,15 +191,28 @@ impl MotionConfig {
     }
 
     /// BROAD's medium-speed combined motion (trials 28–38): [`medium`](Self::medium) head
-    /// moves, the body carried ±0.2 m per axis at 0.2–0.8 Hz.
+    /// moves, the body carried ±0.2 m per axis at 0.2–0.8 Hz, after BROAD's initial rest.
     pub fn medium_combined() -> Self {
-        Self { translation_amplitude_m: 0.2, translation_min_hz: 0.2, translation_max_hz: 0.8, ..Self::medium() }
+        Self {
+            initial_rest_s: Self::BROAD_INITIAL_REST_S,
+            translation_amplitude_m: 0.2,
+            translation_min_hz: 0.2,
+            translation_max_hz: 0.8,
+            ..Self::medium()
+        }
     }
 
     /// BROAD's phone vibration (trials 26–27): [`medium`](Self::medium) head moves with
-    /// a phone vibrating on the headset at 170 Hz, 5 m/s² and 0.01° (11 °/s at the gyro).
+    /// a phone vibrating on the headset at 170 Hz, 5 m/s² and 0.01° (11 °/s at the gyro),
+    /// after BROAD's initial rest (still, the phone not yet vibrating).
     pub fn vibration() -> Self {
-        Self { vibration_accel_m_s2: 5.0, vibration_hz: 170.0, vibration_rotation_deg: 0.01, ..Self::medium() }
+        Self {
+            initial_rest_s: Self::BROAD_INITIAL_REST_S,
+            vibration_accel_m_s2: 5.0,
+            vibration_hz: 170.0,
+            vibration_rotation_deg: 0.01,
+            ..Self::medium()
+        }
     }
 
     /// Worst-case tremor and lean rate (°/s) and acceleration (°/s²) for these parameters,
