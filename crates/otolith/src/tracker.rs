@@ -437,7 +437,8 @@ impl Tracker {
     /// accelerometer offset become parameters (kept by [`Tracker::reset`]); the bias table
     /// replaces the learned one (learning continues from it); the magnetometer calibration
     /// is used from the next reading, with a new reference field, and seeds the in-use
-    /// calibrator, which then publishes only a better fit.
+    /// calibrator, which then publishes only a better fit; as a given calibration it is
+    /// replaced only by a fit the gyro's orientation shows better by a margin.
     #[cfg(feature = "alloc")]
     pub fn set_calibration(&mut self, calibration: &crate::device_calibration::DeviceCalibration) -> Result<(), Error> {
         calibration.validate()?;
@@ -458,6 +459,8 @@ impl Tracker {
             state.mag_calibration = mag;
             state.mag_calibrated = true;
             state.previous_mag_calibration = None;
+            // A given calibration: in-use fits replace it only by the refinement margin.
+            state.aided_mag_in_use = false;
             // Never a step: the reference field is made anew with the heading of the moment
             // (before the first sample, the heading alignment then points it north).
             state.yaw.invalidate_reference();
@@ -675,9 +678,10 @@ impl Tracker {
                 state.counts.accel_rejected += 1;
                 diagnostics.accel_rejected = true;
             }
-            if let Some(mag) = sample.mag {
-                Self::magnetometer_counted(params, state, mag, &mut diagnostics);
-            }
+            let mag_used = Self::magnetometer(params, state, sample.mag, &mut diagnostics);
+            diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
+            // Counted as on the main path below.
+            state.counts.mag_rejected += u64::from(diagnostics.mag_rejected);
             return diagnostics;
         };
         state.elapsed_s += dt;
@@ -744,7 +748,11 @@ impl Tracker {
         if let Some(mag) = sample.mag {
             // Tested here, not in `magnetometer`: a 6D sample then makes no call (20
             // instructions).
-            Self::magnetometer_counted(params, state, mag, &mut diagnostics);
+            let mag_used = Self::magnetometer(params, state, Some(mag), &mut diagnostics);
+            diagnostics.mag_rejected = !mag_used;
+            if diagnostics.mag_rejected {
+                state.counts.mag_rejected += 1;
+            }
         }
 
         // 6. Position (sec. VIII).
@@ -755,19 +763,10 @@ impl Tracker {
         diagnostics
     }
 
-    /// [`Self::magnetometer`] for this sample's reading, a reading not used flagged and
-    /// counted (on every path: before the estimate exists too).
-    #[inline(always)]
-    fn magnetometer_counted(params: &Params, state: &mut State, mag: Vector3<f64>, diagnostics: &mut Diagnostics) {
-        diagnostics.mag_rejected = !Self::magnetometer(params, state, mag, diagnostics);
-        if diagnostics.mag_rejected {
-            state.counts.mag_rejected += 1;
-        }
-    }
-
     /// Calibration, heading alignment and yaw correction for this sample's magnetometer
     /// reading; returns whether the reading was used.
-    fn magnetometer(params: &Params, state: &mut State, raw: Vector3<f64>, diagnostics: &mut Diagnostics) -> bool {
+    fn magnetometer(params: &Params, state: &mut State, mag: Option<Vector3<f64>>, diagnostics: &mut Diagnostics) -> bool {
+        let Some(raw) = mag else { return false };
         if !is_finite3(&raw) || raw.amax() >= params.mag_range_ut || !params.yaw_correction {
             return false;
         }

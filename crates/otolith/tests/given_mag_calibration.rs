@@ -10,6 +10,7 @@
 //! (`Recording::mag_calibration_with_residual`) given.
 
 use nalgebra::{Matrix3, Vector3};
+use otolith::device_calibration::{DeviceCalibration, MagSection};
 use otolith::mag_calibration::MagCalibration;
 use otolith::{Params, Sample, Tracker};
 use otolith_sim::heading_wander::signed_heading_error;
@@ -150,4 +151,32 @@ fn a_given_calibration_that_is_right_is_kept() {
         assert_eq!(state.counts.mag_calibrations, 0, "seed {seed}: a calibration replaced the true one");
         assert_eq!(state.mag_calibration, given, "seed {seed}");
     }
+}
+
+#[test]
+fn a_calibration_file_loaded_into_the_tracker_is_refined_too() {
+    // As `otolith track --calibration` loads it: `Tracker::set_calibration`, with the file's
+    // field strength seeding the magnitude-only calibrator. Seed 4 is the one whose 9D
+    // wander exceeded 6D's with the calibration used as is.
+    let seed = 4;
+    let recording = session(seed);
+    let given = recording.mag_calibration_with_residual(&soft_iron_residual(), &Vector3::zeros());
+    let file = DeviceCalibration {
+        mag: Some(MagSection::from_calibration(&given, Some(recording.magnetic_field_world.norm()))),
+        ..DeviceCalibration::factory(&recording.gyro_scale, &recording.accel_offset)
+    };
+    let mut tracker = Tracker::new(Params::default()).unwrap();
+    tracker.set_calibration(&file).unwrap();
+    let mut wander = HeadingWander::new(WANDER_WINDOW_S);
+    for (sample, truth) in recording.samples.iter().zip(&recording.truth) {
+        let output = tracker.update(sample);
+        wander.add(truth.t_s, &output.world_from_sensor, &truth.world_from_sensor);
+    }
+    let six_samples: Vec<Sample> = recording.samples.iter().map(|s| Sample { mag: None, ..*s }).collect();
+    let six_wander = run(&params_with(&recording, given), &six_samples, &recording.truth).wander_deg;
+    let nine = wander.rms_rad().to_degrees();
+    println!("seed {seed}, loaded: 9D heading wander {nine:.3}°, 6D {six_wander:.3}°");
+    assert!(tracker.state().aided_mag_in_use, "the loaded calibration was not refined");
+    assert_eq!(tracker.state().previous_mag_calibration.map(|(previous, _)| previous), Some(given));
+    assert!(nine <= six_wander, "9D wander {nine:.3}° above 6D's {six_wander:.3}°");
 }
