@@ -7,7 +7,10 @@ magnet, phone vibration, office rooms). The simulator's presets ``combined``, ``
 stand in for those kinds; this bench scores otolith 9D/6D and VQF 9D/6D on them over
 seeds with the BROAD metric (:func:`otolith.metrics.broad_errors`: a 9D filter's score is
 its total error, a 6D filter's its inclination error, RMSE in degrees), and each run's
-ratio to VQF of the same dimension.
+ratio to VQF of the same dimension. Each run also gets every filter's heading wander
+(:mod:`otolith.heading_drift`), and ``heading_drift`` compares otolith's 9D and 6D on it:
+the magnetometer must never make heading drift worse than the gyro alone (issue 8) — the
+``room`` preset is the test of that where the field varies.
 
 The data are made BROAD-like before any filter sees them: sampled at BROAD's
 285.714 Hz with a magnetometer reading on every sample, the gyro corrected by the
@@ -23,11 +26,13 @@ Result layout (``json``-ready)::
 
     {
       "runs": {preset: {seed: {filter: {"total_deg", "heading_deg", "inclination_deg",
-                                         "score_deg", "ratio_to_vqf"}}}},
+                                         "score_deg", "ratio_to_vqf", "heading_wander_deg"}}}},
       "presets": {preset: {filter: {"mean_score_deg", "mean_reference_deg",
                                     "geomean_ratio_to_vqf", "worst_ratio_to_vqf",
                                     "worst_trial", "n_trials", "ratio_to_vqf": {seed: r}}}},
       "filters": {filter: {...the same over every run, runs named "preset/seed"...}},
+      "heading_drift": {"trials": {"preset/seed": {"otolith_9d", "otolith_6d", "ratio_9d_to_6d"}},
+                        "n_trials", "n_trials_9d_worse", "trials_9d_worse"},
       "meta": {"seeds", "presets", "duration_s", "rate_hz", "filters", "params"}
     }
 """
@@ -41,8 +46,9 @@ from typing import Callable, Iterable, Optional
 import numpy as np
 
 from . import peers
-from .bench_broad import OTOLITH_FILTERS, _score, default_otolith_runner, reference_filter
+from .bench_broad import OTOLITH_FILTERS, _score, default_otolith_runner, heading_drift_summary, reference_filter
 from .broad_cv import summarise_ratios
+from .heading_drift import heading_wander_deg
 from .metrics import broad_errors
 from .recording import atomic_write
 
@@ -113,6 +119,7 @@ def run_sim_bench(presets: Iterable[str] = PROXY_PRESETS, seeds: Iterable[int] =
                 errors = broad_errors(quaternions, truth, scored).as_dict()
                 values = {k: errors[k] for k in ("total_deg", "heading_deg", "inclination_deg")}
                 values["score_deg"] = _score(key, values)
+                values["heading_wander_deg"] = heading_wander_deg(quaternions, truth, rate_hz, scored)
                 results[key] = values
             for key, values in results.items():
                 reference = results.get(reference_filter(key), {}).get("score_deg")
@@ -133,6 +140,7 @@ def run_sim_bench(presets: Iterable[str] = PROXY_PRESETS, seeds: Iterable[int] =
         "runs": runs,
         "presets": by_preset,
         "filters": {key: summary(every, key) for key in filters},
+        "heading_drift": heading_drift_summary(every),
         "meta": {"seeds": seeds, "presets": presets, "duration_s": duration_s, "rate_hz": rate_hz,
                  "filters": filters, "params": params or {}},
     }
@@ -162,6 +170,11 @@ def format_table(result: dict) -> str:
             lines.append(f"{preset:<10}  {key:<11}  {_fmt(s['mean_score_deg']):>6}  {_fmt(s['mean_reference_deg']):>6}  "
                          f"{_fmt(s['geomean_ratio_to_vqf']):>7}  {_fmt(s['worst_ratio_to_vqf']):>6}  {per_seed}")
         lines.append("")
+    drift = result.get("heading_drift") or {}
+    if drift.get("n_trials"):
+        worse = drift["trials_9d_worse"]
+        lines.append(f"heading wander, otolith 9D worse than 6D: {len(worse)} of {drift['n_trials']} runs"
+                     + (f" ({', '.join(worse)})" if worse else ""))
     return "\n".join(lines)
 
 

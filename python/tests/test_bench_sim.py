@@ -55,8 +55,13 @@ def test_bench_scores_every_filter_and_takes_ratios_to_vqf():
     ratios = [result["runs"][p][s]["otolith_9d"]["ratio_to_vqf"] for p in ("combined", "magnet") for s in ("1", "2")]
     assert abs(summary["geomean_ratio_to_vqf"] - float(np.exp(np.mean(np.log(ratios))))) < EXACT
     assert summary["worst_ratio_to_vqf"] == max(ratios)
+    drift = result["heading_drift"]
+    assert drift["n_trials"] == 4
+    for name, row in drift["trials"].items():
+        preset, seed = name.split("/")
+        assert row["otolith_9d"] == result["runs"][preset][seed]["otolith_9d"]["heading_wander_deg"]
     table = format_table(result)
-    assert "combined" in table and "worst:" in table
+    assert "combined" in table and "worst:" in table and "heading wander" in table
 
 
 def test_cli_writes_json_and_refuses_to_overwrite(tmp_path, capsys):
