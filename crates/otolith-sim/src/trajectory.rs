@@ -155,10 +155,12 @@ impl Trajectory {
             .then(&axis_motion(&Vector3::x_axis(), fade(&self.tremor[1])))
             .then(&axis_motion(&Vector3::y_axis(), fade(&self.tremor[2])));
         let mut head = torso.then(&neck);
+        // The eye point from the head before the vibration: a phone shakes the headset
+        // about itself, not about the neck (at 170 Hz the lever would make tens of m/s²).
+        let mut eye = self.body.eye_point(&torso, &head);
         if let Some(vibration) = &self.vibration {
             head = head.then(&vibration.rotation(&self.activity, t_s));
         }
-        let mut eye = self.body.eye_point(&torso, &head);
         let carried = [
             self.translation.as_ref().map(|translation| translation.at(&self.activity, t_s)),
             self.vibration.as_ref().map(|vibration| vibration.displacement(&self.activity, t_s)),

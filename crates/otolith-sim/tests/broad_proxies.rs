@@ -104,6 +104,10 @@ fn vibration_shakes_the_gyro_sample_to_sample() {
     let step = |window: &[otolith_sim::Truth]| (window[1].angular_velocity_sensor - window[0].angular_velocity_sensor).norm();
     let largest = recording.truth.windows(2).map(step).fold(0.0, f64::max).to_degrees();
     assert!(largest >= MIN_RATE_STEP_DPS, "largest rate step {largest} °/s");
+    // The phone shakes the headset about itself: its linear acceleration stays near 5 m/s².
+    const MAX_ACCEL_M_S2: f64 = 12.0;
+    let peak_accel = recording.truth.iter().map(|truth| truth.head_acceleration.norm()).fold(0.0, f64::max);
+    assert!(peak_accel < MAX_ACCEL_M_S2, "peak acceleration {peak_accel} m/s²");
     let plain = simulate(&SimConfig::preset("default").unwrap().reseeded(5).with_duration_s(20.0));
     let plain_largest = plain.truth.windows(2).map(step).fold(0.0, f64::max).to_degrees();
     assert!(plain_largest < MIN_RATE_STEP_DPS, "without vibration {plain_largest} °/s");
