@@ -640,6 +640,7 @@ impl Tracker {
             diagnostics.sample_skipped = true;
             return diagnostics;
         };
+        let previous_t_s = state.last_t_s;
         state.last_t_s = Some(sample.t_s);
 
         // 2. Gyro.
@@ -677,7 +678,9 @@ impl Tracker {
         };
         state.elapsed_s += dt;
 
-        // 3. Dead reckoning (eq. 2); tilt correction's inertial frame turns with it.
+        // 3. Dead reckoning (eq. 2); tilt correction's inertial frame turns with it, and the
+        // predictor's integrated rotation (the same step: not computed twice).
+        let mut gyro_step = None;
         if dt > 0.0 {
             let delta = gyro_integration::exp(&gyro_integration::rotation_vector(
                 params.integration,
@@ -687,6 +690,7 @@ impl Tracker {
             ));
             q = gyro_integration::unit_product(&q, &delta);
             state.tilt.advance(&delta);
+            gyro_step = previous_t_s.map(|from_s| (from_s, delta));
         }
 
         // 4. Tilt correction (eq. 8–10).
@@ -730,7 +734,8 @@ impl Tracker {
             );
         }
         if gyro_good && self.prediction_history {
-            state.predictor.observe_reading(sample.t_s, &rate, &sample.gyro);
+            let step = gyro_step.as_ref().map(|(from_s, delta)| (*from_s, delta));
+            state.predictor.observe_step(sample.t_s, &rate, &sample.gyro, step);
         }
 
         // 5. Magnetometer (eq. 11–12).

@@ -251,7 +251,9 @@ impl Predictor {
         let Some(newest) = self.samples.newest() else { return out };
         let t_now = self.now_s;
         let newest_sequence = self.samples.pushed - 1;
-        let lowest = self.prefix_start.max(self.samples.oldest_sequence());
+        // A window starts at `prefix_start` (no sums before it) or after a kept sample.
+        let oldest = self.samples.oldest_sequence();
+        let lowest = if oldest <= self.prefix_start { self.prefix_start } else { (oldest + 1).min(newest_sequence) };
         let scale = self.windows_s[LONG_WINDOW];
         let shift = -(t_now - self.origin_s) * self.prefix_scale;
         let moved = newest_sequence.saturating_sub(cursor.newest);
@@ -271,7 +273,7 @@ impl Predictor {
             let before = if first <= self.prefix_start {
                 ZERO_SUMS
             } else {
-                self.samples.get(first - 1).map_or(self.dropped_prefix, |s| s.prefix)
+                self.samples.get(first - 1).map_or(ZERO_SUMS, |s| s.prefix)
             };
             let sums = newest.prefix.minus(&before).shifted(shift);
             let operator = &mut cursor.operators[k];

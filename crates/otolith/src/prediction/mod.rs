@@ -92,7 +92,9 @@ use crate::Error;
 use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
 
 /// Samples kept for the fits (a fixed ring buffer). Windows longer than this many samples
-/// are truncated to it.
+/// are truncated to it (the adaptive experts' to one fewer: a window's sums are the
+/// difference of its newest sample's prefix sums and its first sample's predecessor's,
+/// which must still be kept; at 1 kHz the longest default window has 70 samples).
 pub const HISTORY_CAPACITY: usize = 128;
 
 /// The prefix sums' origin moves once it is `REBASE_WINDOWS · W_max` old: each rebase
@@ -159,9 +161,6 @@ pub struct Predictor {
     prefix_scale: f64,
     /// First sample (sequence number) counted in the prefix sums.
     prefix_start: u64,
-    /// Prefix sums of the newest sample dropped from the full history (zero if none was
-    /// dropped since `prefix_start`).
-    dropped_prefix: QuadraticSums,
     /// The expert windows at the newest checkpoint.
     windows: WindowCursor,
     checkpoints: Ring<Checkpoint, CHECKPOINT_CAPACITY>,
@@ -225,7 +224,6 @@ impl Predictor {
             origin_s: 0.0,
             prefix_scale: 1.0 / params.adaptive_window_max_s,
             prefix_start: 0,
-            dropped_prefix: ZERO_SUMS,
             windows: NEW_CURSOR,
             checkpoints: Ring::new(EMPTY_CHECKPOINT),
             next_checkpoint_s: f64::NEG_INFINITY,
@@ -294,6 +292,22 @@ impl Predictor {
     /// it because its calibrated rates differ from sample to sample (the gyro bias is
     /// re-estimated at every sample), so a held reading is only seen in the raw values.
     pub fn observe_reading(&mut self, t_s: f64, rate: &Vector3<f64>, reading: &Vector3<f64>) {
+        self.observe_step(t_s, rate, reading, None);
+    }
+
+    /// [`Self::observe_reading`] with the caller's own integration step: `step = (from_s,
+    /// exp(φ))`, the rotation the caller integrated from its sample at `from_s` to this one by
+    /// the predictor's rule ([`Self::for_integration`]) and rates. It is used when `from_s` is
+    /// the predictor's newest sample (the rates and the interval are then the predictor's
+    /// own), so that the tracker's step is not computed twice; otherwise the predictor
+    /// integrates as in [`Self::observe_reading`]. The result is the same either way.
+    pub fn observe_step(
+        &mut self,
+        t_s: f64,
+        rate: &Vector3<f64>,
+        reading: &Vector3<f64>,
+        step: Option<(f64, &UnitQuaternion<f64>)>,
+    ) {
         if !t_s.is_finite() || !rate.iter().all(|v| v.is_finite()) {
             return;
         }
@@ -308,8 +322,10 @@ impl Predictor {
                 self.reset();
             } else {
                 // The tracker's step; renormalised at checkpoints and every 64 samples.
-                let phi = gyro_integration::rotation_vector(self.integration, &self.rate, rate, dt);
-                self.attitude *= gyro_integration::exp(&phi);
+                self.attitude *= match step {
+                    Some((from_s, delta)) if from_s == self.now_s => *delta,
+                    _ => gyro_integration::exp(&gyro_integration::rotation_vector(self.integration, &self.rate, rate, dt)),
+                };
                 self.integrated += 1;
                 if self.integrated % 64 == 0 {
                     self.attitude.renormalize_fast();
@@ -361,13 +377,6 @@ impl Predictor {
     /// Stores a sample with its prefix sums (moving their origin when due).
     fn store(&mut self, t_s: f64, rate: &Vector3<f64>) {
         let longest = self.windows_s[LONG_WINDOW];
-        if self.samples.len == HISTORY_CAPACITY {
-            let dropped = self.samples.oldest_sequence();
-            self.dropped_prefix = match self.samples.get(dropped) {
-                Some(s) if dropped >= self.prefix_start => s.prefix,
-                _ => ZERO_SUMS,
-            };
-        }
         let (rebase, prefix) = match self.samples.newest() {
             Some(newest) if t_s - self.origin_s <= REBASE_WINDOWS * longest => {
                 (false, newest.prefix.plus((t_s - self.origin_s) * self.prefix_scale, rate))
@@ -392,7 +401,6 @@ impl Predictor {
         }
         self.origin_s = t_s;
         self.prefix_start = start;
-        self.dropped_prefix = ZERO_SUMS;
         let mut sums = ZERO_SUMS;
         for sequence in start..=newest {
             if let Some(sample) = self.samples.get_mut(sequence) {

@@ -115,7 +115,7 @@ fn noise(state: &mut u64) -> f64 {
 #[test]
 fn the_running_sum_fits_match_the_direct_fits() {
     // Jittered sampling at 285 Hz, 1000 Hz and 4000 Hz (where the longest window is
-    // truncated to the history), with noise, a gap, and times far from zero: the
+    // truncated to the history, less one sample), with noise, a gap, and times far from zero: the
     // experts' fits from the prefix sums agree with the direct least-squares fits to
     // rounding.
     for (rate_hz, start_s) in [(285.7, 0.0), (1000.0, 1e4), (4000.0, 3.0)] {
@@ -132,7 +132,9 @@ fn the_running_sum_fits_match_the_direct_fits() {
                 continue;
             }
             let fast = predictor.current_experts();
-            let direct = fit_nested(predictor.rate_samples(), t, &predictor.windows_s, 2);
+            // The experts' windows stop one sample short of the history (the predecessor
+            // of their first sample must be kept): the direct fits too.
+            let direct = fit_nested(predictor.rate_samples().take(HISTORY_CAPACITY - 1), t, &predictor.windows_s, 2);
             for ((value, slope), (value_d, slope_d)) in fast.iter().zip(&direct) {
                 worst.0 = worst.0.max((value - value_d).norm() / (1.0 + value_d.norm()));
                 worst.1 = worst.1.max((slope - slope_d).norm() / (1.0 + slope_d.norm()));
@@ -206,4 +208,31 @@ fn each_anchor_learns_from_checkpoints_whose_horizons_do_not_overlap() {
     feed(&mut predictor, 1000.0, 2.0, |t| Vector3::new((5.0 * t).sin(), 0.2, 0.0));
     let (short, long) = (predictor.anchors[0].steps, predictor.anchors[ANCHORS - 1].steps);
     assert!(short.abs_diff(5 * long) <= 5, "{short} vs {long}");
+}
+
+#[test]
+fn a_step_given_by_the_caller_gives_the_same_predictor() {
+    // The tracker hands over its own integration step; it is used only when it starts at
+    // the predictor's newest sample, and then the state is the one the predictor would
+    // have integrated itself, bit for bit. A step from another sample (one the predictor
+    // skipped) is ignored: a wrong rotation given with it changes nothing.
+    let params = PredictionParams::default();
+    let mut own = Predictor::new(params).unwrap();
+    let mut given = Predictor::new(params).unwrap();
+    let wrong = gyro_integration::exp(&Vector3::new(0.3, -0.2, 0.1));
+    let rate_at = |i: usize| Vector3::new((0.01 * i as f64).sin() * 3.0, 1.0, -0.5 * (0.02 * i as f64).cos());
+    let mut previous: Option<(f64, Vector3<f64>)> = None;
+    for i in 0..3000 {
+        let t = i as f64 * 0.001;
+        let rate = rate_at(i);
+        own.observe(t, &rate);
+        let step = previous.map(|(from_s, from_rate)| {
+            let delta = gyro_integration::exp(&gyro_integration::rotation_vector(IntegrationMethod::default(), &from_rate, &rate, t - from_s));
+            // Every 50th sample the step claims to start a little later (a skipped sample).
+            if i % 50 == 0 { (from_s + 1e-4, wrong) } else { (from_s, delta) }
+        });
+        given.observe_step(t, &rate, &rate, step.as_ref().map(|(from_s, delta)| (*from_s, delta)));
+        previous = Some((t, rate));
+    }
+    assert_eq!(own, given);
 }
