@@ -77,12 +77,15 @@
 //! operator is kept while its sample times repeat (a steady rate), so that a fit is a few
 //! multiply-adds; the experts are scored on the realised rotation vector by the BCH
 //! formula to second order, and the learned gains are solved (nalgebra's Cholesky) every
-//! `GAIN_SOLVE_INTERVAL` (8) learning steps. An anchor of horizon `h` learns from every
-//! `⌊h/score_interval_s⌋`-th checkpoint (20, 40, 70, 100 ms: every 1st, 2nd, 3rd, 5th at
+//! `GAIN_SOLVE_INTERVAL` (4) learning steps. An anchor of horizon `h` learns from every
+//! `2⌊h/score_interval_s⌋`-th checkpoint (20, 40, 70, 100 ms: every 2nd, 4th, 6th, 10th at
 //! the default 20 ms), so that the realised rotations it learns from do not overlap (pairs
-//! that overlap share most of their rotation: the skipped ones add little), each pair
-//! standing for the time to the next; `⟨x xᵀ⟩` is accumulated as its upper triangle, and
-//! the 20 ms anchor reuses the scoring's realised rotation of the same checkpoint.
+//! that overlap share most of their rotation: the skipped ones add little), and every
+//! other of those (`LEARNING_STRIDE_FACTOR`: the gains change over
+//! `learn_time_constant_s`, seconds, and half the pairs learn them as well — BROAD 20 ms
+//! cross-validated 0.1814°/5.16° → 0.1812°/5.14°), each pair standing for the time to the
+//! next; `⟨x xᵀ⟩` is accumulated as its upper triangle, and the 20 ms anchor reuses the
+//! scoring's realised rotation of the same checkpoint.
 //!
 //! So `observe` costs O(1) per sample — the gyro integration and the running sums — plus,
 //! per checkpoint, the five window fits, the damping update, the scoring of the six experts
@@ -96,6 +99,8 @@
 //! strides, the symmetric accumulation and the shared realised rotation (above) cut
 //! `observe` from 654 to 567 instructions per sample (`update_profile 60`; BROAD 20 ms
 //! adaptive 0.1798°/5.16° unchanged to 5e-5° of mean, 40–100 ms means within 0.2 %).
+//! The tracker's own gyro step handed over ([`Predictor::observe_step`]), no copy of the
+//! dropped sample's prefix sums and the halved learning cut it to 447 (docs/speed.md).
 //! The window sums made at checkpoints in one pass over the stored rates (no per-sample
 //! prefix sums or rebase) were measured dearer at 1000 Hz (2209 per update: 70 samples
 //! summed every 20).
@@ -222,8 +227,12 @@ pub(super) struct LearnedAnchor {
 /// polynomial rate from counting as kinks.
 pub(super) const DISAGREEMENT_FLOOR_RAD: f64 = 1e-6;
 
+/// The factor of the learning strides over `⌊h/score_interval_s⌋` (see
+/// [`Predictor::strides_for`]).
+pub(super) const LEARNING_STRIDE_FACTOR: u64 = 2;
+
 /// Learning steps (checkpoints) between two solves of an anchor's gains.
-pub(super) const GAIN_SOLVE_INTERVAL: u64 = 8;
+pub(super) const GAIN_SOLVE_INTERVAL: u64 = 4;
 
 /// The physical prior of the learned gains: damped constant acceleration, short window.
 pub(super) const PRIOR_GAINS: Vector4<f64> = Vector4::new(1.0, 1.0, 0.0, 0.0);
@@ -454,9 +463,10 @@ impl Predictor {
         LEARNED_HORIZONS_S.map(|h| {
             if interval > 0.0 {
                 // The cast truncates: the floor of a positive value.
-                ((h / interval) * (1.0 + CHECKPOINT_TOLERANCE)).clamp(1.0, CHECKPOINT_CAPACITY as f64) as u64
+                let stride = ((h / interval) * (1.0 + CHECKPOINT_TOLERANCE)).clamp(1.0, CHECKPOINT_CAPACITY as f64) as u64;
+                (stride * LEARNING_STRIDE_FACTOR).min(CHECKPOINT_CAPACITY as u64)
             } else {
-                1
+                LEARNING_STRIDE_FACTOR
             }
         })
     }

@@ -1,5 +1,6 @@
 use super::*;
 use super::profile::{damped_big_g, damped_g};
+use super::adaptive::LEARNING_STRIDE_FACTOR;
 
 const EXACT: f64 = 1e-9;
 
@@ -198,11 +199,12 @@ fn a_kink_in_the_rate_shrinks_the_adaptive_acceleration() {
 
 #[test]
 fn each_anchor_learns_from_checkpoints_whose_horizons_do_not_overlap() {
-    // 20/40/70/100 ms over 20 ms checkpoints: every 1st, 2nd, 3rd, 5th; every one when each
-    // sample is a checkpoint.
-    assert_eq!(Predictor::strides_for(&PredictionParams::default()), [1, 2, 3, 5]);
+    // 20/40/70/100 ms over 20 ms checkpoints: the horizons stop overlapping at every 1st,
+    // 2nd, 3rd, 5th, and every other one of those is learned from (2, 4, 6, 10); every other
+    // sample when each sample is a checkpoint.
+    assert_eq!(Predictor::strides_for(&PredictionParams::default()), [2, 4, 6, 10]);
     let every_sample = PredictionParams { score_interval_s: 0.0, ..PredictionParams::default() };
-    assert_eq!(Predictor::strides_for(&every_sample), [1; ANCHORS]);
+    assert_eq!(Predictor::strides_for(&every_sample), [LEARNING_STRIDE_FACTOR; ANCHORS]);
     // The 100 ms anchor learns from a fifth of the checkpoints the 20 ms one does.
     let mut predictor = Predictor::new(PredictionParams::default()).unwrap();
     feed(&mut predictor, 1000.0, 2.0, |t| Vector3::new((5.0 * t).sin(), 0.2, 0.0));
