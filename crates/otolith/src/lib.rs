@@ -32,6 +32,7 @@ pub mod error;
 pub mod frames;
 pub mod gyro_calibration;
 pub mod gyro_integration;
+pub(crate) mod interval;
 pub mod kinematics;
 pub mod low_pass;
 pub mod mag_calibration;

@@ -185,8 +185,7 @@ impl MotionBiasState {
             }
             Evidence::Nothing => None,
         };
-        // Half a sample early, as tilt's intervals.
-        if measurement.is_none() && self.pending_s < interval_s - 0.5 * dt_s {
+        if measurement.is_none() && !crate::interval::is_complete(self.pending_s, interval_s, dt_s) {
             return;
         }
         self.step(params, average_time_constant_s, time_constant_s, world_from_sensor);

@@ -179,9 +179,8 @@ impl TiltState {
         self.pending_accel_inertial += accel_inertial * dt_s;
         self.pending_s += dt_s;
         self.since_correction_s += dt_s;
-        // Half a sample early, so that rounding in Σ Δt never adds a sample to an interval;
-        // and at every sample during the low-pass' start, while its running mean moves fast.
-        if self.pending_s >= params.correction_interval_s - 0.5 * dt_s
+        // At every sample during the low-pass' start, while its running mean moves fast.
+        if crate::interval::is_complete(self.pending_s, params.correction_interval_s, dt_s)
             || self.gravity_inertial.averaged_s < params.average_time_constant_s
         {
             let mean = self.pending_accel_inertial / self.pending_s;

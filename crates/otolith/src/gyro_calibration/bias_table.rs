@@ -64,7 +64,8 @@ pub struct BiasEstimate {
 
 impl GyroCalibration {
     /// Moves the estimate for `temperature_c` towards the short-term mean gyro.
-    pub(super) fn learn(&mut self, temperature_c: Option<f64>, dt_s: f64) {
+    /// `dt_s` is the seconds of the `samples` samples the short-term mean last advanced over.
+    pub(super) fn learn(&mut self, temperature_c: Option<f64>, dt_s: f64, samples: u64) {
         let forgetting = self.forgetting_gain.get(dt_s, self.params.bias_time_constant_s);
         let prior_s = self.params.bias_prior_weight_s;
         // Running mean of prior and data, then exponential forgetting.
@@ -73,7 +74,7 @@ impl GyroCalibration {
         match temperature_c {
             Some(t) => {
                 let Some(i) = self.bin_index(t) else {
-                    self.out_of_range_count += 1;
+                    self.out_of_range_count += samples;
                     return;
                 };
                 if self.bins[i].weight_s <= 0.0 {

@@ -78,7 +78,8 @@ pub struct GyroCalibrationDiagnostics {
     pub rest_count: u64,
     /// Seconds of rest data learned since construction or [`GyroCalibration::reset_learned`].
     pub learned_s: f64,
-    /// Samples at rest not learned because their temperature lay outside the table.
+    /// Samples at rest not learned because their temperature lay outside the table (counted
+    /// at the end of each rest interval, `rest_interval_s`).
     pub out_of_range_count: u64,
     /// RMS spread of the band-limited gyro around its short-term mean, rad/s.
     pub gyro_spread_rad_s: f64,
@@ -214,11 +215,14 @@ impl GyroCalibration {
         }
         let was_at_rest = self.detector.at_rest;
         let at_rest = self.detector.update(&self.params, raw_gyro, accel, dt_s);
-        if at_rest {
+        // The table learns the short-term mean over the seconds the detector advanced (the
+        // mean moves only then).
+        let stepped_s = self.detector.stepped_s;
+        if at_rest && stepped_s > 0.0 {
             if !was_at_rest {
                 self.rest_count += 1;
             }
-            self.learn(temperature_c, dt_s);
+            self.learn(temperature_c, stepped_s, self.detector.stepped_samples);
         }
         at_rest
     }

@@ -23,6 +23,11 @@ pub struct GyroCalibrationParams {
     /// are measured, s: white noise of density N (per √Hz and axis) then shows a spread of
     /// √3 N/√(2τₙ) (three axes) at any rate well above 1/τₙ. Default 0.02 (8 Hz).
     pub rest_noise_time_constant_s: f64,
+    /// Interval at which the rest statistics (band limit, short-term means, spreads, trend
+    /// fits) advance, taking the interval's mean readings, s; 0 advances them at every
+    /// sample. At most `rest_noise_time_constant_s`: the interval's mean is itself a band
+    /// limit (a box of this length), well above the one of τₙ. Default 0.01.
+    pub rest_interval_s: f64,
     /// Largest RMS spread of the band-limited gyro around its short-term mean (three axes
     /// together), and largest fitted change of the gyro over one `rest_window_s` at rest,
     /// rad/s. A gyro of 0.005–0.01 °/s/√Hz shows 0.04–0.09 °/s; a head held still by a
@@ -59,6 +64,7 @@ impl Default for GyroCalibrationParams {
             rest_window_s: 1.0,
             rest_filter_time_constant_s: 0.2,
             rest_noise_time_constant_s: 0.02,
+            rest_interval_s: 0.01,
             rest_gyro_threshold_rad_s: 1.0 * DEGREE,
             rest_accel_threshold_mps2: 0.1,
             rest_tilt_threshold_rad: 0.005,
@@ -105,6 +111,13 @@ impl GyroCalibrationParams {
             return Err(Error::InvalidParameter {
                 field: "gyro_calibration.rest_noise_time_constant_s",
                 reason: "must be <= rest_filter_time_constant_s",
+            });
+        }
+        crate::error::require_non_negative("gyro_calibration.rest_interval_s", self.rest_interval_s)?;
+        if self.rest_interval_s > self.rest_noise_time_constant_s {
+            return Err(Error::InvalidParameter {
+                field: "gyro_calibration.rest_interval_s",
+                reason: "must be <= rest_noise_time_constant_s",
             });
         }
         require_positive(

@@ -2,7 +2,14 @@
 //! its bias `b(T)`; see [`super`] for the model).
 //!
 //! # Rest detection
-//! Without allocation, per sample ([`GyroCalibration::observe`](super::GyroCalibration::observe)):
+//! Without allocation. Per sample ([`GyroCalibration::observe`](super::GyroCalibration::observe))
+//! the raw readings are only summed; every `rest_interval_s` (default 10 ms, the schedule of
+//! [`crate::interval`]) the statistics below advance once over the interval's seconds, with
+//! the interval's mean readings (0: at every sample, with the sample itself). The mean over
+//! an interval Δ is a box-shaped band limit (white noise of density N shows N²/Δ per axis),
+//! narrower than the band limit below as long as Δ ≤ τₙ, so the spreads are those of
+//! per-sample statistics (measured in `docs/speed.md`); a decision holds until the next
+//! interval ends, at most one interval late. Per interval:
 //! * the readings are first band-limited by a first-order low-pass with time constant
 //!   `rest_noise_time_constant_s` (τₙ). This makes the spreads below independent of the
 //!   sample rate: white noise of density N (per √Hz) sampled at f has a per-axis standard
@@ -105,6 +112,15 @@ pub(super) struct RestDetector {
     accel_trend: TrendFit,
     pub(super) still_s: f64,
     pub(super) at_rest: bool,
+    /// `Σ ω̃ Δt`, `Σ a Δt` and `Σ Δt` of the samples since the statistics last advanced.
+    pending_gyro: Vector3<f64>,
+    pending_accel: Vector3<f64>,
+    pending_s: f64,
+    pending_samples: u64,
+    /// The seconds and the samples over which the last sample advanced the statistics, 0
+    /// when it only added to the sums (the bias table learns over the same seconds).
+    pub(super) stepped_s: f64,
+    pub(super) stepped_samples: u64,
     /// Gains of the short-term means, of the band limit and of the trends' forgetting.
     mean_gain: CachedGain,
     band_gain: CachedGain,
@@ -127,6 +143,12 @@ impl RestDetector {
             accel_trend: TrendFit::new(Vector3::zeros()),
             still_s: 0.0,
             at_rest: false,
+            pending_gyro: Vector3::zeros(),
+            pending_accel: Vector3::zeros(),
+            pending_s: 0.0,
+            pending_samples: 0,
+            stepped_s: 0.0,
+            stepped_samples: 0,
             mean_gain: CachedGain::default(),
             band_gain: CachedGain::default(),
             window_gain: CachedGain::default(),
@@ -153,7 +175,8 @@ impl RestDetector {
         self.accel_trend.reference = self.mean_accel;
     }
 
-    /// One sample; returns whether the device is at rest now.
+    /// One sample; returns whether the device is at rest now (as decided at the end of the
+    /// last interval). `stepped_s` tells whether the statistics advanced.
     // Inlined into its one per-sample call site (the call's register saves and arguments
     // in memory measured about 20 instructions a sample, docs/speed.md).
     #[inline]
@@ -164,10 +187,36 @@ impl RestDetector {
         accel: &Vector3<f64>,
         dt_s: f64,
     ) -> bool {
+        self.stepped_s = 0.0;
+        self.stepped_samples = 0;
         if !self.started || dt_s > p.rest_window_s {
             self.start(gyro, accel, dt_s);
             return false;
         }
+        if p.rest_interval_s == 0.0 {
+            self.stepped_s = dt_s;
+            self.stepped_samples = 1;
+            return self.step(p, gyro, accel, dt_s);
+        }
+        self.pending_gyro += gyro * dt_s;
+        self.pending_accel += accel * dt_s;
+        self.pending_s += dt_s;
+        self.pending_samples += 1;
+        if !crate::interval::is_complete(self.pending_s, p.rest_interval_s, dt_s) {
+            return self.at_rest;
+        }
+        let span_s = core::mem::take(&mut self.pending_s);
+        let gyro = core::mem::take(&mut self.pending_gyro) / span_s;
+        let accel = core::mem::take(&mut self.pending_accel) / span_s;
+        self.stepped_s = span_s;
+        self.stepped_samples = core::mem::take(&mut self.pending_samples);
+        self.step(p, &gyro, &accel, span_s)
+    }
+
+    /// Advances the statistics over `dt_s` with the readings `gyro`, `accel` (a sample's, or
+    /// an interval's means); returns whether the device is at rest now.
+    #[inline(always)]
+    fn step(&mut self, p: &GyroCalibrationParams, gyro: &Vector3<f64>, accel: &Vector3<f64>, dt_s: f64) -> bool {
         let exp_gain = self.mean_gain.get(dt_s, p.rest_filter_time_constant_s);
 
         // Band-limited readings: their noise does not depend on the rate.

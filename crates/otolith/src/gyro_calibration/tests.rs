@@ -478,7 +478,8 @@ fn learning_mid_session_converges_smoothly() {
     sim.bias = moved;
     sim.temperature_c = 20.5;
     let initial_error = (moved(20.5) - old).amax();
-    let gain = gain_from_time_constant(0.001, c.params().bias_time_constant_s);
+    // The table learns once per rest interval (10 ms), over its seconds.
+    let gain = gain_from_time_constant(c.params().rest_interval_s, c.params().bias_time_constant_s);
     let mut previous = c.bias(Some(20.5));
     let mut largest_step = 0.0_f64;
     while sim.t_s < 20.0 {
@@ -489,7 +490,7 @@ fn learning_mid_session_converges_smoothly() {
         previous = now;
     }
     std::println!(
-        "largest per-sample step {:.2e} °/s for an error of {:.2} °/s",
+        "largest step {:.2e} °/s for an error of {:.2} °/s",
         largest_step / DEGREE,
         initial_error / DEGREE
     );
@@ -502,7 +503,8 @@ fn learning_mid_session_converges_smoothly() {
     let mut fresh = calibration();
     let mut sim = Sim::new(15);
     sim.bias = moved;
-    let prior_gain = 0.001 / (fresh.params().bias_prior_weight_s + 0.001);
+    let interval_s = fresh.params().rest_interval_s;
+    let prior_gain = interval_s / (fresh.params().bias_prior_weight_s + interval_s);
     let mut previous = fresh.bias(Some(25.0));
     let mut largest_first_step = 0.0_f64;
     while sim.t_s < 5.0 {
@@ -513,7 +515,7 @@ fn learning_mid_session_converges_smoothly() {
         previous = now;
     }
     std::println!(
-        "from nothing: largest per-sample step {:.2e} °/s",
+        "from nothing: largest step {:.2e} °/s",
         largest_first_step / DEGREE
     );
     assert!(largest_first_step <= 1.1 * prior_gain * moved(25.0).amax());
@@ -587,7 +589,11 @@ fn temperature_outside_the_table_is_not_learned() {
     let run = sim.run(&mut c, 5.0, still);
     assert!(run.rest_samples > 0);
     assert_eq!(c.filled_bin_count(), 0);
-    assert_eq!(c.diagnostics().out_of_range_count, run.rest_samples as u64);
+    // Counted per rest interval, over its samples: the samples answered at rest since the
+    // last interval ended are not counted yet (10 samples at 1 kHz).
+    let per_interval = (c.params().rest_interval_s / 0.001).round() as i64;
+    let counted = c.diagnostics().out_of_range_count as i64;
+    assert!((counted - run.rest_samples as i64).abs() < per_interval, "{counted} vs {}", run.rest_samples);
     assert_eq!(c.bias(Some(80.0)), Vector3::zeros());
 }
 
