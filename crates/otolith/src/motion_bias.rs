@@ -38,11 +38,14 @@
 //! the motion estimate then decays with the same gain, so that their sum follows the rest
 //! readings as the table alone would, and so does its variance.
 //!
-//! Rate: the filter steps at each tilt correction (and every `Δt_c` without one, e.g. at
-//! rest), not at every sample: `LP(R)`, `LP(R b̂)` (cutoff `√2/τ` rad/s) take the
-//! orientation of the step's sample, `LP(|ω|²)` the mean over the step; the random walk and
-//! the rest decays are those of the step's seconds. All constants are in seconds, so the
-//! estimate does not depend on the sample rate.
+//! Rate: the filter steps every `interval_s` (default 50 ms; the schedule of
+//! [`crate::interval`]), not at every sample or tilt correction: the tilt corrections made
+//! since the last step are summed into one measurement, `c` over the `Δt_c` they answer
+//! together (the corrections add, the drift they answer is one; `r` above is for that
+//! `Δt_c`, so the information is the same); `LP(R)`, `LP(R b̂)` (cutoff `√2/τ` rad/s, far
+//! below the step rate) take the orientation of the step's sample, `LP(|ω|²)` the mean over
+//! the step; the random walk and the rest decays are those of the step's seconds. All
+//! constants are in seconds, so the estimate does not depend on the sample rate.
 
 use crate::error::require_positive;
 use crate::low_pass::{LowPass, LowPassCoefficients};
@@ -72,11 +75,15 @@ pub struct MotionBiasParams {
     /// `√(σ² + s²·LP(|ω|²))`. Default 0 (chosen by cross-validation over 0, 0.003 and
     /// 0.01: the drift a fast turn leaves is mostly learned usefully).
     pub scale_error: f64,
+    /// Interval at which the filter steps, taking the tilt corrections made since its last
+    /// step as one measurement, s; 0 steps at every sample. Default 0.05 (five tilt
+    /// corrections of 10 ms; the filter follows with time constants of seconds).
+    pub interval_s: f64,
 }
 
 impl Default for MotionBiasParams {
     fn default() -> Self {
-        Self { time_constant_s: Some(10.0), noise_rad_s: 0.1 * DEGREE, initial_sigma_rad_s: 0.5 * DEGREE, max_bias_rad_s: 0.035, scale_error: 0.0 }
+        Self { time_constant_s: Some(10.0), noise_rad_s: 0.1 * DEGREE, initial_sigma_rad_s: 0.5 * DEGREE, max_bias_rad_s: 0.035, scale_error: 0.0, interval_s: 0.05 }
     }
 }
 
@@ -89,7 +96,8 @@ impl MotionBiasParams {
         require_positive("motion_bias.noise_rad_s", self.noise_rad_s)?;
         require_positive("motion_bias.initial_sigma_rad_s", self.initial_sigma_rad_s)?;
         crate::error::require_non_negative("motion_bias.max_bias_rad_s", self.max_bias_rad_s)?;
-        crate::error::require_non_negative("motion_bias.scale_error", self.scale_error)
+        crate::error::require_non_negative("motion_bias.scale_error", self.scale_error)?;
+        crate::error::require_non_negative("motion_bias.interval_s", self.interval_s)
     }
 }
 
@@ -104,10 +112,11 @@ pub enum Evidence {
         /// The seconds it answers, > 0.
         over_s: f64,
     },
-    /// At rest: the bias table learns with this gain per sample.
+    /// At rest: the bias table learns with this time constant, s (its gain over Δt is
+    /// `1 − exp(−Δt/τ_bias)`; the estimate decays by `exp(−Δt/τ_bias)`).
     Rest {
-        /// The table's gain `1 − exp(−Δt/τ_bias)`.
-        gain: f64,
+        /// The table's time constant τ_bias, s.
+        time_constant_s: f64,
     },
     /// Nothing to learn (the low-passes still advance).
     Nothing,
@@ -135,8 +144,17 @@ pub struct MotionBiasState {
     pub pending_s: f64,
     /// `Σ |ω|² Δt` since the last step, rad²/s.
     pub pending_rate_sq: f64,
-    /// The product of the rest decays `1 − gain` since the last step.
-    pub pending_keep: f64,
+    /// Seconds at rest since the last step, and the bias table's time constant then: the
+    /// step decays the estimate by `exp(−pending_rest_s/τ_bias)`, the product of the
+    /// samples' decays, computed once.
+    pub pending_rest_s: f64,
+    /// See `pending_rest_s`.
+    pub rest_time_constant_s: f64,
+    /// The sum of the tilt corrections (world-frame rotation vectors, rad) since the last
+    /// step, and the seconds of drift they answer (0: none).
+    pub pending_correction: Vector3<f64>,
+    /// See `pending_correction`.
+    pub pending_correction_s: f64,
 }
 
 impl MotionBiasState {
@@ -151,16 +169,18 @@ impl MotionBiasState {
             coefficients: None,
             pending_s: 0.0,
             pending_rate_sq: 0.0,
-            pending_keep: 1.0,
+            pending_rest_s: 0.0,
+            rest_time_constant_s: 1.0,
+            pending_correction: Vector3::zeros(),
+            pending_correction_s: 0.0,
         }
     }
 
     /// One sample over `dt_s` > 0: `world_from_sensor` is the estimate after this sample's
     /// tilt correction, `rate` the calibrated gyro (rad/s), `average_time_constant_s` the
-    /// tilt low-pass' τ. The filter steps (low-passes, random walk, rest decay) at each tilt
-    /// correction, which it then takes as a measurement, and otherwise every
-    /// `interval_s` (tilt's `correction_interval_s`); in between a sample only adds to sums.
-    #[allow(clippy::too_many_arguments)]
+    /// tilt low-pass' τ. The filter steps (low-passes, random walk, rest decay, and the
+    /// measurement of the tilt corrections since the last step) every `params.interval_s`;
+    /// in between a sample only adds to sums.
     // Inlined into its one per-sample call site (the call's register saves and arguments
     // in memory measured about 20 instructions a sample, docs/speed.md).
     #[inline]
@@ -168,7 +188,6 @@ impl MotionBiasState {
         &mut self,
         params: &MotionBiasParams,
         average_time_constant_s: f64,
-        interval_s: f64,
         world_from_sensor: &UnitQuaternion<f64>,
         rate: &Vector3<f64>,
         evidence: Evidence,
@@ -177,19 +196,26 @@ impl MotionBiasState {
         let Some(time_constant_s) = params.time_constant_s else { return };
         self.pending_s += dt_s;
         self.pending_rate_sq += rate.norm_squared() * dt_s;
-        let measurement = match evidence {
-            Evidence::Correction { world, over_s } => Some((world, over_s)),
-            Evidence::Rest { gain } => {
-                self.pending_keep *= 1.0 - gain;
-                None
+        match evidence {
+            Evidence::Correction { world, over_s } => {
+                self.pending_correction += world;
+                self.pending_correction_s += over_s;
             }
-            Evidence::Nothing => None,
-        };
-        if measurement.is_none() && !crate::interval::is_complete(self.pending_s, interval_s, dt_s) {
+            Evidence::Rest { time_constant_s } => {
+                self.pending_rest_s += dt_s;
+                self.rest_time_constant_s = time_constant_s;
+            }
+            Evidence::Nothing => {}
+        }
+        if !crate::interval::is_complete(self.pending_s, params.interval_s, dt_s) {
             return;
         }
         self.step(params, average_time_constant_s, time_constant_s, world_from_sensor);
-        let Some((correction_world, over_s)) = measurement else { return };
+        let over_s = core::mem::take(&mut self.pending_correction_s);
+        if over_s <= 0.0 {
+            return;
+        }
+        let correction_world = core::mem::take(&mut self.pending_correction);
         self.measure(params, average_time_constant_s, &correction_world, over_s);
         // Checked after a measurement only: a step alone keeps finite values finite (it adds
         // the finite random walk and scales by rest decays in [0, 1]).
@@ -205,7 +231,7 @@ impl MotionBiasState {
     fn step(&mut self, params: &MotionBiasParams, tau: f64, time_constant_s: f64, world_from_sensor: &UnitQuaternion<f64>) {
         let dt_s = core::mem::take(&mut self.pending_s);
         let rate_sq = core::mem::take(&mut self.pending_rate_sq) / dt_s;
-        let keep = core::mem::replace(&mut self.pending_keep, 1.0);
+        let rest_s = core::mem::take(&mut self.pending_rest_s);
         let c = *self.coefficients.insert(LowPassCoefficients::for_dt(self.coefficients, tau, dt_s));
         let rotation: Matrix2x3<f64> = world_from_sensor.to_rotation_matrix().into_inner().fixed_rows::<2>(0).into_owned();
         self.rotation.update(&c, tau, rotation, dt_s);
@@ -221,7 +247,8 @@ impl MotionBiasState {
                 self.covariance[(axis, axis)] += walk;
             }
         }
-        if keep != 1.0 {
+        if rest_s > 0.0 {
+            let keep = 1.0 - crate::math::gain_from_time_constant(rest_s, self.rest_time_constant_s);
             self.bias *= keep;
             self.covariance *= keep * keep;
         }
@@ -287,8 +314,9 @@ mod tests {
         state.bias = Vector3::new(0.01, 0.0, 0.0);
         let q = UnitQuaternion::identity();
         for _ in 0..100 {
-            state.update(&params, 3.0, 0.01, &q, &Vector3::zeros(), Evidence::Rest { gain: 0.01 }, 0.01);
+            state.update(&params, 3.0, &q, &Vector3::zeros(), Evidence::Rest { time_constant_s: 2.0 }, 0.01);
         }
-        assert!((state.bias.x - 0.01 * 0.99f64.powi(100)).abs() < 1e-12);
+        // 1 s of rest at τ = 2 s.
+        assert!((state.bias.x - 0.01 * (-0.5f64).exp()).abs() < 1e-12);
     }
 }

@@ -713,7 +713,7 @@ impl Tracker {
             // While tilt averages from the start (its first τ), corrections remove the
             // initial error, not a drift.
             let evidence = if diagnostics.at_rest {
-                Evidence::Rest { gain: math::gain_from_time_constant(dt, params.gyro_calibration.bias_time_constant_s) }
+                Evidence::Rest { time_constant_s: params.gyro_calibration.bias_time_constant_s }
             } else if state.elapsed_s >= params.tilt.average_time_constant_s {
                 tilt_correction.unwrap_or(Evidence::Nothing)
             } else {
@@ -722,7 +722,6 @@ impl Tracker {
             state.motion_bias.update(
                 &params.motion_bias,
                 params.tilt.average_time_constant_s,
-                params.tilt.correction_interval_s,
                 &q,
                 &rate,
                 evidence,
