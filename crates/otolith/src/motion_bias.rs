@@ -181,9 +181,9 @@ impl MotionBiasState {
     /// tilt low-pass' τ. The filter steps (low-passes, random walk, rest decay, and the
     /// measurement of the tilt corrections since the last step) every `params.interval_s`;
     /// in between a sample only adds to sums.
-    // Inlined into its one per-sample call site (the call's register saves and arguments
-    // in memory measured about 20 instructions a sample, docs/speed.md).
-    #[inline]
+    // The sums inlined into the one per-sample call site; the step, at one sample in
+    // several, is not (the call's register saves cost about 20 instructions, docs/speed.md).
+    #[inline(always)]
     pub fn update(
         &mut self,
         params: &MotionBiasParams,
@@ -207,9 +207,20 @@ impl MotionBiasState {
             }
             Evidence::Nothing => {}
         }
-        if !crate::interval::is_complete(self.pending_s, params.interval_s, dt_s) {
-            return;
+        if crate::interval::is_complete(self.pending_s, params.interval_s, dt_s) {
+            self.step_and_measure(params, average_time_constant_s, time_constant_s, world_from_sensor);
         }
+    }
+
+    /// The step at the end of an interval, and the measurement of its tilt corrections.
+    #[inline(never)]
+    fn step_and_measure(
+        &mut self,
+        params: &MotionBiasParams,
+        average_time_constant_s: f64,
+        time_constant_s: f64,
+        world_from_sensor: &UnitQuaternion<f64>,
+    ) {
         self.step(params, average_time_constant_s, time_constant_s, world_from_sensor);
         let over_s = core::mem::take(&mut self.pending_correction_s);
         if over_s <= 0.0 {

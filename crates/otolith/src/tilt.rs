@@ -174,7 +174,7 @@ impl TiltState {
 
     /// Adds one sample's `a_I` over `dt_s`; when an interval is complete, gives its mean to
     /// the low-pass and makes a correction due.
-    #[inline]
+    #[inline(always)]
     fn accumulate(&mut self, params: &TiltParams, accel_inertial: &Vector3<f64>, dt_s: f64) {
         self.pending_accel_inertial += accel_inertial * dt_s;
         self.pending_s += dt_s;
@@ -183,17 +183,25 @@ impl TiltState {
         if crate::interval::is_complete(self.pending_s, params.correction_interval_s, dt_s)
             || self.gravity_inertial.averaged_s < params.average_time_constant_s
         {
-            let mean = self.pending_accel_inertial / self.pending_s;
-            let previous = self.gravity_inertial.output;
-            let output = self.average(params, &mean, self.pending_s);
-            self.gravity_inertial_step = previous.map_or(Vector3::zeros(), |previous| output - previous);
-            // The correction holds for the next interval's samples, over which the low-pass
-            // would move on by (j/n) of a step at its j-th of n samples: lead by their mean.
-            self.lead = 0.5 * (1.0 - dt_s / self.pending_s);
-            self.pending_accel_inertial = Vector3::zeros();
-            self.pending_s = 0.0;
-            self.correction_due = true;
+            self.end_interval(params, dt_s);
         }
+    }
+
+    /// Gives the interval's mean `a_I` to the low-pass and makes a correction due (`dt_s`
+    /// is the last sample's).
+    // At one sample in several: not inlined into the per-sample path.
+    #[inline(never)]
+    fn end_interval(&mut self, params: &TiltParams, dt_s: f64) {
+        let mean = self.pending_accel_inertial / self.pending_s;
+        let previous = self.gravity_inertial.output;
+        let output = self.average(params, &mean, self.pending_s);
+        self.gravity_inertial_step = previous.map_or(Vector3::zeros(), |previous| output - previous);
+        // The correction holds for the next interval's samples, over which the low-pass
+        // would move on by (j/n) of a step at its j-th of n samples: lead by their mean.
+        self.lead = 0.5 * (1.0 - dt_s / self.pending_s);
+        self.pending_accel_inertial = Vector3::zeros();
+        self.pending_s = 0.0;
+        self.correction_due = true;
     }
 }
 
@@ -235,9 +243,10 @@ pub fn tilt_error(accel_world: &Vector3<f64>) -> (f64, Option<Vector3<f64>>) {
 /// `world_from_sensor` over `dt_s`, returning the estimate (corrected when a correction was
 /// due and the sample passes the gates) and the sample's verdict. The dead-reckoning step of
 /// this sample must have been given to [`TiltState::advance`].
-// Inlined into its one per-sample call site (the call's register saves and arguments
-// in memory measured about 20 instructions a sample, docs/speed.md).
-#[inline]
+// The per-sample part inlined into its one per-sample call site (the call's register saves
+// and arguments in memory measured about 20 instructions a sample, docs/speed.md); the
+// correction, at one sample in several, is not.
+#[inline(always)]
 pub fn correct(
     params: &TiltParams,
     state: &mut TiltState,
@@ -265,8 +274,20 @@ pub fn correct(
     if !state.correction_due {
         return (*world_from_sensor, verdict);
     }
+    (apply_correction(params, state, world_from_sensor, verdict), verdict)
+}
+
+/// The correction due (see [`correct`]) for a sample with this verdict: the estimate
+/// corrected when the sample is used, else as it is.
+#[inline(never)]
+fn apply_correction(
+    params: &TiltParams,
+    state: &mut TiltState,
+    world_from_sensor: &UnitQuaternion<f64>,
+    verdict: TiltVerdict,
+) -> UnitQuaternion<f64> {
     let Some(gravity_inertial) = state.gravity_inertial.output else {
-        return (*world_from_sensor, verdict);
+        return *world_from_sensor;
     };
     let gravity_inertial = gravity_inertial + state.gravity_inertial_step * state.lead;
     // ĝ = C ⊗ LP(a_I), C = q ⊗ G*.
@@ -274,12 +295,12 @@ pub fn correct(
     let (angle, axis) = tilt_error(&gravity_world);
     state.error_rad = angle;
     if verdict != TiltVerdict::Used {
-        return (*world_from_sensor, verdict);
+        return *world_from_sensor;
     }
     state.correction_due = false;
     state.last_correction_s = core::mem::take(&mut state.since_correction_s);
     let Some(axis) = axis else {
-        return (*world_from_sensor, verdict);
+        return *world_from_sensor;
     };
     let step = if params.time_constant_s > 0.0 {
         // eq. 10: α φ, with α for the time since the last correction.
@@ -299,7 +320,7 @@ pub fn correct(
         Quaternion::new(gravity_world.norm() + gravity_world.z, gravity_world.y, -gravity_world.x, 0.0)
     };
     let correction = UnitQuaternion::new_normalize(correction);
-    (crate::gyro_integration::unit_product(&correction, world_from_sensor), verdict)
+    crate::gyro_integration::unit_product(&correction, world_from_sensor)
 }
 
 /// Whether a vector of squared norm `norm_squared` has a norm within `tolerance` of

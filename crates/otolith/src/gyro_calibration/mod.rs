@@ -202,7 +202,9 @@ impl GyroCalibration {
 
     /// [`GyroCalibration::observe`] for a sample already known valid (the tracker checked
     /// it): finite vectors and temperature, `dt_s` finite and > 0.
-    #[inline]
+    // The per-sample part (sums) inlined; the statistics and the learning, at one sample in
+    // several, are not (docs/speed.md).
+    #[inline(always)]
     pub(crate) fn observe_valid(
         &mut self,
         raw_gyro: &Vector3<f64>,
@@ -213,18 +215,24 @@ impl GyroCalibration {
         if temperature_c.is_some() {
             self.last_temperature_c = temperature_c;
         }
+        if self.detector.add(&self.params, raw_gyro, accel, dt_s) {
+            self.advance_rest_detection(raw_gyro, accel, temperature_c, dt_s);
+        }
+        self.detector.at_rest
+    }
+
+    /// Rest detection's statistics advance; at rest the table learns the short-term mean
+    /// over the seconds they advanced (the mean moves only then).
+    #[inline(never)]
+    fn advance_rest_detection(&mut self, raw_gyro: &Vector3<f64>, accel: &Vector3<f64>, temperature_c: Option<f64>, dt_s: f64) {
         let was_at_rest = self.detector.at_rest;
-        let at_rest = self.detector.update(&self.params, raw_gyro, accel, dt_s);
-        // The table learns the short-term mean over the seconds the detector advanced (the
-        // mean moves only then).
-        let stepped_s = self.detector.stepped_s;
-        if at_rest && stepped_s > 0.0 {
+        let (stepped_s, samples) = self.detector.advance(&self.params, raw_gyro, accel, dt_s);
+        if self.detector.at_rest && stepped_s > 0.0 {
             if !was_at_rest {
                 self.rest_count += 1;
             }
-            self.learn(temperature_c, stepped_s, self.detector.stepped_samples);
+            self.learn(temperature_c, stepped_s, samples);
         }
-        at_rest
     }
 
     /// Forgets the whole bias table and the no-temperature estimate (also values set with

@@ -117,10 +117,6 @@ pub(super) struct RestDetector {
     pending_accel: Vector3<f64>,
     pending_s: f64,
     pending_samples: u64,
-    /// The seconds and the samples over which the last sample advanced the statistics, 0
-    /// when it only added to the sums (the bias table learns over the same seconds).
-    pub(super) stepped_s: f64,
-    pub(super) stepped_samples: u64,
     /// Gains of the short-term means, of the band limit and of the trends' forgetting.
     mean_gain: CachedGain,
     band_gain: CachedGain,
@@ -147,8 +143,6 @@ impl RestDetector {
             pending_accel: Vector3::zeros(),
             pending_s: 0.0,
             pending_samples: 0,
-            stepped_s: 0.0,
-            stepped_samples: 0,
             mean_gain: CachedGain::default(),
             band_gain: CachedGain::default(),
             window_gain: CachedGain::default(),
@@ -175,42 +169,41 @@ impl RestDetector {
         self.accel_trend.reference = self.mean_accel;
     }
 
-    /// One sample; returns whether the device is at rest now (as decided at the end of the
-    /// last interval). `stepped_s` tells whether the statistics advanced.
-    // Inlined into its one per-sample call site (the call's register saves and arguments
-    // in memory measured about 20 instructions a sample, docs/speed.md).
-    #[inline]
-    pub(super) fn update(
-        &mut self,
-        p: &GyroCalibrationParams,
-        gyro: &Vector3<f64>,
-        accel: &Vector3<f64>,
-        dt_s: f64,
-    ) -> bool {
-        self.stepped_s = 0.0;
-        self.stepped_samples = 0;
-        if !self.started || dt_s > p.rest_window_s {
-            self.start(gyro, accel, dt_s);
-            return false;
-        }
-        if p.rest_interval_s == 0.0 {
-            self.stepped_s = dt_s;
-            self.stepped_samples = 1;
-            return self.step(p, gyro, accel, dt_s);
+    /// Adds one sample to the interval's sums; returns whether the statistics advance at this
+    /// sample ([`RestDetector::advance`] with the same sample): at the end of an interval, at
+    /// every sample with `rest_interval_s = 0`, at the first sample and after a gap. Until
+    /// then the device is at rest as decided at the end of the last interval (`at_rest`).
+    // The per-sample part, inlined; `advance` runs at one sample in several.
+    #[inline(always)]
+    pub(super) fn add(&mut self, p: &GyroCalibrationParams, gyro: &Vector3<f64>, accel: &Vector3<f64>, dt_s: f64) -> bool {
+        if !self.started || dt_s > p.rest_window_s || p.rest_interval_s == 0.0 {
+            return true;
         }
         self.pending_gyro += gyro * dt_s;
         self.pending_accel += accel * dt_s;
         self.pending_s += dt_s;
         self.pending_samples += 1;
-        if !crate::interval::is_complete(self.pending_s, p.rest_interval_s, dt_s) {
-            return self.at_rest;
+        crate::interval::is_complete(self.pending_s, p.rest_interval_s, dt_s)
+    }
+
+    /// Advances the statistics at a sample for which [`RestDetector::add`] returned true;
+    /// returns the seconds and the samples they advanced over (none when detection
+    /// started), over which the bias table then learns. `at_rest` is the new decision.
+    #[inline(always)]
+    pub(super) fn advance(&mut self, p: &GyroCalibrationParams, gyro: &Vector3<f64>, accel: &Vector3<f64>, dt_s: f64) -> (f64, u64) {
+        if !self.started || dt_s > p.rest_window_s {
+            self.start(gyro, accel, dt_s);
+            return (0.0, 0);
+        }
+        if p.rest_interval_s == 0.0 {
+            self.step(p, gyro, accel, dt_s);
+            return (dt_s, 1);
         }
         let span_s = core::mem::take(&mut self.pending_s);
         let gyro = core::mem::take(&mut self.pending_gyro) / span_s;
         let accel = core::mem::take(&mut self.pending_accel) / span_s;
-        self.stepped_s = span_s;
-        self.stepped_samples = core::mem::take(&mut self.pending_samples);
-        self.step(p, &gyro, &accel, span_s)
+        self.step(p, &gyro, &accel, span_s);
+        (span_s, core::mem::take(&mut self.pending_samples))
     }
 
     /// Advances the statistics over `dt_s` with the readings `gyro`, `accel` (a sample's, or
