@@ -210,6 +210,49 @@ fn stationary_noisy_stream_is_at_rest_after_the_window() {
     assert!((d.gyro_spread_rad_s / (sqrt(3.0) * band_limited(GYRO_NOISE_RAD_S, 0.001)) - 1.0).abs() < 0.2);
 }
 
+/// The statistics advanced per 10 ms interval from the interval's mean readings see the
+/// same noise spreads as those advanced at every sample (the interval's mean is a band limit
+/// narrower than τₙ's), at any rate: the thresholds keep their meaning.
+#[test]
+fn interval_statistics_see_the_per_sample_spreads() {
+    /// Relative difference of the spreads (two estimates of the same noise over 20 s).
+    const SPREAD_TOLERANCE: f64 = 0.05;
+    for rate_hz in [100.0, 285.714_285_714_285_7, 500.0, 1000.0] {
+        let mut spreads = Vec::new();
+        for rest_interval_s in [0.0, 0.01] {
+            let params = GyroCalibrationParams { rest_interval_s, ..GyroCalibrationParams::default() };
+            let mut c = GyroCalibration::new(params).unwrap();
+            let mut sim = Sim::new(21);
+            sim.dt_range_s = (1.0 / rate_hz, 1.0 / rate_hz);
+            // The same noise density at every rate: σ √(f / 1 kHz) per sample.
+            sim.gyro_noise = GYRO_NOISE_RAD_S * sqrt(rate_hz / 1000.0);
+            sim.accel_noise = ACCEL_NOISE_MPS2 * sqrt(rate_hz / 1000.0);
+            let (mut gyro_sum, mut accel_sum, mut n) = (0.0, 0.0, 0.0);
+            while sim.t_s < 20.0 {
+                let (gyro, accel, dt) = sim.sample(&Vector3::zeros());
+                c.observe(&gyro, &accel, None, dt);
+                if sim.t_s > 2.0 {
+                    let d = c.diagnostics();
+                    gyro_sum += d.gyro_spread_rad_s;
+                    accel_sum += d.accel_spread_mps2;
+                    n += 1.0;
+                }
+            }
+            spreads.push((gyro_sum / n, accel_sum / n));
+        }
+        let ((gyro_sample, accel_sample), (gyro_interval, accel_interval)) = (spreads[0], spreads[1]);
+        std::println!(
+            "{rate_hz:.0} Hz: gyro spread {:.4} / {:.4} °/s, accel {:.4} / {:.4} m/s² (per sample / per interval)",
+            gyro_sample / DEGREE,
+            gyro_interval / DEGREE,
+            accel_sample,
+            accel_interval
+        );
+        assert!((gyro_interval / gyro_sample - 1.0).abs() < SPREAD_TOLERANCE, "{rate_hz} Hz gyro");
+        assert!((accel_interval / accel_sample - 1.0).abs() < SPREAD_TOLERANCE, "{rate_hz} Hz accel");
+    }
+}
+
 #[test]
 fn moving_head_is_never_at_rest() {
     let amplitude = 30.0 * DEGREE;
