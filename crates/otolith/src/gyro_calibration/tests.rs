@@ -210,6 +210,49 @@ fn stationary_noisy_stream_is_at_rest_after_the_window() {
     assert!((d.gyro_spread_rad_s / (sqrt(3.0) * band_limited(GYRO_NOISE_RAD_S, 0.001)) - 1.0).abs() < 0.2);
 }
 
+/// The statistics advanced per 10 ms interval from the interval's mean readings see the
+/// same noise spreads as those advanced at every sample (the interval's mean is a band limit
+/// narrower than τₙ's), at any rate: the thresholds keep their meaning.
+#[test]
+fn interval_statistics_see_the_per_sample_spreads() {
+    /// Relative difference of the spreads (two estimates of the same noise over 20 s).
+    const SPREAD_TOLERANCE: f64 = 0.05;
+    for rate_hz in [100.0, 285.714_285_714_285_7, 500.0, 1000.0] {
+        let mut spreads = Vec::new();
+        for rest_interval_s in [0.0, 0.01] {
+            let params = GyroCalibrationParams { rest_interval_s, ..GyroCalibrationParams::default() };
+            let mut c = GyroCalibration::new(params).unwrap();
+            let mut sim = Sim::new(21);
+            sim.dt_range_s = (1.0 / rate_hz, 1.0 / rate_hz);
+            // The same noise density at every rate: σ √(f / 1 kHz) per sample.
+            sim.gyro_noise = GYRO_NOISE_RAD_S * sqrt(rate_hz / 1000.0);
+            sim.accel_noise = ACCEL_NOISE_MPS2 * sqrt(rate_hz / 1000.0);
+            let (mut gyro_sum, mut accel_sum, mut n) = (0.0, 0.0, 0.0);
+            while sim.t_s < 20.0 {
+                let (gyro, accel, dt) = sim.sample(&Vector3::zeros());
+                c.observe(&gyro, &accel, None, dt);
+                if sim.t_s > 2.0 {
+                    let d = c.diagnostics();
+                    gyro_sum += d.gyro_spread_rad_s;
+                    accel_sum += d.accel_spread_mps2;
+                    n += 1.0;
+                }
+            }
+            spreads.push((gyro_sum / n, accel_sum / n));
+        }
+        let ((gyro_sample, accel_sample), (gyro_interval, accel_interval)) = (spreads[0], spreads[1]);
+        std::println!(
+            "{rate_hz:.0} Hz: gyro spread {:.4} / {:.4} °/s, accel {:.4} / {:.4} m/s² (per sample / per interval)",
+            gyro_sample / DEGREE,
+            gyro_interval / DEGREE,
+            accel_sample,
+            accel_interval
+        );
+        assert!((gyro_interval / gyro_sample - 1.0).abs() < SPREAD_TOLERANCE, "{rate_hz} Hz gyro");
+        assert!((accel_interval / accel_sample - 1.0).abs() < SPREAD_TOLERANCE, "{rate_hz} Hz accel");
+    }
+}
+
 #[test]
 fn moving_head_is_never_at_rest() {
     let amplitude = 30.0 * DEGREE;
@@ -478,7 +521,8 @@ fn learning_mid_session_converges_smoothly() {
     sim.bias = moved;
     sim.temperature_c = 20.5;
     let initial_error = (moved(20.5) - old).amax();
-    let gain = gain_from_time_constant(0.001, c.params().bias_time_constant_s);
+    // The table learns once per rest interval (10 ms), over its seconds.
+    let gain = gain_from_time_constant(c.params().rest_interval_s, c.params().bias_time_constant_s);
     let mut previous = c.bias(Some(20.5));
     let mut largest_step = 0.0_f64;
     while sim.t_s < 20.0 {
@@ -489,7 +533,7 @@ fn learning_mid_session_converges_smoothly() {
         previous = now;
     }
     std::println!(
-        "largest per-sample step {:.2e} °/s for an error of {:.2} °/s",
+        "largest step {:.2e} °/s for an error of {:.2} °/s",
         largest_step / DEGREE,
         initial_error / DEGREE
     );
@@ -502,7 +546,8 @@ fn learning_mid_session_converges_smoothly() {
     let mut fresh = calibration();
     let mut sim = Sim::new(15);
     sim.bias = moved;
-    let prior_gain = 0.001 / (fresh.params().bias_prior_weight_s + 0.001);
+    let interval_s = fresh.params().rest_interval_s;
+    let prior_gain = interval_s / (fresh.params().bias_prior_weight_s + interval_s);
     let mut previous = fresh.bias(Some(25.0));
     let mut largest_first_step = 0.0_f64;
     while sim.t_s < 5.0 {
@@ -513,7 +558,7 @@ fn learning_mid_session_converges_smoothly() {
         previous = now;
     }
     std::println!(
-        "from nothing: largest per-sample step {:.2e} °/s",
+        "from nothing: largest step {:.2e} °/s",
         largest_first_step / DEGREE
     );
     assert!(largest_first_step <= 1.1 * prior_gain * moved(25.0).amax());
@@ -587,7 +632,11 @@ fn temperature_outside_the_table_is_not_learned() {
     let run = sim.run(&mut c, 5.0, still);
     assert!(run.rest_samples > 0);
     assert_eq!(c.filled_bin_count(), 0);
-    assert_eq!(c.diagnostics().out_of_range_count, run.rest_samples as u64);
+    // Counted per rest interval, over its samples: the samples answered at rest since the
+    // last interval ended are not counted yet (10 samples at 1 kHz).
+    let per_interval = (c.params().rest_interval_s / 0.001).round() as i64;
+    let counted = c.diagnostics().out_of_range_count as i64;
+    assert!((counted - run.rest_samples as i64).abs() < per_interval, "{counted} vs {}", run.rest_samples);
     assert_eq!(c.bias(Some(80.0)), Vector3::zeros());
 }
 
