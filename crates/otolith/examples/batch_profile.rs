@@ -4,15 +4,19 @@
 //! accel (m/s²) and mag (µT) — runs it through `Tracker::advance` (6D when the second
 //! argument is `6d`) and, with a third argument, writes the orientations (n × 4 f64, w
 //! first) there (`-` for nowhere), for a bitwise comparison before and after a change; a
-//! fourth argument N times N runs and prints the fastest's ns per sample:
+//! fourth argument N times N runs and prints the fastest's ns per sample;
+//! `--set=NAME=VALUE` arguments (anywhere) change a default parameter (`--set=yaw.correction_interval_s=0`):
 //! `valgrind --tool=callgrind --toggle-collect='*batch_profile*run*' target/release/examples/batch_profile FILE 6d`.
+
+#[path = "support/set_param.rs"]
+mod set_param;
 
 use otolith::{Params, Sample, Tracker, Vector3};
 use std::hint::black_box;
 
 #[inline(never)]
-fn run(rows: &[[f64; 9]], rate_hz: f64, with_mag: bool, out: &mut Vec<[f64; 4]>) {
-    let mut tracker = Tracker::new(Params::default()).expect("default parameters are valid");
+fn run(params: &Params, rows: &[[f64; 9]], rate_hz: f64, with_mag: bool, out: &mut Vec<[f64; 4]>) {
+    let mut tracker = Tracker::new(params.clone()).expect("valid parameters");
     tracker.set_prediction_history(false);
     for (i, row) in rows.iter().enumerate() {
         let sample = Sample {
@@ -30,20 +34,24 @@ fn run(rows: &[[f64; 9]], rate_hz: f64, with_mag: bool, out: &mut Vec<[f64; 4]>)
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
+    let (sets, args): (Vec<String>, Vec<String>) = std::env::args().partition(|a| a.starts_with("--set="));
+    let mut params = Params::default();
+    for assignment in &sets {
+        set_param::set_param(&mut params, &assignment["--set=".len()..]).expect("a valid --set");
+    }
     let bytes = std::fs::read(&args[1]).expect("the recording file");
     let values: Vec<f64> = bytes.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap())).collect();
     let (rate_hz, n) = (values[0], values[1] as usize);
     let rows: Vec<[f64; 9]> = values[2..2 + 9 * n].chunks_exact(9).map(|r| r.try_into().unwrap()).collect();
     let with_mag = args.get(2).map_or(true, |m| m != "6d");
     let mut out = Vec::with_capacity(n);
-    run(&rows, rate_hz, with_mag, &mut out);
+    run(&params, &rows, rate_hz, with_mag, &mut out);
     let repeats: usize = args.get(4).and_then(|r| r.parse().ok()).unwrap_or(0);
     let fastest = (0..repeats)
         .map(|_| {
             let mut again = Vec::with_capacity(n);
             let start = std::time::Instant::now();
-            run(&rows, rate_hz, with_mag, &mut again);
+            run(&params, &rows, rate_hz, with_mag, &mut again);
             start.elapsed().as_secs_f64()
         })
         .fold(f64::INFINITY, f64::min);

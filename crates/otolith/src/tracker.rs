@@ -847,10 +847,15 @@ impl Tracker {
             state.heading_aligned = true;
             state.yaw.align_north();
         }
-        let interval = state.yaw.since_mag_s.min(params.yaw.max_mag_interval_s);
         let (corrected, verdict) = yaw::correct(&params.yaw, &mut state.yaw, &q, &mag, plausible);
+        if verdict == YawVerdict::Pending {
+            // Summed into the open correction interval: nothing changed yet; the reading
+            // counts as the last judged one did.
+            return matches!(state.yaw.last_verdict, Some(YawVerdict::Used | YawVerdict::Anchoring | YawVerdict::NewField));
+        }
         if verdict == YawVerdict::Used && state.mag_verified {
             // A reference that corrected the heading with a verified calibration is confirmed.
+            let interval = state.yaw.last_interval_s;
             state.yaw.reference_confirmed = true;
             state.mag_delay.observe(&params.mag_delay, &q, &mag, &state.rate, state.yaw.error_rad, interval);
         }
@@ -894,6 +899,8 @@ impl Tracker {
         state.previous_mag_evidence_s = 0.0;
         state.mag_calibration = previous;
         state.mag_calibrated = previous_calibrated;
+        // The open correction interval's readings were corrected with the other one.
+        state.yaw.drop_pending();
         state.mag_plausibility.evaluate(&params.mag_plausibility, &previous);
         // The orientation-aided calibrator's open window spans the change: it is no
         // judgement of either calibration (it would unverify a raw magnetometer).

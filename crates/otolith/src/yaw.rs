@@ -79,6 +79,9 @@ pub struct YawParams {
     /// against it is at most this, rad: the heading then returns to the reference at the
     /// rate bound, undoing the gyro's drift, instead of keeping it. Default 0.2 (11°).
     pub max_kept_innovation_rad: f64,
+    /// Once the reference is anchored, yaw is corrected once per this interval of readings,
+    /// from their mean world-frame field, s; 0 corrects at every reading. Default 0.01.
+    pub correction_interval_s: f64,
 }
 
 impl Default for YawParams {
@@ -94,6 +97,7 @@ impl Default for YawParams {
             max_rejection_s: 60.0,
             max_mag_interval_s: 0.1,
             max_kept_innovation_rad: 0.2,
+            correction_interval_s: 0.01,
         }
     }
 }
@@ -110,7 +114,8 @@ impl YawParams {
         require_non_negative("yaw.min_horizontal_field_ut", self.min_horizontal_field_ut)?;
         require_positive("yaw.max_rejection_s", self.max_rejection_s)?;
         require_positive("yaw.max_mag_interval_s", self.max_mag_interval_s)?;
-        require_non_negative("yaw.max_kept_innovation_rad", self.max_kept_innovation_rad)
+        require_non_negative("yaw.max_kept_innovation_rad", self.max_kept_innovation_rad)?;
+        require_non_negative("yaw.correction_interval_s", self.correction_interval_s)
     }
 }
 
@@ -159,6 +164,17 @@ impl FieldShape {
     }
 }
 
+/// The horizontal magnitude `√(x² + y²)` (µT) and the shape of a world-frame field, or
+/// `None` when its horizontal part is too weak to carry heading (`min_horizontal_field_ut`):
+/// the one test of a field that [`correct`], [`YawState::fits_reference`] and
+/// [`YawState::set_reference`] make.
+#[inline]
+fn horizontal_shape(params: &YawParams, field_world: &Vector3<f64>) -> Option<(f64, FieldShape)> {
+    let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
+    (horizontal >= params.min_horizontal_field_ut.max(1e-9))
+        .then(|| (horizontal, FieldShape::with_horizontal(field_world, horizontal)))
+}
+
 /// The learned reference field: what an undisturbed reading looks like in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReferenceField {
@@ -186,11 +202,12 @@ impl ReferenceField {
         (self.direction[1], self.direction[2])
     }
 
-    /// The heading error `ε = θ − θ_r` in (−π, π] of the unit horizontal direction
-    /// `(cos θ, sin θ)`: the angle of its cross and dot products with the reference's
-    /// direction, by the arctangent's series when it is small (the usual case: ≈ 20
-    /// instructions instead of `atan2`'s ≈ 130).
-    fn heading_error(&mut self, cos: f64, sin: f64) -> f64 {
+    /// The heading error `ε = θ − θ_r` in (−π, π] of the horizontal direction
+    /// `(cos θ, sin θ)` (any positive multiple of it gives the same angle to rounding, e.g. a
+    /// world-frame field's `(x, y)`): the angle of its cross and dot products with the
+    /// reference's direction, by the arctangent's series when it is small (the usual case:
+    /// ≈ 20 instructions instead of `atan2`'s ≈ 130).
+    pub fn heading_error(&mut self, cos: f64, sin: f64) -> f64 {
         let (cos_r, sin_r) = self.direction();
         let cross = cos_r * sin - sin_r * cos;
         let dot = cos_r * cos + sin_r * sin;
@@ -239,6 +256,19 @@ pub struct YawState {
     pub error_rad: f64,
     /// The rotation about up the last reading applied, rad (zero if unused).
     pub last_correction_rad: f64,
+    /// Sum of the world-frame fields of the readings in the correction interval being
+    /// collected (`correction_interval_s`), µT.
+    pub pending_field_world: Vector3<f64>,
+    /// How many readings are in it.
+    pub pending_readings: u32,
+    /// The time they span (each reading's Δt_mag, at most `max_mag_interval_s`), s.
+    pub pending_s: f64,
+    /// The verdict on the last reading or interval judged (`None` before the first): what a
+    /// reading that went into an open interval ([`YawVerdict::Pending`]) counts as.
+    pub last_verdict: Option<YawVerdict>,
+    /// The time since the previous magnetometer reading or interval that the last verdict
+    /// covers, s (at most `max_mag_interval_s` a reading).
+    pub last_interval_s: f64,
 }
 
 impl YawState {
@@ -246,6 +276,7 @@ impl YawState {
     /// like, or a move to a new place): it is made again from the next readings, with the
     /// heading of the moment.
     pub fn invalidate_reference(&mut self) {
+        self.drop_pending();
         self.reference = None;
         self.candidate = None;
         self.relearn_shape = false;
@@ -257,8 +288,18 @@ impl YawState {
     /// (after a refined calibration: the heading is then pulled gradually to what the new
     /// calibration says, at most at `max_correction_rate_rad_s`).
     pub fn relearn_field_shape(&mut self) {
+        self.drop_pending();
         self.relearn_shape = self.reference.is_some();
         self.candidate = None;
+    }
+
+    /// Forgets the readings of the open correction interval: they were brought into the
+    /// world frame with a calibration that is no longer in use (the tracker calls this when
+    /// it puts a previous calibration back).
+    pub fn drop_pending(&mut self) {
+        self.pending_field_world = Vector3::zeros();
+        self.pending_readings = 0;
+        self.pending_s = 0.0;
     }
 
     /// Makes the next reference from the coming readings and turns the estimate, while
@@ -274,11 +315,11 @@ impl YawState {
     /// older one is not trusted and the reference is made from the next readings instead.
     pub fn set_reference(&mut self, params: &YawParams, heading_field: &Vector3<f64>, shape_field: &Vector3<f64>) {
         self.invalidate_reference();
-        let (old, new) = (FieldShape::of(heading_field), FieldShape::of(shape_field));
-        let horizontal = math::sqrt(heading_field.x * heading_field.x + heading_field.y * heading_field.y);
-        if !new.matches(&old, params) || !(horizontal >= params.min_horizontal_field_ut.max(1e-9)) {
+        let new = FieldShape::of(shape_field);
+        let Some((horizontal, _)) = horizontal_shape(params, heading_field).filter(|(_, old)| new.matches(old, params))
+        else {
             return;
-        }
+        };
         let (cos, sin) = (heading_field.x / horizontal, heading_field.y / horizontal);
         self.reference = Some(ReferenceField::new(
             math::atan2(sin, cos),
@@ -297,11 +338,12 @@ impl YawState {
     /// strong enough to carry heading); `None` without an anchored reference. Changes nothing.
     pub fn fits_reference(&self, params: &YawParams, field_world: &Vector3<f64>) -> Option<bool> {
         let reference = self.reference.as_ref().filter(|r| r.shape.age_s >= params.anchor_s)?;
-        let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
-        Some(
-            horizontal >= params.min_horizontal_field_ut.max(1e-9)
-                && reference.shape.matches(&FieldShape::with_horizontal(field_world, horizontal), params),
-        )
+        Some(horizontal_shape(params, field_world).is_some_and(|(_, shape)| reference.shape.matches(&shape, params)))
+    }
+
+    /// Whether the reference is anchored (its heading averaged over `anchor_s`).
+    fn anchored(&self, params: &YawParams) -> bool {
+        self.reference.as_ref().is_some_and(|reference| reference.shape.age_s >= params.anchor_s)
     }
 }
 
@@ -320,6 +362,10 @@ pub enum YawVerdict {
     NewField,
     /// Not used: the calibration is not (yet) shown to be plausible.
     Unverified,
+    /// Went into the mean of the correction interval being collected; the interval is
+    /// judged (and corrects) with its last reading. Until then the reading counts as the
+    /// last judged one did ([`YawState::last_verdict`]).
+    Pending,
 }
 
 /// The dip of a world-frame field, rad: its angle below the horizontal plane (positive
@@ -341,6 +387,13 @@ pub fn advance(state: &mut YawState, dt_s: f64) {
 /// applied about up is in `state.last_correction_rad`. With `verified` false (the
 /// calibration is not yet shown to be plausible) a reading can only go into a reference
 /// being anchored — the heading alignment at the start — and corrects nothing.
+///
+/// Once the reference is anchored, a reading is brought into the world frame and summed
+/// (eq. 11), and every `correction_interval_s` the interval's mean field is judged and
+/// corrects the estimate once, over the interval's time, as one reading would ([`judge`]):
+/// the heading, dip, magnitude and correction are computed once per interval, not per
+/// reading. While anchoring, after a new calibration (`relearn_shape`), and with
+/// `correction_interval_s` zero, each reading is judged alone.
 pub fn correct(
     params: &YawParams,
     state: &mut YawState,
@@ -351,22 +404,54 @@ pub fn correct(
     let interval = state.since_mag_s.min(params.max_mag_interval_s);
     state.since_mag_s = 0.0;
     state.last_correction_rad = 0.0;
-    let field_world = world_from_sensor * mag; // eq. 11
-    let horizontal = math::sqrt(field_world.x * field_world.x + field_world.y * field_world.y);
-    if horizontal < params.min_horizontal_field_ut.max(1e-9) {
-        return (*world_from_sensor, YawVerdict::WeakField);
+    let anchored = state.anchored(params);
+    if anchored && !verified {
+        state.drop_pending();
+        state.last_interval_s = interval;
+        state.last_verdict = Some(YawVerdict::Unverified);
+        return (*world_from_sensor, YawVerdict::Unverified);
     }
+    let field_world = world_from_sensor * mag; // eq. 11
+    let (field_world, interval) = if anchored && !state.relearn_shape && params.correction_interval_s > 0.0 {
+        state.pending_field_world += field_world;
+        state.pending_readings += 1;
+        state.pending_s += interval;
+        // Half a reading early, so that rounding in Σ Δt_mag never adds a reading.
+        if state.pending_s < params.correction_interval_s - 0.5 * interval {
+            return (*world_from_sensor, YawVerdict::Pending);
+        }
+        let mean = state.pending_field_world / f64::from(state.pending_readings);
+        let span = state.pending_s;
+        state.drop_pending();
+        (mean, span)
+    } else {
+        (field_world, interval)
+    };
+    state.last_interval_s = interval;
+    let (corrected, verdict) = judge(params, state, world_from_sensor, &field_world, interval);
+    state.last_verdict = Some(verdict);
+    (corrected, verdict)
+}
+
+/// Judges one world-frame field (a reading's, or an interval's mean) that came `interval`
+/// seconds after the previous one, and corrects `world_from_sensor` with it (eq. 12).
+fn judge(
+    params: &YawParams,
+    state: &mut YawState,
+    world_from_sensor: &UnitQuaternion<f64>,
+    field_world: &Vector3<f64>,
+    interval: f64,
+) -> (UnitQuaternion<f64>, YawVerdict) {
+    let Some((horizontal, shape)) = horizontal_shape(params, field_world) else {
+        return (*world_from_sensor, YawVerdict::WeakField);
+    };
     let (cos, sin) = (field_world.x / horizontal, field_world.y / horizontal);
-    let shape = FieldShape::with_horizontal(&field_world, horizontal);
 
     let Some(reference) = state.reference.as_mut() else {
         state.reference = Some(ReferenceField::new(math::atan2(sin, cos), [cos, sin], shape));
         state.candidate = None;
         return (anchor(state, world_from_sensor, f64::INFINITY), YawVerdict::Anchoring);
     };
-    if !verified && reference.shape.age_s >= params.anchor_s {
-        return (*world_from_sensor, YawVerdict::Unverified);
-    }
     if state.relearn_shape {
         // A new calibration: magnitude and dip start from this reading, the heading stays.
         state.relearn_shape = false;
@@ -453,7 +538,7 @@ mod tests {
     }
 
     /// Feeds `seconds` of readings of `field` (world frame) seen from `truth`, starting from
-    /// `estimate`; returns the final estimate and the last verdict.
+    /// `estimate`; returns the final estimate and the last verdict on a reading or interval.
     fn feed(
         params: &YawParams,
         state: &mut YawState,
@@ -466,8 +551,9 @@ mod tests {
         for _ in 0..(seconds / MAG_INTERVAL_S).round() as usize {
             advance(state, MAG_INTERVAL_S);
             let (next, v) = correct(params, state, &estimate, &(truth.inverse() * field), true);
+            assert!(v != YawVerdict::Pending || next == estimate, "a pending reading corrects nothing");
             estimate = next;
-            verdict = v;
+            verdict = state.last_verdict.unwrap_or(v);
         }
         (estimate, verdict)
     }
@@ -504,6 +590,35 @@ mod tests {
         let (estimate, _) = feed(&params, &mut state, rotation_about_up(0.02) * q, &truth, &FIELD, params.time_constant_s);
         let remaining = estimate.angle_to(&truth);
         assert!((remaining - 0.02 * math::exp(-1.0)).abs() < 2e-3 * 0.02, "{remaining}");
+    }
+
+    #[test]
+    fn one_correction_per_interval_removes_what_one_per_reading_does() {
+        // Correcting once per `correction_interval_s` from the interval's mean field is the
+        // per-reading correction over the same time, to first order in the gain.
+        const RELATIVE_TOLERANCE: f64 = 1e-6;
+        let per_reading = YawParams { correction_interval_s: 0.0, ..YawParams::default() };
+        let per_interval = YawParams::default();
+        let truth = UnitQuaternion::from_euler_angles(0.2, -0.1, 0.7);
+        let mut remaining = [0.0; 2];
+        let mut corrections = [0; 2];
+        for (k, params) in [per_reading, per_interval].iter().enumerate() {
+            let mut state = YawState::default();
+            let (q, _) = feed(params, &mut state, truth, &truth, &FIELD, params.anchor_s + 0.1);
+            let mut estimate = rotation_about_up(0.02) * q;
+            for _ in 0..(5.0 / MAG_INTERVAL_S) as usize {
+                advance(&mut state, MAG_INTERVAL_S);
+                let (next, verdict) = correct(params, &mut state, &estimate, &(truth.inverse() * FIELD), true);
+                corrections[k] += usize::from(verdict == YawVerdict::Used);
+                estimate = next;
+            }
+            remaining[k] = estimate.angle_to(&truth);
+        }
+        assert!((remaining[1] - remaining[0]).abs() <= RELATIVE_TOLERANCE * 0.02, "{remaining:?}");
+        assert!(remaining[0] < 0.02 * 0.9, "the drift is being corrected: {remaining:?}");
+        // At 220 Hz a 10 ms interval closes every second reading.
+        assert_eq!(corrections[0], (5.0 / MAG_INTERVAL_S) as usize);
+        assert!(corrections[1].abs_diff(corrections[0] / 2) <= 1, "{corrections:?}");
     }
 
     #[test]
