@@ -931,11 +931,10 @@ impl Tracker {
         mag_delay: &UnitQuaternion<f64>,
     ) -> bool {
         // The new calibration's heading innovation against the reference, with this reading.
-        let innovation = match (state.yaw.reference, state.world_from_sensor) {
+        let innovation = match (state.yaw.reference.as_mut(), state.world_from_sensor) {
             (Some(reference), Some(q)) => {
                 let field_world = q * (mag_delay * calibration.correct(raw));
-                is_finite3(&field_world)
-                    .then(|| math::wrap_angle(math::atan2(field_world.y, field_world.x) - reference.heading_rad).abs())
+                is_finite3(&field_world).then(|| reference.heading_error(field_world.x, field_world.y).abs())
             }
             _ => None,
         };
