@@ -21,6 +21,22 @@
 //! magnetometer rate, and `ω_max = max_correction_rate_rad_s` keeps even a large error (a
 //! new calibration, a field that came back) from turning the view visibly.
 //!
+//! ## Once per interval
+//! Once the reference is anchored, the readings are not judged one by one: each is brought
+//! into the world frame (eq. 11) and summed, and every `correction_interval_s` (default
+//! 10 ms, three readings at BROAD's 286 Hz) the interval's mean field `m̄'` is judged and
+//! corrects as one reading would, with Δt_mag the interval's length: its heading, dip and
+//! magnitude, the disturbance test, the learning of `B_r` and `δ_r` and the correction
+//! about up are computed once per interval (the dip's `atan2` and the square roots were
+//! most of a reading's cost). Over an interval the head turns, but the world-frame field
+//! does not, so the mean of the world-frame readings is the field's; the correction the
+//! interval makes is the sum of its readings' to first order in the gain (`α₂` is about
+//! 5e-4 per interval). The anchoring (the first `anchor_s`) and the first reading after a
+//! new calibration are judged reading by reading, as with `correction_interval_s = 0`.
+//! A reading in an open interval returns [`YawVerdict::Pending`] and changes nothing; the
+//! readings of an open interval are dropped when the calibration that brought them into the
+//! world frame is replaced ([`YawState::drop_pending`]).
+//!
 //! Unlike the paper's reference points, whose references are made from the estimate of the
 //! moment and so inherit whatever drift it has, the reference field is made once and held:
 //! the heading can only return to it.
