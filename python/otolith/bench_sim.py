@@ -112,6 +112,9 @@ def run_sim_bench(presets: Iterable[str] = PROXY_PRESETS, seeds: Iterable[int] =
             session = simulate(seed=seed, duration_s=duration_s, preset=preset, rate_hz=rate_hz, mag_rate_hz=rate_hz)
             gyro, accel, mag = broad_like(session)
             scored = movement(session)
+            if not scored.any():
+                raise ValueError(f"{preset} seed {seed}: no motion to score in {len(scored) / rate_hz:.0f} s (the stand-ins "
+                                 f"start with BROAD's 30 s of rest): give a longer --duration")
             truth = np.asarray(session["truth_quaternions"], dtype=float)
             results = {}
             for key in filters:

@@ -73,3 +73,10 @@ def test_cli_writes_json_and_refuses_to_overwrite(tmp_path, capsys):
     assert set(result["runs"]["vibration"]["3"]) == {"otolith_6d", "vqf_6d"}
     assert main(args) != 0
     assert "exists" in capsys.readouterr().err
+
+
+def test_a_session_without_motion_is_refused_with_one_line(capsys):
+    # Shorter than the presets' initial rest: nothing to score, said so (not a table of NaN).
+    assert main(["bench", "sim", "--presets", "room", "--seeds", "1", "--duration", "10", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no motion to score" in err
