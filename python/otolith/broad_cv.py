@@ -113,10 +113,6 @@ CV_STAGES: tuple = (
         "yaw.dip_tolerance_rad": (0.14, 0.28, 0.42),
         "yaw.max_rejection_s": (30.0, 60.0, 120.0),
         "mag_plausibility.max_spread_fraction": (0.03, 0.06, 0.12),
-        # the heading error's spread that is not gyro drift, rad (None: the heading errors
-        # do not measure the gyro bias), and the dip match that lets them
-        "motion_bias.heading_noise_rad": (None, 0.035, 0.07, 0.14),
-        "motion_bias.heading_dip_tolerance_rad": (0.0087, 0.0175, 0.035),
     }, filters=("otolith_9d",), search="coordinate"),
 )
 

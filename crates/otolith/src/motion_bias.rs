@@ -46,21 +46,6 @@
 //! below the step rate) take the orientation of the step's sample, `LP(|ω|²)` the mean over
 //! the step; the random walk and the rest decays are those of the step's seconds. All
 //! constants are in seconds, so the estimate does not depend on the sample rate.
-//!
-//! ## Heading (off by default)
-//! The vertical component is what tilt cannot see. With `heading_noise_rad` set, the yaw
-//! loop's heading error ε ([`crate::yaw`]) measures it: the estimate's heading drifts by
-//! `u·(b − b̂)` per second (`u = Rᵀ ẑ`, up in the sensor frame) and each yaw correction
-//! removes the fraction κ of the error (`α₂`, less under the rate bound), so
-//!
-//! ```text
-//! A ← A + u Δt,  B ← B + (u·b̂) Δt   (every step);   A, B, C ← (1 − κ)(A, B, C)  (every correction)
-//! ε = A·b − B + C + e,   e of density σ_h²·2τ_yaw (τ_yaw = yaw.time_constant_s)
-//! ```
-//!
-//! with `C` the error the model started from (a new reference or calibration starts it
-//! anew). It is a scalar Kalman update of `b`, made only while the field matches the
-//! reference's held magnitude and dip closely and the error is small.
 
 use crate::error::require_positive;
 use crate::low_pass::{LowPass, LowPassCoefficients};
@@ -94,27 +79,11 @@ pub struct MotionBiasParams {
     /// step as one measurement, s; 0 steps at every sample. Default 0.05 (five tilt
     /// corrections of 10 ms; the filter follows with time constants of seconds).
     pub interval_s: f64,
-    /// Spread σ_h of the magnetometer's heading error that is not the gyro's drift (the
-    /// field's departures over the room, residual calibration), rad; `None` lets no heading
-    /// error measure the bias. Default `None`: `otolith bench broad --cv` over off, 0.035,
-    /// 0.07 and 0.14 picks off on every fold (docs/method.md, tried and not adopted).
-    pub heading_noise_rad: Option<f64>,
-    /// The heading error measures the bias only while the field matches the magnitude the
-    /// reference had when it was first used ([`crate::yaw::ReferenceField::held_shape`])
-    /// within this fraction. Default 0.02.
-    pub heading_magnitude_tolerance: f64,
-    /// ... and its dip within this, rad. Default 0.0175 (1°: on BROAD the field where the
-    /// head moves dips 3–4° less than where it rests, with its heading 2–3° off).
-    pub heading_dip_tolerance_rad: f64,
-    /// ... and while the heading error is at most this, rad: a larger one is a calibration
-    /// or a field being returned to, not the lag behind a drift. Default 0.035 (2°).
-    pub heading_max_error_rad: f64,
 }
 
 impl Default for MotionBiasParams {
     fn default() -> Self {
-        Self { time_constant_s: Some(10.0), noise_rad_s: 0.1 * DEGREE, initial_sigma_rad_s: 0.5 * DEGREE, max_bias_rad_s: 0.035, scale_error: 0.0, interval_s: 0.05,
-            heading_noise_rad: None, heading_magnitude_tolerance: 0.02, heading_dip_tolerance_rad: 0.0175, heading_max_error_rad: 0.035 }
+        Self { time_constant_s: Some(10.0), noise_rad_s: 0.1 * DEGREE, initial_sigma_rad_s: 0.5 * DEGREE, max_bias_rad_s: 0.035, scale_error: 0.0, interval_s: 0.05 }
     }
 }
 
@@ -128,12 +97,6 @@ impl MotionBiasParams {
         require_positive("motion_bias.initial_sigma_rad_s", self.initial_sigma_rad_s)?;
         crate::error::require_non_negative("motion_bias.max_bias_rad_s", self.max_bias_rad_s)?;
         crate::error::require_non_negative("motion_bias.scale_error", self.scale_error)?;
-        if let Some(sigma) = self.heading_noise_rad {
-            require_positive("motion_bias.heading_noise_rad", sigma)?;
-        }
-        crate::error::require_non_negative("motion_bias.heading_magnitude_tolerance", self.heading_magnitude_tolerance)?;
-        crate::error::require_non_negative("motion_bias.heading_dip_tolerance_rad", self.heading_dip_tolerance_rad)?;
-        crate::error::require_non_negative("motion_bias.heading_max_error_rad", self.heading_max_error_rad)?;
         crate::error::require_non_negative("motion_bias.interval_s", self.interval_s)
     }
 }
@@ -192,14 +155,6 @@ pub struct MotionBiasState {
     pub pending_correction: Vector3<f64>,
     /// See `pending_correction`.
     pub pending_correction_s: f64,
-    /// The heading error's model `ε = A·b − B + C` ("Heading" in the module docs): `A`, s.
-    pub heading_sensitivity: Vector3<f64>,
-    /// `B`, rad: the part of the drift the estimate already took out.
-    pub heading_removed_rad: f64,
-    /// `C`, rad: what remains of the heading error the model started from.
-    pub heading_start_rad: f64,
-    /// The yaw state's `generation` the model started in (`None`: not started).
-    pub heading_generation: Option<u32>,
 }
 
 impl MotionBiasState {
@@ -218,10 +173,6 @@ impl MotionBiasState {
             rest_time_constant_s: 1.0,
             pending_correction: Vector3::zeros(),
             pending_correction_s: 0.0,
-            heading_sensitivity: Vector3::zeros(),
-            heading_removed_rad: 0.0,
-            heading_start_rad: 0.0,
-            heading_generation: None,
         }
     }
 
@@ -297,12 +248,6 @@ impl MotionBiasState {
         self.rotation.update(&c, tau, rotation, dt_s);
         self.bias_world.update(&c, tau, rotation * self.bias, dt_s);
         self.rate_sq.update(&c, tau, rate_sq, dt_s);
-        if params.heading_noise_rad.is_some() {
-            // The heading drifts by `(R (b − b̂))_z`: the rotation matrix's third row.
-            let up = world_from_sensor.inverse_transform_vector(&Vector3::z());
-            self.heading_sensitivity += up * dt_s;
-            self.heading_removed_rad += up.dot(&self.bias) * dt_s;
-        }
 
         // Random walk, each axis' variance capped at the prior.
         let noise_density = params.noise_rad_s * params.noise_rad_s * 2.0 * tau;
@@ -318,52 +263,6 @@ impl MotionBiasState {
             self.bias *= keep;
             self.covariance *= keep * keep;
         }
-    }
-
-    /// A yaw correction ([`crate::yaw`]) that removed the fraction `gain` (κ) of the heading
-    /// error `error_rad` it saw, over `interval_s`; `measures` when the field matched the
-    /// reference closely (the tracker tests `heading_*_tolerance`) and the calibration is
-    /// verified, `generation` the yaw state's. `yaw_time_constant_s` is the yaw loop's τ,
-    /// over which the heading errors that are not drift are correlated.
-    pub fn observe_heading(
-        &mut self,
-        params: &MotionBiasParams,
-        yaw_time_constant_s: f64,
-        generation: u32,
-        error_rad: f64,
-        gain: f64,
-        measures: bool,
-        interval_s: f64,
-    ) {
-        let (Some(_), Some(sigma)) = (params.time_constant_s, params.heading_noise_rad) else { return };
-        if self.heading_generation != Some(generation) {
-            // The heading error starts anew: all of it is the start, none yet the drift's.
-            self.heading_generation = Some(generation);
-            self.heading_sensitivity = Vector3::zeros();
-            self.heading_removed_rad = 0.0;
-            self.heading_start_rad = error_rad;
-        } else if measures && interval_s > 0.0 && error_rad.abs() <= params.heading_max_error_rad {
-            // z = ε + B − C = A·b + e, e of density σ_h² 2τ_yaw.
-            let h = self.heading_sensitivity;
-            let innovation = error_rad + self.heading_removed_rad - self.heading_start_rad - h.dot(&self.bias);
-            let ph = self.covariance * h;
-            let s = h.dot(&ph) + sigma * sigma * 2.0 * yaw_time_constant_s / interval_s;
-            if s > 0.0 && s.is_finite() {
-                let k = ph / s;
-                let bias = self.bias + k * innovation;
-                let covariance = self.covariance - k * ph.transpose();
-                if crate::sample::is_finite3(&bias) && covariance.iter().all(|x| x.is_finite()) {
-                    self.covariance = (covariance + covariance.transpose()) * 0.5;
-                    let norm = bias.norm();
-                    self.bias = if norm > params.max_bias_rad_s { bias * (params.max_bias_rad_s / norm) } else { bias };
-                }
-            }
-        }
-        // The correction leaves (1 − κ) of each part of the error.
-        let keep = (1.0 - gain).clamp(0.0, 1.0);
-        self.heading_sensitivity *= keep;
-        self.heading_removed_rad *= keep;
-        self.heading_start_rad *= keep;
     }
 
     /// The Kalman update for a tilt correction answering `over_s` seconds of drift.

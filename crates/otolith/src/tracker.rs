@@ -882,27 +882,6 @@ impl Tracker {
             // counts as the last judged one did.
             return matches!(state.yaw.last_verdict, Some(YawVerdict::Used | YawVerdict::Anchoring | YawVerdict::NewField));
         }
-        match verdict {
-            YawVerdict::Used => {
-                // The heading error measures the bias about the vertical only where the field
-                // is the reference's (the room's field elsewhere turns the heading too).
-                let [magnitude, dip] = state.yaw.last_departure;
-                let measures = state.mag_verified
-                    && magnitude <= params.motion_bias.heading_magnitude_tolerance
-                    && dip <= params.motion_bias.heading_dip_tolerance_rad;
-                state.motion_bias.observe_heading(
-                    &params.motion_bias,
-                    params.yaw.time_constant_s,
-                    state.yaw.generation,
-                    state.yaw.error_rad,
-                    state.yaw.last_gain,
-                    measures,
-                    state.yaw.last_interval_s,
-                );
-            }
-            YawVerdict::Anchoring => state.motion_bias.heading_generation = None,
-            _ => {}
-        }
         if verdict == YawVerdict::Used && state.mag_verified {
             // A reference that corrected the heading with a verified calibration is confirmed.
             let interval = state.yaw.last_interval_s;
@@ -957,7 +936,6 @@ impl Tracker {
         state.mag_calibrated = previous_calibrated;
         // The open correction interval's readings were corrected with the other one.
         state.yaw.drop_pending();
-        state.yaw.generation = state.yaw.generation.wrapping_add(1);
         state.mag_plausibility.evaluate(&params.mag_plausibility, &previous);
         // The orientation-aided calibrator's open window spans the change: it is no
         // judgement of either calibration (it would unverify a raw magnetometer).

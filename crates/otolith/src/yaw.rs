@@ -202,15 +202,11 @@ pub struct ReferenceField {
     pub shape: FieldShape,
     /// `(cos θ_r, sin θ_r)` and the `θ_r` they are of ([`ReferenceField::direction`]).
     direction: [f64; 3],
-    /// The magnitude and dip when the reference was first used (after anchoring, or after
-    /// a new calibration's first reading), held: `shape` follows the field where the head
-    /// moves (τ = `field_time_constant_s`), this does not.
-    pub held_shape: Option<FieldShape>,
 }
 
 impl ReferenceField {
     fn new(heading_rad: f64, anchor_sum: [f64; 2], shape: FieldShape) -> Self {
-        Self { heading_rad, anchor_sum, shape, direction: [f64::INFINITY, 1.0, 0.0], held_shape: None }
+        Self { heading_rad, anchor_sum, shape, direction: [f64::INFINITY, 1.0, 0.0] }
     }
 
     /// `(cos θ_r, sin θ_r)`, computed again only when `heading_rad` changed (while
@@ -289,16 +285,6 @@ pub struct YawState {
     /// The time since the previous magnetometer reading or interval that the last verdict
     /// covers, s (at most `max_mag_interval_s` a reading).
     pub last_interval_s: f64,
-    /// The fraction of the heading error the last used reading or interval removed,
-    /// `κ = −c/ε` in [0, 1] (`α₂`, or less under the rate bound): the heading error then
-    /// goes on as `(1 − κ)` of itself ([`crate::motion_bias`] models it so).
-    pub last_gain: f64,
-    /// How far the last used field's magnitude (a fraction) and dip (rad) were from the
-    /// reference's held shape ([`ReferenceField::held_shape`]).
-    pub last_departure: [f64; 2],
-    /// Counts the changes that make the heading error start anew without the estimate
-    /// drifting (a reference made or given, a calibration changed or put back).
-    pub generation: u32,
 }
 
 impl YawState {
@@ -307,7 +293,6 @@ impl YawState {
     /// heading of the moment.
     pub fn invalidate_reference(&mut self) {
         self.drop_pending();
-        self.generation = self.generation.wrapping_add(1);
         self.reference = None;
         self.candidate = None;
         self.relearn_shape = false;
@@ -320,7 +305,6 @@ impl YawState {
     /// calibration says, at most at `max_correction_rate_rad_s`).
     pub fn relearn_field_shape(&mut self) {
         self.drop_pending();
-        self.generation = self.generation.wrapping_add(1);
         self.relearn_shape = self.reference.is_some();
         self.candidate = None;
     }
@@ -488,7 +472,6 @@ fn judge(
         // A new calibration: magnitude and dip start from this reading, the heading stays.
         state.relearn_shape = false;
         reference.shape = FieldShape { age_s: reference.shape.age_s, ..shape };
-        reference.held_shape = None;
     }
     let anchoring = reference.shape.age_s < params.anchor_s;
     let mean_gain = reference.shape.count(interval);
@@ -533,13 +516,8 @@ fn judge(
 
     let error = reference.heading_error(cos, sin);
     state.error_rad = error;
-    let held = *reference.held_shape.get_or_insert(reference.shape);
-    state.last_departure =
-        [(shape.magnitude_ut - held.magnitude_ut).abs() / held.magnitude_ut, (shape.dip_rad - held.dip_rad).abs()];
     let limit = params.max_correction_rate_rad_s * interval;
-    let gain = math::gain_from_time_constant(interval, params.time_constant_s);
-    let correction = (-gain * error).clamp(-limit, limit);
-    state.last_gain = if gain * error.abs() > limit { limit / error.abs() } else { gain };
+    let correction = (-math::gain_from_time_constant(interval, params.time_constant_s) * error).clamp(-limit, limit);
     state.last_correction_rad = correction;
     // eq. 12; the rotation about up by the exponential's series (|c| ≤ ω_max Δt_mag is small):
     // `rotation_about_up` to rounding, without `sin` and `cos`.
