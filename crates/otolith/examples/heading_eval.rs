@@ -18,7 +18,7 @@
 //! Per session it prints, in degrees: the heading *wander* — the signed heading error minus
 //! its median over 5–15 s, RMSE over t ≥ 5 s — for 9D and 6D; the absolute heading error
 //! (RMSE over t ≥ 5 s, and at the end); the largest heading step between two samples beyond
-//! the gyro's own motion (a calibration snap shows here); and the magnetometer calibrations
+//! the gyro's own motion after the start's alignment (a calibration snap shows here); and the magnetometer calibrations
 //! accepted; the 9D/6D ratio of the wander, and a PASS/FAIL line against issue 8's target
 //! (every seed's 9D wander ≤ 1.5° and ≤ its 6D wander). `--verbose` adds, per seed, the
 //! wander over time and each calibration accepted, how far from the simulator's truth.
@@ -35,6 +35,10 @@ use std::process::ExitCode;
 
 /// Issue 8's target: heading wander RMSE per seed, degrees.
 const WANDER_TARGET_DEG: f64 = 1.5;
+/// Steps before this time are the start's heading alignment (the estimate starts from the
+/// accelerometer alone and turns to the first magnetometer reading, which may come a few
+/// milliseconds later), not a calibration snap, s.
+const START_ALIGNMENT_S: f64 = 0.1;
 
 struct Session {
     wander_rmse_deg: f64,
@@ -54,7 +58,7 @@ fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth], true_c
     for (sample, truth) in samples.iter().zip(truth) {
         let output = tracker.update(sample);
         let error = signed_heading_error(&output.world_from_sensor, &truth.world_from_sensor);
-        if let Some(previous) = previous {
+        if let Some(previous) = previous.filter(|_| truth.t_s >= START_ALIGNMENT_S) {
             max_step = max_step.max(wrap(error - previous).abs());
         }
         previous = Some(error);
