@@ -4,7 +4,10 @@ Used by docs/speed.md ("The Python batch on BROAD"):
 
     valgrind --tool=callgrind --callgrind-out-file=OUT --toggle-collect='_otolith::track::track' \\
         .venv/bin/python -c "import otolith, numpy as np; ...; otolith.track(gyro, accel, mag, rate_hz=r, diagnostics=False)"
-    python3 docs/callgrind_stages.py OUT N_SAMPLES
+    python3 docs/callgrind_stages.py OUT N_SAMPLES [MODULE]
+
+(MODULE, default ``_otolith``, names the object file whose instructions count: ``update_profile``
+or ``batch_profile`` for the examples' profiles.)
 
 Each instruction of the extension module is charged to the source file it was written in
 (inlined code included: callgrind's ``fi=``/``fe=`` records), that file naming the stage; an
@@ -23,12 +26,12 @@ FILE_STAGES = [
     ("gyro_calibration/", "gyro calibration"), ("gyro_integration", "dead reckoning"), ("tilt.rs", "tilt"),
     ("motion_bias", "motion bias"), ("low_pass", "motion bias"), ("yaw.rs", "yaw"),
     ("mag_plausibility", "mag plausibility"), ("mag_calibration/", "mag calibration"),
-    ("otolith-py/", "batch binding"), ("ndarray", "batch binding"), ("numpy", "batch binding"), ("pyo3", "batch binding"),
+    ("prediction/", "predictor"), ("otolith-py/", "batch binding"), ("ndarray", "batch binding"), ("numpy", "batch binding"), ("pyo3", "batch binding"),
 ]
 FUNCTION_STAGES = [
     ("gyro_calibration", "gyro calibration"), ("gyro_integration", "dead reckoning"), ("tilt::", "tilt"),
     ("motion_bias", "motion bias"), ("low_pass", "motion bias"), ("yaw::", "yaw"),
-    ("mag_plausibility", "mag plausibility"), ("mag_calibration", "mag calibration"),
+    ("mag_plausibility", "mag plausibility"), ("mag_calibration", "mag calibration"), ("prediction::", "predictor"),
     ("Tracker::magnetometer", "tracker: magnetometer glue"), ("Tracker::output", "output"),
     ("angular_velocity_world", "output"), ("Tracker::orientation", "output"), ("Python::detach", "batch binding"),
     ("_otolith", "batch binding"),
@@ -50,7 +53,7 @@ def stage(path: str, function: str) -> str:
     return "other: " + function[:60]
 
 
-def stages(profile: str) -> collections.Counter:
+def stages(profile: str, module: str = "_otolith") -> collections.Counter:
     names: dict = {}
 
     def name(kind: str, value: str) -> str:
@@ -93,11 +96,11 @@ def stages(profile: str) -> collections.Counter:
         if len(parts) < 2 or parts[0].endswith(":") or not parts[1].isdigit():
             continue
         count = int(parts[1])
-        ours = "_otolith" in obj
+        ours = module in obj
         if pending_call:
             pending_call = False
             inside_external = any(x in function for x in ("fmod", "compiler_builtins"))
-            if ours and not inside_external and (not callee.startswith(OWN_PREFIXES) or any(x in callee for x in EXTERNAL)):
+            if ours and not inside_external and function.startswith(OWN_PREFIXES) and (not callee.startswith(OWN_PREFIXES) or any(x in callee for x in EXTERNAL)):
                 cost[stage(path, function)] += count
             continue
         if ours and not ("compiler-builtins" in path or "libm" in path):
@@ -107,7 +110,7 @@ def stages(profile: str) -> collections.Counter:
 
 if __name__ == "__main__":
     samples = float(sys.argv[2])
-    cost = stages(sys.argv[1])
+    cost = stages(sys.argv[1], *sys.argv[3:4])
     for key, value in sorted(cost.items(), key=lambda kv: -kv[1]):
         if value / samples >= 1:
             print(f"{value / samples:8.0f}  {key}")

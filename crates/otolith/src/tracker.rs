@@ -662,7 +662,7 @@ impl Tracker {
                 diagnostics.at_rest =
                     state.gyro_calibration.observe_valid(&sample.gyro, &accel, temperature_c, dt);
             }
-            state.gyro_calibration.correct(&sample.gyro, temperature_c) - state.motion_bias.bias
+            state.gyro_calibration.correct_memoized(&sample.gyro, temperature_c) - state.motion_bias.bias
         } else {
             state.counts.gyro_rejected += 1;
             diagnostics.gyro_rejected = true;

@@ -47,6 +47,29 @@ pub struct BiasBin {
     pub weight_s: f64,
 }
 
+/// The last answer of [`GyroCalibration::table_bias`] and the temperature it was for (NaN:
+/// none). A reported temperature stays the same over many samples (the sensor's resolution:
+/// 0.01 °C in the simulator) and the table changes only when it learns or is set, so the
+/// interpolation (about 80 instructions: the bin, two bit searches) runs once per new
+/// temperature instead of every sample; every change of the table forgets it.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct TableBiasMemo {
+    temperature_c: f64,
+    bias: Vector3<f64>,
+}
+
+impl TableBiasMemo {
+    pub(super) const EMPTY: Self = Self { temperature_c: f64::NAN, bias: Vector3::new(0.0, 0.0, 0.0) };
+}
+
+/// A memo is no part of the calibration's value: two calibrations with the same table are
+/// equal whatever they last looked up.
+impl PartialEq for TableBiasMemo {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
 pub(super) const EMPTY_BIN: BiasBin = BiasBin {
     temperature_c: 0.0,
     bias: Vector3::new(0.0, 0.0, 0.0),
@@ -66,6 +89,7 @@ impl GyroCalibration {
     /// Moves the estimate for `temperature_c` towards the short-term mean gyro.
     /// `dt_s` is the seconds of the `samples` samples the short-term mean last advanced over.
     pub(super) fn learn(&mut self, temperature_c: Option<f64>, dt_s: f64, samples: u64) {
+        self.table_bias_memo = TableBiasMemo::EMPTY;
         let forgetting = self.forgetting_gain.get(dt_s, self.params.bias_time_constant_s);
         let prior_s = self.params.bias_prior_weight_s;
         // Running mean of prior and data, then exponential forgetting.
@@ -124,6 +148,22 @@ impl GyroCalibration {
         }
     }
 
+    /// [`GyroCalibration::bias`], the table's interpolation remembered for the last
+    /// temperature (bit for bit the same answer; [`TableBiasMemo`]).
+    #[inline(always)]
+    pub(super) fn bias_memoized(&mut self, temperature_c: Option<f64>) -> Vector3<f64> {
+        match temperature_c.filter(|t| t.is_finite()) {
+            Some(t) => {
+                // Compared as bits: the memo's NaN matches no temperature.
+                if t.to_bits() != self.table_bias_memo.temperature_c.to_bits() {
+                    self.table_bias_memo = TableBiasMemo { temperature_c: t, bias: self.table_bias(t) };
+                }
+                self.table_bias_memo.bias
+            }
+            None => self.bias(None),
+        }
+    }
+
     /// The table interpolated at `t` (finite), else the no-temperature estimate, else zero.
     pub(super) fn table_bias(&self, t: f64) -> Vector3<f64> {
         let n = self.params.bin_count;
@@ -177,6 +217,7 @@ impl GyroCalibration {
 
     /// Stores `bin` as bin `i` and keeps the filled mask in step.
     pub(super) fn put_bin(&mut self, i: usize, bin: BiasBin) {
+        self.table_bias_memo = TableBiasMemo::EMPTY;
         self.bins[i] = bin;
         if bin.weight_s > 0.0 {
             self.filled |= 1 << i;
@@ -240,6 +281,7 @@ impl GyroCalibration {
         }
         self.bins = [EMPTY_BIN; MAX_BIN_COUNT];
         self.filled = 0;
+        self.table_bias_memo = TableBiasMemo::EMPTY;
         for bin in bins {
             if let Some(i) = self.bin_index(bin.temperature_c) {
                 self.put_bin(i, *bin);
@@ -273,6 +315,8 @@ impl GyroCalibration {
     /// a weight not > 0 is rejected with [`Error::InvalidParameter`] naming
     /// `gyro_calibration.no_temperature_bias`.
     pub fn set_no_temperature_bias(&mut self, estimate: Option<BiasEstimate>) -> Result<(), Error> {
+        // The table's answer with no filled bin is this estimate.
+        self.table_bias_memo = TableBiasMemo::EMPTY;
         match estimate {
             None => {
                 self.no_temperature_bias = Vector3::zeros();

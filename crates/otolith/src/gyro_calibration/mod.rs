@@ -128,6 +128,7 @@ pub struct GyroCalibration {
     /// Bit `i` set while bin `i` is filled (weight > 0): the interpolation finds the filled
     /// neighbours of a temperature in O(1) instead of scanning the table every sample.
     filled: u128,
+    table_bias_memo: bias_table::TableBiasMemo,
     /// The gain of the bias table's forgetting for the last Δt.
     forgetting_gain: crate::math::CachedGain,
     no_temperature_bias: Vector3<f64>,
@@ -150,6 +151,7 @@ impl GyroCalibration {
             scale_is_identity: true,
             bins: [EMPTY_BIN; MAX_BIN_COUNT],
             filled: 0,
+            table_bias_memo: bias_table::TableBiasMemo::EMPTY,
             forgetting_gain: crate::math::CachedGain::default(),
             no_temperature_bias: Vector3::zeros(),
             no_temperature_weight_s: 0.0,
@@ -170,7 +172,20 @@ impl GyroCalibration {
     /// `temperature_c` selects the bias as in [`GyroCalibration::bias`].
     #[inline]
     pub fn correct(&self, raw_gyro: &Vector3<f64>, temperature_c: Option<f64>) -> Vector3<f64> {
-        let unbiased = raw_gyro - self.bias(temperature_c);
+        self.unscaled(raw_gyro - self.bias(temperature_c))
+    }
+
+    /// [`GyroCalibration::correct`], bit for bit, with the bias table's interpolation
+    /// remembered for the last temperature (the tracker's per-sample call).
+    #[inline(always)]
+    pub(crate) fn correct_memoized(&mut self, raw_gyro: &Vector3<f64>, temperature_c: Option<f64>) -> Vector3<f64> {
+        let bias = self.bias_memoized(temperature_c);
+        self.unscaled(raw_gyro - bias)
+    }
+
+    /// `K⁻¹ v`.
+    #[inline(always)]
+    fn unscaled(&self, unbiased: Vector3<f64>) -> Vector3<f64> {
         if self.scale_is_identity {
             // `I · v` is `v` (to the sign of a zero), without its 15 flops.
             unbiased
@@ -240,6 +255,7 @@ impl GyroCalibration {
     pub fn reset_learned(&mut self) {
         self.bins = [EMPTY_BIN; MAX_BIN_COUNT];
         self.filled = 0;
+        self.table_bias_memo = bias_table::TableBiasMemo::EMPTY;
         self.no_temperature_bias = Vector3::zeros();
         self.no_temperature_weight_s = 0.0;
         self.learned_s = 0.0;
