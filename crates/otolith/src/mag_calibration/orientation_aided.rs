@@ -72,6 +72,15 @@ const FIELD: usize = UNKNOWNS - CALIBRATION;
 /// open-window check early (it and the full computation differ by rounding, ~1e-13).
 const SPREAD_MARGIN: f64 = 1e-6;
 
+/// The open window is judged again ([`AidedMagCalibrator::open_window_agrees_with`]) once it
+/// has grown by this fraction of its size at the last judgement (or the calibration judged
+/// changed): its sums, hence the answer, move by about that fraction, and each judgement
+/// builds and solves the 16×16 system (about 13 k instructions). A magnetometer that stays
+/// unverified (a field that disagrees with the gyro's turns) is judged about 50 times in a
+/// 20 s window instead of at each of its 400 feeds; one that agrees is verified at most
+/// this fraction of the window's age late.
+const OPEN_CHECK_GROWTH: f64 = 0.05;
+
 /// A candidate beats a given calibration only when the residual it saves is at least this
 /// many times the residual variance per equation (a χ² test with the calibration's 11
 /// unknowns: noise alone exceeds 25 with probability below 1 %).
@@ -332,6 +341,9 @@ pub struct AidedMagCalibrator {
     restarts: u64,
     disagreeing_windows: u32,
     check: Option<WindowCheck>,
+    /// The open window's size and the calibration at its last judgement by
+    /// [`AidedMagCalibrator::open_window_agrees_with`] (size 0: none yet in this window).
+    open_checked: (u32, Option<MagCalibration>),
 }
 
 impl AidedMagCalibrator {
@@ -365,6 +377,7 @@ impl AidedMagCalibrator {
             restarts: 0,
             disagreeing_windows: 0,
             check: None,
+            open_checked: (0, None),
         }
     }
 
@@ -479,6 +492,7 @@ impl AidedMagCalibrator {
         self.window_yaw_applied_rad = yaw_applied_rad;
         self.window = WindowSums::ZERO;
         self.window_n = 0;
+        self.open_checked = (0, None);
     }
 
     /// Adds one reading's equations `bₖ + Jₖ y` (see the module documentation) to the
@@ -609,9 +623,9 @@ impl AidedMagCalibrator {
     /// enough rotation (`min_check_spread_rad`), agrees with `calibration` (as
     /// [`Self::agrees_with`] for a closed window); `None` before. A magnetometer that needs
     /// no calibration is shown so seconds after the head starts to turn, instead of when the
-    /// first window closes. Costs a few 16×16 operations: call it at most once per reading
-    /// fed.
-    pub fn open_window_agrees_with(&self, calibration: &MagCalibration) -> Option<bool> {
+    /// first window closes. Costs a few 16×16 operations, so between judgements (`None`)
+    /// the window grows by [`OPEN_CHECK_GROWTH`]: call it at most once per reading fed.
+    pub fn open_window_agrees_with(&mut self, calibration: &MagCalibration) -> Option<bool> {
         if self.window_start_s.is_none() || self.window_n < self.params.min_check_readings {
             return None;
         }
@@ -622,6 +636,14 @@ impl AidedMagCalibrator {
         if self.orientation_spread().is_some_and(|spread| spread < (1.0 - SPREAD_MARGIN) * min_spread) {
             return None;
         }
+        let (checked_n, checked_calibration) = self.open_checked;
+        if checked_n > 0
+            && checked_calibration == Some(*calibration)
+            && f64::from(self.window_n) < f64::from(checked_n) * (1.0 + OPEN_CHECK_GROWTH)
+        {
+            return None;
+        }
+        self.open_checked = (self.window_n, Some(*calibration));
         let information = self.window_information()?;
         let check = information.check?;
         // Stricter than a closed window's test: the calibration may leave only
