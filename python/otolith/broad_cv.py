@@ -113,10 +113,6 @@ CV_STAGES: tuple = (
         "yaw.dip_tolerance_rad": (0.14, 0.28, 0.42),
         "yaw.max_rejection_s": (30.0, 60.0, 120.0),
         "mag_plausibility.max_spread_fraction": (0.03, 0.06, 0.12),
-        # the field's departure (relative magnitude, dip in rad) from the one the reference
-        # heading was made in up to which τ holds, beyond it τ·(D/D₀)^p (None: always τ)
-        "yaw.weight.reference_departure": (None, 0.04, 0.08, 0.16),
-        "yaw.weight.exponent": (1.0, 2.0),
     }, filters=("otolith_9d",), search="coordinate"),
 )
 

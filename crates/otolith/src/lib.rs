@@ -38,7 +38,6 @@ pub mod low_pass;
 pub mod mag_calibration;
 pub mod mag_delay;
 pub mod mag_plausibility;
-pub mod mag_weight;
 pub mod motion_bias;
 pub mod math;
 pub mod prediction;

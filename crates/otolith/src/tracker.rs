@@ -936,8 +936,6 @@ impl Tracker {
         state.mag_calibrated = previous_calibrated;
         // The open correction interval's readings were corrected with the other one.
         state.yaw.drop_pending();
-        // The readings' magnitude and dip change with it, the reference heading stays.
-        state.yaw.weight.restart_from_readings();
         state.mag_plausibility.evaluate(&params.mag_plausibility, &previous);
         // The orientation-aided calibrator's open window spans the change: it is no
         // judgement of either calibration (it would unverify a raw magnetometer).

@@ -52,7 +52,6 @@
 
 use crate::error::{require_non_negative, require_positive};
 use crate::frames::rotation_about_up;
-use crate::mag_weight::{MagWeightParams, MagWeightState};
 use crate::{gyro_integration, math, Error};
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -99,9 +98,6 @@ pub struct YawParams {
     /// Once the reference is anchored, yaw is corrected once per this interval of readings,
     /// from their mean world-frame field, s; 0 corrects at every reading. Default 0.01.
     pub correction_interval_s: f64,
-    /// How τ follows the field's departure from the one the reference heading was made in
-    /// ([`crate::mag_weight`]).
-    pub weight: MagWeightParams,
 }
 
 impl Default for YawParams {
@@ -118,7 +114,6 @@ impl Default for YawParams {
             max_mag_interval_s: 0.1,
             max_kept_innovation_rad: 0.2,
             correction_interval_s: 0.01,
-            weight: MagWeightParams::default(),
         }
     }
 }
@@ -136,8 +131,7 @@ impl YawParams {
         require_positive("yaw.max_rejection_s", self.max_rejection_s)?;
         require_positive("yaw.max_mag_interval_s", self.max_mag_interval_s)?;
         require_non_negative("yaw.max_kept_innovation_rad", self.max_kept_innovation_rad)?;
-        require_non_negative("yaw.correction_interval_s", self.correction_interval_s)?;
-        self.weight.validate()
+        require_non_negative("yaw.correction_interval_s", self.correction_interval_s)
     }
 }
 
@@ -291,8 +285,6 @@ pub struct YawState {
     /// The time since the previous magnetometer reading or interval that the last verdict
     /// covers, s (at most `max_mag_interval_s` a reading).
     pub last_interval_s: f64,
-    /// The field's departure from the one the reference heading was made in, which sets τ'.
-    pub weight: MagWeightState,
 }
 
 impl YawState {
@@ -303,7 +295,6 @@ impl YawState {
         self.drop_pending();
         self.reference = None;
         self.candidate = None;
-        self.weight.restart();
         self.relearn_shape = false;
         self.reference_confirmed = false;
         self.align_north = false;
@@ -316,7 +307,6 @@ impl YawState {
         self.drop_pending();
         self.relearn_shape = self.reference.is_some();
         self.candidate = None;
-        self.weight.restart_from_readings();
     }
 
     /// Forgets the readings of the open correction interval: they were brought into the
@@ -499,7 +489,6 @@ fn judge(
         if candidate.age_s >= params.max_rejection_s {
             reference.shape = FieldShape { age_s: reference.shape.age_s, readings: reference.shape.readings, ..*candidate };
             state.candidate = None;
-            state.weight.restart();
             return (*world_from_sensor, YawVerdict::NewField);
         }
         return (*world_from_sensor, YawVerdict::Disturbed);
@@ -528,13 +517,7 @@ fn judge(
     let error = reference.heading_error(cos, sin);
     state.error_rad = error;
     let limit = params.max_correction_rate_rad_s * interval;
-    // τ' = τ · max(1, D/D₀)^p: the farther the field (the interval's mean) from the one the
-    // reference heading was made in, the less that heading is known to hold here
-    // ([`crate::mag_weight`]).
-    let anchor = [reference.shape.magnitude_ut, reference.shape.dip_rad];
-    let scale = state.weight.observe(&params.weight, shape.magnitude_ut, shape.dip_rad, anchor, interval);
-    let time_constant_s = params.time_constant_s * scale;
-    let correction = (-math::gain_from_time_constant(interval, time_constant_s) * error).clamp(-limit, limit);
+    let correction = (-math::gain_from_time_constant(interval, params.time_constant_s) * error).clamp(-limit, limit);
     state.last_correction_rad = correction;
     // eq. 12; the rotation about up by the exponential's series (|c| ≤ ω_max Δt_mag is small):
     // `rotation_about_up` to rounding, without `sin` and `cos`.
