@@ -39,6 +39,10 @@ def _typed(name: str, text: str, default: object) -> object:
     def wrong(wanted: str) -> ValueError:
         return ValueError(f"--param {name}: wants {wanted}, got {text!r}")
 
+    if text.lower() == "none" and (default is None or type(default) is float):
+        # An optional number turned off (`motion_bias.time_constant_s=none`); the binding
+        # refuses None, naming the field, where a number is not optional.
+        return None
     if isinstance(default, bool):
         if text.lower() not in ("true", "false"):
             raise wrong("true or false")
@@ -53,8 +57,8 @@ def _typed(name: str, text: str, default: object) -> object:
         return float(text)
     if isinstance(default, str):
         return text
-    if text.lower() == "none":
-        return None
+    if default is None and _NUMBER.fullmatch(text):
+        return float(text)  # an optional number that is off by default
     if isinstance(default, (list, tuple)) or text.startswith("["):
         try:
             return json.loads(text)

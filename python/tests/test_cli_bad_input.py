@@ -109,7 +109,9 @@ def test_a_full_disk_on_stdout_is_one_line(tmp_path, recording, output):
                                              ("mag_calibration.min_points=-1", "whole number"),
                                              ("tilt.time_constant_s=1_0", "a number"),
                                              ("tilt.nope=1", "unknown parameter"),
-                                             ("tilt=1", "group")])
+                                             ("tilt=1", "group"),
+                                             ("tilt.time_constant_s=none", "tilt.time_constant_s"),
+                                             ("mag_delay.learn=none", "true or false")])
 def test_bad_param_values_are_one_line(tmp_path, recording, param, fragment, capsys):
     assert main(["track", str(recording), "-o", str(tmp_path / "out.csv"), "--param", param]) == 2
     assert fragment in one_clear_line(capsys.readouterr().err)
@@ -186,3 +188,10 @@ def test_bench_soak_writes_the_documented_json(tmp_path, capsys):
     assert result["peak_rss_mb"] > 0 and result["wall_s"] > 0
     assert main(["bench", "soak", "--hours", "0.001", "--json", str(json_path)]) == 2  # not replaced
     assert "--force" in capsys.readouterr().err
+
+
+def test_an_optional_number_is_turned_off_with_none():
+    from otolith.cli import _params
+
+    assert _params([(["motion_bias", "time_constant_s"], "none")]) == {"motion_bias": {"time_constant_s": None}}
+    assert _params([(["motion_bias", "time_constant_s"], "5")]) == {"motion_bias": {"time_constant_s": 5.0}}
