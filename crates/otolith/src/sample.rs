@@ -45,3 +45,12 @@ impl Sample {
 pub(crate) fn is_finite3(v: &Vector3<f64>) -> bool {
     v.x.is_finite() && v.y.is_finite() && v.z.is_finite()
 }
+
+/// True when every component is finite and below `range` in magnitude: the same as
+/// `is_finite3(v) && v.amax() < range` (a NaN or an infinity fails `|x| < range` for any
+/// `range`, an infinite one included), in three comparisons without branches (nalgebra's
+/// `amax` iterates; the pair measured about 20 instructions a vector more, docs/speed.md).
+#[inline]
+pub(crate) fn is_within3(v: &Vector3<f64>, range: f64) -> bool {
+    (v.x.abs() < range) & (v.y.abs() < range) & (v.z.abs() < range)
+}

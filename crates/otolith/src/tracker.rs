@@ -56,7 +56,7 @@ use crate::gyro_integration::{self, IntegrationMethod};
 use crate::kinematics::{PositionEstimator, PositionMethod, PositionParams};
 use crate::mag_calibration::{AidedMagCalibrationParams, AidedMagCalibrator, AutoMagCalibrationParams, AutoMagCalibrator, MagCalibration};
 use crate::prediction::{Prediction, PredictionMethod, PredictionParams, Predictor};
-use crate::sample::{is_finite3, Sample};
+use crate::sample::{is_finite3, is_within3, Sample};
 use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
 use crate::mag_delay::{MagDelayParams, MagDelayState};
 use crate::mag_plausibility::{self, MagPlausibility, MagPlausibilityParams};
@@ -651,10 +651,8 @@ impl Tracker {
         state.last_t_s = Some(sample.t_s);
 
         // 2. Gyro.
-        let gyro_good = is_finite3(&sample.gyro) && sample.gyro.amax() < params.gyro_range_rad_s;
-        let accel_good = is_finite3(&accel)
-            && accel.amax() < params.accel_range_mps2
-            && accel.norm_squared() > 1e-6;
+        let gyro_good = is_within3(&sample.gyro, params.gyro_range_rad_s);
+        let accel_good = is_within3(&accel, params.accel_range_mps2) && accel.norm_squared() > 1e-6;
         let temperature_c = sample.temperature_c.filter(|t| t.is_finite());
         let previous_rate = state.rate;
         let rate = if gyro_good {
@@ -771,7 +769,7 @@ impl Tracker {
     /// reading; returns whether the reading was used.
     fn magnetometer(params: &Params, state: &mut State, mag: Option<Vector3<f64>>, diagnostics: &mut Diagnostics) -> bool {
         let Some(raw) = mag else { return false };
-        if !is_finite3(&raw) || raw.amax() >= params.mag_range_ut || !params.yaw_correction {
+        if !is_within3(&raw, params.mag_range_ut) || !params.yaw_correction {
             return false;
         }
         // The reading's sensor frame is that of the magnetometer's delay d ago (`crate::mag_delay`):
