@@ -48,9 +48,11 @@ pub(crate) fn is_finite3(v: &Vector3<f64>) -> bool {
 
 /// True when every component is finite and below `range` in magnitude: the same as
 /// `is_finite3(v) && v.amax() < range` (a NaN or an infinity fails `|x| < range` for any
-/// `range`, an infinite one included), in three comparisons without branches (nalgebra's
-/// `amax` iterates; the pair measured about 20 instructions a vector more, docs/speed.md).
+/// `range`, an infinite one included), in three comparisons (nalgebra's `amax` iterates;
+/// the pair measured about 20 instructions a vector more). Short-circuited: the
+/// branch-free `&` of the three measured 2 instructions a sample more and 10–15 ns slower
+/// on criterion's `update_9d` (docs/speed.md).
 #[inline]
 pub(crate) fn is_within3(v: &Vector3<f64>, range: f64) -> bool {
-    (v.x.abs() < range) & (v.y.abs() < range) & (v.z.abs() < range)
+    v.x.abs() < range && v.y.abs() < range && v.z.abs() < range
 }
