@@ -410,6 +410,7 @@ pub fn advance(state: &mut YawState, dt_s: f64) {
 /// the heading, dip, magnitude and correction are computed once per interval, not per
 /// reading. While anchoring, after a new calibration (`relearn_shape`), and with
 /// `correction_interval_s` zero, each reading is judged alone.
+#[inline]
 pub fn correct(
     params: &YawParams,
     state: &mut YawState,
@@ -451,6 +452,7 @@ pub fn correct(
 
 /// Judges one world-frame field (a reading's, or an interval's mean) that came `interval`
 /// seconds after the previous one, and corrects `world_from_sensor` with it (eq. 12).
+#[inline(never)]
 fn judge(
     params: &YawParams,
     state: &mut YawState,
