@@ -267,16 +267,18 @@ impl AutoMagCalibrator {
         if self.hint < self.len && (reading - self.points[self.hint]).norm_squared() <= separation_squared {
             return false;
         }
+        // All distances first, without a branch per point (the loop vectorises), then the
+        // first point within the separation: the same point and answer as stopping there.
         let mut distances = [0.0; MAX_CAPACITY];
-        let mut nearest = f64::INFINITY;
-        for m in 0..self.len {
-            distances[m] = (reading - self.points[m]).norm_squared();
-            if distances[m] <= separation_squared {
-                self.hint = m;
-                return false;
-            }
-            nearest = nearest.min(distances[m]);
+        let len = self.len;
+        for (distance, point) in distances[..len].iter_mut().zip(&self.points[..len]) {
+            *distance = (reading - point).norm_squared();
         }
+        if let Some(m) = distances[..len].iter().position(|d| *d <= separation_squared) {
+            self.hint = m;
+            return false;
+        }
+        let nearest = distances[..len].iter().fold(f64::INFINITY, |nearest, d| nearest.min(*d));
         if self.len < self.params.capacity {
             self.len += 1;
             self.place(self.len - 1, *reading, &distances);
