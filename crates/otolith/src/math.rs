@@ -44,6 +44,56 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     }
 }
 
+/// `atan t` for `|t| ≤ 0.1` by its series `Σ (−1)ᵏ t²ᵏ⁺¹/(2k+1)` through `t¹⁵/15`: the
+/// first omitted term, `t¹⁷/17`, is below 6e-18 of the result (≈ 20 instructions instead
+/// of `atan2`'s ≈ 140).
+#[inline]
+pub fn atan_of_small(t: f64) -> f64 {
+    const INVERSE_ODD: [f64; 8] =
+        [1.0, 1.0 / 3.0, 1.0 / 5.0, 1.0 / 7.0, 1.0 / 9.0, 1.0 / 11.0, 1.0 / 13.0, 1.0 / 15.0];
+    let t2 = t * t;
+    let mut sum = 0.0;
+    for c in INVERSE_ODD.iter().rev() {
+        sum = c - t2 * sum;
+    }
+    t * sum
+}
+
+/// `atan2(y, x)` for `x > 0` (an angle in (−π/2, π/2)) to a few units in the last place,
+/// without the library call (≈ 40 instructions instead of ≈ 140): `a = min(|y|, x) /
+/// max(|y|, x)` in [0, 1], the nearest `c = k/8`, and `atan a = atan c + atan r` with
+/// `r = (a − c)/(1 + a c)`, `|r| ≤ 1/16`, by [`atan_of_small`]; `π/2 − atan a` when `|y| > x`.
+#[inline]
+pub fn atan_of_ratio(y: f64, x: f64) -> f64 {
+    // atan(k/8), k = 0..8.
+    const ATAN_OF_EIGHTHS: [f64; 9] = [
+        0.0,
+        0.12435499454676144,
+        0.24497866312686414,
+        0.35877067027057225,
+        0.4636476090008061,
+        0.5585993153435624,
+        0.6435011087932844,
+        0.7188299996216245,
+        0.7853981633974483,
+    ];
+    let magnitude = y.abs();
+    let steep = magnitude > x;
+    let a = if steep { x / magnitude } else { magnitude / x };
+    if !(a >= 0.0 && a <= 1.0) {
+        return atan2(y, x); // NaN, or x not positive
+    }
+    let k = (a * 8.0 + 0.5) as usize; // 0..=8
+    let c = k as f64 * 0.125;
+    let angle = ATAN_OF_EIGHTHS[k] + atan_of_small((a - c) / (1.0 + a * c));
+    let angle = if steep { core::f64::consts::FRAC_PI_2 - angle } else { angle };
+    if y < 0.0 {
+        -angle
+    } else {
+        angle
+    }
+}
+
 /// `x` clamped to `[-1, 1]`, for `acos`/`asin` of rounded dot products.
 #[inline(always)]
 pub fn clamp_unit(x: f64) -> f64 {
@@ -137,6 +187,19 @@ pub fn exp_m1(x: f64) -> f64 {
 mod tests {
     use super::*;
     use core::f64::consts::PI;
+
+    #[test]
+    fn atan_of_ratio_is_atan2_to_a_few_units_in_the_last_place() {
+        for i in 0..20_001 {
+            let angle = -1.5707 + 3.1414 * i as f64 / 20_000.0;
+            for scale in [1e-6, 1.0, 48.0, 1e6] {
+                let (y, x) = (scale * sin(angle), scale * cos(angle));
+                let exact = atan2(y, x);
+                assert!((atan_of_ratio(y, x) - exact).abs() <= 4.0 * f64::EPSILON * exact.abs().max(1e-3), "{y} {x}");
+            }
+        }
+        assert!(atan_of_ratio(1.0, 0.0).is_finite() && atan_of_ratio(f64::NAN, 1.0).is_nan());
+    }
 
     #[test]
     fn wrap_angle_maps_into_half_open_interval() {

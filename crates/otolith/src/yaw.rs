@@ -157,7 +157,12 @@ impl FieldShape {
     /// computed, µT (the same dip, without its square root again).
     #[inline]
     fn with_horizontal(field_world: &Vector3<f64>, horizontal: f64) -> Self {
-        Self { magnitude_ut: field_world.norm(), dip_rad: math::atan2(-field_world.z, horizontal), age_s: 0.0, readings: 1 }
+        Self {
+            magnitude_ut: field_world.norm(),
+            dip_rad: math::atan_of_ratio(-field_world.z, horizontal),
+            age_s: 0.0,
+            readings: 1,
+        }
     }
 
     /// Counts one more reading of `interval` and returns its weight in a running mean.
@@ -228,7 +233,7 @@ impl ReferenceField {
         let cross = cos_r * sin - sin_r * cos;
         let dot = cos_r * cos + sin_r * sin;
         if dot > 0.0 && cross.abs() <= SMALL_TANGENT * dot {
-            atan_of_small(cross / dot)
+            math::atan_of_small(cross / dot)
         } else {
             math::atan2(cross, dot)
         }
@@ -238,19 +243,6 @@ impl ReferenceField {
 /// Tangents up to this magnitude take [`atan_of_small`].
 const SMALL_TANGENT: f64 = 0.1;
 
-/// `atan t` for `|t| ≤` [`SMALL_TANGENT`] by its series `Σ (−1)ᵏ t²ᵏ⁺¹/(2k+1)` through
-/// `t¹⁵/15`: the first omitted term, `t¹⁷/17`, is below 6e-18 of the result.
-#[inline]
-fn atan_of_small(t: f64) -> f64 {
-    const INVERSE_ODD: [f64; 8] =
-        [1.0, 1.0 / 3.0, 1.0 / 5.0, 1.0 / 7.0, 1.0 / 9.0, 1.0 / 11.0, 1.0 / 13.0, 1.0 / 15.0];
-    let t2 = t * t;
-    let mut sum = 0.0;
-    for c in INVERSE_ODD.iter().rev() {
-        sum = c - t2 * sum;
-    }
-    t * sum
-}
 
 /// What yaw correction remembers between readings.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -586,7 +578,7 @@ mod tests {
             assert!((error - expected).abs() < ANGLE_TOLERANCE, "{theta} - {theta_r}: {error} vs {expected}");
         }
         for t in [1e-9, -0.03, 0.0999, -0.1] {
-            assert!((atan_of_small(t) - math::atan(t)).abs() <= 2.0 * f64::EPSILON * t.abs(), "{t}");
+            assert!((math::atan_of_small(t) - math::atan(t)).abs() <= 2.0 * f64::EPSILON * t.abs(), "{t}");
         }
     }
 
