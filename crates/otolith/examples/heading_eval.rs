@@ -20,8 +20,9 @@
 //! (RMSE over t ≥ 5 s, and at the end); the largest heading step between two samples beyond
 //! the gyro's own motion after the start's alignment (a calibration snap shows here); and
 //! the magnetometer calibrations accepted; the 9D/6D ratio of the wander, and a PASS/FAIL
-//! line against issue 8's target (every seed's 9D wander ≤ 1.5° and ≤ its 6D wander). `--verbose` adds, per seed, the
-//! wander over time and each calibration accepted, how far from the simulator's truth.
+//! line against issue 8's target (every seed's 9D wander ≤ 1.5° and ≤ its 6D wander).
+//! `--verbose` adds, per seed, the wander over time and each calibration accepted, how far
+//! from the simulator's truth.
 
 #[path = "support/set_param.rs"]
 mod set_param;
