@@ -1,6 +1,7 @@
 //! The fixed-interval schedule that tilt correction ([`crate::tilt`]), the motion bias
-//! estimate ([`crate::motion_bias`]) and rest detection
-//! ([`crate::gyro_calibration::rest_detector`]) share: per sample they only add to sums,
+//! estimate ([`crate::motion_bias`]), rest detection
+//! ([`crate::gyro_calibration::rest_detector`]) and yaw correction ([`crate::yaw`], over
+//! magnetometer readings) share: per sample they only add to sums,
 //! and at the end of each interval of about `interval_s` seconds they step once over the
 //! interval's seconds. The interval is in seconds, so the steps are the same at any sample
 //! rate; at rates below `1/interval_s` every sample ends an interval.

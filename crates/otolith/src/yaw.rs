@@ -425,8 +425,8 @@ pub fn correct(
         state.pending_field_world += field_world;
         state.pending_readings += 1;
         state.pending_s += interval;
-        // Half a reading early, so that rounding in Σ Δt_mag never adds a reading.
-        if state.pending_s < params.correction_interval_s - 0.5 * interval {
+        // The schedule of `crate::interval`, over readings (Δt_mag) instead of samples.
+        if !crate::interval::is_complete(state.pending_s, params.correction_interval_s, interval) {
             return (*world_from_sensor, YawVerdict::Pending);
         }
         let mean = state.pending_field_world / f64::from(state.pending_readings);
