@@ -98,6 +98,12 @@ impl Recording {
         self.samples.iter().zip(&self.truth)
     }
 
+    /// The samples without their magnetometer readings: the same session in 6D, the gyro
+    /// alone carrying the heading (issue 8 compares 9D against it).
+    pub fn samples_without_mag(&self) -> Vec<Sample> {
+        self.samples.iter().map(|sample| Sample { mag: None, ..*sample }).collect()
+    }
+
     /// The noise-free, unquantised magnetometer reading `S Rᵀ B(t) + h` for `truth`, µT.
     pub fn ideal_mag(&self, truth: &Truth) -> Vector3<f64> {
         self.mag_soft_iron * truth.world_from_sensor.inverse_transform_vector(&truth.magnetic_field_world)

@@ -202,7 +202,7 @@ fn main() -> ExitCode {
             ..base.clone()
         };
         let nine = run(&params, &recording.samples, &recording.truth, &true_calibration);
-        let six_samples: Vec<Sample> = recording.samples.iter().map(|s| Sample { mag: None, ..*s }).collect();
+        let six_samples = recording.samples_without_mag();
         let six = run(&params, &six_samples, &recording.truth, &true_calibration);
         let ratio = nine.wander_rmse_deg / six.wander_rmse_deg.max(1e-9);
         println!(

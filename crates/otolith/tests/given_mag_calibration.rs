@@ -75,7 +75,7 @@ fn never_worse_than_the_gyro_alone(seeds: &[u64], given_of: impl Fn(&Recording) 
         let given = given_of(&recording);
         let params = params_with(&recording, given);
         let nine = run(&params, &recording.samples, &recording.truth);
-        let six_samples: Vec<Sample> = recording.samples.iter().map(|s| Sample { mag: None, ..*s }).collect();
+        let six_samples = recording.samples_without_mag();
         let six = run(&params, &six_samples, &recording.truth);
         report(seed, &nine, given);
         println!("        6D wander {:.3}°", six.wander_deg);
@@ -172,7 +172,7 @@ fn a_calibration_file_loaded_into_the_tracker_is_refined_too() {
         let output = tracker.update(sample);
         wander.add(truth.t_s, &output.world_from_sensor, &truth.world_from_sensor);
     }
-    let six_samples: Vec<Sample> = recording.samples.iter().map(|s| Sample { mag: None, ..*s }).collect();
+    let six_samples = recording.samples_without_mag();
     let six_wander = run(&params_with(&recording, given), &six_samples, &recording.truth).wander_deg;
     let nine = wander.rms_rad().to_degrees();
     println!("seed {seed}, loaded: 9D heading wander {nine:.3}°, 6D {six_wander:.3}°");

@@ -39,7 +39,7 @@ fn an_uncalibrated_magnetometer_holds_heading_better_than_the_gyro_alone() {
             ..Params::default()
         };
         let nine = wander_deg(&params, &recording.samples, &recording.truth);
-        let six_samples: Vec<Sample> = recording.samples.iter().map(|s| Sample { mag: None, ..*s }).collect();
+        let six_samples = recording.samples_without_mag();
         let six = wander_deg(&params, &six_samples, &recording.truth);
         println!("seed {seed}: heading wander 9D {nine:.3}°, 6D {six:.3}°");
         assert!(nine <= WANDER_TARGET_DEG, "seed {seed}: 9D wander {nine:.3}°");
