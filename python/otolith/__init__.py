@@ -75,7 +75,7 @@ def track(
     position : ``"neck"``, ``"torso"`` or ``"integrate"``: also return head position
         (paper sec. VIII).
     calibration : the device calibration (``docs/calibration-format.md``): a path, a dict,
-        or a list of them (later ones add to and override earlier ones). Its gyro scale and
+        its JSON text, or a list of them (later ones add to and override earlier ones). Its gyro scale and
         accelerometer offset override ``params``; a bad file raises ``ValueError`` naming
         the file and the field.
     diagnostics : False skips the per-sample diagnostics arrays (faster; ``counts`` is

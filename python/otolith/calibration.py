@@ -6,9 +6,10 @@ offset. Its format and every check live in the Rust core
 (``otolith::device_calibration``); this module only moves text between files and the
 core.
 
-A *source* is a path (``str`` or ``os.PathLike``), a dict (the parsed JSON), or a list of
-sources: later ones add to and override earlier ones, section by section (``mag``,
-``gyro.scale``, ``gyro.bias_table``, ``accel``).
+A *source* is a path (``str`` or ``os.PathLike``), a dict (the parsed JSON), the JSON text
+itself (a ``str`` that starts with ``{``, as :func:`otolith.simulate` returns its
+``factory_calibration``), or a list of sources: later ones add to and override earlier
+ones, section by section (``mag``, ``gyro.scale``, ``gyro.bias_table``, ``accel``).
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ def _texts(source: Source) -> tuple[list[str], list[str]]:
     """(JSON texts, names for messages) of ``source``, flattened in order."""
     if isinstance(source, dict):
         return [json.dumps(source)], ["calibration"]
+    if isinstance(source, str) and source.lstrip().startswith("{"):
+        return [source], ["calibration"]
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         try:
@@ -40,7 +43,7 @@ def _texts(source: Source) -> tuple[list[str], list[str]]:
     try:
         items = list(source)
     except TypeError:
-        raise TypeError("a calibration is a path, a dict or a list of them, "
+        raise TypeError("a calibration is a path, a dict, its JSON text or a list of them, "
                         f"got {type(source).__name__}") from None
     for item in items:
         more_texts, more_names = _texts(item)

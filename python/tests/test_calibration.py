@@ -87,6 +87,16 @@ def test_track_with_factory_and_device_files(files, capsys):
     assert np.degrees(np.sqrt(np.mean(heading ** 2))) <= HEADING_BOUND_DEG
 
 
+def test_the_simulators_factory_text_is_a_calibration(files):
+    """simulate()'s factory_calibration (JSON text) goes straight into track(), the same as
+    the file the CLI wrote from it."""
+    session = otolith.simulate(seed=3, duration_s=2.0, preset="spin")
+    args = (session["gyro"], session["accel"], session["mag"])
+    from_text = otolith.track(*args, t_s=session["t_s"], calibration=session["factory_calibration"])
+    from_file = otolith.track(*args, t_s=session["t_s"], calibration=files["factory"])
+    assert np.array_equal(from_text["quaternions"], from_file["quaternions"])
+
+
 def test_calibrated_heading_matches_the_truth_case():
     cases = run_cases(seed=5, duration_s=60.0)
     assert cases["calibrated"]["heading_rmse_deg"] <= HEADING_BOUND_DEG
