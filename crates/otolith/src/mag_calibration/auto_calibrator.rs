@@ -14,6 +14,9 @@ use nalgebra::Vector3;
 /// ([`AutoMagCalibrationParams::capacity`] may be smaller).
 pub const MAX_CAPACITY: usize = 64;
 
+/// The nearest-point search's block of coordinates (a divisor of [`MAX_CAPACITY`]).
+const LANES: usize = 8;
+
 /// Automatic in-use magnetometer calibration (paper sec. VI: "the four points can even be
 /// obtained automatically during live use").
 ///
@@ -62,6 +65,13 @@ pub struct AutoMagCalibrator {
     /// A kept point within the separation of the last dropped reading: the next reading,
     /// close to it, usually is too (tested first, it ends the search).
     hint: usize,
+    /// The kept points' coordinates, one array each (x, y, z; infinite past the kept
+    /// points): the distances of a reading to all of them are computed two points an
+    /// instruction.
+    coordinates: [[f64; MAX_CAPACITY]; 3],
+    /// The index of the kept point with the smallest nearest distance (the first such), while
+    /// the nearest distances are unchanged since it was found.
+    crowded: Option<usize>,
     changed_since_attempt: bool,
     readings_since_attempt: usize,
     current: Option<MagCalibration>,
@@ -97,6 +107,8 @@ impl AutoMagCalibrator {
             nearest_index: [0; MAX_CAPACITY],
             len: 0,
             hint: 0,
+            coordinates: [[f64::INFINITY; MAX_CAPACITY]; 3],
+            crowded: None,
             changed_since_attempt: false,
             readings_since_attempt: 0,
             current: None,
@@ -251,6 +263,8 @@ impl AutoMagCalibrator {
         self.mismatch_fraction += gain * (indicator - self.mismatch_fraction);
         if self.mismatch_fraction > 0.5 {
             self.len = 0;
+            self.coordinates = [[f64::INFINITY; MAX_CAPACITY]; 3];
+            self.crowded = None;
             self.changed_since_attempt = false;
             self.mismatch_fraction = 0.0;
             self.mismatch_armed = false;
@@ -262,27 +276,70 @@ impl AutoMagCalibrator {
     fn keep(&mut self, reading: &Vector3<f64>) -> bool {
         // Squared distances throughout: no square root per kept point and reading. A reading
         // within the separation of any kept point is dropped, whichever point that is: the
-        // search ends at the first such point, the hint's tried first.
+        // hint's tried first.
         let separation_squared = self.params.min_separation_ut * self.params.min_separation_ut;
         if self.hint < self.len && (reading - self.points[self.hint]).norm_squared() <= separation_squared {
             return false;
         }
-        // All distances first, without a branch per point (the loop vectorises), then the
-        // first point within the separation: the same point and answer as stopping there.
-        let mut distances = [0.0; MAX_CAPACITY];
-        let len = self.len;
-        for (distance, point) in distances[..len].iter_mut().zip(&self.points[..len]) {
-            *distance = (reading - point).norm_squared();
-        }
-        if let Some(m) = distances[..len].iter().position(|d| *d <= separation_squared) {
-            self.hint = m;
+        // The nearest kept point's squared distance first, in one pass without a branch per
+        // point (eight lanes of minima, two points an instruction); a reading within the
+        // separation of it is within that of some point and dropped. The distances are kept
+        // only when the reading is.
+        let nearest = self.nearest_squared(reading);
+        if nearest <= separation_squared {
+            // The hint: the first point within the separation (as the search once stopped at).
+            self.hint = (0..self.len).find(|&m| self.distance_squared(reading, m) <= separation_squared).unwrap_or(0);
             return false;
         }
-        let nearest = distances[..len].iter().fold(f64::INFINITY, |nearest, d| nearest.min(*d));
-        if self.len < self.params.capacity {
-            self.len += 1;
-            self.place(self.len - 1, *reading, &distances);
-            return true;
+        let index = if self.len < self.params.capacity {
+            self.len
+        } else {
+            let crowded = self.crowded();
+            if !(self.nearest_distance_squared[crowded] < nearest) {
+                return false;
+            }
+            crowded
+        };
+        let mut distances = [0.0; MAX_CAPACITY];
+        for (m, distance) in distances[..self.len].iter_mut().enumerate() {
+            *distance = self.distance_squared(reading, m);
+        }
+        self.len = self.len.max(index + 1);
+        self.place(index, *reading, &distances);
+        true
+    }
+
+    /// The squared distance from `reading` to kept point `m`, µT² (`norm_squared`'s order of
+    /// operations, so the same value).
+    #[inline(always)]
+    fn distance_squared(&self, reading: &Vector3<f64>, m: usize) -> f64 {
+        let [xs, ys, zs] = &self.coordinates;
+        let (dx, dy, dz) = (reading.x - xs[m], reading.y - ys[m], reading.z - zs[m]);
+        dx * dx + dy * dy + dz * dz
+    }
+
+    /// The squared distance from `reading` to its nearest kept point, µT² (∞ with none): over
+    /// blocks of [`LANES`] slots, the slots past the kept points being at infinity.
+    fn nearest_squared(&self, reading: &Vector3<f64>) -> f64 {
+        let mut nearest = [f64::INFINITY; LANES];
+        let [xs, ys, zs] = &self.coordinates;
+        for block in 0..self.len.div_ceil(LANES) {
+            let range = block * LANES..(block + 1) * LANES;
+            let block = xs[range.clone()].iter().zip(&ys[range.clone()]).zip(&zs[range]);
+            for (lane, ((x, y), z)) in nearest.iter_mut().zip(block) {
+                let (dx, dy, dz) = (reading.x - x, reading.y - y, reading.z - z);
+                let d = dx * dx + dy * dy + dz * dz;
+                *lane = if d < *lane { d } else { *lane };
+            }
+        }
+        nearest.iter().fold(f64::INFINITY, |nearest, d| if *d < nearest { *d } else { nearest })
+    }
+
+    /// The kept point with the smallest nearest distance (the first of equal ones), found
+    /// again only after the nearest distances changed.
+    fn crowded(&mut self) -> usize {
+        if let Some(crowded) = self.crowded {
+            return crowded;
         }
         let mut crowded = 0;
         for m in 1..self.len {
@@ -290,17 +347,16 @@ impl AutoMagCalibrator {
                 crowded = m;
             }
         }
-        if self.nearest_distance_squared[crowded] < nearest {
-            self.place(crowded, *reading, &distances);
-            return true;
-        }
-        false
+        self.crowded = Some(crowded);
+        crowded
     }
 
     /// Puts `point` at `index` (a new slot or a replacement) and updates nearest distances;
     /// `distances[m]` is the squared distance from `point` to kept point `m` for `m ≠ index`.
     fn place(&mut self, index: usize, point: Vector3<f64>, distances: &[f64; MAX_CAPACITY]) {
+        self.crowded = None;
         self.points[index] = point;
+        self.set_coordinates(index);
         self.nearest_distance_squared[index] = f64::INFINITY;
         self.nearest_index[index] = index;
         for m in 0..self.len {
@@ -318,6 +374,14 @@ impl AutoMagCalibrator {
                 self.nearest_distance_squared[m] = d;
                 self.nearest_index[m] = index;
             }
+        }
+    }
+
+    /// Copies kept point `index` into the coordinate arrays.
+    fn set_coordinates(&mut self, index: usize) {
+        let point = self.points[index];
+        for (axis, coordinates) in self.coordinates.iter_mut().enumerate() {
+            coordinates[index] = point[axis];
         }
     }
 
@@ -344,8 +408,13 @@ impl AutoMagCalibrator {
             return;
         }
         self.len -= 1;
+        self.crowded = None;
         let moved = self.len;
         self.points[index] = self.points[moved];
+        self.set_coordinates(index);
+        for coordinates in &mut self.coordinates {
+            coordinates[moved] = f64::INFINITY;
+        }
         self.nearest_distance_squared[index] = self.nearest_distance_squared[moved];
         self.nearest_index[index] = self.nearest_index[moved];
         // Removing a point brings no other point nearer: only the points whose nearest
