@@ -281,16 +281,17 @@ impl AutoMagCalibrator {
         if self.hint < self.len && (reading - self.points[self.hint]).norm_squared() <= separation_squared {
             return false;
         }
-        // The nearest kept point's squared distance first, in one pass without a branch per
-        // point (eight lanes of minima, two points an instruction); a reading within the
-        // separation of it is within that of some point and dropped. The distances are kept
-        // only when the reading is.
-        let nearest = self.nearest_squared(reading);
-        if nearest <= separation_squared {
-            // The hint: the first point within the separation (as the search once stopped at).
-            self.hint = (0..self.len).find(|&m| self.distance_squared(reading, m) <= separation_squared).unwrap_or(0);
-            return false;
-        }
+        // The nearest kept point's squared distance, block by block of `LANES` points without
+        // a branch per point (two points an instruction); the first block holding a point
+        // within the separation ends the search, that point becoming the hint. The distances
+        // are kept only when the reading is.
+        let nearest = match self.nearest_squared(reading, separation_squared) {
+            Ok(nearest) => nearest,
+            Err(within) => {
+                self.hint = within;
+                return false;
+            }
+        };
         let index = if self.len < self.params.capacity {
             self.len
         } else {
@@ -318,21 +319,32 @@ impl AutoMagCalibrator {
         dx * dx + dy * dy + dz * dz
     }
 
-    /// The squared distance from `reading` to its nearest kept point, µT² (∞ with none): over
-    /// blocks of [`LANES`] slots, the slots past the kept points being at infinity.
-    fn nearest_squared(&self, reading: &Vector3<f64>) -> f64 {
+    /// The squared distance from `reading` to its nearest kept point, µT² (∞ with none), or
+    /// the index of a kept point within `separation_squared` of it (the first one of the
+    /// first block of [`LANES`] slots that has one): the slots past the kept points are at
+    /// infinity.
+    fn nearest_squared(&self, reading: &Vector3<f64>, separation_squared: f64) -> Result<f64, usize> {
         let mut nearest = [f64::INFINITY; LANES];
         let [xs, ys, zs] = &self.coordinates;
         for block in 0..self.len.div_ceil(LANES) {
             let range = block * LANES..(block + 1) * LANES;
-            let block = xs[range.clone()].iter().zip(&ys[range.clone()]).zip(&zs[range]);
-            for (lane, ((x, y), z)) in nearest.iter_mut().zip(block) {
+            let points = xs[range.clone()].iter().zip(&ys[range.clone()]).zip(&zs[range]);
+            let mut distances = [0.0; LANES];
+            for (distance, ((x, y), z)) in distances.iter_mut().zip(points) {
                 let (dx, dy, dz) = (reading.x - x, reading.y - y, reading.z - z);
-                let d = dx * dx + dy * dy + dz * dz;
-                *lane = if d < *lane { d } else { *lane };
+                *distance = dx * dx + dy * dy + dz * dz;
+            }
+            let mut within = false;
+            for (lane, d) in nearest.iter_mut().zip(&distances) {
+                within |= *d <= separation_squared;
+                *lane = if *d < *lane { *d } else { *lane };
+            }
+            if within {
+                let lane = distances.iter().position(|d| *d <= separation_squared).unwrap_or(0);
+                return Err(block * LANES + lane);
             }
         }
-        nearest.iter().fold(f64::INFINITY, |nearest, d| if *d < nearest { *d } else { nearest })
+        Ok(nearest.iter().fold(f64::INFINITY, |nearest, d| if *d < nearest { *d } else { nearest }))
     }
 
     /// The kept point with the smallest nearest distance (the first of equal ones), found
