@@ -53,7 +53,7 @@
 use crate::error::{require_non_negative, require_positive};
 use crate::frames::rotation_about_up;
 use crate::{gyro_integration, math, Error};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// While the start alignment is averaged (`anchor_s`), the heading moves at most this fast
 /// after the first reading, rad/s (20 °/s: a noisy first reading is corrected in a fraction
@@ -514,9 +514,15 @@ fn judge(
     let correction = (-math::gain_from_time_constant(interval, params.time_constant_s) * error).clamp(-limit, limit);
     state.last_correction_rad = correction;
     // eq. 12; the rotation about up by the exponential's series (|c| ≤ ω_max Δt_mag is small):
-    // `rotation_about_up` to rounding, without `sin` and `cos`.
-    let corrected = gyro_integration::exp(&Vector3::new(0.0, 0.0, correction)) * world_from_sensor;
-    (UnitQuaternion::new_normalize(corrected.into_inner()), YawVerdict::Used)
+    // `rotation_about_up` to rounding, without `sin` and `cos`. Its vector part is along up
+    // only, so the Hamilton product `(w, 0, 0, z) ⊗ q` is written without the terms of the
+    // two zero components (they add zeros: the same values as nalgebra's product).
+    let up = gyro_integration::exp(&Vector3::new(0.0, 0.0, correction));
+    let (w, z) = (up.w, up.k);
+    let q = world_from_sensor.as_ref();
+    let corrected =
+        Quaternion::new(w * q.w - z * q.k, w * q.i - z * q.j, w * q.j + z * q.i, w * q.k + z * q.w);
+    (UnitQuaternion::new_normalize(corrected), YawVerdict::Used)
 }
 
 /// While aligning with north, turns the estimate (and the anchor being averaged, which is
