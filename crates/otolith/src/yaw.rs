@@ -410,7 +410,10 @@ pub fn correct(
     mag: &Vector3<f64>,
     verified: bool,
 ) -> (UnitQuaternion<f64>, YawVerdict) {
-    let interval = state.since_mag_s.min(params.max_mag_interval_s);
+    // `min` without its NaN handling (a NaN time since the last reading gives the bound, as
+    // `f64::min` does; the bound is validated positive).
+    let (since, bound) = (state.since_mag_s, params.max_mag_interval_s);
+    let interval = if since < bound { since } else { bound };
     state.since_mag_s = 0.0;
     state.last_correction_rad = 0.0;
     let anchored = state.anchored(params);
