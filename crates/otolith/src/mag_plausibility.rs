@@ -71,6 +71,9 @@ pub struct MagPlausibility {
     len: usize,
     /// Index of the most recently kept reading.
     last: usize,
+    /// That reading (infinite before the first: every reading is then far from it), held
+    /// apart so that the per-reading test reads it without an index.
+    last_point: Vector3<f64>,
     /// The spread of the last evaluation, `None` before [`MIN_POINTS`] readings.
     pub spread_fraction: Option<f64>,
     /// Whether the calibration in use is plausible (not contradicted by recent readings).
@@ -79,7 +82,14 @@ pub struct MagPlausibility {
 
 impl Default for MagPlausibility {
     fn default() -> Self {
-        Self { points: [Vector3::zeros(); RECENT_POINTS], len: 0, last: 0, spread_fraction: None, plausible: true }
+        Self {
+            points: [Vector3::zeros(); RECENT_POINTS],
+            len: 0,
+            last: 0,
+            last_point: Vector3::repeat(f64::INFINITY),
+            spread_fraction: None,
+            plausible: true,
+        }
     }
 }
 
@@ -87,10 +97,11 @@ impl MagPlausibility {
     /// Takes one raw reading (finite, µT); re-evaluates `calibration` when it was kept.
     /// Returns whether the calibration is plausible.
     pub fn observe(&mut self, params: &MagPlausibilityParams, calibration: &MagCalibration, raw: &Vector3<f64>) -> bool {
-        let far = self.len == 0 || (raw - self.points[self.last]).norm_squared() >= params.separation_ut * params.separation_ut;
+        let far = (raw - self.last_point).norm_squared() >= params.separation_ut * params.separation_ut;
         if far {
             self.last = if self.len == 0 { 0 } else { (self.last + 1) % RECENT_POINTS };
             self.points[self.last] = *raw;
+            self.last_point = *raw;
             self.len = (self.len + 1).min(RECENT_POINTS);
             self.evaluate(params, calibration);
         }
