@@ -919,9 +919,17 @@ impl Tracker {
         };
         let q = q * mag_delay;
         let fits = |calibration: &MagCalibration| state.yaw.fits_reference(&params.yaw, &(q * calibration.correct(raw)));
-        let evidence = match (fits(&previous), fits(&state.mag_calibration)) {
-            (Some(true), Some(false)) => interval_s,
-            (Some(false), Some(true)) => -interval_s,
+        // The current calibration's test first: while it fits and there is no evidence for the
+        // previous one, the evidence stays zero whatever the previous one's test says (the
+        // usual case: one test instead of two). Both tests are `None` without an anchored
+        // reference.
+        let Some(current_fits) = fits(&state.mag_calibration) else { return };
+        if current_fits && state.previous_mag_evidence_s <= 0.0 {
+            return;
+        }
+        let evidence = match (fits(&previous), current_fits) {
+            (Some(true), false) => interval_s,
+            (Some(false), true) => -interval_s,
             _ => return,
         };
         state.previous_mag_evidence_s = (state.previous_mag_evidence_s + evidence).max(0.0);
