@@ -89,6 +89,7 @@ impl MagDelayState {
     /// the calibrated sensor-frame rate `rate` (rad/s), `interval_s` after the previous
     /// reading. Without `learn` it returns at once: the two rotations into the world frame
     /// (about 80 instructions a reading) are made only when the delay is learned.
+    #[inline]
     pub fn observe(
         &mut self,
         params: &MagDelayParams,
@@ -98,9 +99,23 @@ impl MagDelayState {
         error_rad: f64,
         interval_s: f64,
     ) {
-        if !params.learn {
-            return;
+        if params.learn {
+            self.learn(params, world_from_sensor, mag, rate, error_rad, interval_s);
         }
+    }
+
+    /// [`MagDelayState::observe`] when learning: out of line, so that the test of `learn` is
+    /// all that a used reading pays without it.
+    #[inline(never)]
+    fn learn(
+        &mut self,
+        params: &MagDelayParams,
+        world_from_sensor: &UnitQuaternion<f64>,
+        mag: &Vector3<f64>,
+        rate: &Vector3<f64>,
+        error_rad: f64,
+        interval_s: f64,
+    ) {
         let field_world = world_from_sensor * mag;
         let rate_world = world_from_sensor * rate;
         let horizontal_squared = field_world.x * field_world.x + field_world.y * field_world.y;
