@@ -227,20 +227,35 @@ impl EllipsoidAccumulator {
         if self.count < ELLIPSOID_MIN_POINTS {
             return Err(Error::TooFewPoints { needed: ELLIPSOID_MIN_POINTS, got: self.count });
         }
-        // The eigenvalues alone for the condition test (the eigenvectors would cost three
-        // times as much); the solve and the covariance from the Cholesky factor.
-        let eigenvalues = self.normal.symmetric_eigenvalues();
-        let largest = eigenvalues.max();
-        let smallest = eigenvalues.min();
-        if !(largest.is_finite() && smallest.is_finite() && largest > 0.0) {
-            return Err(Error::Degenerate { reason: "ellipsoid normal equations are not finite" });
-        }
+        // The solve and the covariance from the Cholesky factor. The condition test first by a
+        // bound from it: with `N = L Lᵀ` (positive semi-definite), `λ_max ≤ tr N` and
+        // `λ_min = 1/λ_max(N⁻¹) ≥ 1/tr N⁻¹ = 1/‖L⁻¹‖²_F`; when `1/‖L⁻¹‖²_F` exceeds
+        // `4 NORMAL_MATRIX_MIN_CONDITION tr N` (the 4 far beyond the rounding of either side)
+        // the test passes, and the eigenvalues (a 9×9 tridiagonalisation, about 20 000
+        // instructions) are computed only otherwise: the same verdicts.
+        let factor = self.normal.cholesky();
+        let trace = self.normal.trace();
+        let passes = factor.as_ref().is_some_and(|factor| {
+            factor.l().solve_lower_triangular(&SMatrix::<f64, 9, 9>::identity()).is_some_and(|inverse| {
+                let bound = 1.0 / inverse.norm_squared();
+                trace.is_finite() && trace > 0.0 && bound > 4.0 * NORMAL_MATRIX_MIN_CONDITION * trace
+            })
+        });
         let undetermined =
             Error::Degenerate { reason: "points do not determine an ellipsoid (coplanar, collinear or repeated)" };
-        if smallest <= NORMAL_MATRIX_MIN_CONDITION * largest {
-            return Err(undetermined);
+        if !passes {
+            // The eigenvalues alone (the eigenvectors would cost three times as much).
+            let eigenvalues = self.normal.symmetric_eigenvalues();
+            let largest = eigenvalues.max();
+            let smallest = eigenvalues.min();
+            if !(largest.is_finite() && smallest.is_finite() && largest > 0.0) {
+                return Err(Error::Degenerate { reason: "ellipsoid normal equations are not finite" });
+            }
+            if smallest <= NORMAL_MATRIX_MIN_CONDITION * largest {
+                return Err(undetermined);
+            }
         }
-        let factor = self.normal.cholesky().ok_or(undetermined)?;
+        let factor = factor.ok_or(undetermined)?;
         let v = factor.solve(&self.rhs);
         // Algebraic residual |D v − 1|² = n − vᵀb at the solution (vᵀ N v = vᵀ b).
         let residual_squared = (self.count as f64 - v.dot(&self.rhs)).max(0.0);
@@ -391,3 +406,34 @@ pub fn fit_ellipsoid(points: &[Vector3<f64>]) -> Result<EllipsoidFit, Error> {
     ))
 }
 
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The condition test's bound from the Cholesky factor gives the eigenvalues' verdict,
+    /// on caps of directions from nearly a hemisphere down to nearly one point (half-angles
+    /// 0.24–0.27 rad put the smallest eigenvalue between 1 and 5 `NORMAL_MATRIX_MIN_CONDITION`
+    /// times the largest, where the bound leaves the test to the eigenvalues).
+    #[test]
+    fn the_condition_bound_gives_the_eigenvalues_verdict() {
+        let mut verdicts = [0, 0];
+        for half_angle in [1.5, 0.5, 0.3, 0.27, 0.26, 0.25, 0.24, 0.23, 0.2, 0.1, 0.03, 0.01, 0.001, 1e-4] {
+            let mut accumulator = EllipsoidAccumulator::new(Vector3::new(3.0, -2.0, 1.0), 40.0).unwrap();
+            for i in 0..64 {
+                let theta: f64 = half_angle * math::sqrt((i as f64 + 0.5) / 64.0);
+                let phi = i as f64 * 2.399_963;
+                let direction = Vector3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
+                accumulator.add(&(Vector3::new(3.0, -2.0, 1.0) + 40.0 * direction)).unwrap();
+            }
+            let eigenvalues = accumulator.normal.symmetric_eigenvalues();
+            let conditioned = eigenvalues.min() > NORMAL_MATRIX_MIN_CONDITION * eigenvalues.max()
+                && accumulator.normal.cholesky().is_some();
+            let undetermined = matches!(accumulator.solve(),
+                Err(Error::Degenerate { reason }) if reason.starts_with("points do not determine"));
+            assert_eq!(undetermined, !conditioned, "half-angle {half_angle}");
+            verdicts[usize::from(conditioned)] += 1;
+        }
+        assert!(verdicts[0] > 0 && verdicts[1] > 0, "both verdicts: {verdicts:?}");
+    }
+}
