@@ -113,6 +113,9 @@ CV_STAGES: tuple = (
         "yaw.dip_tolerance_rad": (0.14, 0.28, 0.42),
         "yaw.max_rejection_s": (30.0, 60.0, 120.0),
         "mag_plausibility.max_spread_fraction": (0.03, 0.06, 0.12),
+        # whether the gyro-bias estimate's vertical part (which tilt cannot see) is applied
+        # while the magnetometer corrects the heading
+        "motion_bias.vertical_while_yaw_corrects": (False, True),
     }, filters=("otolith_9d",), search="coordinate"),
 )
 

@@ -34,6 +34,20 @@
 //! which is not bias: the spread becomes `√(σ² + s²·LP(|ω|²))`. The estimate is bounded
 //! by `max_bias_rad_s`.
 //!
+//! The vertical part. The rate correction subtracts `b̂`; its part along the world vertical
+//! in the sensor frame, `u = Rᵀẑ`, turns the heading only, and the tilt corrections never
+//! see it: `b̂·u` moves only through the correlations that the head's earlier turns left
+//! in the covariance, which the model's white-noise assumption makes overconfident. Where
+//! the magnetometer gives a heading reference, that part is mostly the filter's noise, and
+//! the yaw loop follows the drift it makes with its lag (τ_yaw × the drift rate: on the
+//! simulator's stand-ins a 0.02–0.03 °/s drift, 0.4–0.8° of heading). So while yaw
+//! corrects the heading ([`crate::yaw::YawState::corrects_heading`]) the correction is
+//! `b̂ − (u·b̂) u` (`vertical_while_yaw_corrects` = false, the default); in 6D, and while the
+//! magnetometer is disturbed or absent, the gyro carries the heading and the whole `b̂` is
+//! its best estimate. The filter itself is unchanged: the measurement sees only
+//! `LP(R b̂)_xy`, and `R (u·b̂) u = (u·b̂) ẑ` has no horizontal part. `u` is taken at each
+//! step (every `interval_s`, the head turns by at most a few degrees in between).
+//!
 //! At rest the bias table learns the whole bias with time constant `bias_time_constant_s`;
 //! the motion estimate then decays with the same gain, so that their sum follows the rest
 //! readings as the table alone would, and so does its variance.
@@ -79,11 +93,24 @@ pub struct MotionBiasParams {
     /// step as one measurement, s; 0 steps at every sample. Default 0.05 (five tilt
     /// corrections of 10 ms; the filter follows with time constants of seconds).
     pub interval_s: f64,
+    /// Whether the estimate's part about the world vertical is subtracted while the
+    /// magnetometer corrects the heading (see the module doc: tilt corrections cannot see
+    /// it, so under a heading reference it is mostly the filter's noise). Default false
+    /// (chosen by cross-validation on BROAD over false and true).
+    pub vertical_while_yaw_corrects: bool,
 }
 
 impl Default for MotionBiasParams {
     fn default() -> Self {
-        Self { time_constant_s: Some(10.0), noise_rad_s: 0.1 * DEGREE, initial_sigma_rad_s: 0.5 * DEGREE, max_bias_rad_s: 0.035, scale_error: 0.0, interval_s: 0.05 }
+        Self {
+            time_constant_s: Some(10.0),
+            noise_rad_s: 0.1 * DEGREE,
+            initial_sigma_rad_s: 0.5 * DEGREE,
+            max_bias_rad_s: 0.035,
+            scale_error: 0.0,
+            interval_s: 0.05,
+            vertical_while_yaw_corrects: false,
+        }
     }
 }
 
@@ -128,6 +155,10 @@ pub struct MotionBiasState {
     /// The estimated residual bias `b̂`, rad/s, sensor frame; subtracted from the calibrated
     /// gyro.
     pub bias: Vector3<f64>,
+    /// `b̂ − (u·b̂) u`, rad/s: the estimate without its part about the world vertical `u`
+    /// (sensor frame) at the last step, what the rate correction subtracts while yaw
+    /// corrects the heading (module doc). Derived from `bias` at each step.
+    pub horizontal_bias: Vector3<f64>,
     /// Its covariance, (rad/s)².
     pub covariance: Matrix3<f64>,
     /// `H = LP(R)_xy`: the low-pass of the rotation matrix's x and y rows, the only ones the
@@ -162,6 +193,7 @@ impl MotionBiasState {
     pub fn new(params: &MotionBiasParams) -> Self {
         Self {
             bias: Vector3::zeros(),
+            horizontal_bias: Vector3::zeros(),
             covariance: Matrix3::identity() * (params.initial_sigma_rad_s * params.initial_sigma_rad_s),
             rotation: LowPass::new(Matrix2x3::zeros()),
             bias_world: LowPass::new(Vector2::zeros()),
@@ -221,30 +253,44 @@ impl MotionBiasState {
         time_constant_s: f64,
         world_from_sensor: &UnitQuaternion<f64>,
     ) {
-        self.step(params, average_time_constant_s, time_constant_s, world_from_sensor);
+        let up = self.step(params, average_time_constant_s, time_constant_s, world_from_sensor);
         let over_s = core::mem::take(&mut self.pending_correction_s);
-        if over_s <= 0.0 {
-            return;
+        if over_s > 0.0 {
+            let correction_world = core::mem::take(&mut self.pending_correction);
+            self.measure(params, average_time_constant_s, &correction_world, over_s);
+            // Checked after a measurement only: a step alone keeps finite values finite (it
+            // adds the finite random walk and scales by rest decays in [0, 1]).
+            if !(self.covariance.iter().all(|x| x.is_finite()) && crate::sample::is_finite3(&self.bias)) {
+                // Cannot happen with finite inputs (the innovation's covariance is at least
+                // the measurement noise); never let it reach the estimate.
+                *self = Self::new(params);
+                return;
+            }
         }
-        let correction_world = core::mem::take(&mut self.pending_correction);
-        self.measure(params, average_time_constant_s, &correction_world, over_s);
-        // Checked after a measurement only: a step alone keeps finite values finite (it adds
-        // the finite random walk and scales by rest decays in [0, 1]).
-        if !(self.covariance.iter().all(|x| x.is_finite()) && crate::sample::is_finite3(&self.bias)) {
-            // Cannot happen with finite inputs (the innovation's covariance is at least the
-            // measurement noise); never let it reach the estimate.
-            *self = Self::new(params);
+        self.horizontal_bias = self.bias - up * up.dot(&self.bias);
+    }
+
+    /// What the rate correction subtracts: `bias`, or `horizontal_bias` when the vertical
+    /// part is left out (`with_vertical` false; module doc).
+    #[inline(always)]
+    pub fn applied(&self, with_vertical: bool) -> Vector3<f64> {
+        if with_vertical {
+            self.bias
+        } else {
+            self.horizontal_bias
         }
     }
 
     /// Advances the low-passes (with the orientation of this sample and the mean `|ω|²`),
-    /// the random walk and the rest decay over the pending seconds.
-    fn step(&mut self, params: &MotionBiasParams, tau: f64, time_constant_s: f64, world_from_sensor: &UnitQuaternion<f64>) {
+    /// the random walk and the rest decay over the pending seconds; returns the world
+    /// vertical in the sensor frame, `u = Rᵀẑ` (the third row of `R`).
+    fn step(&mut self, params: &MotionBiasParams, tau: f64, time_constant_s: f64, world_from_sensor: &UnitQuaternion<f64>) -> Vector3<f64> {
         let dt_s = core::mem::take(&mut self.pending_s);
         let rate_sq = core::mem::take(&mut self.pending_rate_sq) / dt_s;
         let rest_s = core::mem::take(&mut self.pending_rest_s);
         let c = *self.coefficients.insert(LowPassCoefficients::for_dt(self.coefficients, tau, dt_s));
-        let rotation: Matrix2x3<f64> = world_from_sensor.to_rotation_matrix().into_inner().fixed_rows::<2>(0).into_owned();
+        let matrix = world_from_sensor.to_rotation_matrix().into_inner();
+        let rotation: Matrix2x3<f64> = matrix.fixed_rows::<2>(0).into_owned();
         self.rotation.update(&c, tau, rotation, dt_s);
         self.bias_world.update(&c, tau, rotation * self.bias, dt_s);
         self.rate_sq.update(&c, tau, rate_sq, dt_s);
@@ -263,6 +309,7 @@ impl MotionBiasState {
             self.bias *= keep;
             self.covariance *= keep * keep;
         }
+        matrix.row(2).transpose()
     }
 
     /// The Kalman update for a tilt correction answering `over_s` seconds of drift.

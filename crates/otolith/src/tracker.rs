@@ -660,7 +660,12 @@ impl Tracker {
                 diagnostics.at_rest =
                     state.gyro_calibration.observe_valid(&sample.gyro, &accel, temperature_c, dt);
             }
-            state.gyro_calibration.correct_memoized(&sample.gyro, temperature_c) - state.motion_bias.bias
+            {
+                // The motion estimate's vertical part only while the gyro carries the
+                // heading (motion_bias.rs, "The vertical part").
+                let vertical = params.motion_bias.vertical_while_yaw_corrects || !state.yaw.corrects_heading(&params.yaw);
+                state.gyro_calibration.correct_memoized(&sample.gyro, temperature_c) - state.motion_bias.applied(vertical)
+            }
         } else {
             state.counts.gyro_rejected += 1;
             diagnostics.gyro_rejected = true;

@@ -280,6 +280,13 @@ pub struct YawState {
 }
 
 impl YawState {
+    /// Whether the magnetometer is correcting the heading now: the last judged reading or
+    /// interval was used, and a reading came within `max_mag_interval_s`.
+    #[inline]
+    pub fn corrects_heading(&self, params: &YawParams) -> bool {
+        matches!(self.last_verdict, Some(YawVerdict::Used)) && self.since_mag_s <= params.max_mag_interval_s
+    }
+
     /// Drops the reference field (after a calibration that changes what readings look
     /// like, or a move to a new place): it is made again from the next readings, with the
     /// heading of the moment.
