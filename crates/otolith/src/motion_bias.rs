@@ -37,16 +37,22 @@
 //! The vertical part. The rate correction subtracts `b̂`; its part along the world vertical
 //! in the sensor frame, `u = Rᵀẑ`, turns the heading only, and the tilt corrections never
 //! see it: `b̂·u` moves only through the correlations that the head's earlier turns left
-//! in the covariance, which the model's white-noise assumption makes overconfident. Where
-//! the magnetometer gives a heading reference, that part is mostly the filter's noise, and
-//! the yaw loop follows the drift it makes with its lag (τ_yaw × the drift rate: on the
-//! simulator's stand-ins a 0.02–0.03 °/s drift, 0.4–0.8° of heading). So while yaw
-//! corrects the heading ([`crate::yaw::YawState::corrects_heading`]) the correction is
-//! `b̂ − (u·b̂) u` (`vertical_while_yaw_corrects` = false, the default); in 6D, and while the
-//! magnetometer is disturbed or absent, the gyro carries the heading and the whole `b̂` is
-//! its best estimate. The filter itself is unchanged: the measurement sees only
-//! `LP(R b̂)_xy`, and `R (u·b̂) u = (u·b̂) ẑ` has no horizontal part. `u` is taken at each
-//! step (every `interval_s`, the head turns by at most a few degrees in between).
+//! in the covariance, and with them the noise of the tilt corrections, which the model's
+//! white-noise assumption makes overconfident. Where the magnetometer gives a heading
+//! reference and the bias is known from rest at the present temperature
+//! ([`crate::gyro_calibration::GyroCalibration::knows_bias`]), that part is mostly the
+//! filter's noise, and the yaw loop follows the drift it makes with its lag (τ_yaw × the
+//! drift rate: on the simulator's stand-ins a 0.02–0.03 °/s drift, 0.4–0.8° of heading).
+//! So while yaw corrects the heading ([`crate::yaw::YawState::corrects_heading`]) and the
+//! bias is known there, the correction is `b̂ − (u·b̂) u` (`vertical_while_yaw_corrects` =
+//! false, the default). Otherwise the whole `b̂` is applied: in 6D and while the
+//! magnetometer is disturbed or absent the gyro carries the heading, and where rest never
+//! taught the bias (a device warming up while the head keeps moving: the simulator's
+//! seated session goes from 25 to 30 °C with 1 s of rest) the motion estimate is the only
+//! knowledge of it, its vertical part included. The filter itself is unchanged: the
+//! measurement sees only `LP(R b̂)_xy`, and `R (u·b̂) u = (u·b̂) ẑ` has no horizontal
+//! part. `u` is taken at each step (every `interval_s`: the head turns by at most a few
+//! degrees in between).
 //!
 //! At rest the bias table learns the whole bias with time constant `bias_time_constant_s`;
 //! the motion estimate then decays with the same gain, so that their sum follows the rest
@@ -94,9 +100,9 @@ pub struct MotionBiasParams {
     /// corrections of 10 ms; the filter follows with time constants of seconds).
     pub interval_s: f64,
     /// Whether the estimate's part about the world vertical is subtracted while the
-    /// magnetometer corrects the heading (see the module doc: tilt corrections cannot see
-    /// it, so under a heading reference it is mostly the filter's noise). Default false
-    /// (chosen by cross-validation on BROAD over false and true).
+    /// magnetometer corrects the heading and the bias is known from rest (module doc, "The
+    /// vertical part": tilt corrections cannot see it, so there it is mostly the filter's
+    /// noise). Default false (chosen by cross-validation on BROAD over false and true).
     pub vertical_while_yaw_corrects: bool,
 }
 
@@ -157,7 +163,8 @@ pub struct MotionBiasState {
     pub bias: Vector3<f64>,
     /// `b̂ − (u·b̂) u`, rad/s: the estimate without its part about the world vertical `u`
     /// (sensor frame) at the last step, what the rate correction subtracts while yaw
-    /// corrects the heading (module doc). Derived from `bias` at each step.
+    /// corrects the heading and the bias is known (module doc). Derived from `bias` at
+    /// each step.
     pub horizontal_bias: Vector3<f64>,
     /// Its covariance, (rad/s)².
     pub covariance: Matrix3<f64>,

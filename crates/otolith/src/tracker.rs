@@ -661,9 +661,10 @@ impl Tracker {
                     state.gyro_calibration.observe_valid(&sample.gyro, &accel, temperature_c, dt);
             }
             {
-                // The motion estimate's vertical part only while the gyro carries the
-                // heading (motion_bias.rs, "The vertical part").
-                let vertical = params.motion_bias.vertical_while_yaw_corrects || !state.yaw.corrects_heading(&params.yaw);
+                // The motion estimate's vertical part unless the magnetometer holds the
+                // heading and rest taught the bias here (motion_bias.rs, "The vertical part").
+                let vertical = params.motion_bias.vertical_while_yaw_corrects
+                    || !(state.yaw.corrects_heading(&params.yaw) && state.gyro_calibration.knows_bias(temperature_c));
                 state.gyro_calibration.correct_memoized(&sample.gyro, temperature_c) - state.motion_bias.applied(vertical)
             }
         } else {

@@ -148,6 +148,18 @@ impl GyroCalibration {
         }
     }
 
+    /// Whether the bias at `temperature_c` was learned at rest (or loaded): the bin of that
+    /// temperature is filled, or, without a temperature, the no-temperature estimate has
+    /// data (or else the table has a bin at the last temperature seen).
+    #[inline]
+    pub fn knows_bias(&self, temperature_c: Option<f64>) -> bool {
+        let filled = |t: f64| self.bin_index(t).is_some_and(|i| self.filled & (1 << i) != 0);
+        match temperature_c.filter(|t| t.is_finite()) {
+            Some(t) => filled(t),
+            None => self.no_temperature_weight_s > 0.0 || self.last_temperature_c.is_some_and(filled),
+        }
+    }
+
     /// [`GyroCalibration::bias`], the table's interpolation remembered for the last
     /// temperature (bit for bit the same answer; [`TableBiasMemo`]).
     #[inline(always)]
