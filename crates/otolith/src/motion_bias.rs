@@ -51,8 +51,8 @@
 //! seated session goes from 25 to 30 °C with 1 s of rest) the motion estimate is the only
 //! knowledge of it, its vertical part included. The filter itself is unchanged: the
 //! measurement sees only `LP(R b̂)_xy`, and `R (u·b̂) u = (u·b̂) ẑ` has no horizontal
-//! part. `u` is taken at each step (every `interval_s`: the head turns by at most a few
-//! degrees in between).
+//! part. `u` is taken after each step (every `interval_s`: the head turns by at most a
+//! few degrees in between).
 //!
 //! At rest the bias table learns the whole bias with time constant `bias_time_constant_s`;
 //! the motion estimate then decays with the same gain, so that their sum follows the rest
@@ -161,11 +161,11 @@ pub struct MotionBiasState {
     /// The estimated residual bias `b̂`, rad/s, sensor frame; subtracted from the calibrated
     /// gyro.
     pub bias: Vector3<f64>,
-    /// `b̂ − (u·b̂) u`, rad/s: the estimate without its part about the world vertical `u`
-    /// (sensor frame) at the last step, what the rate correction subtracts while yaw
-    /// corrects the heading and the bias is known (module doc). Derived from `bias` at
-    /// each step.
-    pub horizontal_bias: Vector3<f64>,
+    /// What the rate correction subtracts, rad/s, sensor frame: `bias`, or `b̂ − (u·b̂) u`
+    /// (without its part about the world vertical `u`) while yaw corrects the heading and
+    /// the bias is known from rest (module doc). Set from `bias` after each step
+    /// ([`MotionBiasState::set_applied_bias`]).
+    pub applied_bias: Vector3<f64>,
     /// Its covariance, (rad/s)².
     pub covariance: Matrix3<f64>,
     /// `H = LP(R)_xy`: the low-pass of the rotation matrix's x and y rows, the only ones the
@@ -200,7 +200,7 @@ impl MotionBiasState {
     pub fn new(params: &MotionBiasParams) -> Self {
         Self {
             bias: Vector3::zeros(),
-            horizontal_bias: Vector3::zeros(),
+            applied_bias: Vector3::zeros(),
             covariance: Matrix3::identity() * (params.initial_sigma_rad_s * params.initial_sigma_rad_s),
             rotation: LowPass::new(Matrix2x3::zeros()),
             bias_world: LowPass::new(Vector2::zeros()),
@@ -260,7 +260,7 @@ impl MotionBiasState {
         time_constant_s: f64,
         world_from_sensor: &UnitQuaternion<f64>,
     ) {
-        let up = self.step(params, average_time_constant_s, time_constant_s, world_from_sensor);
+        self.step(params, average_time_constant_s, time_constant_s, world_from_sensor);
         let over_s = core::mem::take(&mut self.pending_correction_s);
         if over_s > 0.0 {
             let correction_world = core::mem::take(&mut self.pending_correction);
@@ -274,30 +274,35 @@ impl MotionBiasState {
                 return;
             }
         }
-        self.horizontal_bias = self.bias - up * up.dot(&self.bias);
     }
 
-    /// What the rate correction subtracts: `bias`, or `horizontal_bias` when the vertical
-    /// part is left out (`with_vertical` false; module doc).
+    /// Whether the filter stepped at the last [`MotionBiasState::update`] (nothing is
+    /// pending), when [`MotionBiasState::set_applied_bias`] is due.
     #[inline(always)]
-    pub fn applied(&self, with_vertical: bool) -> Vector3<f64> {
-        if with_vertical {
+    pub fn stepped(&self) -> bool {
+        self.pending_s == 0.0
+    }
+
+    /// Sets `applied_bias` after a step: the whole estimate `with_vertical`, else without
+    /// its part about the world vertical `u = Rᵀẑ` of `world_from_sensor` (module doc).
+    #[inline(never)]
+    pub fn set_applied_bias(&mut self, world_from_sensor: &UnitQuaternion<f64>, with_vertical: bool) {
+        self.applied_bias = if with_vertical {
             self.bias
         } else {
-            self.horizontal_bias
-        }
+            let up = world_from_sensor.inverse_transform_vector(&Vector3::z());
+            self.bias - up * up.dot(&self.bias)
+        };
     }
 
     /// Advances the low-passes (with the orientation of this sample and the mean `|ω|²`),
-    /// the random walk and the rest decay over the pending seconds; returns the world
-    /// vertical in the sensor frame, `u = Rᵀẑ` (the third row of `R`).
-    fn step(&mut self, params: &MotionBiasParams, tau: f64, time_constant_s: f64, world_from_sensor: &UnitQuaternion<f64>) -> Vector3<f64> {
+    /// the random walk and the rest decay over the pending seconds.
+    fn step(&mut self, params: &MotionBiasParams, tau: f64, time_constant_s: f64, world_from_sensor: &UnitQuaternion<f64>) {
         let dt_s = core::mem::take(&mut self.pending_s);
         let rate_sq = core::mem::take(&mut self.pending_rate_sq) / dt_s;
         let rest_s = core::mem::take(&mut self.pending_rest_s);
         let c = *self.coefficients.insert(LowPassCoefficients::for_dt(self.coefficients, tau, dt_s));
-        let matrix = world_from_sensor.to_rotation_matrix().into_inner();
-        let rotation: Matrix2x3<f64> = matrix.fixed_rows::<2>(0).into_owned();
+        let rotation: Matrix2x3<f64> = world_from_sensor.to_rotation_matrix().into_inner().fixed_rows::<2>(0).into_owned();
         self.rotation.update(&c, tau, rotation, dt_s);
         self.bias_world.update(&c, tau, rotation * self.bias, dt_s);
         self.rate_sq.update(&c, tau, rate_sq, dt_s);
@@ -316,7 +321,6 @@ impl MotionBiasState {
             self.bias *= keep;
             self.covariance *= keep * keep;
         }
-        matrix.row(2).transpose()
     }
 
     /// The Kalman update for a tilt correction answering `over_s` seconds of drift.
@@ -383,5 +387,34 @@ mod tests {
         }
         // 1 s of rest at τ = 2 s.
         assert!((state.bias.x - 0.01 * (-0.5f64).exp()).abs() < 1e-12);
+    }
+
+    /// While yaw holds the heading (and rest taught the bias) the rate correction leaves out
+    /// the estimate's part about the world vertical `u = Rᵀẑ` and keeps the rest; otherwise
+    /// it is the whole estimate. The estimate itself is the same either way.
+    #[test]
+    fn the_vertical_part_is_left_to_the_heading_reference() {
+        const TOLERANCE: f64 = 1e-15;
+        let params = MotionBiasParams::default();
+        let tilted = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.5);
+        let up = tilted.inverse_transform_vector(&Vector3::z());
+        for with_vertical in [false, true] {
+            let mut state = MotionBiasState::new(&params);
+            state.bias = Vector3::new(0.01, -0.02, 0.03);
+            // 0.1 s: two steps of `interval_s`, no measurement.
+            for _ in 0..10 {
+                state.update(&params, 3.0, &tilted, &Vector3::zeros(), Evidence::Nothing, 0.01);
+                if state.stepped() {
+                    state.set_applied_bias(&tilted, with_vertical);
+                }
+            }
+            assert_eq!(state.bias, Vector3::new(0.01, -0.02, 0.03));
+            if with_vertical {
+                assert_eq!(state.applied_bias, state.bias);
+            } else {
+                assert!(state.applied_bias.dot(&up).abs() < TOLERANCE);
+                assert!((state.applied_bias + up * up.dot(&state.bias) - state.bias).norm() < TOLERANCE);
+            }
+        }
     }
 }

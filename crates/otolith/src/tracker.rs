@@ -660,13 +660,7 @@ impl Tracker {
                 diagnostics.at_rest =
                     state.gyro_calibration.observe_valid(&sample.gyro, &accel, temperature_c, dt);
             }
-            {
-                // The motion estimate's vertical part unless the magnetometer holds the
-                // heading and rest taught the bias here (motion_bias.rs, "The vertical part").
-                let vertical = params.motion_bias.vertical_while_yaw_corrects
-                    || !(state.yaw.corrects_heading(&params.yaw) && state.gyro_calibration.knows_bias(temperature_c));
-                state.gyro_calibration.correct_memoized(&sample.gyro, temperature_c) - state.motion_bias.applied(vertical)
-            }
+            state.gyro_calibration.correct_memoized(&sample.gyro, temperature_c) - state.motion_bias.applied_bias
         } else {
             state.counts.gyro_rejected += 1;
             diagnostics.gyro_rejected = true;
@@ -744,6 +738,13 @@ impl Tracker {
                 evidence,
                 dt,
             );
+            if state.motion_bias.stepped() {
+                // The estimate's vertical part unless the magnetometer holds the heading
+                // and rest taught the bias here (motion_bias.rs, "The vertical part").
+                let with_vertical = params.motion_bias.vertical_while_yaw_corrects
+                    || !(state.yaw.corrects_heading(&params.yaw) && state.gyro_calibration.knows_bias(temperature_c));
+                state.motion_bias.set_applied_bias(&q, with_vertical);
+            }
         }
         if gyro_good && self.prediction_history {
             let step = gyro_step.as_ref().map(|(from_s, delta)| (*from_s, delta));
