@@ -34,6 +34,26 @@
 //! which is not bias: the spread becomes `√(σ² + s²·LP(|ω|²))`. The estimate is bounded
 //! by `max_bias_rad_s`.
 //!
+//! The vertical part. The rate correction subtracts `b̂`; its part along the world vertical
+//! in the sensor frame, `u = Rᵀẑ`, turns the heading only, and the tilt corrections never
+//! see it: `b̂·u` moves only through the correlations that the head's earlier turns left
+//! in the covariance, and with them the noise of the tilt corrections, which the model's
+//! white-noise assumption makes overconfident. Where the magnetometer gives a heading
+//! reference and the bias is known from rest at the present temperature
+//! ([`crate::gyro_calibration::GyroCalibration::knows_bias`]), that part is mostly the
+//! filter's noise, and the yaw loop follows the drift it makes with its lag (τ_yaw × the
+//! drift rate: on the simulator's stand-ins a 0.02–0.03 °/s drift, 0.4–0.8° of heading).
+//! So while yaw corrects the heading ([`crate::yaw::YawState::corrects_heading`]) and the
+//! bias is known there, the correction is `b̂ − (u·b̂) u` (`vertical_while_yaw_corrects` =
+//! false, the default). Otherwise the whole `b̂` is applied: in 6D and while the
+//! magnetometer is disturbed or absent the gyro carries the heading, and where rest never
+//! taught the bias (a device warming up while the head keeps moving: the simulator's
+//! seated session goes from 25 to 30 °C with 1 s of rest) the motion estimate is the only
+//! knowledge of it, its vertical part included. The filter itself is unchanged: the
+//! measurement sees only `LP(R b̂)_xy`, and `R (u·b̂) u = (u·b̂) ẑ` has no horizontal
+//! part. `u` is taken after each step (every `interval_s`: the head turns by at most a
+//! few degrees in between).
+//!
 //! At rest the bias table learns the whole bias with time constant `bias_time_constant_s`;
 //! the motion estimate then decays with the same gain, so that their sum follows the rest
 //! readings as the table alone would, and so does its variance.
@@ -79,11 +99,24 @@ pub struct MotionBiasParams {
     /// step as one measurement, s; 0 steps at every sample. Default 0.05 (five tilt
     /// corrections of 10 ms; the filter follows with time constants of seconds).
     pub interval_s: f64,
+    /// Whether the estimate's part about the world vertical is subtracted while the
+    /// magnetometer corrects the heading and the bias is known from rest (module doc, "The
+    /// vertical part": tilt corrections cannot see it, so there it is mostly the filter's
+    /// noise). Default false (chosen by cross-validation on BROAD over false and true).
+    pub vertical_while_yaw_corrects: bool,
 }
 
 impl Default for MotionBiasParams {
     fn default() -> Self {
-        Self { time_constant_s: Some(10.0), noise_rad_s: 0.1 * DEGREE, initial_sigma_rad_s: 0.5 * DEGREE, max_bias_rad_s: 0.035, scale_error: 0.0, interval_s: 0.05 }
+        Self {
+            time_constant_s: Some(10.0),
+            noise_rad_s: 0.1 * DEGREE,
+            initial_sigma_rad_s: 0.5 * DEGREE,
+            max_bias_rad_s: 0.035,
+            scale_error: 0.0,
+            interval_s: 0.05,
+            vertical_while_yaw_corrects: false,
+        }
     }
 }
 
@@ -128,6 +161,11 @@ pub struct MotionBiasState {
     /// The estimated residual bias `b̂`, rad/s, sensor frame; subtracted from the calibrated
     /// gyro.
     pub bias: Vector3<f64>,
+    /// What the rate correction subtracts, rad/s, sensor frame: `bias`, or `b̂ − (u·b̂) u`
+    /// (without its part about the world vertical `u`) while yaw corrects the heading and
+    /// the bias is known from rest (module doc). Set from `bias` after each step
+    /// ([`MotionBiasState::set_applied_bias`]).
+    pub applied_bias: Vector3<f64>,
     /// Its covariance, (rad/s)².
     pub covariance: Matrix3<f64>,
     /// `H = LP(R)_xy`: the low-pass of the rotation matrix's x and y rows, the only ones the
@@ -162,6 +200,7 @@ impl MotionBiasState {
     pub fn new(params: &MotionBiasParams) -> Self {
         Self {
             bias: Vector3::zeros(),
+            applied_bias: Vector3::zeros(),
             covariance: Matrix3::identity() * (params.initial_sigma_rad_s * params.initial_sigma_rad_s),
             rotation: LowPass::new(Matrix2x3::zeros()),
             bias_world: LowPass::new(Vector2::zeros()),
@@ -223,18 +262,37 @@ impl MotionBiasState {
     ) {
         self.step(params, average_time_constant_s, time_constant_s, world_from_sensor);
         let over_s = core::mem::take(&mut self.pending_correction_s);
-        if over_s <= 0.0 {
-            return;
+        if over_s > 0.0 {
+            let correction_world = core::mem::take(&mut self.pending_correction);
+            self.measure(params, average_time_constant_s, &correction_world, over_s);
+            // Checked after a measurement only: a step alone keeps finite values finite (it
+            // adds the finite random walk and scales by rest decays in [0, 1]).
+            if !(self.covariance.iter().all(|x| x.is_finite()) && crate::sample::is_finite3(&self.bias)) {
+                // Cannot happen with finite inputs (the innovation's covariance is at least
+                // the measurement noise); never let it reach the estimate.
+                *self = Self::new(params);
+                return;
+            }
         }
-        let correction_world = core::mem::take(&mut self.pending_correction);
-        self.measure(params, average_time_constant_s, &correction_world, over_s);
-        // Checked after a measurement only: a step alone keeps finite values finite (it adds
-        // the finite random walk and scales by rest decays in [0, 1]).
-        if !(self.covariance.iter().all(|x| x.is_finite()) && crate::sample::is_finite3(&self.bias)) {
-            // Cannot happen with finite inputs (the innovation's covariance is at least the
-            // measurement noise); never let it reach the estimate.
-            *self = Self::new(params);
-        }
+    }
+
+    /// Whether the filter stepped at the last [`MotionBiasState::update`] (nothing is
+    /// pending), when [`MotionBiasState::set_applied_bias`] is due.
+    #[inline(always)]
+    pub fn stepped(&self) -> bool {
+        self.pending_s == 0.0
+    }
+
+    /// Sets `applied_bias` after a step: the whole estimate `with_vertical`, else without
+    /// its part about the world vertical `u = Rᵀẑ` of `world_from_sensor` (module doc).
+    #[inline(never)]
+    pub fn set_applied_bias(&mut self, world_from_sensor: &UnitQuaternion<f64>, with_vertical: bool) {
+        self.applied_bias = if with_vertical {
+            self.bias
+        } else {
+            let up = world_from_sensor.inverse_transform_vector(&Vector3::z());
+            self.bias - up * up.dot(&self.bias)
+        };
     }
 
     /// Advances the low-passes (with the orientation of this sample and the mean `|ω|²`),
@@ -329,5 +387,34 @@ mod tests {
         }
         // 1 s of rest at τ = 2 s.
         assert!((state.bias.x - 0.01 * (-0.5f64).exp()).abs() < 1e-12);
+    }
+
+    /// While yaw holds the heading (and rest taught the bias) the rate correction leaves out
+    /// the estimate's part about the world vertical `u = Rᵀẑ` and keeps the rest; otherwise
+    /// it is the whole estimate. The estimate itself is the same either way.
+    #[test]
+    fn the_vertical_part_is_left_to_the_heading_reference() {
+        const TOLERANCE: f64 = 1e-15;
+        let params = MotionBiasParams::default();
+        let tilted = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.5);
+        let up = tilted.inverse_transform_vector(&Vector3::z());
+        for with_vertical in [false, true] {
+            let mut state = MotionBiasState::new(&params);
+            state.bias = Vector3::new(0.01, -0.02, 0.03);
+            // 0.1 s: two steps of `interval_s`, no measurement.
+            for _ in 0..10 {
+                state.update(&params, 3.0, &tilted, &Vector3::zeros(), Evidence::Nothing, 0.01);
+                if state.stepped() {
+                    state.set_applied_bias(&tilted, with_vertical);
+                }
+            }
+            assert_eq!(state.bias, Vector3::new(0.01, -0.02, 0.03));
+            if with_vertical {
+                assert_eq!(state.applied_bias, state.bias);
+            } else {
+                assert!(state.applied_bias.dot(&up).abs() < TOLERANCE);
+                assert!((state.applied_bias + up * up.dot(&state.bias) - state.bias).norm() < TOLERANCE);
+            }
+        }
     }
 }
