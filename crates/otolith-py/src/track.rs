@@ -164,24 +164,58 @@ impl BatchInput<'_> {
         self.gyro.len() / 3
     }
 
-    /// The samples in order. Rows are taken by iterators over the checked inputs, not by
-    /// index (no bounds checks per sample).
-    pub(crate) fn samples(&self) -> impl Iterator<Item = Sample> + '_ {
-        fn rows(values: &[f64]) -> impl Iterator<Item = Vector3<f64>> + '_ {
-            values.chunks_exact(3).map(|row| Vector3::new(row[0], row[1], row[2]))
+    /// The samples in order. Rows are taken by index from the checked inputs (three
+    /// values a row, `len()` rows each: `batch_input` checked the shapes), by an iterator
+    /// whose `next` is always inlined: as a `Map` over zipped `chunks_exact` its `next` was
+    /// called out of line once the pipeline was compiled into the batch's loop
+    /// (`Tracker::advance_each`), 60 instructions a sample (docs/speed.md).
+    pub(crate) fn samples(&self) -> Samples<'_> {
+        let n = self.len();
+        Samples {
+            gyro: &self.gyro[..3 * n],
+            accel: &self.accel[..3 * n],
+            mag: self.mag.as_deref().map(|m| &m[..3 * n]),
+            t_s: self.t_s.as_deref().map(|t| &t[..n]),
+            temperature_c: self.temperature_c.as_deref().map(|t| &t[..n]),
+            rate_hz: self.rate_hz,
+            i: 0,
+            n,
         }
-        let mut mag = self.mag.as_deref().map(rows);
-        let mut t_s = self.t_s.as_deref().map(|t| t.iter());
-        let mut temperature_c = self.temperature_c.as_deref().map(|t| t.iter());
-        rows(&self.gyro).zip(rows(&self.accel)).enumerate().map(move |(i, (gyro, accel))| Sample {
-            t_s: match t_s.as_mut() {
-                Some(t) => t.next().copied().unwrap_or(f64::NAN),
+    }
+}
+
+/// The samples of a [`BatchInput`] in order (see [`BatchInput::samples`]).
+pub(crate) struct Samples<'a> {
+    gyro: &'a [f64],
+    accel: &'a [f64],
+    mag: Option<&'a [f64]>,
+    t_s: Option<&'a [f64]>,
+    temperature_c: Option<&'a [f64]>,
+    rate_hz: f64,
+    i: usize,
+    n: usize,
+}
+
+impl Iterator for Samples<'_> {
+    type Item = Sample;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Sample> {
+        let i = self.i;
+        if i >= self.n {
+            return None;
+        }
+        self.i = i + 1;
+        let row = |values: &[f64]| Vector3::new(values[3 * i], values[3 * i + 1], values[3 * i + 2]);
+        Some(Sample {
+            t_s: match self.t_s {
+                Some(t) => t[i],
                 None => i as f64 / self.rate_hz,
             },
-            gyro,
-            accel,
-            mag: mag.as_mut().and_then(|m| m.next()).and_then(mag_reading),
-            temperature_c: temperature_c.as_mut().and_then(|t| t.next().copied()),
+            gyro: row(self.gyro),
+            accel: row(self.accel),
+            mag: self.mag.map(row).and_then(mag_reading),
+            temperature_c: self.temperature_c.map(|t| t[i]),
         })
     }
 }
@@ -243,6 +277,14 @@ pub(crate) fn batch_input<'a>(
     })
 }
 
+/// The batch that reads only the orientation and angular velocity: the pipeline compiled
+/// into this loop ([`Tracker::advance_each`]), in a function of its own (inlined into
+/// `track`, whose other paths keep values in registers, it spilled more).
+#[inline(never)]
+fn track_motion(tracker: &mut Tracker, input: &BatchInput<'_>, output: &mut BatchOutput) {
+    tracker.advance_each(input.samples(), |q, angular_velocity_world| output.push_motion(q, angular_velocity_world));
+}
+
 /// Tracks a whole recording. See `otolith.track` for the documentation.
 #[pyfunction]
 #[pyo3(signature = (gyro, accel, mag=None, *, rate_hz=None, t_s=None, temperature_c=None, params=None, predict_s=None, predict_methods=None, position=None, calibration=None, diagnostics=true))]
@@ -297,6 +339,11 @@ pub(crate) fn track<'py>(
         let mut predicted: Vec<Vec<[f64; 4]>> = methods.iter().map(|_| Vec::with_capacity(n)).collect();
         let mut positions = Array2::<f64>::zeros((if with_position { n } else { 0 }, 3));
         let horizon = predict_s.unwrap_or(0.0);
+        if !(diagnostics || with_position) && methods.is_empty() {
+            // Only the orientation is asked for: the pipeline compiled into the loop.
+            track_motion(&mut tracker, &input, &mut output);
+            return (output, predicted, positions);
+        }
         for (i, sample) in input.samples().enumerate() {
             if !(diagnostics || with_position) {
                 // Only the orientation is asked for: no per-sample Output.

@@ -18,19 +18,17 @@ use std::hint::black_box;
 fn run(params: &Params, rows: &[[f64; 9]], rate_hz: f64, with_mag: bool, out: &mut Vec<[f64; 4]>) {
     let mut tracker = Tracker::new(params.clone()).expect("valid parameters");
     tracker.set_prediction_history(false);
-    for (i, row) in rows.iter().enumerate() {
-        let sample = Sample {
-            t_s: i as f64 / rate_hz,
-            gyro: Vector3::new(row[0], row[1], row[2]),
-            accel: Vector3::new(row[3], row[4], row[5]),
-            mag: with_mag.then(|| Vector3::new(row[6], row[7], row[8])),
-            temperature_c: None,
-        };
-        tracker.advance(black_box(&sample));
-        let (q, angular_velocity_world) = tracker.motion();
+    let samples = rows.iter().enumerate().map(|(i, row)| Sample {
+        t_s: i as f64 / rate_hz,
+        gyro: Vector3::new(row[0], row[1], row[2]),
+        accel: Vector3::new(row[3], row[4], row[5]),
+        mag: with_mag.then(|| Vector3::new(row[6], row[7], row[8])),
+        temperature_c: None,
+    });
+    tracker.advance_each(samples, |q, angular_velocity_world| {
         black_box(angular_velocity_world);
         out.push([q.w, q.i, q.j, q.k]);
-    }
+    });
 }
 
 fn main() {

@@ -596,10 +596,32 @@ impl Tracker {
         let _ = self.process(sample);
     }
 
+    /// Processes `samples` in order as [`Tracker::advance`] does, giving `each` the
+    /// orientation and angular velocity of [`Tracker::motion`] after every sample: a batch
+    /// that reads only those (the Python batch without diagnostics). The same states and
+    /// outputs as the calls one by one, bit for bit; cheaper because the pipeline is
+    /// compiled into the loop (no call, no sample copied into memory per sample) and the
+    /// output frame, which only [`Tracker::recenter`] and the resets change, is tested once.
+    #[inline]
+    pub fn advance_each<I, F>(&mut self, samples: I, mut each: F)
+    where
+        I: IntoIterator<Item = Sample>,
+        F: FnMut(&UnitQuaternion<f64>, &Vector3<f64>),
+    {
+        let recentred = !is_identity(&self.state.output_from_world);
+        for sample in samples {
+            let _ = self.process(&sample);
+            let q = self.state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity);
+            let q = if recentred { self.state.output_from_world * q } else { q };
+            each(&q, &(q * self.state.rate));
+        }
+    }
+
     /// One sample through the pipeline; returns its diagnostics but for the fields
-    /// [`Tracker::output`] fills from the state (`counts`, `tilt_error_rad`,
-    /// `mag_reference_count`). Inlined into [`Tracker::update`] and [`Tracker::advance`], so
-    /// that the latter drops the diagnostics' stores.
+    /// [`Tracker::output`] fills from the state (`counts`, `tilt_error_rad`, `yaw_error_rad`,
+    /// `mag_reference_count`). Inlined into [`Tracker::update`], [`Tracker::advance`] and
+    /// [`Tracker::advance_each`], so that the latter two drop the diagnostics' stores (none
+    /// of them is passed to a call by reference, which would keep them in memory).
     #[inline(always)]
     fn process(&mut self, sample: &Sample) -> Diagnostics {
         let params = &self.params;
@@ -615,7 +637,7 @@ impl Tracker {
             mag_rejected: false,
             at_rest: false,
             tilt_error_rad: 0.0,
-            yaw_error_rad: state.yaw.error_rad,
+            yaw_error_rad: 0.0,
             mag_reference_count: 0,
             counts: Counts::default(),
         };
@@ -677,7 +699,7 @@ impl Tracker {
                 state.counts.accel_rejected += 1;
                 diagnostics.accel_rejected = true;
             }
-            let mag_used = Self::magnetometer(params, state, sample.mag, &mut diagnostics);
+            let mag_used = Self::magnetometer(params, state, sample.mag);
             diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
             // Counted as on the main path below.
             state.counts.mag_rejected += u64::from(diagnostics.mag_rejected);
@@ -750,7 +772,7 @@ impl Tracker {
         if let Some(mag) = sample.mag {
             // Tested here, not in `magnetometer`: a 6D sample then makes no call (20
             // instructions).
-            let mag_used = Self::magnetometer(params, state, Some(mag), &mut diagnostics);
+            let mag_used = Self::magnetometer(params, state, Some(mag));
             diagnostics.mag_rejected = !mag_used;
             if diagnostics.mag_rejected {
                 state.counts.mag_rejected += 1;
@@ -767,7 +789,7 @@ impl Tracker {
 
     /// Calibration, heading alignment and yaw correction for this sample's magnetometer
     /// reading; returns whether the reading was used.
-    fn magnetometer(params: &Params, state: &mut State, mag: Option<Vector3<f64>>, diagnostics: &mut Diagnostics) -> bool {
+    fn magnetometer(params: &Params, state: &mut State, mag: Option<Vector3<f64>>) -> bool {
         let Some(raw) = mag else { return false };
         if !is_within3(&raw, params.mag_range_ut) || !params.yaw_correction {
             return false;
@@ -888,7 +910,6 @@ impl Tracker {
         }
         state.world_from_sensor = Some(corrected);
         state.yaw_applied_rad = math::wrap_angle(state.yaw_applied_rad + state.yaw.last_correction_rad);
-        diagnostics.yaw_error_rad = state.yaw.error_rad;
         matches!(verdict, YawVerdict::Used | YawVerdict::Anchoring | YawVerdict::NewField)
     }
 
@@ -1008,6 +1029,8 @@ impl Tracker {
     fn output(state: &State, mut diagnostics: Diagnostics) -> Output {
         diagnostics.counts = state.counts;
         diagnostics.tilt_error_rad = state.tilt.error_rad;
+        // Set by yaw correction alone (`yaw::judge`), when it corrects.
+        diagnostics.yaw_error_rad = state.yaw.error_rad;
         diagnostics.mag_reference_count = state.yaw.reference_count();
         let (world_from_sensor, angular_velocity_world) = output_motion(state);
         Output {
@@ -1032,13 +1055,18 @@ fn output_motion(state: &State) -> (UnitQuaternion<f64>, Vector3<f64>) {
 /// zero), without its 28 flops.
 #[inline]
 fn in_output_frame(state: &State, world_from_sensor: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
-    let r = &state.output_from_world;
-    // Compared component by component (nalgebra's `==` iterates: 22 instructions, not 8).
-    if r.w == 1.0 && r.i == 0.0 && r.j == 0.0 && r.k == 0.0 {
+    if is_identity(&state.output_from_world) {
         *world_from_sensor
     } else {
         state.output_from_world * world_from_sensor
     }
+}
+
+/// Whether `r` is the identity rotation (compared component by component: nalgebra's `==`
+/// iterates, 22 instructions, not 8).
+#[inline]
+fn is_identity(r: &UnitQuaternion<f64>) -> bool {
+    r.w == 1.0 && r.i == 0.0 && r.j == 0.0 && r.k == 0.0
 }
 
 /// The level orientation whose sensor-frame "up" is the accelerometer's direction, with
