@@ -136,8 +136,13 @@ pub(crate) fn counts_dict<'py>(py: Python<'py>, counts: &otolith::tracker::Count
 
 /// A magnetometer row as a reading: three NaN mean "no reading this sample"; a row with
 /// only some NaN is a bad reading, passed on for the tracker to count.
+#[inline(always)]
 pub(crate) fn mag_reading(mag: Vector3<f64>) -> Option<Vector3<f64>> {
-    (!(mag.x.is_nan() && mag.y.is_nan() && mag.z.is_nan())).then_some(mag)
+    // `x == x` is `!x.is_nan()`; short-circuited, a reading costs one comparison (the
+    // three `is_nan` were combined without branches, 14 instructions).
+    #[allow(clippy::eq_op)]
+    let some = mag.x == mag.x || mag.y == mag.y || mag.z == mag.z;
+    some.then_some(mag)
 }
 
 /// The inputs of a batch, borrowed from numpy (copied only when not contiguous): rows of
@@ -164,36 +169,38 @@ impl BatchInput<'_> {
         self.gyro.len() / 3
     }
 
-    /// The samples in order. Rows are taken by index from the checked inputs (three
-    /// values a row, `len()` rows each: `batch_input` checked the shapes), by an iterator
+    /// The samples in order. Rows are taken by index from the checked inputs (rows of
+    /// three values, `len()` rows each: `batch_input` checked the shapes), by an iterator
     /// whose `next` is always inlined: as a `Map` over zipped `chunks_exact` its `next` was
     /// called out of line once the pipeline was compiled into the batch's loop
     /// (`Tracker::advance_each`), 60 instructions a sample (docs/speed.md).
     pub(crate) fn samples(&self) -> Samples<'_> {
         let n = self.len();
+        fn rows(values: &[f64], n: usize) -> &[[f64; 3]] {
+            &values.as_chunks::<3>().0[..n]
+        }
         Samples {
-            gyro: &self.gyro[..3 * n],
-            accel: &self.accel[..3 * n],
-            mag: self.mag.as_deref().map(|m| &m[..3 * n]),
+            gyro: rows(&self.gyro, n),
+            accel: rows(&self.accel, n),
+            mag: self.mag.as_deref().map(|m| rows(m, n)),
             t_s: self.t_s.as_deref().map(|t| &t[..n]),
             temperature_c: self.temperature_c.as_deref().map(|t| &t[..n]),
             rate_hz: self.rate_hz,
             i: 0,
-            n,
         }
     }
 }
 
-/// The samples of a [`BatchInput`] in order (see [`BatchInput::samples`]).
+/// The samples of a [`BatchInput`] in order (see [`BatchInput::samples`]): every slice
+/// `gyro.len()` rows long.
 pub(crate) struct Samples<'a> {
-    gyro: &'a [f64],
-    accel: &'a [f64],
-    mag: Option<&'a [f64]>,
+    gyro: &'a [[f64; 3]],
+    accel: &'a [[f64; 3]],
+    mag: Option<&'a [[f64; 3]]>,
     t_s: Option<&'a [f64]>,
     temperature_c: Option<&'a [f64]>,
     rate_hz: f64,
     i: usize,
-    n: usize,
 }
 
 impl Iterator for Samples<'_> {
@@ -202,19 +209,18 @@ impl Iterator for Samples<'_> {
     #[inline(always)]
     fn next(&mut self) -> Option<Sample> {
         let i = self.i;
-        if i >= self.n {
-            return None;
-        }
+        // The end tested on `gyro` itself, so that its row needs no bounds check (the others
+        // one comparison each, not three).
+        let gyro = *self.gyro.get(i)?;
         self.i = i + 1;
-        let row = |values: &[f64]| Vector3::new(values[3 * i], values[3 * i + 1], values[3 * i + 2]);
         Some(Sample {
             t_s: match self.t_s {
                 Some(t) => t[i],
                 None => i as f64 / self.rate_hz,
             },
-            gyro: row(self.gyro),
-            accel: row(self.accel),
-            mag: self.mag.map(row).and_then(mag_reading),
+            gyro: gyro.into(),
+            accel: self.accel[i].into(),
+            mag: self.mag.map(|m| Vector3::from(m[i])).and_then(mag_reading),
             temperature_c: self.temperature_c.map(|t| t[i]),
         })
     }
