@@ -185,7 +185,22 @@ pub fn step(
 /// unit (`|ε| > 1e-9`: an input that was not unit) is normalised exactly.
 #[inline]
 pub fn unit_product(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
-    let p = a.into_inner() * b.into_inner();
+    renormalise(&product(a, b))
+}
+
+/// `a ⊗ b` of two unit quaternions, not renormalised: unit to a few ulp, the error growing
+/// by a few ulp a product. For a chain of products renormalised by [`renormalise`] every few
+/// of them (the tracker's dead reckoning, once per tilt interval).
+#[inline]
+pub fn product(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::new_unchecked(a.into_inner() * b.into_inner())
+}
+
+/// `q` back to unit: by the Newton step of [`unit_product`] when it is within 1e-9 of unit
+/// in squared norm, else exactly.
+#[inline]
+pub fn renormalise(q: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+    let p = q.into_inner();
     let norm_squared = p.norm_squared();
     if (norm_squared - 1.0).abs() <= 1e-9 {
         UnitQuaternion::new_unchecked(p * (1.5 - 0.5 * norm_squared))

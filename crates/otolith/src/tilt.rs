@@ -159,10 +159,18 @@ impl Default for TiltState {
 }
 
 impl TiltState {
-    /// Advances `G` by one dead-reckoning step (the rotation `exp(φ)` the estimate made).
+    /// Advances `G` by one dead-reckoning step (the rotation `exp(φ)` the estimate made),
+    /// without renormalising it: `G` is renormalised at the end of each interval, or by
+    /// [`TiltState::renormalise`] (a few ulp a step between).
     #[inline]
     pub fn advance(&mut self, gyro_step: &UnitQuaternion<f64>) {
-        self.inertial_from_sensor = crate::gyro_integration::unit_product(&self.inertial_from_sensor, gyro_step);
+        self.inertial_from_sensor = crate::gyro_integration::product(&self.inertial_from_sensor, gyro_step);
+    }
+
+    /// Takes `G` back to unit (see [`TiltState::advance`]).
+    #[inline]
+    pub fn renormalise(&mut self) {
+        self.inertial_from_sensor = crate::gyro_integration::renormalise(&self.inertial_from_sensor);
     }
 
     /// Feeds the mean of `a_I` over `dt_s` into the low-pass.
@@ -192,6 +200,7 @@ impl TiltState {
     // At one sample in several: not inlined into the per-sample path.
     #[inline(never)]
     fn end_interval(&mut self, params: &TiltParams, dt_s: f64) {
+        self.renormalise();
         let mean = self.pending_accel_inertial / self.pending_s;
         let previous = self.gravity_inertial.output;
         let output = self.average(params, &mean, self.pending_s);

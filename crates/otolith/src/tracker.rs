@@ -717,17 +717,24 @@ impl Tracker {
                 &rate,
                 dt,
             ));
-            q = gyro_integration::unit_product(&q, &delta);
+            // Both renormalised once per tilt interval (below), not at every step.
+            q = gyro_integration::product(&q, &delta);
             state.tilt.advance(&delta);
             gyro_step = previous_t_s.map(|from_s| (from_s, delta));
         }
 
         // 4. Tilt correction (eq. 8–10).
         let mut tilt_correction = None;
+        let mut tilt_ran = false;
+        let mut renormalised = false;
         if accel_good {
             if params.tilt_correction && dt > 0.0 {
                 let (corrected, verdict) = tilt::correct(&params.tilt, &mut state.tilt, &q, &accel, dt);
                 q = corrected;
+                tilt_ran = true;
+                // A correction renormalised the estimate; an interval that closed without
+                // one (`G` renormalised by `TiltState::end_interval`) leaves it to below.
+                renormalised = state.tilt.pending_s > 0.0 || state.tilt.last_correction_s > 0.0;
                 tilt_correction = (state.tilt.last_correction_s > 0.0).then_some(Evidence::Correction {
                     world: state.tilt.last_correction_world,
                     over_s: state.tilt.last_correction_s,
@@ -740,6 +747,15 @@ impl Tracker {
         } else {
             state.counts.accel_rejected += 1;
             diagnostics.accel_rejected = true;
+        }
+        // The dead reckoning's products are unit to a few ulp a step: renormalised once per
+        // tilt interval (at its correction, else at its end), at every sample without tilt
+        // correction.
+        if !renormalised {
+            q = gyro_integration::renormalise(&q);
+        }
+        if !tilt_ran {
+            state.tilt.renormalise();
         }
         state.world_from_sensor = Some(q);
         if dt > 0.0 {
