@@ -674,7 +674,9 @@ impl Tracker {
 
         // 2. Gyro.
         let gyro_good = is_within3(&sample.gyro, params.gyro_range_rad_s);
-        let accel_good = is_within3(&accel, params.accel_range_mps2) && accel.norm_squared() > 1e-6;
+        // Before the range test, not after it: tilt's norm gate then reuses it.
+        let accel_norm_squared = accel.norm_squared();
+        let accel_good = is_within3(&accel, params.accel_range_mps2) && accel_norm_squared > 1e-6;
         let temperature_c = sample.temperature_c.filter(|t| t.is_finite());
         let previous_rate = state.rate;
         let rate = if gyro_good {
@@ -709,6 +711,7 @@ impl Tracker {
 
         // 3. Dead reckoning (eq. 2); tilt correction's inertial frame turns with it, and the
         // predictor's integrated rotation (the same step: not computed twice).
+        let predict = gyro_good && self.prediction_history;
         let mut gyro_step = None;
         if dt > 0.0 {
             let delta = gyro_integration::exp(&gyro_integration::rotation_vector(
@@ -720,7 +723,11 @@ impl Tracker {
             // Both renormalised once per tilt interval (below), not at every step.
             q = gyro_integration::product(&q, &delta);
             state.tilt.advance(&delta);
-            gyro_step = previous_t_s.map(|from_s| (from_s, delta));
+            if predict {
+                // Kept only for the predictor (stored, it cost a batch without one 25
+                // instructions a sample).
+                gyro_step = previous_t_s.map(|from_s| (from_s, delta));
+            }
         }
 
         // 4. Tilt correction (eq. 8–10).
@@ -777,7 +784,7 @@ impl Tracker {
                 dt,
             );
         }
-        if gyro_good && self.prediction_history {
+        if predict {
             let step = gyro_step.as_ref().map(|(from_s, delta)| (*from_s, delta));
             state.predictor.observe_step(sample.t_s, &rate, &sample.gyro, step);
         }
