@@ -169,38 +169,42 @@ impl BatchInput<'_> {
         self.gyro.len() / 3
     }
 
-    /// The samples in order. Rows are taken by index from the checked inputs (rows of
-    /// three values, `len()` rows each: `batch_input` checked the shapes), by an iterator
-    /// whose `next` is always inlined: as a `Map` over zipped `chunks_exact` its `next` was
-    /// called out of line once the pipeline was compiled into the batch's loop
-    /// (`Tracker::advance_each`), 60 instructions a sample (docs/speed.md).
+    /// The samples in order, by an iterator whose `next` is always inlined: as a `Map`
+    /// over zipped `chunks_exact` its `next` was called out of line once the pipeline was
+    /// compiled into the batch's loop (`Tracker::advance_each`), 60 instructions a sample
+    /// (docs/speed.md). `batch_input` checked the shapes: every input has `len()` rows.
     pub(crate) fn samples(&self) -> Samples<'_> {
-        let n = self.len();
-        fn rows(values: &[f64], n: usize) -> &[[f64; 3]] {
-            &values.as_chunks::<3>().0[..n]
-        }
         Samples {
-            gyro: rows(&self.gyro, n),
-            accel: rows(&self.accel, n),
-            mag: self.mag.as_deref().map(|m| rows(m, n)),
-            t_s: self.t_s.as_deref().map(|t| &t[..n]),
-            temperature_c: self.temperature_c.as_deref().map(|t| &t[..n]),
+            gyro: self.gyro.chunks_exact(3),
+            accel: self.accel.chunks_exact(3),
+            mag: self.mag.as_deref().map(|m| m.chunks_exact(3)),
+            t_s: self.t_s.as_deref().map(|t| t.iter()),
+            temperature_c: self.temperature_c.as_deref().map(|t| t.iter()),
             rate_hz: self.rate_hz,
             i: 0,
         }
     }
 }
 
-/// The samples of a [`BatchInput`] in order (see [`BatchInput::samples`]): every slice
-/// `gyro.len()` rows long.
+/// The samples of a [`BatchInput`] in order (see [`BatchInput::samples`]).
 pub(crate) struct Samples<'a> {
-    gyro: &'a [[f64; 3]],
-    accel: &'a [[f64; 3]],
-    mag: Option<&'a [[f64; 3]]>,
-    t_s: Option<&'a [f64]>,
-    temperature_c: Option<&'a [f64]>,
+    gyro: core::slice::ChunksExact<'a, f64>,
+    accel: core::slice::ChunksExact<'a, f64>,
+    mag: Option<core::slice::ChunksExact<'a, f64>>,
+    t_s: Option<core::slice::Iter<'a, f64>>,
+    temperature_c: Option<core::slice::Iter<'a, f64>>,
     rate_hz: f64,
     i: usize,
+}
+
+/// A row of three values as a vector (one length test; the rows of `chunks_exact(3)`
+/// always pass it).
+#[inline(always)]
+fn row(values: &[f64]) -> Option<Vector3<f64>> {
+    match *values {
+        [x, y, z] => Some(Vector3::new(x, y, z)),
+        _ => None,
+    }
 }
 
 impl Iterator for Samples<'_> {
@@ -208,20 +212,19 @@ impl Iterator for Samples<'_> {
 
     #[inline(always)]
     fn next(&mut self) -> Option<Sample> {
+        let gyro = row(self.gyro.next()?)?;
+        let accel = row(self.accel.next()?)?;
         let i = self.i;
-        // The end tested on `gyro` itself, so that its row needs no bounds check (the others
-        // one comparison each, not three).
-        let gyro = *self.gyro.get(i)?;
         self.i = i + 1;
         Some(Sample {
-            t_s: match self.t_s {
-                Some(t) => t[i],
+            t_s: match self.t_s.as_mut() {
+                Some(t) => t.next().copied().unwrap_or(f64::NAN),
                 None => i as f64 / self.rate_hz,
             },
-            gyro: gyro.into(),
-            accel: self.accel[i].into(),
-            mag: self.mag.map(|m| Vector3::from(m[i])).and_then(mag_reading),
-            temperature_c: self.temperature_c.map(|t| t[i]),
+            gyro,
+            accel,
+            mag: self.mag.as_mut().and_then(|m| m.next()).and_then(row).and_then(mag_reading),
+            temperature_c: self.temperature_c.as_mut().and_then(|t| t.next().copied()),
         })
     }
 }
