@@ -328,8 +328,9 @@ fn apply_correction(
         // exact for φ < 90°, where |ĝ| + ĝ_z does not cancel).
         Quaternion::new(gravity_world.norm() + gravity_world.z, gravity_world.y, -gravity_world.x, 0.0)
     };
-    let correction = UnitQuaternion::new_normalize(correction);
-    crate::gyro_integration::unit_product(&correction, world_from_sensor)
+    // Normalised once, after the product: `|c ⊗ q| = |c|` for a unit `q`, so this is the
+    // product of the normalised correction, without the product's own renormalisation.
+    UnitQuaternion::new_normalize(correction * world_from_sensor.quaternion())
 }
 
 /// Whether a vector of squared norm `norm_squared` has a norm within `tolerance` of
