@@ -184,6 +184,48 @@ impl BatchInput<'_> {
             i: 0,
         }
     }
+
+    /// [`BatchInput::samples`] of a batch without `t_s` and `temperature_c` (the times
+    /// `i / rate_hz`, no temperature), as constants of the iterator.
+    pub(crate) fn samples_at_rate(&self) -> SamplesAtRate<'_> {
+        debug_assert!(self.t_s.is_none() && self.temperature_c.is_none());
+        SamplesAtRate {
+            gyro: self.gyro.chunks_exact(3),
+            accel: self.accel.chunks_exact(3),
+            mag: self.mag.as_deref().map(|m| m.chunks_exact(3)),
+            rate_hz: self.rate_hz,
+            i: 0,
+        }
+    }
+}
+
+/// The samples of a [`BatchInput`] without timestamps and temperatures, in order (see
+/// [`BatchInput::samples_at_rate`]).
+pub(crate) struct SamplesAtRate<'a> {
+    gyro: core::slice::ChunksExact<'a, f64>,
+    accel: core::slice::ChunksExact<'a, f64>,
+    mag: Option<core::slice::ChunksExact<'a, f64>>,
+    rate_hz: f64,
+    i: usize,
+}
+
+impl Iterator for SamplesAtRate<'_> {
+    type Item = Sample;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Sample> {
+        let gyro = row(self.gyro.next()?)?;
+        let accel = row(self.accel.next()?)?;
+        let i = self.i;
+        self.i = i + 1;
+        Some(Sample {
+            t_s: i as f64 / self.rate_hz,
+            gyro,
+            accel,
+            mag: self.mag.as_mut().and_then(|m| m.next()).and_then(row).and_then(mag_reading),
+            temperature_c: None,
+        })
+    }
 }
 
 /// The samples of a [`BatchInput`] in order (see [`BatchInput::samples`]).
@@ -289,9 +331,18 @@ pub(crate) fn batch_input<'a>(
 /// The batch that reads only the orientation and angular velocity: the pipeline compiled
 /// into this loop ([`Tracker::advance_each`]), in a function of its own (inlined into
 /// `track`, whose other paths keep values in registers, it spilled more).
+/// A recording at a fixed rate without temperatures (every BROAD batch) gets a copy of the
+/// pipeline of its own, in which the absent timestamps and temperature are constants (the
+/// temperature's tests and the bias table's temperature path gone, 25 instructions a
+/// sample).
 #[inline(never)]
 fn track_motion(tracker: &mut Tracker, input: &BatchInput<'_>, output: &mut BatchOutput) {
-    tracker.advance_each(input.samples(), |q, angular_velocity_world| output.push_motion(q, angular_velocity_world));
+    let push = |q: &UnitQuaternion<f64>, angular_velocity_world: &Vector3<f64>| output.push_motion(q, angular_velocity_world);
+    if input.t_s.is_none() && input.temperature_c.is_none() {
+        tracker.advance_each(input.samples_at_rate(), push);
+    } else {
+        tracker.advance_each(input.samples(), push);
+    }
 }
 
 /// Tracks a whole recording. See `otolith.track` for the documentation.
