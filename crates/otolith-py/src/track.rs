@@ -187,12 +187,13 @@ impl BatchInput<'_> {
 
     /// [`BatchInput::samples`] of a batch without `t_s` and `temperature_c` (the times
     /// `i / rate_hz`, no temperature), as constants of the iterator.
-    pub(crate) fn samples_at_rate(&self) -> SamplesAtRate<'_> {
-        debug_assert!(self.t_s.is_none() && self.temperature_c.is_none());
+    /// `MAG` must be whether the batch has magnetometer rows.
+    pub(crate) fn samples_at_rate<const MAG: bool>(&self) -> SamplesAtRate<'_, MAG> {
+        debug_assert!(self.t_s.is_none() && self.temperature_c.is_none() && self.mag.is_some() == MAG);
         SamplesAtRate {
             gyro: self.gyro.chunks_exact(3),
             accel: self.accel.chunks_exact(3),
-            mag: self.mag.as_deref().map(|m| m.chunks_exact(3)),
+            mag: self.mag.as_deref().unwrap_or(&[]).chunks_exact(3),
             rate_hz: self.rate_hz,
             i: 0,
         }
@@ -201,15 +202,16 @@ impl BatchInput<'_> {
 
 /// The samples of a [`BatchInput`] without timestamps and temperatures, in order (see
 /// [`BatchInput::samples_at_rate`]).
-pub(crate) struct SamplesAtRate<'a> {
+pub(crate) struct SamplesAtRate<'a, const MAG: bool> {
     gyro: core::slice::ChunksExact<'a, f64>,
     accel: core::slice::ChunksExact<'a, f64>,
-    mag: Option<core::slice::ChunksExact<'a, f64>>,
+    /// Read only when `MAG` (a 6D batch's samples then carry no reading, as a constant).
+    mag: core::slice::ChunksExact<'a, f64>,
     rate_hz: f64,
     i: usize,
 }
 
-impl Iterator for SamplesAtRate<'_> {
+impl<const MAG: bool> Iterator for SamplesAtRate<'_, MAG> {
     type Item = Sample;
 
     #[inline(always)]
@@ -222,7 +224,7 @@ impl Iterator for SamplesAtRate<'_> {
             t_s: i as f64 / self.rate_hz,
             gyro,
             accel,
-            mag: self.mag.as_mut().and_then(|m| m.next()).and_then(row).and_then(mag_reading),
+            mag: if MAG { self.mag.next().and_then(row).and_then(mag_reading) } else { None },
             temperature_c: None,
         })
     }
@@ -339,7 +341,11 @@ pub(crate) fn batch_input<'a>(
 fn track_motion(tracker: &mut Tracker, input: &BatchInput<'_>, output: &mut BatchOutput) {
     let push = |q: &UnitQuaternion<f64>, angular_velocity_world: &Vector3<f64>| output.push_motion(q, angular_velocity_world);
     if input.t_s.is_none() && input.temperature_c.is_none() {
-        tracker.advance_each(input.samples_at_rate(), push);
+        if input.mag.is_some() {
+            tracker.advance_each(input.samples_at_rate::<true>(), push);
+        } else {
+            tracker.advance_each(input.samples_at_rate::<false>(), push);
+        }
     } else {
         tracker.advance_each(input.samples(), push);
     }
