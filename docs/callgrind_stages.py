@@ -7,7 +7,11 @@ Used by docs/speed.md ("The Python batch on BROAD"):
     python3 docs/callgrind_stages.py OUT N_SAMPLES [MODULE]
 
 (MODULE, default ``_otolith``, names the object file whose instructions count: ``update_profile``
-or ``batch_profile`` for the examples' profiles.)
+or ``batch_profile`` for the examples' profiles.) Since ``Tracker::advance_each`` compiles the
+pipeline into the batch's loop, the tracker's skeleton (tracker.rs and the arithmetic inlined
+into it) and the loop (the input rows, the output rows' pushes, ``q ω``) are one function and one
+row, "tracker skeleton and batch loop"; the binding's own source lines (the sample iterator) stay
+"batch binding".
 
 Each instruction of the extension module is charged to the source file it was written in
 (inlined code included: callgrind's ``fi=``/``fe=`` records), that file naming the stage; an
@@ -41,10 +45,19 @@ OWN_PREFIXES = ("otolith", "_otolith", "<otolith", "<_otolith", "nalgebra", "<na
 EXTERNAL = ("fmod", "memcpy", "memset", "libm", "compiler_builtins")
 
 
+# The batch loops into which `Tracker::advance_each` compiles the pipeline: their instructions
+# written in tracker.rs or in a library (the inlined arithmetic) are the skeleton's and the
+# loop's together.
+BATCH_LOOPS = ("track::track_motion", "batch_profile::run")
+SKELETON_AND_LOOP = "tracker skeleton and batch loop (inlined together)"
+
+
 def stage(path: str, function: str) -> str:
     for key, name in FILE_STAGES:
         if key in path:
             return name
+    if any(loop in function for loop in BATCH_LOOPS):
+        return SKELETON_AND_LOOP
     for key, name in FUNCTION_STAGES:
         if key in function:
             return name

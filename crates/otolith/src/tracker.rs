@@ -587,11 +587,11 @@ impl Tracker {
 
     /// Processes one sample as [`Tracker::update`] does (the state afterwards is the same)
     /// without building its [`Output`]: for a caller that reads only [`Tracker::motion`]
-    /// (or [`Tracker::orientation`], [`Tracker::angular_velocity_world`]) afterwards, such as
-    /// the Python batch without per-sample diagnostics. `update` costs about 100
-    /// instructions more (3155 against 3055 per 9D sample of BROAD, callgrind), of which
-    /// the output-frame orientation and angular velocity that such a caller reads are about
-    /// 60 (docs/speed.md).
+    /// (or [`Tracker::orientation`], [`Tracker::angular_velocity_world`]) afterwards (a
+    /// batch over many samples: [`Tracker::advance_each`]). `update` costs about 100
+    /// instructions more (3155 against 3055 per 9D sample of BROAD, callgrind, when the
+    /// Python batch called `advance`), of which the output-frame orientation and angular
+    /// velocity that such a caller reads are about 60 (docs/speed.md).
     pub fn advance(&mut self, sample: &Sample) {
         let _ = self.process(sample);
     }
