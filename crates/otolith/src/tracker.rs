@@ -1168,6 +1168,43 @@ mod tests {
         assert!(aligned.angle_to(&truth) < ANGLE_TOLERANCE);
     }
 
+    /// `advance_each` is `advance` then `motion` at every sample, bit for bit, in a
+    /// recentred output frame too.
+    #[test]
+    fn advance_each_matches_advance_and_motion() {
+        let samples: Vec<Sample> = (0..2000)
+            .map(|i| {
+                let t = i as f64 / 286.0;
+                let gyro = Vector3::new(0.3 * (2.0 * t).sin(), -0.2, 0.5 * (0.7 * t).cos());
+                let accel = Vector3::new(0.4 * t.sin(), 0.1, STANDARD_GRAVITY);
+                let sample = Sample::new(t, gyro, accel);
+                if i % 2 == 0 { sample.with_mag(Vector3::new(20.0, 5.0 * t.cos(), -40.0)) } else { sample }
+            })
+            .collect();
+        for recentre in [false, true] {
+            let mut one_by_one = Tracker::new(Params::default()).unwrap();
+            for sample in &samples[..500] {
+                one_by_one.advance(sample);
+            }
+            if recentre {
+                one_by_one.recenter();
+                assert!(!is_identity(&one_by_one.state().output_from_world));
+            }
+            let mut batch = one_by_one.clone();
+            let expected: Vec<_> = samples[500..]
+                .iter()
+                .map(|sample| {
+                    one_by_one.advance(sample);
+                    one_by_one.motion()
+                })
+                .collect();
+            let mut got = Vec::new();
+            batch.advance_each(samples[500..].iter().copied(), |q, w| got.push((*q, *w)));
+            assert_eq!(got, expected);
+            assert_eq!(batch.state(), one_by_one.state());
+        }
+    }
+
     #[test]
     fn invalid_parameters_are_rejected_with_the_field_name() {
         let params = Params { max_dt_s: 0.0, ..Params::default() };
