@@ -136,8 +136,13 @@ pub(crate) fn counts_dict<'py>(py: Python<'py>, counts: &otolith::tracker::Count
 
 /// A magnetometer row as a reading: three NaN mean "no reading this sample"; a row with
 /// only some NaN is a bad reading, passed on for the tracker to count.
+#[inline(always)]
 pub(crate) fn mag_reading(mag: Vector3<f64>) -> Option<Vector3<f64>> {
-    (!(mag.x.is_nan() && mag.y.is_nan() && mag.z.is_nan())).then_some(mag)
+    // `x == x` is `!x.is_nan()`; short-circuited, a reading costs one comparison (the
+    // three `is_nan` were combined without branches, 14 instructions).
+    #[allow(clippy::eq_op)]
+    let some = mag.x == mag.x || mag.y == mag.y || mag.z == mag.z;
+    some.then_some(mag)
 }
 
 /// The inputs of a batch, borrowed from numpy (copied only when not contiguous): rows of
@@ -164,24 +169,106 @@ impl BatchInput<'_> {
         self.gyro.len() / 3
     }
 
-    /// The samples in order. Rows are taken by iterators over the checked inputs, not by
-    /// index (no bounds checks per sample).
-    pub(crate) fn samples(&self) -> impl Iterator<Item = Sample> + '_ {
-        fn rows(values: &[f64]) -> impl Iterator<Item = Vector3<f64>> + '_ {
-            values.chunks_exact(3).map(|row| Vector3::new(row[0], row[1], row[2]))
+    /// The samples in order, by an iterator whose `next` is always inlined: as a `Map`
+    /// over zipped `chunks_exact` its `next` was called out of line once the pipeline was
+    /// compiled into the batch's loop (`Tracker::advance_each`), 60 instructions a sample
+    /// (docs/speed.md). `batch_input` checked the shapes: every input has `len()` rows.
+    pub(crate) fn samples(&self) -> Samples<'_> {
+        Samples {
+            gyro: self.gyro.chunks_exact(3),
+            accel: self.accel.chunks_exact(3),
+            mag: self.mag.as_deref().map(|m| m.chunks_exact(3)),
+            t_s: self.t_s.as_deref().map(|t| t.iter()),
+            temperature_c: self.temperature_c.as_deref().map(|t| t.iter()),
+            rate_hz: self.rate_hz,
+            i: 0,
         }
-        let mut mag = self.mag.as_deref().map(rows);
-        let mut t_s = self.t_s.as_deref().map(|t| t.iter());
-        let mut temperature_c = self.temperature_c.as_deref().map(|t| t.iter());
-        rows(&self.gyro).zip(rows(&self.accel)).enumerate().map(move |(i, (gyro, accel))| Sample {
-            t_s: match t_s.as_mut() {
+    }
+
+    /// [`BatchInput::samples`] of a batch without `t_s` and `temperature_c` (the times
+    /// `i / rate_hz`, no temperature), as constants of the iterator.
+    /// `MAG` must be whether the batch has magnetometer rows.
+    pub(crate) fn samples_at_rate<const MAG: bool>(&self) -> SamplesAtRate<'_, MAG> {
+        debug_assert!(self.t_s.is_none() && self.temperature_c.is_none() && self.mag.is_some() == MAG);
+        SamplesAtRate {
+            gyro: self.gyro.chunks_exact(3),
+            accel: self.accel.chunks_exact(3),
+            mag: self.mag.as_deref().unwrap_or(&[]).chunks_exact(3),
+            rate_hz: self.rate_hz,
+            i: 0,
+        }
+    }
+}
+
+/// The samples of a [`BatchInput`] without timestamps and temperatures, in order (see
+/// [`BatchInput::samples_at_rate`]).
+pub(crate) struct SamplesAtRate<'a, const MAG: bool> {
+    gyro: core::slice::ChunksExact<'a, f64>,
+    accel: core::slice::ChunksExact<'a, f64>,
+    /// Read only when `MAG` (a 6D batch's samples then carry no reading, as a constant).
+    mag: core::slice::ChunksExact<'a, f64>,
+    rate_hz: f64,
+    i: usize,
+}
+
+impl<const MAG: bool> Iterator for SamplesAtRate<'_, MAG> {
+    type Item = Sample;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Sample> {
+        let gyro = row(self.gyro.next()?)?;
+        let accel = row(self.accel.next()?)?;
+        let i = self.i;
+        self.i = i + 1;
+        Some(Sample {
+            t_s: i as f64 / self.rate_hz,
+            gyro,
+            accel,
+            mag: if MAG { self.mag.next().and_then(row).and_then(mag_reading) } else { None },
+            temperature_c: None,
+        })
+    }
+}
+
+/// The samples of a [`BatchInput`] in order (see [`BatchInput::samples`]).
+pub(crate) struct Samples<'a> {
+    gyro: core::slice::ChunksExact<'a, f64>,
+    accel: core::slice::ChunksExact<'a, f64>,
+    mag: Option<core::slice::ChunksExact<'a, f64>>,
+    t_s: Option<core::slice::Iter<'a, f64>>,
+    temperature_c: Option<core::slice::Iter<'a, f64>>,
+    rate_hz: f64,
+    i: usize,
+}
+
+/// A row of three values as a vector (one length test; the rows of `chunks_exact(3)`
+/// always pass it).
+#[inline(always)]
+fn row(values: &[f64]) -> Option<Vector3<f64>> {
+    match *values {
+        [x, y, z] => Some(Vector3::new(x, y, z)),
+        _ => None,
+    }
+}
+
+impl Iterator for Samples<'_> {
+    type Item = Sample;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Sample> {
+        let gyro = row(self.gyro.next()?)?;
+        let accel = row(self.accel.next()?)?;
+        let i = self.i;
+        self.i = i + 1;
+        Some(Sample {
+            t_s: match self.t_s.as_mut() {
                 Some(t) => t.next().copied().unwrap_or(f64::NAN),
                 None => i as f64 / self.rate_hz,
             },
             gyro,
             accel,
-            mag: mag.as_mut().and_then(|m| m.next()).and_then(mag_reading),
-            temperature_c: temperature_c.as_mut().and_then(|t| t.next().copied()),
+            mag: self.mag.as_mut().and_then(|m| m.next()).and_then(row).and_then(mag_reading),
+            temperature_c: self.temperature_c.as_mut().and_then(|t| t.next().copied()),
         })
     }
 }
@@ -243,6 +330,27 @@ pub(crate) fn batch_input<'a>(
     })
 }
 
+/// The batch that reads only the orientation and angular velocity: the pipeline compiled
+/// into this loop ([`Tracker::advance_each`]), in a function of its own (inlined into
+/// `track`, whose other paths keep values in registers, it spilled more).
+/// A recording at a fixed rate without temperatures (every BROAD batch) gets a copy of the
+/// pipeline of its own, in which the absent timestamps and temperature are constants (the
+/// temperature's tests and the bias table's temperature path gone, 25 instructions a
+/// sample).
+#[inline(never)]
+fn track_motion(tracker: &mut Tracker, input: &BatchInput<'_>, output: &mut BatchOutput) {
+    let push = |q: &UnitQuaternion<f64>, angular_velocity_world: &Vector3<f64>| output.push_motion(q, angular_velocity_world);
+    if input.t_s.is_none() && input.temperature_c.is_none() {
+        if input.mag.is_some() {
+            tracker.advance_each(input.samples_at_rate::<true>(), push);
+        } else {
+            tracker.advance_each(input.samples_at_rate::<false>(), push);
+        }
+    } else {
+        tracker.advance_each(input.samples(), push);
+    }
+}
+
 /// Tracks a whole recording. See `otolith.track` for the documentation.
 #[pyfunction]
 #[pyo3(signature = (gyro, accel, mag=None, *, rate_hz=None, t_s=None, temperature_c=None, params=None, predict_s=None, predict_methods=None, position=None, calibration=None, diagnostics=true))]
@@ -297,6 +405,11 @@ pub(crate) fn track<'py>(
         let mut predicted: Vec<Vec<[f64; 4]>> = methods.iter().map(|_| Vec::with_capacity(n)).collect();
         let mut positions = Array2::<f64>::zeros((if with_position { n } else { 0 }, 3));
         let horizon = predict_s.unwrap_or(0.0);
+        if !(diagnostics || with_position) && methods.is_empty() {
+            // Only the orientation is asked for: the pipeline compiled into the loop.
+            track_motion(&mut tracker, &input, &mut output);
+            return (output, predicted, positions);
+        }
         for (i, sample) in input.samples().enumerate() {
             if !(diagnostics || with_position) {
                 // Only the orientation is asked for: no per-sample Output.

@@ -587,19 +587,41 @@ impl Tracker {
 
     /// Processes one sample as [`Tracker::update`] does (the state afterwards is the same)
     /// without building its [`Output`]: for a caller that reads only [`Tracker::motion`]
-    /// (or [`Tracker::orientation`], [`Tracker::angular_velocity_world`]) afterwards, such as
-    /// the Python batch without per-sample diagnostics. `update` costs about 100
-    /// instructions more (3155 against 3055 per 9D sample of BROAD, callgrind), of which
-    /// the output-frame orientation and angular velocity that such a caller reads are about
-    /// 60 (docs/speed.md).
+    /// (or [`Tracker::orientation`], [`Tracker::angular_velocity_world`]) afterwards (a
+    /// batch over many samples: [`Tracker::advance_each`]). `update` costs about 100
+    /// instructions more (3155 against 3055 per 9D sample of BROAD, callgrind, when the
+    /// Python batch called `advance`), of which the output-frame orientation and angular
+    /// velocity that such a caller reads are about 60 (docs/speed.md).
     pub fn advance(&mut self, sample: &Sample) {
         let _ = self.process(sample);
     }
 
+    /// Processes `samples` in order as [`Tracker::advance`] does, giving `each` the
+    /// orientation and angular velocity of [`Tracker::motion`] after every sample: a batch
+    /// that reads only those (the Python batch without diagnostics). The same states and
+    /// outputs as the calls one by one, bit for bit; cheaper because the pipeline is
+    /// compiled into the loop (no call, no sample copied into memory per sample) and the
+    /// output frame, which only [`Tracker::recenter`] and the resets change, is tested once.
+    #[inline]
+    pub fn advance_each<I, F>(&mut self, samples: I, mut each: F)
+    where
+        I: IntoIterator<Item = Sample>,
+        F: FnMut(&UnitQuaternion<f64>, &Vector3<f64>),
+    {
+        let recentred = !is_identity(&self.state.output_from_world);
+        for sample in samples {
+            let _ = self.process(&sample);
+            let q = self.state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity);
+            let q = if recentred { self.state.output_from_world * q } else { q };
+            each(&q, &(q * self.state.rate));
+        }
+    }
+
     /// One sample through the pipeline; returns its diagnostics but for the fields
-    /// [`Tracker::output`] fills from the state (`counts`, `tilt_error_rad`,
-    /// `mag_reference_count`). Inlined into [`Tracker::update`] and [`Tracker::advance`], so
-    /// that the latter drops the diagnostics' stores.
+    /// [`Tracker::output`] fills from the state (`counts`, `tilt_error_rad`, `yaw_error_rad`,
+    /// `mag_reference_count`). Inlined into [`Tracker::update`], [`Tracker::advance`] and
+    /// [`Tracker::advance_each`], so that the latter two drop the diagnostics' stores (none
+    /// of them is passed to a call by reference, which would keep them in memory).
     #[inline(always)]
     fn process(&mut self, sample: &Sample) -> Diagnostics {
         let params = &self.params;
@@ -615,7 +637,7 @@ impl Tracker {
             mag_rejected: false,
             at_rest: false,
             tilt_error_rad: 0.0,
-            yaw_error_rad: state.yaw.error_rad,
+            yaw_error_rad: 0.0,
             mag_reference_count: 0,
             counts: Counts::default(),
         };
@@ -652,7 +674,9 @@ impl Tracker {
 
         // 2. Gyro.
         let gyro_good = is_within3(&sample.gyro, params.gyro_range_rad_s);
-        let accel_good = is_within3(&accel, params.accel_range_mps2) && accel.norm_squared() > 1e-6;
+        // Before the range test, not after it: tilt's norm gate then reuses it.
+        let accel_norm_squared = accel.norm_squared();
+        let accel_good = is_within3(&accel, params.accel_range_mps2) && accel_norm_squared > 1e-6;
         let temperature_c = sample.temperature_c.filter(|t| t.is_finite());
         let previous_rate = state.rate;
         let rate = if gyro_good {
@@ -677,7 +701,7 @@ impl Tracker {
                 state.counts.accel_rejected += 1;
                 diagnostics.accel_rejected = true;
             }
-            let mag_used = Self::magnetometer(params, state, sample.mag, &mut diagnostics);
+            let mag_used = Self::magnetometer(params, state, sample.mag);
             diagnostics.mag_rejected = sample.mag.is_some() && !mag_used;
             // Counted as on the main path below.
             state.counts.mag_rejected += u64::from(diagnostics.mag_rejected);
@@ -687,6 +711,7 @@ impl Tracker {
 
         // 3. Dead reckoning (eq. 2); tilt correction's inertial frame turns with it, and the
         // predictor's integrated rotation (the same step: not computed twice).
+        let predict = gyro_good && self.prediction_history;
         let mut gyro_step = None;
         if dt > 0.0 {
             let delta = gyro_integration::exp(&gyro_integration::rotation_vector(
@@ -695,17 +720,28 @@ impl Tracker {
                 &rate,
                 dt,
             ));
-            q = gyro_integration::unit_product(&q, &delta);
+            // Both renormalised once per tilt interval (below), not at every step.
+            q = gyro_integration::product(&q, &delta);
             state.tilt.advance(&delta);
-            gyro_step = previous_t_s.map(|from_s| (from_s, delta));
+            if predict {
+                // Kept only for the predictor (stored, it cost a batch without one 25
+                // instructions a sample).
+                gyro_step = previous_t_s.map(|from_s| (from_s, delta));
+            }
         }
 
         // 4. Tilt correction (eq. 8–10).
         let mut tilt_correction = None;
+        let mut tilt_ran = false;
+        let mut renormalised = false;
         if accel_good {
             if params.tilt_correction && dt > 0.0 {
                 let (corrected, verdict) = tilt::correct(&params.tilt, &mut state.tilt, &q, &accel, dt);
                 q = corrected;
+                tilt_ran = true;
+                // A correction renormalised the estimate; an interval that closed without
+                // one (`G` renormalised by `TiltState::end_interval`) leaves it to below.
+                renormalised = state.tilt.pending_s > 0.0 || state.tilt.last_correction_s > 0.0;
                 tilt_correction = (state.tilt.last_correction_s > 0.0).then_some(Evidence::Correction {
                     world: state.tilt.last_correction_world,
                     over_s: state.tilt.last_correction_s,
@@ -718,6 +754,15 @@ impl Tracker {
         } else {
             state.counts.accel_rejected += 1;
             diagnostics.accel_rejected = true;
+        }
+        // The dead reckoning's products are unit to a few ulp a step: renormalised once per
+        // tilt interval (at its correction, else at its end), at every sample without tilt
+        // correction.
+        if !renormalised {
+            q = gyro_integration::renormalise(&q);
+        }
+        if !tilt_ran {
+            state.tilt.renormalise();
         }
         state.world_from_sensor = Some(q);
         if dt > 0.0 {
@@ -746,7 +791,7 @@ impl Tracker {
                 state.motion_bias.set_applied_bias(&q, with_vertical);
             }
         }
-        if gyro_good && self.prediction_history {
+        if predict {
             let step = gyro_step.as_ref().map(|(from_s, delta)| (*from_s, delta));
             state.predictor.observe_step(sample.t_s, &rate, &sample.gyro, step);
         }
@@ -757,7 +802,7 @@ impl Tracker {
         if let Some(mag) = sample.mag {
             // Tested here, not in `magnetometer`: a 6D sample then makes no call (20
             // instructions).
-            let mag_used = Self::magnetometer(params, state, Some(mag), &mut diagnostics);
+            let mag_used = Self::magnetometer(params, state, Some(mag));
             diagnostics.mag_rejected = !mag_used;
             if diagnostics.mag_rejected {
                 state.counts.mag_rejected += 1;
@@ -774,7 +819,7 @@ impl Tracker {
 
     /// Calibration, heading alignment and yaw correction for this sample's magnetometer
     /// reading; returns whether the reading was used.
-    fn magnetometer(params: &Params, state: &mut State, mag: Option<Vector3<f64>>, diagnostics: &mut Diagnostics) -> bool {
+    fn magnetometer(params: &Params, state: &mut State, mag: Option<Vector3<f64>>) -> bool {
         let Some(raw) = mag else { return false };
         if !is_within3(&raw, params.mag_range_ut) || !params.yaw_correction {
             return false;
@@ -895,7 +940,6 @@ impl Tracker {
         }
         state.world_from_sensor = Some(corrected);
         state.yaw_applied_rad = math::wrap_angle(state.yaw_applied_rad + state.yaw.last_correction_rad);
-        diagnostics.yaw_error_rad = state.yaw.error_rad;
         matches!(verdict, YawVerdict::Used | YawVerdict::Anchoring | YawVerdict::NewField)
     }
 
@@ -1023,6 +1067,8 @@ impl Tracker {
     fn output(state: &State, mut diagnostics: Diagnostics) -> Output {
         diagnostics.counts = state.counts;
         diagnostics.tilt_error_rad = state.tilt.error_rad;
+        // Set by yaw correction alone (`yaw::judge`), when it corrects.
+        diagnostics.yaw_error_rad = state.yaw.error_rad;
         diagnostics.mag_reference_count = state.yaw.reference_count();
         let (world_from_sensor, angular_velocity_world) = output_motion(state);
         Output {
@@ -1047,13 +1093,18 @@ fn output_motion(state: &State) -> (UnitQuaternion<f64>, Vector3<f64>) {
 /// zero), without its 28 flops.
 #[inline]
 fn in_output_frame(state: &State, world_from_sensor: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
-    let r = &state.output_from_world;
-    // Compared component by component (nalgebra's `==` iterates: 22 instructions, not 8).
-    if r.w == 1.0 && r.i == 0.0 && r.j == 0.0 && r.k == 0.0 {
+    if is_identity(&state.output_from_world) {
         *world_from_sensor
     } else {
         state.output_from_world * world_from_sensor
     }
+}
+
+/// Whether `r` is the identity rotation (compared component by component: nalgebra's `==`
+/// iterates, 22 instructions, not 8).
+#[inline]
+fn is_identity(r: &UnitQuaternion<f64>) -> bool {
+    r.w == 1.0 && r.i == 0.0 && r.j == 0.0 && r.k == 0.0
 }
 
 /// The level orientation whose sensor-frame "up" is the accelerometer's direction, with
@@ -1130,6 +1181,43 @@ mod tests {
         assert!(q.angle_to(&truth) < ANGLE_TOLERANCE);
         let aligned = align_heading(&level_from_accel(&accel), &mag, 1.0).unwrap();
         assert!(aligned.angle_to(&truth) < ANGLE_TOLERANCE);
+    }
+
+    /// `advance_each` is `advance` then `motion` at every sample, bit for bit, in a
+    /// recentred output frame too.
+    #[test]
+    fn advance_each_matches_advance_and_motion() {
+        let samples: Vec<Sample> = (0..2000)
+            .map(|i| {
+                let t = i as f64 / 286.0;
+                let gyro = Vector3::new(0.3 * (2.0 * t).sin(), -0.2, 0.5 * (0.7 * t).cos());
+                let accel = Vector3::new(0.4 * t.sin(), 0.1, STANDARD_GRAVITY);
+                let sample = Sample::new(t, gyro, accel);
+                if i % 2 == 0 { sample.with_mag(Vector3::new(20.0, 5.0 * t.cos(), -40.0)) } else { sample }
+            })
+            .collect();
+        for recentre in [false, true] {
+            let mut one_by_one = Tracker::new(Params::default()).unwrap();
+            for sample in &samples[..500] {
+                one_by_one.advance(sample);
+            }
+            if recentre {
+                one_by_one.recenter();
+                assert!(!is_identity(&one_by_one.state().output_from_world));
+            }
+            let mut batch = one_by_one.clone();
+            let expected: Vec<_> = samples[500..]
+                .iter()
+                .map(|sample| {
+                    one_by_one.advance(sample);
+                    one_by_one.motion()
+                })
+                .collect();
+            let mut got = Vec::new();
+            batch.advance_each(samples[500..].iter().copied(), |q, w| got.push((*q, *w)));
+            assert_eq!(got, expected);
+            assert_eq!(batch.state(), one_by_one.state());
+        }
     }
 
     #[test]
