@@ -96,8 +96,8 @@ pub struct MotionBiasParams {
     /// 0.01: the drift a fast turn leaves is mostly learned usefully).
     pub scale_error: f64,
     /// Interval at which the filter steps, taking the tilt corrections made since its last
-    /// step as one measurement, s; 0 steps at every sample. Default 0.05 (five tilt
-    /// corrections of 10 ms; the filter follows with time constants of seconds).
+    /// step as one measurement, s; 0 steps at every sample. Default 0.05 (2–3 tilt
+    /// corrections of 20 ms; the filter follows with time constants of seconds).
     pub interval_s: f64,
     /// Whether the estimate's part about the world vertical is subtracted while the
     /// magnetometer corrects the heading and the bias is known from rest (module doc, "The

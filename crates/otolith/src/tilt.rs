@@ -32,12 +32,12 @@
 //! correction of `C` cannot look like a change of the reading.
 //!
 //! Rate (beyond the paper): the low-pass and the correction run every
-//! `correction_interval_s` (default 10 ms), not at every sample. Each sample's `a_I` enters
+//! `correction_interval_s` (default 20 ms), not at every sample. Each sample's `a_I` enters
 //! a sum, and the low-pass takes the interval's mean over the interval's length (the
 //! average of eq. 9 still holds every sample); the correction is then made at the first
 //! sample the gates pass. Between corrections `C` does not turn (bar yaw, about up), so the
 //! estimate's inclination error is what the low-pass moved in one interval: a cutoff of
-//! `√2/τ` rad/s moves it by a few µrad per 10 ms. During the low-pass' first τ, while its
+//! `√2/τ` rad/s moves it by a few µrad per 20 ms. During the low-pass' first τ, while its
 //! running mean still moves fast (from the first reading's error), both run at every
 //! sample. The interval is in seconds, so the corrections are the same at any sample rate;
 //! 0 corrects at every sample.
@@ -70,7 +70,9 @@ pub struct TiltParams {
     /// almost-inertial frame, s (its delay at low frequencies). Default 3.0.
     pub average_time_constant_s: f64,
     /// Interval at which the low-pass is advanced and the correction made, s; 0 does both
-    /// at every sample. Default 0.01 (100 Hz: the low-pass moves by µrad per interval).
+    /// at every sample. Default 0.02 (50 Hz: the low-pass moves by µrad per interval; 0.01
+    /// scored the same on BROAD's cross-validation and costs 67 instructions a sample more
+    /// at 286 Hz, docs/speed.md).
     pub correction_interval_s: f64,
 }
 
@@ -83,7 +85,7 @@ impl Default for TiltParams {
             change_time_constant_s: 0.1,
             gravity_mps2: STANDARD_GRAVITY,
             average_time_constant_s: 3.0,
-            correction_interval_s: 0.01,
+            correction_interval_s: 0.02,
         }
     }
 }

@@ -24,7 +24,7 @@
 //! ## Once per interval
 //! Once the reference is anchored, the readings are not judged one by one: each is brought
 //! into the world frame (eq. 11) and summed, and every `correction_interval_s` (default
-//! 10 ms, three readings at BROAD's 286 Hz) the interval's mean field `m̄'` is judged and
+//! 20 ms, six readings at BROAD's 286 Hz) the interval's mean field `m̄'` is judged and
 //! corrects as one reading would, with Δt_mag the interval's length: its heading, dip and
 //! magnitude, the disturbance test, the learning of `B_r` and `δ_r` and the correction
 //! about up are computed once per interval (the dip's `atan2` and the square roots were
@@ -96,7 +96,9 @@ pub struct YawParams {
     /// rate bound, undoing the gyro's drift, instead of keeping it. Default 0.2 (11°).
     pub max_kept_innovation_rad: f64,
     /// Once the reference is anchored, yaw is corrected once per this interval of readings,
-    /// from their mean world-frame field, s; 0 corrects at every reading. Default 0.01.
+    /// from their mean world-frame field, s; 0 corrects at every reading. Default 0.02
+    /// (0.01 scored the same on BROAD's cross-validation and costs 54 instructions a sample
+    /// more at 286 Hz, docs/speed.md).
     pub correction_interval_s: f64,
 }
 
@@ -113,7 +115,7 @@ impl Default for YawParams {
             max_rejection_s: 60.0,
             max_mag_interval_s: 0.1,
             max_kept_innovation_rad: 0.2,
-            correction_interval_s: 0.01,
+            correction_interval_s: 0.02,
         }
     }
 }
@@ -624,7 +626,8 @@ mod tests {
         // per-reading correction over the same time, to first order in the gain.
         const RELATIVE_TOLERANCE: f64 = 1e-6;
         let per_reading = YawParams { correction_interval_s: 0.0, ..YawParams::default() };
-        let per_interval = YawParams::default();
+        // 10 ms: two readings at 220 Hz.
+        let per_interval = YawParams { correction_interval_s: 0.01, ..YawParams::default() };
         let truth = UnitQuaternion::from_euler_angles(0.2, -0.1, 0.7);
         let mut remaining = [0.0; 2];
         let mut corrections = [0; 2];

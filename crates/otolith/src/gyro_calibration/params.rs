@@ -26,7 +26,9 @@ pub struct GyroCalibrationParams {
     /// Interval at which the rest statistics (band limit, short-term means, spreads, trend
     /// fits) advance, taking the interval's mean readings, s; 0 advances them at every
     /// sample. At most `rest_noise_time_constant_s`: the interval's mean is itself a band
-    /// limit (a box of this length), well above the one of τₙ. Default 0.01.
+    /// limit (a box of this length), above the one of τₙ. Default 0.02 (0.01 scored the
+    /// same on BROAD's cross-validation and costs 53 instructions a sample more at 286 Hz,
+    /// docs/speed.md).
     pub rest_interval_s: f64,
     /// Largest RMS spread of the band-limited gyro around its short-term mean (three axes
     /// together), and largest fitted change of the gyro over one `rest_window_s` at rest,
@@ -64,7 +66,7 @@ impl Default for GyroCalibrationParams {
             rest_window_s: 1.0,
             rest_filter_time_constant_s: 0.2,
             rest_noise_time_constant_s: 0.02,
-            rest_interval_s: 0.01,
+            rest_interval_s: 0.02,
             rest_gyro_threshold_rad_s: 1.0 * DEGREE,
             rest_accel_threshold_mps2: 0.1,
             rest_tilt_threshold_rad: 0.005,

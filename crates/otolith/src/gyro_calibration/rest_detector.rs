@@ -3,7 +3,7 @@
 //!
 //! # Rest detection
 //! Without allocation. Per sample ([`GyroCalibration::observe`](super::GyroCalibration::observe))
-//! the raw readings are only summed; every `rest_interval_s` (default 10 ms, the schedule of
+//! the raw readings are only summed; every `rest_interval_s` (default 20 ms, the schedule of
 //! [`crate::interval`]) the statistics below advance once over the interval's seconds, with
 //! the interval's mean readings (0: at every sample, with the sample itself). The mean over
 //! an interval Δ is a box-shaped band limit (white noise of density N shows N²/Δ per axis),

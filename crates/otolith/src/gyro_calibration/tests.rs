@@ -16,8 +16,9 @@ const LEARNED_BIAS_TOLERANCE_RAD_S: f64 = 0.01 * DEGREE;
 /// Exact arithmetic checks.
 const EXACT_TOLERANCE: f64 = 1e-12;
 /// When motion starts, rest may still be answered this long: the band-limiting low-pass
-/// (τₙ = 20 ms) and the spread's low-pass need a few samples to see it, s.
-const MOTION_ONSET_LATENCY_S: f64 = 0.015;
+/// (τₙ = 20 ms) and the spread's low-pass need a few samples to see it, and the decision
+/// holds until the rest interval (20 ms by default) ends, s.
+const MOTION_ONSET_LATENCY_S: f64 = 0.025;
 
 /// Per-axis standard deviation, after the rest detector's band-limiting low-pass, of white
 /// noise with per-sample deviation `sigma` at a step `dt_s`: σ √(α/(2 − α)).
@@ -210,7 +211,7 @@ fn stationary_noisy_stream_is_at_rest_after_the_window() {
     assert!((d.gyro_spread_rad_s / (sqrt(3.0) * band_limited(GYRO_NOISE_RAD_S, 0.001)) - 1.0).abs() < 0.2);
 }
 
-/// The statistics advanced per 10 ms interval from the interval's mean readings see the
+/// The statistics advanced per interval (the default's) from the interval's mean readings see the
 /// same noise spreads as those advanced at every sample (the interval's mean is a band limit
 /// narrower than τₙ's), at any rate: the thresholds keep their meaning.
 #[test]
@@ -219,7 +220,7 @@ fn interval_statistics_see_the_per_sample_spreads() {
     const SPREAD_TOLERANCE: f64 = 0.05;
     for rate_hz in [100.0, 285.714_285_714_285_7, 500.0, 1000.0] {
         let mut spreads = Vec::new();
-        for rest_interval_s in [0.0, 0.01] {
+        for rest_interval_s in [0.0, GyroCalibrationParams::default().rest_interval_s] {
             let params = GyroCalibrationParams { rest_interval_s, ..GyroCalibrationParams::default() };
             let mut c = GyroCalibration::new(params).unwrap();
             let mut sim = Sim::new(21);
@@ -521,7 +522,7 @@ fn learning_mid_session_converges_smoothly() {
     sim.bias = moved;
     sim.temperature_c = 20.5;
     let initial_error = (moved(20.5) - old).amax();
-    // The table learns once per rest interval (10 ms), over its seconds.
+    // The table learns once per rest interval (`rest_interval_s`), over its seconds.
     let gain = gain_from_time_constant(c.params().rest_interval_s, c.params().bias_time_constant_s);
     let mut previous = c.bias(Some(20.5));
     let mut largest_step = 0.0_f64;
