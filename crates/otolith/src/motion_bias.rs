@@ -262,22 +262,23 @@ impl MotionBiasState {
     ) {
         self.step(params, average_time_constant_s, time_constant_s, world_from_sensor);
         let over_s = core::mem::take(&mut self.pending_correction_s);
-        if over_s > 0.0 {
-            let correction_world = core::mem::take(&mut self.pending_correction);
-            self.measure(params, average_time_constant_s, &correction_world, over_s);
-            // Checked after a measurement only: a step alone keeps finite values finite (it
-            // adds the finite random walk and scales by rest decays in [0, 1]).
-            if !(self.covariance.iter().all(|x| x.is_finite()) && crate::sample::is_finite3(&self.bias)) {
-                // Cannot happen with finite inputs (the innovation's covariance is at least
-                // the measurement noise); never let it reach the estimate.
-                *self = Self::new(params);
-                return;
-            }
+        if over_s <= 0.0 {
+            return;
+        }
+        let correction_world = core::mem::take(&mut self.pending_correction);
+        self.measure(params, average_time_constant_s, &correction_world, over_s);
+        // Checked after a measurement only: a step alone keeps finite values finite (it adds
+        // the finite random walk and scales by rest decays in [0, 1]).
+        if !(self.covariance.iter().all(|x| x.is_finite()) && crate::sample::is_finite3(&self.bias)) {
+            // Cannot happen with finite inputs (the innovation's covariance is at least the
+            // measurement noise); never let it reach the estimate.
+            *self = Self::new(params);
         }
     }
 
     /// Whether the filter stepped at the last [`MotionBiasState::update`] (nothing is
-    /// pending), when [`MotionBiasState::set_applied_bias`] is due.
+    /// pending; also always with the estimate off), when
+    /// [`MotionBiasState::set_applied_bias`] is due.
     #[inline(always)]
     pub fn stepped(&self) -> bool {
         self.pending_s == 0.0
