@@ -3,7 +3,8 @@
 //! and magnetometer calibration given, as in `otolith demo`).
 //!
 //! Measured (seed 1, `otolith demo`, the same figures to 4 digits): final total error
-//! 3.3521° / 1.7450° / 0.6952°; inclination RMSE 1.6386° / 0.1064° / 0.1064° (before rest
+//! 3.3521° / 1.7551° / 0.6986°; inclination RMSE 1.6386° / 0.1067° / 0.1066° (with tilt,
+//! yaw and rest detection stepping every 20 ms; every 10 ms, 1.7450° / 0.6952°; before rest
 //! detection per 10 ms and the motion bias filter per 50 ms, 1.7217° / 0.6880°; seeds 2 and
 //! 3 moved the other way, docs/speed.md; before yaw correction per 10 ms, 0.6963°).
 //!
