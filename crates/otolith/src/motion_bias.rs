@@ -219,7 +219,8 @@ impl MotionBiasState {
     /// tilt correction, `rate` the calibrated gyro (rad/s), `average_time_constant_s` the
     /// tilt low-pass' τ. The filter steps (low-passes, random walk, rest decay, and the
     /// measurement of the tilt corrections since the last step) every `params.interval_s`;
-    /// in between a sample only adds to sums.
+    /// in between a sample only adds to sums. Returns whether it stepped (then
+    /// [`MotionBiasState::set_applied_bias`] is due); never with the estimate off.
     // The sums inlined into the one per-sample call site; the step, at one sample in
     // several, is not (the call's register saves cost about 20 instructions, docs/speed.md).
     #[inline(always)]
@@ -231,8 +232,8 @@ impl MotionBiasState {
         rate: &Vector3<f64>,
         evidence: Evidence,
         dt_s: f64,
-    ) {
-        let Some(time_constant_s) = params.time_constant_s else { return };
+    ) -> bool {
+        let Some(time_constant_s) = params.time_constant_s else { return false };
         self.pending_s += dt_s;
         self.pending_rate_sq += rate.norm_squared() * dt_s;
         match evidence {
@@ -246,9 +247,11 @@ impl MotionBiasState {
             }
             Evidence::Nothing => {}
         }
-        if crate::interval::is_complete(self.pending_s, params.interval_s, dt_s) {
+        let complete = crate::interval::is_complete(self.pending_s, params.interval_s, dt_s);
+        if complete {
             self.step_and_measure(params, average_time_constant_s, time_constant_s, world_from_sensor);
         }
+        complete
     }
 
     /// The step at the end of an interval, and the measurement of its tilt corrections.
@@ -274,14 +277,6 @@ impl MotionBiasState {
             // measurement noise); never let it reach the estimate.
             *self = Self::new(params);
         }
-    }
-
-    /// Whether the filter stepped at the last [`MotionBiasState::update`] (nothing is
-    /// pending; also always with the estimate off), when
-    /// [`MotionBiasState::set_applied_bias`] is due.
-    #[inline(always)]
-    pub fn stepped(&self) -> bool {
-        self.pending_s == 0.0
     }
 
     /// Sets `applied_bias` after a step: the whole estimate `with_vertical`, else without
@@ -404,8 +399,7 @@ mod tests {
             state.bias = Vector3::new(0.01, -0.02, 0.03);
             // 0.1 s: two steps of `interval_s`, no measurement.
             for _ in 0..10 {
-                state.update(&params, 3.0, &tilted, &Vector3::zeros(), Evidence::Nothing, 0.01);
-                if state.stepped() {
+                if state.update(&params, 3.0, &tilted, &Vector3::zeros(), Evidence::Nothing, 0.01) {
                     state.set_applied_bias(&tilted, with_vertical);
                 }
             }

@@ -775,7 +775,7 @@ impl Tracker {
             } else {
                 Evidence::Nothing
             };
-            state.motion_bias.update(
+            let stepped = state.motion_bias.update(
                 &params.motion_bias,
                 params.tilt.average_time_constant_s,
                 &q,
@@ -783,7 +783,7 @@ impl Tracker {
                 evidence,
                 dt,
             );
-            if state.motion_bias.stepped() {
+            if stepped {
                 // The estimate's vertical part unless the magnetometer holds the heading
                 // and rest taught the bias here (motion_bias.rs, "The vertical part").
                 let with_vertical = params.motion_bias.vertical_while_yaw_corrects
