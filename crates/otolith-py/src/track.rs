@@ -175,13 +175,11 @@ impl BatchInput<'_> {
     /// (docs/speed.md). `batch_input` checked the shapes: every input has `len()` rows.
     pub(crate) fn samples(&self) -> Samples<'_> {
         Samples {
-            gyro: self.gyro.chunks_exact(3),
-            accel: self.accel.chunks_exact(3),
+            rows: self.rows(),
             mag: self.mag.as_deref().map(|m| m.chunks_exact(3)),
             t_s: self.t_s.as_deref().map(|t| t.iter()),
             temperature_c: self.temperature_c.as_deref().map(|t| t.iter()),
             rate_hz: self.rate_hz,
-            i: 0,
         }
     }
 
@@ -190,25 +188,41 @@ impl BatchInput<'_> {
     /// `MAG` must be whether the batch has magnetometer rows.
     pub(crate) fn samples_at_rate<const MAG: bool>(&self) -> SamplesAtRate<'_, MAG> {
         debug_assert!(self.t_s.is_none() && self.temperature_c.is_none() && self.mag.is_some() == MAG);
-        SamplesAtRate {
-            gyro: self.gyro.chunks_exact(3),
-            accel: self.accel.chunks_exact(3),
-            mag: self.mag.as_deref().unwrap_or(&[]).chunks_exact(3),
-            rate_hz: self.rate_hz,
-            i: 0,
-        }
+        SamplesAtRate { rows: self.rows(), mag: self.mag.as_deref().unwrap_or(&[]).chunks_exact(3), rate_hz: self.rate_hz }
+    }
+
+    fn rows(&self) -> Rows<'_> {
+        Rows { gyro: self.gyro.chunks_exact(3), accel: self.accel.chunks_exact(3), i: 0 }
+    }
+}
+
+/// The gyro and accelerometer rows of a [`BatchInput`] with their index: what both sample
+/// iterators step through.
+pub(crate) struct Rows<'a> {
+    gyro: core::slice::ChunksExact<'a, f64>,
+    accel: core::slice::ChunksExact<'a, f64>,
+    i: usize,
+}
+
+impl Rows<'_> {
+    /// The next index, gyro row and accelerometer row.
+    #[inline(always)]
+    fn next(&mut self) -> Option<(usize, Vector3<f64>, Vector3<f64>)> {
+        let gyro = row(self.gyro.next()?)?;
+        let accel = row(self.accel.next()?)?;
+        let i = self.i;
+        self.i = i + 1;
+        Some((i, gyro, accel))
     }
 }
 
 /// The samples of a [`BatchInput`] without timestamps and temperatures, in order (see
 /// [`BatchInput::samples_at_rate`]).
 pub(crate) struct SamplesAtRate<'a, const MAG: bool> {
-    gyro: core::slice::ChunksExact<'a, f64>,
-    accel: core::slice::ChunksExact<'a, f64>,
+    rows: Rows<'a>,
     /// Read only when `MAG` (a 6D batch's samples then carry no reading, as a constant).
     mag: core::slice::ChunksExact<'a, f64>,
     rate_hz: f64,
-    i: usize,
 }
 
 impl<const MAG: bool> Iterator for SamplesAtRate<'_, MAG> {
@@ -216,10 +230,7 @@ impl<const MAG: bool> Iterator for SamplesAtRate<'_, MAG> {
 
     #[inline(always)]
     fn next(&mut self) -> Option<Sample> {
-        let gyro = row(self.gyro.next()?)?;
-        let accel = row(self.accel.next()?)?;
-        let i = self.i;
-        self.i = i + 1;
+        let (i, gyro, accel) = self.rows.next()?;
         Some(Sample {
             t_s: i as f64 / self.rate_hz,
             gyro,
@@ -232,13 +243,11 @@ impl<const MAG: bool> Iterator for SamplesAtRate<'_, MAG> {
 
 /// The samples of a [`BatchInput`] in order (see [`BatchInput::samples`]).
 pub(crate) struct Samples<'a> {
-    gyro: core::slice::ChunksExact<'a, f64>,
-    accel: core::slice::ChunksExact<'a, f64>,
+    rows: Rows<'a>,
     mag: Option<core::slice::ChunksExact<'a, f64>>,
     t_s: Option<core::slice::Iter<'a, f64>>,
     temperature_c: Option<core::slice::Iter<'a, f64>>,
     rate_hz: f64,
-    i: usize,
 }
 
 /// A row of three values as a vector (one length test; the rows of `chunks_exact(3)`
@@ -256,10 +265,7 @@ impl Iterator for Samples<'_> {
 
     #[inline(always)]
     fn next(&mut self) -> Option<Sample> {
-        let gyro = row(self.gyro.next()?)?;
-        let accel = row(self.accel.next()?)?;
-        let i = self.i;
-        self.i = i + 1;
+        let (i, gyro, accel) = self.rows.next()?;
         Some(Sample {
             t_s: match self.t_s.as_mut() {
                 Some(t) => t.next().copied().unwrap_or(f64::NAN),
