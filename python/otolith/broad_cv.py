@@ -116,6 +116,9 @@ CV_STAGES: tuple = (
         # whether the gyro-bias estimate's vertical part (which tilt cannot see) is applied
         # while the magnetometer corrects the heading
         "motion_bias.vertical_while_yaw_corrects": (False, True),
+        # whether a raw magnetometer the orientation-aided windows confirmed is kept against
+        # a magnitude-only fit they do not show better
+        "aided_mag_calibration.holds_confirmed_raw": (True, False),
     }, filters=("otolith_9d",), search="coordinate"),
 )
 

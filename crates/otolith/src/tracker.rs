@@ -834,12 +834,20 @@ impl Tracker {
             if let Some(calibration) = state.mag_calibrator.observe(&raw) {
                 // Once the orientation-aided fit is in use, magnitude-only fits (which
                 // cannot see the soft iron over a seated user's range) do not replace it;
-                // nor a given calibration, unless the gyro's orientation shows it better.
+                // nor a given calibration, unless the gyro's orientation shows it better;
+                // nor a raw magnetometer the windows confirmed, when they hold it against
+                // the fit (`AidedMagCalibrator::holds_against`).
                 let refines_given = || {
                     !Self::given_mag_calibration_in_use(params, state)
                         || state.aided_mag_calibrator.beats(&calibration, &state.mag_calibration) == Some(true)
                 };
-                if !state.aided_mag_in_use && refines_given() {
+                let holds_raw = || {
+                    params.aided_mag_calibration.holds_confirmed_raw
+                        && state.mag_confirmed
+                        && !state.mag_calibrated
+                        && state.aided_mag_calibrator.holds_against(&state.mag_calibration, &calibration)
+                };
+                if !state.aided_mag_in_use && refines_given() && !holds_raw() {
                     Self::adopt_mag_calibration(params, state, calibration, false, &raw, &mag_delay);
                 }
             }

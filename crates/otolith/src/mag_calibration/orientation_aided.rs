@@ -35,7 +35,14 @@
 //! information on `(E, d)`, which is added to the information of earlier windows, decayed
 //! with time constant `memory_s` (a changed device is learned anew). A window whose own
 //! best fit leaves an RMS residual above `max_window_residual_fraction · |B_w|` (a field
-//! that changed during it: a moving magnet, a walk past steel) is dropped.
+//! that changed during it: a moving magnet, a walk past steel) is dropped. So is one that
+//! disagrees with the fit so far, once that fit is determined (its heading uncertainty,
+//! below, at most `max_uncertainty_rad`): a magnet brought close for a while is left out,
+//! and a change lasting `restart_windows` windows restarts the fit. A fit that is not yet
+//! determined judges nothing: the first window often holds the rest a session starts with,
+//! which leaves the calibration free in most directions, and its fit (simulator stand-in
+//! `vibration` seed 17: hard iron 70 µT, heading uncertainty 1.05 rad) made the next two
+//! windows of motion "disagree" and be left out until the third restarted the fit.
 //!
 //! ## Publication
 //! The solution `ŷ = −H⁻¹ g` has covariance `σ̂² H⁻¹`, `σ̂²` the residual per equation.
@@ -54,6 +61,14 @@
 //! `√((r(y_g) − r(c)) / n) / F`, is at least `min_refinement_rad` (an error of the field's
 //! direction of that many radians). [`AidedMagCalibrator::refinement_of`] publishes the
 //! last fit as a refinement of a given calibration by that test.
+//!
+//! ## Holding a raw magnetometer the windows confirmed
+//! A raw magnetometer that needs no calibration (BROAD's come calibrated) is confirmed by
+//! the windows; a magnitude-only fit published later is judged on the same residual
+//! ([`AidedMagCalibrator::holds_against`]): the raw magnetometer is held when the last fit
+//! is determined and does not [`beat`](AidedMagCalibrator::beats) it (the windows see no
+//! calibration the raw one lacks) and the raw one leaves no more residual than the
+//! candidate, `r(y_raw) ≤ r(c)`.
 
 use super::MagCalibration;
 use crate::error::require_positive;
@@ -129,8 +144,9 @@ pub struct AidedMagCalibrationParams {
     /// magnetometer's sampling delay then turns the reading against the orientation by
     /// more than its noise. Default 2.0.
     pub max_rate_rad_s: f64,
-    /// Consecutive windows that disagree with the published calibration before fitting
-    /// starts again (fewer are a transient disturbance, left out). Default 3.
+    /// Consecutive windows that disagree with the fit so far (once it is determined: heading
+    /// uncertainty at most `max_uncertainty_rad`) before fitting starts again (fewer are a
+    /// transient disturbance, left out). Default 3.
     pub restart_windows: u32,
     /// Largest accepted soft-iron deviation `‖E‖_F` (a larger one is not a magnetometer's
     /// soft iron but a bad fit). Default 0.5.
@@ -140,6 +156,11 @@ pub struct AidedMagCalibrationParams {
     /// world-field residual it leaves beyond the new one's, as a fraction of the field,
     /// rad ([`AidedMagCalibrator::beats`]). Default 0.005 (0.3°).
     pub min_refinement_rad: f64,
+    /// A raw magnetometer confirmed by a closed window is kept against a magnitude-only fit
+    /// that the windows do not show better ([`AidedMagCalibrator::holds_against`]); false:
+    /// any published magnitude-only fit replaces it. Default true (simulator stand-ins 9D
+    /// geometric-mean ratio to VQF, seeds 11–20, 1.10 → 1.06; BROAD unchanged).
+    pub holds_confirmed_raw: bool,
 }
 
 impl Default for AidedMagCalibrationParams {
@@ -159,6 +180,7 @@ impl Default for AidedMagCalibrationParams {
             max_open_check_excess_fraction: 0.02,
             restart_windows: 3,
             min_refinement_rad: 0.005,
+            holds_confirmed_raw: true,
         }
     }
 }
@@ -443,6 +465,23 @@ impl AidedMagCalibrator {
         Some(saved >= REFINEMENT_SIGNIFICANCE * variance && saved >= margin_ut * margin_ut * self.information_n)
     }
 
+    /// Whether the kept windows hold the calibration in use, `current` (a raw magnetometer
+    /// they confirmed), against a magnitude-only `candidate` (module documentation,
+    /// "Holding a raw magnetometer the windows confirmed"): the last fit is determined
+    /// (heading uncertainty at most `max_uncertainty_rad`) and does not beat `current`, and
+    /// `current` leaves no more residual than `candidate`. False without kept windows or
+    /// without such a fit: the candidate then replaces it as before.
+    pub fn holds_against(&self, current: &MagCalibration, candidate: &MagCalibration) -> bool {
+        let Some(fit) = self.last.as_ref() else { return false };
+        if !(fit.uncertainty_rad <= self.params.max_uncertainty_rad && self.beats(&fit.calibration, current) == Some(false)) {
+            return false;
+        }
+        let residual = |calibration| {
+            unknowns_of(calibration).map(|y| residual_of(&self.information, &self.information_g, self.information_s, &y))
+        };
+        matches!((residual(current), residual(candidate)), (Some(current), Some(candidate)) if current <= candidate)
+    }
+
     /// The last fit, published now, when it is within the publication limits
     /// (`max_uncertainty_rad`) and [`Self::beats`] the `given` calibration in use; later
     /// fits are then published by the usual rule against it. `None` otherwise.
@@ -691,8 +730,10 @@ impl AidedMagCalibrator {
             self.windows_dropped += 1;
             return None;
         }
-        if self.last.is_some_and(|last| self.agrees_with(&last.calibration) == Some(false)) {
-            // Not the data of the fit so far: a transient disturbance (a magnet
+        let determined = |fit: &AidedFit| fit.uncertainty_rad <= self.params.max_uncertainty_rad;
+        if self.last.is_some_and(|last| determined(&last) && self.agrees_with(&last.calibration) == Some(false)) {
+            // Not the data of the fit so far (once it is determined: a fit of the first
+            // windows' rest is free in most directions and judges nothing): a transient disturbance (a magnet
             // brought close for a while) is left out; one that lasts `restart_windows`
             // windows is a change of the device, and fitting starts again from it.
             self.disagreeing_windows += 1;
