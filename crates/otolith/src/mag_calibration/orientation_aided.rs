@@ -36,13 +36,15 @@
 //! with time constant `memory_s` (a changed device is learned anew). A window whose own
 //! best fit leaves an RMS residual above `max_window_residual_fraction · |B_w|` (a field
 //! that changed during it: a moving magnet, a walk past steel) is dropped. So is one that
-//! disagrees with the fit so far, once that fit is determined (its heading uncertainty,
-//! below, at most `max_uncertainty_rad`): a magnet brought close for a while is left out,
-//! and a change lasting `restart_windows` windows restarts the fit. A fit that is not yet
-//! determined judges nothing: the first window often holds the rest a session starts with,
-//! which leaves the calibration free in most directions, and its fit (simulator stand-in
-//! `vibration` seed 17: hard iron 70 µT, heading uncertainty 1.05 rad) made the next two
-//! windows of motion "disagree" and be left out until the third restarted the fit.
+//! disagrees with the fit so far (a magnet brought close for a while); a change lasting
+//! `restart_windows` windows restarts the fit. With `only_determined_fit_drops` only a fit
+//! that is determined (its heading uncertainty, below, at most `max_uncertainty_rad`)
+//! judges: the first window often holds the rest a session starts with, which leaves the
+//! calibration free in most directions, and its fit (simulator stand-in `vibration` seed
+//! 17: hard iron 70 µT, heading uncertainty 1.05 rad; BROAD trial 32: 190 µT, 6 rad) makes
+//! the next windows of motion "disagree" and be left out until the third restarts the fit.
+//! Off by default: it is better on every trial it changes, but not by the
+//! cross-validation's rule (docs/method.md, "Tried and not adopted").
 //!
 //! ## Publication
 //! The solution `ŷ = −H⁻¹ g` has covariance `σ̂² H⁻¹`, `σ̂²` the residual per equation.
@@ -144,9 +146,8 @@ pub struct AidedMagCalibrationParams {
     /// magnetometer's sampling delay then turns the reading against the orientation by
     /// more than its noise. Default 2.0.
     pub max_rate_rad_s: f64,
-    /// Consecutive windows that disagree with the fit so far (once it is determined: heading
-    /// uncertainty at most `max_uncertainty_rad`) before fitting starts again (fewer are a
-    /// transient disturbance, left out). Default 3.
+    /// Consecutive windows that disagree with the fit so far before fitting starts again
+    /// (fewer are a transient disturbance, left out). Default 3.
     pub restart_windows: u32,
     /// Largest accepted soft-iron deviation `‖E‖_F` (a larger one is not a magnetometer's
     /// soft iron but a bad fit). Default 0.5.
@@ -161,6 +162,10 @@ pub struct AidedMagCalibrationParams {
     /// any published magnitude-only fit replaces it. Default true (simulator stand-ins 9D
     /// geometric-mean ratio to VQF, seeds 11–20, 1.10 → 1.06; BROAD unchanged).
     pub holds_confirmed_raw: bool,
+    /// Only a fit that is determined (heading uncertainty at most `max_uncertainty_rad`)
+    /// leaves out the windows that disagree with it; false: any fit so far does, also one of
+    /// the rest a session starts with (module documentation). Default false.
+    pub only_determined_fit_drops: bool,
 }
 
 impl Default for AidedMagCalibrationParams {
@@ -181,6 +186,7 @@ impl Default for AidedMagCalibrationParams {
             restart_windows: 3,
             min_refinement_rad: 0.005,
             holds_confirmed_raw: true,
+            only_determined_fit_drops: false,
         }
     }
 }
@@ -731,9 +737,8 @@ impl AidedMagCalibrator {
             return None;
         }
         let determined = |fit: &AidedFit| fit.uncertainty_rad <= self.params.max_uncertainty_rad;
-        if self.last.is_some_and(|last| determined(&last) && self.agrees_with(&last.calibration) == Some(false)) {
-            // Not the data of the fit so far (once it is determined: a fit of the first
-            // windows' rest is free in most directions and judges nothing): a transient disturbance (a magnet
+        if self.last.is_some_and(|last| (!self.params.only_determined_fit_drops || determined(&last)) && self.agrees_with(&last.calibration) == Some(false)) {
+            // Not the data of the fit so far: a transient disturbance (a magnet
             // brought close for a while) is left out; one that lasts `restart_windows`
             // windows is a change of the device, and fitting starts again from it.
             self.disagreeing_windows += 1;
@@ -923,6 +928,68 @@ mod tests {
         }
         assert_eq!(calibrator.window_counts().0, 0);
         assert!(calibrator.window_counts().1 >= 3);
+    }
+
+    /// Noise of `NOISE_UT` per component, deterministic (a linear congruential sequence).
+    const NOISE_UT: f64 = 0.2;
+    fn noise(state: &mut u64) -> Vector3<f64> {
+        let mut next = || {
+            *state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            ((*state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * NOISE_UT
+        };
+        Vector3::new(next(), next(), next())
+    }
+
+    /// A session that starts with `rest_s` of rest, then the seated head; the magnetometer
+    /// reads `hard_iron` plus noise over the field (no soft iron).
+    fn rest_then_seated(
+        params: AidedMagCalibrationParams,
+        rest_s: f64,
+        duration_s: f64,
+        hard_iron: Vector3<f64>,
+    ) -> AidedMagCalibrator {
+        let mut calibrator = AidedMagCalibrator::new(params).unwrap();
+        let mut state = 7;
+        for k in 0..(duration_s / READING_INTERVAL_S) as usize {
+            let t = k as f64 * READING_INTERVAL_S;
+            let truth = head((t - rest_s).max(0.0));
+            let raw = truth.inverse() * FIELD + hard_iron + noise(&mut state);
+            let _ = calibrator.observe(&raw, &truth, 0.0, t);
+        }
+        calibrator
+    }
+
+    #[test]
+    fn a_rest_windows_fit_leaves_out_no_window_of_motion() {
+        // The first window is all rest: its fit is free in most directions (far from the
+        // identity, with a heading uncertainty of radians). By default it makes the windows
+        // of motion after it "disagree" until the third restarts the fit; with
+        // `only_determined_fit_drops` none is left out.
+        let defaults = AidedMagCalibrationParams::default();
+        let calibrator = rest_then_seated(defaults, 25.0, 100.0, Vector3::zeros());
+        assert_eq!(calibrator.window_counts(), (3, 2));
+        let params = AidedMagCalibrationParams { only_determined_fit_drops: true, ..defaults };
+        let calibrator = rest_then_seated(params, 25.0, 100.0, Vector3::zeros());
+        assert_eq!(calibrator.window_counts(), (5, 0));
+        let fit = calibrator.last_fit().expect("a fit");
+        assert!(fit.calibration.offset.norm() < 10.0 * HARD_IRON_TOLERANCE_UT, "{:?}", fit.calibration.offset);
+    }
+
+    #[test]
+    fn confirmed_raw_magnetometer_is_held_against_a_worse_magnitude_only_fit() {
+        // A raw magnetometer that needs no calibration: a sphere fit 0.7 µT off is refused.
+        let defaults = AidedMagCalibrationParams::default();
+        let calibrator = rest_then_seated(defaults, 25.0, 140.0, Vector3::zeros());
+        let identity = MagCalibration::identity();
+        let sphere = MagCalibration::from_offset(Vector3::new(0.2, 0.4, -0.5));
+        assert!(calibrator.holds_against(&identity, &sphere));
+        // One with a 3 µT hard iron: the fit that removes it is taken.
+        let hard_iron = Vector3::new(1.0, -2.0, 2.0);
+        let calibrator = rest_then_seated(defaults, 25.0, 140.0, hard_iron);
+        assert!(!calibrator.holds_against(&identity, &MagCalibration::from_offset(hard_iron)));
+        // Without a determined fit nothing is held.
+        let early = rest_then_seated(defaults, 25.0, 30.0, Vector3::zeros());
+        assert!(!early.holds_against(&identity, &sphere));
     }
 
     #[test]
