@@ -952,7 +952,9 @@ mod tests {
         let mut state = 7;
         for k in 0..(duration_s / READING_INTERVAL_S) as usize {
             let t = k as f64 * READING_INTERVAL_S;
-            let truth = head((t - rest_s).max(0.0));
+            // At rest the head still sways by half a milliradian.
+            let sway = UnitQuaternion::from_euler_angles(0.0005 * (2.1 * t).sin(), 0.0005 * (1.3 * t).cos(), 0.0005 * (0.7 * t).sin());
+            let truth = if t < rest_s { sway * head(0.0) } else { head(t - rest_s) };
             let raw = truth.inverse() * FIELD + hard_iron + noise(&mut state);
             let _ = calibrator.observe(&raw, &truth, 0.0, t);
         }
@@ -962,15 +964,14 @@ mod tests {
     #[test]
     fn a_rest_windows_fit_leaves_out_no_window_of_motion() {
         // The first window is all rest: its fit is free in most directions (far from the
-        // identity, with a heading uncertainty of radians). By default it makes the windows
-        // of motion after it "disagree" until the third restarts the fit; with
-        // `only_determined_fit_drops` none is left out.
+        // identity). By default it makes the two windows of motion after it "disagree", and
+        // the third restarts the fit; with `only_determined_fit_drops` none is left out.
         let defaults = AidedMagCalibrationParams::default();
         let calibrator = rest_then_seated(defaults, 25.0, 100.0, Vector3::zeros());
-        assert_eq!(calibrator.window_counts(), (3, 2));
+        assert_eq!(calibrator.window_counts(), (2, 2));
         let params = AidedMagCalibrationParams { only_determined_fit_drops: true, ..defaults };
         let calibrator = rest_then_seated(params, 25.0, 100.0, Vector3::zeros());
-        assert_eq!(calibrator.window_counts(), (5, 0));
+        assert_eq!(calibrator.window_counts(), (4, 0));
         let fit = calibrator.last_fit().expect("a fit");
         assert!(fit.calibration.offset.norm() < 10.0 * HARD_IRON_TOLERANCE_UT, "{:?}", fit.calibration.offset);
     }
