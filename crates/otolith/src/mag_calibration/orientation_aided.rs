@@ -159,8 +159,9 @@ pub struct AidedMagCalibrationParams {
     pub min_refinement_rad: f64,
     /// A raw magnetometer confirmed by a closed window is kept against a magnitude-only fit
     /// that the windows do not show better ([`AidedMagCalibrator::holds_against`]); false:
-    /// any published magnitude-only fit replaces it. Default true (simulator stand-ins 9D
-    /// geometric-mean ratio to VQF, seeds 11–20, 1.10 → 1.06; BROAD unchanged).
+    /// any published magnitude-only fit replaces it. Default true (simulator stand-ins, 9D
+    /// geometric-mean ratio to VQF, seeds 1–10 1.057 → 1.030; BROAD bit for bit;
+    /// docs/method.md).
     pub holds_confirmed_raw: bool,
     /// Only a fit that is determined (heading uncertainty at most `max_uncertainty_rad`)
     /// leaves out the windows that disagree with it; false: any fit so far does, also one of
