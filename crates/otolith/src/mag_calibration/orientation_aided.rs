@@ -43,8 +43,8 @@
 //! calibration free in most directions, and its fit (simulator stand-in `vibration` seed
 //! 17: hard iron 70 µT, heading uncertainty 1.05 rad; BROAD trial 32: 190 µT, 6 rad) makes
 //! the next windows of motion "disagree" and be left out until the third restarts the fit.
-//! Off by default: it is better on every trial it changes, but not by the
-//! cross-validation's rule (docs/method.md, "Tried and not adopted").
+//! Off by default: it is better on the one BROAD trial it changes (32), but the
+//! cross-validation's figures lose by it (docs/method.md, "Tried and not adopted").
 //!
 //! ## Publication
 //! The solution `ŷ = −H⁻¹ g` has covariance `σ̂² H⁻¹`, `σ̂²` the residual per equation.
@@ -738,7 +738,8 @@ impl AidedMagCalibrator {
             return None;
         }
         let determined = |fit: &AidedFit| fit.uncertainty_rad <= self.params.max_uncertainty_rad;
-        if self.last.is_some_and(|last| (!self.params.only_determined_fit_drops || determined(&last)) && self.agrees_with(&last.calibration) == Some(false)) {
+        let judges = |fit: &AidedFit| !self.params.only_determined_fit_drops || determined(fit);
+        if self.last.is_some_and(|last| judges(&last) && self.agrees_with(&last.calibration) == Some(false)) {
             // Not the data of the fit so far: a transient disturbance (a magnet
             // brought close for a while) is left out; one that lasts `restart_windows`
             // windows is a change of the device, and fitting starts again from it.
@@ -963,7 +964,7 @@ mod tests {
     }
 
     #[test]
-    fn a_rest_windows_fit_leaves_out_no_window_of_motion() {
+    fn a_rest_windows_fit_leaves_out_windows_of_motion_unless_only_determined_fits_judge() {
         // The first window is all rest: its fit is free in most directions (far from the
         // identity). By default it makes the two windows of motion after it "disagree", and
         // the third restarts the fit; with `only_determined_fit_drops` none is left out.
