@@ -35,7 +35,16 @@
 //! information on `(E, d)`, which is added to the information of earlier windows, decayed
 //! with time constant `memory_s` (a changed device is learned anew). A window whose own
 //! best fit leaves an RMS residual above `max_window_residual_fraction · |B_w|` (a field
-//! that changed during it: a moving magnet, a walk past steel) is dropped.
+//! that changed during it: a moving magnet, a walk past steel) is dropped. So is one that
+//! disagrees with the fit so far (a magnet brought close for a while); a change lasting
+//! `restart_windows` windows restarts the fit. With `only_determined_fit_drops` only a fit
+//! that is determined (its heading uncertainty, below, at most `max_uncertainty_rad`)
+//! judges: the first window often holds the rest a session starts with, which leaves the
+//! calibration free in most directions, and its fit (simulator stand-in `vibration` seed
+//! 17: hard iron 70 µT, heading uncertainty 1.05 rad; BROAD trial 32: 190 µT, 6 rad) makes
+//! the next windows of motion "disagree" and be left out until the third restarts the fit.
+//! Off by default: it is better on the one BROAD trial it changes (32), but the
+//! cross-validation's figures lose by it (docs/method.md, "Tried and not adopted").
 //!
 //! ## Publication
 //! The solution `ŷ = −H⁻¹ g` has covariance `σ̂² H⁻¹`, `σ̂²` the residual per equation.
@@ -54,6 +63,14 @@
 //! `√((r(y_g) − r(c)) / n) / F`, is at least `min_refinement_rad` (an error of the field's
 //! direction of that many radians). [`AidedMagCalibrator::refinement_of`] publishes the
 //! last fit as a refinement of a given calibration by that test.
+//!
+//! ## Holding a raw magnetometer the windows confirmed
+//! A raw magnetometer that needs no calibration (BROAD's come calibrated) is confirmed by
+//! the windows; a magnitude-only fit published later is judged on the same residual
+//! ([`AidedMagCalibrator::holds_against`]): the raw magnetometer is held when the last fit
+//! is determined and does not [`beat`](AidedMagCalibrator::beats) it (the windows see no
+//! calibration the raw one lacks) and the raw one leaves no more residual than the
+//! candidate, `r(y_raw) ≤ r(c)`.
 
 use super::MagCalibration;
 use crate::error::require_positive;
@@ -129,8 +146,8 @@ pub struct AidedMagCalibrationParams {
     /// magnetometer's sampling delay then turns the reading against the orientation by
     /// more than its noise. Default 2.0.
     pub max_rate_rad_s: f64,
-    /// Consecutive windows that disagree with the published calibration before fitting
-    /// starts again (fewer are a transient disturbance, left out). Default 3.
+    /// Consecutive windows that disagree with the fit so far before fitting starts again
+    /// (fewer are a transient disturbance, left out). Default 3.
     pub restart_windows: u32,
     /// Largest accepted soft-iron deviation `‖E‖_F` (a larger one is not a magnetometer's
     /// soft iron but a bad fit). Default 0.5.
@@ -140,6 +157,16 @@ pub struct AidedMagCalibrationParams {
     /// world-field residual it leaves beyond the new one's, as a fraction of the field,
     /// rad ([`AidedMagCalibrator::beats`]). Default 0.005 (0.3°).
     pub min_refinement_rad: f64,
+    /// A raw magnetometer confirmed by a closed window is kept against a magnitude-only fit
+    /// that the windows do not show better ([`AidedMagCalibrator::holds_against`]); false:
+    /// any published magnitude-only fit replaces it. Default true (simulator stand-ins, 9D
+    /// geometric-mean ratio to VQF, seeds 1–10 1.057 → 1.030; BROAD bit for bit;
+    /// docs/method.md).
+    pub holds_confirmed_raw: bool,
+    /// Only a fit that is determined (heading uncertainty at most `max_uncertainty_rad`)
+    /// leaves out the windows that disagree with it; false: any fit so far does, also one of
+    /// the rest a session starts with (module documentation). Default false.
+    pub only_determined_fit_drops: bool,
 }
 
 impl Default for AidedMagCalibrationParams {
@@ -159,6 +186,8 @@ impl Default for AidedMagCalibrationParams {
             max_open_check_excess_fraction: 0.02,
             restart_windows: 3,
             min_refinement_rad: 0.005,
+            holds_confirmed_raw: true,
+            only_determined_fit_drops: false,
         }
     }
 }
@@ -443,6 +472,23 @@ impl AidedMagCalibrator {
         Some(saved >= REFINEMENT_SIGNIFICANCE * variance && saved >= margin_ut * margin_ut * self.information_n)
     }
 
+    /// Whether the kept windows hold the calibration in use, `current` (a raw magnetometer
+    /// they confirmed), against a magnitude-only `candidate` (module documentation,
+    /// "Holding a raw magnetometer the windows confirmed"): the last fit is determined
+    /// (heading uncertainty at most `max_uncertainty_rad`) and does not beat `current`, and
+    /// `current` leaves no more residual than `candidate`. False without kept windows or
+    /// without such a fit: the candidate then replaces it as before.
+    pub fn holds_against(&self, current: &MagCalibration, candidate: &MagCalibration) -> bool {
+        let Some(fit) = self.last.as_ref() else { return false };
+        if !(fit.uncertainty_rad <= self.params.max_uncertainty_rad && self.beats(&fit.calibration, current) == Some(false)) {
+            return false;
+        }
+        let residual = |calibration| {
+            unknowns_of(calibration).map(|y| residual_of(&self.information, &self.information_g, self.information_s, &y))
+        };
+        matches!((residual(current), residual(candidate)), (Some(current), Some(candidate)) if current <= candidate)
+    }
+
     /// The last fit, published now, when it is within the publication limits
     /// (`max_uncertainty_rad`) and [`Self::beats`] the `given` calibration in use; later
     /// fits are then published by the usual rule against it. `None` otherwise.
@@ -691,7 +737,9 @@ impl AidedMagCalibrator {
             self.windows_dropped += 1;
             return None;
         }
-        if self.last.is_some_and(|last| self.agrees_with(&last.calibration) == Some(false)) {
+        let determined = |fit: &AidedFit| fit.uncertainty_rad <= self.params.max_uncertainty_rad;
+        let judges = |fit: &AidedFit| !self.params.only_determined_fit_drops || determined(fit);
+        if self.last.is_some_and(|last| judges(&last) && self.agrees_with(&last.calibration) == Some(false)) {
             // Not the data of the fit so far: a transient disturbance (a magnet
             // brought close for a while) is left out; one that lasts `restart_windows`
             // windows is a change of the device, and fitting starts again from it.
@@ -882,6 +930,69 @@ mod tests {
         }
         assert_eq!(calibrator.window_counts().0, 0);
         assert!(calibrator.window_counts().1 >= 3);
+    }
+
+    /// Noise of `NOISE_UT` per component, deterministic (a linear congruential sequence).
+    const NOISE_UT: f64 = 0.2;
+    fn noise(state: &mut u64) -> Vector3<f64> {
+        let mut next = || {
+            *state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            ((*state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * NOISE_UT
+        };
+        Vector3::new(next(), next(), next())
+    }
+
+    /// A session that starts with `rest_s` of rest, then the seated head; the magnetometer
+    /// reads `hard_iron` plus noise over the field (no soft iron).
+    fn rest_then_seated(
+        params: AidedMagCalibrationParams,
+        rest_s: f64,
+        duration_s: f64,
+        hard_iron: Vector3<f64>,
+    ) -> AidedMagCalibrator {
+        let mut calibrator = AidedMagCalibrator::new(params).unwrap();
+        let mut state = 7;
+        for k in 0..(duration_s / READING_INTERVAL_S) as usize {
+            let t = k as f64 * READING_INTERVAL_S;
+            // At rest the head still sways by half a milliradian.
+            let sway = UnitQuaternion::from_euler_angles(0.0005 * (2.1 * t).sin(), 0.0005 * (1.3 * t).cos(), 0.0005 * (0.7 * t).sin());
+            let truth = if t < rest_s { sway * head(0.0) } else { head(t - rest_s) };
+            let raw = truth.inverse() * FIELD + hard_iron + noise(&mut state);
+            let _ = calibrator.observe(&raw, &truth, 0.0, t);
+        }
+        calibrator
+    }
+
+    #[test]
+    fn a_rest_windows_fit_leaves_out_windows_of_motion_unless_only_determined_fits_judge() {
+        // The first window is all rest: its fit is free in most directions (far from the
+        // identity). By default it makes the two windows of motion after it "disagree", and
+        // the third restarts the fit; with `only_determined_fit_drops` none is left out.
+        let defaults = AidedMagCalibrationParams::default();
+        let calibrator = rest_then_seated(defaults, 25.0, 100.0, Vector3::zeros());
+        assert_eq!(calibrator.window_counts(), (2, 2));
+        let params = AidedMagCalibrationParams { only_determined_fit_drops: true, ..defaults };
+        let calibrator = rest_then_seated(params, 25.0, 100.0, Vector3::zeros());
+        assert_eq!(calibrator.window_counts(), (4, 0));
+        let fit = calibrator.last_fit().expect("a fit");
+        assert!(fit.calibration.offset.norm() < 10.0 * HARD_IRON_TOLERANCE_UT, "{:?}", fit.calibration.offset);
+    }
+
+    #[test]
+    fn confirmed_raw_magnetometer_is_held_against_a_worse_magnitude_only_fit() {
+        // A raw magnetometer that needs no calibration: a sphere fit 0.7 µT off is refused.
+        let defaults = AidedMagCalibrationParams::default();
+        let calibrator = rest_then_seated(defaults, 25.0, 140.0, Vector3::zeros());
+        let identity = MagCalibration::identity();
+        let sphere = MagCalibration::from_offset(Vector3::new(0.2, 0.4, -0.5));
+        assert!(calibrator.holds_against(&identity, &sphere));
+        // One with a 3 µT hard iron: the fit that removes it is taken.
+        let hard_iron = Vector3::new(1.0, -2.0, 2.0);
+        let calibrator = rest_then_seated(defaults, 25.0, 140.0, hard_iron);
+        assert!(!calibrator.holds_against(&identity, &MagCalibration::from_offset(hard_iron)));
+        // Without a determined fit nothing is held.
+        let early = rest_then_seated(defaults, 25.0, 30.0, Vector3::zeros());
+        assert!(!early.holds_against(&identity, &sphere));
     }
 
     #[test]
