@@ -37,14 +37,13 @@
 //! best fit leaves an RMS residual above `max_window_residual_fraction · |B_w|` (a field
 //! that changed during it: a moving magnet, a walk past steel) is dropped. So is one that
 //! disagrees with the fit so far (a magnet brought close for a while); a change lasting
-//! `restart_windows` windows restarts the fit. With `only_determined_fit_drops` only a fit
-//! that is determined (its heading uncertainty, below, at most `max_uncertainty_rad`)
-//! judges: the first window often holds the rest a session starts with, which leaves the
+//! `restart_windows` windows restarts the fit. Any fit so far judges, also an undetermined
+//! one: the first window often holds the rest a session starts with, which leaves the
 //! calibration free in most directions, and its fit (simulator stand-in `vibration` seed
 //! 17: hard iron 70 µT, heading uncertainty 1.05 rad; BROAD trial 32: 190 µT, 6 rad) makes
 //! the next windows of motion "disagree" and be left out until the third restarts the fit.
-//! Off by default: it is better on the one BROAD trial it changes (32), but the
-//! cross-validation's figures lose by it (docs/method.md, "Tried and not adopted").
+//! Letting only a determined fit judge is better on the one BROAD trial it changes (32),
+//! but the cross-validation's figures lose by it (docs/method.md, "Tried and not adopted").
 //!
 //! ## Publication
 //! The solution `ŷ = −H⁻¹ g` has covariance `σ̂² H⁻¹`, `σ̂²` the residual per equation.
@@ -163,10 +162,6 @@ pub struct AidedMagCalibrationParams {
     /// geometric-mean ratio to VQF, seeds 1–10 1.057 → 1.030; BROAD bit for bit;
     /// docs/method.md).
     pub holds_confirmed_raw: bool,
-    /// Only a fit that is determined (heading uncertainty at most `max_uncertainty_rad`)
-    /// leaves out the windows that disagree with it; false: any fit so far does, also one of
-    /// the rest a session starts with (module documentation). Default false.
-    pub only_determined_fit_drops: bool,
 }
 
 impl Default for AidedMagCalibrationParams {
@@ -187,7 +182,6 @@ impl Default for AidedMagCalibrationParams {
             restart_windows: 3,
             min_refinement_rad: 0.005,
             holds_confirmed_raw: true,
-            only_determined_fit_drops: false,
         }
     }
 }
@@ -737,9 +731,7 @@ impl AidedMagCalibrator {
             self.windows_dropped += 1;
             return None;
         }
-        let determined = |fit: &AidedFit| fit.uncertainty_rad <= self.params.max_uncertainty_rad;
-        let judges = |fit: &AidedFit| !self.params.only_determined_fit_drops || determined(fit);
-        if self.last.is_some_and(|last| judges(&last) && self.agrees_with(&last.calibration) == Some(false)) {
+        if self.last.is_some_and(|last| self.agrees_with(&last.calibration) == Some(false)) {
             // Not the data of the fit so far: a transient disturbance (a magnet
             // brought close for a while) is left out; one that lasts `restart_windows`
             // windows is a change of the device, and fitting starts again from it.
@@ -932,66 +924,41 @@ mod tests {
         assert!(calibrator.window_counts().1 >= 3);
     }
 
-    /// Noise of `NOISE_UT` per component, deterministic (a linear congruential sequence).
+    /// Noise of up to `NOISE_UT` per component, uniform, from the simulator's generator.
     const NOISE_UT: f64 = 0.2;
-    fn noise(state: &mut u64) -> Vector3<f64> {
-        let mut next = || {
-            *state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            ((*state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * NOISE_UT
-        };
-        Vector3::new(next(), next(), next())
+    fn noise(rng: &mut otolith_sim::rng::Rng) -> Vector3<f64> {
+        Vector3::new(rng.symmetric(NOISE_UT), rng.symmetric(NOISE_UT), rng.symmetric(NOISE_UT))
     }
 
     /// A session that starts with `rest_s` of rest, then the seated head; the magnetometer
     /// reads `hard_iron` plus noise over the field (no soft iron).
-    fn rest_then_seated(
-        params: AidedMagCalibrationParams,
-        rest_s: f64,
-        duration_s: f64,
-        hard_iron: Vector3<f64>,
-    ) -> AidedMagCalibrator {
-        let mut calibrator = AidedMagCalibrator::new(params).unwrap();
-        let mut state = 7;
+    fn rest_then_seated(rest_s: f64, duration_s: f64, hard_iron: Vector3<f64>) -> AidedMagCalibrator {
+        let mut calibrator = AidedMagCalibrator::new(AidedMagCalibrationParams::default()).unwrap();
+        let mut rng = otolith_sim::rng::Rng::new(7);
         for k in 0..(duration_s / READING_INTERVAL_S) as usize {
             let t = k as f64 * READING_INTERVAL_S;
             // At rest the head still sways by half a milliradian.
             let sway = UnitQuaternion::from_euler_angles(0.0005 * (2.1 * t).sin(), 0.0005 * (1.3 * t).cos(), 0.0005 * (0.7 * t).sin());
             let truth = if t < rest_s { sway * head(0.0) } else { head(t - rest_s) };
-            let raw = truth.inverse() * FIELD + hard_iron + noise(&mut state);
+            let raw = truth.inverse() * FIELD + hard_iron + noise(&mut rng);
             let _ = calibrator.observe(&raw, &truth, 0.0, t);
         }
         calibrator
     }
 
     #[test]
-    fn a_rest_windows_fit_leaves_out_windows_of_motion_unless_only_determined_fits_judge() {
-        // The first window is all rest: its fit is free in most directions (far from the
-        // identity). By default it makes the two windows of motion after it "disagree", and
-        // the third restarts the fit; with `only_determined_fit_drops` none is left out.
-        let defaults = AidedMagCalibrationParams::default();
-        let calibrator = rest_then_seated(defaults, 25.0, 100.0, Vector3::zeros());
-        assert_eq!(calibrator.window_counts(), (2, 2));
-        let params = AidedMagCalibrationParams { only_determined_fit_drops: true, ..defaults };
-        let calibrator = rest_then_seated(params, 25.0, 100.0, Vector3::zeros());
-        assert_eq!(calibrator.window_counts(), (4, 0));
-        let fit = calibrator.last_fit().expect("a fit");
-        assert!(fit.calibration.offset.norm() < 10.0 * HARD_IRON_TOLERANCE_UT, "{:?}", fit.calibration.offset);
-    }
-
-    #[test]
     fn confirmed_raw_magnetometer_is_held_against_a_worse_magnitude_only_fit() {
         // A raw magnetometer that needs no calibration: a sphere fit 0.7 µT off is refused.
-        let defaults = AidedMagCalibrationParams::default();
-        let calibrator = rest_then_seated(defaults, 25.0, 140.0, Vector3::zeros());
+        let calibrator = rest_then_seated(25.0, 140.0, Vector3::zeros());
         let identity = MagCalibration::identity();
         let sphere = MagCalibration::from_offset(Vector3::new(0.2, 0.4, -0.5));
         assert!(calibrator.holds_against(&identity, &sphere));
         // One with a 3 µT hard iron: the fit that removes it is taken.
         let hard_iron = Vector3::new(1.0, -2.0, 2.0);
-        let calibrator = rest_then_seated(defaults, 25.0, 140.0, hard_iron);
+        let calibrator = rest_then_seated(25.0, 140.0, hard_iron);
         assert!(!calibrator.holds_against(&identity, &MagCalibration::from_offset(hard_iron)));
         // Without a determined fit nothing is held.
-        let early = rest_then_seated(defaults, 25.0, 30.0, Vector3::zeros());
+        let early = rest_then_seated(25.0, 30.0, Vector3::zeros());
         assert!(!early.holds_against(&identity, &sphere));
     }
 
