@@ -669,7 +669,6 @@ impl Tracker {
             diagnostics.sample_skipped = true;
             return diagnostics;
         };
-        let previous_t_s = state.last_t_s;
         state.last_t_s = Some(sample.t_s);
 
         // 2. Gyro.
@@ -709,10 +708,9 @@ impl Tracker {
         };
         state.elapsed_s += dt;
 
-        // 3. Dead reckoning (eq. 2); tilt correction's inertial frame turns with it, and the
-        // predictor's integrated rotation (the same step: not computed twice).
+        // 3. Dead reckoning (eq. 2); tilt correction's inertial frame turns with it (and is
+        // the predictor's integrated rotation: the same steps, not integrated twice).
         let predict = gyro_good && self.prediction_history;
-        let mut gyro_step = None;
         if dt > 0.0 {
             let delta = gyro_integration::exp(&gyro_integration::rotation_vector(
                 params.integration,
@@ -723,11 +721,6 @@ impl Tracker {
             // Both renormalised once per tilt interval (below), not at every step.
             q = gyro_integration::product(&q, &delta);
             state.tilt.advance(&delta);
-            if predict {
-                // Kept only for the predictor (stored, it cost a batch without one 25
-                // instructions a sample).
-                gyro_step = previous_t_s.map(|from_s| (from_s, delta));
-            }
         }
 
         // 4. Tilt correction (eq. 8–10).
@@ -792,8 +785,9 @@ impl Tracker {
             }
         }
         if predict {
-            let step = gyro_step.as_ref().map(|(from_s, delta)| (*from_s, delta));
-            state.predictor.observe_step(sample.t_s, &rate, &sample.gyro, step);
+            // `G` integrates the estimate's dead-reckoning steps and no correction: the
+            // predictor's realised rotations are its changes (`Predictor::observe_attitude`).
+            state.predictor.observe_attitude(sample.t_s, &rate, &sample.gyro, &state.tilt.inertial_from_sensor);
         }
 
         // 5. Magnetometer (eq. 11–12).

@@ -256,6 +256,37 @@ impl Predictor {
     /// The window experts' fits at the newest sample from the prefix sums, with the
     /// windows' first samples and fit operators taken from `cursor` (and updated).
     pub(super) fn expert_fits(&self, cursor: &mut WindowCursor) -> ExpertFits {
+        self.fit_view().expert_fits(cursor)
+    }
+
+    /// What the window fits read (borrowed apart from the cursor they update).
+    fn fit_view(&self) -> FitView<'_> {
+        FitView {
+            samples: &self.samples,
+            windows_s: &self.windows_s,
+            now_s: self.now_s,
+            origin_s: self.origin_s,
+            prefix_scale: self.prefix_scale,
+            prefix_start: self.prefix_start,
+        }
+    }
+}
+
+/// The predictor's fields the window fits read, borrowed apart from its [`WindowCursor`]
+/// (so that a checkpoint updates the cursor in place instead of copying its 600 bytes out
+/// and back: 13 instructions per update at 1 kHz).
+struct FitView<'a> {
+    samples: &'a super::ring::Ring<super::Stored, { super::HISTORY_CAPACITY }>,
+    windows_s: &'a [f64; ADAPTIVE_WINDOWS],
+    now_s: f64,
+    origin_s: f64,
+    prefix_scale: f64,
+    prefix_start: u64,
+}
+
+impl FitView<'_> {
+    /// See [`Predictor::expert_fits`].
+    fn expert_fits(&self, cursor: &mut WindowCursor) -> ExpertFits {
         let mut out = EMPTY_CHECKPOINT.experts;
         let Some(newest) = self.samples.newest() else { return out };
         let t_now = self.now_s;
@@ -293,14 +324,22 @@ impl Predictor {
         }
         out
     }
+}
 
+impl Predictor {
     /// Records the experts' fits and the damping at the newest sample, the starting point of
     /// predictions scored and learned from later.
     pub(super) fn checkpoint(&mut self, t_s: f64) {
         let attitude = self.attitude;
-        let mut cursor = self.windows;
-        let experts = self.expert_fits(&mut cursor);
-        self.windows = cursor;
+        let view = FitView {
+            samples: &self.samples,
+            windows_s: &self.windows_s,
+            now_s: self.now_s,
+            origin_s: self.origin_s,
+            prefix_scale: self.prefix_scale,
+            prefix_start: self.prefix_start,
+        };
+        let experts = view.expert_fits(&mut self.windows);
         let previous_s = self.checkpoints.newest().map(|c| c.t_s);
         if let Some(previous_s) = previous_s {
             self.update_damping(t_s - previous_s, t_s, &experts[SHORT_WINDOW].1);

@@ -88,6 +88,7 @@ use adaptive::{
 use fit::{fit_nested, QuadraticSums, ZERO_SUMS};
 use ring::Ring;
 use crate::gyro_integration::{self, IntegrationMethod};
+use crate::sample::is_finite3;
 use crate::Error;
 use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
 
@@ -308,35 +309,80 @@ impl Predictor {
         reading: &Vector3<f64>,
         step: Option<(f64, &UnitQuaternion<f64>)>,
     ) {
-        if !t_s.is_finite() || !rate.iter().all(|v| v.is_finite()) {
-            return;
+        let Some(dt) = self.admit(t_s, rate) else { return };
+        if let Some(dt) = dt {
+            // The tracker's step; renormalised at checkpoints and every 64 samples.
+            self.attitude *= match step {
+                Some((from_s, delta)) if from_s == self.now_s => *delta,
+                _ => gyro_integration::exp(&gyro_integration::rotation_vector(self.integration, &self.rate, rate, dt)),
+            };
+            self.integrated += 1;
+            if self.integrated % 64 == 0 {
+                self.attitude.renormalize_fast();
+            }
         }
+        self.record(t_s, rate, reading, dt);
+        if self.is_scheduled(t_s) {
+            self.scheduled(t_s);
+        }
+    }
+
+    /// [`Self::observe_reading`] for a caller that integrates this predictor's steps itself
+    /// and keeps the product: `attitude` is the caller's gyro-integrated orientation after
+    /// this sample's step (any frame fixed over the history; the tracker passes tilt's
+    /// inertial-frame `G`, which integrates the estimate's own dead-reckoning steps and is
+    /// never turned by a correction). The realised rotations the adaptive method scores and
+    /// learns from are then `attitude_a⁻¹ attitude_b` of the caller's, read at checkpoints
+    /// and scoring events only: no quaternion product per sample (about 50 instructions per
+    /// update at 1 kHz, docs/speed.md). The same gyro steps give the same realised rotations
+    /// to rounding; a caller that integrates a step the predictor is not given (the
+    /// tracker's held rate at a rejected gyro sample) or skips one (the first sample after
+    /// a tracker gap) has it in its realised rotations, as its estimate has. Use either this
+    /// or the other `observe` methods over one history, not both.
+    #[inline(always)]
+    pub fn observe_attitude(&mut self, t_s: f64, rate: &Vector3<f64>, reading: &Vector3<f64>, attitude: &UnitQuaternion<f64>) {
+        let Some(dt) = self.admit(t_s, rate) else { return };
+        self.record(t_s, rate, reading, dt);
+        if self.is_scheduled(t_s) {
+            self.attitude = *attitude;
+            self.scheduled(t_s);
+        }
+    }
+
+    /// The checks of a sample and a gap's reset: `None` when the sample is ignored (a
+    /// non-finite value, a time not after the previous sample's), else the interval since
+    /// the previous sample (`None` for the first sample of a history).
+    #[inline(always)]
+    fn admit(&mut self, t_s: f64, rate: &Vector3<f64>) -> Option<Option<f64>> {
+        if !t_s.is_finite() || !is_finite3(rate) {
+            return None;
+        }
+        if self.now_s.is_nan() {
+            return Some(None);
+        }
+        let dt = t_s - self.now_s;
+        if dt <= 0.0 {
+            return None;
+        }
+        if dt > self.params.max_gap_s {
+            self.reset();
+            return Some(None);
+        }
+        Some(Some(dt))
+    }
+
+    /// Takes an admitted sample into the history (`dt`: see [`Self::admit`]).
+    #[inline(always)]
+    fn record(&mut self, t_s: f64, rate: &Vector3<f64>, reading: &Vector3<f64>, dt: Option<f64>) {
         let mut reading_s = t_s;
         let mut held = false;
-        if !self.now_s.is_nan() {
-            let dt = t_s - self.now_s;
-            if dt <= 0.0 {
-                return;
+        if let Some(dt) = dt {
+            if self.integration == IntegrationMethod::Euler {
+                reading_s -= 0.5 * dt;
             }
-            if dt > self.params.max_gap_s {
-                self.reset();
-            } else {
-                // The tracker's step; renormalised at checkpoints and every 64 samples.
-                self.attitude *= match step {
-                    Some((from_s, delta)) if from_s == self.now_s => *delta,
-                    _ => gyro_integration::exp(&gyro_integration::rotation_vector(self.integration, &self.rate, rate, dt)),
-                };
-                self.integrated += 1;
-                if self.integrated % 64 == 0 {
-                    self.attitude.renormalize_fast();
-                }
-                if self.integration == IntegrationMethod::Euler {
-                    reading_s -= 0.5 * dt;
-                }
-                // A reading equal on every axis to the previous one is a held (re-sent)
-                // value, not a measurement: integrated as the tracker does, not fitted.
-                held = *reading == self.reading;
-            }
+            // A reading equal on every axis to the previous one is a held (re-sent)
+            // value, not a measurement: integrated as the tracker does, not fitted.
+            held = *reading == self.reading;
         }
         self.now_s = t_s;
         self.rate = *rate;
@@ -344,8 +390,20 @@ impl Predictor {
         if !held {
             self.store(reading_s, rate);
         }
+    }
 
+    /// Whether a checkpoint or a scoring or learning event is due at `t_s`.
+    #[inline(always)]
+    fn is_scheduled(&self, t_s: f64) -> bool {
         // The first sample of a history is a checkpoint, then one every `score_interval_s`.
+        let tolerance = CHECKPOINT_TOLERANCE * self.params.score_interval_s;
+        self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance || t_s >= self.next_event_s
+    }
+
+    /// The checkpoint and the scoring and learning due at `t_s` (see [`Self::is_scheduled`]):
+    /// at one sample in several, so not inlined into the per-sample path.
+    #[inline(never)]
+    fn scheduled(&mut self, t_s: f64) {
         let tolerance = CHECKPOINT_TOLERANCE * self.params.score_interval_s;
         if self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance {
             self.attitude.renormalize_fast();
