@@ -351,6 +351,9 @@ pub struct Tracker {
     /// Whether recent rates are kept for [`Tracker::predict`] (see
     /// [`Tracker::set_prediction_history`]).
     prediction_history: bool,
+    /// Whether `state.output_from_world` is other than the identity (kept with it: the
+    /// per-update test of its four components measured 19 instructions).
+    recentred: bool,
 }
 
 impl Tracker {
@@ -358,7 +361,7 @@ impl Tracker {
     pub fn new(params: Params) -> Result<Self, Error> {
         params.validate()?;
         let state = Self::initial_state(&params)?;
-        Ok(Self { params, state, prediction_history: true })
+        Ok(Self { params, state, prediction_history: true, recentred: false })
     }
 
     fn initial_state(params: &Params) -> Result<State, Error> {
@@ -413,6 +416,12 @@ impl Tracker {
     /// Replaces the state (e.g. one saved earlier).
     pub fn set_state(&mut self, state: State) {
         self.state = state;
+        self.output_frame_changed();
+    }
+
+    /// Keeps `recentred` with `state.output_from_world`, after every change of it.
+    fn output_frame_changed(&mut self) {
+        self.recentred = !is_identity(&self.state.output_from_world);
     }
 
     /// The device calibration in use, to save: the gyro scale and the bias table learned so
@@ -484,6 +493,7 @@ impl Tracker {
         })?;
         self.params = params;
         self.state = state;
+        self.output_frame_changed();
         Ok(())
     }
 
@@ -492,6 +502,7 @@ impl Tracker {
         // Parameters were validated at construction, so this cannot fail.
         if let Ok(state) = Self::initial_state(&self.params) {
             self.state = state;
+            self.output_frame_changed();
         }
     }
 
@@ -514,6 +525,7 @@ impl Tracker {
             position.reset();
         }
         s.output_from_world = UnitQuaternion::identity();
+        self.recentred = false;
     }
 
     /// Makes the sensor's current forward direction (+y of the sensor, projected on the
@@ -530,6 +542,7 @@ impl Tracker {
                 math::atan2(-up.x, up.y)
             };
             self.state.output_from_world = rotation_about_up(-heading);
+            self.output_frame_changed();
         }
     }
 
@@ -561,7 +574,7 @@ impl Tracker {
 
     /// The current orientation in the output frame, if initialised.
     pub fn orientation(&self) -> Option<UnitQuaternion<f64>> {
-        self.state.world_from_sensor.map(|q| in_output_frame(&self.state, &q))
+        self.state.world_from_sensor.map(|q| in_output_frame(&self.state, self.recentred, &q))
     }
 
     /// The calibrated angular velocity of the last sample in the output frame, rad/s (as in
@@ -576,13 +589,13 @@ impl Tracker {
     /// [`Tracker::advance`] that reads both: one output-frame change instead of two.
     #[inline]
     pub fn motion(&self) -> (UnitQuaternion<f64>, Vector3<f64>) {
-        output_motion(&self.state)
+        output_motion(&self.state, self.recentred)
     }
 
     /// Processes one sample. Never fails; never returns NaN or a non-unit quaternion.
     pub fn update(&mut self, sample: &Sample) -> Output {
         let diagnostics = self.process(sample);
-        Self::output(&self.state, diagnostics)
+        Self::output(&self.state, self.recentred, diagnostics)
     }
 
     /// Processes one sample as [`Tracker::update`] does (the state afterwards is the same)
@@ -608,7 +621,7 @@ impl Tracker {
         I: IntoIterator<Item = Sample>,
         F: FnMut(&UnitQuaternion<f64>, &Vector3<f64>),
     {
-        let recentred = !is_identity(&self.state.output_from_world);
+        let recentred = self.recentred;
         for sample in samples {
             let _ = self.process(&sample);
             let q = self.state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity);
@@ -1058,13 +1071,13 @@ impl Tracker {
         keep
     }
 
-    fn output(state: &State, mut diagnostics: Diagnostics) -> Output {
+    fn output(state: &State, recentred: bool, mut diagnostics: Diagnostics) -> Output {
         diagnostics.counts = state.counts;
         diagnostics.tilt_error_rad = state.tilt.error_rad;
         // Set by yaw correction alone (`yaw::judge`), when it corrects.
         diagnostics.yaw_error_rad = state.yaw.error_rad;
         diagnostics.mag_reference_count = state.yaw.reference_count();
-        let (world_from_sensor, angular_velocity_world) = output_motion(state);
+        let (world_from_sensor, angular_velocity_world) = output_motion(state, recentred);
         Output {
             world_from_sensor,
             angular_velocity_world,
@@ -1077,20 +1090,21 @@ impl Tracker {
 /// The orientation (the identity before the first sample) and the calibrated angular
 /// velocity of the last sample, in the output frame.
 #[inline]
-fn output_motion(state: &State) -> (UnitQuaternion<f64>, Vector3<f64>) {
-    let q = in_output_frame(state, &state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity));
+fn output_motion(state: &State, recentred: bool) -> (UnitQuaternion<f64>, Vector3<f64>) {
+    let q = in_output_frame(state, recentred, &state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity));
     (q, q * state.rate)
 }
 
 /// `output_from_world ⊗ world_from_sensor`; without a recentring (the identity, as in every
 /// batch) the orientation itself, which the product would give to rounding (the sign of a
-/// zero), without its 28 flops.
+/// zero), without its 28 flops. `recentred`: the tracker's `!is_identity(output_from_world)`,
+/// kept with the state.
 #[inline]
-fn in_output_frame(state: &State, world_from_sensor: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
-    if is_identity(&state.output_from_world) {
-        *world_from_sensor
-    } else {
+fn in_output_frame(state: &State, recentred: bool, world_from_sensor: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+    if recentred {
         state.output_from_world * world_from_sensor
+    } else {
+        *world_from_sensor
     }
 }
 
