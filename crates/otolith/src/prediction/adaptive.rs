@@ -129,7 +129,7 @@
 //! 8 — 0.1784°/6.86° (09). With the absolute `d₀` the picks' worst cases ranged
 //! 4.82–8.24°, now 4.91–5.16°.
 
-use super::fit::{FitOperator, ZERO_SUMS};
+use super::fit::{FitOperator, TimeMoments, ZERO_SUMS};
 use super::profile::{damped_big_g, MotionEstimate};
 use super::{Predictor, IDENTITY};
 use crate::gyro_integration;
@@ -180,10 +180,22 @@ pub(super) struct WindowCursor {
     pub(super) newest: u64,
     /// Each window's fit operator, kept while its sample times repeat.
     pub(super) operators: [FitOperator; ADAPTIVE_WINDOWS],
+    /// The times each operator was made for: the run of equal intervals its window lay in
+    /// (`Predictor::run_start`; `u64::MAX` for none), its sample count, and the newest
+    /// sample's time before `t_now` (s; half an interval with Euler integration).
+    pub(super) runs: [u64; ADAPTIVE_WINDOWS],
+    pub(super) counts: [u64; ADAPTIVE_WINDOWS],
+    pub(super) offsets_s: [f64; ADAPTIVE_WINDOWS],
 }
 
-pub(super) const NEW_CURSOR: WindowCursor =
-    WindowCursor { start: [0; ADAPTIVE_WINDOWS], newest: 0, operators: [FitOperator::ZERO; ADAPTIVE_WINDOWS] };
+pub(super) const NEW_CURSOR: WindowCursor = WindowCursor {
+    start: [0; ADAPTIVE_WINDOWS],
+    newest: 0,
+    operators: [FitOperator::ZERO; ADAPTIVE_WINDOWS],
+    runs: [u64::MAX; ADAPTIVE_WINDOWS],
+    counts: [0; ADAPTIVE_WINDOWS],
+    offsets_s: [0.0; ADAPTIVE_WINDOWS],
+};
 
 /// What the adaptive method knew at one of its checkpoints (see `score_interval_s`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -268,6 +280,8 @@ impl Predictor {
             origin_s: self.origin_s,
             prefix_scale: self.prefix_scale,
             prefix_start: self.prefix_start,
+            run_start: self.run_start,
+            same_times_s: self.same_times_s,
         }
     }
 }
@@ -282,6 +296,8 @@ struct FitView<'a> {
     origin_s: f64,
     prefix_scale: f64,
     prefix_start: u64,
+    run_start: u64,
+    same_times_s: f64,
 }
 
 impl FitView<'_> {
@@ -299,7 +315,11 @@ impl FitView<'_> {
         let moved = newest_sequence.saturating_sub(cursor.newest);
         cursor.newest = newest_sequence;
         let young = |sequence: u64, window: f64| self.samples.get(sequence).is_some_and(|s| t_now - s.t_s < window);
-        for (k, fit) in out.iter_mut().enumerate() {
+        let offset_s = t_now - newest.t_s;
+        // Windows whose times are not those of their operator: their first samples.
+        let mut stale = [None; ADAPTIVE_WINDOWS];
+        let mut sums = [ZERO_SUMS; ADAPTIVE_WINDOWS];
+        for k in 0..ADAPTIVE_WINDOWS {
             let window = self.windows_s[k];
             // At a steady rate the window moved with the samples; else a few steps more.
             let mut first = (cursor.start[k] + moved).clamp(lowest, newest_sequence);
@@ -315,14 +335,47 @@ impl FitView<'_> {
             } else {
                 self.samples.get(first - 1).map_or(ZERO_SUMS, |s| s.prefix)
             };
-            let sums = newest.prefix.minus(&before).shifted(shift);
-            let operator = &mut cursor.operators[k];
-            if !operator.fits(&sums.m) {
-                *operator = sums.operator();
+            sums[k] = newest.prefix.minus(&before).shifted(shift);
+            // The same times: one run of equal intervals, the same count, the same offset.
+            let count = newest_sequence + 1 - first;
+            let same = first >= self.run_start
+                && cursor.runs[k] == self.run_start
+                && cursor.counts[k] == count
+                && (offset_s - cursor.offsets_s[k]).abs() <= self.same_times_s;
+            if !same {
+                stale[k] = Some(first);
+                cursor.runs[k] = if first >= self.run_start { self.run_start } else { u64::MAX };
+                cursor.counts[k] = count;
+                cursor.offsets_s[k] = offset_s;
             }
+        }
+        if stale.iter().any(Option::is_some) {
+            self.make_operators(&stale, cursor);
+        }
+        for ((fit, sums), operator) in out.iter_mut().zip(&sums).zip(&cursor.operators) {
             *fit = operator.apply(&sums.r, scale);
         }
         out
+    }
+
+    /// New fit operators for the windows starting at `stale[k]` (`None`: kept), from the
+    /// moments of their times summed directly, newest first (the windows are nested: one
+    /// pass over the longest of them).
+    #[inline(never)]
+    fn make_operators(&self, stale: &[Option<u64>; ADAPTIVE_WINDOWS], cursor: &mut WindowCursor) {
+        let newest_sequence = self.samples.pushed - 1;
+        let mut moments = TimeMoments::ZERO;
+        let mut back = 0;
+        // Shortest window first: each window's first sample is at or before the previous one's.
+        for (operator, first) in cursor.operators.iter_mut().zip(stale) {
+            let Some(first) = *first else { continue };
+            let count = ((newest_sequence + 1 - first) as usize).min(self.samples.len);
+            while back < count {
+                moments = moments.plus((self.samples.back(back).t_s - self.now_s) * self.prefix_scale);
+                back += 1;
+            }
+            *operator = moments.operator();
+        }
     }
 }
 
@@ -338,6 +391,8 @@ impl Predictor {
             origin_s: self.origin_s,
             prefix_scale: self.prefix_scale,
             prefix_start: self.prefix_start,
+            run_start: self.run_start,
+            same_times_s: self.same_times_s,
         };
         let experts = view.expert_fits(&mut self.windows);
         let previous_s = self.checkpoints.newest().map(|c| c.t_s);

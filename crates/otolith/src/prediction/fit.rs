@@ -12,12 +12,18 @@
 //! [`Predictor::estimate`](super::Predictor::estimate)), from the stored samples, not at every sample.
 //!
 //! The window experts' quadratic fits use running sums: each stored sample carries the
-//! prefix sums of the normal-equation terms (`Σuᵏ`, `Σuᵏω`) in `u = (t − t₀)/W_max`, whose
+//! prefix sums of the right-hand sides `Σuᵏω` (k = 0…2) in `u = (t − t₀)/W_max`, whose
 //! origin `t₀` moves to the newest sample once it is 4 `W_max` old (the sums are then rebuilt
 //! over the longest window, so that `|u| ≤ 4` and cancellation stays near the rounding
-//! level: ~1e-5 of the shortest window's acceleration). A window's sums are the difference of two prefix sums, moved to the newest time
-//! by the binomial expansion, and solved by a Cholesky factorisation of the 3×3 normal
-//! equations: O(1) per window instead of O(samples in it).
+//! level: ~1e-5 of the shortest window's acceleration). A window's sums are the difference
+//! of two prefix sums, moved to the newest time by the binomial expansion, and mapped to the
+//! fit by its operator ([`FitOperator`]): O(1) per window instead of O(samples in it). The
+//! operator depends on the samples' times alone: it is made (the moments `Σvᵏ`, k = 0…4, of
+//! the window's times `v = (t − t_now)/W_max` summed directly, then a Cholesky factorisation
+//! of the 3×3 normal equations) when the window's times are not those it was made for, and
+//! kept while they repeat (the window lies in one run of equal sample intervals with the
+//! same count: a steady sample rate), so that the moments are neither stored with each
+//! sample nor compared at each fit.
 
 use nalgebra::{SMatrix, Vector3};
 
@@ -59,32 +65,27 @@ impl FitSums {
     }
 }
 
-/// Sums `Σ u^k` (k = 0…4) and `Σ u^k ω` (k = 0…2) of a quadratic least-squares fit in a
-/// scaled time `u`.
+/// Sums `Σ u^k ω` (k = 0…2) of a quadratic least-squares fit in a scaled time `u` (the
+/// right-hand sides; the moments `Σ u^k` depend on the sample times alone and are made where
+/// a fit operator is made, [`time_moments`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) struct QuadraticSums {
-    pub(super) m: [f64; 5],
+pub(super) struct RateSums {
     pub(super) r: [Vector3<f64>; 3],
 }
 
-pub(super) const ZERO_SUMS: QuadraticSums = QuadraticSums { m: [0.0; 5], r: [Vector3::new(0.0, 0.0, 0.0); 3] };
+pub(super) const ZERO_SUMS: RateSums = RateSums { r: [Vector3::new(0.0, 0.0, 0.0); 3] };
 
-impl QuadraticSums {
+impl RateSums {
     /// These sums with the sample `(u, ω)` added.
     #[inline(always)]
     pub(super) fn plus(&self, u: f64, rate: &Vector3<f64>) -> Self {
-        let u2 = u * u;
-        let [m0, m1, m2, m3, m4] = self.m;
         let [r0, r1, r2] = self.r;
-        QuadraticSums { m: [m0 + 1.0, m1 + u, m2 + u2, m3 + u2 * u, m4 + u2 * u2], r: [r0 + rate, r1 + rate * u, r2 + rate * u2] }
+        RateSums { r: [r0 + rate, r1 + rate * u, r2 + rate * (u * u)] }
     }
 
     #[inline(always)]
     pub(super) fn minus(&self, other: &Self) -> Self {
         let mut out = *self;
-        for (o, b) in out.m.iter_mut().zip(&other.m) {
-            *o -= b;
-        }
         for (o, b) in out.r.iter_mut().zip(&other.r) {
             *o -= b;
         }
@@ -94,20 +95,26 @@ impl QuadraticSums {
     /// The same sums in the shifted time `v = u + b` (binomial expansion).
     #[inline(always)]
     pub(super) fn shifted(&self, b: f64) -> Self {
-        let [m0, m1, m2, m3, m4] = self.m;
         let [r0, r1, r2] = self.r;
-        let b2 = b * b;
-        let b3 = b2 * b;
-        QuadraticSums {
-            m: [
-                m0,
-                m1 + b * m0,
-                m2 + 2.0 * b * m1 + b2 * m0,
-                m3 + 3.0 * b * m2 + 3.0 * b2 * m1 + b3 * m0,
-                m4 + 4.0 * b * m3 + 6.0 * b2 * m2 + 4.0 * b3 * m1 + b2 * b2 * m0,
-            ],
-            r: [r0, r1 + r0 * b, r2 + r1 * (2.0 * b) + r0 * b2],
-        }
+        RateSums { r: [r0, r1 + r0 * b, r2 + r1 * (2.0 * b) + r0 * (b * b)] }
+    }
+}
+
+/// The moments `Σ v^k` (k = 0…4) of the scaled times `v` of a quadratic fit's samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct TimeMoments {
+    pub(super) m: [f64; 5],
+}
+
+impl TimeMoments {
+    pub(super) const ZERO: TimeMoments = TimeMoments { m: [0.0; 5] };
+
+    /// These moments with the time `v` added.
+    #[inline(always)]
+    pub(super) fn plus(&self, v: f64) -> Self {
+        let v2 = v * v;
+        let [m0, m1, m2, m3, m4] = self.m;
+        TimeMoments { m: [m0 + 1.0, m1 + v, m2 + v2, m3 + v2 * v, m4 + v2 * v2] }
     }
 
     /// The operator of the fitted quadratic (see [`FitOperator::new`]).
@@ -169,24 +176,16 @@ where
 /// least-squares polynomial fit to its value and slope (per unit `u`) at `u = 0`: the first
 /// two rows of the inverse of the Hankel matrix `G_ij = Σ u^{i+j}` (zero beyond the order).
 /// It depends on the sample times only, so a fit over a window whose times repeat (a steady
-/// sample rate) reuses it ([`FitOperator::fits`]).
+/// sample rate) reuses it (see the module documentation).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct FitOperator {
-    /// The moments `Σ uᵏ` it was made from.
-    moments: [f64; 2 * MAX_ORDER + 1],
     value: [f64; MAX_ORDER + 1],
     slope: [f64; MAX_ORDER + 1],
 }
 
-/// Moments closer than `SAME_MOMENTS · (|m| + Σ1)` give the same [`FitOperator`]: the
-/// prefix sums they are differences of carry rounding errors of ~1e-14 Σ1, so the fits then
-/// differ by about as much as two computations of the same fit.
-const SAME_MOMENTS: f64 = 1e-11;
-
 impl FitOperator {
     /// No samples: a zero fit.
-    pub(super) const ZERO: FitOperator =
-        FitOperator { moments: [0.0; 2 * MAX_ORDER + 1], value: [0.0; MAX_ORDER + 1], slope: [0.0; MAX_ORDER + 1] };
+    pub(super) const ZERO: FitOperator = FitOperator { value: [0.0; MAX_ORDER + 1], slope: [0.0; MAX_ORDER + 1] };
 
     /// The operator of a fit of order `order` to `count` samples with the moments
     /// `moments[k] = Σ uᵏ` (k = 0…2·order), by nalgebra's Cholesky factorisation, with the
@@ -194,7 +193,6 @@ impl FitOperator {
     /// or a pivot `L_kk²` below `1e-12 count`: repeated times). Zero without samples.
     pub(super) fn new(moments: &[f64], order: usize, count: f64) -> Self {
         let mut out = Self::ZERO;
-        out.moments[..moments.len()].copy_from_slice(moments);
         if count < 0.5 {
             return out;
         }
@@ -218,13 +216,6 @@ impl FitOperator {
             }
             order -= 1;
         }
-    }
-
-    /// Whether this operator is the one of the moments `moments` (to rounding).
-    pub(super) fn fits(&self, moments: &[f64]) -> bool {
-        let tolerance = SAME_MOMENTS * moments[0];
-        moments[0] == self.moments[0]
-            && moments.iter().zip(&self.moments).all(|(a, b)| (a - b).abs() <= SAME_MOMENTS * a.abs() + tolerance)
     }
 
     /// Value and derivative (per second; `u` is time over `scale_s`) at `u = 0`.

@@ -85,7 +85,7 @@ use adaptive::{
     Checkpoint, LearnedAnchor, WindowCursor, ANCHORS, NEW_CURSOR, CHECKPOINT_TOLERANCE, DEFAULT_EXPERT, EMPTY_CHECKPOINT, LONG_WINDOW,
     PRIOR_GAINS,
 };
-use fit::{fit_nested, QuadraticSums, ZERO_SUMS};
+use fit::{fit_nested, RateSums, ZERO_SUMS};
 use ring::Ring;
 use crate::gyro_integration::{self, IntegrationMethod};
 use crate::sample::is_finite3;
@@ -102,6 +102,12 @@ pub const HISTORY_CAPACITY: usize = 128;
 /// re-sums the longest window, so rarer rebases cost less per sample, while `|u| ≤
 /// REBASE_WINDOWS` keeps the cancellation of the window differences near rounding.
 const REBASE_WINDOWS: f64 = 4.0;
+/// Sample intervals closer than `SAME_TIMES · W_max` are the same (see
+/// `Predictor::run_start`): far below any clock's jitter, it only absorbs the rounding of
+/// sample times (at 1 kHz and t = 600 s an interval is known to 1e-13 s, 1.6e-12 `W_max`);
+/// over a window of n samples the times then differ from the operator's by at most n·1e-11
+/// `W_max`, as close as two computations of the same moments from prefix sums were.
+const SAME_TIMES: f64 = 1e-11;
 /// A horizon above this (s) is allowed but flagged as `long_horizon`.
 pub const LONG_HORIZON_S: f64 = 1.0;
 
@@ -125,9 +131,10 @@ struct Stored {
     t_s: f64,
     /// Calibrated rate, rad/s.
     rate: Vector3<f64>,
-    /// The quadratic-fit sums of the samples from `Predictor::prefix_start` to this one, in
-    /// `u = (t − origin_s)/W_max`; a window's sums are the difference of two of these.
-    prefix: QuadraticSums,
+    /// The quadratic fit's right-hand sides summed over the samples from
+    /// `Predictor::prefix_start` to this one, in `u = (t − origin_s)/W_max`; a window's sums
+    /// are the difference of two of these.
+    prefix: RateSums,
 }
 
 const IDENTITY: UnitQuaternion<f64> = UnitQuaternion::new_unchecked(Quaternion::new(1.0, 0.0, 0.0, 0.0));
@@ -162,6 +169,15 @@ pub struct Predictor {
     prefix_scale: f64,
     /// First sample (sequence number) counted in the prefix sums.
     prefix_start: u64,
+    /// First stored sample (sequence number) of the newest run of equal sample intervals:
+    /// each interval after it within `same_times_s` of `run_interval_s`. A window of the
+    /// same count within one run has the same times relative to its newest sample (to
+    /// `same_times_s` an interval), so it keeps its fit operator.
+    run_start: u64,
+    /// The interval between stored samples of that run, s (NaN before its second sample).
+    run_interval_s: f64,
+    /// `SAME_TIMES · W_max`, s: intervals this close are equal (see `run_start`).
+    same_times_s: f64,
     /// The expert windows at the newest checkpoint.
     windows: WindowCursor,
     checkpoints: Ring<Checkpoint, CHECKPOINT_CAPACITY>,
@@ -225,6 +241,9 @@ impl Predictor {
             origin_s: 0.0,
             prefix_scale: 1.0 / params.adaptive_window_max_s,
             prefix_start: 0,
+            run_start: 0,
+            run_interval_s: f64::NAN,
+            same_times_s: SAME_TIMES * params.adaptive_window_max_s,
             windows: NEW_CURSOR,
             checkpoints: Ring::new(EMPTY_CHECKPOINT),
             next_checkpoint_s: f64::NEG_INFINITY,
@@ -435,7 +454,16 @@ impl Predictor {
     /// Stores a sample with its prefix sums (moving their origin when due).
     fn store(&mut self, t_s: f64, rate: &Vector3<f64>) {
         let longest = self.windows_s[LONG_WINDOW];
-        let (rebase, prefix) = match self.samples.newest() {
+        let newest = self.samples.newest();
+        // A new run of equal intervals unless this one is the run's (NaN: a new run).
+        let interval = newest.map_or(f64::NAN, |n| t_s - n.t_s);
+        if !((interval - self.run_interval_s).abs() <= self.same_times_s) {
+            self.run_start = self.samples.pushed;
+            // The run's interval is its first: the run's times stay within `same_times_s`
+            // an interval of a regular grid, without drifting.
+            self.run_interval_s = interval;
+        }
+        let (rebase, prefix) = match newest {
             Some(newest) if t_s - self.origin_s <= REBASE_WINDOWS * longest => {
                 (false, newest.prefix.plus((t_s - self.origin_s) * self.prefix_scale, rate))
             }
