@@ -452,6 +452,7 @@ impl Predictor {
     }
 
     /// Stores a sample with its prefix sums (moving their origin when due).
+    #[inline(always)]
     fn store(&mut self, t_s: f64, rate: &Vector3<f64>) {
         let longest = self.windows_s[LONG_WINDOW];
         let newest = self.samples.newest();
@@ -478,6 +479,8 @@ impl Predictor {
     /// Recomputes the prefix sums with the origin at `t_s` (the newest sample), from the
     /// first sample of the longest window on: no window reaches further back until the
     /// next rebase.
+    // Once every 4 `W_max`: not inlined into the per-sample path.
+    #[inline(never)]
     fn rebase_prefix(&mut self, t_s: f64) {
         let longest = self.windows_s[LONG_WINDOW];
         let newest = self.samples.pushed - 1;
