@@ -185,6 +185,9 @@ pub struct Predictor {
     next_checkpoint_s: f64,
     /// Time from which a checkpoint may have reached its score or a learned horizon, s.
     next_event_s: f64,
+    /// The earlier of the two (the checkpoint's less its tolerance): the one test a sample
+    /// makes (−∞ for a new history, whose first sample is a checkpoint).
+    next_scheduled_s: f64,
     /// Exponentially averaged `α·α` and `α(t)·α(t−L)` (rad²/s⁴) and their lag (s).
     accel_power: f64,
     accel_lagged: f64,
@@ -248,6 +251,7 @@ impl Predictor {
             checkpoints: Ring::new(EMPTY_CHECKPOINT),
             next_checkpoint_s: f64::NEG_INFINITY,
             next_event_s: f64::INFINITY,
+            next_scheduled_s: f64::NEG_INFINITY,
             accel_power: 0.0,
             accel_lagged: 0.0,
             lag_s: params.damping_lag_s,
@@ -280,6 +284,7 @@ impl Predictor {
         self.next_score_sequence = next;
         self.next_checkpoint_s = f64::NEG_INFINITY;
         self.next_event_s = f64::INFINITY;
+        self.next_scheduled_s = f64::NEG_INFINITY;
     }
 
     /// Forgets everything: as new.
@@ -414,15 +419,14 @@ impl Predictor {
     /// Whether a checkpoint or a scoring or learning event is due at `t_s`.
     #[inline(always)]
     fn is_scheduled(&self, t_s: f64) -> bool {
-        // The first sample of a history is a checkpoint, then one every `score_interval_s`.
-        let tolerance = CHECKPOINT_TOLERANCE * self.params.score_interval_s;
-        self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance || t_s >= self.next_event_s
+        t_s >= self.next_scheduled_s
     }
 
     /// The checkpoint and the scoring and learning due at `t_s` (see [`Self::is_scheduled`]):
     /// at one sample in several, so not inlined into the per-sample path.
     #[inline(never)]
     fn scheduled(&mut self, t_s: f64) {
+        // The first sample of a history is a checkpoint, then one every `score_interval_s`.
         let tolerance = CHECKPOINT_TOLERANCE * self.params.score_interval_s;
         if self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance {
             self.attitude.renormalize_fast();
@@ -433,6 +437,7 @@ impl Predictor {
             self.learn(t_s, scored);
             self.update_next_event();
         }
+        self.next_scheduled_s = (self.next_checkpoint_s - tolerance).min(self.next_event_s);
     }
 
     /// Sets `next_event_s` from the oldest checkpoints waiting to be scored and learned from
