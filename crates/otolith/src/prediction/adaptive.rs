@@ -477,12 +477,34 @@ impl Predictor {
             let spacing = self.checkpoint_spacing(sequence, entry.t_s);
             let gain = gain_from_time_constant(spacing, self.params.score_time_constant_s);
             let big_g = damped_big_g(horizon, Some(entry.damping_s));
-            for (k, score) in self.scores.iter_mut().enumerate() {
+            // The experts' profiles component by component, so that their six errors are
+            // computed side by side (two to an instruction: about 15 instructions per update
+            // fewer than expert by expert, the same operations).
+            let mut rate = [[0.0; ADAPTIVE_EXPERTS]; 3];
+            let mut acceleration = [[0.0; ADAPTIVE_EXPERTS]; 3];
+            for k in 0..ADAPTIVE_EXPERTS {
                 let estimate = expert_profile(&entry.experts, entry.damping_s, k, &gains);
-                let predicted = estimate.rotation_vector_approx_with(horizon, big_g);
+                for i in 0..3 {
+                    rate[i][k] = estimate.rate[i];
+                    acceleration[i][k] = estimate.acceleration[i];
+                }
+            }
+            let [rx, ry, rz] = [realised.x, realised.y, realised.z];
+            for (k, score) in self.scores.iter_mut().enumerate() {
+                // The predicted rotation vector over the horizon with the leading coning
+                // term, `φ = ω̂h + α̂G + (1/6)(ω̂h) × (α̂G)` (exact to third order for a
+                // constant acceleration).
+                let [fx, fy, fz] = [rate[0][k] * horizon, rate[1][k] * horizon, rate[2][k] * horizon];
+                let [sx, sy, sz] = [acceleration[0][k] * big_g, acceleration[1][k] * big_g, acceleration[2][k] * big_g];
+                let px = fx + sx + (fy * sz - fz * sy) * (1.0 / 6.0);
+                let py = fy + sy + (fz * sx - fx * sz) * (1.0 / 6.0);
+                let pz = fz + sz + (fx * sy - fy * sx) * (1.0 / 6.0);
                 // The angle of exp(φ)⁻¹ exp(ρ) = exp(ρ − φ − ½ φ × ρ + …) (BCH to second
                 // order; the third-order terms are below |φ|²/12 of it: 0.3 % at 0.2 rad).
-                let error = (realised - predicted - predicted.cross(&realised) * 0.5).norm();
+                let ex = rx - px - (py * rz - pz * ry) * 0.5;
+                let ey = ry - py - (pz * rx - px * rz) * 0.5;
+                let ez = rz - pz - (px * ry - py * rx) * 0.5;
+                let error = math::sqrt(ex * ex + ey * ey + ez * ez);
                 *score += gain * (error - *score);
             }
             last = Some((sequence, realised));

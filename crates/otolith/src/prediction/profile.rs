@@ -43,16 +43,6 @@ impl MotionEstimate {
     pub fn integral(&self, tau_s: f64) -> Vector3<f64> {
         self.rate * tau_s + self.acceleration * damped_big_g(tau_s, self.damping_s)
     }
-
-    /// The rotation vector over `h` s with the leading coning term,
-    /// `∫ω + (1/6)(ω̂h) × (α̂ G(h))` (exact to third order for constant acceleration), with
-    /// `big_g = G(h)` given.
-    #[inline]
-    pub(super) fn rotation_vector_approx_with(&self, h: f64, big_g: f64) -> Vector3<f64> {
-        let first = self.rate * h;
-        let second = self.acceleration * big_g;
-        first + second + first.cross(&second) * (1.0 / 6.0)
-    }
 }
 
 /// `g(τ) = T(1 − e^{−τ/T})` (s), `τ` for `T = None`.
