@@ -395,15 +395,18 @@ impl Predictor {
             same_times_s: self.same_times_s,
         };
         let experts = view.expert_fits(&mut self.windows);
-        let previous_s = self.checkpoints.newest().map(|c| c.t_s);
-        if let Some(previous_s) = previous_s {
-            self.update_damping(t_s - previous_s, t_s, &experts[SHORT_WINDOW].1);
+        // Both averages below have the damping estimate's time constant: one gain.
+        let gain = self
+            .checkpoints
+            .newest()
+            .map(|c| gain_from_time_constant(t_s - c.t_s, self.params.damping_time_constant_s));
+        if let Some(gain) = gain {
+            self.update_damping(gain, t_s, &experts[SHORT_WINDOW].1);
         }
         let damping_s = self.damping_s();
-        if let Some(previous_s) = previous_s {
+        if let Some(gain) = gain {
             // The motion's usual disagreement, over the damping estimate's time constant.
             let d = disagreement(&self.params, &experts, Some(damping_s));
-            let gain = gain_from_time_constant(t_s - previous_s, self.params.damping_time_constant_s);
             self.disagreement_power += gain * (d * d - self.disagreement_power);
             self.disagreement_weight += gain * (1.0 - self.disagreement_weight);
         }
@@ -416,9 +419,9 @@ impl Predictor {
         self.next_checkpoint_s = if due > t_s { due } else { t_s + interval };
     }
 
-    /// Updates the autocorrelation moments of the short-window acceleration, `dt` after the
-    /// previous checkpoint.
-    pub(super) fn update_damping(&mut self, dt: f64, t_s: f64, acceleration: &Vector3<f64>) {
+    /// Updates the autocorrelation moments of the short-window acceleration at a checkpoint
+    /// (`gain`: that of `damping_time_constant_s` over the time since the previous one).
+    pub(super) fn update_damping(&mut self, gain: f64, t_s: f64, acceleration: &Vector3<f64>) {
         // The newest checkpoint at least `damping_lag_s` old.
         let lag_s = self.params.damping_lag_s;
         let Some(lagged) = self.checkpoints.iter().find(|c| t_s - c.t_s >= lag_s) else {
@@ -426,7 +429,6 @@ impl Predictor {
         };
         let lag = t_s - lagged.t_s;
         let lagged_product = acceleration.dot(&lagged.experts[SHORT_WINDOW].1);
-        let gain = gain_from_time_constant(dt, self.params.damping_time_constant_s);
         self.accel_power += gain * (acceleration.norm_squared() - self.accel_power);
         self.accel_lagged += gain * (lagged_product - self.accel_lagged);
         self.lag_s += gain * (lag - self.lag_s);
