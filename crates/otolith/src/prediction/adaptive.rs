@@ -477,7 +477,7 @@ impl Predictor {
             let gains = self.learned_gains(horizon);
             let realised = gyro_integration::log(&(entry.attitude.inverse() * attitude));
             let spacing = self.checkpoint_spacing(sequence, entry.t_s);
-            let gain = gain_from_time_constant(spacing, self.params.score_time_constant_s);
+            let gain = self.score_gain.get(spacing, self.params.score_time_constant_s);
             let big_g = damped_big_g(horizon, Some(entry.damping_s));
             // The experts' profiles component by component, so that their six errors are
             // computed side by side (two to an instruction: about 15 instructions per update
@@ -527,7 +527,9 @@ impl Predictor {
         let attitude = self.attitude;
         let oldest = self.checkpoints.oldest_sequence();
         let strides = self.learning_strides;
-        for ((anchor, &anchor_s), &stride) in self.anchors.iter_mut().zip(&LEARNED_HORIZONS_S).zip(&strides) {
+        for (((anchor, &anchor_s), &stride), cached_gain) in
+            self.anchors.iter_mut().zip(&LEARNED_HORIZONS_S).zip(&strides).zip(&mut self.learn_gains)
+        {
             if anchor.next_sequence < oldest {
                 // Keep to the anchor's own grid of checkpoints.
                 anchor.next_sequence += (oldest - anchor.next_sequence).div_ceil(stride) * stride;
@@ -542,7 +544,7 @@ impl Predictor {
                     .checkpoints
                     .get(anchor.next_sequence + stride)
                     .map_or(self.params.score_interval_s * stride as f64, |next| next.t_s - entry.t_s);
-                let gain = gain_from_time_constant(spacing, self.params.learn_time_constant_s);
+                let gain = cached_gain.get(spacing, self.params.learn_time_constant_s);
                 let realised = match scored {
                     Some((sequence, realised)) if sequence == anchor.next_sequence => realised,
                     _ => gyro_integration::log(&(entry.attitude.inverse() * attitude)),

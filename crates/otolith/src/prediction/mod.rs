@@ -88,6 +88,7 @@ use adaptive::{
 use fit::{fit_nested, RateSums, ZERO_SUMS};
 use ring::Ring;
 use crate::gyro_integration::{self, IntegrationMethod};
+use crate::math::CachedGain;
 use crate::sample::is_finite3;
 use crate::Error;
 use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
@@ -199,6 +200,11 @@ pub struct Predictor {
     disagreement_weight: f64,
     /// Averaged angular error of each expert at the score horizon, rad.
     scores: [f64; ADAPTIVE_EXPERTS],
+    /// The scores' and each anchor's learning gain, kept while the checkpoints' spacing
+    /// repeats (to `GAIN_DT_TOLERANCE`: an `expm1` or a series of ten terms saved per
+    /// scoring and learning step, about 4 instructions per update at 1 kHz).
+    score_gain: CachedGain,
+    learn_gains: [CachedGain; ANCHORS],
     /// Next checkpoint (sequence number) to score.
     next_score_sequence: u64,
     anchors: [LearnedAnchor; ANCHORS],
@@ -258,6 +264,8 @@ impl Predictor {
             disagreement_power: 0.0,
             disagreement_weight: 0.0,
             scores,
+            score_gain: CachedGain::default(),
+            learn_gains: [CachedGain::default(); ANCHORS],
             next_score_sequence: 0,
             anchors: [anchor; ANCHORS],
             learning_strides: Self::strides_for(&params),
