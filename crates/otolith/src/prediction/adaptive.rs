@@ -103,7 +103,12 @@
 //! dropped sample's prefix sums and the halved learning cut it to 447 (docs/speed.md).
 //! The window sums made at checkpoints in one pass over the stored rates (no per-sample
 //! prefix sums or rebase) were measured dearer at 1000 Hz (2209 per update: 70 samples
-//! summed every 20).
+//! summed every 20). With the tracker's tilt frame `G` as the integrated attitude
+//! ([`Predictor::observe_attitude`]: no quaternion product per sample), the time moments
+//! out of the stored samples (the fit operators kept while a window lies in one run of
+//! equal intervals with the same count), the per-sample path inlined into the tracker and
+//! the checkpoints' work out of line, the predictor costs about 265 instructions per update
+//! (docs/speed.md, "The predictor's per-sample path").
 //! `predict` makes its fit (the adaptive experts' in O(1), the paper's methods' over the
 //! samples in `window_s`) and sub-steps the integration.
 //!
