@@ -103,7 +103,12 @@
 //! dropped sample's prefix sums and the halved learning cut it to 447 (docs/speed.md).
 //! The window sums made at checkpoints in one pass over the stored rates (no per-sample
 //! prefix sums or rebase) were measured dearer at 1000 Hz (2209 per update: 70 samples
-//! summed every 20).
+//! summed every 20). With the tracker's tilt frame `G` as the integrated attitude
+//! ([`Predictor::observe_attitude`]: no quaternion product per sample), the time moments
+//! out of the stored samples (the fit operators kept while a window lies in one run of
+//! equal intervals with the same count), the per-sample path inlined into the tracker and
+//! the checkpoints' work out of line, the predictor costs about 265 instructions per update
+//! (docs/speed.md, "The predictor's per-sample path").
 //! `predict` makes its fit (the adaptive experts' in O(1), the paper's methods' over the
 //! samples in `window_s`) and sub-steps the integration.
 //!
@@ -129,7 +134,7 @@
 //! 8 — 0.1784°/6.86° (09). With the absolute `d₀` the picks' worst cases ranged
 //! 4.82–8.24°, now 4.91–5.16°.
 
-use super::fit::{FitOperator, ZERO_SUMS};
+use super::fit::{FitOperator, TimeMoments, ZERO_SUMS};
 use super::profile::{damped_big_g, MotionEstimate};
 use super::{Predictor, IDENTITY};
 use crate::gyro_integration;
@@ -180,10 +185,22 @@ pub(super) struct WindowCursor {
     pub(super) newest: u64,
     /// Each window's fit operator, kept while its sample times repeat.
     pub(super) operators: [FitOperator; ADAPTIVE_WINDOWS],
+    /// The times each operator was made for: the run of equal intervals its window lay in
+    /// (`Predictor::run_start`; `u64::MAX` for none), its sample count, and the newest
+    /// sample's time before `t_now` (s; half an interval with Euler integration).
+    pub(super) runs: [u64; ADAPTIVE_WINDOWS],
+    pub(super) counts: [u64; ADAPTIVE_WINDOWS],
+    pub(super) offsets_s: [f64; ADAPTIVE_WINDOWS],
 }
 
-pub(super) const NEW_CURSOR: WindowCursor =
-    WindowCursor { start: [0; ADAPTIVE_WINDOWS], newest: 0, operators: [FitOperator::ZERO; ADAPTIVE_WINDOWS] };
+pub(super) const NEW_CURSOR: WindowCursor = WindowCursor {
+    start: [0; ADAPTIVE_WINDOWS],
+    newest: 0,
+    operators: [FitOperator::ZERO; ADAPTIVE_WINDOWS],
+    runs: [u64::MAX; ADAPTIVE_WINDOWS],
+    counts: [0; ADAPTIVE_WINDOWS],
+    offsets_s: [0.0; ADAPTIVE_WINDOWS],
+};
 
 /// What the adaptive method knew at one of its checkpoints (see `score_interval_s`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -256,6 +273,41 @@ impl Predictor {
     /// The window experts' fits at the newest sample from the prefix sums, with the
     /// windows' first samples and fit operators taken from `cursor` (and updated).
     pub(super) fn expert_fits(&self, cursor: &mut WindowCursor) -> ExpertFits {
+        self.fit_view().expert_fits(cursor)
+    }
+
+    /// What the window fits read (borrowed apart from the cursor they update).
+    fn fit_view(&self) -> FitView<'_> {
+        FitView {
+            samples: &self.samples,
+            windows_s: &self.windows_s,
+            now_s: self.now_s,
+            origin_s: self.origin_s,
+            prefix_scale: self.prefix_scale,
+            prefix_start: self.prefix_start,
+            run_start: self.run_start,
+            same_times_s: self.same_times_s,
+        }
+    }
+}
+
+/// The predictor's fields the window fits read, borrowed apart from its [`WindowCursor`]
+/// (so that a checkpoint updates the cursor in place instead of copying its 600 bytes out
+/// and back: 13 instructions per update at 1 kHz).
+struct FitView<'a> {
+    samples: &'a super::ring::Ring<super::Stored, { super::HISTORY_CAPACITY }>,
+    windows_s: &'a [f64; ADAPTIVE_WINDOWS],
+    now_s: f64,
+    origin_s: f64,
+    prefix_scale: f64,
+    prefix_start: u64,
+    run_start: u64,
+    same_times_s: f64,
+}
+
+impl FitView<'_> {
+    /// See [`Predictor::expert_fits`].
+    fn expert_fits(&self, cursor: &mut WindowCursor) -> ExpertFits {
         let mut out = EMPTY_CHECKPOINT.experts;
         let Some(newest) = self.samples.newest() else { return out };
         let t_now = self.now_s;
@@ -268,7 +320,11 @@ impl Predictor {
         let moved = newest_sequence.saturating_sub(cursor.newest);
         cursor.newest = newest_sequence;
         let young = |sequence: u64, window: f64| self.samples.get(sequence).is_some_and(|s| t_now - s.t_s < window);
-        for (k, fit) in out.iter_mut().enumerate() {
+        let offset_s = t_now - newest.t_s;
+        // Windows whose times are not those of their operator: their first samples.
+        let mut stale = [None; ADAPTIVE_WINDOWS];
+        let mut sums = [ZERO_SUMS; ADAPTIVE_WINDOWS];
+        for k in 0..ADAPTIVE_WINDOWS {
             let window = self.windows_s[k];
             // At a steady rate the window moved with the samples; else a few steps more.
             let mut first = (cursor.start[k] + moved).clamp(lowest, newest_sequence);
@@ -284,32 +340,78 @@ impl Predictor {
             } else {
                 self.samples.get(first - 1).map_or(ZERO_SUMS, |s| s.prefix)
             };
-            let sums = newest.prefix.minus(&before).shifted(shift);
-            let operator = &mut cursor.operators[k];
-            if !operator.fits(&sums.m) {
-                *operator = sums.operator();
+            sums[k] = newest.prefix.minus(&before).shifted(shift);
+            // The same times: one run of equal intervals, the same count, the same offset.
+            let count = newest_sequence + 1 - first;
+            let same = first >= self.run_start
+                && cursor.runs[k] == self.run_start
+                && cursor.counts[k] == count
+                && (offset_s - cursor.offsets_s[k]).abs() <= self.same_times_s;
+            if !same {
+                stale[k] = Some(first);
+                cursor.runs[k] = if first >= self.run_start { self.run_start } else { u64::MAX };
+                cursor.counts[k] = count;
+                cursor.offsets_s[k] = offset_s;
             }
+        }
+        if stale.iter().any(Option::is_some) {
+            self.make_operators(&stale, cursor);
+        }
+        for ((fit, sums), operator) in out.iter_mut().zip(&sums).zip(&cursor.operators) {
             *fit = operator.apply(&sums.r, scale);
         }
         out
     }
 
+    /// New fit operators for the windows starting at `stale[k]` (`None`: kept), from the
+    /// moments of their times summed directly, newest first (the windows are nested: one
+    /// pass over the longest of them).
+    #[inline(never)]
+    fn make_operators(&self, stale: &[Option<u64>; ADAPTIVE_WINDOWS], cursor: &mut WindowCursor) {
+        let newest_sequence = self.samples.pushed - 1;
+        let mut moments = TimeMoments::ZERO;
+        let mut back = 0;
+        // Shortest window first: each window's first sample is at or before the previous one's.
+        for (operator, first) in cursor.operators.iter_mut().zip(stale) {
+            let Some(first) = *first else { continue };
+            let count = ((newest_sequence + 1 - first) as usize).min(self.samples.len);
+            while back < count {
+                moments = moments.plus((self.samples.back(back).t_s - self.now_s) * self.prefix_scale);
+                back += 1;
+            }
+            *operator = moments.operator();
+        }
+    }
+}
+
+impl Predictor {
     /// Records the experts' fits and the damping at the newest sample, the starting point of
     /// predictions scored and learned from later.
     pub(super) fn checkpoint(&mut self, t_s: f64) {
         let attitude = self.attitude;
-        let mut cursor = self.windows;
-        let experts = self.expert_fits(&mut cursor);
-        self.windows = cursor;
-        let previous_s = self.checkpoints.newest().map(|c| c.t_s);
-        if let Some(previous_s) = previous_s {
-            self.update_damping(t_s - previous_s, t_s, &experts[SHORT_WINDOW].1);
+        let view = FitView {
+            samples: &self.samples,
+            windows_s: &self.windows_s,
+            now_s: self.now_s,
+            origin_s: self.origin_s,
+            prefix_scale: self.prefix_scale,
+            prefix_start: self.prefix_start,
+            run_start: self.run_start,
+            same_times_s: self.same_times_s,
+        };
+        let experts = view.expert_fits(&mut self.windows);
+        // Both averages below have the damping estimate's time constant: one gain.
+        let gain = self
+            .checkpoints
+            .newest()
+            .map(|c| gain_from_time_constant(t_s - c.t_s, self.params.damping_time_constant_s));
+        if let Some(gain) = gain {
+            self.update_damping(gain, t_s, &experts[SHORT_WINDOW].1);
         }
         let damping_s = self.damping_s();
-        if let Some(previous_s) = previous_s {
+        if let Some(gain) = gain {
             // The motion's usual disagreement, over the damping estimate's time constant.
             let d = disagreement(&self.params, &experts, Some(damping_s));
-            let gain = gain_from_time_constant(t_s - previous_s, self.params.damping_time_constant_s);
             self.disagreement_power += gain * (d * d - self.disagreement_power);
             self.disagreement_weight += gain * (1.0 - self.disagreement_weight);
         }
@@ -322,9 +424,9 @@ impl Predictor {
         self.next_checkpoint_s = if due > t_s { due } else { t_s + interval };
     }
 
-    /// Updates the autocorrelation moments of the short-window acceleration, `dt` after the
-    /// previous checkpoint.
-    pub(super) fn update_damping(&mut self, dt: f64, t_s: f64, acceleration: &Vector3<f64>) {
+    /// Updates the autocorrelation moments of the short-window acceleration at a checkpoint
+    /// (`gain`: that of `damping_time_constant_s` over the time since the previous one).
+    pub(super) fn update_damping(&mut self, gain: f64, t_s: f64, acceleration: &Vector3<f64>) {
         // The newest checkpoint at least `damping_lag_s` old.
         let lag_s = self.params.damping_lag_s;
         let Some(lagged) = self.checkpoints.iter().find(|c| t_s - c.t_s >= lag_s) else {
@@ -332,7 +434,6 @@ impl Predictor {
         };
         let lag = t_s - lagged.t_s;
         let lagged_product = acceleration.dot(&lagged.experts[SHORT_WINDOW].1);
-        let gain = gain_from_time_constant(dt, self.params.damping_time_constant_s);
         self.accel_power += gain * (acceleration.norm_squared() - self.accel_power);
         self.accel_lagged += gain * (lagged_product - self.accel_lagged);
         self.lag_s += gain * (lag - self.lag_s);
@@ -381,14 +482,36 @@ impl Predictor {
             let gains = self.learned_gains(horizon);
             let realised = gyro_integration::log(&(entry.attitude.inverse() * attitude));
             let spacing = self.checkpoint_spacing(sequence, entry.t_s);
-            let gain = gain_from_time_constant(spacing, self.params.score_time_constant_s);
+            let gain = self.score_gain.get(spacing, self.params.score_time_constant_s);
             let big_g = damped_big_g(horizon, Some(entry.damping_s));
-            for (k, score) in self.scores.iter_mut().enumerate() {
+            // The experts' profiles component by component, so that their six errors are
+            // computed side by side (two to an instruction: about 15 instructions per update
+            // fewer than expert by expert, the same operations).
+            let mut rate = [[0.0; ADAPTIVE_EXPERTS]; 3];
+            let mut acceleration = [[0.0; ADAPTIVE_EXPERTS]; 3];
+            for k in 0..ADAPTIVE_EXPERTS {
                 let estimate = expert_profile(&entry.experts, entry.damping_s, k, &gains);
-                let predicted = estimate.rotation_vector_approx_with(horizon, big_g);
+                for i in 0..3 {
+                    rate[i][k] = estimate.rate[i];
+                    acceleration[i][k] = estimate.acceleration[i];
+                }
+            }
+            let [rx, ry, rz] = [realised.x, realised.y, realised.z];
+            for (k, score) in self.scores.iter_mut().enumerate() {
+                // The predicted rotation vector over the horizon with the leading coning
+                // term, `φ = ω̂h + α̂G + (1/6)(ω̂h) × (α̂G)` (exact to third order for a
+                // constant acceleration).
+                let [fx, fy, fz] = [rate[0][k] * horizon, rate[1][k] * horizon, rate[2][k] * horizon];
+                let [sx, sy, sz] = [acceleration[0][k] * big_g, acceleration[1][k] * big_g, acceleration[2][k] * big_g];
+                let px = fx + sx + (fy * sz - fz * sy) * (1.0 / 6.0);
+                let py = fy + sy + (fz * sx - fx * sz) * (1.0 / 6.0);
+                let pz = fz + sz + (fx * sy - fy * sx) * (1.0 / 6.0);
                 // The angle of exp(φ)⁻¹ exp(ρ) = exp(ρ − φ − ½ φ × ρ + …) (BCH to second
                 // order; the third-order terms are below |φ|²/12 of it: 0.3 % at 0.2 rad).
-                let error = (realised - predicted - predicted.cross(&realised) * 0.5).norm();
+                let ex = rx - px - (py * rz - pz * ry) * 0.5;
+                let ey = ry - py - (pz * rx - px * rz) * 0.5;
+                let ez = rz - pz - (px * ry - py * rx) * 0.5;
+                let error = math::sqrt(ex * ex + ey * ey + ez * ez);
                 *score += gain * (error - *score);
             }
             last = Some((sequence, realised));
@@ -409,7 +532,9 @@ impl Predictor {
         let attitude = self.attitude;
         let oldest = self.checkpoints.oldest_sequence();
         let strides = self.learning_strides;
-        for ((anchor, &anchor_s), &stride) in self.anchors.iter_mut().zip(&LEARNED_HORIZONS_S).zip(&strides) {
+        for (((anchor, &anchor_s), &stride), cached_gain) in
+            self.anchors.iter_mut().zip(&LEARNED_HORIZONS_S).zip(&strides).zip(&mut self.learn_gains)
+        {
             if anchor.next_sequence < oldest {
                 // Keep to the anchor's own grid of checkpoints.
                 anchor.next_sequence += (oldest - anchor.next_sequence).div_ceil(stride) * stride;
@@ -424,7 +549,7 @@ impl Predictor {
                     .checkpoints
                     .get(anchor.next_sequence + stride)
                     .map_or(self.params.score_interval_s * stride as f64, |next| next.t_s - entry.t_s);
-                let gain = gain_from_time_constant(spacing, self.params.learn_time_constant_s);
+                let gain = cached_gain.get(spacing, self.params.learn_time_constant_s);
                 let realised = match scored {
                     Some((sequence, realised)) if sequence == anchor.next_sequence => realised,
                     _ => gyro_integration::log(&(entry.attitude.inverse() * attitude)),

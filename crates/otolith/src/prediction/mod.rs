@@ -85,9 +85,11 @@ use adaptive::{
     Checkpoint, LearnedAnchor, WindowCursor, ANCHORS, NEW_CURSOR, CHECKPOINT_TOLERANCE, DEFAULT_EXPERT, EMPTY_CHECKPOINT, LONG_WINDOW,
     PRIOR_GAINS,
 };
-use fit::{fit_nested, QuadraticSums, ZERO_SUMS};
+use fit::{fit_nested, RateSums, ZERO_SUMS};
 use ring::Ring;
 use crate::gyro_integration::{self, IntegrationMethod};
+use crate::math::CachedGain;
+use crate::sample::is_finite3;
 use crate::Error;
 use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
 
@@ -101,6 +103,12 @@ pub const HISTORY_CAPACITY: usize = 128;
 /// re-sums the longest window, so rarer rebases cost less per sample, while `|u| ≤
 /// REBASE_WINDOWS` keeps the cancellation of the window differences near rounding.
 const REBASE_WINDOWS: f64 = 4.0;
+/// Sample intervals closer than `SAME_TIMES · W_max` are the same (see
+/// `Predictor::run_start`): far below any clock's jitter, it only absorbs the rounding of
+/// sample times (at 1 kHz and t = 600 s an interval is known to 1e-13 s, 1.6e-12 `W_max`);
+/// over a window of n samples the times then differ from the operator's by at most n·1e-11
+/// `W_max`, as close as two computations of the same moments from prefix sums were.
+const SAME_TIMES: f64 = 1e-11;
 /// A horizon above this (s) is allowed but flagged as `long_horizon`.
 pub const LONG_HORIZON_S: f64 = 1.0;
 
@@ -124,9 +132,10 @@ struct Stored {
     t_s: f64,
     /// Calibrated rate, rad/s.
     rate: Vector3<f64>,
-    /// The quadratic-fit sums of the samples from `Predictor::prefix_start` to this one, in
-    /// `u = (t − origin_s)/W_max`; a window's sums are the difference of two of these.
-    prefix: QuadraticSums,
+    /// The quadratic fit's right-hand sides summed over the samples from
+    /// `Predictor::prefix_start` to this one, in `u = (t − origin_s)/W_max`; a window's sums
+    /// are the difference of two of these.
+    prefix: RateSums,
 }
 
 const IDENTITY: UnitQuaternion<f64> = UnitQuaternion::new_unchecked(Quaternion::new(1.0, 0.0, 0.0, 0.0));
@@ -161,6 +170,15 @@ pub struct Predictor {
     prefix_scale: f64,
     /// First sample (sequence number) counted in the prefix sums.
     prefix_start: u64,
+    /// First stored sample (sequence number) of the newest run of equal sample intervals:
+    /// each interval after it within `same_times_s` of `run_interval_s`. A window of the
+    /// same count within one run has the same times relative to its newest sample (to
+    /// `same_times_s` an interval), so it keeps its fit operator.
+    run_start: u64,
+    /// The interval between stored samples of that run, s (NaN before its second sample).
+    run_interval_s: f64,
+    /// `SAME_TIMES · W_max`, s: intervals this close are equal (see `run_start`).
+    same_times_s: f64,
     /// The expert windows at the newest checkpoint.
     windows: WindowCursor,
     checkpoints: Ring<Checkpoint, CHECKPOINT_CAPACITY>,
@@ -168,6 +186,9 @@ pub struct Predictor {
     next_checkpoint_s: f64,
     /// Time from which a checkpoint may have reached its score or a learned horizon, s.
     next_event_s: f64,
+    /// The earlier of the two (the checkpoint's less its tolerance): the one test a sample
+    /// makes (−∞ for a new history, whose first sample is a checkpoint).
+    next_scheduled_s: f64,
     /// Exponentially averaged `α·α` and `α(t)·α(t−L)` (rad²/s⁴) and their lag (s).
     accel_power: f64,
     accel_lagged: f64,
@@ -179,6 +200,11 @@ pub struct Predictor {
     disagreement_weight: f64,
     /// Averaged angular error of each expert at the score horizon, rad.
     scores: [f64; ADAPTIVE_EXPERTS],
+    /// The scores' and each anchor's learning gain, kept while the checkpoints' spacing
+    /// repeats (to `GAIN_DT_TOLERANCE`: an `expm1` or a series of ten terms saved per
+    /// scoring and learning step, about 4 instructions per update at 1 kHz).
+    score_gain: CachedGain,
+    learn_gains: [CachedGain; ANCHORS],
     /// Next checkpoint (sequence number) to score.
     next_score_sequence: u64,
     anchors: [LearnedAnchor; ANCHORS],
@@ -224,16 +250,22 @@ impl Predictor {
             origin_s: 0.0,
             prefix_scale: 1.0 / params.adaptive_window_max_s,
             prefix_start: 0,
+            run_start: 0,
+            run_interval_s: f64::NAN,
+            same_times_s: SAME_TIMES * params.adaptive_window_max_s,
             windows: NEW_CURSOR,
             checkpoints: Ring::new(EMPTY_CHECKPOINT),
             next_checkpoint_s: f64::NEG_INFINITY,
             next_event_s: f64::INFINITY,
+            next_scheduled_s: f64::NEG_INFINITY,
             accel_power: 0.0,
             accel_lagged: 0.0,
             lag_s: params.damping_lag_s,
             disagreement_power: 0.0,
             disagreement_weight: 0.0,
             scores,
+            score_gain: CachedGain::default(),
+            learn_gains: [CachedGain::default(); ANCHORS],
             next_score_sequence: 0,
             anchors: [anchor; ANCHORS],
             learning_strides: Self::strides_for(&params),
@@ -260,6 +292,7 @@ impl Predictor {
         self.next_score_sequence = next;
         self.next_checkpoint_s = f64::NEG_INFINITY;
         self.next_event_s = f64::INFINITY;
+        self.next_scheduled_s = f64::NEG_INFINITY;
     }
 
     /// Forgets everything: as new.
@@ -308,35 +341,80 @@ impl Predictor {
         reading: &Vector3<f64>,
         step: Option<(f64, &UnitQuaternion<f64>)>,
     ) {
-        if !t_s.is_finite() || !rate.iter().all(|v| v.is_finite()) {
-            return;
+        let Some(dt) = self.admit(t_s, rate) else { return };
+        if let Some(dt) = dt {
+            // The tracker's step; renormalised at checkpoints and every 64 samples.
+            self.attitude *= match step {
+                Some((from_s, delta)) if from_s == self.now_s => *delta,
+                _ => gyro_integration::exp(&gyro_integration::rotation_vector(self.integration, &self.rate, rate, dt)),
+            };
+            self.integrated += 1;
+            if self.integrated % 64 == 0 {
+                self.attitude.renormalize_fast();
+            }
         }
+        self.record(t_s, rate, reading, dt);
+        if self.is_scheduled(t_s) {
+            self.scheduled(t_s);
+        }
+    }
+
+    /// [`Self::observe_reading`] for a caller that integrates this predictor's steps itself
+    /// and keeps the product: `attitude` is the caller's gyro-integrated orientation after
+    /// this sample's step (any frame fixed over the history; the tracker passes tilt's
+    /// inertial-frame `G`, which integrates the estimate's own dead-reckoning steps and is
+    /// never turned by a correction). The realised rotations the adaptive method scores and
+    /// learns from are then `attitude_a⁻¹ attitude_b` of the caller's, read at checkpoints
+    /// and scoring events only: no quaternion product per sample (about 50 instructions per
+    /// update at 1 kHz, docs/speed.md). The same gyro steps give the same realised rotations
+    /// to rounding; a caller that integrates a step the predictor is not given (the
+    /// tracker's held rate at a rejected gyro sample) or skips one (the first sample after
+    /// a tracker gap) has it in its realised rotations, as its estimate has. Use either this
+    /// or the other `observe` methods over one history, not both.
+    #[inline(always)]
+    pub fn observe_attitude(&mut self, t_s: f64, rate: &Vector3<f64>, reading: &Vector3<f64>, attitude: &UnitQuaternion<f64>) {
+        let Some(dt) = self.admit(t_s, rate) else { return };
+        self.record(t_s, rate, reading, dt);
+        if self.is_scheduled(t_s) {
+            self.attitude = *attitude;
+            self.scheduled(t_s);
+        }
+    }
+
+    /// The checks of a sample and a gap's reset: `None` when the sample is ignored (a
+    /// non-finite value, a time not after the previous sample's), else the interval since
+    /// the previous sample (`None` for the first sample of a history).
+    #[inline(always)]
+    fn admit(&mut self, t_s: f64, rate: &Vector3<f64>) -> Option<Option<f64>> {
+        if !t_s.is_finite() || !is_finite3(rate) {
+            return None;
+        }
+        if self.now_s.is_nan() {
+            return Some(None);
+        }
+        let dt = t_s - self.now_s;
+        if dt <= 0.0 {
+            return None;
+        }
+        if dt > self.params.max_gap_s {
+            self.reset();
+            return Some(None);
+        }
+        Some(Some(dt))
+    }
+
+    /// Takes an admitted sample into the history (`dt`: see [`Self::admit`]).
+    #[inline(always)]
+    fn record(&mut self, t_s: f64, rate: &Vector3<f64>, reading: &Vector3<f64>, dt: Option<f64>) {
         let mut reading_s = t_s;
         let mut held = false;
-        if !self.now_s.is_nan() {
-            let dt = t_s - self.now_s;
-            if dt <= 0.0 {
-                return;
+        if let Some(dt) = dt {
+            if self.integration == IntegrationMethod::Euler {
+                reading_s -= 0.5 * dt;
             }
-            if dt > self.params.max_gap_s {
-                self.reset();
-            } else {
-                // The tracker's step; renormalised at checkpoints and every 64 samples.
-                self.attitude *= match step {
-                    Some((from_s, delta)) if from_s == self.now_s => *delta,
-                    _ => gyro_integration::exp(&gyro_integration::rotation_vector(self.integration, &self.rate, rate, dt)),
-                };
-                self.integrated += 1;
-                if self.integrated % 64 == 0 {
-                    self.attitude.renormalize_fast();
-                }
-                if self.integration == IntegrationMethod::Euler {
-                    reading_s -= 0.5 * dt;
-                }
-                // A reading equal on every axis to the previous one is a held (re-sent)
-                // value, not a measurement: integrated as the tracker does, not fitted.
-                held = *reading == self.reading;
-            }
+            // A reading equal on every axis to the previous one is a held (re-sent)
+            // value, not a measurement: integrated as the tracker does, not fitted.
+            held = *reading == self.reading;
         }
         self.now_s = t_s;
         self.rate = *rate;
@@ -344,7 +422,18 @@ impl Predictor {
         if !held {
             self.store(reading_s, rate);
         }
+    }
 
+    /// Whether a checkpoint or a scoring or learning event is due at `t_s`.
+    #[inline(always)]
+    fn is_scheduled(&self, t_s: f64) -> bool {
+        t_s >= self.next_scheduled_s
+    }
+
+    /// The checkpoint and the scoring and learning due at `t_s` (see [`Self::is_scheduled`]):
+    /// at one sample in several, so not inlined into the per-sample path.
+    #[inline(never)]
+    fn scheduled(&mut self, t_s: f64) {
         // The first sample of a history is a checkpoint, then one every `score_interval_s`.
         let tolerance = CHECKPOINT_TOLERANCE * self.params.score_interval_s;
         if self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance {
@@ -356,6 +445,7 @@ impl Predictor {
             self.learn(t_s, scored);
             self.update_next_event();
         }
+        self.next_scheduled_s = (self.next_checkpoint_s - tolerance).min(self.next_event_s);
     }
 
     /// Sets `next_event_s` from the oldest checkpoints waiting to be scored and learned from
@@ -375,9 +465,19 @@ impl Predictor {
     }
 
     /// Stores a sample with its prefix sums (moving their origin when due).
+    #[inline(always)]
     fn store(&mut self, t_s: f64, rate: &Vector3<f64>) {
         let longest = self.windows_s[LONG_WINDOW];
-        let (rebase, prefix) = match self.samples.newest() {
+        let newest = self.samples.newest();
+        // A new run of equal intervals unless this one is the run's (NaN: a new run).
+        let interval = newest.map_or(f64::NAN, |n| t_s - n.t_s);
+        if !((interval - self.run_interval_s).abs() <= self.same_times_s) {
+            self.run_start = self.samples.pushed;
+            // The run's interval is its first: the run's times stay within `same_times_s`
+            // an interval of a regular grid, without drifting.
+            self.run_interval_s = interval;
+        }
+        let (rebase, prefix) = match newest {
             Some(newest) if t_s - self.origin_s <= REBASE_WINDOWS * longest => {
                 (false, newest.prefix.plus((t_s - self.origin_s) * self.prefix_scale, rate))
             }
@@ -392,6 +492,8 @@ impl Predictor {
     /// Recomputes the prefix sums with the origin at `t_s` (the newest sample), from the
     /// first sample of the longest window on: no window reaches further back until the
     /// next rebase.
+    // Once every 4 `W_max`: not inlined into the per-sample path.
+    #[inline(never)]
     fn rebase_prefix(&mut self, t_s: f64) {
         let longest = self.windows_s[LONG_WINDOW];
         let newest = self.samples.pushed - 1;
