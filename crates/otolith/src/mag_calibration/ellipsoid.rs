@@ -8,7 +8,7 @@
 //! with `M = A / (1 + hᵀ A h)`, and `S = F M^½` (symmetric square root). Degenerate point
 //! sets and quadrics that are not reasonably shaped ellipsoids give [`Error::Degenerate`].
 
-use super::quality::{corrected_rms_residual_ut, direction_coverage};
+use super::quality::measures;
 use super::MagCalibration;
 use crate::error::require_positive;
 use crate::math;
@@ -98,12 +98,13 @@ impl EllipsoidFit {
         offset_uncertainty_ut: f64,
         points: &[Vector3<f64>],
     ) -> Self {
+        let measures = measures(&calibration, field_strength_ut, points);
         Self {
             calibration,
             field_strength_ut,
-            rms_residual_ut: corrected_rms_residual_ut(&calibration, field_strength_ut, points),
-            coverage: direction_coverage(&calibration, points),
-            mean_direction_length: super::mean_direction_length(&calibration, points),
+            rms_residual_ut: measures.rms_residual_ut,
+            coverage: measures.coverage,
+            mean_direction_length: measures.mean_direction_length,
             radii_ut,
             offset_uncertainty_ut,
             point_count: points.len(),
