@@ -102,14 +102,23 @@ pub fn exp(rotation_vector: &Vector3<f64>) -> UnitQuaternion<f64> {
                         + y * (1.0 / 362_880.0 + y * (1.0 / 39_916_800.0 + y * (1.0 / 6_227_020_800.0))))));
         (cos, 0.5 * sinc)
     } else {
-        let angle = math::sqrt(x);
-        let half = 0.5 * angle;
-        (math::cos(half), math::sin(half) / angle)
+        large_angle(x)
     };
     let v = rotation_vector * sin_half_over_angle;
     // Unit to rounding (|q| = 1 ± 2e-16, the series' truncation below 1e-19): no division
     // to renormalise it (the products of many steps are renormalised by their users).
     UnitQuaternion::new_unchecked(Quaternion::new(w, v.x, v.y, v.z))
+}
+
+/// `(cos(θ/2), sin(θ/2)/θ)` for `θ² = x ≥ 0.25` by `sin` and `cos`: out of the per-sample
+/// path (a step of a quarter turn is rare), so that its library calls do not make the callers
+/// keep their registers in memory around it.
+#[cold]
+#[inline(never)]
+fn large_angle(x: f64) -> (f64, f64) {
+    let angle = math::sqrt(x);
+    let half = 0.5 * angle;
+    (math::cos(half), math::sin(half) / angle)
 }
 
 /// The rotation angle (rad, in [0, π]) of a unit quaternion `q` (to rounding): `2 asin |v|`

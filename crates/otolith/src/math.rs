@@ -163,10 +163,19 @@ impl CachedGain {
     #[inline]
     pub fn get(&mut self, dt_s: f64, time_constant_s: f64) -> f64 {
         if !((dt_s - self.dt_s).abs() <= GAIN_DT_TOLERANCE * self.dt_s) {
-            self.dt_s = dt_s;
-            self.gain = gain_from_time_constant(dt_s, time_constant_s);
+            self.recompute(dt_s, time_constant_s);
         }
         self.gain
+    }
+
+    /// The gain computed anew for `dt_s`: out of the callers' per-sample paths (a steady
+    /// rate reaches it once), so that its `expm1` call does not make them keep their
+    /// registers in memory around it.
+    #[cold]
+    #[inline(never)]
+    fn recompute(&mut self, dt_s: f64, time_constant_s: f64) {
+        self.dt_s = dt_s;
+        self.gain = gain_from_time_constant(dt_s, time_constant_s);
     }
 }
 
