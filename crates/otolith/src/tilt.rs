@@ -251,8 +251,8 @@ pub fn tilt_error(accel_world: &Vector3<f64>) -> (f64, Option<Vector3<f64>>) {
 }
 
 /// Applies one accelerometer sample (finite, non-zero, unsaturated; m/s², sensor frame) to
-/// `world_from_sensor` over `dt_s`, returning the estimate (corrected when a correction was
-/// due and the sample passes the gates) and the sample's verdict. The dead-reckoning step of
+/// `world_from_sensor` over `dt_s`, correcting it in place when a correction was due and the
+/// sample passes the gates, and returns the sample's verdict. The dead-reckoning step of
 /// this sample must have been given to [`TiltState::advance`].
 // The per-sample part inlined into its one per-sample call site (the call's register saves
 // and arguments in memory measured about 20 instructions a sample, docs/speed.md); the
@@ -261,10 +261,10 @@ pub fn tilt_error(accel_world: &Vector3<f64>) -> (f64, Option<Vector3<f64>>) {
 pub fn correct(
     params: &TiltParams,
     state: &mut TiltState,
-    world_from_sensor: &UnitQuaternion<f64>,
+    world_from_sensor: &mut UnitQuaternion<f64>,
     accel: &Vector3<f64>,
     dt_s: f64,
-) -> (UnitQuaternion<f64>, TiltVerdict) {
+) -> TiltVerdict {
     state.last_correction_world = Vector3::zeros();
     state.last_correction_s = 0.0;
     let accel_inertial = state.inertial_from_sensor * accel; // eq. 8, in I
@@ -282,10 +282,12 @@ pub fn correct(
     } else {
         TiltVerdict::Used
     };
-    if !state.correction_due {
-        return (*world_from_sensor, verdict);
+    // In place: the caller's estimate stays in registers when no correction is due, instead
+    // of a copy returned through memory (8 instructions a sample).
+    if state.correction_due {
+        apply_correction(params, state, world_from_sensor, verdict);
     }
-    (apply_correction(params, state, world_from_sensor, verdict), verdict)
+    verdict
 }
 
 /// The correction due (see [`correct`]) for a sample with this verdict: the estimate
@@ -294,24 +296,24 @@ pub fn correct(
 fn apply_correction(
     params: &TiltParams,
     state: &mut TiltState,
-    world_from_sensor: &UnitQuaternion<f64>,
+    world_from_sensor: &mut UnitQuaternion<f64>,
     verdict: TiltVerdict,
-) -> UnitQuaternion<f64> {
+) {
     let Some(gravity_inertial) = state.gravity_inertial.output else {
-        return *world_from_sensor;
+        return;
     };
     let gravity_inertial = gravity_inertial + state.gravity_inertial_step * state.lead;
     // ĝ = C ⊗ LP(a_I), C = q ⊗ G*.
-    let gravity_world = world_from_sensor * (state.inertial_from_sensor.inverse() * gravity_inertial);
+    let gravity_world = *world_from_sensor * (state.inertial_from_sensor.inverse() * gravity_inertial);
     let (angle, axis) = tilt_error(&gravity_world);
     state.error_rad = angle;
     if verdict != TiltVerdict::Used {
-        return *world_from_sensor;
+        return;
     }
     state.correction_due = false;
     state.last_correction_s = core::mem::take(&mut state.since_correction_s);
     let Some(axis) = axis else {
-        return *world_from_sensor;
+        return;
     };
     let step = if params.time_constant_s > 0.0 {
         // eq. 10: α φ, with α for the time since the last correction.
@@ -332,7 +334,7 @@ fn apply_correction(
     };
     // Normalised once, after the product: `|c ⊗ q| = |c|` for a unit `q`, so this is the
     // product of the normalised correction, without the product's own renormalisation.
-    UnitQuaternion::new_normalize(correction * world_from_sensor.quaternion())
+    *world_from_sensor = UnitQuaternion::new_normalize(correction * world_from_sensor.quaternion());
 }
 
 /// Whether a vector of squared norm `norm_squared` has a norm within `tolerance` of

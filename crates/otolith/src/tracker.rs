@@ -742,8 +742,7 @@ impl Tracker {
         let mut renormalised = false;
         if accel_good {
             if params.tilt_correction && dt > 0.0 {
-                let (corrected, verdict) = tilt::correct(&params.tilt, &mut state.tilt, &q, &accel, dt);
-                q = corrected;
+                let verdict = tilt::correct(&params.tilt, &mut state.tilt, &mut q, &accel, dt);
                 tilt_ran = true;
                 // A correction renormalised the estimate; an interval that closed without
                 // one (`G` renormalised by `TiltState::end_interval`) leaves it to below.
