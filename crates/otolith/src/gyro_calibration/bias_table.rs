@@ -161,10 +161,12 @@ impl GyroCalibration {
     }
 
     /// [`GyroCalibration::bias`], the table's interpolation remembered for the last
-    /// temperature (bit for bit the same answer; [`TableBiasMemo`]).
+    /// temperature (bit for bit the same answer; [`TableBiasMemo`]), for a temperature
+    /// already known finite when given (the tracker's, filtered once per sample).
     #[inline(always)]
     pub(super) fn bias_memoized(&mut self, temperature_c: Option<f64>) -> Vector3<f64> {
-        match temperature_c.filter(|t| t.is_finite()) {
+        debug_assert!(temperature_c.is_none_or(f64::is_finite));
+        match temperature_c {
             Some(t) => {
                 // Compared as bits: the memo's NaN matches no temperature.
                 if t.to_bits() != self.table_bias_memo.temperature_c.to_bits() {

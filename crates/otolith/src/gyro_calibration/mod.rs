@@ -176,7 +176,8 @@ impl GyroCalibration {
     }
 
     /// [`GyroCalibration::correct`], bit for bit, with the bias table's interpolation
-    /// remembered for the last temperature (the tracker's per-sample call).
+    /// remembered for the last temperature (the tracker's per-sample call; `temperature_c`
+    /// finite when given, as [`GyroCalibration::observe_valid`]'s).
     #[inline(always)]
     pub(crate) fn correct_memoized(&mut self, raw_gyro: &Vector3<f64>, temperature_c: Option<f64>) -> Vector3<f64> {
         let bias = self.bias_memoized(temperature_c);
