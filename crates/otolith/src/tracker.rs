@@ -655,27 +655,16 @@ impl Tracker {
             counts: Counts::default(),
         };
 
-        // 1. Time.
-        let dt = match (sample.t_s.is_finite(), state.last_t_s) {
-            (false, _) => None,
-            (true, None) => Some(0.0),
-            (true, Some(last)) => {
-                let dt = sample.t_s - last;
-                if dt <= 0.0 {
-                    if dt < 0.0 {
-                        // Time went backwards (a clock reset): re-synchronise on this sample.
-                        state.last_t_s = Some(sample.t_s);
-                    }
-                    None
-                } else if dt > params.max_dt_s {
-                    state.counts.gaps += 1;
-                    // Stillness cannot be judged across a gap.
-                    state.gyro_calibration.reset_rest_detection();
-                    Some(0.0)
-                } else {
-                    Some(dt)
-                }
-            }
+        // 1. Time. The usual sample first: after the last one by at most `max_dt_s` (finite,
+        // validated), which makes `t_s` finite without its own test.
+        let usual_dt = match state.last_t_s {
+            Some(last) => sample.t_s - last,
+            None => f64::NAN,
+        };
+        let dt = if usual_dt > 0.0 && usual_dt <= params.max_dt_s {
+            Some(usual_dt)
+        } else {
+            Self::unusual_dt(params, state, sample.t_s)
         };
         let Some(dt) = dt else {
             state.counts.skipped_samples += 1;
@@ -821,6 +810,35 @@ impl Tracker {
             position.update(&q, &(q * rate), accel, dt);
         }
         diagnostics
+    }
+
+    /// Δt of a sample that is not the usual one (see [`Tracker::process`]): `None` to skip it
+    /// (a non-finite time, or not after the last one: time going backwards re-synchronises
+    /// on it), `Some(0.0)` for the first sample and after a gap. Out of the per-sample path.
+    #[cold]
+    #[inline(never)]
+    fn unusual_dt(params: &Params, state: &mut State, t_s: f64) -> Option<f64> {
+        match (t_s.is_finite(), state.last_t_s) {
+            (false, _) => None,
+            (true, None) => Some(0.0),
+            (true, Some(last)) => {
+                let dt = t_s - last;
+                if dt <= 0.0 {
+                    if dt < 0.0 {
+                        // Time went backwards (a clock reset): re-synchronise on this sample.
+                        state.last_t_s = Some(t_s);
+                    }
+                    None
+                } else if dt > params.max_dt_s {
+                    state.counts.gaps += 1;
+                    // Stillness cannot be judged across a gap.
+                    state.gyro_calibration.reset_rest_detection();
+                    Some(0.0)
+                } else {
+                    Some(dt)
+                }
+            }
+        }
     }
 
     /// Calibration, heading alignment and yaw correction for this sample's magnetometer
