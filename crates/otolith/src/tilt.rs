@@ -252,7 +252,8 @@ pub fn tilt_error(accel_world: &Vector3<f64>) -> (f64, Option<Vector3<f64>>) {
 
 /// Applies one accelerometer sample (finite, non-zero, unsaturated; m/s², sensor frame) to
 /// `world_from_sensor` over `dt_s`, correcting it in place when a correction was due and the
-/// sample passes the gates, and returns the sample's verdict. The dead-reckoning step of
+/// sample passes the gates, and returns the sample's verdict and whether this sample
+/// measured a correction (`last_correction_s > 0`: the estimate then is unit). The dead-reckoning step of
 /// this sample must have been given to [`TiltState::advance`].
 // The per-sample part inlined into its one per-sample call site (the call's register saves
 // and arguments in memory measured about 20 instructions a sample, docs/speed.md); the
@@ -264,7 +265,7 @@ pub fn correct(
     world_from_sensor: &mut UnitQuaternion<f64>,
     accel: &Vector3<f64>,
     dt_s: f64,
-) -> TiltVerdict {
+) -> (TiltVerdict, bool) {
     state.last_correction_world = Vector3::zeros();
     state.last_correction_s = 0.0;
     let accel_inertial = state.inertial_from_sensor * accel; // eq. 8, in I
@@ -284,10 +285,14 @@ pub fn correct(
     };
     // In place: the caller's estimate stays in registers when no correction is due, instead
     // of a copy returned through memory (8 instructions a sample).
+    // The flag from here, not read back from the state by the caller: without a correction
+    // due it is a constant of the code.
+    let mut corrected = false;
     if state.correction_due {
         apply_correction(params, state, world_from_sensor, verdict);
+        corrected = state.last_correction_s > 0.0;
     }
-    verdict
+    (verdict, corrected)
 }
 
 /// The correction due (see [`correct`]) for a sample with this verdict: the estimate

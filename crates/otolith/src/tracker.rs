@@ -731,12 +731,12 @@ impl Tracker {
         let mut renormalised = false;
         if accel_good {
             if params.tilt_correction && dt > 0.0 {
-                let verdict = tilt::correct(&params.tilt, &mut state.tilt, &mut q, &accel, dt);
+                let (verdict, corrected) = tilt::correct(&params.tilt, &mut state.tilt, &mut q, &accel, dt);
                 tilt_ran = true;
                 // A correction renormalised the estimate; an interval that closed without
                 // one (`G` renormalised by `TiltState::end_interval`) leaves it to below.
-                renormalised = state.tilt.pending_s > 0.0 || state.tilt.last_correction_s > 0.0;
-                tilt_correction = (state.tilt.last_correction_s > 0.0).then_some(Evidence::Correction {
+                renormalised = corrected || state.tilt.pending_s > 0.0;
+                tilt_correction = corrected.then_some(Evidence::Correction {
                     world: state.tilt.last_correction_world,
                     over_s: state.tilt.last_correction_s,
                 });
