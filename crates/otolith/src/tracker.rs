@@ -679,7 +679,6 @@ impl Tracker {
         let accel_norm_squared = accel.norm_squared();
         let accel_good = is_within3(&accel, params.accel_range_mps2) && accel_norm_squared > 1e-6;
         let temperature_c = sample.temperature_c.filter(|t| t.is_finite());
-        let previous_rate = state.rate;
         let rate = if gyro_good {
             if params.learn_gyro_bias && accel_good && dt > 0.0 {
                 diagnostics.at_rest =
@@ -689,12 +688,12 @@ impl Tracker {
         } else {
             state.counts.gyro_rejected += 1;
             diagnostics.gyro_rejected = true;
-            previous_rate
+            state.rate
         };
-        state.rate = rate;
 
         // Initialise from the first usable accelerometer sample.
         let Some(mut q) = state.world_from_sensor else {
+            state.rate = rate;
             if accel_good {
                 state.world_from_sensor = Some(level_from_accel(&accel));
                 state.tilt = TiltState::default();
@@ -713,16 +712,21 @@ impl Tracker {
         // 3. Dead reckoning (eq. 2); tilt correction's inertial frame turns with it (and is
         // the predictor's integrated rotation: the same steps, not integrated twice).
         let predict = gyro_good && self.prediction_history;
+        // The previous rate is read from the state only here (not held in registers through
+        // the gyro calibration), and the new one stored after it.
         if dt > 0.0 {
             let delta = gyro_integration::exp(&gyro_integration::rotation_vector(
                 params.integration,
-                &previous_rate,
+                &state.rate,
                 &rate,
                 dt,
             ));
+            state.rate = rate;
             // Both renormalised once per tilt interval (below), not at every step.
             q = gyro_integration::product(&q, &delta);
             state.tilt.advance(&delta);
+        } else {
+            state.rate = rate;
         }
 
         // 4. Tilt correction (eq. 8–10).
