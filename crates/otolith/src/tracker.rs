@@ -692,7 +692,9 @@ impl Tracker {
         };
 
         // Initialise from the first usable accelerometer sample.
-        let Some(mut q) = state.world_from_sensor else {
+        // The estimate is updated where it is kept (a copy of it went through memory, as the
+        // tilt correction takes it by reference).
+        let Some(q) = state.world_from_sensor.as_mut() else {
             state.rate = rate;
             if accel_good {
                 state.world_from_sensor = Some(level_from_accel(&accel));
@@ -723,7 +725,7 @@ impl Tracker {
             ));
             state.rate = rate;
             // Both renormalised once per tilt interval (below), not at every step.
-            q = gyro_integration::product(&q, &delta);
+            *q = gyro_integration::product(q, &delta);
             state.tilt.advance(&delta);
         } else {
             state.rate = rate;
@@ -735,7 +737,7 @@ impl Tracker {
         let mut renormalised = false;
         if accel_good {
             if params.tilt_correction && dt > 0.0 {
-                let (verdict, corrected) = tilt::correct(&params.tilt, &mut state.tilt, &mut q, &accel, dt);
+                let (verdict, corrected) = tilt::correct(&params.tilt, &mut state.tilt, q, &accel, dt);
                 tilt_ran = true;
                 // A correction renormalised the estimate; an interval that closed without
                 // one (`G` renormalised by `TiltState::end_interval`) leaves it to below.
@@ -757,12 +759,12 @@ impl Tracker {
         // tilt interval (at its correction, else at its end), at every sample without tilt
         // correction.
         if !renormalised {
-            q = gyro_integration::renormalise(&q);
+            *q = gyro_integration::renormalise(q);
         }
         if !tilt_ran {
             state.tilt.renormalise();
         }
-        state.world_from_sensor = Some(q);
+        let q = *q;
         if dt > 0.0 {
             // While tilt averages from the start (its first τ), corrections remove the
             // initial error, not a drift.
