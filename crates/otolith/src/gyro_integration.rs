@@ -91,16 +91,7 @@ pub fn exp(rotation_vector: &Vector3<f64>) -> UnitQuaternion<f64> {
         let sinc = 1.0 + y * (1.0 / 6.0 + y * (1.0 / 120.0 + y * (1.0 / 5_040.0 + y * (1.0 / 362_880.0))));
         (cos, 0.5 * sinc)
     } else if x < 0.25 {
-        let cos = 1.0
-            + y * (1.0 / 2.0
-                + y * (1.0 / 24.0
-                    + y * (1.0 / 720.0 + y * (1.0 / 40_320.0 + y * (1.0 / 3_628_800.0 + y * (1.0 / 479_001_600.0))))));
-        let sinc = 1.0
-            + y * (1.0 / 6.0
-                + y * (1.0 / 120.0
-                    + y * (1.0 / 5_040.0
-                        + y * (1.0 / 362_880.0 + y * (1.0 / 39_916_800.0 + y * (1.0 / 6_227_020_800.0))))));
-        (cos, 0.5 * sinc)
+        medium_angle(y)
     } else {
         large_angle(x)
     };
@@ -108,6 +99,23 @@ pub fn exp(rotation_vector: &Vector3<f64>) -> UnitQuaternion<f64> {
     // Unit to rounding (|q| = 1 ± 2e-16, the series' truncation below 1e-19): no division
     // to renormalise it (the products of many steps are renormalised by their users).
     UnitQuaternion::new_unchecked(Quaternion::new(w, v.x, v.y, v.z))
+}
+
+/// `(cos(θ/2), sin(θ/2)/θ)` for `y = −θ²/4`, `0.1 ≤ θ < 0.5` rad, by their series through
+/// `θ¹²`: out of line (a dead-reckoning step of more than 0.1 rad is rare: 100 rad/s at
+/// 1 kHz, 29 rad/s at BROAD's 286 Hz; a prediction's longer rotations pay one call), so that
+/// the per-sample path carries only the short series.
+#[inline(never)]
+fn medium_angle(y: f64) -> (f64, f64) {
+    let cos = 1.0
+        + y * (1.0 / 2.0
+            + y * (1.0 / 24.0
+                + y * (1.0 / 720.0 + y * (1.0 / 40_320.0 + y * (1.0 / 3_628_800.0 + y * (1.0 / 479_001_600.0))))));
+    let sinc = 1.0
+        + y * (1.0 / 6.0
+            + y * (1.0 / 120.0
+                + y * (1.0 / 5_040.0 + y * (1.0 / 362_880.0 + y * (1.0 / 39_916_800.0 + y * (1.0 / 6_227_020_800.0))))));
+    (cos, 0.5 * sinc)
 }
 
 /// `(cos(θ/2), sin(θ/2)/θ)` for `θ² = x ≥ 0.25` by `sin` and `cos`: out of the per-sample
