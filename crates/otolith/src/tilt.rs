@@ -390,14 +390,14 @@ mod tests {
         let mut state = TiltState::default();
         let mut q = UnitQuaternion::identity();
         for _ in 0..(5.0 / dt) as usize {
-            q = correct(&params, &mut state, &q, &accel, dt).0;
+            correct(&params, &mut state, &mut q, &accel, dt);
         }
         assert!(q.angle() < ANGLE_TOLERANCE);
         let knock = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.2);
         q = knock * q;
         let angle_at = |state: &mut TiltState, mut q: UnitQuaternion<f64>, seconds: f64| {
             for _ in 0..(seconds / dt) as usize {
-                q = correct(&params, state, &q, &accel, dt).0;
+                correct(&params, state, &mut q, &accel, dt);
             }
             q
         };
@@ -438,14 +438,15 @@ mod tests {
         let q = UnitQuaternion::identity();
         let rest = Vector3::new(0.0, 0.0, STANDARD_GRAVITY);
         for _ in 0..100 {
-            assert_eq!(correct(&params, &mut state, &q, &rest, 0.001).1, TiltVerdict::Used);
+            assert_eq!(correct(&params, &mut state, &mut { q }, &rest, 0.001).0, TiltVerdict::Used);
         }
         let spike = Vector3::new(3.0, 0.0, STANDARD_GRAVITY);
-        let (after, verdict) = correct(&params, &mut state, &q, &spike, 0.001);
+        let mut after = q;
+        let (verdict, _) = correct(&params, &mut state, &mut after, &spike, 0.001);
         assert_eq!(verdict, TiltVerdict::ChangeRejected);
         assert!(after.angle_to(&q) < ANGLE_TOLERANCE);
         let heavy = Vector3::new(0.0, 0.0, 2.0 * STANDARD_GRAVITY);
-        assert_eq!(correct(&params, &mut state, &q, &heavy, 0.001).1, TiltVerdict::NormRejected);
+        assert_eq!(correct(&params, &mut state, &mut { q }, &heavy, 0.001).0, TiltVerdict::NormRejected);
     }
 
     #[test]
