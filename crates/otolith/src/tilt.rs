@@ -251,8 +251,9 @@ pub fn tilt_error(accel_world: &Vector3<f64>) -> (f64, Option<Vector3<f64>>) {
 }
 
 /// Applies one accelerometer sample (finite, non-zero, unsaturated; m/s², sensor frame) to
-/// `world_from_sensor` over `dt_s`, returning the estimate (corrected when a correction was
-/// due and the sample passes the gates) and the sample's verdict. The dead-reckoning step of
+/// `world_from_sensor` over `dt_s`, correcting it in place when a correction was due and the
+/// sample passes the gates, and returns the sample's verdict and whether this sample
+/// measured a correction (`last_correction_s > 0`: the estimate then is unit). The dead-reckoning step of
 /// this sample must have been given to [`TiltState::advance`].
 // The per-sample part inlined into its one per-sample call site (the call's register saves
 // and arguments in memory measured about 20 instructions a sample, docs/speed.md); the
@@ -261,10 +262,10 @@ pub fn tilt_error(accel_world: &Vector3<f64>) -> (f64, Option<Vector3<f64>>) {
 pub fn correct(
     params: &TiltParams,
     state: &mut TiltState,
-    world_from_sensor: &UnitQuaternion<f64>,
+    world_from_sensor: &mut UnitQuaternion<f64>,
     accel: &Vector3<f64>,
     dt_s: f64,
-) -> (UnitQuaternion<f64>, TiltVerdict) {
+) -> (TiltVerdict, bool) {
     state.last_correction_world = Vector3::zeros();
     state.last_correction_s = 0.0;
     let accel_inertial = state.inertial_from_sensor * accel; // eq. 8, in I
@@ -282,10 +283,16 @@ pub fn correct(
     } else {
         TiltVerdict::Used
     };
-    if !state.correction_due {
-        return (*world_from_sensor, verdict);
+    // In place: the caller's estimate stays in registers when no correction is due, instead
+    // of a copy returned through memory (8 instructions a sample).
+    // The flag from here, not read back from the state by the caller: without a correction
+    // due it is a constant of the code.
+    let mut corrected = false;
+    if state.correction_due {
+        apply_correction(params, state, world_from_sensor, verdict);
+        corrected = state.last_correction_s > 0.0;
     }
-    (apply_correction(params, state, world_from_sensor, verdict), verdict)
+    (verdict, corrected)
 }
 
 /// The correction due (see [`correct`]) for a sample with this verdict: the estimate
@@ -294,24 +301,24 @@ pub fn correct(
 fn apply_correction(
     params: &TiltParams,
     state: &mut TiltState,
-    world_from_sensor: &UnitQuaternion<f64>,
+    world_from_sensor: &mut UnitQuaternion<f64>,
     verdict: TiltVerdict,
-) -> UnitQuaternion<f64> {
+) {
     let Some(gravity_inertial) = state.gravity_inertial.output else {
-        return *world_from_sensor;
+        return;
     };
     let gravity_inertial = gravity_inertial + state.gravity_inertial_step * state.lead;
     // ĝ = C ⊗ LP(a_I), C = q ⊗ G*.
-    let gravity_world = world_from_sensor * (state.inertial_from_sensor.inverse() * gravity_inertial);
+    let gravity_world = *world_from_sensor * (state.inertial_from_sensor.inverse() * gravity_inertial);
     let (angle, axis) = tilt_error(&gravity_world);
     state.error_rad = angle;
     if verdict != TiltVerdict::Used {
-        return *world_from_sensor;
+        return;
     }
     state.correction_due = false;
     state.last_correction_s = core::mem::take(&mut state.since_correction_s);
     let Some(axis) = axis else {
-        return *world_from_sensor;
+        return;
     };
     let step = if params.time_constant_s > 0.0 {
         // eq. 10: α φ, with α for the time since the last correction.
@@ -332,7 +339,7 @@ fn apply_correction(
     };
     // Normalised once, after the product: `|c ⊗ q| = |c|` for a unit `q`, so this is the
     // product of the normalised correction, without the product's own renormalisation.
-    UnitQuaternion::new_normalize(correction * world_from_sensor.quaternion())
+    *world_from_sensor = UnitQuaternion::new_normalize(correction * world_from_sensor.quaternion());
 }
 
 /// Whether a vector of squared norm `norm_squared` has a norm within `tolerance` of
@@ -383,14 +390,14 @@ mod tests {
         let mut state = TiltState::default();
         let mut q = UnitQuaternion::identity();
         for _ in 0..(5.0 / dt) as usize {
-            q = correct(&params, &mut state, &q, &accel, dt).0;
+            correct(&params, &mut state, &mut q, &accel, dt);
         }
         assert!(q.angle() < ANGLE_TOLERANCE);
         let knock = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.2);
         q = knock * q;
         let angle_at = |state: &mut TiltState, mut q: UnitQuaternion<f64>, seconds: f64| {
             for _ in 0..(seconds / dt) as usize {
-                q = correct(&params, state, &q, &accel, dt).0;
+                correct(&params, state, &mut q, &accel, dt);
             }
             q
         };
@@ -431,14 +438,15 @@ mod tests {
         let q = UnitQuaternion::identity();
         let rest = Vector3::new(0.0, 0.0, STANDARD_GRAVITY);
         for _ in 0..100 {
-            assert_eq!(correct(&params, &mut state, &q, &rest, 0.001).1, TiltVerdict::Used);
+            assert_eq!(correct(&params, &mut state, &mut { q }, &rest, 0.001).0, TiltVerdict::Used);
         }
         let spike = Vector3::new(3.0, 0.0, STANDARD_GRAVITY);
-        let (after, verdict) = correct(&params, &mut state, &q, &spike, 0.001);
+        let mut after = q;
+        let (verdict, _) = correct(&params, &mut state, &mut after, &spike, 0.001);
         assert_eq!(verdict, TiltVerdict::ChangeRejected);
         assert!(after.angle_to(&q) < ANGLE_TOLERANCE);
         let heavy = Vector3::new(0.0, 0.0, 2.0 * STANDARD_GRAVITY);
-        assert_eq!(correct(&params, &mut state, &q, &heavy, 0.001).1, TiltVerdict::NormRejected);
+        assert_eq!(correct(&params, &mut state, &mut { q }, &heavy, 0.001).0, TiltVerdict::NormRejected);
     }
 
     #[test]

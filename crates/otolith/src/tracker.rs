@@ -655,27 +655,16 @@ impl Tracker {
             counts: Counts::default(),
         };
 
-        // 1. Time.
-        let dt = match (sample.t_s.is_finite(), state.last_t_s) {
-            (false, _) => None,
-            (true, None) => Some(0.0),
-            (true, Some(last)) => {
-                let dt = sample.t_s - last;
-                if dt <= 0.0 {
-                    if dt < 0.0 {
-                        // Time went backwards (a clock reset): re-synchronise on this sample.
-                        state.last_t_s = Some(sample.t_s);
-                    }
-                    None
-                } else if dt > params.max_dt_s {
-                    state.counts.gaps += 1;
-                    // Stillness cannot be judged across a gap.
-                    state.gyro_calibration.reset_rest_detection();
-                    Some(0.0)
-                } else {
-                    Some(dt)
-                }
-            }
+        // 1. Time. The usual sample first: after the last one by at most `max_dt_s` (finite,
+        // validated), which makes `t_s` finite without its own test.
+        let usual_dt = match state.last_t_s {
+            Some(last) => sample.t_s - last,
+            None => f64::NAN,
+        };
+        let dt = if usual_dt > 0.0 && usual_dt <= params.max_dt_s {
+            Some(usual_dt)
+        } else {
+            Self::unusual_dt(params, state, sample.t_s)
         };
         let Some(dt) = dt else {
             state.counts.skipped_samples += 1;
@@ -690,7 +679,6 @@ impl Tracker {
         let accel_norm_squared = accel.norm_squared();
         let accel_good = is_within3(&accel, params.accel_range_mps2) && accel_norm_squared > 1e-6;
         let temperature_c = sample.temperature_c.filter(|t| t.is_finite());
-        let previous_rate = state.rate;
         let rate = if gyro_good {
             if params.learn_gyro_bias && accel_good && dt > 0.0 {
                 diagnostics.at_rest =
@@ -700,12 +688,14 @@ impl Tracker {
         } else {
             state.counts.gyro_rejected += 1;
             diagnostics.gyro_rejected = true;
-            previous_rate
+            state.rate
         };
-        state.rate = rate;
 
         // Initialise from the first usable accelerometer sample.
-        let Some(mut q) = state.world_from_sensor else {
+        // The estimate is updated where it is kept (a copy of it went through memory, as the
+        // tilt correction takes it by reference).
+        let Some(q) = state.world_from_sensor.as_mut() else {
+            state.rate = rate;
             if accel_good {
                 state.world_from_sensor = Some(level_from_accel(&accel));
                 state.tilt = TiltState::default();
@@ -724,16 +714,21 @@ impl Tracker {
         // 3. Dead reckoning (eq. 2); tilt correction's inertial frame turns with it (and is
         // the predictor's integrated rotation: the same steps, not integrated twice).
         let predict = gyro_good && self.prediction_history;
+        // The previous rate is read from the state only here (not held in registers through
+        // the gyro calibration), and the new one stored after it.
         if dt > 0.0 {
             let delta = gyro_integration::exp(&gyro_integration::rotation_vector(
                 params.integration,
-                &previous_rate,
+                &state.rate,
                 &rate,
                 dt,
             ));
+            state.rate = rate;
             // Both renormalised once per tilt interval (below), not at every step.
-            q = gyro_integration::product(&q, &delta);
+            *q = gyro_integration::product(q, &delta);
             state.tilt.advance(&delta);
+        } else {
+            state.rate = rate;
         }
 
         // 4. Tilt correction (eq. 8–10).
@@ -742,13 +737,12 @@ impl Tracker {
         let mut renormalised = false;
         if accel_good {
             if params.tilt_correction && dt > 0.0 {
-                let (corrected, verdict) = tilt::correct(&params.tilt, &mut state.tilt, &q, &accel, dt);
-                q = corrected;
+                let (verdict, corrected) = tilt::correct(&params.tilt, &mut state.tilt, q, &accel, dt);
                 tilt_ran = true;
                 // A correction renormalised the estimate; an interval that closed without
                 // one (`G` renormalised by `TiltState::end_interval`) leaves it to below.
-                renormalised = state.tilt.pending_s > 0.0 || state.tilt.last_correction_s > 0.0;
-                tilt_correction = (state.tilt.last_correction_s > 0.0).then_some(Evidence::Correction {
+                renormalised = corrected || state.tilt.pending_s > 0.0;
+                tilt_correction = corrected.then_some(Evidence::Correction {
                     world: state.tilt.last_correction_world,
                     over_s: state.tilt.last_correction_s,
                 });
@@ -765,12 +759,12 @@ impl Tracker {
         // tilt interval (at its correction, else at its end), at every sample without tilt
         // correction.
         if !renormalised {
-            q = gyro_integration::renormalise(&q);
+            *q = gyro_integration::renormalise(q);
         }
         if !tilt_ran {
             state.tilt.renormalise();
         }
-        state.world_from_sensor = Some(q);
+        let q = *q;
         if dt > 0.0 {
             // While tilt averages from the start (its first τ), corrections remove the
             // initial error, not a drift.
@@ -822,6 +816,35 @@ impl Tracker {
             position.update(&q, &(q * rate), accel, dt);
         }
         diagnostics
+    }
+
+    /// Δt of a sample that is not the usual one (see [`Tracker::process`]): `None` to skip it
+    /// (a non-finite time, or not after the last one: time going backwards re-synchronises
+    /// on it), `Some(0.0)` for the first sample and after a gap. Out of the per-sample path.
+    #[cold]
+    #[inline(never)]
+    fn unusual_dt(params: &Params, state: &mut State, t_s: f64) -> Option<f64> {
+        match (t_s.is_finite(), state.last_t_s) {
+            (false, _) => None,
+            (true, None) => Some(0.0),
+            (true, Some(last)) => {
+                let dt = t_s - last;
+                if dt <= 0.0 {
+                    if dt < 0.0 {
+                        // Time went backwards (a clock reset): re-synchronise on this sample.
+                        state.last_t_s = Some(t_s);
+                    }
+                    None
+                } else if dt > params.max_dt_s {
+                    state.counts.gaps += 1;
+                    // Stillness cannot be judged across a gap.
+                    state.gyro_calibration.reset_rest_detection();
+                    Some(0.0)
+                } else {
+                    Some(dt)
+                }
+            }
+        }
     }
 
     /// Calibration, heading alignment and yaw correction for this sample's magnetometer
