@@ -311,6 +311,28 @@ fn residual_of(h: &CalibrationMatrix, g: &CalibrationVector, s: f64, y: &Calibra
     (s + 2.0 * g.dot(y) + (y.transpose() * h * y)[0]).max(0.0)
 }
 
+/// The diagonal of `H⁻¹` for `H = L Lᵀ`, `l` holding `L` in its lower triangle (the rest
+/// is not read): column `i` of `L⁻¹` solves `L w = eᵢ` (zero above row `i`), and
+/// `(H⁻¹)ᵢᵢ = |w|²`.
+fn inverse_diagonal(l: &CalibrationMatrix) -> CalibrationVector {
+    let mut diagonal = CalibrationVector::zeros();
+    let mut w = [0.0; CALIBRATION];
+    for i in 0..CALIBRATION {
+        w[i] = 1.0 / l[(i, i)];
+        let mut sum = w[i] * w[i];
+        for k in i + 1..CALIBRATION {
+            let mut dot = 0.0;
+            for j in i..k {
+                dot += l[(k, j)] * w[j];
+            }
+            w[k] = -dot / l[(k, k)];
+            sum += w[k] * w[k];
+        }
+        diagonal[i] = sum;
+    }
+    diagonal
+}
+
 /// A window's information with its own field eliminated ([`AidedMagCalibrator::window_information`]).
 struct WindowInformation {
     window: FirstWindow,
@@ -777,9 +799,11 @@ impl AidedMagCalibrator {
         }
         let variance = residual / equations;
         let field_ut = self.field_sum / self.information_n;
-        let covariance = cholesky.inverse() * variance;
-        let trace_e: f64 = (0..8).map(|i| covariance[(i, i)]).sum();
-        let trace_d: f64 = (8..11).map(|i| covariance[(i, i)]).sum();
+        // Only the covariance's diagonal is needed: (H⁻¹)ᵢᵢ = Σₖ (L⁻¹)ₖᵢ² with H = L Lᵀ, from
+        // the triangular inverse (about a tenth of the full inverse's instructions).
+        let covariance = inverse_diagonal(cholesky.l_dirty()) * variance;
+        let trace_e: f64 = (0..8).map(|i| covariance[i]).sum();
+        let trace_d: f64 = (8..11).map(|i| covariance[i]).sum();
         let uncertainty = math::sqrt(trace_e + trace_d / (field_ut * field_ut));
         let e = Matrix3::new(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], -y[0] - y[4]);
         let c = Matrix3::identity() + e;
