@@ -86,21 +86,16 @@ pub struct AutoMagCalibrator {
     calibrations_published: u64,
     ignored_readings: u64,
     data_change_restarts: u64,
-    /// The last attempt's failed ellipsoid, whose sphere fallback runs at the next reading.
-    pending_fallback: Option<PendingFallback>,
 }
 
-/// Why the last attempt's ellipsoid failed, for its sphere fallback at the next reading.
+/// Why an attempt's ellipsoid failed, for its sphere fallback.
 #[derive(Debug, Clone, PartialEq)]
-enum PendingFallback {
+enum FailedEllipsoid {
     /// No ellipsoid (the error is the attempt's rejection without a sphere).
     Failed(Error),
     /// An ellipsoid that failed the quality tests.
     Rejected { fit: EllipsoidFit, failure: Error },
 }
-
-/// Whether the sphere fallback waits for the next reading.
-const DEFER_FALLBACK: bool = false;
 
 impl AutoMagCalibrator {
     /// A calibrator with no points and no calibration.
@@ -137,7 +132,6 @@ impl AutoMagCalibrator {
             calibrations_published: 0,
             ignored_readings: 0,
             data_change_restarts: 0,
-            pending_fallback: None,
         }
     }
 
@@ -180,21 +174,6 @@ impl AutoMagCalibrator {
     /// Takes one raw reading, µT. Returns `Some` exactly when a new calibration was just
     /// accepted and published (see the rules in the type documentation). Never allocates.
     pub fn observe(&mut self, raw_mag: &Vector3<f64>) -> Option<MagCalibration> {
-        if self.pending_fallback.is_some() {
-            // Before this reading changes the kept points: the sphere is fitted to the
-            // points the ellipsoid was.
-            let published = self.finish_fallback();
-            if !raw_mag.iter().all(|v| v.is_finite()) {
-                self.ignored_readings += 1;
-                return published;
-            }
-            self.track_mismatch(raw_mag);
-            if self.keep(raw_mag) {
-                self.changed_since_attempt = true;
-            }
-            self.readings_since_attempt += 1;
-            return published;
-        }
         if !raw_mag.iter().all(|v| v.is_finite()) {
             self.ignored_readings += 1;
             return None;
@@ -549,55 +528,40 @@ impl AutoMagCalibrator {
         None
     }
 
-    /// One fit attempt with the acceptance and publication rules. An ellipsoid that fails
-    /// (no fit, or one that fails the quality tests) leaves the sphere fallback to the next
-    /// reading ([`Self::finish_fallback`], on the same kept points): no reading pays for
-    /// both fits.
+    /// One fit attempt with the acceptance and publication rules.
     fn attempt_fit(&mut self) -> Option<MagCalibration> {
         self.fits_attempted += 1;
-        let pending = match self.fit() {
+        let failed = match self.fit() {
             Ok(fit) => {
                 self.last_fit = Some(fit);
                 match self.quality_failure(&fit, self.params.min_coverage) {
                     None => return self.publish(fit),
-                    Some(failure) => PendingFallback::Rejected { fit, failure },
+                    Some(failure) => FailedEllipsoid::Rejected { fit, failure },
                 }
             }
-            Err(error) => PendingFallback::Failed(error),
+            Err(error) => FailedEllipsoid::Failed(error),
         };
-        self.pending_fallback = Some(pending);
-        if DEFER_FALLBACK && self.fallback_enabled() {
-            return None;
-        }
-        self.finish_fallback()
+        self.fall_back(failed)
     }
 
-    /// Whether a failed ellipsoid is followed by the least-squares sphere.
-    fn fallback_enabled(&self) -> bool {
-        self.params.use_ellipsoid && self.params.min_sphere_coverage > 0.0
-    }
-
-    /// The sphere fallback of the last attempt, if one is pending, with the rules of
-    /// [`Self::attempt_fit`]: a sphere that passes (with `min_sphere_coverage`) is judged
-    /// for publication; without one the attempt is rejected (and, when the ellipsoid
-    /// failed the residual test, its worst point discarded).
-    fn finish_fallback(&mut self) -> Option<MagCalibration> {
-        let pending = self.pending_fallback.take()?;
-        let sphere = self.sphere_fallback();
-        match (pending, sphere) {
-            (PendingFallback::Failed(_), Some(sphere)) => {
+    /// After a `failed` ellipsoid: a sphere that passes (with `min_sphere_coverage`) is
+    /// judged for publication; without one the attempt is rejected (and, when the
+    /// ellipsoid failed the residual test, its worst point discarded).
+    fn fall_back(&mut self, failed: FailedEllipsoid) -> Option<MagCalibration> {
+        match (failed, self.sphere_fallback()) {
+            (FailedEllipsoid::Failed(_), Some(sphere)) => {
                 self.last_fit = Some(sphere);
-                // The sphere passed with `min_sphere_coverage`: if it fails with
-                // `min_coverage`, the fallback (the same sphere) is what is published.
+                // It passed with `min_sphere_coverage`; should it fail `min_coverage`, its
+                // fallback is the same sphere (fitted once, not twice).
                 self.publish(sphere)
             }
-            (PendingFallback::Rejected { .. }, Some(sphere)) => self.publish(sphere),
-            (PendingFallback::Failed(error), None) => {
+            (FailedEllipsoid::Rejected { .. }, Some(sphere)) => self.publish(sphere),
+            (FailedEllipsoid::Failed(error), None) => {
                 self.rejected_fits += 1;
                 self.last_rejection = Some(error);
                 None
             }
-            (PendingFallback::Rejected { fit, failure }, None) => {
+            (FailedEllipsoid::Rejected { fit, failure }, None) => {
                 let residual_failed = fit.calibration.is_valid()
                     && !at_most(fit.relative_rms_residual(), self.params.max_rms_residual_fraction);
                 if residual_failed {

@@ -987,6 +987,20 @@ mod tests {
     }
 
     #[test]
+    fn the_inverse_diagonal_is_the_full_inverses() {
+        // A symmetric positive definite 11×11 matrix with a wide range of scales.
+        let a = CalibrationMatrix::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 - 5.0 + if i == j { 0.5 } else { 0.0 });
+        let h = a * a.transpose() + CalibrationMatrix::from_diagonal(&CalibrationVector::from_fn(|i, _| 10f64.powi(i as i32 - 5)));
+        let cholesky = h.cholesky().unwrap();
+        let full = cholesky.inverse();
+        let diagonal = inverse_diagonal(cholesky.l_dirty());
+        for i in 0..CALIBRATION {
+            let relative = (diagonal[i] - full[(i, i)]).abs() / full[(i, i)];
+            assert!(relative < 1e-9, "entry {i}: {} against {}", diagonal[i], full[(i, i)]);
+        }
+    }
+
+    #[test]
     fn invalid_parameters_name_the_field() {
         let params = AidedMagCalibrationParams { window_s: 0.0, ..Default::default() };
         assert!(matches!(params.validate(), Err(Error::InvalidParameter { field: "aided_mag_calibration.window_s", .. })));
