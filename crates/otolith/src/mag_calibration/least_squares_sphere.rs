@@ -52,10 +52,23 @@ pub fn fit_sphere(points: &[Vector3<f64>]) -> Result<EllipsoidFit, Error> {
         normal += a * a.transpose();
         rhs += a * y;
     }
-    let eigenvalues = normal.symmetric_eigenvalues();
-    let (smallest, largest) = (eigenvalues.min(), eigenvalues.max());
-    if !(smallest > MIN_CONDITION * largest) {
-        return Err(Error::Degenerate { reason: "magnetometer points lie (nearly) on a plane" });
+    // The condition test first by a bound from the Cholesky factor (as the ellipsoid's,
+    // `EllipsoidAccumulator::solve`): with `N = L Lᵀ`, `λ_max ≤ tr N` and
+    // `λ_min ≥ 1/‖L⁻¹‖²_F`; when the bound exceeds `4 MIN_CONDITION tr N` the test passes,
+    // and the eigenvalues are computed only otherwise: the same verdicts.
+    let trace = normal.trace();
+    let passes = normal.cholesky().is_some_and(|factor| {
+        factor.l().solve_lower_triangular(&Matrix4::identity()).is_some_and(|inverse| {
+            let bound = 1.0 / inverse.norm_squared();
+            trace.is_finite() && trace > 0.0 && bound > 4.0 * MIN_CONDITION * trace
+        })
+    });
+    if !passes {
+        let eigenvalues = normal.symmetric_eigenvalues();
+        let (smallest, largest) = (eigenvalues.min(), eigenvalues.max());
+        if !(smallest > MIN_CONDITION * largest) {
+            return Err(Error::Degenerate { reason: "magnetometer points lie (nearly) on a plane" });
+        }
     }
     let inverse = normal.try_inverse().ok_or(Error::Degenerate { reason: "sphere normal matrix is singular" })?;
     let solution = inverse * rhs;
@@ -111,6 +124,37 @@ mod tests {
         assert!(error < 1.0, "offset error {error} µT");
         assert!(error < 4.0 * fit.offset_uncertainty_ut + 0.2, "uncertainty {} understates {error}", fit.offset_uncertainty_ut);
         assert!((fit.field_strength_ut - field.norm()).abs() < 1.0);
+    }
+
+    /// The condition bound gives the eigenvalues' verdict, on caps of directions from a
+    /// hemisphere down to nearly one point and on flattened spheres down to a plane.
+    #[test]
+    fn the_condition_bound_gives_the_eigenvalues_verdict() {
+        let mut verdicts = [0, 0];
+        for flattening in [1.0, 1e-2, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6, 0.0] {
+            let points: Vec<_> = (0..64)
+                .map(|i| {
+                    let theta = 1.5 * ((i as f64 + 0.5) / 64.0).sqrt();
+                    let phi = i as f64 * 2.399_963;
+                    Vector3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), flattening * theta.cos()) * 40.0
+                        + Vector3::new(3.0, -2.0, 1.0)
+                })
+                .collect();
+            let mean = points.iter().sum::<Vector3<f64>>() / 64.0;
+            let scale = (points.iter().map(|p| (p - mean).norm_squared()).sum::<f64>() / 64.0).sqrt();
+            let mut normal = Matrix4::zeros();
+            for p in &points {
+                let q = (p - mean) / scale;
+                let a = Vector4::new(2.0 * q.x, 2.0 * q.y, 2.0 * q.z, 1.0);
+                normal += a * a.transpose();
+            }
+            let eigenvalues = normal.symmetric_eigenvalues();
+            let conditioned = eigenvalues.min() > MIN_CONDITION * eigenvalues.max();
+            let planar = matches!(fit_sphere(&points), Err(Error::Degenerate { reason }) if reason.contains("plane"));
+            assert_eq!(planar, !conditioned, "flattening {flattening}");
+            verdicts[usize::from(conditioned)] += 1;
+        }
+        assert!(verdicts[0] > 0 && verdicts[1] > 0, "both verdicts: {verdicts:?}");
     }
 
     #[test]
