@@ -88,6 +88,15 @@ pub struct AutoMagCalibrator {
     data_change_restarts: u64,
 }
 
+/// Why an attempt's ellipsoid failed, for its sphere fallback.
+#[derive(Debug, Clone, PartialEq)]
+enum FailedEllipsoid {
+    /// No ellipsoid (the error is the attempt's rejection without a sphere).
+    Failed(Error),
+    /// An ellipsoid that failed the quality tests.
+    Rejected { fit: EllipsoidFit, failure: Error },
+}
+
 impl AutoMagCalibrator {
     /// A calibrator with no points and no calibration.
     ///
@@ -522,34 +531,51 @@ impl AutoMagCalibrator {
     /// One fit attempt with the acceptance and publication rules.
     fn attempt_fit(&mut self) -> Option<MagCalibration> {
         self.fits_attempted += 1;
-        let fit = match self.fit() {
-            Ok(fit) => fit,
-            Err(error) => match self.sphere_fallback() {
-                Some(fit) => fit,
-                None => {
-                    self.rejected_fits += 1;
-                    self.last_rejection = Some(error);
-                    return None;
+        let failed = match self.fit() {
+            Ok(fit) => {
+                self.last_fit = Some(fit);
+                match self.quality_failure(&fit, self.params.min_coverage) {
+                    None => return self.publish(fit),
+                    Some(failure) => FailedEllipsoid::Rejected { fit, failure },
                 }
-            },
+            }
+            Err(error) => FailedEllipsoid::Failed(error),
         };
-        self.last_fit = Some(fit);
-        let fit = match self.quality_failure(&fit, self.params.min_coverage) {
-            None => fit,
-            Some(failure) => match self.sphere_fallback() {
-                Some(sphere) => sphere,
-                None => {
-                    let residual_failed = fit.calibration.is_valid()
-                        && !at_most(fit.relative_rms_residual(), self.params.max_rms_residual_fraction);
-                    if residual_failed {
-                        self.discard_worst(&fit);
-                    }
-                    self.rejected_fits += 1;
-                    self.last_rejection = Some(failure);
-                    return None;
+        self.fall_back(failed)
+    }
+
+    /// After a `failed` ellipsoid: a sphere that passes (with `min_sphere_coverage`) is
+    /// judged for publication; without one the attempt is rejected (and, when the
+    /// ellipsoid failed the residual test, its worst point discarded).
+    fn fall_back(&mut self, failed: FailedEllipsoid) -> Option<MagCalibration> {
+        match (failed, self.sphere_fallback()) {
+            (FailedEllipsoid::Failed(_), Some(sphere)) => {
+                self.last_fit = Some(sphere);
+                // It passed with `min_sphere_coverage`; should it fail `min_coverage`, its
+                // fallback is the same sphere (fitted once, not twice).
+                self.publish(sphere)
+            }
+            (FailedEllipsoid::Rejected { .. }, Some(sphere)) => self.publish(sphere),
+            (FailedEllipsoid::Failed(error), None) => {
+                self.rejected_fits += 1;
+                self.last_rejection = Some(error);
+                None
+            }
+            (FailedEllipsoid::Rejected { fit, failure }, None) => {
+                let residual_failed = fit.calibration.is_valid()
+                    && !at_most(fit.relative_rms_residual(), self.params.max_rms_residual_fraction);
+                if residual_failed {
+                    self.discard_worst(&fit);
                 }
-            },
-        };
+                self.rejected_fits += 1;
+                self.last_rejection = Some(failure);
+                None
+            }
+        }
+    }
+
+    /// Publishes an accepted `fit` when there is no calibration in use or it beats it.
+    fn publish(&mut self, fit: EllipsoidFit) -> Option<MagCalibration> {
         if let Some(current) = self.current {
             let field = self.current_field_strength_ut;
             let current_relative =

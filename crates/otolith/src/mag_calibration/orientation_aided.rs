@@ -311,6 +311,28 @@ fn residual_of(h: &CalibrationMatrix, g: &CalibrationVector, s: f64, y: &Calibra
     (s + 2.0 * g.dot(y) + (y.transpose() * h * y)[0]).max(0.0)
 }
 
+/// The diagonal of `H⁻¹` for `H = L Lᵀ`, `l` holding `L` in its lower triangle (the rest
+/// is not read): column `i` of `L⁻¹` solves `L w = eᵢ` (zero above row `i`), and
+/// `(H⁻¹)ᵢᵢ = |w|²`.
+fn inverse_diagonal(l: &CalibrationMatrix) -> CalibrationVector {
+    let mut diagonal = CalibrationVector::zeros();
+    let mut w = [0.0; CALIBRATION];
+    for i in 0..CALIBRATION {
+        w[i] = 1.0 / l[(i, i)];
+        let mut sum = w[i] * w[i];
+        for k in i + 1..CALIBRATION {
+            let mut dot = 0.0;
+            for j in i..k {
+                dot += l[(k, j)] * w[j];
+            }
+            w[k] = -dot / l[(k, k)];
+            sum += w[k] * w[k];
+        }
+        diagonal[i] = sum;
+    }
+    diagonal
+}
+
 /// A window's information with its own field eliminated ([`AidedMagCalibrator::window_information`]).
 struct WindowInformation {
     window: FirstWindow,
@@ -777,9 +799,11 @@ impl AidedMagCalibrator {
         }
         let variance = residual / equations;
         let field_ut = self.field_sum / self.information_n;
-        let covariance = cholesky.inverse() * variance;
-        let trace_e: f64 = (0..8).map(|i| covariance[(i, i)]).sum();
-        let trace_d: f64 = (8..11).map(|i| covariance[(i, i)]).sum();
+        // Only the covariance's diagonal is needed: (H⁻¹)ᵢᵢ = Σₖ (L⁻¹)ₖᵢ² with H = L Lᵀ, from
+        // the triangular inverse (about a tenth of the full inverse's instructions).
+        let covariance = inverse_diagonal(cholesky.l_dirty()) * variance;
+        let trace_e: f64 = (0..8).map(|i| covariance[i]).sum();
+        let trace_d: f64 = (8..11).map(|i| covariance[i]).sum();
         let uncertainty = math::sqrt(trace_e + trace_d / (field_ut * field_ut));
         let e = Matrix3::new(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], -y[0] - y[4]);
         let c = Matrix3::identity() + e;
@@ -960,6 +984,20 @@ mod tests {
         // Without a determined fit nothing is held.
         let early = rest_then_seated(25.0, 30.0, Vector3::zeros());
         assert!(!early.holds_against(&identity, &sphere));
+    }
+
+    #[test]
+    fn the_inverse_diagonal_is_the_full_inverses() {
+        // A symmetric positive definite 11×11 matrix with a wide range of scales.
+        let a = CalibrationMatrix::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 - 5.0 + if i == j { 0.5 } else { 0.0 });
+        let h = a * a.transpose() + CalibrationMatrix::from_diagonal(&CalibrationVector::from_fn(|i, _| 10f64.powi(i as i32 - 5)));
+        let cholesky = h.cholesky().unwrap();
+        let full = cholesky.inverse();
+        let diagonal = inverse_diagonal(cholesky.l_dirty());
+        for i in 0..CALIBRATION {
+            let relative = (diagonal[i] - full[(i, i)]).abs() / full[(i, i)];
+            assert!(relative < 1e-9, "entry {i}: {} against {}", diagonal[i], full[(i, i)]);
+        }
     }
 
     #[test]
