@@ -278,18 +278,28 @@ impl Predictor {
 
     /// What the window fits read (borrowed apart from the cursor they update).
     fn fit_view(&self) -> FitView<'_> {
-        FitView {
-            samples: &self.samples,
-            windows_s: &self.windows_s,
-            now_s: self.now_s,
-            origin_s: self.origin_s,
-            prefix_scale: self.prefix_scale,
-            prefix_start: self.prefix_start,
-            run_start: self.run_start,
-            same_times_s: self.same_times_s,
-        }
+        fit_view!(self)
     }
 }
+
+/// The [`FitView`] of a predictor, written once for [`Predictor::fit_view`] and for
+/// [`Predictor::checkpoint`], which borrows the predictor's fields apart (its cursor
+/// mutably) where a call of `fit_view` would borrow the whole predictor.
+macro_rules! fit_view {
+    ($predictor:expr) => {
+        FitView {
+            samples: &$predictor.samples,
+            windows_s: &$predictor.windows_s,
+            now_s: $predictor.now_s,
+            origin_s: $predictor.origin_s,
+            prefix_scale: $predictor.prefix_scale,
+            prefix_start: $predictor.prefix_start,
+            run_start: $predictor.run_start,
+            same_times_s: $predictor.same_times_s,
+        }
+    };
+}
+use fit_view;
 
 /// The predictor's fields the window fits read, borrowed apart from its [`WindowCursor`]
 /// (so that a checkpoint updates the cursor in place instead of copying its 600 bytes out
@@ -389,17 +399,7 @@ impl Predictor {
     /// predictions scored and learned from later.
     pub(super) fn checkpoint(&mut self, t_s: f64) {
         let attitude = self.attitude;
-        let view = FitView {
-            samples: &self.samples,
-            windows_s: &self.windows_s,
-            now_s: self.now_s,
-            origin_s: self.origin_s,
-            prefix_scale: self.prefix_scale,
-            prefix_start: self.prefix_start,
-            run_start: self.run_start,
-            same_times_s: self.same_times_s,
-        };
-        let experts = view.expert_fits(&mut self.windows);
+        let experts = fit_view!(self).expert_fits(&mut self.windows);
         // Both averages below have the damping estimate's time constant: one gain.
         let gain = self
             .checkpoints
