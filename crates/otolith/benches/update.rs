@@ -53,7 +53,11 @@ fn run_passes(samples: &[Sample], position: &mut usize, tracker: &mut Tracker, i
             *position = 0;
             tracker.reset();
         }
-        black_box(tracker.update(black_box(&samples[*position])));
+        // The output is kept where `update` wrote it and the pointer passed to `black_box`:
+        // every field is stored, as for a caller, without the copy of its 176 bytes that
+        // `black_box(output)` by value made (a `memcpy` call per update, docs/speed.md).
+        let output = tracker.update(black_box(&samples[*position]));
+        black_box(&output);
         *position += 1;
     }
     started.elapsed()
@@ -78,7 +82,8 @@ fn bench(c: &mut Criterion) {
             let mut s = samples[i];
             s.t_s += t_offset;
             i += 1;
-            black_box(tracker.update(black_box(&s)))
+            let output = tracker.update(black_box(&s));
+            black_box(&output);
         })
     });
 
@@ -99,7 +104,8 @@ fn bench(c: &mut Criterion) {
             || Tracker::new(Params::default()).unwrap(),
             |mut tracker| {
                 for s in &million {
-                    black_box(tracker.update(s));
+                    let output = tracker.update(s);
+                    black_box(&output);
                 }
                 tracker
             },
