@@ -415,8 +415,8 @@ impl Predictor {
             self.disagreement_power += gain * (d * d - self.disagreement_power);
             self.disagreement_weight += gain * (1.0 - self.disagreement_weight);
         }
+        // (`Predictor::scheduled` then updates the events' schedule.)
         self.checkpoints.push(Checkpoint { t_s, attitude, experts, damping_s });
-        self.update_next_event();
         // Keep to the schedule (its rate does not depend on the sample rate), but never
         // let it fall behind the samples.
         let interval = self.params.score_interval_s;

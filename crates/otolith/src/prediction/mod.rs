@@ -436,13 +436,23 @@ impl Predictor {
     fn scheduled(&mut self, t_s: f64) {
         // The first sample of a history is a checkpoint, then one every `score_interval_s`.
         let tolerance = CHECKPOINT_TOLERANCE * self.params.score_interval_s;
-        if self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance {
+        let checkpointed = self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance;
+        if checkpointed {
             self.attitude.renormalize_fast();
             self.checkpoint(t_s);
         }
-        if t_s >= self.next_event_s {
+        // Tested against the events known before this sample's checkpoint: the checkpoint
+        // only adds events after `t_s` and, pushing out the oldest, moves others later, so
+        // every event due now is due by that schedule too (one that is not due any more
+        // makes the scoring and learning find nothing, their own tests being exact). The
+        // schedule is then made once, after both (not at the checkpoint and again here:
+        // 5 instructions per update at 1 kHz).
+        let due = t_s >= self.next_event_s;
+        if due {
             let scored = self.score_experts(t_s);
             self.learn(t_s, scored);
+        }
+        if checkpointed || due {
             self.update_next_event();
         }
         self.next_scheduled_s = (self.next_checkpoint_s - tolerance).min(self.next_event_s);
