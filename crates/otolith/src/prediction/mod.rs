@@ -386,6 +386,21 @@ impl Predictor {
     /// the previous sample (`None` for the first sample of a history).
     #[inline(always)]
     fn admit(&mut self, t_s: f64, rate: &Vector3<f64>) -> Option<Option<f64>> {
+        // The usual sample first: after the newest by at most `max_gap_s` (finite, validated),
+        // which makes `t_s` finite without its own test (a NaN `now_s`, before the first
+        // sample, fails it); the others go to the full checks below.
+        let dt = t_s - self.now_s;
+        if dt > 0.0 && dt <= self.params.max_gap_s {
+            return is_finite3(rate).then_some(Some(dt));
+        }
+        self.admit_unusual(t_s, rate)
+    }
+
+    /// [`Self::admit`] for a sample that is not the usual one: the first of a history, one
+    /// after a gap, or one to ignore. Out of the per-sample path.
+    #[cold]
+    #[inline(never)]
+    fn admit_unusual(&mut self, t_s: f64, rate: &Vector3<f64>) -> Option<Option<f64>> {
         if !t_s.is_finite() || !is_finite3(rate) {
             return None;
         }
