@@ -522,18 +522,28 @@ impl Predictor {
     fn rebase_prefix(&mut self, t_s: f64) {
         let longest = self.windows_s[LONG_WINDOW];
         let newest = self.samples.pushed - 1;
-        let mut start = self.samples.oldest_sequence();
-        while start < newest && self.samples.get(start).is_some_and(|s| t_s - s.t_s >= longest) {
-            start += 1;
+        // The first kept sample younger than the longest window (the newest if none is
+        // older): the stored times increase (`admit` takes only a time after the newest),
+        // so the test is true of the older samples and false of the younger ones, and the
+        // bisection finds what a scan from the oldest found, in 7 steps instead of ~60.
+        let (mut start, mut end) = (self.samples.oldest_sequence(), newest);
+        while start < end {
+            let middle = start + (end - start) / 2;
+            if self.samples.get(middle).is_some_and(|s| t_s - s.t_s >= longest) {
+                start = middle + 1;
+            } else {
+                end = middle;
+            }
         }
         self.origin_s = t_s;
         self.prefix_start = start;
+        let Some(first) = self.samples.index(start) else { return };
+        // From `start` to the newest in ring order (no sequence-to-index arithmetic each).
         let mut sums = ZERO_SUMS;
-        for sequence in start..=newest {
-            if let Some(sample) = self.samples.get_mut(sequence) {
-                sums = sums.plus((sample.t_s - t_s) * self.prefix_scale, &sample.rate);
-                sample.prefix = sums;
-            }
+        for k in 0..=(newest - start) as usize {
+            let sample = &mut self.samples.items[(first + k) % HISTORY_CAPACITY];
+            sums = sums.plus((sample.t_s - t_s) * self.prefix_scale, &sample.rate);
+            sample.prefix = sums;
         }
     }
 

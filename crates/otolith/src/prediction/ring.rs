@@ -69,9 +69,5 @@ impl<T: Copy, const N: usize> Ring<T, N> {
     pub(super) fn get(&self, sequence: u64) -> Option<&T> {
         self.index(sequence).map(|i| &self.items[i])
     }
-
-    pub(super) fn get_mut(&mut self, sequence: u64) -> Option<&mut T> {
-        self.index(sequence).map(|i| &mut self.items[i])
-    }
 }
 
