@@ -31,7 +31,7 @@ fuzz_target!(|data: &[u8]| {
         let output = tracker.update(&sample);
         let q = output.world_from_sensor;
         assert!(q.coords.iter().all(|x| x.is_finite()) && (q.norm() - 1.0).abs() < 1e-9, "{q:?} after {sample:?}");
-        assert!(output.angular_velocity_world.iter().all(|x| x.is_finite()));
+        assert!(output.angular_velocity_world().iter().all(|x| x.is_finite()));
         assert!(output.diagnostics.tilt_error_rad.is_finite() && output.diagnostics.yaw_error_rad.is_finite());
         let p = tracker.predict(0.02).unwrap().world_from_sensor;
         assert!(p.coords.iter().all(|x| x.is_finite()) && (p.norm() - 1.0).abs() < 1e-9);

@@ -204,7 +204,7 @@ pub unsafe extern "C" fn otolith_tracker_update(
         let d = &o.diagnostics;
         *out = OtolithOutput {
             quaternion: [q.w, q.i, q.j, q.k],
-            angular_velocity_world: o.angular_velocity_world.into(),
+            angular_velocity_world: o.angular_velocity_world().into(),
             position: o.position.map_or([0.0; 3], Into::into),
             has_position: i32::from(o.position.is_some()),
             sample_skipped: i32::from(d.sample_skipped),

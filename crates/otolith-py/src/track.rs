@@ -59,7 +59,7 @@ impl BatchOutput {
 
     /// The next row, `i`, from a whole output, with its diagnostics when kept.
     fn push(&mut self, i: usize, output: &Output) {
-        self.push_motion(&output.world_from_sensor, &output.angular_velocity_world);
+        self.push_motion(&output.world_from_sensor, &output.angular_velocity_world());
         if !self.with_diagnostics {
             return;
         }

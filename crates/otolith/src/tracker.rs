@@ -267,13 +267,25 @@ pub struct Output {
     /// The head's orientation, `world_from_sensor` (recentred world, see
     /// [`Tracker::recenter`]).
     pub world_from_sensor: UnitQuaternion<f64>,
-    /// Calibrated angular velocity in the (recentred) world frame, rad/s.
-    pub angular_velocity_world: Vector3<f64>,
+    /// Calibrated angular velocity in the sensor frame, rad/s (the rate dead reckoning
+    /// integrated; in the (recentred) world frame: [`Output::angular_velocity_world`]).
+    pub angular_velocity_sensor: Vector3<f64>,
     /// Head position (eyes' midpoint relative to the neutral pose), m, in the (recentred)
     /// world frame; `None` when no position model is enabled.
     pub position: Option<Vector3<f64>>,
     /// What happened to this sample.
     pub diagnostics: Diagnostics,
+}
+
+impl Output {
+    /// Calibrated angular velocity in the (recentred) world frame, rad/s: `q ω` with `q` =
+    /// [`Output::world_from_sensor`]. Rotated when read, not at every update (about 24
+    /// instructions an update that a caller reading only the orientation does not pay,
+    /// docs/speed.md); the same bits as [`Tracker::angular_velocity_world`] after that update.
+    #[inline]
+    pub fn angular_velocity_world(&self) -> Vector3<f64> {
+        self.world_from_sensor * self.angular_velocity_sensor
+    }
 }
 
 /// Everything the tracker remembers: can be read, stored, set back and reset.
@@ -1108,10 +1120,12 @@ impl Tracker {
         // Set by yaw correction alone (`yaw::judge`), when it corrects.
         diagnostics.yaw_error_rad = state.yaw.error_rad;
         diagnostics.mag_reference_count = state.yaw.reference_count();
-        let (world_from_sensor, angular_velocity_world) = output_motion(state, recentred);
+        // The world-frame angular velocity is rotated when read (`Output::angular_velocity_world`).
+        let world_from_sensor =
+            in_output_frame(state, recentred, &state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity));
         Output {
             world_from_sensor,
-            angular_velocity_world,
+            angular_velocity_sensor: state.rate,
             position: state.position.as_ref().map(|p| p.position_in(&state.output_from_world)),
             diagnostics,
         }

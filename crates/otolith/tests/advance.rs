@@ -20,7 +20,7 @@ fn advance_is_update_without_the_output() {
         let output = updated.update(sample);
         advanced.advance(sample);
         assert_eq!(advanced.orientation(), Some(output.world_from_sensor), "sample {i}");
-        assert_eq!(advanced.angular_velocity_world(), output.angular_velocity_world, "sample {i}");
+        assert_eq!(advanced.angular_velocity_world(), output.angular_velocity_world(), "sample {i}");
     }
     assert_ne!(updated.state().output_from_world, otolith::UnitQuaternion::identity());
     assert_eq!(advanced.state(), updated.state());

@@ -14,7 +14,7 @@ fn assert_sane(tracker: &Tracker, output: &otolith::Output) {
     let q = output.world_from_sensor;
     assert!(q.coords.iter().all(|v| v.is_finite()), "NaN orientation");
     assert!((q.norm() - 1.0).abs() < UNIT_TOLERANCE, "non-unit quaternion");
-    assert!(output.angular_velocity_world.iter().all(|v| v.is_finite()));
+    assert!(output.angular_velocity_world().iter().all(|v| v.is_finite()));
     assert!(output.diagnostics.tilt_error_rad.is_finite());
     assert!(output.diagnostics.yaw_error_rad.is_finite());
     assert!(tracker.orientation().is_none_or(|q| q.coords.iter().all(|v| v.is_finite())));
