@@ -324,6 +324,7 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
             opentrack_angles_deg: opentrack_angles_deg(predicted.as_ref().unwrap_or(&head)),
             opentrack_position_cm: position_world.map_or([0.0; 3], |p| opentrack_position_cm(&p)),
             diagnostics: output.diagnostics,
+            mag_calibrations: tracker.state().counts.mag_calibrations,
         };
         for sink in &mut sinks {
             sink.offer(&pose);

@@ -26,6 +26,8 @@ pub struct Pose {
     pub opentrack_position_cm: [f64; 3],
     /// The tracker's diagnostics of this sample.
     pub diagnostics: Diagnostics,
+    /// Magnetometer calibrations the tracker accepted so far (its running count).
+    pub mag_calibrations: u64,
 }
 
 fn number(out: &mut String, v: f64) {
@@ -75,6 +77,6 @@ impl Pose {
         number(out, d.tilt_error_rad);
         out.push_str(",\"yaw_error_rad\":");
         number(out, d.yaw_error_rad);
-        let _ = write!(out, ",\"mag_reference_count\":{},\"mag_calibrations\":{}}}}}", d.mag_reference_count, d.counts.mag_calibrations);
+        let _ = write!(out, ",\"mag_reference_count\":{},\"mag_calibrations\":{}}}}}", d.mag_reference_count, self.mag_calibrations);
     }
 }

@@ -107,8 +107,9 @@ fn rows_array<const N: usize>(rows: Vec<[f64; N]>) -> Array2<f64> {
     Array2::from_shape_vec((n, N), rows.into_flattened()).expect("n rows of N values")
 }
 
-/// One sample's diagnostics as a dict (the per-sample `Tracker.update` path).
-pub(crate) fn diagnostics_dict<'py>(py: Python<'py>, d: &Diagnostics) -> PyResult<Bound<'py, PyDict>> {
+/// One sample's diagnostics as a dict with the tracker's running counts after it (the
+/// per-sample `Tracker.update` path).
+pub(crate) fn diagnostics_dict<'py>(py: Python<'py>, d: &Diagnostics, counts: &Counts) -> PyResult<Bound<'py, PyDict>> {
     let dict = PyDict::new(py);
     dict.set_item("sample_skipped", d.sample_skipped)?;
     dict.set_item("gyro_rejected", d.gyro_rejected)?;
@@ -118,7 +119,7 @@ pub(crate) fn diagnostics_dict<'py>(py: Python<'py>, d: &Diagnostics) -> PyResul
     dict.set_item("tilt_error_rad", d.tilt_error_rad)?;
     dict.set_item("yaw_error_rad", d.yaw_error_rad)?;
     dict.set_item("mag_reference_count", d.mag_reference_count)?;
-    dict.set_item("counts", counts_dict(py, &d.counts)?)?;
+    dict.set_item("counts", counts_dict(py, counts)?)?;
     Ok(dict)
 }
 

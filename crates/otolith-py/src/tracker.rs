@@ -43,7 +43,7 @@ impl PyTracker {
         };
         let output = self.inner.update(&sample);
         let q = output.world_from_sensor;
-        let diagnostics = diagnostics_dict(py, &output.diagnostics)?;
+        let diagnostics = diagnostics_dict(py, &output.diagnostics, &self.inner.state().counts)?;
         let w = output.angular_velocity_world();
         Ok(([q.w, q.i, q.j, q.k], [w.x, w.y, w.z], diagnostics))
     }

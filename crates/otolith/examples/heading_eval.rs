@@ -72,7 +72,7 @@ fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth], true_c
         if marks.peek().is_some_and(|mark| truth.t_s >= *mark) {
             trace += &format!(" {:.0}s:{:.2}", marks.next().unwrap_or_default(), wander.last_rad().to_degrees());
         }
-        if output.diagnostics.counts.mag_calibrations != calibrations {
+        if tracker.state().counts.mag_calibrations != calibrations {
             // How far the calibration now in use is from the simulator's truth.
             let state = tracker.state();
             let c = state.mag_calibration;
@@ -87,7 +87,7 @@ fn run(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth], true_c
                 state.aided_mag_calibrator.published().map(|f| f.uncertainty_rad)
             );
         }
-        calibrations = output.diagnostics.counts.mag_calibrations;
+        calibrations = tracker.state().counts.mag_calibrations;
     }
     let state = tracker.state();
     let last = state.aided_mag_calibrator.last_fit();

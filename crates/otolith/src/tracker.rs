@@ -257,8 +257,8 @@ pub struct Diagnostics {
     pub yaw_error_rad: f64,
     /// Magnetometer reference fields held (0 or 1).
     pub mag_reference_count: usize,
-    /// Running counts since the last reset.
-    pub counts: Counts,
+    // The running counts since the last reset are the state's (`Tracker::state().counts`):
+    // copied into every output they cost 9 instructions an update (docs/speed.md).
 }
 
 /// One output of the tracker.
@@ -643,7 +643,7 @@ impl Tracker {
     }
 
     /// One sample through the pipeline; returns its diagnostics but for the fields
-    /// [`Tracker::output`] fills from the state (`counts`, `tilt_error_rad`, `yaw_error_rad`,
+    /// [`Tracker::output`] fills from the state (`tilt_error_rad`, `yaw_error_rad`,
     /// `mag_reference_count`). Inlined into [`Tracker::update`], [`Tracker::advance`] and
     /// [`Tracker::advance_each`], so that the latter two drop the diagnostics' stores (none
     /// of them is passed to a call by reference, which would keep them in memory).
@@ -664,7 +664,6 @@ impl Tracker {
             tilt_error_rad: 0.0,
             yaw_error_rad: 0.0,
             mag_reference_count: 0,
-            counts: Counts::default(),
         };
 
         // 1. Time. The usual sample first: after the last one by at most `max_dt_s` (finite,
@@ -1115,7 +1114,6 @@ impl Tracker {
     }
 
     fn output(state: &State, recentred: bool, mut diagnostics: Diagnostics) -> Output {
-        diagnostics.counts = state.counts;
         diagnostics.tilt_error_rad = state.tilt.error_rad;
         // Set by yaw correction alone (`yaw::judge`), when it corrects.
         diagnostics.yaw_error_rad = state.yaw.error_rad;

@@ -51,7 +51,7 @@ fn every_kind_of_bad_sample_is_skipped_counted_and_recovered() {
         let before = tracker.state().counts;
         let output = tracker.update(&bad);
         assert_sane(&tracker, &output);
-        let after = output.diagnostics.counts;
+        let after = tracker.state().counts;
         let counted = after.skipped_samples + after.gyro_rejected + after.accel_rejected + after.mag_rejected
             > before.skipped_samples + before.gyro_rejected + before.accel_rejected + before.mag_rejected;
         if name != "nan temperature" {
@@ -87,9 +87,9 @@ fn time_repeated_backwards_or_with_a_gap() {
     let mut spinning = still(t + 3600.0);
     spinning.gyro = Vector3::new(0.0, 0.0, 5.0);
     let gap = tracker.update(&spinning);
-    assert_eq!(gap.diagnostics.counts.gaps, 1);
+    assert_eq!(tracker.state().counts.gaps, 1);
     assert!(gap.world_from_sensor.angle_to(&q_before) < 0.01, "integrated across a gap");
-    assert_eq!(gap.diagnostics.counts.skipped_samples, 2);
+    assert_eq!(tracker.state().counts.skipped_samples, 2);
 }
 
 #[test]
@@ -117,13 +117,13 @@ fn a_magnetometer_reading_not_used_is_counted_before_the_estimate_exists_too() {
         let mut tracker = Tracker::new(Params::default()).unwrap();
         let output = tracker.update(&first);
         assert!(output.diagnostics.mag_rejected, "{name}: the reading was used");
-        assert_eq!(output.diagnostics.counts.mag_rejected, 1, "{name}: the rejection was not counted");
+        assert_eq!(tracker.state().counts.mag_rejected, 1, "{name}: the rejection was not counted");
     }
     let mut tracker = Tracker::new(Params::default()).unwrap();
     let mut flagged = 0;
     for k in 0..200 {
         let output = tracker.update(&still(k as f64 / RATE_HZ));
         flagged += u64::from(output.diagnostics.mag_rejected);
-        assert_eq!(output.diagnostics.counts.mag_rejected, flagged, "sample {k}: counts and flags disagree");
+        assert_eq!(tracker.state().counts.mag_rejected, flagged, "sample {k}: counts and flags disagree");
     }
 }
