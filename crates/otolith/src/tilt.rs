@@ -266,6 +266,45 @@ pub fn correct(
     accel: &Vector3<f64>,
     dt_s: f64,
 ) -> (TiltVerdict, bool) {
+    correct_gated(params, &TiltGates::of(params), state, world_from_sensor, accel, dt_s)
+}
+
+/// The squared bounds of the two gates of [`correct`], derived from [`TiltParams`] once (by
+/// the tracker, at construction) instead of at every sample (7 instructions a sample).
+/// Derived constants, not state: they follow from the parameters alone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TiltGates {
+    /// The norm gate: `|a|²` within `[low², high²]`, `low = max(g − tolerance, 0)`,
+    /// `high = g + tolerance`, m²/s⁴.
+    norm_squared_low: f64,
+    norm_squared_high: f64,
+    /// The change gate: `|a_I − ā_I|²` at most `change_threshold_mps2²`, m²/s⁴.
+    change_squared_max: f64,
+}
+
+impl TiltGates {
+    /// The gates of `params`.
+    pub fn of(params: &TiltParams) -> Self {
+        let low = (params.gravity_mps2 - params.norm_tolerance_mps2).max(0.0);
+        let high = params.gravity_mps2 + params.norm_tolerance_mps2;
+        Self {
+            norm_squared_low: low * low,
+            norm_squared_high: high * high,
+            change_squared_max: params.change_threshold_mps2 * params.change_threshold_mps2,
+        }
+    }
+}
+
+/// [`correct`] with the gates of `params` derived beforehand (`gates` = `TiltGates::of(params)`).
+#[inline(always)]
+pub fn correct_gated(
+    params: &TiltParams,
+    gates: &TiltGates,
+    state: &mut TiltState,
+    world_from_sensor: &mut UnitQuaternion<f64>,
+    accel: &Vector3<f64>,
+    dt_s: f64,
+) -> (TiltVerdict, bool) {
     state.last_correction_world = Vector3::zeros();
     state.last_correction_s = 0.0;
     let accel_inertial = state.inertial_from_sensor * accel; // eq. 8, in I
@@ -276,9 +315,9 @@ pub fn correct(
     // Every sample enters the average: eq. 9 cancels linear acceleration only over all of
     // them (leaving out the large readings of an acceleration would leave its deceleration in).
     state.accumulate(params, &accel_inertial, dt_s);
-    let verdict = if !within(accel.norm_squared(), params.gravity_mps2, params.norm_tolerance_mps2) {
+    let verdict = if !(gates.norm_squared_low..=gates.norm_squared_high).contains(&accel.norm_squared()) {
         TiltVerdict::NormRejected
-    } else if change_squared > params.change_threshold_mps2 * params.change_threshold_mps2 {
+    } else if change_squared > gates.change_squared_max {
         TiltVerdict::ChangeRejected
     } else {
         TiltVerdict::Used
@@ -342,14 +381,6 @@ fn apply_correction(
     *world_from_sensor = UnitQuaternion::new_normalize(correction * world_from_sensor.quaternion());
 }
 
-/// Whether a vector of squared norm `norm_squared` has a norm within `tolerance` of
-/// `expected` (all ≥ 0), without a square root.
-#[inline]
-fn within(norm_squared: f64, expected: f64, tolerance: f64) -> bool {
-    let low = (expected - tolerance).max(0.0);
-    let high = expected + tolerance;
-    (low * low..=high * high).contains(&norm_squared)
-}
 
 #[cfg(test)]
 mod tests {

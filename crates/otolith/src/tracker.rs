@@ -57,7 +57,7 @@ use crate::kinematics::{PositionEstimator, PositionMethod, PositionParams};
 use crate::mag_calibration::{AidedMagCalibrationParams, AidedMagCalibrator, AutoMagCalibrationParams, AutoMagCalibrator, MagCalibration};
 use crate::prediction::{Prediction, PredictionMethod, PredictionParams, Predictor};
 use crate::sample::{is_finite3, is_within3, Sample};
-use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
+use crate::tilt::{self, TiltGates, TiltParams, TiltState, TiltVerdict};
 use crate::mag_delay::{MagDelayParams, MagDelayState};
 use crate::mag_plausibility::{self, MagPlausibility, MagPlausibilityParams};
 use crate::motion_bias::{Evidence, MotionBiasParams, MotionBiasState};
@@ -366,6 +366,8 @@ pub struct Tracker {
     /// Whether `state.output_from_world` is other than the identity (kept with it: the
     /// per-update test of its four components measured 19 instructions).
     recentred: bool,
+    /// Tilt correction's gates, derived from `params.tilt` (kept with it).
+    tilt_gates: TiltGates,
 }
 
 impl Tracker {
@@ -373,7 +375,8 @@ impl Tracker {
     pub fn new(params: Params) -> Result<Self, Error> {
         params.validate()?;
         let state = Self::initial_state(&params)?;
-        Ok(Self { params, state, prediction_history: true, recentred: false })
+        let tilt_gates = TiltGates::of(&params.tilt);
+        Ok(Self { params, state, prediction_history: true, recentred: false, tilt_gates })
     }
 
     fn initial_state(params: &Params) -> Result<State, Error> {
@@ -504,6 +507,7 @@ impl Tracker {
             other => other,
         })?;
         self.params = params;
+        self.tilt_gates = TiltGates::of(&self.params.tilt);
         self.state = state;
         self.output_frame_changed();
         Ok(())
@@ -650,6 +654,7 @@ impl Tracker {
     #[inline(always)]
     fn process(&mut self, sample: &Sample) -> Diagnostics {
         let params = &self.params;
+        let tilt_gates = &self.tilt_gates;
         // The sample's other fields are read in place (copying the whole sample measured
         // 20 instructions).
         let accel = sample.accel - params.accel_offset_mps2;
@@ -748,7 +753,7 @@ impl Tracker {
         let mut renormalised = false;
         if accel_good {
             if params.tilt_correction && dt > 0.0 {
-                let (verdict, corrected) = tilt::correct(&params.tilt, &mut state.tilt, q, &accel, dt);
+                let (verdict, corrected) = tilt::correct_gated(&params.tilt, tilt_gates, &mut state.tilt, q, &accel, dt);
                 tilt_ran = true;
                 // A correction renormalised the estimate; an interval that closed without
                 // one (`G` renormalised by `TiltState::end_interval`) leaves it to below.
