@@ -56,14 +56,16 @@ impl<T: Copy, const N: usize> Ring<T, N> {
         self.pushed - self.len as u64
     }
 
-    /// Index in `items` of the item with sequence number `sequence`, if still kept.
+    /// Index in `items` of the item with sequence number `sequence`, if still kept: `sequence
+    /// mod N`, since the `p`-th push (sequence `p − 1`) goes to `(N − 1 + p) mod N` (`head`
+    /// starts at `N − 1` and `clear` leaves it), the same index as `head − back` for the
+    /// item `back = pushed − 1 − sequence` pushes before the newest, without that arithmetic.
     #[inline]
     pub(super) fn index(&self, sequence: u64) -> Option<usize> {
         if sequence >= self.pushed {
             return None;
         }
-        let back = self.pushed - 1 - sequence;
-        (back < self.len as u64).then(|| (self.head + N - back as usize) % N)
+        (self.pushed - sequence <= self.len as u64).then(|| (sequence % N as u64) as usize)
     }
 
     pub(super) fn get(&self, sequence: u64) -> Option<&T> {
