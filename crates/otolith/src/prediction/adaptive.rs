@@ -331,9 +331,21 @@ impl FitView<'_> {
         cursor.newest = newest_sequence;
         let young = |sequence: u64, window: f64| self.samples.get(sequence).is_some_and(|s| t_now - s.t_s < window);
         let offset_s = t_now - newest.t_s;
-        // Windows whose times are not those of their operator: their first samples.
+        // A window's sums: the newest prefix sums less those before its first sample, in
+        // the time of the newest sample.
+        let window_sums = |first: u64| {
+            let before = if first <= self.prefix_start {
+                ZERO_SUMS
+            } else {
+                self.samples.get(first - 1).map_or(ZERO_SUMS, |s| s.prefix)
+            };
+            newest.prefix.minus(&before).shifted(shift)
+        };
+        // Windows whose times are not those of their operator: their first samples. The
+        // others are fitted at once (no array of the five windows' sums kept for a second
+        // pass: its clearing was a `memset` call per checkpoint); the stale ones once their
+        // operators are made, from their sums made again (the same operations).
         let mut stale = [None; ADAPTIVE_WINDOWS];
-        let mut sums = [ZERO_SUMS; ADAPTIVE_WINDOWS];
         for k in 0..ADAPTIVE_WINDOWS {
             let window = self.windows_s[k];
             // At a steady rate the window moved with the samples; else a few steps more.
@@ -345,19 +357,15 @@ impl FitView<'_> {
                 first -= 1;
             }
             cursor.start[k] = first;
-            let before = if first <= self.prefix_start {
-                ZERO_SUMS
-            } else {
-                self.samples.get(first - 1).map_or(ZERO_SUMS, |s| s.prefix)
-            };
-            sums[k] = newest.prefix.minus(&before).shifted(shift);
             // The same times: one run of equal intervals, the same count, the same offset.
             let count = newest_sequence + 1 - first;
             let same = first >= self.run_start
                 && cursor.runs[k] == self.run_start
                 && cursor.counts[k] == count
                 && (offset_s - cursor.offsets_s[k]).abs() <= self.same_times_s;
-            if !same {
+            if same {
+                out[k] = cursor.operators[k].apply(&window_sums(first).r, scale);
+            } else {
                 stale[k] = Some(first);
                 cursor.runs[k] = if first >= self.run_start { self.run_start } else { u64::MAX };
                 cursor.counts[k] = count;
@@ -366,9 +374,11 @@ impl FitView<'_> {
         }
         if stale.iter().any(Option::is_some) {
             self.make_operators(&stale, cursor);
-        }
-        for ((fit, sums), operator) in out.iter_mut().zip(&sums).zip(&cursor.operators) {
-            *fit = operator.apply(&sums.r, scale);
+            for ((fit, first), operator) in out.iter_mut().zip(&stale).zip(&cursor.operators) {
+                if let Some(first) = *first {
+                    *fit = operator.apply(&window_sums(first).r, scale);
+                }
+            }
         }
         out
     }
