@@ -542,9 +542,20 @@ impl Predictor {
         let attitude = self.attitude;
         let oldest = self.checkpoints.oldest_sequence();
         let strides = self.learning_strides;
-        for (((anchor, &anchor_s), &stride), cached_gain) in
-            self.anchors.iter_mut().zip(&LEARNED_HORIZONS_S).zip(&strides).zip(&mut self.learn_gains)
+        for ((((anchor, &anchor_s), &stride), cached_gain), &due_s) in self
+            .anchors
+            .iter_mut()
+            .zip(&LEARNED_HORIZONS_S)
+            .zip(&strides)
+            .zip(&mut self.learn_gains)
+            .zip(&self.anchor_due_s)
         {
+            // Not due by the schedule (`Predictor::update_next_event`): the test below would
+            // find nothing (the schedule is never later than it, and the re-alignment to the
+            // oldest checkpoint is made when the anchor is due).
+            if !(t_s >= due_s) {
+                continue;
+            }
             if anchor.next_sequence < oldest {
                 // Keep to the anchor's own grid of checkpoints.
                 anchor.next_sequence += (oldest - anchor.next_sequence).div_ceil(stride) * stride;

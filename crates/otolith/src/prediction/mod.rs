@@ -186,6 +186,9 @@ pub struct Predictor {
     next_checkpoint_s: f64,
     /// Time from which a checkpoint may have reached its score or a learned horizon, s.
     next_event_s: f64,
+    /// The same for each anchor's learning alone (`Predictor::learn` skips an anchor before
+    /// it; NaN or ∞: none waiting).
+    anchor_due_s: [f64; ANCHORS],
     /// The earlier of the two (the checkpoint's less its tolerance): the one test a sample
     /// makes (−∞ for a new history, whose first sample is a checkpoint).
     next_scheduled_s: f64,
@@ -257,6 +260,7 @@ impl Predictor {
             checkpoints: Ring::new(EMPTY_CHECKPOINT),
             next_checkpoint_s: f64::NEG_INFINITY,
             next_event_s: f64::INFINITY,
+            anchor_due_s: [f64::INFINITY; ANCHORS],
             next_scheduled_s: f64::NEG_INFINITY,
             accel_power: 0.0,
             accel_lagged: 0.0,
@@ -292,6 +296,7 @@ impl Predictor {
         self.next_score_sequence = next;
         self.next_checkpoint_s = f64::NEG_INFINITY;
         self.next_event_s = f64::INFINITY;
+        self.anchor_due_s = [f64::INFINITY; ANCHORS];
         self.next_scheduled_s = f64::NEG_INFINITY;
     }
 
@@ -481,13 +486,14 @@ impl Predictor {
         if let Some(c) = self.checkpoints.get(self.next_score_sequence.max(oldest)) {
             next = c.t_s + self.params.score_horizon_s;
         }
-        for (anchor, &anchor_s) in self.anchors.iter().zip(&LEARNED_HORIZONS_S) {
-            if let Some(c) = self.checkpoints.get(anchor.next_sequence.max(oldest)) {
-                next = next.min(c.t_s + anchor_s);
-            }
+        for ((anchor, &anchor_s), due_s) in self.anchors.iter().zip(&LEARNED_HORIZONS_S).zip(&mut self.anchor_due_s) {
+            let due = self.checkpoints.get(anchor.next_sequence.max(oldest)).map_or(f64::INFINITY, |c| c.t_s + anchor_s);
+            *due_s = early(due);
+            next = next.min(due);
         }
-        self.next_event_s = next - 1e-12 * (1.0 + next.abs());
+        self.next_event_s = early(next);
     }
+
 
     /// Stores a sample with its prefix sums (moving their origin when due).
     #[inline(always)]
@@ -634,3 +640,10 @@ impl Predictor {
     }
 }
 
+/// A due time `t` made a little early (`t − 10⁻¹²(1 + |t|)`): the exact test is made when it
+/// is reached, so rounding of the sample times cannot postpone an event by a sample. (∞ gives
+/// NaN, which no time reaches.)
+#[inline]
+fn early(t_s: f64) -> f64 {
+    t_s - 1e-12 * (1.0 + t_s.abs())
+}
