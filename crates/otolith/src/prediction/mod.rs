@@ -187,7 +187,7 @@ pub struct Predictor {
     /// Time from which a checkpoint may have reached its score or a learned horizon, s.
     next_event_s: f64,
     /// The same for each anchor's learning alone (`Predictor::learn` skips an anchor before
-    /// it; NaN or ∞: none waiting).
+    /// it; ∞: none waiting).
     anchor_due_s: [f64; ANCHORS],
     /// The earlier of the two (the checkpoint's less its tolerance): the one test a sample
     /// makes (−∞ for a new history, whose first sample is a checkpoint).
@@ -488,7 +488,8 @@ impl Predictor {
         }
         for ((anchor, &anchor_s), due_s) in self.anchors.iter().zip(&LEARNED_HORIZONS_S).zip(&mut self.anchor_due_s) {
             let due = self.checkpoints.get(anchor.next_sequence.max(oldest)).map_or(f64::INFINITY, |c| c.t_s + anchor_s);
-            *due_s = early(due);
+            // ∞ kept (not made NaN by `early`): the state compares equal to itself.
+            *due_s = if due < f64::INFINITY { early(due) } else { due };
             next = next.min(due);
         }
         self.next_event_s = early(next);
