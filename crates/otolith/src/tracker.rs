@@ -57,7 +57,7 @@ use crate::kinematics::{PositionEstimator, PositionMethod, PositionParams};
 use crate::mag_calibration::{AidedMagCalibrationParams, AidedMagCalibrator, AutoMagCalibrationParams, AutoMagCalibrator, MagCalibration};
 use crate::prediction::{Prediction, PredictionMethod, PredictionParams, Predictor};
 use crate::sample::{is_finite3, is_within3, Sample};
-use crate::tilt::{self, TiltParams, TiltState, TiltVerdict};
+use crate::tilt::{self, TiltGates, TiltParams, TiltState, TiltVerdict};
 use crate::mag_delay::{MagDelayParams, MagDelayState};
 use crate::mag_plausibility::{self, MagPlausibility, MagPlausibilityParams};
 use crate::motion_bias::{Evidence, MotionBiasParams, MotionBiasState};
@@ -257,8 +257,8 @@ pub struct Diagnostics {
     pub yaw_error_rad: f64,
     /// Magnetometer reference fields held (0 or 1).
     pub mag_reference_count: usize,
-    /// Running counts since the last reset.
-    pub counts: Counts,
+    // The running counts since the last reset are the state's (`Tracker::state().counts`):
+    // copied into every output they cost 9 instructions an update (docs/speed.md).
 }
 
 /// One output of the tracker.
@@ -267,13 +267,25 @@ pub struct Output {
     /// The head's orientation, `world_from_sensor` (recentred world, see
     /// [`Tracker::recenter`]).
     pub world_from_sensor: UnitQuaternion<f64>,
-    /// Calibrated angular velocity in the (recentred) world frame, rad/s.
-    pub angular_velocity_world: Vector3<f64>,
+    /// Calibrated angular velocity in the sensor frame, rad/s (the rate dead reckoning
+    /// integrated; in the (recentred) world frame: [`Output::angular_velocity_world`]).
+    pub angular_velocity_sensor: Vector3<f64>,
     /// Head position (eyes' midpoint relative to the neutral pose), m, in the (recentred)
     /// world frame; `None` when no position model is enabled.
     pub position: Option<Vector3<f64>>,
     /// What happened to this sample.
     pub diagnostics: Diagnostics,
+}
+
+impl Output {
+    /// Calibrated angular velocity in the (recentred) world frame, rad/s: `q ω` with `q` =
+    /// [`Output::world_from_sensor`]. Rotated when read, not at every update (about 24
+    /// instructions an update that a caller reading only the orientation does not pay,
+    /// docs/speed.md); the same bits as [`Tracker::angular_velocity_world`] after that update.
+    #[inline]
+    pub fn angular_velocity_world(&self) -> Vector3<f64> {
+        self.world_from_sensor * self.angular_velocity_sensor
+    }
 }
 
 /// Everything the tracker remembers: can be read, stored, set back and reset.
@@ -354,6 +366,8 @@ pub struct Tracker {
     /// Whether `state.output_from_world` is other than the identity (kept with it: the
     /// per-update test of its four components measured 19 instructions).
     recentred: bool,
+    /// Tilt correction's gates, derived from `params.tilt` (kept with it).
+    tilt_gates: TiltGates,
 }
 
 impl Tracker {
@@ -361,7 +375,8 @@ impl Tracker {
     pub fn new(params: Params) -> Result<Self, Error> {
         params.validate()?;
         let state = Self::initial_state(&params)?;
-        Ok(Self { params, state, prediction_history: true, recentred: false })
+        let tilt_gates = TiltGates::of(&params.tilt);
+        Ok(Self { params, state, prediction_history: true, recentred: false, tilt_gates })
     }
 
     fn initial_state(params: &Params) -> Result<State, Error> {
@@ -492,6 +507,7 @@ impl Tracker {
             other => other,
         })?;
         self.params = params;
+        self.tilt_gates = TiltGates::of(&self.params.tilt);
         self.state = state;
         self.output_frame_changed();
         Ok(())
@@ -631,13 +647,14 @@ impl Tracker {
     }
 
     /// One sample through the pipeline; returns its diagnostics but for the fields
-    /// [`Tracker::output`] fills from the state (`counts`, `tilt_error_rad`, `yaw_error_rad`,
+    /// [`Tracker::output`] fills from the state (`tilt_error_rad`, `yaw_error_rad`,
     /// `mag_reference_count`). Inlined into [`Tracker::update`], [`Tracker::advance`] and
     /// [`Tracker::advance_each`], so that the latter two drop the diagnostics' stores (none
     /// of them is passed to a call by reference, which would keep them in memory).
     #[inline(always)]
     fn process(&mut self, sample: &Sample) -> Diagnostics {
         let params = &self.params;
+        let tilt_gates = &self.tilt_gates;
         // The sample's other fields are read in place (copying the whole sample measured
         // 20 instructions).
         let accel = sample.accel - params.accel_offset_mps2;
@@ -652,7 +669,6 @@ impl Tracker {
             tilt_error_rad: 0.0,
             yaw_error_rad: 0.0,
             mag_reference_count: 0,
-            counts: Counts::default(),
         };
 
         // 1. Time. The usual sample first: after the last one by at most `max_dt_s` (finite,
@@ -737,7 +753,7 @@ impl Tracker {
         let mut renormalised = false;
         if accel_good {
             if params.tilt_correction && dt > 0.0 {
-                let (verdict, corrected) = tilt::correct(&params.tilt, &mut state.tilt, q, &accel, dt);
+                let (verdict, corrected) = tilt::correct_gated(&params.tilt, tilt_gates, &mut state.tilt, q, &accel, dt);
                 tilt_ran = true;
                 // A correction renormalised the estimate; an interval that closed without
                 // one (`G` renormalised by `TiltState::end_interval`) leaves it to below.
@@ -1103,15 +1119,16 @@ impl Tracker {
     }
 
     fn output(state: &State, recentred: bool, mut diagnostics: Diagnostics) -> Output {
-        diagnostics.counts = state.counts;
         diagnostics.tilt_error_rad = state.tilt.error_rad;
         // Set by yaw correction alone (`yaw::judge`), when it corrects.
         diagnostics.yaw_error_rad = state.yaw.error_rad;
         diagnostics.mag_reference_count = state.yaw.reference_count();
-        let (world_from_sensor, angular_velocity_world) = output_motion(state, recentred);
+        // The world-frame angular velocity is rotated when read (`Output::angular_velocity_world`).
+        let world_from_sensor =
+            in_output_frame(state, recentred, &state.world_from_sensor.unwrap_or_else(UnitQuaternion::identity));
         Output {
             world_from_sensor,
-            angular_velocity_world,
+            angular_velocity_sensor: state.rate,
             position: state.position.as_ref().map(|p| p.position_in(&state.output_from_world)),
             diagnostics,
         }

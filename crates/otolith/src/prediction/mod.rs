@@ -186,6 +186,9 @@ pub struct Predictor {
     next_checkpoint_s: f64,
     /// Time from which a checkpoint may have reached its score or a learned horizon, s.
     next_event_s: f64,
+    /// The same for each anchor's learning alone (`Predictor::learn` skips an anchor before
+    /// it; ∞: none waiting).
+    anchor_due_s: [f64; ANCHORS],
     /// The earlier of the two (the checkpoint's less its tolerance): the one test a sample
     /// makes (−∞ for a new history, whose first sample is a checkpoint).
     next_scheduled_s: f64,
@@ -257,6 +260,7 @@ impl Predictor {
             checkpoints: Ring::new(EMPTY_CHECKPOINT),
             next_checkpoint_s: f64::NEG_INFINITY,
             next_event_s: f64::INFINITY,
+            anchor_due_s: [f64::INFINITY; ANCHORS],
             next_scheduled_s: f64::NEG_INFINITY,
             accel_power: 0.0,
             accel_lagged: 0.0,
@@ -292,6 +296,7 @@ impl Predictor {
         self.next_score_sequence = next;
         self.next_checkpoint_s = f64::NEG_INFINITY;
         self.next_event_s = f64::INFINITY;
+        self.anchor_due_s = [f64::INFINITY; ANCHORS];
         self.next_scheduled_s = f64::NEG_INFINITY;
     }
 
@@ -386,6 +391,21 @@ impl Predictor {
     /// the previous sample (`None` for the first sample of a history).
     #[inline(always)]
     fn admit(&mut self, t_s: f64, rate: &Vector3<f64>) -> Option<Option<f64>> {
+        // The usual sample first: after the newest by at most `max_gap_s` (finite, validated),
+        // which makes `t_s` finite without its own test (a NaN `now_s`, before the first
+        // sample, fails it); the others go to the full checks below.
+        let dt = t_s - self.now_s;
+        if dt > 0.0 && dt <= self.params.max_gap_s {
+            return is_finite3(rate).then_some(Some(dt));
+        }
+        self.admit_unusual(t_s, rate)
+    }
+
+    /// [`Self::admit`] for a sample that is not the usual one: the first of a history, one
+    /// after a gap, or one to ignore. Out of the per-sample path.
+    #[cold]
+    #[inline(never)]
+    fn admit_unusual(&mut self, t_s: f64, rate: &Vector3<f64>) -> Option<Option<f64>> {
         if !t_s.is_finite() || !is_finite3(rate) {
             return None;
         }
@@ -436,13 +456,23 @@ impl Predictor {
     fn scheduled(&mut self, t_s: f64) {
         // The first sample of a history is a checkpoint, then one every `score_interval_s`.
         let tolerance = CHECKPOINT_TOLERANCE * self.params.score_interval_s;
-        if self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance {
+        let checkpointed = self.checkpoints.len == 0 || t_s >= self.next_checkpoint_s - tolerance;
+        if checkpointed {
             self.attitude.renormalize_fast();
             self.checkpoint(t_s);
         }
-        if t_s >= self.next_event_s {
+        // Tested against the events known before this sample's checkpoint: the checkpoint
+        // only adds events after `t_s` and, pushing out the oldest, moves others later, so
+        // every event due now is due by that schedule too (one that is not due any more
+        // makes the scoring and learning find nothing, their own tests being exact). The
+        // schedule is then made once, after both (not at the checkpoint and again here:
+        // 5 instructions per update at 1 kHz).
+        let due = t_s >= self.next_event_s;
+        if due {
             let scored = self.score_experts(t_s);
             self.learn(t_s, scored);
+        }
+        if checkpointed || due {
             self.update_next_event();
         }
         self.next_scheduled_s = (self.next_checkpoint_s - tolerance).min(self.next_event_s);
@@ -456,13 +486,15 @@ impl Predictor {
         if let Some(c) = self.checkpoints.get(self.next_score_sequence.max(oldest)) {
             next = c.t_s + self.params.score_horizon_s;
         }
-        for (anchor, &anchor_s) in self.anchors.iter().zip(&LEARNED_HORIZONS_S) {
-            if let Some(c) = self.checkpoints.get(anchor.next_sequence.max(oldest)) {
-                next = next.min(c.t_s + anchor_s);
-            }
+        for ((anchor, &anchor_s), due_s) in self.anchors.iter().zip(&LEARNED_HORIZONS_S).zip(&mut self.anchor_due_s) {
+            let due = self.checkpoints.get(anchor.next_sequence.max(oldest)).map_or(f64::INFINITY, |c| c.t_s + anchor_s);
+            // ∞ kept (not made NaN by `early`): the state compares equal to itself.
+            *due_s = if due < f64::INFINITY { early(due) } else { due };
+            next = next.min(due);
         }
-        self.next_event_s = next - 1e-12 * (1.0 + next.abs());
+        self.next_event_s = early(next);
     }
+
 
     /// Stores a sample with its prefix sums (moving their origin when due).
     #[inline(always)]
@@ -497,18 +529,28 @@ impl Predictor {
     fn rebase_prefix(&mut self, t_s: f64) {
         let longest = self.windows_s[LONG_WINDOW];
         let newest = self.samples.pushed - 1;
-        let mut start = self.samples.oldest_sequence();
-        while start < newest && self.samples.get(start).is_some_and(|s| t_s - s.t_s >= longest) {
-            start += 1;
+        // The first kept sample younger than the longest window (the newest if none is
+        // older): the stored times increase (`admit` takes only a time after the newest),
+        // so the test is true of the older samples and false of the younger ones, and the
+        // bisection finds what a scan from the oldest found, in 7 steps instead of ~60.
+        let (mut start, mut end) = (self.samples.oldest_sequence(), newest);
+        while start < end {
+            let middle = start + (end - start) / 2;
+            if self.samples.get(middle).is_some_and(|s| t_s - s.t_s >= longest) {
+                start = middle + 1;
+            } else {
+                end = middle;
+            }
         }
         self.origin_s = t_s;
         self.prefix_start = start;
+        let Some(first) = self.samples.index(start) else { return };
+        // From `start` to the newest in ring order (no sequence-to-index arithmetic each).
         let mut sums = ZERO_SUMS;
-        for sequence in start..=newest {
-            if let Some(sample) = self.samples.get_mut(sequence) {
-                sums = sums.plus((sample.t_s - t_s) * self.prefix_scale, &sample.rate);
-                sample.prefix = sums;
-            }
+        for k in 0..=(newest - start) as usize {
+            let sample = &mut self.samples.items[(first + k) % HISTORY_CAPACITY];
+            sums = sums.plus((sample.t_s - t_s) * self.prefix_scale, &sample.rate);
+            sample.prefix = sums;
         }
     }
 
@@ -599,3 +641,10 @@ impl Predictor {
     }
 }
 
+/// A due time `t` made a little early (`t − 10⁻¹²(1 + |t|)`): the exact test is made when it
+/// is reached, so rounding of the sample times cannot postpone an event by a sample. (∞ gives
+/// NaN, which no time reaches.)
+#[inline]
+fn early(t_s: f64) -> f64 {
+    t_s - 1e-12 * (1.0 + t_s.abs())
+}
