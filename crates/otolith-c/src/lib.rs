@@ -403,10 +403,11 @@ pub unsafe extern "C" fn otolith_calibration_improve(
     let learned = unsafe { utf8(learned_json) };
     let result = guarded(Err("internal error (panic)".to_owned()), || {
         let saved = match saved {
-            Some(text) => calibration_from_json(text?, "saved calibration")?,
+            Some(text) => calibration_from_json(&text.map_err(|e| format!("saved calibration: {e}"))?, "saved calibration")?,
             None => DeviceCalibration::new(),
         };
-        Ok(saved.improved_by(&calibration_from_json(learned?, "learned calibration")?))
+        let learned = learned.map_err(|e| format!("learned calibration: {e}"))?;
+        Ok(saved.improved_by(&calibration_from_json(learned, "learned calibration")?))
     });
     match result {
         Ok(improved) => guarded(OTOLITH_ERROR_PANIC, || write_calibration(&improved, buffer, len, needed)),
