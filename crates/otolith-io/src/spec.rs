@@ -51,12 +51,17 @@ pub const DEFAULT_OPENTRACK_PORT: u16 = 4242;
 /// Most WebSocket messages per second.
 pub const WS_RATE_HZ: f64 = 60.0;
 
+/// Slowest replay speed: a second of the file per `1 / MIN_REPLAY_SPEED` s of wall time
+/// (slower is a typo, and `1e-300` would wait past the end of time between two samples).
+pub const MIN_REPLAY_SPEED: f64 = 1e-3;
+
 fn pace(text: Option<&str>) -> Result<Pace, String> {
     match text {
         None => Ok(Pace::Speed(1.0)),
         Some("max") => Ok(Pace::Max),
         Some(s) => match s.parse::<f64>() {
-            Ok(v) if v > 0.0 && v.is_finite() => Ok(Pace::Speed(v)),
+            Ok(v) if v >= MIN_REPLAY_SPEED && v.is_finite() => Ok(Pace::Speed(v)),
+            Ok(v) if v > 0.0 && v.is_finite() => Err(format!("speed {s:?} is below the slowest, {MIN_REPLAY_SPEED}")),
             _ => Err(format!("speed {s:?} is not a positive number or max")),
         },
     }
@@ -108,7 +113,12 @@ impl SourceSpec {
                 let (path, baud) = split_at_suffix(rest);
                 let baud = match baud {
                     None => DEFAULT_BAUD,
-                    Some(b) => b.parse().map_err(|_| error(format!("baud {b:?} is not a number")))?,
+                    Some(b) => match b.parse::<u32>() {
+                        // Baud 0 is termios' "hang up": a port that never reads.
+                        Ok(0) => return Err(error(format!("baud {b:?} must be > 0"))),
+                        Ok(v) => v,
+                        Err(_) => return Err(error(format!("baud {b:?} is not a number"))),
+                    },
                 };
                 if path.is_empty() {
                     return Err(error("needs a device path".into()));
@@ -191,5 +201,14 @@ mod tests {
         );
         assert_eq!(SinkSpec::parse("jsonl:-").unwrap(), SinkSpec::Jsonl(None));
         assert!(SinkSpec::parse("ws:").is_err());
+    }
+
+    #[test]
+    fn out_of_range_speeds_and_bauds_are_refused() {
+        for text in ["replay:a.csv@1e-300", "replay:a.csv@0.0001", "rift-dump:a.bin@1e-10", "serial:/dev/ttyUSB0@0"] {
+            let error = SourceSpec::parse(text).unwrap_err();
+            assert!(error.contains(text), "{error}");
+        }
+        assert_eq!(SourceSpec::parse("replay:a.csv@0.001").unwrap(), SourceSpec::Replay("a.csv".into(), Pace::Speed(0.001)));
     }
 }

@@ -171,15 +171,20 @@ impl Feed {
     }
 }
 
+/// Longest jump ahead in a file's time stamps that replay waits for, s of the file's time;
+/// a longer one (a clock reset, a corrupt stamp) restarts the pacing at the new time.
+pub(crate) const MAX_PACED_JUMP_S: f64 = 3600.0;
+
 /// Paces samples of a file by their own timestamps.
 pub(crate) struct Pacer {
     pace: Pace,
     start: Option<(f64, Instant)>,
+    previous_t_s: Option<f64>,
 }
 
 impl Pacer {
     pub fn new(pace: Pace) -> Self {
-        Self { pace, start: None }
+        Self { pace, start: None, previous_t_s: None }
     }
 
     /// Waits until the sample at `t_s` is due; false when stopping.
@@ -189,13 +194,18 @@ impl Pacer {
             return !feed.stopping();
         }
         let &mut (t0, wall0) = self.start.get_or_insert((t_s, Instant::now()));
+        let previous_t_s = self.previous_t_s.replace(t_s).unwrap_or(t_s);
         let ahead_s = (t_s - t0) / speed;
-        if ahead_s < 0.0 {
-            // Time went backwards: restart the pacing clock here.
-            self.start = Some((t_s, Instant::now()));
-            return !feed.stopping();
+        let due = Duration::try_from_secs_f64(ahead_s).ok().and_then(|ahead| wall0.checked_add(ahead));
+        match due {
+            Some(due) if t_s - previous_t_s <= MAX_PACED_JUMP_S => feed.wait_until(due),
+            _ => {
+                // Time went backwards, or jumped further ahead than is worth waiting for
+                // (a time stamp of 1e300 s, a clock reset): restart the pacing clock here.
+                self.start = Some((t_s, Instant::now()));
+                !feed.stopping()
+            }
         }
-        feed.wait_until(wall0 + Duration::from_secs_f64(ahead_s))
     }
 }
 
