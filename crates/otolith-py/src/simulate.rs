@@ -53,6 +53,7 @@ pub(crate) fn simulate<'py>(
         config.mag_disturbances.push(MagDisturbance { start_s, duration_s, field_ut: field.into() });
     }
     config.validate().map_err(|e| PyValueError::new_err(format!("simulator configuration: {e}")))?;
+    check_fits_in_memory(config.sample_count())?;
     let recording = py.detach(|| otolith_sim::simulate(&config));
     let samples = &recording.samples;
     let truth = &recording.truth;
@@ -92,6 +93,29 @@ pub(crate) fn simulate<'py>(
     dict.set_item("truth_position", rows(n, |i| truth[i].head_position.into()).into_pyarray(py))?;
     dict.set_item("truth_torso_quaternions", rows(n, |i| wxyz(&truth[i].world_from_torso)).into_pyarray(py))?;
     Ok(dict)
+}
+
+/// Bytes per sample of the numpy arrays `simulate` returns: t_s and temperature (1 + 1), gyro,
+/// accel, mag, truth angular velocity and position (5 × 3), truth and torso quaternions (2 × 4).
+const ARRAY_BYTES_PER_SAMPLE: usize = (2 + 5 * 3 + 2 * 4) * std::mem::size_of::<f64>();
+
+/// A `MemoryError` now, rather than an abort of the whole process (Rust's reaction to a
+/// failed allocation) half-way through: the session collects every sample and its truth,
+/// then copies them into numpy arrays. Probes for that much memory; under Linux's default
+/// overcommit this refuses what exceeds the machine (e.g. `duration_s=1e6`, 1e9 samples,
+/// 330 GB), not what merely crowds it.
+fn check_fits_in_memory(count: usize) -> PyResult<()> {
+    use std::mem::size_of;
+    let per_sample = size_of::<otolith::Sample>() + size_of::<otolith_sim::Truth>() + ARRAY_BYTES_PER_SAMPLE;
+    let bytes = count.checked_mul(per_sample);
+    let mut probe: Vec<u8> = Vec::new();
+    if bytes.is_none_or(|bytes| probe.try_reserve_exact(bytes).is_err()) {
+        return Err(pyo3::exceptions::PyMemoryError::new_err(format!(
+            "a simulated session of {count} samples needs about {:.1} GB: more than this machine has",
+            count as f64 * per_sample as f64 / 1e9
+        )));
+    }
+    Ok(())
 }
 
 /// The simulator's preset `preset` with seed `seed`; an unknown name is a `ValueError` that
