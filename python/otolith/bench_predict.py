@@ -498,6 +498,7 @@ def write_window_plot(
     track: Optional[TrackFn] = None,
     params: Optional[Mapping[str, Any]] = None,
     title: Optional[str] = None,
+    overwrite: bool = False,
 ) -> Path:
     """The paper's Fig. 9: error over a ``window_s`` window for each method at ``horizon_s``.
 
@@ -533,9 +534,11 @@ def write_window_plot(
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    from .recording import atomic_write
+
+    # Through the writer of every output: never over a link, device or folder, nor an
+    # existing file without ``overwrite``; PNG whatever the name ends with.
+    path = atomic_write(path, lambda handle: fig.savefig(handle, format="png"), overwrite=overwrite, binary=True)
     plt.close(fig)
     return path
 
@@ -571,7 +574,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.out:
         write_json(result, args.out, overwrite=True)
     if args.plot:
-        write_window_plot(next(iter(datasets.values())), args.plot)
+        write_window_plot(next(iter(datasets.values())), args.plot, overwrite=True)
     return 0
 
 

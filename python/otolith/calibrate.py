@@ -228,14 +228,19 @@ def main(recording: str, output: str, base: Sequence[str], force: bool, quiet: b
 
     from .recording import check_output, read_recording
 
+    if not recording:
+        raise ValueError("the recording's file name is empty")
     check_output(output, force, [] if recording == "-" else [recording])  # before the routine, not after it
     base_source = list(base) if base else None
     if base_source is not None:
         read_calibration(base_source)  # a bad base file is reported before the routine
-    if recording == "-":
+    if recording == "-" and not quiet:
         print("reading a live CSV stream on stdin: turn the headset through all directions, "
               "then end the stream (Ctrl-D, or Ctrl-C)", file=sys.stderr)
-        t_s, gyro, accel, mag, temperature_c = read_stream(sys.stdin, progress=None if quiet else sys.stderr)
+    if recording == "-":
+        from .stream import utf8_stdin
+
+        t_s, gyro, accel, mag, temperature_c = read_stream(utf8_stdin(), progress=None if quiet else sys.stderr)
     else:
         data = read_recording(Path(recording))
         t_s, gyro, accel, mag, temperature_c = data.t_s, data.gyro, data.accel, data.mag, data.temperature_c

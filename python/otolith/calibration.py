@@ -29,14 +29,21 @@ def _texts(source: Source) -> tuple[list[str], list[str]]:
     """(JSON texts, names for messages) of ``source``, flattened in order."""
     if isinstance(source, dict):
         return [json.dumps(source)], ["calibration"]
+    if isinstance(source, (bytes, bytearray)):
+        raise TypeError("a calibration is a path, a dict, its JSON text (str) or a list of them, got bytes: decode it")
     if isinstance(source, str) and source.lstrip().startswith("{"):
         return [source], ["calibration"]
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         try:
-            text = path.read_text(encoding="utf-8")
+            # utf-8-sig: a byte-order mark (an editor's) is not the JSON's first character.
+            text = path.read_text(encoding="utf-8-sig")
         except UnicodeDecodeError:
             raise ValueError(f"{path}: not a device calibration (not UTF-8 text)") from None
+        except FileNotFoundError:
+            raise FileNotFoundError(f"{path}: calibration file not found") from None
+        except IsADirectoryError:
+            raise IsADirectoryError(f"{path}: is a folder, expected a calibration file") from None
         return [text], [str(path)]
     texts: list[str] = []
     names: list[str] = []
@@ -127,6 +134,8 @@ class CalibrationFile:
             raise IsADirectoryError(f"--save-calibration {self.path}: is a directory")
         if any(self.path.exists() and Path(p).exists() and self.path.samefile(p) for p in self.protected):
             raise ValueError(f"--save-calibration {self.path}: is the input; not writing over it")
+        if self.path.is_symlink():  # checked now: the save at the end would refuse it (atomic_write)
+            raise ValueError(f"--save-calibration {self.path}: is a symbolic link; not replacing it")
         if self.path.exists() and not self.path.is_file():
             raise ValueError(f"--save-calibration {self.path}: not a regular file; not replacing it")
         self.saved = read_calibration(self.path) if self.path.exists() else None

@@ -62,6 +62,8 @@ def errors(result: dict, session: dict) -> dict:
 def run_cases(seed: int, duration_s: float, preset: str = "default", session: Optional[dict] = None) -> dict:
     """The three cases for one seed: {case: errors}; also ``_heading_deg`` series."""
     session = session if session is not None else simulate(seed=seed, duration_s=duration_s, preset=preset)
+    if session["t_s"].shape[0] < 2:
+        raise ValueError(f"a {duration_s:g} s session has {session['t_s'].shape[0]} sample(s): too short to score")
     calibrations = {"truth": truth_calibration(session), "nothing": None, "calibrated": user_calibration(seed)}
     cases, series = {}, {}
     for case, calibration in calibrations.items():
@@ -107,8 +109,10 @@ def format_table(result: dict) -> str:
 
 
 def main(seeds: Sequence[int], duration_s: float, json_path: Optional[str], force: bool) -> int:
-    if json_path and Path(json_path).exists() and not force:
-        raise FileExistsError(f"{json_path}: file exists; not replacing it (use --force to overwrite)")
+    if json_path:
+        from .recording import check_output
+
+        check_output(json_path, force)  # before the run, not after it
     result = run(seeds, duration_s)
     print(format_table(result))
     if json_path:

@@ -22,6 +22,39 @@ import numpy as np
 from ._otolith import SIMULATOR_PRESETS
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a usage error in one line (the rule for every bad input), naming the
+    command and pointing at its --help instead of printing the whole usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def _seed(text: str) -> int:
+    """A simulator seed: a whole number the core takes (u64)."""
+    if not text.isascii() or not text.isdigit() or int(text) >= 2 ** 64:
+        raise argparse.ArgumentTypeError(f"wants a whole number from 0 to 2^64 - 1, got {text!r}")
+    return int(text)
+
+
+def _positive_seconds(text: str) -> float:
+    """A session length: a finite number of seconds > 0 (a session of 0 s has nothing to show)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (0.0 < value < float("inf")):
+        raise argparse.ArgumentTypeError(f"wants a finite number of seconds > 0, got {text!r}")
+    return value
+
+
+def _count(text: str) -> int:
+    """A number of runs: a whole number >= 1."""
+    if not text.isascii() or not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"wants a whole number >= 1, got {text!r}")
+    return int(text)
+
+
 def _parse_param(text: str) -> tuple[list[str], str]:
     """``tilt.time_constant_s=1.5`` → (["tilt", "time_constant_s"], "1.5"); the value is typed by :func:`_params`."""
     if "=" not in text:
@@ -98,6 +131,11 @@ def _command_track(args: argparse.Namespace) -> int:
     if args.input == "-":
         return _track_live(args)
     params = _params(args.param)
+    from .live import BROAD_SUFFIXES
+
+    if args.format == "csv" and Path(args.input).suffix.lower() in BROAD_SUFFIXES:
+        # Read as CSV, a .mat is "not UTF-8 text": say what was meant instead.
+        raise ValueError(f"{args.input}: a BROAD trial? otolith track reads it with --format broad")
     if args.format == "broad":
         counts = _track_broad(args, params)
     else:
@@ -154,7 +192,7 @@ def _progress_bar(label: str):
 
 
 def _track_live(args: argparse.Namespace) -> int:
-    from .stream import track_stream
+    from .stream import track_stream, utf8_stdin
 
     if args.format != "csv":
         raise ValueError("a live stream (input -) must be in the CSV recording format")
@@ -163,15 +201,23 @@ def _track_live(args: argparse.Namespace) -> int:
         params["yaw_correction"] = False
     calibration = args.calibration or None
     if args.output == "-":
-        counts = track_stream(sys.stdin, sys.stdout, params=params, predict_s=args.predict, calibration=calibration)
+        counts = track_stream(utf8_stdin(), sys.stdout, params=params, predict_s=args.predict, calibration=calibration)
     else:
-        # The output is written as the stream arrives, so it cannot be atomic: refuse to
-        # replace an existing file unless asked.
-        output = Path(args.output)
-        if output.exists() and not args.force:
-            raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)")
-        with open(output, "w", encoding="utf-8", newline="\n") as sink:
-            counts = track_stream(sys.stdin, sink, params=params, predict_s=args.predict, calibration=calibration)
+        from .recording import check_output
+
+        # The output is written as the stream arrives, so it cannot be atomic: the checks
+        # of every output (only a regular file, only with --force, never the input — here
+        # stdin, `otolith track - -o rec.csv --force < rec.csv`) and a link is not followed.
+        output = check_output(args.output, args.force)
+        if output.exists() and os.path.samestat(os.stat(output), os.fstat(sys.stdin.fileno())):
+            raise FileExistsError(f"{output}: is the input (stdin); refusing to write over it (choose another output)")
+        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | (0 if args.force else os.O_EXCL)
+        try:
+            descriptor = os.open(output, flags, 0o666)
+        except FileExistsError:
+            raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)") from None
+        with open(descriptor, "w", encoding="utf-8", newline="\n") as sink:
+            counts = track_stream(utf8_stdin(), sink, params=params, predict_s=args.predict, calibration=calibration)
     print(f"{counts['samples']} samples (malformed lines {counts['malformed_lines']}, "
           f"skipped {counts['skipped_samples']})", file=sys.stderr)
     return 0
@@ -181,9 +227,10 @@ def _command_simulate(args: argparse.Namespace) -> int:
     from . import simulate
     from .recording import write_recording
 
-    if args.factory_calibration:
-        from .recording import check_output
+    from .recording import check_output
 
+    check_output(args.output, args.force)  # before the simulation, not after it
+    if args.factory_calibration:
         check_output(args.factory_calibration, args.force, [args.output])
     session = simulate(seed=args.seed, duration_s=args.duration, preset=args.preset)
     write_recording(args.output, session["t_s"], session["gyro"], session["accel"], session["mag"],
@@ -234,14 +281,22 @@ def _command_bench_position(args: argparse.Namespace) -> int:
 
 
 def _seeds(text: str) -> list[int]:
-    """``1-10`` or ``1,4,7`` → seeds."""
+    """``1-10`` or ``1,4,7`` → seeds: whole numbers >= 0, FIRST <= LAST (``5-1`` would be no
+    seed at all, and a table of nothing)."""
+    def wrong() -> ValueError:
+        return ValueError(f"--seeds wants FIRST-LAST (FIRST <= LAST) or a comma-separated list of whole numbers "
+                          f">= 0, got {text!r}")
+
+    parts = text.split("-") if "-" in text else text.split(",")
     try:
-        if "-" in text:
-            low, high = (int(v) for v in text.split("-", 1))
-            return list(range(low, high + 1))
-        return [int(v) for v in text.split(",")]
-    except ValueError:
-        raise ValueError(f"--seeds wants FIRST-LAST or a comma-separated list, got {text!r}") from None
+        values = [_seed(part.strip()) for part in parts]
+    except argparse.ArgumentTypeError:
+        raise wrong() from None
+    if "-" in text:
+        if len(values) != 2 or values[0] > values[1]:
+            raise wrong()
+        return list(range(values[0], values[1] + 1))
+    return values
 
 
 def _command_bench_sim(args: argparse.Namespace) -> int:
@@ -276,10 +331,11 @@ def _command_bench_broad(args: argparse.Namespace) -> int:
         if data is None:
             print("otolith bench broad: give --data DIR (or set OTOLITH_BROAD)", file=sys.stderr)
             return 2
+    from .recording import check_output
+
     for output in (args.json, args.plot, args.ratio_plot):
-        # Checked before a run of minutes, not after it.
-        if output and Path(output).exists() and not args.force:
-            raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)")
+        if output:
+            check_output(output, args.force)  # before a run of minutes, not after it
     filters = args.filters.split(",") if args.filters else list(bench_broad.known_filters())
     result = bench_broad.run_broad_bench(data, filters, trials=args.trials.split(",") if args.trials else None,
                                          progress=not args.quiet, speed_repeats=args.speed_repeats)
@@ -303,9 +359,11 @@ def _command_bench_broad(args: argparse.Namespace) -> int:
 def _command_bench_predict(args: argparse.Namespace) -> int:
     from . import bench_predict, simulate
 
+    from .recording import check_output
+
     for output in (args.json, args.plot):
-        if output and Path(output).exists() and not args.force:
-            raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)")
+        if output:
+            check_output(output, args.force)  # before the run, not after it
     try:
         horizons = [float(h) for h in args.horizon.split(",")]
     except ValueError:
@@ -314,7 +372,11 @@ def _command_bench_predict(args: argparse.Namespace) -> int:
         raise ValueError("--horizon: every horizon must be a finite number of seconds >= 0")
     datasets: dict = {}
     for preset in args.sim or (["fast"] if args.data is None else []):
-        datasets[f"sim_{preset}_seed{args.seed}"] = simulate(seed=args.seed, duration_s=args.duration, preset=preset)
+        session = simulate(seed=args.seed, duration_s=args.duration, preset=preset)
+        if session["t_s"].shape[0] < 2:
+            raise ValueError(f"--duration {args.duration:g}: a session of {session['t_s'].shape[0]} sample(s) has no "
+                             "motion to predict; give a longer --duration")
+        datasets[f"sim_{preset}_seed{args.seed}"] = session
     if args.data is not None:
         found, missing = bench_predict.broad_rotation_datasets(args.data)
         for name in missing:
@@ -333,7 +395,8 @@ def _command_bench_predict(args: argparse.Namespace) -> int:
         bench_predict.write_json(result, args.json, overwrite=args.force)
         print(f"json: {args.json}")
     if args.plot:
-        bench_predict.write_window_plot(next(iter(datasets.values())), args.plot, horizon_s=horizons[0])
+        bench_predict.write_window_plot(next(iter(datasets.values())), args.plot, horizon_s=horizons[0],
+                                        overwrite=args.force)
         print(f"plot: {args.plot}")
     return 0
 
@@ -381,12 +444,12 @@ def _command_bench_speed(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="otolith", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="otolith", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
 
     demo = commands.add_parser("demo", help="simulate a session and show drift with and without correction")
-    demo.add_argument("--seed", type=int, default=1)
-    demo.add_argument("--duration", type=float, default=60.0, help="session length, s (default 60)")
+    demo.add_argument("--seed", type=_seed, default=1)
+    demo.add_argument("--duration", type=_positive_seconds, default=60.0, help="session length, s (default 60)")
     demo.add_argument("--preset", default="default", choices=["default", "slow", "fast"])
     demo.add_argument("--out", default="out", help="folder for the plot (default out/)")
     demo.add_argument("--json", help="also write the figures as JSON to this file")
@@ -421,8 +484,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = commands.add_parser("simulate", help="write a simulated recording as otolith CSV")
     sim.add_argument("-o", "--output", required=True)
-    sim.add_argument("--seed", type=int, default=1)
-    sim.add_argument("--duration", type=float, help="session length, s (default: the preset's, 60; spin 45; combined 180; "
+    sim.add_argument("--seed", type=_seed, default=1)
+    sim.add_argument("--duration", type=_positive_seconds, help="session length, s (default: the preset's, 60; spin 45; combined 180; "
                           "magnet, room, vibration 150)")
     sim.add_argument("--preset", default="default", choices=list(SIMULATOR_PRESETS),
                      help="motion; every preset of one seed is the same device (spin: a calibration routine; "
@@ -445,7 +508,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="also score every trial with defaults chosen without it (leave one trial out "
                             "over a small parameter grid; see otolith.broad_cv)")
     broad.add_argument("--ratio-plot", help="write the per-trial ratio-to-VQF plot PNG (with --cv: also cross-validated)")
-    broad.add_argument("--speed-repeats", type=int, default=1, metavar="N",
+    broad.add_argument("--speed-repeats", type=_count, default=1, metavar="N",
                        help="time each filter on each trial as the fastest of N runs (default 1): "
                             "the speed table then holds on a busy machine")
     broad.add_argument("--quiet", action="store_true", help="no progress display")
@@ -456,7 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
     simbench.add_argument("--presets", help="comma-separated presets (default: combined,magnet,room,vibration)")
     simbench.add_argument("--seeds", default="1-5", help="seeds, FIRST-LAST or comma-separated (default 1-5)")
     simbench.add_argument("--filters", help="comma-separated filter keys (default: otolith_9d,otolith_6d,vqf_9d,vqf_6d)")
-    simbench.add_argument("--duration", type=float, help="session length, s (default: each preset's)")
+    simbench.add_argument("--duration", type=_positive_seconds, help="session length, s (default: each preset's)")
     simbench.add_argument("--rate-hz", type=float, default=285.714, help="sample rate of every sensor (default: BROAD's)")
     simbench.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",
                           help="set an otolith parameter (repeatable)")
@@ -468,8 +531,8 @@ def build_parser() -> argparse.ArgumentParser:
     predict.add_argument("--data", help="BROAD folder: add its rotation trials")
     predict.add_argument("--sim", action="append", choices=["default", "still", "slow", "fast"],
                          help="simulator preset (repeatable; default fast when --data is not given)")
-    predict.add_argument("--seed", type=int, default=1)
-    predict.add_argument("--duration", type=float, default=60.0, help="simulated session length, s")
+    predict.add_argument("--seed", type=_seed, default=1)
+    predict.add_argument("--duration", type=_positive_seconds, default=60.0, help="simulated session length, s")
     predict.add_argument("--horizon", default="0.02,0.04,0.06,0.1", help="horizons, s, comma-separated")
     predict.add_argument("--json", help="write the results as JSON")
     predict.add_argument("--cv", action="store_true",
@@ -481,7 +544,7 @@ def build_parser() -> argparse.ArgumentParser:
     soak = benches.add_parser("soak", help="hours of a simulated 1 kHz 9D session streamed through the tracker "
                                             "in bounded memory: NaN, norm, heading and inclination drift")
     soak.add_argument("--hours", type=float, default=1.0, help="simulated hours (default 1; 24 = 86.4 M samples)")
-    soak.add_argument("--seed", type=int, default=1)
+    soak.add_argument("--seed", type=_seed, default=1)
     soak.add_argument("--preset", default="default", choices=SIMULATOR_PRESETS)
     soak.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",
                       help="set a tracker parameter (repeatable)")
@@ -491,9 +554,9 @@ def build_parser() -> argparse.ArgumentParser:
     speed = benches.add_parser("speed", help="cost of each tracker update over a simulated session: mean, p50, "
                                               "p99, p99.9, max; --stages: per stage")
     speed.add_argument("--seconds", type=float, default=600.0, help="simulated session length, s (default 600)")
-    speed.add_argument("--seed", type=int, default=1)
+    speed.add_argument("--seed", type=_seed, default=1)
     speed.add_argument("--preset", default="fast", choices=SIMULATOR_PRESETS)
-    speed.add_argument("--repeats", type=int, default=3, help="runs of the session; each update counts its fastest (default 3)")
+    speed.add_argument("--repeats", type=_count, default=3, help="runs of the session; each update counts its fastest (default 3)")
     speed.add_argument("--stages", action="store_true", help="also the cost of each stage (one switched off at a time)")
     speed.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",
                        help="set a tracker parameter (repeatable)")
@@ -503,7 +566,7 @@ def build_parser() -> argparse.ArgumentParser:
     position = benches.add_parser("position", help="head position error of the neck, torso–head and double "
                                                    "integration models on simulated sessions (paper Fig. 11)")
     position.add_argument("--seeds", default="1-10", help="seeds, FIRST-LAST or comma-separated (default 1-10)")
-    position.add_argument("--duration", type=float, default=60.0, help="session length, s (default 60)")
+    position.add_argument("--duration", type=_positive_seconds, default=60.0, help="session length, s (default 60)")
     position.add_argument("--preset", default="default", choices=SIMULATOR_PRESETS)
     position.add_argument("--factory-calibration", action="store_true",
                           help="give the tracker the factory's gyro scale and accelerometer offset")
@@ -517,7 +580,7 @@ def build_parser() -> argparse.ArgumentParser:
     calibration = benches.add_parser("calibration", help="heading after otolith calibrate: spin preset → "
                                                          "calibration file + factory file → default preset")
     calibration.add_argument("--seeds", default="1-10", help="seeds, FIRST-LAST or comma-separated (default 1-10)")
-    calibration.add_argument("--duration", type=float, default=300.0, help="default-preset session, s (default 300)")
+    calibration.add_argument("--duration", type=_positive_seconds, default=300.0, help="default-preset session, s (default 300)")
     calibration.add_argument("--json", help="write the results as JSON")
     calibration.add_argument("--force", action="store_true", help="replace an existing JSON file")
     calibration.set_defaults(run=_command_bench_calibration)
@@ -552,9 +615,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except _Terminated:
         print(f"otolith {args.command}: terminated", file=sys.stderr)
         return 143
-    except (ValueError, FileExistsError, FileNotFoundError, IsADirectoryError) as error:
-        print(f"otolith {args.command}: {error}", file=sys.stderr)
+    except (ValueError, FileExistsError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as error:
+        print(f"otolith {args.command}: {_one_line(error)}", file=sys.stderr)
         return 2
+    except MemoryError as error:
+        print(f"otolith {args.command}: {error or 'out of memory'}", file=sys.stderr)
+        return 1
     except OSError as error:  # a full disk, a permission, a device gone
         if error.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO):
             _drop_stdout()
@@ -563,6 +629,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 1
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def _one_line(error: Exception) -> str:
+    """``name: problem`` for an OSError the system raised (``[Errno 2] No such file or
+    directory: 'x'`` → ``x: No such file or directory``), the message for the others."""
+    if isinstance(error, OSError) and error.filename is not None and error.strerror:
+        return f"{error.filename}: {error.strerror}"
+    return str(error)
 
 
 def _drop_stdout() -> None:

@@ -39,6 +39,9 @@ from . import position_eval, simulate, track
 from .metrics import error_angles
 from .recording import atomic_write
 
+#: Fewest samples a demo session is scored on (its errors and plots need a time axis).
+MIN_SAMPLES = 2
+
 RUNS = {
     "gyro_only": {"tilt_correction": False, "yaw_correction": False, "learn_gyro_bias": False,
                   "auto_mag_calibration": False},
@@ -50,6 +53,9 @@ RUNS = {
 def run_demo(seed: int = 1, duration_s: float = 60.0, preset: str = "default") -> dict:
     """Simulate one session and track it the three ways; returns the figures and series."""
     session = simulate(seed=seed, duration_s=duration_s, preset=preset)
+    if session["t_s"].shape[0] < MIN_SAMPLES:
+        raise ValueError(f"a {duration_s:g} s session has {session['t_s'].shape[0]} samples; the demo needs at least "
+                         f"{MIN_SAMPLES} ({MIN_SAMPLES / session['rate_hz']:g} s)")
     runs = {}
     series = {"t_s": session["t_s"]}
     for name, params in RUNS.items():
@@ -205,6 +211,13 @@ def write_json(result: dict, path: Path, overwrite: bool = False) -> Path:
 
 
 def main(seed: int, duration_s: float, preset: str, out_dir: Path, json_path: Optional[Path], force: bool) -> int:
+    from .recording import check_output
+
+    # The outputs are checked before the run, not after it.
+    if out_dir.exists() and not out_dir.is_dir():
+        raise FileExistsError(f"--out {out_dir}: is a file, expected a folder for the plots")
+    if json_path is not None:
+        check_output(json_path, force)
     result = run_demo(seed=seed, duration_s=duration_s, preset=preset)
     print(format_table(result))
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -23,13 +23,23 @@ UDEV_RULE = 'SUBSYSTEM=="hidraw", ATTRS{idVendor}=="2833", MODE="0666"'
 
 
 def _refuse_to_replace(path: Path, what: str, force: bool, protected: Sequence[Path] = ()) -> None:
-    """Only a regular file is ever replaced, and only with ``--force``; never an input."""
+    """Only a regular file is ever replaced, and only with ``--force``; never an input, and
+    never through a symbolic link. Nor is anything else written to: a FIFO without a reader
+    would block the start for good (``jsonl:-`` is the pipe), a device is not an output file."""
     if any(path.exists() and p.exists() and path.resolve() == p.resolve() for p in protected):
         raise ValueError(f"{what} {path}: is the input; not writing over it")
-    if path.exists() and path.is_file() and not force:
-        raise FileExistsError(f"{what} {path}: file exists; not replacing it (use --force to overwrite)")
+    if path.is_symlink():
+        raise FileExistsError(f"{what} {path}: is a symbolic link, not a regular file; refusing to replace it")
     if path.exists() and path.is_dir():
         raise IsADirectoryError(f"{what} {path}: is a directory")
+    if path.exists() and not path.is_file():
+        raise FileExistsError(f"{what} {path}: is not a regular file (a FIFO, device or socket); refusing to write "
+                              "to it (jsonl:- writes stdout)")
+    if path.exists() and not force:
+        raise FileExistsError(f"{what} {path}: file exists; not replacing it (use --force to overwrite)")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{what} {path}: folder {folder} does not exist")
 
 
 def _broad_replay(source: str) -> Optional[tuple[Path, Optional[str]]]:
@@ -199,16 +209,18 @@ def command_bench_live(args) -> int:
     result = run_bench_live(args.duration, seed=args.seed)
     print(format_bench(result))
     if args.json:
-        path = Path(args.json)
-        temporary = path.with_name(f".{path.name}.tmp")
-        temporary.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-        temporary.replace(path)
+        from .recording import atomic_write
+
+        text = json.dumps(result, indent=2) + "\n"
+        atomic_write(args.json, lambda handle: handle.write(text), overwrite=args.force)
         print(f"json: {args.json}")
     return 0
 
 
 def add_commands(commands, benches, parse_param) -> None:
     """The argparse subcommands `live`, `devices` and `bench live`."""
+    from .cli import _positive_seconds, _seed
+
     live = commands.add_parser("live", help="track a live source (Rift, serial, UDP, FreePIE, replay) into sinks")
     live.add_argument("--source", required=True,
                       help="rift | rift-dump:FILE[@SPEED|@max] | replay:FILE[@SPEED|@max] (CSV or BROAD) | "
@@ -221,7 +233,7 @@ def add_commands(commands, benches, parse_param) -> None:
     live.add_argument("--mount", metavar="W,X,Y,Z", help="head_from_sensor rotation (default identity)")
     live.add_argument("--recentre", choices=_otolith.RECENTRE_MODES, default="yaw",
                       help="what Enter, SIGUSR1 or the page's button reset (default yaw)")
-    live.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    live.add_argument("--duration", type=_positive_seconds, metavar="S", help="stop after S seconds")
     live.add_argument("--columns", help="header of a header-less text stream, e.g. gyro_x,gyro_y,gyro_z,accel_x,...")
     live.add_argument("--units", help="firmware units, e.g. gyro=dps,accel=g,mag=gauss,time=ms")
     live.add_argument("--record-raw", metavar="FILE", help="with --source rift: write the raw reports (a rift-dump)")
@@ -243,8 +255,9 @@ def add_commands(commands, benches, parse_param) -> None:
     devices.set_defaults(run=command_devices)
 
     bench = benches.add_parser("live", help="latency and loss of the live loop (simulated 1 kHz, real speed)")
-    bench.add_argument("--duration", type=float, default=60.0, help="seconds (default 60; the README's figure is 600)")
-    bench.add_argument("--seed", type=int, default=1)
+    bench.add_argument("--duration", type=_positive_seconds, default=60.0,
+                       help="seconds (default 60; the README's figure is 600)")
+    bench.add_argument("--seed", type=_seed, default=1)
     bench.add_argument("--json", help="write the figures as JSON")
     bench.add_argument("--force", action="store_true", help="replace an existing JSON file")
     bench.set_defaults(run=command_bench_live)

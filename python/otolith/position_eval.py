@@ -146,6 +146,8 @@ def run_position_eval(
     for seed in seeds:
         session = simulate(seed=seed, duration_s=duration_s, preset=preset)
         t_s = np.asarray(session["t_s"], dtype=np.float64)
+        if t_s.shape[0] < 2:
+            raise ValueError(f"a {duration_s:g} s session has {t_s.shape[0]} sample(s): too short to score")
         for method in methods:
             errors = session_errors(session, method, params=params, factory_calibration=factory_calibration,
                                     track=track)

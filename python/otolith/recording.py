@@ -144,6 +144,11 @@ class Recording:
 # --------------------------------------------------------------------------- reading
 
 
+def _check_name_given(path) -> None:
+    if not os.fspath(path):
+        raise ValueError("the recording's file name is empty")  # Path("") would be the current folder
+
+
 @contextmanager
 def _format_errors(path):
     """The binding's ``RecordingFormatError(message, line, column)`` as a :class:`RecordingError` of ``path``."""
@@ -162,6 +167,7 @@ def read_recording(path) -> Recording:
     Raises :class:`RecordingError` (a ``ValueError``) naming the file, line and
     column of the first problem, and ``FileNotFoundError`` when there is no file.
     """
+    _check_name_given(path)
     path = Path(path)
     with _format_errors(path):
         arrays = _otolith.read_recording(os.fspath(path))
@@ -184,6 +190,8 @@ _KINDS = ((stat.S_ISLNK, "symbolic link"), (stat.S_ISFIFO, "FIFO (named pipe)"),
 def check_output(path, overwrite: bool = False, protected: Iterable = ()) -> Path:
     """Raise unless ``path`` may be created, or (with ``overwrite``) replaced: only a regular file
     is ever replaced — never a folder, device, FIFO, socket or symbolic link, nor a file in ``protected``."""
+    if not os.fspath(path):
+        raise ValueError("the output file name is empty")  # Path("") would be the current folder
     path = Path(path)
     try:
         mode = os.lstat(path).st_mode
@@ -210,7 +218,11 @@ def _temporary_beside(path, overwrite: bool, protected: Iterable):
     """Yields ``(descriptor, name)`` of a new temporary file in ``path``'s folder; on success it is
     renamed to ``path`` (see :func:`atomic_write`), on any error or signal it is removed."""
     path = check_output(path, overwrite, protected)
-    descriptor, temp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        descriptor, temp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as error:  # a folder one cannot create files in (read-only, /proc, full)
+        raise type(error)(error.errno, f"cannot create a file in {path.parent or '.'} ({error.strerror})",
+                          str(path)) from None
     try:
         yield descriptor, temp_name
         os.chmod(temp_name, 0o666 & ~_umask())
@@ -397,19 +409,23 @@ def track_file(input_path, output_path, params=None, overwrite: bool = False, pr
     atomically and never replaces an existing one unless ``overwrite``, nor the
     input. ``progress(bytes_read, total_bytes)`` is called now and then.
     """
+    _check_name_given(input_path)
     input_path = Path(input_path)
     from .calibration import calibration_json
 
     options = dict(params=None if params is None else dict(params), predict_s=predict_s, position=position,
                    no_mag=no_mag, progress=progress,
                    calibration=None if calibration is None else calibration_json(calibration))
-    with _format_errors(input_path):
-        if str(output_path) == "-":
+    if str(output_path) == "-":
+        with _format_errors(input_path):
             return _otolith.track_recording(os.fspath(input_path), None, **options)
-        with _temporary_beside(output_path, overwrite, [input_path]) as (descriptor, temp_name):
-            os.close(descriptor)
+    # Only the recording's errors are the recording's: a missing output folder is reported
+    # as the output's, not as "recording not found".
+    with _temporary_beside(output_path, overwrite, [input_path]) as (descriptor, temp_name):
+        os.close(descriptor)
+        with _format_errors(input_path):
             counts = _otolith.track_recording(os.fspath(input_path), temp_name, output_name=str(output_path),
                                               **options)
-            with open(temp_name, "rb") as written:
-                os.fsync(written.fileno())
+        with open(temp_name, "rb") as written:
+            os.fsync(written.fileno())
     return counts

@@ -31,6 +31,8 @@ def read_samples(source: IO[str], *, name: str = "<stdin>", errors: IO[str] = sy
         if not text or text.startswith("#"):
             continue
         try:
+            if not line.isascii():
+                _check_utf8(line)
             if parser is None:
                 parser = layout(line)
                 if on_header is not None:
@@ -49,6 +51,25 @@ def read_samples(source: IO[str], *, name: str = "<stdin>", errors: IO[str] = sy
         yield sample
     if parser is None:
         raise RecordingError(name, "the stream ended before a header line")
+
+
+def _check_utf8(line: str) -> None:
+    """Raises the format's error for a line read from bytes that are not UTF-8 (decoded by
+    :func:`utf8_stdin` with ``surrogateescape``, whose stand-ins cannot be encoded back)."""
+    try:
+        line.encode("utf-8")
+    except UnicodeEncodeError as error:
+        raise _otolith.RecordingFormatError(f"not UTF-8 text (byte {error.start + 1} of the line)", None,
+                                            None) from None
+
+
+def utf8_stdin() -> IO[str]:
+    """stdin as the recording format reads it: UTF-8 whatever the locale, and a line of
+    other bytes (line noise on a serial link) decoded to stand-ins, reported as that line's
+    error by :func:`read_samples`, where a strict decoder would end the stream."""
+    if hasattr(sys.stdin, "reconfigure"):  # not a replaced stdin (a test's StringIO: text already)
+        sys.stdin.reconfigure(encoding="utf-8", errors="surrogateescape")
+    return sys.stdin
 
 
 def track_stream(source: IO[str], sink: IO[str], *, params: Optional[dict] = None,

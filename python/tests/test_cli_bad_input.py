@@ -3,6 +3,7 @@ never a replaced device, never a file left behind (issue 10, defects 1, 4, 5 and
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -195,3 +196,211 @@ def test_an_optional_number_is_turned_off_with_none():
 
     assert _params([(["motion_bias", "time_constant_s"], "none")]) == {"motion_bias": {"time_constant_s": None}}
     assert _params([(["motion_bias", "time_constant_s"], "5")]) == {"motion_bias": {"time_constant_s": 5.0}}
+
+
+# --------------------------------------------------------------------------- the user's-eye audit
+# Each of these failed before its fix: a traceback, a hang, a misleading message, a replaced
+# link target, or a silently empty result.
+
+
+def _status_and_line(capsys, argv) -> tuple[int, str]:
+    try:
+        status = main(argv)
+    except SystemExit as exit_info:  # a usage error, raised by argparse
+        status = exit_info.code
+    return status, one_clear_line(capsys.readouterr().err)
+
+
+def test_a_missing_output_folder_is_the_outputs_error_not_the_recordings(tmp_path, recording, capsys):
+    status, line = _status_and_line(capsys, ["track", str(recording), "-o", str(tmp_path / "nowhere" / "out.csv")])
+    assert status == 2 and "folder" in line and "nowhere" in line and "recording not found" not in line
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["track", "REC", "--predict", "abc", "-o", "OUT"], "argument --predict"),
+    (["simulate", "-o", "OUT", "--seed", "-5"], "argument --seed"),
+    (["simulate", "-o", "OUT", "--seed", str(2 ** 64)], "argument --seed"),
+    (["simulate", "-o", "OUT", "--duration", "0"], "argument --duration"),
+    (["demo", "--duration", "nan"], "argument --duration"),
+    (["bench", "speed", "--repeats", "0"], "argument --repeats"),
+    (["bench", "soak", "--seed", "-1"], "argument --seed"),
+    (["bench", "sim", "--seeds", "5-1"], "--seeds"),
+    (["bench", "sim", "--seeds", "1--3"], "--seeds"),
+    (["bench", "position", "--seeds", "-2"], "--seeds"),
+    (["live", "--source", "replay:REC", "--duration", "0"], "argument --duration"),
+    (["live", "--source", "replay:REC", "--duration", "-1"], "argument --duration"),
+])
+def test_out_of_range_numbers_are_one_line(tmp_path, recording, capsys, argv, fragment):
+    argv = [str(recording) if a == "REC" else a.replace("REC", str(recording)) for a in argv]
+    argv = [str(tmp_path / "out.csv") if a == "OUT" else a for a in argv]
+    status, line = _status_and_line(capsys, argv)
+    assert status == 2 and fragment in line
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("argv", [
+    ["demo", "--duration", "0.0005", "--out", "OUT"],
+    ["bench", "predict", "--duration", "0.0001"],
+    ["bench", "position", "--seeds", "1", "--duration", "0.0001"],
+    ["bench", "calibration", "--seeds", "1", "--duration", "0.0001"],
+])
+def test_a_session_too_short_to_score_is_one_line(tmp_path, capsys, argv):
+    argv = [str(tmp_path / "plots") if a == "OUT" else a for a in argv]
+    status, line = _status_and_line(capsys, argv)
+    assert status == 2 and "sample" in line
+
+
+def test_a_session_too_big_for_memory_is_one_line_not_an_abort(tmp_path):
+    child = otolith("simulate", "-o", tmp_path / "big.csv", "--duration", "1000000")  # 1e9 samples
+    _, stderr = child.communicate(timeout=60)
+    assert child.returncode == 1 and "GB" in one_clear_line(stderr)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_empty_file_names_are_named_as_such(tmp_path, recording, capsys):
+    for argv in (["track", "", "-o", str(tmp_path / "out.csv")], ["track", str(recording), "-o", ""],
+                 ["calibrate", "", "-o", str(tmp_path / "cal.json")]):
+        status, line = _status_and_line(capsys, argv)
+        assert status == 2 and "empty" in line, line
+
+
+def test_a_broad_trial_without_format_broad_says_so(tmp_path, capsys):
+    trial = tmp_path / "01_trial.mat"
+    trial.write_bytes(b"MATLAB 5.0 MAT-file\x00\xff\xfe")
+    status, line = _status_and_line(capsys, ["track", str(trial), "-o", str(tmp_path / "out.csv")])
+    assert status == 2 and "--format broad" in line
+
+
+def test_demo_outputs_are_checked_before_the_run(tmp_path, capsys):
+    plots = tmp_path / "plots.png"
+    plots.write_text("not a folder")
+    status, line = _status_and_line(capsys, ["demo", "--duration", "1", "--out", str(plots)])
+    assert status == 2 and "expected a folder" in line
+    taken = tmp_path / "figures.json"
+    taken.write_text("precious")
+    status, line = _status_and_line(capsys, ["demo", "--duration", "1", "--out", str(tmp_path), "--json", str(taken)])
+    assert status == 2 and "--force" in line and taken.read_text() == "precious"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["figures.json", "plots.png"]  # no run, no plots
+
+
+@pytest.mark.parametrize("kind", ["symlink", "folder"])
+def test_bench_predict_plot_is_written_like_every_output(tmp_path, capsys, kind):
+    if kind == "symlink":
+        (tmp_path / "real.png").write_text("precious")
+        target = tmp_path / "link.png"
+        target.symlink_to(tmp_path / "real.png")
+    else:
+        target = tmp_path / "figures"
+        target.mkdir()
+    status, line = _status_and_line(capsys, ["bench", "predict", "--duration", "1", "--plot", str(target), "--force"])
+    assert status == 2 and str(target) in line
+    assert kind != "symlink" or (tmp_path / "real.png").read_text() == "precious"
+    assert not (tmp_path / "figures.png").exists()  # matplotlib would have added .png to the folder's name
+
+
+def test_bench_predict_plot_is_png_whatever_its_name(tmp_path, capsys):
+    assert main(["bench", "predict", "--duration", "1", "--plot", str(tmp_path / "fig9.csv")]) == 0
+    assert (tmp_path / "fig9.csv").read_bytes()[:4] == b"\x89PNG"
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("kind", ["symlink", "fifo", "input"])
+def test_a_stream_output_is_checked_like_every_output(tmp_path, recording, kind):
+    precious = tmp_path / "precious.csv"
+    precious.write_text(recording.read_text())
+    if kind == "symlink":
+        target = tmp_path / "link.csv"
+        target.symlink_to(precious)
+    elif kind == "fifo":
+        target = tmp_path / "pipe"
+        os.mkfifo(target)  # opening it for writing would wait for a reader for ever
+    else:
+        target = precious  # `otolith track - -o rec.csv --force < rec.csv` emptied rec.csv
+    with open(precious) as stdin:
+        child = otolith("track", "-", "-o", target, "--force", stdin=stdin)
+        _, stderr = child.communicate(timeout=30)
+    assert child.returncode == 2 and str(target) in one_clear_line(stderr)
+    assert precious.read_text() == recording.read_text()
+
+
+def test_a_stream_output_without_force_is_not_replaced(tmp_path, recording):
+    existing = tmp_path / "out.csv"
+    existing.write_text("precious\n")
+    with open(recording) as stdin:
+        child = otolith("track", "-", "-o", existing, stdin=stdin)
+        _, stderr = child.communicate(timeout=30)
+    assert child.returncode == 2 and "--force" in one_clear_line(stderr) and existing.read_text() == "precious\n"
+
+
+def test_stdin_that_is_not_utf8_is_a_skipped_line_or_one_line(tmp_path, recording):
+    lines = recording.read_bytes().splitlines(keepends=True)
+    garbled = b"".join(lines[:3]) + b"\xe6\x01\xff,garbage\n" + b"".join(lines[3:6])
+    child = subprocess.run([sys.executable, "-m", "otolith", "track", "-", "-o", "-"], input=garbled,
+                           capture_output=True, timeout=30)
+    out, stderr = child.stdout.decode(), child.stderr.decode()
+    assert child.returncode == 0, stderr
+    assert "<stdin>:4: skipped: not UTF-8 text" in stderr and "malformed lines 1" in stderr
+    assert len(out.splitlines()) == 1 + 5
+    for command in (["track", "-", "-o", "-"], ["calibrate", "-", "-o", str(tmp_path / "cal.json"), "--quiet"]):
+        child = subprocess.run([sys.executable, "-m", "otolith", *command], input=b"\xe6\xff\x00garbage\n",
+                               capture_output=True, timeout=30)
+        line = one_clear_line(child.stderr.decode())
+        assert child.returncode == 2 and "<stdin>:1: not UTF-8 text" in line, line
+
+
+def test_a_calibration_file_missing_or_a_folder_is_named(tmp_path, recording, capsys):
+    for path, fragment in [(tmp_path / "missing.json", "calibration file not found"),
+                           (tmp_path, "is a folder, expected a calibration file")]:
+        status, line = _status_and_line(capsys, ["track", str(recording), "-o", str(tmp_path / "out.csv"),
+                                                 "--calibration", str(path)])
+        assert status == 2 and line.endswith(f"{path}: {fragment}"), line
+
+
+def test_a_calibration_file_with_a_byte_order_mark_is_read(tmp_path, recording, capsys):
+    from otolith.calibration import new_calibration
+
+    calibration = tmp_path / "factory.json"
+    calibration.write_bytes(b"\xef\xbb\xbf" + json.dumps(new_calibration(accel={"offset_mps2": [0.1, 0, 0]})).encode())
+    assert main(["track", str(recording), "-o", str(tmp_path / "out.csv"), "--calibration", str(calibration)]) == 0
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("kind", ["symlink", "fifo", "device"])
+def test_a_live_jsonl_sink_is_only_a_regular_file(tmp_path, recording, kind):
+    (tmp_path / "real.jsonl").write_text("precious\n")
+    if kind == "symlink":
+        target = tmp_path / "link.jsonl"
+        target.symlink_to(tmp_path / "real.jsonl")
+    elif kind == "fifo":
+        target = tmp_path / "pipe"
+        os.mkfifo(target)  # the sink's open waited for a reader, deaf to Ctrl-C
+    else:
+        target = Path("/dev/null")
+    child = otolith("live", "--source", f"replay:{recording}@max", "--sink", f"jsonl:{target}", "--force")
+    _, stderr = child.communicate(timeout=30)
+    assert child.returncode == 2 and str(target) in one_clear_line(stderr)
+    assert (tmp_path / "real.jsonl").read_text() == "precious\n"
+
+
+def test_live_save_calibration_through_a_symlink_is_refused_at_start(tmp_path, recording, capsys):
+    from otolith.calibration import new_calibration, write_calibration
+
+    real = tmp_path / "device.json"
+    write_calibration(real, new_calibration(accel={"offset_mps2": [0.1, 0, 0]}))
+    before = real.read_bytes()
+    link = tmp_path / "link.json"
+    link.symlink_to(real)
+    status, line = _status_and_line(capsys, ["live", "--source", f"replay:{recording}@max", "--sink",
+                                             f"jsonl:{tmp_path / 'out.jsonl'}", "--save-calibration", str(link)])
+    assert status == 2 and "symbolic link" in line and real.read_bytes() == before
+
+
+def test_replay_of_a_time_stamp_far_ahead_does_not_panic(tmp_path):
+    lines = [HEADER] + [f"{t},0.01,0.02,0.03,0.0,0.0,9.81" for t in (0.0, 0.001, 0.002, 1e300, 0.003, 0.004)]
+    path = tmp_path / "stamps.csv"
+    path.write_text("\n".join(lines) + "\n")
+    child = otolith("live", "--source", f"replay:{path}", "--sink", f"jsonl:{tmp_path / 'out.jsonl'}",
+                    "--duration", "5")
+    _, stderr = child.communicate(timeout=30)
+    assert child.returncode == 0 and "panicked" not in stderr, stderr
+    assert len((tmp_path / "out.jsonl").read_text().splitlines()) == 6
