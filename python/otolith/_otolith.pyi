@@ -10,6 +10,7 @@ import numpy as np
 import numpy.typing as npt
 
 __version__: str
+LONG_HORIZON_S: float  # a prediction further ahead is flagged long_horizon (otolith::prediction)
 CALIBRATION_FORMAT: str
 CALIBRATION_VERSION: int
 SIMULATOR_PRESETS: list[str]

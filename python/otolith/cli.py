@@ -127,7 +127,18 @@ def _command_demo(args: argparse.Namespace) -> int:
                      json_path=None if args.json is None else Path(args.json), force=args.force)
 
 
+def _warn_long_horizon(command: str, predict_s: Optional[float]) -> None:
+    """One line when ``--predict`` is beyond what a head's motion tells (the core flags such a
+    prediction ``long_horizon``; the CSV has no column for it)."""
+    from ._otolith import LONG_HORIZON_S
+
+    if predict_s is not None and predict_s > LONG_HORIZON_S:
+        print(f"otolith {command}: warning: --predict {predict_s:g} s is beyond LONG_HORIZON_S = {LONG_HORIZON_S:g} s: "
+              "the predictions extrapolate the motion that far and mean little", file=sys.stderr)
+
+
 def _command_track(args: argparse.Namespace) -> int:
+    _warn_long_horizon("track", args.predict)
     if args.input == "-":
         return _track_live(args)
     params = _params(args.param)

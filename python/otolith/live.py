@@ -147,8 +147,9 @@ def _run(source: str, sinks: Sequence[str], options: dict) -> dict:
 
 
 def command_live(args) -> int:
-    from .cli import _params
+    from .cli import _params, _warn_long_horizon
 
+    _warn_long_horizon("live", args.predict)
     summary = run_live(args.source, args.sink or ["jsonl:-"], params=_params(args.param), predict_s=args.predict,
                        frame=args.frame, mount=args.mount, recentre=args.recentre, duration_s=args.duration,
                        columns=args.columns, units=args.units, record_raw=args.record_raw,

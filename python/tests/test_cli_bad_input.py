@@ -404,3 +404,24 @@ def test_replay_of_a_time_stamp_far_ahead_does_not_panic(tmp_path):
     _, stderr = child.communicate(timeout=30)
     assert child.returncode == 0 and "panicked" not in stderr, stderr
     assert len((tmp_path / "out.jsonl").read_text().splitlines()) == 6
+
+
+@pytest.mark.parametrize("extra", [["--duration", "1e300"], ["--save-calibration", "SAVE", "--save-every", "1e300"]])
+def test_live_intervals_too_long_for_a_clock_do_not_panic(tmp_path, recording, extra):
+    extra = [str(tmp_path / "device.json") if a == "SAVE" else a for a in extra]
+    child = otolith("live", "--source", f"replay:{recording}@max", "--sink", f"jsonl:{tmp_path / 'out.jsonl'}", *extra)
+    _, stderr = child.communicate(timeout=60)
+    assert child.returncode == 0 and "panicked" not in stderr, stderr
+    assert len((tmp_path / "out.jsonl").read_text().splitlines()) == 2000
+
+
+def test_bench_live_too_long_is_one_line(capsys):
+    status, line = _status_and_line(capsys, ["bench", "live", "--duration", "1e300"])
+    assert status == 2 and "duration" in line
+
+
+def test_a_prediction_beyond_the_long_horizon_is_flagged(tmp_path, recording, capsys):
+    assert main(["track", str(recording), "-o", str(tmp_path / "out.csv"), "--predict", "1000"]) == 0
+    assert "LONG_HORIZON_S" in one_clear_line(capsys.readouterr().err)
+    assert main(["track", str(recording), "-o", str(tmp_path / "near.csv"), "--predict", "0.05"]) == 0
+    assert capsys.readouterr().err == ""

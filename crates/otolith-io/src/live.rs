@@ -250,14 +250,19 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
     let source_stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let running = source::start(&config.source, &config.source_options, source_stop.clone())?;
     let start = Instant::now();
-    let deadline = config.duration_s.map(|d| start + Duration::from_secs_f64(d.max(0.0)));
+    // A duration too long for `Instant` (1e300 s) is no deadline: it would never come.
+    let deadline = config
+        .duration_s
+        .and_then(|d| Duration::try_from_secs_f64(d.max(0.0)).ok())
+        .and_then(|d| start.checked_add(d));
     let mut edge = Edge { mount: config.mount, frame: config.frame, output_from_world: UnitQuaternion::identity() };
     let (mut samples_out, mut quiet_periods, mut recentres) = (0u64, 0u64, 0u64);
     let mut last_arrival = start;
     let mut quiet = false;
     let mut interrupted = false;
-    let calibration_every = config.calibration_every_s.map(|s| Duration::from_secs_f64(s.max(0.001)));
-    let mut next_calibration = calibration_every.map(|every| start + every);
+    // An interval too long for `Instant` is no periodic save (the one at the end remains).
+    let calibration_every = config.calibration_every_s.and_then(|s| Duration::try_from_secs_f64(s.max(0.001)).ok());
+    let mut next_calibration = calibration_every.and_then(|every| start.checked_add(every));
     loop {
         if control.stop.load(Ordering::Relaxed) {
             interrupted = true;
@@ -272,7 +277,7 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
             if now >= at {
                 if let Ok(mut slot) = control.calibration.try_lock() {
                     *slot = Some(tracker.calibration());
-                    next_calibration = Some(now + every);
+                    next_calibration = now.checked_add(every);
                 }
             }
         }

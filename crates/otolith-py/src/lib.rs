@@ -73,6 +73,7 @@ fn _otolith(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(recording::recording_columns, m)?)?;
     m.add_class::<recording::PyLayout>()?;
     m.add("ORIENTATION_DIAGNOSTICS", recording::OutputLayout::DIAGNOSTICS.to_vec())?;
+    m.add("LONG_HORIZON_S", otolith::prediction::LONG_HORIZON_S)?;
     m.add("CALIBRATION_FORMAT", otolith::device_calibration::FORMAT_NAME)?;
     m.add("CALIBRATION_VERSION", otolith::device_calibration::FORMAT_VERSION)?;
     m.add("SIMULATOR_PRESETS", otolith_sim::PRESET_NAMES.to_vec())?;

@@ -104,7 +104,7 @@ const ARRAY_BYTES_PER_SAMPLE: usize = (2 + 5 * 3 + 2 * 4) * std::mem::size_of::<
 /// then copies them into numpy arrays. Probes for that much memory; under Linux's default
 /// overcommit this refuses what exceeds the machine (e.g. `duration_s=1e6`, 1e9 samples,
 /// 330 GB), not what merely crowds it.
-fn check_fits_in_memory(count: usize) -> PyResult<()> {
+pub(crate) fn check_fits_in_memory(count: usize) -> PyResult<()> {
     use std::mem::size_of;
     let per_sample = size_of::<otolith::Sample>() + size_of::<otolith_sim::Truth>() + ARRAY_BYTES_PER_SAMPLE;
     let bytes = count.checked_mul(per_sample);
