@@ -41,6 +41,13 @@ def _as_rows(name: str, array: Any, columns: int) -> np.ndarray:
     return a
 
 
+def _as_column(name: str, array: Any) -> np.ndarray:
+    a = np.ascontiguousarray(array, dtype=np.float64)
+    if a.ndim != 1:  # the binding's own message is numpy's "dimensionality mismatch: from=2, to=1"
+        raise ValueError(f"`{name}` must be an (N,) array, got shape {a.shape}")
+    return a
+
+
 def track(
     gyro: Any,
     accel: Any,
@@ -97,8 +104,8 @@ def track(
     gyro = _as_rows("gyro", gyro, 3)
     accel = _as_rows("accel", accel, 3)
     mag = None if mag is None else _as_rows("mag", mag, 3)
-    t_s = None if t_s is None else np.ascontiguousarray(t_s, dtype=np.float64)
-    temperature_c = None if temperature_c is None else np.ascontiguousarray(temperature_c, dtype=np.float64)
+    t_s = None if t_s is None else _as_column("t_s", t_s)
+    temperature_c = None if temperature_c is None else _as_column("temperature_c", temperature_c)
     result = _otolith.track(
         gyro, accel, mag, rate_hz=rate_hz, t_s=t_s, temperature_c=temperature_c,
         params=None if params is None else dict(params), predict_s=predict_s,

@@ -72,6 +72,16 @@ def test_shape_errors_are_clear():
         otolith.track(gyro, gyro)
     with pytest.raises(ValueError, match="t_s"):
         otolith.track(gyro, gyro, t_s=np.zeros(3))
+    with pytest.raises(ValueError, match=r"`t_s` must be an \(N,\) array, got shape \(10, 1\)"):
+        otolith.track(gyro, gyro, t_s=np.zeros((10, 1)))
+    with pytest.raises(ValueError, match="`temperature_c` must be an"):
+        otolith.track(gyro, gyro, rate_hz=100.0, temperature_c=np.zeros((10, 2)))
+
+
+def test_a_calibration_given_as_bytes_is_named():
+    gyro = np.zeros((10, 3))
+    with pytest.raises(TypeError, match="got bytes"):
+        otolith.track(gyro, gyro, rate_hz=100.0, calibration=b"{}")
 
 
 def test_bad_samples_never_give_nan():
