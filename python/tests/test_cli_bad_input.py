@@ -425,3 +425,13 @@ def test_a_prediction_beyond_the_long_horizon_is_flagged(tmp_path, recording, ca
     assert "LONG_HORIZON_S" in one_clear_line(capsys.readouterr().err)
     assert main(["track", str(recording), "-o", str(tmp_path / "near.csv"), "--predict", "0.05"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_a_live_source_that_cannot_be_opened_is_the_only_line_and_creates_nothing(tmp_path):
+    existing = tmp_path / "kept.jsonl"
+    existing.write_text("precious\n")
+    for sinks in ([f"jsonl:{tmp_path / 'new.jsonl'}"], [f"jsonl:{existing}", "--force"], ["ws:127.0.0.1:0"]):
+        child = otolith("live", "--source", f"replay:{tmp_path / 'missing.csv'}", "--sink", *sinks)
+        _, stderr = child.communicate(timeout=30)
+        assert child.returncode == 2 and "missing.csv" in one_clear_line(stderr)  # no "page at ..." first
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.jsonl"] and existing.read_text() == "precious\n"

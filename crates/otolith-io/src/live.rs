@@ -226,6 +226,15 @@ impl Edge {
     }
 }
 
+/// Stops a running source and waits for its thread.
+fn stop_source(stop: &std::sync::atomic::AtomicBool, running: source::RunningSource) {
+    stop.store(true, Ordering::Relaxed);
+    // Unblock a source waiting on a full queue, then let it end.
+    while running.receiver.try_recv().is_ok() {}
+    drop(running.receiver);
+    let _ = running.thread.join();
+}
+
 /// Runs the live loop until the source ends, the duration passes or `control.stop()`.
 /// Errors are the ones a user can fix before anything runs (bad parameters, a file or a
 /// port that cannot be opened).
@@ -243,12 +252,21 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
         tracker.predict(h).map_err(|e| format!("--predict: {e}"))?;
     }
     let blocking = !config.source.is_realtime();
-    let mut sinks = Vec::with_capacity(config.sinks.len());
-    for spec in &config.sinks {
-        sinks.push(Sink::start(spec, control.clone(), blocking)?);
-    }
+    // The source first: a source that cannot be opened (no headset, no such file) is then
+    // the one line the user sees, with no sink's output file created (an existing one
+    // emptied) and no page announced for nothing.
     let source_stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let running = source::start(&config.source, &config.source_options, source_stop.clone())?;
+    let mut sinks = Vec::with_capacity(config.sinks.len());
+    for spec in &config.sinks {
+        match Sink::start(spec, control.clone(), blocking) {
+            Ok(sink) => sinks.push(sink),
+            Err(error) => {
+                stop_source(&source_stop, running);
+                return Err(error);
+            }
+        }
+    }
     let start = Instant::now();
     // A duration too long for `Instant` (1e300 s) is no deadline: it would never come.
     let deadline = config
@@ -334,11 +352,8 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
             sink.offer(&pose);
         }
     }
-    source_stop.store(true, Ordering::Relaxed);
-    // Unblock a source waiting on a full queue, then let it end.
-    while running.receiver.try_recv().is_ok() {}
-    drop(running.receiver);
-    let _ = running.thread.join();
+    let source_stats = running.stats.clone();
+    stop_source(&source_stop, running);
     let reports: Vec<SinkReport> = sinks.into_iter().map(Sink::finish).collect();
     let mut all = Latencies::default();
     for report in &reports {
@@ -346,7 +361,7 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
     }
     let summary = Summary {
         duration_s: start.elapsed().as_secs_f64(),
-        source: running.stats.snapshot(),
+        source: source_stats.snapshot(),
         tracker: tracker.state().counts,
         samples_out,
         quiet_periods,
