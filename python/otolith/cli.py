@@ -630,7 +630,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"otolith {args.command}: {_one_line(error)}", file=sys.stderr)
         return 2
     except MemoryError as error:
-        print(f"otolith {args.command}: {error or 'out of memory'}", file=sys.stderr)
+        print(f"otolith {args.command}: {str(error) or 'out of memory'}", file=sys.stderr)
         return 1
     except OSError as error:  # a full disk, a permission, a device gone
         if error.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO):

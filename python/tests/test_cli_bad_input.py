@@ -435,3 +435,8 @@ def test_a_live_source_that_cannot_be_opened_is_the_only_line_and_creates_nothin
         _, stderr = child.communicate(timeout=30)
         assert child.returncode == 2 and "missing.csv" in one_clear_line(stderr)  # no "page at ..." first
     assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.jsonl"] and existing.read_text() == "precious\n"
+
+
+def test_out_of_memory_is_a_line_with_words(capsys):
+    status, line = _status_and_line(capsys, ["bench", "position", "--seeds", "0-100000000000000", "--duration", "1"])
+    assert status == 1 and line.endswith("out of memory")
