@@ -226,6 +226,15 @@ impl Edge {
     }
 }
 
+/// Stops a running source and waits for its thread.
+fn stop_source(stop: &std::sync::atomic::AtomicBool, running: source::RunningSource) {
+    stop.store(true, Ordering::Relaxed);
+    // Unblock a source waiting on a full queue, then let it end.
+    while running.receiver.try_recv().is_ok() {}
+    drop(running.receiver);
+    let _ = running.thread.join();
+}
+
 /// Runs the live loop until the source ends, the duration passes or `control.stop()`.
 /// Errors are the ones a user can fix before anything runs (bad parameters, a file or a
 /// port that cannot be opened).
@@ -243,21 +252,35 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
         tracker.predict(h).map_err(|e| format!("--predict: {e}"))?;
     }
     let blocking = !config.source.is_realtime();
-    let mut sinks = Vec::with_capacity(config.sinks.len());
-    for spec in &config.sinks {
-        sinks.push(Sink::start(spec, control.clone(), blocking)?);
-    }
+    // The source first: a source that cannot be opened (no headset, no such file) is then
+    // the one line the user sees, with no sink's output file created (an existing one
+    // emptied) and no page announced for nothing.
     let source_stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let running = source::start(&config.source, &config.source_options, source_stop.clone())?;
+    let mut sinks = Vec::with_capacity(config.sinks.len());
+    for spec in &config.sinks {
+        match Sink::start(spec, control.clone(), blocking) {
+            Ok(sink) => sinks.push(sink),
+            Err(error) => {
+                stop_source(&source_stop, running);
+                return Err(error);
+            }
+        }
+    }
     let start = Instant::now();
-    let deadline = config.duration_s.map(|d| start + Duration::from_secs_f64(d.max(0.0)));
+    // A duration too long for `Instant` (1e300 s) is no deadline: it would never come.
+    let deadline = config
+        .duration_s
+        .and_then(|d| Duration::try_from_secs_f64(d.max(0.0)).ok())
+        .and_then(|d| start.checked_add(d));
     let mut edge = Edge { mount: config.mount, frame: config.frame, output_from_world: UnitQuaternion::identity() };
     let (mut samples_out, mut quiet_periods, mut recentres) = (0u64, 0u64, 0u64);
     let mut last_arrival = start;
     let mut quiet = false;
     let mut interrupted = false;
-    let calibration_every = config.calibration_every_s.map(|s| Duration::from_secs_f64(s.max(0.001)));
-    let mut next_calibration = calibration_every.map(|every| start + every);
+    // An interval too long for `Instant` is no periodic save (the one at the end remains).
+    let calibration_every = config.calibration_every_s.and_then(|s| Duration::try_from_secs_f64(s.max(0.001)).ok());
+    let mut next_calibration = calibration_every.and_then(|every| start.checked_add(every));
     loop {
         if control.stop.load(Ordering::Relaxed) {
             interrupted = true;
@@ -272,7 +295,7 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
             if now >= at {
                 if let Ok(mut slot) = control.calibration.try_lock() {
                     *slot = Some(tracker.calibration());
-                    next_calibration = Some(now + every);
+                    next_calibration = now.checked_add(every);
                 }
             }
         }
@@ -330,11 +353,8 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
             sink.offer(&pose);
         }
     }
-    source_stop.store(true, Ordering::Relaxed);
-    // Unblock a source waiting on a full queue, then let it end.
-    while running.receiver.try_recv().is_ok() {}
-    drop(running.receiver);
-    let _ = running.thread.join();
+    let source_stats = running.stats.clone();
+    stop_source(&source_stop, running);
     let reports: Vec<SinkReport> = sinks.into_iter().map(Sink::finish).collect();
     let mut all = Latencies::default();
     for report in &reports {
@@ -342,7 +362,7 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
     }
     let summary = Summary {
         duration_s: start.elapsed().as_secs_f64(),
-        source: running.stats.snapshot(),
+        source: source_stats.snapshot(),
         tracker: tracker.state().counts,
         samples_out,
         quiet_periods,
