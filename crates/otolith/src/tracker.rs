@@ -940,6 +940,10 @@ impl Tracker {
                         // The heading of the first kept window's start: the gyro's drift
                         // since then is undone (rate-bounded), not inherited.
                         state.yaw.set_reference(&params.yaw, &fit.first_field_world_ut, &fit.last_field_world_ut);
+                    } else if params.yaw.remake_reference_on_refit {
+                        // A reference made by an earlier fit's first window carries that
+                        // fit's error; the better fit sees the same window better.
+                        state.yaw.remake_reference_heading(&params.yaw, &fit.first_field_world_ut);
                     }
                     // Later magnitude-only fits must beat it (they are not applied anyway,
                     // but the calibrator's data-change test then judges against it).

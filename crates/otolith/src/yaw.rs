@@ -100,6 +100,11 @@ pub struct YawParams {
     /// (0.01 scored the same on BROAD's cross-validation and costs 54 instructions a sample
     /// more at 286 Hz, docs/speed.md).
     pub correction_interval_s: f64,
+    /// When an orientation-aided fit replaces the one whose first window made the reference
+    /// heading, the reference heading is made again from the new fit's first-window field
+    /// (the same readings, corrected by the better fit; see "Re-made with a better fit"
+    /// above); false keeps the heading the first fit gave. Default false.
+    pub remake_reference_on_refit: bool,
 }
 
 impl Default for YawParams {
@@ -116,6 +121,7 @@ impl Default for YawParams {
             max_mag_interval_s: 0.1,
             max_kept_innovation_rad: 0.2,
             correction_interval_s: 0.02,
+            remake_reference_on_refit: false,
         }
     }
 }
@@ -273,6 +279,9 @@ pub struct YawState {
     pub pending_readings: u32,
     /// The time they span (each reading's Δt_mag, at most `max_mag_interval_s`), s.
     pub pending_s: f64,
+    /// The reference heading was made from an orientation-aided fit's first-window field
+    /// ([`YawState::set_reference`]), and may be made again from a better fit's.
+    pub reference_from_fit: bool,
     /// The verdict on the last reading or interval judged (`None` before the first): what a
     /// reading that went into an open interval ([`YawVerdict::Pending`]) counts as.
     pub last_verdict: Option<YawVerdict>,
@@ -299,6 +308,7 @@ impl YawState {
         self.relearn_shape = false;
         self.reference_confirmed = false;
         self.align_north = false;
+        self.reference_from_fit = false;
     }
 
     /// Keeps the reference heading but learns magnitude and dip anew from the next reading
@@ -343,6 +353,22 @@ impl YawState {
             [cos, sin],
             FieldShape { age_s: params.anchor_s, ..new },
         ));
+        self.reference_from_fit = true;
+    }
+
+    /// Makes the reference heading again from `heading_field` (µT, world frame), the
+    /// first-window field of a fit that replaces the one the reference was made with
+    /// (`remake_reference_on_refit`): only the heading changes; magnitude, dip, the
+    /// confirmation and the interval being collected are the caller's (the tracker relearns
+    /// the shape). Does nothing unless the reference came from a fit, or when the field's
+    /// horizontal part is too weak to carry heading. Returns whether it was made again.
+    pub fn remake_reference_heading(&mut self, params: &YawParams, heading_field: &Vector3<f64>) -> bool {
+        let (Some(reference), true) = (self.reference.as_mut(), self.reference_from_fit) else { return false };
+        let Some((horizontal, _)) = horizontal_shape(params, heading_field) else { return false };
+        let (cos, sin) = (heading_field.x / horizontal, heading_field.y / horizontal);
+        reference.heading_rad = math::atan2(sin, cos);
+        reference.anchor_sum = [cos, sin];
+        true
     }
 
     /// How many reference fields are held (0 or 1).
