@@ -41,6 +41,23 @@
 //! moment and so inherit whatever drift it has, the reference field is made once and held:
 //! the heading can only return to it.
 //!
+//! ## Re-made with a better fit
+//! A reference made from an orientation-aided fit ([`YawState::set_reference`]) takes its
+//! heading from the fit's first window, `θ_r = θ(B̂₁)`: the world field at the window's
+//! start, in the tracker's frame of that moment, under the fit's calibration
+//! (`mag_calibration::orientation_aided`). Its error is the fit's heading error there, of
+//! standard deviation about the fit's heading uncertainty `u` (for the hard iron alone
+//! `σ_d / B_h`, `σ_d` the offset's uncertainty, µT, `B_h` the horizontal field). Held, that
+//! error stays in the heading for the session: the loop returns the heading to `θ_r`.
+//! When a later fit replaces the first (published when `u₂ < 0.5 u₁`), its information
+//! contains the first fit's (decayed, `memory_s` = 600 s) and the same first window, so
+//! the first-window field under it, `B̂₁⁽²⁾`, is the better estimate of the same constant
+//! `θ₁`. As a Kalman update of a constant whose two estimates share their information, the
+//! gain on the new one is 1, not `u₁² / (u₁² + u₂²)`: a blend would count the first
+//! windows twice. With `remake_reference_on_refit` the reference heading is then made
+//! again from `B̂₁⁽²⁾` (its shape is relearned as for any refined calibration), and the
+//! heading moves to it through the loop, at most at `ω_max` (sec. VI's eq. 12 unchanged).
+//!
 //! ## Disturbances
 //! A reading whose magnitude differs from `B_r` by more than `magnitude_tolerance · B_r`
 //! or whose dip differs from `δ_r` by more than `dip_tolerance_rad` is *disturbed* (a magnet,
@@ -103,7 +120,8 @@ pub struct YawParams {
     /// When an orientation-aided fit replaces the one whose first window made the reference
     /// heading, the reference heading is made again from the new fit's first-window field
     /// (the same readings, corrected by the better fit; see "Re-made with a better fit"
-    /// above); false keeps the heading the first fit gave. Default false.
+    /// above); false keeps the heading the first fit gave. Default false (off: outputs as
+    /// before, bit for bit).
     pub remake_reference_on_refit: bool,
 }
 
@@ -721,6 +739,34 @@ mod tests {
         assert!(estimate.angle_to(&turned) < 1e-3, "{}", estimate.angle_to(&turned));
         let (estimate, _) = feed(&params, &mut state, q, &truth, &FIELD, 1.0);
         assert!(estimate.angle_to(&truth) < 1e-3);
+    }
+
+    #[test]
+    fn only_a_reference_made_by_a_fit_is_made_again_by_a_better_one() {
+        let params = YawParams::default();
+        let mut state = YawState::default();
+        let truth = UnitQuaternion::identity();
+        // Anchored from readings: not a fit's, kept.
+        let _ = feed(&params, &mut state, truth, &truth, &FIELD, params.anchor_s + 0.1);
+        let heading = state.reference.unwrap().heading_rad;
+        assert!(!state.remake_reference_heading(&params, &Vector3::new(20.0, 0.0, -40.0)));
+        assert_eq!(state.reference.unwrap().heading_rad, heading);
+        // Made by a fit: made again by the next, shape and confirmation kept.
+        state.set_reference(&params, &FIELD, &FIELD);
+        state.reference_confirmed = true;
+        let shape = state.reference.unwrap().shape;
+        let turned = rotation_about_up(0.01) * FIELD;
+        assert!(state.remake_reference_heading(&params, &turned));
+        let reference = state.reference.unwrap();
+        assert!((reference.heading_rad - (core::f64::consts::FRAC_PI_2 + 0.01)).abs() < ANGLE_TOLERANCE);
+        assert_eq!(reference.shape, shape);
+        assert!(state.reference_confirmed);
+        // A field too weak to carry heading changes nothing.
+        assert!(!state.remake_reference_heading(&params, &Vector3::new(0.0, 0.1, -40.0)));
+        assert_eq!(state.reference.unwrap().heading_rad, reference.heading_rad);
+        // Invalidated: no longer a fit's.
+        state.invalidate_reference();
+        assert!(!state.reference_from_fit);
     }
 
     #[test]
