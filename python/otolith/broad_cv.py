@@ -119,9 +119,6 @@ CV_STAGES: tuple = (
         # whether a raw magnetometer the orientation-aided windows confirmed is kept against
         # a magnitude-only fit they do not show better
         "aided_mag_calibration.holds_confirmed_raw": (True, False),
-        # whether a better orientation-aided fit makes the reference heading again from its
-        # first window (the first fit's heading error is otherwise kept)
-        "yaw.remake_reference_on_refit": (False, True),
     }, filters=("otolith_9d",), search="coordinate"),
 )
 

@@ -19,7 +19,7 @@ fn main() {
     let step: f64 = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(5.0);
     let mut base = Params::default();
     for a in args.iter().skip(3) { let (k, v) = a.split_once('=').unwrap(); let _ = (k, v); 
-        if k == "tau" { base.yaw.time_constant_s = v.parse().unwrap(); } }
+        if k == "tau" { base.yaw.time_constant_s = v.parse().unwrap(); } if k == "remake" { base.yaw.remake_reference_on_refit = v == "true"; } }
     let recording = simulate(&SimConfig::default().reseeded(seed).with_duration_s(300.0));
     let params = Params { gyro_scale: Some(recording.gyro_scale), accel_offset_mps2: recording.accel_offset, ..base };
     let ts: Vec<f64> = recording.truth.iter().map(|t| t.t_s).collect();

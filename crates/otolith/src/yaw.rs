@@ -120,8 +120,9 @@ pub struct YawParams {
     /// When an orientation-aided fit replaces the one whose first window made the reference
     /// heading, the reference heading is made again from the new fit's first-window field
     /// (the same readings, corrected by the better fit; see "Re-made with a better fit"
-    /// above); false keeps the heading the first fit gave. Default false (off: outputs as
-    /// before, bit for bit).
+    /// above); false keeps the heading the first fit gave (the behaviour before it, bit for
+    /// bit). Default true (`heading_eval`, docs/method.md; BROAD's scores are the same
+    /// either way, so it is not in the cross-validation's grid).
     pub remake_reference_on_refit: bool,
 }
 
@@ -139,7 +140,7 @@ impl Default for YawParams {
             max_mag_interval_s: 0.1,
             max_kept_innovation_rad: 0.2,
             correction_interval_s: 0.02,
-            remake_reference_on_refit: false,
+            remake_reference_on_refit: true,
         }
     }
 }
