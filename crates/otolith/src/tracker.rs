@@ -36,7 +36,10 @@
 //! heading moves to what the new calibration says at the rate bound of yaw correction;
 //! otherwise it is made anew — for an orientation-aided fit from the world field at the
 //! start of the fit's first window (the gyro's drift since then is undone), else from the
-//! estimate of the moment — so the heading the user has is held.
+//! estimate of the moment — so the heading the user has is held. A reference an
+//! orientation-aided fit made is made again from the first-window field of the better fit
+//! that replaces it (`yaw.remake_reference_on_refit`; [`crate::yaw`], "Re-made with a better
+//! fit").
 //!
 //! The calibration an accepted one replaced is kept when it was known good (verified, or
 //! it corrected the heading while verified). On each reading fed to the calibrator both are
@@ -329,6 +332,12 @@ pub struct State {
     /// Whether the calibration in use came from the orientation-aided calibrator (the
     /// magnitude-only fits then no longer replace it).
     pub aided_mag_in_use: bool,
+    /// The heading of the reference an orientation-aided fit made (or made again) from its
+    /// first window, rad; +∞ when none. While the reference still has it (the same
+    /// reference: one anchored from readings since has another), a better fit makes it
+    /// again (`yaw.remake_reference_on_refit`). (A heading here, not a flag in
+    /// [`YawState`]: that one grew the state and cost 3 instructions a sample.)
+    pub fit_reference_heading_rad: f64,
     /// The rotation about up that yaw correction and heading alignment applied in total,
     /// rad, wrapped: `rotation_about_up(−ψ) ⊗ q` is the estimate of the gyro and tilt
     /// correction alone, which the orientation-aided calibrator uses.
@@ -392,6 +401,7 @@ impl Tracker {
             since_mag_calibration_s: f64::INFINITY,
             aided_mag_calibrator: AidedMagCalibrator::new(params.aided_mag_calibration)?,
             aided_mag_in_use: false,
+            fit_reference_heading_rad: f64::INFINITY,
             yaw_applied_rad: 0.0,
             predictor: Predictor::for_integration(params.prediction, params.integration)?,
             position: match params.position {
@@ -936,14 +946,19 @@ impl Tracker {
                 };
                 if let Some(fit) = fit {
                     let fresh_reference = !Self::adopt_mag_calibration(params, state, fit.calibration, true, &raw, &mag_delay);
+                    let fit_reference = |state: &State| state.yaw.reference.map(|r| r.heading_rad);
                     if fresh_reference {
                         // The heading of the first kept window's start: the gyro's drift
                         // since then is undone (rate-bounded), not inherited.
                         state.yaw.set_reference(&params.yaw, &fit.first_field_world_ut, &fit.last_field_world_ut);
-                    } else if params.yaw.remake_reference_on_refit {
-                        // A reference made by an earlier fit's first window carries that
+                        state.fit_reference_heading_rad = fit_reference(state).unwrap_or(f64::INFINITY);
+                    } else if params.yaw.remake_reference_on_refit
+                        && fit_reference(state) == Some(state.fit_reference_heading_rad)
+                        && state.yaw.remake_reference_heading(&params.yaw, &fit.first_field_world_ut)
+                    {
+                        // The reference an earlier fit's first window made carries that
                         // fit's error; the better fit sees the same window better.
-                        state.yaw.remake_reference_heading(&params.yaw, &fit.first_field_world_ut);
+                        state.fit_reference_heading_rad = fit_reference(state).unwrap_or(f64::INFINITY);
                     }
                     // Later magnitude-only fits must beat it (they are not applied anyway,
                     // but the calibrator's data-change test then judges against it).

@@ -298,9 +298,6 @@ pub struct YawState {
     pub pending_readings: u32,
     /// The time they span (each reading's Δt_mag, at most `max_mag_interval_s`), s.
     pub pending_s: f64,
-    /// The reference heading was made from an orientation-aided fit's first-window field
-    /// ([`YawState::set_reference`]), and may be made again from a better fit's.
-    pub reference_from_fit: bool,
     /// The verdict on the last reading or interval judged (`None` before the first): what a
     /// reading that went into an open interval ([`YawVerdict::Pending`]) counts as.
     pub last_verdict: Option<YawVerdict>,
@@ -327,7 +324,6 @@ impl YawState {
         self.relearn_shape = false;
         self.reference_confirmed = false;
         self.align_north = false;
-        self.reference_from_fit = false;
     }
 
     /// Keeps the reference heading but learns magnitude and dip anew from the next reading
@@ -372,17 +368,17 @@ impl YawState {
             [cos, sin],
             FieldShape { age_s: params.anchor_s, ..new },
         ));
-        self.reference_from_fit = true;
     }
 
     /// Makes the reference heading again from `heading_field` (µT, world frame), the
     /// first-window field of a fit that replaces the one the reference was made with
     /// (`remake_reference_on_refit`): only the heading changes; magnitude, dip, the
     /// confirmation and the interval being collected are the caller's (the tracker relearns
-    /// the shape). Does nothing unless the reference came from a fit, or when the field's
-    /// horizontal part is too weak to carry heading. Returns whether it was made again.
+    /// the shape; whether the reference is a fit's, the tracker). Does nothing without a
+    /// reference, or when the field's horizontal part is too weak to carry heading.
+    /// Returns whether it was made again.
     pub fn remake_reference_heading(&mut self, params: &YawParams, heading_field: &Vector3<f64>) -> bool {
-        let (Some(reference), true) = (self.reference.as_mut(), self.reference_from_fit) else { return false };
+        let Some(reference) = self.reference.as_mut() else { return false };
         let Some((horizontal, _)) = horizontal_shape(params, heading_field) else { return false };
         let (cos, sin) = (heading_field.x / horizontal, heading_field.y / horizontal);
         reference.heading_rad = math::atan2(sin, cos);
@@ -743,16 +739,11 @@ mod tests {
     }
 
     #[test]
-    fn only_a_reference_made_by_a_fit_is_made_again_by_a_better_one() {
+    fn a_reference_made_again_changes_its_heading_only() {
         let params = YawParams::default();
         let mut state = YawState::default();
-        let truth = UnitQuaternion::identity();
-        // Anchored from readings: not a fit's, kept.
-        let _ = feed(&params, &mut state, truth, &truth, &FIELD, params.anchor_s + 0.1);
-        let heading = state.reference.unwrap().heading_rad;
-        assert!(!state.remake_reference_heading(&params, &Vector3::new(20.0, 0.0, -40.0)));
-        assert_eq!(state.reference.unwrap().heading_rad, heading);
-        // Made by a fit: made again by the next, shape and confirmation kept.
+        // No reference: nothing to make again.
+        assert!(!state.remake_reference_heading(&params, &FIELD));
         state.set_reference(&params, &FIELD, &FIELD);
         state.reference_confirmed = true;
         let shape = state.reference.unwrap().shape;
@@ -765,9 +756,6 @@ mod tests {
         // A field too weak to carry heading changes nothing.
         assert!(!state.remake_reference_heading(&params, &Vector3::new(0.0, 0.1, -40.0)));
         assert_eq!(state.reference.unwrap().heading_rad, reference.heading_rad);
-        // Invalidated: no longer a fit's.
-        state.invalidate_reference();
-        assert!(!state.reference_from_fit);
     }
 
     #[test]
