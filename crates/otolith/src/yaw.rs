@@ -41,6 +41,23 @@
 //! moment and so inherit whatever drift it has, the reference field is made once and held:
 //! the heading can only return to it.
 //!
+//! ## Re-made with a better fit
+//! A reference made from an orientation-aided fit ([`YawState::set_reference`]) takes its
+//! heading from the fit's first window, `θ_r = θ(B̂₁)`: the world field at the window's
+//! start, in the tracker's frame of that moment, under the fit's calibration
+//! (`mag_calibration::orientation_aided`). Its error is the fit's heading error there, of
+//! standard deviation about the fit's heading uncertainty `u` (for the hard iron alone
+//! `σ_d / B_h`, `σ_d` the offset's uncertainty, µT, `B_h` the horizontal field). Held, that
+//! error stays in the heading for the session: the loop returns the heading to `θ_r`.
+//! When a later fit replaces the first (published when `u₂ < 0.5 u₁`), its information
+//! contains the first fit's (decayed, `memory_s` = 600 s) and the same first window, so
+//! the first-window field under it, `B̂₁⁽²⁾`, is the better estimate of the same constant
+//! `θ₁`. As a Kalman update of a constant whose two estimates share their information, the
+//! gain on the new one is 1, not `u₁² / (u₁² + u₂²)`: a blend would count the first
+//! windows twice. With `remake_reference_on_refit` the reference heading is then made
+//! again from `B̂₁⁽²⁾` (its shape is relearned as for any refined calibration), and the
+//! heading moves to it through the loop, at most at `ω_max` (sec. VI's eq. 12 unchanged).
+//!
 //! ## Disturbances
 //! A reading whose magnitude differs from `B_r` by more than `magnitude_tolerance · B_r`
 //! or whose dip differs from `δ_r` by more than `dip_tolerance_rad` is *disturbed* (a magnet,
@@ -100,6 +117,13 @@ pub struct YawParams {
     /// (0.01 scored the same on BROAD's cross-validation and costs 54 instructions a sample
     /// more at 286 Hz, docs/speed.md).
     pub correction_interval_s: f64,
+    /// When an orientation-aided fit replaces the one whose first window made the reference
+    /// heading, the reference heading is made again from the new fit's first-window field
+    /// (the same readings, corrected by the better fit; see "Re-made with a better fit"
+    /// above); false keeps the heading the first fit gave (the behaviour before it, bit for
+    /// bit). Default true (`heading_eval`, docs/method.md; BROAD's scores are the same
+    /// either way, so it is not in the cross-validation's grid).
+    pub remake_reference_on_refit: bool,
 }
 
 impl Default for YawParams {
@@ -116,6 +140,7 @@ impl Default for YawParams {
             max_mag_interval_s: 0.1,
             max_kept_innovation_rad: 0.2,
             correction_interval_s: 0.02,
+            remake_reference_on_refit: true,
         }
     }
 }
@@ -343,6 +368,22 @@ impl YawState {
             [cos, sin],
             FieldShape { age_s: params.anchor_s, ..new },
         ));
+    }
+
+    /// Makes the reference heading again from `heading_field` (µT, world frame), the
+    /// first-window field of a fit that replaces the one the reference was made with
+    /// (`remake_reference_on_refit`): only the heading changes; magnitude, dip, the
+    /// confirmation and the interval being collected are the caller's (the tracker relearns
+    /// the shape; whether the reference is a fit's, the tracker). Does nothing without a
+    /// reference, or when the field's horizontal part is too weak to carry heading.
+    /// Returns whether it was made again.
+    pub fn remake_reference_heading(&mut self, params: &YawParams, heading_field: &Vector3<f64>) -> bool {
+        let Some(reference) = self.reference.as_mut() else { return false };
+        let Some((horizontal, _)) = horizontal_shape(params, heading_field) else { return false };
+        let (cos, sin) = (heading_field.x / horizontal, heading_field.y / horizontal);
+        reference.heading_rad = math::atan2(sin, cos);
+        reference.anchor_sum = [cos, sin];
+        true
     }
 
     /// How many reference fields are held (0 or 1).
@@ -695,6 +736,26 @@ mod tests {
         assert!(estimate.angle_to(&turned) < 1e-3, "{}", estimate.angle_to(&turned));
         let (estimate, _) = feed(&params, &mut state, q, &truth, &FIELD, 1.0);
         assert!(estimate.angle_to(&truth) < 1e-3);
+    }
+
+    #[test]
+    fn a_reference_made_again_changes_its_heading_only() {
+        let params = YawParams::default();
+        let mut state = YawState::default();
+        // No reference: nothing to make again.
+        assert!(!state.remake_reference_heading(&params, &FIELD));
+        state.set_reference(&params, &FIELD, &FIELD);
+        state.reference_confirmed = true;
+        let shape = state.reference.unwrap().shape;
+        let turned = rotation_about_up(0.01) * FIELD;
+        assert!(state.remake_reference_heading(&params, &turned));
+        let reference = state.reference.unwrap();
+        assert!((reference.heading_rad - (core::f64::consts::FRAC_PI_2 + 0.01)).abs() < ANGLE_TOLERANCE);
+        assert_eq!(reference.shape, shape);
+        assert!(state.reference_confirmed);
+        // A field too weak to carry heading changes nothing.
+        assert!(!state.remake_reference_heading(&params, &Vector3::new(0.0, 0.1, -40.0)));
+        assert_eq!(state.reference.unwrap().heading_rad, reference.heading_rad);
     }
 
     #[test]
