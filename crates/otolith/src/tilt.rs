@@ -270,10 +270,11 @@ pub fn correct(
 }
 
 /// The squared bounds of the two gates of [`correct`], derived from [`TiltParams`] once (by
-/// the tracker, at construction) instead of at every sample (7 instructions a sample).
+/// the tracker, whenever its parameters are set) instead of at every sample (10
+/// instructions an update, docs/speed.md).
 /// Derived constants, not state: they follow from the parameters alone.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TiltGates {
+pub(crate) struct TiltGates {
     /// The norm gate: `|a|²` within `[low², high²]`, `low = max(g − tolerance, 0)`,
     /// `high = g + tolerance`, m²/s⁴.
     norm_squared_low: f64,
@@ -284,7 +285,7 @@ pub struct TiltGates {
 
 impl TiltGates {
     /// The gates of `params`.
-    pub fn of(params: &TiltParams) -> Self {
+    pub(crate) fn of(params: &TiltParams) -> Self {
         let low = (params.gravity_mps2 - params.norm_tolerance_mps2).max(0.0);
         let high = params.gravity_mps2 + params.norm_tolerance_mps2;
         Self {
@@ -297,7 +298,7 @@ impl TiltGates {
 
 /// [`correct`] with the gates of `params` derived beforehand (`gates` = `TiltGates::of(params)`).
 #[inline(always)]
-pub fn correct_gated(
+pub(crate) fn correct_gated(
     params: &TiltParams,
     gates: &TiltGates,
     state: &mut TiltState,
@@ -380,7 +381,6 @@ fn apply_correction(
     // product of the normalised correction, without the product's own renormalisation.
     *world_from_sensor = UnitQuaternion::new_normalize(correction * world_from_sensor.quaternion());
 }
-
 
 #[cfg(test)]
 mod tests {

@@ -282,7 +282,7 @@ pub struct Output {
 
 impl Output {
     /// Calibrated angular velocity in the (recentred) world frame, rad/s: `q ω` with `q` =
-    /// [`Output::world_from_sensor`]. Rotated when read, not at every update (about 24
+    /// [`Output::world_from_sensor`]. Rotated when read, not at every update (35
     /// instructions an update that a caller reading only the orientation does not pay,
     /// docs/speed.md); the same bits as [`Tracker::angular_velocity_world`] after that update.
     #[inline]
@@ -350,6 +350,10 @@ pub struct State {
     /// again (`yaw.remake_reference_on_refit`). (A heading here, not a flag in
     /// [`YawState`]: that one grew the state and cost 3 instructions a sample.)
     pub fit_reference_heading_rad: f64,
+    /// The orientation-aided calibrator's [`AidedMagCalibrator::restarts`] when that
+    /// reference was made: a restart drops the first window, so a fit after it does not
+    /// see the window the reference came from, and does not make it again.
+    pub fit_reference_restarts: u64,
     /// The rotation about up that yaw correction and heading alignment applied in total,
     /// rad, wrapped: `rotation_about_up(−ψ) ⊗ q` is the estimate of the gyro and tilt
     /// correction alone, which the orientation-aided calibrator uses.
@@ -417,6 +421,7 @@ impl Tracker {
             aided_mag_calibrator: AidedMagCalibrator::new(params.aided_mag_calibration)?,
             aided_mag_in_use: false,
             fit_reference_heading_rad: f64::INFINITY,
+            fit_reference_restarts: 0,
             yaw_applied_rad: 0.0,
             predictor: Predictor::for_integration(params.prediction, params.integration)?,
             position: match params.position {
@@ -968,12 +973,15 @@ impl Tracker {
                         // since then is undone (rate-bounded), not inherited.
                         state.yaw.set_reference(&params.yaw, &fit.first_field_world_ut, &fit.last_field_world_ut);
                         state.fit_reference_heading_rad = fit_reference(state).unwrap_or(f64::INFINITY);
+                        state.fit_reference_restarts = state.aided_mag_calibrator.restarts();
                     } else if params.yaw.remake_reference_on_refit
                         && fit_reference(state) == Some(state.fit_reference_heading_rad)
+                        && state.aided_mag_calibrator.restarts() == state.fit_reference_restarts
                         && state.yaw.remake_reference_heading(&params.yaw, &fit.first_field_world_ut)
                     {
                         // The reference an earlier fit's first window made carries that
-                        // fit's error; the better fit sees the same window better.
+                        // fit's error; the better fit sees the same window better (the
+                        // same first window: no restart since).
                         state.fit_reference_heading_rad = fit_reference(state).unwrap_or(f64::INFINITY);
                     }
                     // Later magnitude-only fits must beat it (they are not applied anyway,

@@ -49,8 +49,10 @@
 //! standard deviation about the fit's heading uncertainty `u` (for the hard iron alone
 //! `σ_d / B_h`, `σ_d` the offset's uncertainty, µT, `B_h` the horizontal field). Held, that
 //! error stays in the heading for the session: the loop returns the heading to `θ_r`.
-//! When a later fit replaces the first (published when `u₂ < 0.5 u₁`), its information
-//! contains the first fit's (decayed, `memory_s` = 600 s) and the same first window, so
+//! When a later fit replaces the first (published when `u₂ < ρ u₁`, `ρ` =
+//! `aided_mag_calibration.uncertainty_improvement_ratio`) with no restart of the calibrator
+//! between them, its information contains the first fit's (decayed with
+//! `aided_mag_calibration.memory_s`) and the same first window, so
 //! the first-window field under it, `B̂₁⁽²⁾`, is the better estimate of the same constant
 //! `θ₁`. As a Kalman update of a constant whose two estimates share their information, the
 //! gain on the new one is 1, not `u₁² / (u₁² + u₂²)`: a blend would count the first

@@ -46,3 +46,42 @@ fn an_uncalibrated_magnetometer_holds_heading_better_than_the_gyro_alone() {
         assert!(nine <= six, "seed {seed}: 9D wander {nine:.3}° above 6D's {six:.3}°");
     }
 }
+
+/// The reference headings an orientation-aided fit made (`State::fit_reference_heading_rad`,
+/// each distinct value once), and the session's heading wander, degrees.
+fn fit_references(params: &Params, samples: &[Sample], truth: &[otolith_sim::Truth]) -> (Vec<(f64, f64)>, f64) {
+    let mut tracker = Tracker::new(params.clone()).unwrap();
+    let mut wander = HeadingWander::new(WANDER_WINDOW_S);
+    let mut references: Vec<(f64, f64)> = Vec::new();
+    for (sample, truth) in samples.iter().zip(truth) {
+        let output = tracker.update(sample);
+        wander.add(truth.t_s, &output.world_from_sensor, &truth.world_from_sensor);
+        let heading = tracker.state().fit_reference_heading_rad;
+        if heading.is_finite() && references.last().map_or(true, |&(_, last)| last != heading) {
+            references.push((sample.t_s, heading));
+        }
+    }
+    (references, wander.rms_rad().to_degrees())
+}
+
+#[test]
+fn a_better_fit_makes_the_first_fits_reference_heading_again() {
+    // Seed 36 (`heading_eval --seeds=36 --duration=300`: 9D wandered 0.306° against 6D's
+    // 0.277° with the first fit's reference held): the first orientation-aided fit (23 s)
+    // makes the reference from its first window, a better one (83 s) sees that window better.
+    let recording = simulate(&SimConfig::default().reseeded(36).with_duration_s(SESSION_S));
+    let on = Params {
+        gyro_scale: Some(recording.gyro_scale),
+        accel_offset_mps2: recording.accel_offset,
+        ..Params::default()
+    };
+    let mut off = on.clone();
+    off.yaw.remake_reference_on_refit = false;
+    let (made_on, wander_on) = fit_references(&on, &recording.samples, &recording.truth);
+    let (made_off, wander_off) = fit_references(&off, &recording.samples, &recording.truth);
+    println!("references made on: {made_on:?} (wander {wander_on:.3}°), off: {made_off:?} ({wander_off:.3}°)");
+    assert_eq!(made_off.len(), 1, "held: the first fit's reference alone");
+    assert_eq!(made_on.len(), 2, "made once more, by the better fit");
+    assert_eq!(made_on[0], made_off[0], "the first fit's reference is the same either way");
+    assert!(wander_on < wander_off, "wander {wander_on:.3}° with the reference made again, {wander_off:.3}° held");
+}

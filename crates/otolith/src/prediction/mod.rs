@@ -488,13 +488,11 @@ impl Predictor {
         }
         for ((anchor, &anchor_s), due_s) in self.anchors.iter().zip(&LEARNED_HORIZONS_S).zip(&mut self.anchor_due_s) {
             let due = self.checkpoints.get(anchor.next_sequence.max(oldest)).map_or(f64::INFINITY, |c| c.t_s + anchor_s);
-            // ∞ kept (not made NaN by `early`): the state compares equal to itself.
-            *due_s = if due < f64::INFINITY { early(due) } else { due };
+            *due_s = early(due);
             next = next.min(due);
         }
         self.next_event_s = early(next);
     }
-
 
     /// Stores a sample with its prefix sums (moving their origin when due).
     #[inline(always)]
@@ -642,9 +640,13 @@ impl Predictor {
 }
 
 /// A due time `t` made a little early (`t − 10⁻¹²(1 + |t|)`): the exact test is made when it
-/// is reached, so rounding of the sample times cannot postpone an event by a sample. (∞ gives
-/// NaN, which no time reaches.)
+/// is reached, so rounding of the sample times cannot postpone an event by a sample. ∞ (no
+/// event waiting) stays ∞, which no time reaches (not NaN: the state compares equal to itself).
 #[inline]
 fn early(t_s: f64) -> f64 {
-    t_s - 1e-12 * (1.0 + t_s.abs())
+    if t_s < f64::INFINITY {
+        t_s - 1e-12 * (1.0 + t_s.abs())
+    } else {
+        t_s
+    }
 }
