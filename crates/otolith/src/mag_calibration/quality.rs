@@ -89,14 +89,31 @@ pub(super) struct Measures {
 
 /// [`Measures`] in one pass over the points: each point is corrected once, not three times
 /// (a fit's quality was about a third of its cost, docs/speed.md).
+///
+/// Three cuts that keep every number to the bit (docs/speed.md, "The slowest attempt"):
+/// * a soft iron that is exactly `I` (a sphere fit) corrects by `p − h` alone: `I v`
+///   adds `0 · vⱼ = ±0` to `1 · vᵢ = vᵢ`, which leaves `vᵢ` unchanged unless `vᵢ = ±0`
+///   (then the sign of the zero could differ, and the product is made as before);
+/// * the scatter matrix is summed in its lower triangle only, the part the eigenvalues
+///   read (`uᵢ uⱼ = uⱼ uᵢ`: the full sum was symmetric to the bit, and the largest absolute
+///   entry the eigenvalue routine scales by is the same);
+/// * the coverage is the smaller of the cell fraction `c` and `3 λ_min`: when
+///   `scatter − (c/3 + δ) I` is positive definite ([`smallest_eigenvalue_above`]) the
+///   eigenvalues would give `3 λ_min > c`, so the coverage is `c` and they are not computed.
 pub(super) fn measures(calibration: &MagCalibration, field_strength_ut: f64, points: &[Vector3<f64>]) -> Measures {
     let mut residual_sum = 0.0;
     let mut occupied: u32 = 0;
     let mut scatter = Matrix3::zeros();
     let mut direction_sum = Vector3::zeros();
     let mut count = 0usize;
+    let identity = calibration.soft_iron == Matrix3::identity();
     for p in points {
-        let corrected = calibration.correct(p);
+        let shifted = p - calibration.offset;
+        let corrected = if identity && shifted.x != 0.0 && shifted.y != 0.0 && shifted.z != 0.0 {
+            shifted
+        } else {
+            calibration.soft_iron * shifted
+        };
         let norm = corrected.norm();
         let residual = norm - field_strength_ut;
         residual_sum += residual * residual;
@@ -104,7 +121,11 @@ pub(super) fn measures(calibration: &MagCalibration, field_strength_ut: f64, poi
             continue;
         }
         let u = corrected / norm;
-        scatter += u * u.transpose();
+        for column in 0..3 {
+            for row in column..3 {
+                scatter[(row, column)] += u[row] * u[column];
+            }
+        }
         occupied |= 1 << coverage_cell(&u);
         direction_sum += u;
         count += 1;
@@ -114,12 +135,83 @@ pub(super) fn measures(calibration: &MagCalibration, field_strength_ut: f64, poi
         return Measures { rms_residual_ut, coverage: 0.0, mean_direction_length: 1.0 };
     }
     let cell_fraction = f64::from(occupied.count_ones()) / COVERAGE_CELLS as f64;
-    let eigenvalues = (scatter / count as f64).symmetric_eigenvalues();
-    let smallest = eigenvalues.min();
-    let spread = if smallest.is_finite() { (3.0 * smallest).clamp(0.0, 1.0) } else { 0.0 };
+    let scatter = scatter / count as f64;
+    let coverage = if smallest_eigenvalue_above(&scatter, cell_fraction / 3.0) {
+        cell_fraction
+    } else {
+        let eigenvalues = scatter.symmetric_eigenvalues();
+        let smallest = eigenvalues.min();
+        let spread = if smallest.is_finite() { (3.0 * smallest).clamp(0.0, 1.0) } else { 0.0 };
+        cell_fraction.min(spread)
+    };
     Measures {
         rms_residual_ut,
-        coverage: cell_fraction.min(spread),
+        coverage,
         mean_direction_length: (direction_sum.norm() / count as f64).min(1.0),
+    }
+}
+
+/// Margin of [`smallest_eigenvalue_above`] over the rounding of the eigenvalues (about
+/// `1e-15` for a matrix whose entries are at most 1, as the mean of unit directions' outer
+/// products).
+const EIGENVALUE_MARGIN: f64 = 1e-9;
+
+/// Whether `matrix − (threshold + EIGENVALUE_MARGIN) I` (its lower triangle; symmetric,
+/// entries at most about 1) is positive definite: its `L D Lᵀ` pivots all positive
+/// (Sylvester's criterion). The computed pivots are those of the matrix changed by about
+/// `1e-15` (the factorisation's backward error), so then `λ_min > threshold + 1e-9 − 1e-15`
+/// and the eigenvalue routine's `λ_min` (as close) exceeds `threshold`. False for NaN.
+fn smallest_eigenvalue_above(matrix: &Matrix3<f64>, threshold: f64) -> bool {
+    let shift = threshold + EIGENVALUE_MARGIN;
+    let first = matrix[(0, 0)] - shift;
+    if !(first > 0.0) {
+        return false;
+    }
+    let (b21, b31, b32) = (matrix[(1, 0)], matrix[(2, 0)], matrix[(2, 1)]);
+    let (l21, l31) = (b21 / first, b31 / first);
+    let second = matrix[(1, 1)] - shift - l21 * b21;
+    if !(second > 0.0) {
+        return false;
+    }
+    let l32 = (b32 - l31 * b21) / second;
+    let third = matrix[(2, 2)] - shift - l31 * b31 - l32 * l32 * second;
+    third > 0.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Rotation3, Vector3};
+
+    /// The positive-definiteness test agrees with the eigenvalues wherever the margin
+    /// allows, and never says "above" when the eigenvalues say otherwise: on scatter
+    /// matrices of caps, bands and planes of directions, at thresholds around `λ_min`.
+    #[test]
+    fn the_shift_test_never_contradicts_the_eigenvalues() {
+        let mut verdicts = [0, 0];
+        for (k, (half_angle, flattening)) in
+            [(3.2, 1.0), (1.5, 1.0), (0.8, 1.0), (0.3, 1.0), (3.2, 0.3), (3.2, 0.01), (3.2, 0.0), (1.0, 0.0)].iter().enumerate()
+        {
+            let rotation = Rotation3::from_euler_angles(0.3 * k as f64, 1.1, -0.7);
+            let mut scatter = Matrix3::zeros();
+            for i in 0..64 {
+                let theta: f64 = half_angle * ((i as f64 + 0.5) / 64.0).sqrt();
+                let phi = i as f64 * 2.399_963;
+                let v = Vector3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), flattening * theta.cos());
+                let u = rotation * v.normalize();
+                scatter += u * u.transpose() / 64.0;
+            }
+            let smallest = scatter.symmetric_eigenvalues().min();
+            for factor in [0.0, 0.5, 0.9, 0.99, 0.999_999, 1.0, 1.000_001, 1.01, 2.0] {
+                let threshold = factor * smallest;
+                let above = smallest_eigenvalue_above(&scatter, threshold);
+                assert!(!above || smallest > threshold, "case {k}, factor {factor}");
+                if smallest > threshold + 2.0 * EIGENVALUE_MARGIN {
+                    assert!(above, "case {k}, factor {factor}: {smallest} {threshold}");
+                }
+                verdicts[usize::from(above)] += 1;
+            }
+        }
+        assert!(verdicts[0] > 0 && verdicts[1] > 0, "both verdicts: {verdicts:?}");
     }
 }
