@@ -4,7 +4,9 @@
 //! only when it passes quality tests and beats the calibration in use.
 
 use super::sphere::fit_four_point_sphere;
-use super::{at_least, at_most, corrected_rms_residual_ut, fit_ellipsoid, fit_sphere};
+use super::ellipsoid::{fit_ellipsoid_centred, Centring};
+use super::least_squares_sphere::fit_sphere_centred;
+use super::{at_least, at_most, corrected_rms_residual_ut};
 use super::{AutoMagCalibrationParams, EllipsoidFit, MagCalibration};
 use crate::error::require_positive;
 use crate::Error;
@@ -95,6 +97,32 @@ enum FailedEllipsoid {
     Failed(Error),
     /// An ellipsoid that failed the quality tests.
     Rejected { fit: EllipsoidFit, failure: Error },
+}
+
+/// An attempt's kept points centred and scaled once for the ellipsoid and its sphere
+/// fallback (both centre on the centroid and scale by the RMS distance to it: the same
+/// numbers, computed once instead of three times).
+struct Centred {
+    centring: Centring,
+    scaled: [Vector3<f64>; MAX_CAPACITY],
+}
+
+impl Centred {
+    /// The centring of `points` (at most [`MAX_CAPACITY`]) and the scaled points; nothing
+    /// when `needed` is false (the four-point sphere) or a point is not finite.
+    fn new(points: &[Vector3<f64>], needed: bool) -> Self {
+        let mut scaled = [Vector3::zeros(); MAX_CAPACITY];
+        if !needed {
+            return Self { centring: Centring { finite: false, centroid: Vector3::zeros(), scale: 0.0 }, scaled };
+        }
+        let centring = Centring::of(points);
+        if centring.finite {
+            for (scaled, point) in scaled.iter_mut().zip(points) {
+                *scaled = centring.scaled(point);
+            }
+        }
+        Self { centring, scaled }
+    }
 }
 
 impl AutoMagCalibrator {
@@ -450,22 +478,22 @@ impl AutoMagCalibrator {
         }
     }
 
-    /// Fits the kept points with the configured method.
-    fn fit(&self) -> Result<EllipsoidFit, Error> {
+    /// Fits the kept points with the configured method (the ellipsoid with `centred`).
+    fn fit(&self, centred: &Centred) -> Result<EllipsoidFit, Error> {
         let points = self.points();
         if self.params.use_ellipsoid {
-            return fit_ellipsoid(points);
+            return fit_ellipsoid_centred(points, &centred.centring, |i| centred.scaled[i]);
         }
         fit_four_point_sphere(points)
     }
 
     /// With the ellipsoid configured, the least-squares sphere (hard iron only) when it
     /// passes the quality tests with `min_sphere_coverage`.
-    fn sphere_fallback(&self) -> Option<EllipsoidFit> {
+    fn sphere_fallback(&self, centred: &Centred) -> Option<EllipsoidFit> {
         if !self.params.use_ellipsoid || self.params.min_sphere_coverage <= 0.0 {
             return None;
         }
-        let sphere = fit_sphere(self.points()).ok()?;
+        let sphere = fit_sphere_centred(self.points(), &centred.centring, |i| centred.scaled[i]).ok()?;
         self.quality_failure(&sphere, self.params.min_sphere_coverage).is_none().then_some(sphere)
     }
 
@@ -531,7 +559,8 @@ impl AutoMagCalibrator {
     /// One fit attempt with the acceptance and publication rules.
     fn attempt_fit(&mut self) -> Option<MagCalibration> {
         self.fits_attempted += 1;
-        let failed = match self.fit() {
+        let centred = Centred::new(self.points(), self.params.use_ellipsoid);
+        let failed = match self.fit(&centred) {
             Ok(fit) => {
                 self.last_fit = Some(fit);
                 match self.quality_failure(&fit, self.params.min_coverage) {
@@ -541,14 +570,14 @@ impl AutoMagCalibrator {
             }
             Err(error) => FailedEllipsoid::Failed(error),
         };
-        self.fall_back(failed)
+        self.fall_back(failed, &centred)
     }
 
     /// After a `failed` ellipsoid: a sphere that passes (with `min_sphere_coverage`) is
     /// judged for publication; without one the attempt is rejected (and, when the
     /// ellipsoid failed the residual test, its worst point discarded).
-    fn fall_back(&mut self, failed: FailedEllipsoid) -> Option<MagCalibration> {
-        match (failed, self.sphere_fallback()) {
+    fn fall_back(&mut self, failed: FailedEllipsoid, centred: &Centred) -> Option<MagCalibration> {
+        match (failed, self.sphere_fallback(centred)) {
             (FailedEllipsoid::Failed(_), Some(sphere)) => {
                 self.last_fit = Some(sphere);
                 // It passed with `min_sphere_coverage`; should it fail `min_coverage`, its

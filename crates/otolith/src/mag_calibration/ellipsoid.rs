@@ -148,7 +148,11 @@ impl EllipsoidAccumulator {
 
     /// The design row of `point` in scaled coordinates.
     fn row(&self, point: &Vector3<f64>) -> SVector<f64, 9> {
-        let y = (point - self.reference) / self.scale_ut;
+        Self::scaled_row(&((point - self.reference) / self.scale_ut))
+    }
+
+    /// The design row of the scaled coordinates `y = (point − reference) / scale_ut`.
+    fn scaled_row(y: &Vector3<f64>) -> SVector<f64, 9> {
         SVector::<f64, 9>::from([
             y.x * y.x,
             y.y * y.y,
@@ -165,7 +169,11 @@ impl EllipsoidAccumulator {
     /// Adds `sign` (±1) times the point's row to the sums: the lower triangle of `Σ d dᵀ`
     /// only, the part the eigenvalues and the Cholesky factor read.
     fn accumulate(&mut self, point: &Vector3<f64>, sign: f64) {
-        let d = self.row(point);
+        self.accumulate_row(&self.row(point), sign);
+    }
+
+    /// Adds `sign` times the design row `d` to the sums.
+    fn accumulate_row(&mut self, d: &SVector<f64, 9>, sign: f64) {
         for column in 0..9 {
             let scaled = sign * d[column];
             for row in column..9 {
@@ -237,10 +245,13 @@ impl EllipsoidAccumulator {
         let factor = self.normal.cholesky();
         let trace = self.normal.trace();
         let passes = factor.as_ref().is_some_and(|factor| {
-            factor.l().solve_lower_triangular(&SMatrix::<f64, 9, 9>::identity()).is_some_and(|inverse| {
+            // `L⁻¹` solved in place from `I` with the factor's lower triangle (what
+            // `l().solve_lower_triangular` reads, without its two copies).
+            let mut inverse = SMatrix::<f64, 9, 9>::identity();
+            factor.l_dirty().solve_lower_triangular_mut(&mut inverse) && {
                 let bound = 1.0 / inverse.norm_squared();
                 trace.is_finite() && trace > 0.0 && bound > 4.0 * NORMAL_MATRIX_MIN_CONDITION * trace
-            })
+            }
         });
         let undetermined =
             Error::Degenerate { reason: "points do not determine an ellipsoid (coplanar, collinear or repeated)" };
@@ -379,24 +390,61 @@ fn offset_standard_deviation(
 ///   line, or a quadric that is not an ellipsoid with axis ratio at most
 ///   [`MAX_ELLIPSOID_AXIS_RATIO`].
 pub fn fit_ellipsoid(points: &[Vector3<f64>]) -> Result<EllipsoidFit, Error> {
+    let centring = Centring::of(points);
+    fit_ellipsoid_centred(points, &centring, |i| centring.scaled(&points[i]))
+}
+
+/// The centring of [`fit_ellipsoid`] and [`super::fit_sphere`] (the same for both): the
+/// points' centroid, µT, and their RMS distance to it, µT, computed once when both fits
+/// are made on the same points (the in-use calibrator's attempt and its sphere fallback).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Centring {
+    /// All points finite (the rest is meaningless otherwise).
+    pub(super) finite: bool,
+    pub(super) centroid: Vector3<f64>,
+    pub(super) scale: f64,
+}
+
+impl Centring {
+    /// The centring of `points`.
+    pub(super) fn of(points: &[Vector3<f64>]) -> Self {
+        let finite = points.iter().all(|p| p.iter().all(|v| v.is_finite()));
+        let count = points.len() as f64;
+        let centroid = points.iter().fold(Vector3::zeros(), |sum, p| sum + p) / count;
+        let spread_squared = points.iter().map(|p| (p - centroid).norm_squared()).sum::<f64>() / count;
+        Self { finite, centroid, scale: math::sqrt(spread_squared) }
+    }
+
+    /// `point` shifted by the centroid and divided by the scale.
+    #[inline(always)]
+    pub(super) fn scaled(&self, point: &Vector3<f64>) -> Vector3<f64> {
+        (point - self.centroid) / self.scale
+    }
+}
+
+/// [`fit_ellipsoid`] with the points' `centring` and `scaled(i)`, point `i` scaled by it.
+pub(super) fn fit_ellipsoid_centred(
+    points: &[Vector3<f64>],
+    centring: &Centring,
+    scaled: impl Fn(usize) -> Vector3<f64>,
+) -> Result<EllipsoidFit, Error> {
     if points.len() < ELLIPSOID_MIN_POINTS {
         return Err(Error::TooFewPoints { needed: ELLIPSOID_MIN_POINTS, got: points.len() });
     }
-    if points.iter().any(|p| !p.iter().all(|v| v.is_finite())) {
+    if !centring.finite {
         return Err(Error::Degenerate { reason: "non-finite magnetometer point" });
     }
-    let count = points.len() as f64;
-    let centroid = points.iter().fold(Vector3::zeros(), |sum, p| sum + p) / count;
-    let spread_squared = points.iter().map(|p| (p - centroid).norm_squared()).sum::<f64>() / count;
-    let scale = math::sqrt(spread_squared);
+    let (centroid, scale) = (centring.centroid, centring.scale);
     let magnitude = centroid.norm().max(scale);
     if !(scale.is_finite() && scale > 1e-12 * magnitude && scale > 0.0) {
         return Err(Error::Degenerate { reason: "magnetometer points coincide" });
     }
     let mut accumulator = EllipsoidAccumulator::new(centroid, scale)?;
-    for p in points {
-        accumulator.add(p)?;
+    // The points are finite (tested above): `add`'s test and its scaling are not repeated.
+    for i in 0..points.len() {
+        accumulator.accumulate_row(&EllipsoidAccumulator::scaled_row(&scaled(i)), 1.0);
     }
+    accumulator.count = points.len();
     let solution = accumulator.solve()?;
     Ok(EllipsoidFit::evaluate(
         solution.calibration,

@@ -10,7 +10,8 @@
 //! uncertainty is the first-order least-squares covariance `σ² N⁻¹` of `h` (its largest
 //! eigenvalue), `σ²` the algebraic residual per degree of freedom.
 
-use super::{EllipsoidFit, MagCalibration};
+use super::ellipsoid::Centring;
+use super::{EllipsoidFit, MagCalibration, MAX_CAPACITY};
 use crate::math;
 use crate::Error;
 use nalgebra::{Matrix4, Vector3, Vector4};
@@ -29,26 +30,41 @@ const MIN_CONDITION: f64 = 1e-8;
 /// [`Error::TooFewPoints`] below [`LEAST_SQUARES_SPHERE_MIN_POINTS`]; [`Error::Degenerate`]
 /// for non-finite points or points (nearly) on a plane, a line or one position.
 pub fn fit_sphere(points: &[Vector3<f64>]) -> Result<EllipsoidFit, Error> {
+    let centring = Centring::of(points);
+    fit_sphere_centred(points, &centring, |i| centring.scaled(&points[i]))
+}
+
+/// [`fit_sphere`] with the points' `centring` (its mean and RMS distance to it, the
+/// ellipsoid's) and `scaled(i)`, point `i` scaled by it; the rows are made once for the
+/// normal equations and the residual (up to [`MAX_CAPACITY`] points; beyond, again).
+pub(super) fn fit_sphere_centred(
+    points: &[Vector3<f64>],
+    centring: &Centring,
+    scaled: impl Fn(usize) -> Vector3<f64>,
+) -> Result<EllipsoidFit, Error> {
     let n = points.len();
     if n < LEAST_SQUARES_SPHERE_MIN_POINTS {
         return Err(Error::TooFewPoints { needed: LEAST_SQUARES_SPHERE_MIN_POINTS, got: n });
     }
-    if points.iter().any(|p| !p.iter().all(|v| v.is_finite())) {
+    if !centring.finite {
         return Err(Error::Degenerate { reason: "non-finite magnetometer point" });
     }
-    let mean = points.iter().sum::<Vector3<f64>>() / n as f64;
-    let scale = math::sqrt(points.iter().map(|p| (p - mean).norm_squared()).sum::<f64>() / n as f64);
+    let (mean, scale) = (centring.centroid, centring.scale);
     if !(scale > 0.0) {
         return Err(Error::Degenerate { reason: "magnetometer points coincide" });
     }
-    let row = |p: &Vector3<f64>| {
-        let q = (p - mean) / scale;
+    let row = |i: usize| {
+        let q = scaled(i);
         (Vector4::new(2.0 * q.x, 2.0 * q.y, 2.0 * q.z, 1.0), q.norm_squared())
     };
+    let mut rows = [(Vector4::zeros(), 0.0); MAX_CAPACITY];
     let mut normal = Matrix4::zeros();
     let mut rhs = Vector4::zeros();
-    for p in points {
-        let (a, y) = row(p);
+    for i in 0..n {
+        let (a, y) = row(i);
+        if i < MAX_CAPACITY {
+            rows[i] = (a, y);
+        }
         normal += a * a.transpose();
         rhs += a * y;
     }
@@ -77,10 +93,9 @@ pub fn fit_sphere(points: &[Vector3<f64>]) -> Result<EllipsoidFit, Error> {
     if !(radius_squared > 0.0) {
         return Err(Error::Degenerate { reason: "least-squares sphere has no real radius" });
     }
-    let residual_squared: f64 = points
-        .iter()
-        .map(|p| {
-            let (a, y) = row(p);
+    let residual_squared: f64 = (0..n)
+        .map(|i| {
+            let (a, y) = if i < MAX_CAPACITY { rows[i] } else { row(i) };
             let r = a.dot(&solution) - y;
             r * r
         })
