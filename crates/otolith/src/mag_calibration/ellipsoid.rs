@@ -15,6 +15,9 @@ use crate::math;
 use crate::Error;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
+/// Rows [`EllipsoidAccumulator::accumulate_rows`] makes before it sums them.
+const BLOCK_ROWS: usize = 64;
+
 /// Points an ellipsoid fit needs at least: the quadric has nine parameters.
 pub const ELLIPSOID_MIN_POINTS: usize = 9;
 
@@ -181,6 +184,41 @@ impl EllipsoidAccumulator {
             }
         }
         self.rhs += d * sign;
+    }
+
+    /// Adds the `count` design rows `row(i)` (as `accumulate_row` one by one, with sign 1:
+    /// the same products added in the same order to each entry, so the same sums to the
+    /// bit), a block of [`BLOCK_ROWS`] rows at a time: the rows made once, then each
+    /// column's sums kept in registers over the block (a column of constant length per
+    /// macro arm), not loaded and stored once per point as one row at a time does.
+    fn accumulate_rows(&mut self, count: usize, row: impl Fn(usize) -> SVector<f64, 9>) {
+        let mut rows = [SVector::<f64, 9>::zeros(); BLOCK_ROWS];
+        for start in (0..count).step_by(BLOCK_ROWS) {
+            let block = &mut rows[..(count - start).min(BLOCK_ROWS)];
+            for (k, d) in block.iter_mut().enumerate() {
+                *d = row(start + k);
+                self.rhs += *d * 1.0;
+            }
+            let block = &*block;
+            macro_rules! columns {
+                ($($column:literal)*) => {$({
+                    let mut sums = [0.0; 9];
+                    for row in $column..9 {
+                        sums[row] = self.normal[(row, $column)];
+                    }
+                    for d in block {
+                        let scaled = 1.0 * d[$column];
+                        for row in $column..9 {
+                            sums[row] += d[row] * scaled;
+                        }
+                    }
+                    for row in $column..9 {
+                        self.normal[(row, $column)] = sums[row];
+                    }
+                })*};
+            }
+            columns!(0 1 2 3 4 5 6 7 8);
+        }
     }
 
     /// Adds one point, µT.
@@ -441,9 +479,7 @@ pub(super) fn fit_ellipsoid_centred(
     }
     let mut accumulator = EllipsoidAccumulator::new(centroid, scale)?;
     // The points are finite (tested above): `add`'s test and its scaling are not repeated.
-    for i in 0..points.len() {
-        accumulator.accumulate_row(&EllipsoidAccumulator::scaled_row(&scaled(i)), 1.0);
-    }
+    accumulator.accumulate_rows(points.len(), |i| EllipsoidAccumulator::scaled_row(&scaled(i)));
     accumulator.count = points.len();
     let solution = accumulator.solve()?;
     Ok(EllipsoidFit::evaluate(
