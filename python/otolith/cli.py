@@ -291,9 +291,14 @@ def _command_bench_position(args: argparse.Namespace) -> int:
     return 0
 
 
+#: The most seeds a bench takes (each is a simulated session of seconds to minutes): a range
+#: beyond it is a typing slip, and its list would not fit in memory.
+MAX_SEEDS = 100_000
+
+
 def _seeds(text: str) -> list[int]:
     """``1-10`` or ``1,4,7`` → seeds: whole numbers >= 0, FIRST <= LAST (``5-1`` would be no
-    seed at all, and a table of nothing)."""
+    seed at all, and a table of nothing), at most :data:`MAX_SEEDS` of them."""
     def wrong() -> ValueError:
         return ValueError(f"--seeds wants FIRST-LAST (FIRST <= LAST) or a comma-separated list of whole numbers "
                           f">= 0, got {text!r}")
@@ -306,7 +311,12 @@ def _seeds(text: str) -> list[int]:
     if "-" in text:
         if len(values) != 2 or values[0] > values[1]:
             raise wrong()
+        count = values[1] - values[0] + 1  # not len(range(...)): an OverflowError beyond 2^63
+        if count > MAX_SEEDS:
+            raise ValueError(f"--seeds {text!r}: too many seeds ({count}); at most {MAX_SEEDS}")
         return list(range(values[0], values[1] + 1))
+    if len(values) > MAX_SEEDS:
+        raise ValueError(f"--seeds: too many seeds ({len(values)}); at most {MAX_SEEDS}")
     return values
 
 

@@ -139,7 +139,7 @@ def run_position_eval(
         if method not in METHODS:
             raise ValueError(f"unknown position method {method!r}: expected one of {METHODS}")
 
-    plot_t = np.arange(0.0, duration_s + 1e-9, 1.0 / PLOT_RATE_HZ)
+    plot_t = None  # built once the first session exists: the simulator validates duration_s first
     per_method: Dict[str, Dict[str, Any]] = {
         m: {"per_time": {t: [] for t in CHECK_TIMES_S}, "rms": [], "curves": []} for m in methods
     }
@@ -148,6 +148,8 @@ def run_position_eval(
         t_s = np.asarray(session["t_s"], dtype=np.float64)
         if t_s.shape[0] < 2:
             raise ValueError(f"a {duration_s:g} s session has {t_s.shape[0]} sample(s): too short to score")
+        if plot_t is None:
+            plot_t = np.arange(0.0, duration_s + 1e-9, 1.0 / PLOT_RATE_HZ)
         for method in methods:
             errors = session_errors(session, method, params=params, factory_calibration=factory_calibration,
                                     track=track)

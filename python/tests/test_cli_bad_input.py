@@ -440,3 +440,18 @@ def test_a_live_source_that_cannot_be_opened_is_the_only_line_and_creates_nothin
 def test_out_of_memory_is_a_line_with_words(capsys):
     status, line = _status_and_line(capsys, ["bench", "position", "--seeds", "0-100000000000000", "--duration", "1"])
     assert status == 1 and line.endswith("out of memory")
+
+
+@pytest.mark.parametrize("bench, seeds", [("position", "0-18446744073709551615"), ("sim", "0-9223372036854775807"),
+                                          ("calibration", "5-100005")])
+def test_too_many_seeds_is_one_line(bench, seeds, capsys):
+    assert main(["bench", bench, "--seeds", seeds]) == 2
+    assert "too many seeds" in one_clear_line(capsys.readouterr().err)
+
+
+@pytest.mark.parametrize("duration", ["1e8", "1e300"])
+def test_bench_position_refuses_a_huge_duration_before_building_its_plot_times(duration, capsys):
+    assert main(["bench", "position", "--seeds", "1", "--duration", duration]) in (1, 2)
+    line = one_clear_line(capsys.readouterr().err)
+    assert "allocate" not in line and "Maximum allowed size" not in line, line
+    assert "simulat" in line, line
