@@ -211,8 +211,9 @@ def _track_live(args: argparse.Namespace) -> int:
     if args.no_mag:
         params["yaw_correction"] = False
     calibration = args.calibration or None
+    source = utf8_stdin()  # first: a closed stdin is one line, before any output is made
     if args.output == "-":
-        counts = track_stream(utf8_stdin(), sys.stdout, params=params, predict_s=args.predict, calibration=calibration)
+        counts = track_stream(source, sys.stdout, params=params, predict_s=args.predict, calibration=calibration)
     else:
         from .recording import check_output
 
@@ -220,7 +221,7 @@ def _track_live(args: argparse.Namespace) -> int:
         # of every output (only a regular file, only with --force, never the input — here
         # stdin, `otolith track - -o rec.csv --force < rec.csv`) and a link is not followed.
         output = check_output(args.output, args.force)
-        if output.exists() and os.path.samestat(os.stat(output), os.fstat(sys.stdin.fileno())):
+        if output.exists() and os.path.samestat(os.stat(output), os.fstat(source.fileno())):
             raise FileExistsError(f"{output}: is the input (stdin); refusing to write over it (choose another output)")
         flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | (0 if args.force else os.O_EXCL)
         try:
@@ -228,7 +229,7 @@ def _track_live(args: argparse.Namespace) -> int:
         except FileExistsError:
             raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)") from None
         with open(descriptor, "w", encoding="utf-8", newline="\n") as sink:
-            counts = track_stream(utf8_stdin(), sink, params=params, predict_s=args.predict, calibration=calibration)
+            counts = track_stream(source, sink, params=params, predict_s=args.predict, calibration=calibration)
     print(f"{counts['samples']} samples (malformed lines {counts['malformed_lines']}, "
           f"skipped {counts['skipped_samples']})", file=sys.stderr)
     return 0

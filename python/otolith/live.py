@@ -153,7 +153,7 @@ def command_live(args) -> int:
     summary = run_live(args.source, args.sink or ["jsonl:-"], params=_params(args.param), predict_s=args.predict,
                        frame=args.frame, mount=args.mount, recentre=args.recentre, duration_s=args.duration,
                        columns=args.columns, units=args.units, record_raw=args.record_raw,
-                       calibration=args.calibration, force=args.force, keys=sys.stdin.isatty(),
+                       calibration=args.calibration, force=args.force, keys=sys.stdin is not None and sys.stdin.isatty(),
                        save_calibration=args.save_calibration, save_every_s=args.save_every)
     print(summary["text"], end="", file=sys.stderr)
     if "calibration_error" in summary:

@@ -59,7 +59,9 @@ def _check_utf8(line: str) -> None:
     try:
         line.encode("utf-8")
     except UnicodeEncodeError as error:
-        raise _otolith.RecordingFormatError(f"not UTF-8 text (byte {error.start + 1} of the line)", None,
+        # error.start counts characters; the user's bytes are counted in bytes.
+        byte = len(line[:error.start].encode("utf-8", errors="surrogateescape")) + 1
+        raise _otolith.RecordingFormatError(f"not UTF-8 text (byte {byte} of the line)", None,
                                             None) from None
 
 
@@ -67,6 +69,8 @@ def utf8_stdin() -> IO[str]:
     """stdin as the recording format reads it: UTF-8 whatever the locale, and a line of
     other bytes (line noise on a serial link) decoded to stand-ins, reported as that line's
     error by :func:`read_samples`, where a strict decoder would end the stream."""
+    if sys.stdin is None:  # started with stdin closed (`<&-`)
+        raise ValueError("stdin is closed: nothing to read (give a file, or pipe the stream in)")
     if hasattr(sys.stdin, "reconfigure"):  # not a replaced stdin (a test's StringIO: text already)
         sys.stdin.reconfigure(encoding="utf-8", errors="surrogateescape")
     return sys.stdin

@@ -455,3 +455,25 @@ def test_bench_position_refuses_a_huge_duration_before_building_its_plot_times(d
     line = one_clear_line(capsys.readouterr().err)
     assert "allocate" not in line and "Maximum allowed size" not in line, line
     assert "simulat" in line, line
+
+
+@pytest.mark.parametrize("output", ["-", "file"])
+def test_a_closed_stdin_is_one_line(tmp_path, output):
+    target = "-" if output == "-" else str(tmp_path / "out.csv")
+    run = subprocess.run(["sh", "-c", 'exec "$0" -m otolith track - -o "$1" --force <&-', sys.executable, target],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2
+    assert "stdin is closed" in one_clear_line(run.stderr)
+    assert not (tmp_path / "out.csv").exists()
+
+
+def test_a_line_not_utf8_names_its_byte_offset():
+    import io
+
+    from otolith.stream import read_samples
+
+    line = "0.0,é,0,0,0,0,9.81".encode("utf-8") + b"\xff\n"  # é is two bytes: the bad byte is byte 20
+    stream = io.StringIO(HEADER + "\n" + line.decode("utf-8", errors="surrogateescape"))
+    errors = io.StringIO()
+    assert list(read_samples(stream, errors=errors)) == []
+    assert "byte 20 of the line" in errors.getvalue(), errors.getvalue()
