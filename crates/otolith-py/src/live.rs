@@ -248,8 +248,7 @@ pub(crate) fn bench_live<'py>(py: Python<'py>, duration_s: f64, jsonl_path: &str
     let config = otolith_sim::SimConfig::fast().reseeded(seed).with_duration_s(duration_s);
     // Validated here: `simulate` panics on an invalid configuration (1e300 s: too many samples).
     config.validate().map_err(|e| PyValueError::new_err(format!("--duration {duration_s:?}: {e}")))?;
-    crate::simulate::check_fits_in_memory(config.sample_count())?;
-    let samples = py.detach(|| otolith_sim::simulate(&config).samples);
+    let samples = crate::simulate::simulate_whole(py, &config, 0)?.samples;
     let receiver = std::net::UdpSocket::bind("127.0.0.1:0").map_err(|e| PyValueError::new_err(e.to_string()))?;
     receiver.set_read_timeout(Some(Duration::from_millis(500))).map_err(|e| PyValueError::new_err(e.to_string()))?;
     let udp_port = receiver.local_addr().map_err(|e| PyValueError::new_err(e.to_string()))?.port();

@@ -53,8 +53,7 @@ pub(crate) fn simulate<'py>(
         config.mag_disturbances.push(MagDisturbance { start_s, duration_s, field_ut: field.into() });
     }
     config.validate().map_err(|e| PyValueError::new_err(format!("simulator configuration: {e}")))?;
-    check_fits_in_memory(config.sample_count())?;
-    let recording = py.detach(|| otolith_sim::simulate(&config));
+    let recording = simulate_whole(py, &config, ARRAY_BYTES_PER_SAMPLE)?;
     let samples = &recording.samples;
     let truth = &recording.truth;
     let n = samples.len();
@@ -104,9 +103,10 @@ const ARRAY_BYTES_PER_SAMPLE: usize = (2 + 5 * 3 + 2 * 4) * std::mem::size_of::<
 /// then copies them into numpy arrays. Probes for that much memory; under Linux's default
 /// overcommit this refuses what exceeds the machine (e.g. `duration_s=1e6`, 1e9 samples,
 /// 330 GB), not what merely crowds it.
-pub(crate) fn check_fits_in_memory(count: usize) -> PyResult<()> {
+/// `extra_bytes_per_sample`: what the caller keeps per sample beside the session.
+fn check_fits_in_memory(count: usize, extra_bytes_per_sample: usize) -> PyResult<()> {
     use std::mem::size_of;
-    let per_sample = size_of::<otolith::Sample>() + size_of::<otolith_sim::Truth>() + ARRAY_BYTES_PER_SAMPLE;
+    let per_sample = size_of::<otolith::Sample>() + size_of::<otolith_sim::Truth>() + extra_bytes_per_sample;
     let bytes = count.checked_mul(per_sample);
     let mut probe: Vec<u8> = Vec::new();
     if bytes.is_none_or(|bytes| probe.try_reserve_exact(bytes).is_err()) {
@@ -116,6 +116,19 @@ pub(crate) fn check_fits_in_memory(count: usize) -> PyResult<()> {
         )));
     }
     Ok(())
+}
+
+/// The whole session of `config` (validated) in memory, simulated with the GIL released:
+/// the one way the binding simulates a session whole (`simulate`, `speed`, `bench_live`), so
+/// that every such caller gets [`check_fits_in_memory`] first. `extra_bytes_per_sample`:
+/// what the caller keeps per sample beside it (numpy arrays, timings).
+pub(crate) fn simulate_whole(
+    py: Python<'_>,
+    config: &SimConfig,
+    extra_bytes_per_sample: usize,
+) -> PyResult<otolith_sim::Recording> {
+    check_fits_in_memory(config.sample_count(), extra_bytes_per_sample)?;
+    Ok(py.detach(|| otolith_sim::simulate(config)))
 }
 
 /// The simulator's preset `preset` with seed `seed`; an unknown name is a `ValueError` that

@@ -12,7 +12,6 @@
 use crate::params::params_from_dict;
 use crate::to_python_error;
 use otolith::{Sample, Tracker};
-use otolith_sim::simulate;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -59,8 +58,9 @@ pub(crate) fn speed<'py>(
     let config = crate::simulate::session_config(preset, seed, seconds)?;
     let params = params_from_dict(params.as_ref())?;
     let mut tracker = Tracker::new(params).map_err(to_python_error)?;
+    // The timings: one u64 per sample.
+    let samples = crate::simulate::simulate_whole(py, &config, std::mem::size_of::<u64>())?.samples;
     let result = py.detach(|| {
-        let samples = simulate(&config).samples;
         let mut times = vec![0u64; samples.len()];
         let clock_started = Instant::now();
         let clock_reads = 100_000u32;
