@@ -1,7 +1,7 @@
 """Prediction benchmark in the paper's protocol (LaValle et al. 2014, sec. VII).
 
-The one prediction harness (``otolith bench predict``; also ``python -m
-otolith.bench_predict``): the Rust crate has no second one.
+The one prediction harness, run by ``otolith bench predict`` (the one CLI; this module has
+no ``main`` of its own): the Rust crate has no second one.
 
 A prediction made at sample ``i`` (time ``t_i``) for ``t_i + h`` is compared with
 
@@ -541,42 +541,3 @@ def write_window_plot(
     path = atomic_write(path, lambda handle: fig.savefig(handle, format="png"), overwrite=overwrite, binary=True)
     plt.close(fig)
     return path
-
-
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """``python -m otolith.bench_predict [--broad DIR] [--sim PRESET] [--out FILE.json] [--plot FILE.png]``."""
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="python -m otolith.bench_predict", description=__doc__.splitlines()[0])
-    parser.add_argument("--broad", help="BROAD data folder (rotation trials)")
-    parser.add_argument("--sim", action="append", default=[], help="simulator preset (fast, slow, default); repeatable")
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--duration", type=float, default=60.0)
-    parser.add_argument("--out", help="write the result as JSON here")
-    parser.add_argument("--plot", help="write the 3 s window plot of the first dataset here")
-    args = parser.parse_args(argv)
-    datasets: dict = {}
-    if args.broad:
-        found, missing = broad_rotation_datasets(args.broad)
-        datasets.update(found)
-        for name in missing:
-            print(f"missing BROAD trial: {name}")
-    for preset in args.sim:
-        from . import simulate
-
-        datasets[f"sim_{preset}_{args.seed}"] = simulate(seed=args.seed, duration_s=args.duration, preset=preset)
-    if not datasets:
-        parser.error("nothing to run: give --broad and/or --sim")
-    result = run_predict_bench(datasets)
-    for reference in ("estimate", "truth_motion"):
-        print(format_table(result, reference))
-        print()
-    if args.out:
-        write_json(result, args.out, overwrite=True)
-    if args.plot:
-        write_window_plot(next(iter(datasets.values())), args.plot, overwrite=True)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

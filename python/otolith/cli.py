@@ -129,16 +129,19 @@ def _command_demo(args: argparse.Namespace) -> int:
 
 def _warn_long_horizon(command: str, predict_s: Optional[float]) -> None:
     """One line when ``--predict`` is beyond what a head's motion tells (the core flags such a
-    prediction ``long_horizon``; the CSV has no column for it)."""
+    prediction ``long_horizon``; the CSV has no column for it). Only for a horizon the core
+    accepts (finite): called once the arguments passed their checks, never beside an error
+    about them."""
+    import math
+
     from ._otolith import LONG_HORIZON_S
 
-    if predict_s is not None and predict_s > LONG_HORIZON_S:
+    if predict_s is not None and math.isfinite(predict_s) and predict_s > LONG_HORIZON_S:
         print(f"otolith {command}: warning: --predict {predict_s:g} s is beyond LONG_HORIZON_S = {LONG_HORIZON_S:g} s: "
               "the predictions extrapolate the motion that far and mean little", file=sys.stderr)
 
 
 def _command_track(args: argparse.Namespace) -> int:
-    _warn_long_horizon("track", args.predict)
     if args.input == "-":
         return _track_live(args)
     params = _params(args.param)
@@ -155,6 +158,7 @@ def _command_track(args: argparse.Namespace) -> int:
         counts = track_file(args.input, args.output, params=params, overwrite=args.force, predict_s=args.predict,
                             no_mag=args.no_mag, progress=_progress_bar("tracking"),
                             calibration=args.calibration or None)
+    _warn_long_horizon("track", args.predict)  # after the run: the horizon was accepted
     summary = sys.stderr if args.output == "-" else sys.stdout
     print(f"{counts['samples']} samples → {args.output} "
           f"(skipped {counts['skipped_samples']}, gaps {counts['gaps']}, rejected gyro {counts['gyro_rejected']}, "
@@ -213,6 +217,7 @@ def _track_live(args: argparse.Namespace) -> int:
     calibration = args.calibration or None
     source = utf8_stdin()  # first: a closed stdin is one line, before any output is made
     if args.output == "-":
+        _warn_long_horizon("track", args.predict)  # at the start: a stream may run for hours
         counts = track_stream(source, sys.stdout, params=params, predict_s=args.predict, calibration=calibration)
     else:
         from .recording import check_output
@@ -228,6 +233,7 @@ def _track_live(args: argparse.Namespace) -> int:
             descriptor = os.open(output, flags, 0o666)
         except FileExistsError:
             raise FileExistsError(f"{output}: file exists; not replacing it (use --force to overwrite)") from None
+        _warn_long_horizon("track", args.predict)  # the output is accepted; a stream may run for hours
         with open(descriptor, "w", encoding="utf-8", newline="\n") as sink:
             counts = track_stream(source, sink, params=params, predict_s=args.predict, calibration=calibration)
     print(f"{counts['samples']} samples (malformed lines {counts['malformed_lines']}, "
@@ -243,6 +249,10 @@ def _command_simulate(args: argparse.Namespace) -> int:
 
     check_output(args.output, args.force)  # before the simulation, not after it
     if args.factory_calibration:
+        # One file cannot be both (the check below compares only files that exist yet).
+        if Path(args.factory_calibration).resolve() == Path(args.output).resolve():
+            raise ValueError(f"--factory-calibration {args.factory_calibration}: is the recording's output -o; "
+                             "choose another file")
         check_output(args.factory_calibration, args.force, [args.output])
     session = simulate(seed=args.seed, duration_s=args.duration, preset=args.preset)
     write_recording(args.output, session["t_s"], session["gyro"], session["accel"], session["mag"],
@@ -287,7 +297,7 @@ def _command_bench_position(args: argparse.Namespace) -> int:
         atomic_write(args.json, lambda handle: handle.write(text), overwrite=args.force)
         print(f"json: {args.json}")
     if args.plot:
-        position_eval.write_position_plot(result, args.plot)
+        position_eval.write_position_plot(result, args.plot, overwrite=args.force)
         print(f"plot: {args.plot}")
     return 0
 
@@ -473,7 +483,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=_seed, default=1)
     demo.add_argument("--duration", type=_positive_seconds, default=60.0, help="session length, s (default 60)")
     demo.add_argument("--preset", default="default", choices=["default", "slow", "fast"])
-    demo.add_argument("--out", default="out", help="folder for the plot (default out/)")
+    demo.add_argument("--out", default="out",
+                      help="folder for the plots (default out/): demo_drift.png, demo_position.png, "
+                           "demo_calibration.png, replaced there on every run when they are regular files "
+                           "(a link, FIFO or folder of those names is refused)")
     demo.add_argument("--json", help="also write the figures as JSON to this file")
     demo.add_argument("--force", action="store_true", help="replace an existing JSON file")
     demo.set_defaults(run=_command_demo)
@@ -622,6 +635,8 @@ def _on_sigterm(signum, frame):
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
+    # The command an error names: a bench by its subcommand (`otolith bench speed: ...`).
+    command = f"bench {args.bench}" if args.command == "bench" else args.command
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         status = args.run(args)
@@ -632,22 +647,22 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         _drop_stdout()
         return 0
     except KeyboardInterrupt:
-        print(f"otolith {args.command}: interrupted", file=sys.stderr)
+        print(f"otolith {command}: interrupted", file=sys.stderr)
         return 130
     except _Terminated:
-        print(f"otolith {args.command}: terminated", file=sys.stderr)
+        print(f"otolith {command}: terminated", file=sys.stderr)
         return 143
     except (ValueError, FileExistsError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as error:
-        print(f"otolith {args.command}: {_one_line(error)}", file=sys.stderr)
+        print(f"otolith {command}: {_one_line(error)}", file=sys.stderr)
         return 2
     except MemoryError as error:
-        print(f"otolith {args.command}: {str(error) or 'out of memory'}", file=sys.stderr)
+        print(f"otolith {command}: {str(error) or 'out of memory'}", file=sys.stderr)
         return 1
     except OSError as error:  # a full disk, a permission, a device gone
         if error.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO):
             _drop_stdout()
         where = f"{error.filename}: " if error.filename else ""
-        print(f"otolith {args.command}: {where}{error.strerror or error}", file=sys.stderr)
+        print(f"otolith {command}: {where}{error.strerror or error}", file=sys.stderr)
         return 1
     finally:
         signal.signal(signal.SIGTERM, previous)

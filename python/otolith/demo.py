@@ -50,6 +50,10 @@ RUNS = {
 }
 
 
+#: The plots ``otolith demo`` writes into its --out folder (replaced there when regular files).
+PLOT_NAMES = ("demo_drift.png", "demo_position.png", "demo_calibration.png")
+
+
 def run_demo(seed: int = 1, duration_s: float = 60.0, preset: str = "default") -> dict:
     """Simulate one session and track it the three ways; returns the figures and series."""
     session = simulate(seed=seed, duration_s=duration_s, preset=preset)
@@ -145,7 +149,7 @@ def format_table(result: dict) -> str:
     return "\n".join(lines)
 
 
-def write_plot(result: dict, path: Path, overwrite: bool = True) -> Path:
+def write_plot(result: dict, path: Path, overwrite: bool = False) -> Path:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -169,7 +173,7 @@ def write_plot(result: dict, path: Path, overwrite: bool = True) -> Path:
     return path
 
 
-def write_position_plot(result: dict, path: Path, overwrite: bool = True) -> Path:
+def write_position_plot(result: dict, path: Path, overwrite: bool = False) -> Path:
     """The session's position error per model over time (paper Fig. 11), at full rate."""
     series = result["_series"]
     curves = {"t_s": series["t_s"], "seeds": [result["seed"]],
@@ -178,7 +182,7 @@ def write_position_plot(result: dict, path: Path, overwrite: bool = True) -> Pat
     return position_eval.write_position_plot(curves, path, overwrite=overwrite)
 
 
-def write_calibration_plot(result: dict, path: Path, overwrite: bool = True) -> Path:
+def write_calibration_plot(result: dict, path: Path, overwrite: bool = False) -> Path:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -218,12 +222,17 @@ def main(seed: int, duration_s: float, preset: str, out_dir: Path, json_path: Op
         raise FileExistsError(f"--out {out_dir}: is a file, expected a folder for the plots")
     if json_path is not None:
         check_output(json_path, force)
+    # The plots of the demo's own folder are its output, rewritten by every `make demo`: a
+    # regular file of one of their names is replaced without --force, anything else there
+    # (a link, a FIFO, a folder) never, and that is known before the run.
+    plots = [out_dir / name for name in PLOT_NAMES]
+    for plot in plots if out_dir.is_dir() else ():
+        check_output(plot, overwrite=True)
     result = run_demo(seed=seed, duration_s=duration_s, preset=preset)
     print(format_table(result))
     out_dir.mkdir(parents=True, exist_ok=True)
-    for plot in (write_plot(result, out_dir / "demo_drift.png"),
-                 write_position_plot(result, out_dir / "demo_position.png"),
-                 write_calibration_plot(result, out_dir / "demo_calibration.png")):
+    for plot in (write_plot(result, plots[0], overwrite=True), write_position_plot(result, plots[1], overwrite=True),
+                 write_calibration_plot(result, plots[2], overwrite=True)):
         print(f"plot: {plot}")
     if json_path is not None:
         write_json(result, json_path, overwrite=force)

@@ -10,7 +10,7 @@ import json
 import sys
 import tempfile
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
@@ -63,7 +63,8 @@ def _input_path(source: str) -> Optional[Path]:
 def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Optional[float], frame: str,
              mount: Optional[str], recentre: str, duration_s: Optional[float], columns: Optional[str],
              units: Optional[str], record_raw: Optional[str], calibration: Sequence[str], force: bool,
-             keys: bool = True, save_calibration: Optional[str] = None, save_every_s: float = 10.0) -> dict:
+             keys: bool = True, save_calibration: Optional[str] = None, save_every_s: float = 10.0,
+             before_start: Optional[Callable[[], None]] = None) -> dict:
     """Runs the live loop; returns its summary dict (``text`` is the one-screen summary,
     ``calibration_json`` what the tracker learned, in the device calibration format).
 
@@ -71,7 +72,8 @@ def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Opti
     and loaded before the first sample. ``save_calibration``: the file what the tracker
     learns is saved to, every ``save_every_s`` and at the end, never replacing a better
     calibration (:class:`otolith.calibration.CalibrationFile`); ``saved_calibration`` in the
-    summary counts its writes.
+    summary counts its writes. ``before_start()`` is called once the arguments
+    passed the checks made here, before the loop starts.
     """
     calibration_text = None
     if calibration:
@@ -97,6 +99,8 @@ def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Opti
                    duration_s=duration_s, columns=columns, units=units, record_raw=record_raw, keys=keys,
                    calibration=calibration_text, calibration_every_s=save_every_s,
                    on_calibration=None if saver is None else _saving_while_running(saver))
+    if before_start is not None:
+        before_start()
     summary = _run(source, sinks, options)
     if saver is not None:
         try:
@@ -149,12 +153,12 @@ def _run(source: str, sinks: Sequence[str], options: dict) -> dict:
 def command_live(args) -> int:
     from .cli import _params, _warn_long_horizon
 
-    _warn_long_horizon("live", args.predict)
     summary = run_live(args.source, args.sink or ["jsonl:-"], params=_params(args.param), predict_s=args.predict,
                        frame=args.frame, mount=args.mount, recentre=args.recentre, duration_s=args.duration,
                        columns=args.columns, units=args.units, record_raw=args.record_raw,
                        calibration=args.calibration, force=args.force, keys=sys.stdin is not None and sys.stdin.isatty(),
-                       save_calibration=args.save_calibration, save_every_s=args.save_every)
+                       save_calibration=args.save_calibration, save_every_s=args.save_every,
+                       before_start=lambda: _warn_long_horizon("live", args.predict))
     print(summary["text"], end="", file=sys.stderr)
     if "calibration_error" in summary:
         print(f"otolith live: could not save the calibration: {summary['calibration_error']}", file=sys.stderr)

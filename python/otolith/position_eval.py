@@ -183,7 +183,7 @@ def run_position_eval(
     }
 
 
-def write_position_plot(result: Mapping[str, Any], png: Any, overwrite: bool = True) -> Any:
+def write_position_plot(result: Mapping[str, Any], png: Any, overwrite: bool = False) -> Any:
     """Plots the error over time of each method on a log scale (the paper's Fig. 11).
 
     ``result``: ``t_s`` (M,) and, per method, ``position.<method>.error_m`` (n_seeds, M), as

@@ -477,3 +477,68 @@ def test_a_line_not_utf8_names_its_byte_offset():
     errors = io.StringIO()
     assert list(read_samples(stream, errors=errors)) == []
     assert "byte 20 of the line" in errors.getvalue(), errors.getvalue()
+
+
+@pytest.mark.parametrize("predict, missing_input", [("inf", False), ("1e309", False), ("2", True)])
+def test_no_long_horizon_warning_beside_an_error(tmp_path, recording, predict, missing_input, capsys):
+    source = tmp_path / "absent.csv" if missing_input else recording
+    assert main(["track", str(source), "-o", str(tmp_path / "o.csv"), "--predict", predict]) == 2
+    assert "LONG_HORIZON_S" not in one_clear_line(capsys.readouterr().err)
+
+
+def test_a_bench_error_names_its_subcommand(capsys):
+    assert main(["bench", "sim", "--seeds", "5-1"]) == 2
+    assert one_clear_line(capsys.readouterr().err).startswith("otolith bench sim: ")
+
+
+def test_simulate_refuses_one_file_for_both_outputs_before_the_run(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate", "-o", "a.csv", "--factory-calibration", "./a.csv", "--duration", "1"]) == 2
+    assert "--factory-calibration" in one_clear_line(capsys.readouterr().err)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("kind", ["fifo", "symlink"])
+def test_demo_never_replaces_a_plot_that_is_not_a_regular_file_and_says_so_before_the_run(tmp_path, kind, capsys):
+    target = tmp_path / "demo_position.png"
+    if kind == "fifo":
+        os.mkfifo(target)
+    else:
+        (tmp_path / "real.png").write_text("precious\n")
+        target.symlink_to(tmp_path / "real.png")
+    before = os.lstat(target)
+    started = time.monotonic()
+    assert main(["demo", "--out", str(tmp_path), "--duration", "600"]) == 2
+    assert "not a regular file" in one_clear_line(capsys.readouterr().err)
+    assert time.monotonic() - started < 5  # refused before a 600 s session was simulated
+    assert os.lstat(target).st_ino == before.st_ino and not (tmp_path / "demo_drift.png").exists()
+
+
+def test_plot_writers_replace_a_file_only_when_told(tmp_path):
+    from otolith import demo, position_eval
+
+    png = tmp_path / "plot.png"
+    png.write_text("precious\n")
+    result = {"t_s": np.arange(3.0), "seeds": [1], "position": {"neck": {"error_m": np.ones((1, 3))}}}
+    with pytest.raises(FileExistsError):
+        position_eval.write_position_plot(result, png)
+    assert png.read_text() == "precious\n"
+    import inspect
+
+    for write in (demo.write_plot, demo.write_position_plot, demo.write_calibration_plot):
+        assert inspect.signature(write).parameters["overwrite"].default is False, write
+
+
+def test_bench_predict_has_one_cli():
+    """`otolith bench predict` is the CLI; a second (`python -m otolith.bench_predict`) wrote
+    its outputs over existing files without --force."""
+    import otolith.bench_predict
+
+    assert not hasattr(otolith.bench_predict, "main")
+
+
+def test_bench_speed_too_long_is_one_line_not_an_abort():
+    run = subprocess.run([sys.executable, "-m", "otolith", "bench", "speed", "--seconds", "1e6"],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 1, run
+    assert "GB" in one_clear_line(run.stderr)
