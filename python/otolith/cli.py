@@ -145,9 +145,9 @@ def _command_track(args: argparse.Namespace) -> int:
     if args.input == "-":
         return _track_live(args)
     params = _params(args.param)
-    from .live import BROAD_SUFFIXES
+    from .broad import DATA_EXTENSIONS
 
-    if args.format == "csv" and Path(args.input).suffix.lower() in BROAD_SUFFIXES:
+    if args.format == "csv" and Path(args.input).suffix.lower() in DATA_EXTENSIONS:
         # Read as CSV, a .mat is "not UTF-8 text": say what was meant instead.
         raise ValueError(f"{args.input}: a BROAD trial? otolith track reads it with --format broad")
     if args.format == "broad":

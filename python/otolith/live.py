@@ -15,8 +15,8 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 
 from . import _otolith
-
-BROAD_SUFFIXES = (".mat", ".hdf5", ".h5")
+from .broad import DATA_EXTENSIONS  # what a BROAD trial's file name ends with
+from .cli import _one_line
 
 # What a Linux user needs once so that hidraw lets them read the headset.
 UDEV_RULE = 'SUBSYSTEM=="hidraw", ATTRS{idVendor}=="2833", MODE="0666"'
@@ -48,7 +48,7 @@ def _broad_replay(source: str) -> Optional[tuple[Path, Optional[str]]]:
         return None
     rest = source[len("replay:"):]
     path, _, speed = rest.rpartition("@") if "@" in rest else (rest, "", "")
-    if Path(path).suffix.lower() not in BROAD_SUFFIXES:
+    if Path(path).suffix.lower() not in DATA_EXTENSIONS:
         return None
     return Path(path), speed or None
 
@@ -111,12 +111,6 @@ def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Opti
         summary["text"] += (f"  calibration: saved to {saver.path} ({saver.writes}× during the session)\n" if saver.writes else
                             f"  calibration: {saver.path} kept (nothing learned was better)\n")
     return summary
-
-
-def _one_line(error: Exception) -> str:
-    if isinstance(error, OSError) and error.filename and error.strerror:
-        return f"{error.filename}: {error.strerror}"
-    return str(error)
 
 
 def _saving_while_running(saver):

@@ -542,3 +542,10 @@ def test_bench_speed_too_long_is_one_line_not_an_abort():
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 1, run
     assert "GB" in one_clear_line(run.stderr)
+
+
+def test_one_line_and_the_broad_suffixes_are_each_written_once():
+    from otolith import broad, cli, live
+
+    assert live._one_line is cli._one_line
+    assert not hasattr(live, "BROAD_SUFFIXES") and live.DATA_EXTENSIONS is broad.DATA_EXTENSIONS
