@@ -84,11 +84,13 @@ fn hostile_json_is_a_status_and_a_message() {
             let json = CString::new(text).unwrap();
             err[0] = 0;
             let made = otolith_tracker_new(json.as_ptr(), err.as_mut_ptr().cast(), err.len());
+            // Every entry is pinned as rejected (a `continue` on acceptance could not fail).
+            let shown = String::from_utf8_lossy(&text[..text.len().min(40)]).into_owned();
             if !made.is_null() {
-                otolith_tracker_free(made); // "{}" -like subsets of params are fine
-                continue;
+                otolith_tracker_free(made);
             }
-            assert!(!message(&err).is_empty(), "no message for {:?}", String::from_utf8_lossy(&text[..text.len().min(40)]));
+            assert!(made.is_null(), "accepted: {shown:?}");
+            assert!(!message(&err).is_empty(), "no message for {shown:?}");
             assert_eq!(
                 otolith_tracker_load_calibration(tracker, json.as_ptr(), err.as_mut_ptr().cast(), err.len()),
                 OTOLITH_ERROR_PARSE
@@ -98,6 +100,13 @@ fn hostile_json_is_a_status_and_a_message() {
                                                      null_mut(), err.as_mut_ptr().cast(), err.len());
             assert_eq!(status, OTOLITH_ERROR_PARSE);
             assert!(message(&err).starts_with("saved calibration"), "{}", message(&err));
+        }
+        // And what is well formed is accepted: the rejections above are of the hostile part.
+        for text in [&b"{}"[..], b"{\"tilt\": {\"time_constant_s\": 1.5}}"] {
+            let json = CString::new(text).unwrap();
+            let made = otolith_tracker_new(json.as_ptr(), err.as_mut_ptr().cast(), err.len());
+            assert!(!made.is_null(), "rejected {:?}: {}", String::from_utf8_lossy(text), message(&err));
+            otolith_tracker_free(made);
         }
         // A one-byte message buffer holds just the NUL.
         let bad = CString::new("{").unwrap();
