@@ -437,8 +437,15 @@ def test_a_live_source_that_cannot_be_opened_is_the_only_line_and_creates_nothin
     assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.jsonl"] and existing.read_text() == "precious\n"
 
 
-def test_out_of_memory_is_a_line_with_words(capsys):
-    status, line = _status_and_line(capsys, ["bench", "position", "--seeds", "0-100000000000000", "--duration", "1"])
+def test_out_of_memory_is_a_line_with_words(capsys, monkeypatch):
+    from otolith import position_eval
+
+    def no_memory(*args, **kwargs):  # a bare MemoryError, as numpy or a list raises one
+        raise MemoryError()
+
+    # (A huge --seeds range was the way to it; that is now "too many seeds".)
+    monkeypatch.setattr(position_eval, "run_position_eval", no_memory)
+    status, line = _status_and_line(capsys, ["bench", "position", "--seeds", "1", "--duration", "1"])
     assert status == 1 and line.endswith("out of memory")
 
 
