@@ -437,6 +437,122 @@ def test_a_live_source_that_cannot_be_opened_is_the_only_line_and_creates_nothin
     assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.jsonl"] and existing.read_text() == "precious\n"
 
 
-def test_out_of_memory_is_a_line_with_words(capsys):
-    status, line = _status_and_line(capsys, ["bench", "position", "--seeds", "0-100000000000000", "--duration", "1"])
+def test_out_of_memory_is_a_line_with_words(capsys, monkeypatch):
+    from otolith import position_eval
+
+    def no_memory(*args, **kwargs):  # a bare MemoryError, as numpy or a list raises one
+        raise MemoryError()
+
+    # (A huge --seeds range was the way to it; that is now "too many seeds".)
+    monkeypatch.setattr(position_eval, "run_position_eval", no_memory)
+    status, line = _status_and_line(capsys, ["bench", "position", "--seeds", "1", "--duration", "1"])
     assert status == 1 and line.endswith("out of memory")
+
+
+@pytest.mark.parametrize("bench, seeds", [("position", "0-18446744073709551615"), ("sim", "0-9223372036854775807"),
+                                          ("calibration", "5-100005")])
+def test_too_many_seeds_is_one_line(bench, seeds, capsys):
+    assert main(["bench", bench, "--seeds", seeds]) == 2
+    assert "too many seeds" in one_clear_line(capsys.readouterr().err)
+
+
+@pytest.mark.parametrize("duration", ["1e8", "1e300"])
+def test_bench_position_refuses_a_huge_duration_before_building_its_plot_times(duration, capsys):
+    assert main(["bench", "position", "--seeds", "1", "--duration", duration]) in (1, 2)
+    line = one_clear_line(capsys.readouterr().err)
+    assert "allocate" not in line and "Maximum allowed size" not in line, line
+    assert "simulat" in line, line
+
+
+@pytest.mark.parametrize("output", ["-", "file"])
+def test_a_closed_stdin_is_one_line(tmp_path, output):
+    target = "-" if output == "-" else str(tmp_path / "out.csv")
+    run = subprocess.run(["sh", "-c", 'exec "$0" -m otolith track - -o "$1" --force <&-', sys.executable, target],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2
+    assert "stdin is closed" in one_clear_line(run.stderr)
+    assert not (tmp_path / "out.csv").exists()
+
+
+def test_a_line_not_utf8_names_its_byte_offset():
+    import io
+
+    from otolith.stream import read_samples
+
+    line = "0.0,é,0,0,0,0,9.81".encode("utf-8") + b"\xff\n"  # é is two bytes: the bad byte is byte 20
+    stream = io.StringIO(HEADER + "\n" + line.decode("utf-8", errors="surrogateescape"))
+    errors = io.StringIO()
+    assert list(read_samples(stream, errors=errors)) == []
+    assert "byte 20 of the line" in errors.getvalue(), errors.getvalue()
+
+
+@pytest.mark.parametrize("predict, missing_input", [("inf", False), ("1e309", False), ("2", True)])
+def test_no_long_horizon_warning_beside_an_error(tmp_path, recording, predict, missing_input, capsys):
+    source = tmp_path / "absent.csv" if missing_input else recording
+    assert main(["track", str(source), "-o", str(tmp_path / "o.csv"), "--predict", predict]) == 2
+    assert "LONG_HORIZON_S" not in one_clear_line(capsys.readouterr().err)
+
+
+def test_a_bench_error_names_its_subcommand(capsys):
+    assert main(["bench", "sim", "--seeds", "5-1"]) == 2
+    assert one_clear_line(capsys.readouterr().err).startswith("otolith bench sim: ")
+
+
+def test_simulate_refuses_one_file_for_both_outputs_before_the_run(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate", "-o", "a.csv", "--factory-calibration", "./a.csv", "--duration", "1"]) == 2
+    assert "--factory-calibration" in one_clear_line(capsys.readouterr().err)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("kind", ["fifo", "symlink"])
+def test_demo_never_replaces_a_plot_that_is_not_a_regular_file_and_says_so_before_the_run(tmp_path, kind, capsys):
+    target = tmp_path / "demo_position.png"
+    if kind == "fifo":
+        os.mkfifo(target)
+    else:
+        (tmp_path / "real.png").write_text("precious\n")
+        target.symlink_to(tmp_path / "real.png")
+    before = os.lstat(target)
+    started = time.monotonic()
+    assert main(["demo", "--out", str(tmp_path), "--duration", "600"]) == 2
+    assert "not a regular file" in one_clear_line(capsys.readouterr().err)
+    assert time.monotonic() - started < 5  # refused before a 600 s session was simulated
+    assert os.lstat(target).st_ino == before.st_ino and not (tmp_path / "demo_drift.png").exists()
+
+
+def test_plot_writers_replace_a_file_only_when_told(tmp_path):
+    from otolith import demo, position_eval
+
+    png = tmp_path / "plot.png"
+    png.write_text("precious\n")
+    result = {"t_s": np.arange(3.0), "seeds": [1], "position": {"neck": {"error_m": np.ones((1, 3))}}}
+    with pytest.raises(FileExistsError):
+        position_eval.write_position_plot(result, png)
+    assert png.read_text() == "precious\n"
+    import inspect
+
+    for write in (demo.write_plot, demo.write_position_plot, demo.write_calibration_plot):
+        assert inspect.signature(write).parameters["overwrite"].default is False, write
+
+
+def test_bench_predict_has_one_cli():
+    """`otolith bench predict` is the CLI; a second (`python -m otolith.bench_predict`) wrote
+    its outputs over existing files without --force."""
+    import otolith.bench_predict
+
+    assert not hasattr(otolith.bench_predict, "main")
+
+
+def test_bench_speed_too_long_is_one_line_not_an_abort():
+    run = subprocess.run([sys.executable, "-m", "otolith", "bench", "speed", "--seconds", "1e6"],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 1, run
+    assert "GB" in one_clear_line(run.stderr)
+
+
+def test_one_line_and_the_broad_suffixes_are_each_written_once():
+    from otolith import broad, cli, live
+
+    assert live._one_line is cli._one_line
+    assert not hasattr(live, "BROAD_SUFFIXES") and live.DATA_EXTENSIONS is broad.DATA_EXTENSIONS
