@@ -542,12 +542,10 @@ impl Predictor {
         }
         self.origin_s = t_s;
         self.prefix_start = start;
-        let Some(first) = self.samples.index(start) else { return };
-        // From `start` to the newest in ring order (no sequence-to-index arithmetic each).
+        let prefix_scale = self.prefix_scale;
         let mut sums = ZERO_SUMS;
-        for k in 0..=(newest - start) as usize {
-            let sample = &mut self.samples.items[(first + k) % HISTORY_CAPACITY];
-            sums = sums.plus((sample.t_s - t_s) * self.prefix_scale, &sample.rate);
+        for sample in self.samples.from_mut(start) {
+            sums = sums.plus((sample.t_s - t_s) * prefix_scale, &sample.rate);
             sample.prefix = sums;
         }
     }

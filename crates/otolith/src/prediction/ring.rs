@@ -71,5 +71,17 @@ impl<T: Copy, const N: usize> Ring<T, N> {
     pub(super) fn get(&self, sequence: u64) -> Option<&T> {
         self.index(sequence).map(|i| &self.items[i])
     }
+
+    /// The kept items from sequence `start` to the newest, oldest first, mutably (none when
+    /// `start` is no longer kept): the slice from its index, then the one from the start of
+    /// `items`, without an index computed per item.
+    pub(super) fn from_mut(&mut self, start: u64) -> impl Iterator<Item = &mut T> + '_ {
+        let (first, count) = match self.index(start) {
+            Some(first) => (first, (self.pushed - start) as usize),
+            None => (0, 0),
+        };
+        let (wrapped, tail) = self.items.split_at_mut(first);
+        tail.iter_mut().chain(wrapped.iter_mut()).take(count)
+    }
 }
 
