@@ -127,3 +127,17 @@ def _names(methods: Optional[Sequence[str]]) -> Optional[list]:
 def simulate(**config: Any) -> dict:
     """A seeded head-motion session from the simulator, as numpy arrays (see ``_otolith.simulate``)."""
     return _otolith.simulate(**config)
+
+
+#: Fewest samples a simulated session is scored on (its errors and plots need a time axis).
+MIN_SCORED_SAMPLES = 2
+
+
+def scoreable(session: dict, duration_s: float) -> dict:
+    """``session`` (simulated for ``duration_s``) when it has the samples a score needs; else a
+    ``ValueError`` saying so: a positive duration shorter than a sample interval has none."""
+    count = session["t_s"].shape[0]
+    if count < MIN_SCORED_SAMPLES:
+        raise ValueError(f"a {duration_s:g} s session has {count} sample(s): too short to score "
+                         f"(at least {MIN_SCORED_SAMPLES / session['rate_hz']:g} s)")
+    return session

@@ -23,7 +23,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from . import simulate, track
+from . import scoreable, simulate, track
 from .calibrate import calibrate
 from .calibration import new_calibration
 from .metrics import error_angles
@@ -61,9 +61,8 @@ def errors(result: dict, session: dict) -> dict:
 
 def run_cases(seed: int, duration_s: float, preset: str = "default", session: Optional[dict] = None) -> dict:
     """The three cases for one seed: {case: errors}; also ``_heading_deg`` series."""
-    session = session if session is not None else simulate(seed=seed, duration_s=duration_s, preset=preset)
-    if session["t_s"].shape[0] < 2:
-        raise ValueError(f"a {duration_s:g} s session has {session['t_s'].shape[0]} sample(s): too short to score")
+    session = scoreable(session if session is not None else simulate(seed=seed, duration_s=duration_s, preset=preset),
+                        duration_s)
     calibrations = {"truth": truth_calibration(session), "nothing": None, "calibrated": user_calibration(seed)}
     cases, series = {}, {}
     for case, calibration in calibrations.items():

@@ -389,7 +389,7 @@ def _command_bench_broad(args: argparse.Namespace) -> int:
 
 
 def _command_bench_predict(args: argparse.Namespace) -> int:
-    from . import bench_predict, simulate
+    from . import bench_predict, scoreable, simulate
 
     from .recording import check_output
 
@@ -404,11 +404,8 @@ def _command_bench_predict(args: argparse.Namespace) -> int:
         raise ValueError("--horizon: every horizon must be a finite number of seconds >= 0")
     datasets: dict = {}
     for preset in args.sim or (["fast"] if args.data is None else []):
-        session = simulate(seed=args.seed, duration_s=args.duration, preset=preset)
-        if session["t_s"].shape[0] < 2:
-            raise ValueError(f"--duration {args.duration:g}: a session of {session['t_s'].shape[0]} sample(s) has no "
-                             "motion to predict; give a longer --duration")
-        datasets[f"sim_{preset}_seed{args.seed}"] = session
+        datasets[f"sim_{preset}_seed{args.seed}"] = scoreable(
+            simulate(seed=args.seed, duration_s=args.duration, preset=preset), args.duration)
     if args.data is not None:
         found, missing = bench_predict.broad_rotation_datasets(args.data)
         for name in missing:

@@ -35,12 +35,9 @@ from typing import Optional
 
 import numpy as np
 
-from . import position_eval, simulate, track
+from . import position_eval, scoreable, simulate, track
 from .metrics import error_angles
 from .recording import atomic_write
-
-#: Fewest samples a demo session is scored on (its errors and plots need a time axis).
-MIN_SAMPLES = 2
 
 RUNS = {
     "gyro_only": {"tilt_correction": False, "yaw_correction": False, "learn_gyro_bias": False,
@@ -56,10 +53,7 @@ PLOT_NAMES = ("demo_drift.png", "demo_position.png", "demo_calibration.png")
 
 def run_demo(seed: int = 1, duration_s: float = 60.0, preset: str = "default") -> dict:
     """Simulate one session and track it the three ways; returns the figures and series."""
-    session = simulate(seed=seed, duration_s=duration_s, preset=preset)
-    if session["t_s"].shape[0] < MIN_SAMPLES:
-        raise ValueError(f"a {duration_s:g} s session has {session['t_s'].shape[0]} samples; the demo needs at least "
-                         f"{MIN_SAMPLES} ({MIN_SAMPLES / session['rate_hz']:g} s)")
+    session = scoreable(simulate(seed=seed, duration_s=duration_s, preset=preset), duration_s)
     runs = {}
     series = {"t_s": session["t_s"]}
     for name, params in RUNS.items():

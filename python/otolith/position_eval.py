@@ -130,6 +130,8 @@ def run_position_eval(
 
         simulate = simulate or otolith.simulate
         track = track or otolith.track
+    from . import scoreable
+
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("at least one seed is needed")
@@ -144,10 +146,8 @@ def run_position_eval(
         m: {"per_time": {t: [] for t in CHECK_TIMES_S}, "rms": [], "curves": []} for m in methods
     }
     for seed in seeds:
-        session = simulate(seed=seed, duration_s=duration_s, preset=preset)
+        session = scoreable(simulate(seed=seed, duration_s=duration_s, preset=preset), duration_s)
         t_s = np.asarray(session["t_s"], dtype=np.float64)
-        if t_s.shape[0] < 2:
-            raise ValueError(f"a {duration_s:g} s session has {t_s.shape[0]} sample(s): too short to score")
         if plot_t is None:
             plot_t = np.arange(0.0, duration_s + 1e-9, 1.0 / PLOT_RATE_HZ)
         for method in methods:
