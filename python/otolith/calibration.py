@@ -128,21 +128,14 @@ class CalibrationFile:
     calibration, in a writable folder, and not one of ``protected`` (the inputs)."""
 
     def __init__(self, path, protected: Iterable = ()):
-        self.path = Path(path)
+        from .recording import check_output
+
         self.protected = list(protected)
-        if self.path.is_dir():
-            raise IsADirectoryError(f"--save-calibration {self.path}: is a directory")
-        if any(self.path.exists() and Path(p).exists() and self.path.samefile(p) for p in self.protected):
-            raise ValueError(f"--save-calibration {self.path}: is the input; not writing over it")
-        if self.path.is_symlink():  # checked now: the save at the end would refuse it (atomic_write)
-            raise ValueError(f"--save-calibration {self.path}: is a symbolic link; not replacing it")
-        if self.path.exists() and not self.path.is_file():
-            raise ValueError(f"--save-calibration {self.path}: not a regular file; not replacing it")
+        # Every output's checks, now rather than at the end of a session (the save's
+        # `atomic_write` makes them again); an existing calibration is what it merges into.
+        self.path = check_output(path, overwrite=True, protected=self.protected, what="--save-calibration")
         self.saved = read_calibration(self.path) if self.path.exists() else None
-        # Fails now, in one line, rather than at the end of a session.
-        folder = self.path.parent if str(self.path.parent) else Path(".")
-        if not folder.is_dir():
-            raise FileNotFoundError(f"--save-calibration {self.path}: folder {folder} does not exist")
+        folder = self.path.parent
         if not os.access(folder, os.W_OK | os.X_OK):
             raise PermissionError(f"--save-calibration {self.path}: folder {folder} is not writable")
         self.writes = 0

@@ -17,29 +17,10 @@ import numpy as np
 from . import _otolith
 from .broad import DATA_EXTENSIONS  # what a BROAD trial's file name ends with
 from .cli import _one_line
+from .recording import check_output
 
 # What a Linux user needs once so that hidraw lets them read the headset.
 UDEV_RULE = 'SUBSYSTEM=="hidraw", ATTRS{idVendor}=="2833", MODE="0666"'
-
-
-def _refuse_to_replace(path: Path, what: str, force: bool, protected: Sequence[Path] = ()) -> None:
-    """Only a regular file is ever replaced, and only with ``--force``; never an input, and
-    never through a symbolic link. Nor is anything else written to: a FIFO without a reader
-    would block the start for good (``jsonl:-`` is the pipe), a device is not an output file."""
-    if any(path.exists() and p.exists() and path.resolve() == p.resolve() for p in protected):
-        raise ValueError(f"{what} {path}: is the input; not writing over it")
-    if path.is_symlink():
-        raise FileExistsError(f"{what} {path}: is a symbolic link, not a regular file; refusing to replace it")
-    if path.exists() and path.is_dir():
-        raise IsADirectoryError(f"{what} {path}: is a directory")
-    if path.exists() and not path.is_file():
-        raise FileExistsError(f"{what} {path}: is not a regular file (a FIFO, device or socket); refusing to write "
-                              "to it (jsonl:- writes stdout)")
-    if path.exists() and not force:
-        raise FileExistsError(f"{what} {path}: file exists; not replacing it (use --force to overwrite)")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise FileNotFoundError(f"{what} {path}: folder {folder} does not exist")
 
 
 def _broad_replay(source: str) -> Optional[tuple[Path, Optional[str]]]:
@@ -83,11 +64,11 @@ def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Opti
     protected = [p for p in [_input_path(source)] if p is not None]
     for sink in sinks:
         if sink.startswith("jsonl:") and sink != "jsonl:-":
-            _refuse_to_replace(Path(sink[len("jsonl:"):]), "--sink", force, protected)
+            check_output(sink[len("jsonl:"):], force, protected, what="--sink")
     if record_raw is not None:
         if source != "rift":
             raise ValueError("--record-raw records what `--source rift` reads")
-        _refuse_to_replace(Path(record_raw), "--record-raw", force)
+        check_output(record_raw, force, what="--record-raw")
     saver = None
     if save_calibration is not None:
         from .calibration import CalibrationFile
@@ -204,7 +185,7 @@ def format_bench(result: dict) -> str:
 def command_bench_live(args) -> int:
     if args.json:
         # Checked before a run of minutes, not after it.
-        _refuse_to_replace(Path(args.json), "--json", args.force)
+        check_output(args.json, args.force, what="--json")
     result = run_bench_live(args.duration, seed=args.seed)
     print(format_bench(result))
     if args.json:

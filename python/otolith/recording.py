@@ -60,7 +60,7 @@ import tempfile
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Callable, Iterable, Mapping
+from typing import IO, Callable, Iterable, Mapping, Optional
 
 import numpy as np
 
@@ -187,29 +187,31 @@ _KINDS = ((stat.S_ISLNK, "symbolic link"), (stat.S_ISFIFO, "FIFO (named pipe)"),
           (stat.S_ISBLK, "device"), (stat.S_ISSOCK, "socket"))
 
 
-def check_output(path, overwrite: bool = False, protected: Iterable = ()) -> Path:
+def check_output(path, overwrite: bool = False, protected: Iterable = (), what: Optional[str] = None) -> Path:
     """Raise unless ``path`` may be created, or (with ``overwrite``) replaced: only a regular file
-    is ever replaced — never a folder, device, FIFO, socket or symbolic link, nor a file in ``protected``."""
+    is ever replaced — never a folder, device, FIFO, socket or symbolic link, nor a file in ``protected``.
+    ``what``: the option that names the file (``--sink``), put before it in the messages."""
     if not os.fspath(path):
-        raise ValueError("the output file name is empty")  # Path("") would be the current folder
+        raise ValueError(f"{what + ': ' if what else ''}the output file name is empty")  # Path("") is the current folder
     path = Path(path)
+    name = f"{what} {path}" if what else f"{path}"
     try:
         mode = os.lstat(path).st_mode
     except FileNotFoundError:
         mode = None
     if mode is not None:
         if stat.S_ISDIR(mode):
-            raise IsADirectoryError(f"{path}: is a folder, expected a file name")
+            raise IsADirectoryError(f"{name}: is a directory (a folder), expected a file name")
         for test, kind in _KINDS:
             if test(mode):
-                raise FileExistsError(f"{path}: is a {kind}, not a regular file; refusing to replace it")
+                raise FileExistsError(f"{name}: is a {kind}, not a regular file; refusing to replace it")
         for other in protected:
             if Path(other).exists() and os.path.samefile(path, other):
-                raise FileExistsError(f"{path}: is the input file; refusing to write over it (choose another output)")
+                raise FileExistsError(f"{name}: is the input file; refusing to write over it (choose another output)")
         if not overwrite:
-            raise FileExistsError(f"{path}: file exists; not replacing it (use --force to overwrite)")
+            raise FileExistsError(f"{name}: file exists; not replacing it (use --force to overwrite)")
     if not path.parent.is_dir():
-        raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
+        raise FileNotFoundError(f"{name}: folder {path.parent} does not exist")
     return path
 
 
