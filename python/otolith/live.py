@@ -61,6 +61,9 @@ def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Opti
         from .calibration import calibration_json
 
         calibration_text = calibration_json(list(calibration))
+    # Checked here before the device is opened, with the input protected; the loop's own
+    # open applies the same rule again where nothing can change in between (otolith-io's
+    # output_file).
     protected = [p for p in [_input_path(source)] if p is not None]
     for sink in sinks:
         if sink.startswith("jsonl:") and sink != "jsonl:-":
@@ -78,7 +81,7 @@ def run_live(source: str, sinks: Sequence[str], *, params: dict, predict_s: Opti
         saver = CalibrationFile(save_calibration, protected)
     options = dict(params=params, predict_s=predict_s, frame=frame, mount=mount, recentre=recentre,
                    duration_s=duration_s, columns=columns, units=units, record_raw=record_raw, keys=keys,
-                   calibration=calibration_text, calibration_every_s=save_every_s,
+                   calibration=calibration_text, calibration_every_s=save_every_s, overwrite=force,
                    on_calibration=None if saver is None else _saving_while_running(saver))
     if before_start is not None:
         before_start()

@@ -12,6 +12,7 @@
 pub mod freepie;
 pub mod latency;
 pub mod live;
+pub mod output_file;
 pub mod output_frame;
 pub mod pose;
 pub mod realtime;

@@ -80,6 +80,9 @@ pub struct LiveConfig {
     /// Hand the tracker's calibration out through [`Control::calibration`] this often, s
     /// (None: never; the caller still gets the tracker back at the end).
     pub calibration_every_s: Option<f64>,
+    /// Let the files the run writes (`jsonl:PATH` sinks, `--record-raw`) replace existing
+    /// regular files (`--force`; [`crate::output_file`]).
+    pub overwrite: bool,
 }
 
 impl LiveConfig {
@@ -98,6 +101,7 @@ impl LiveConfig {
             quiet_after_s: 1.0,
             realtime: true,
             calibration_every_s: None,
+            overwrite: false,
         }
     }
 }
@@ -256,17 +260,25 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
     // the one line the user sees, with no sink's output file created (an existing one
     // emptied) and no page announced for nothing.
     let source_stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let running = source::start(&config.source, &config.source_options, source_stop.clone())?;
-    let mut sinks = Vec::with_capacity(config.sinks.len());
-    for spec in &config.sinks {
-        match Sink::start(spec, control.clone(), blocking) {
-            Ok(sink) => sinks.push(sink),
+    let running = source::start(&config.source, &config.source_options, config.overwrite, source_stop.clone())?;
+    // The files last, so that a network sink that cannot start (a port in use) leaves no
+    // file created or emptied; the sinks keep the user's order in the summary.
+    let mut sinks: Vec<Option<Sink>> = config.sinks.iter().map(|_| None).collect();
+    let (files, others): (Vec<usize>, Vec<usize>) = (0..config.sinks.len()).partition(|&i| config.sinks[i].is_file());
+    for i in others.into_iter().chain(files) {
+        match Sink::start(&config.sinks[i], control.clone(), blocking, config.overwrite) {
+            Ok(sink) => sinks[i] = Some(sink),
             Err(error) => {
+                // The sinks already started end as they would at the end of a run.
+                for sink in sinks.into_iter().flatten() {
+                    sink.finish();
+                }
                 stop_source(&source_stop, running);
                 return Err(error);
             }
         }
     }
+    let mut sinks: Vec<Sink> = sinks.into_iter().flatten().collect();
     let start = Instant::now();
     // A duration too long for `Instant` (1e300 s) is no deadline: it would never come.
     let deadline = config

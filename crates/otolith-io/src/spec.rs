@@ -142,6 +142,11 @@ impl SourceSpec {
 }
 
 impl SinkSpec {
+    /// Whether the sink writes a file (`jsonl:PATH`).
+    pub fn is_file(&self) -> bool {
+        matches!(self, Self::Jsonl(Some(_)))
+    }
+
     /// Parses a `--sink` string.
     pub fn parse(text: &str) -> Result<Self, String> {
         let (kind, rest) = text.split_once(':').unwrap_or((text, ""));

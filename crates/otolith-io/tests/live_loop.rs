@@ -210,18 +210,30 @@ fn a_quiet_sender_is_reported_and_the_run_ends_on_time() {
 }
 
 #[test]
-fn a_dead_sink_is_dropped_and_the_others_go_on() {
-    let dir = common::temp_dir("dead-sink");
+fn file_sinks_never_replace_what_they_should_not() {
+    let dir = common::temp_dir("file-sinks");
+    let session = Arc::new(common::session(0.5, 2));
     let out = dir.join("out.jsonl");
-    let session = common::session(1.0, 2);
-    let n = session.len();
-    let summary = run_bounded(LiveConfig::new(
-        SourceSpec::Memory(Arc::new(session), Pace::Max),
-        vec![SinkSpec::Jsonl(Some("/dev/full".into())), SinkSpec::Jsonl(Some(out.clone()))],
-    ));
-    assert!(summary.sinks[0].closed.is_some());
-    assert_eq!(summary.sinks[1].written, n as u64);
-    assert_eq!(common::read_jsonl(&out).len(), n);
+    std::fs::write(&out, "kept\n").unwrap();
+    let config = |sinks| LiveConfig::new(SourceSpec::Memory(session.clone(), Pace::Max), sinks);
+    // An existing file is refused unless the run may overwrite it, and then replaced.
+    let error = run(&config(vec![SinkSpec::Jsonl(Some(out.clone()))]), Control::new()).unwrap_err();
+    assert!(error.contains("file exists"), "{error}");
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), "kept\n");
+    let mut overwriting = config(vec![SinkSpec::Jsonl(Some(out.clone()))]);
+    overwriting.overwrite = true;
+    run_bounded(overwriting.clone());
+    assert_eq!(common::read_jsonl(&out).len(), session.len());
+    // Never a device, even when overwriting.
+    overwriting.sinks = vec![SinkSpec::Jsonl(Some("/dev/null".into()))];
+    let error = run(&overwriting, Control::new()).unwrap_err();
+    assert!(error.contains("is a device, not a regular file"), "{error}");
+    // A network sink that cannot start leaves no file created, whatever the order given.
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").map(|l| (l.local_addr().unwrap(), l)).unwrap();
+    let fresh = dir.join("fresh.jsonl");
+    let error = run(&config(vec![SinkSpec::Jsonl(Some(fresh.clone())), SinkSpec::Ws(busy.0)]), Control::new()).unwrap_err();
+    assert!(!error.is_empty());
+    assert!(!fresh.exists(), "{error}");
 }
 
 #[test]

@@ -127,7 +127,7 @@ fn pace(speed: Option<&str>) -> PyResult<Pace> {
 #[pyo3(signature = (source, sinks, *, params=None, predict_s=None, frame="enu", mount=None, recentre="yaw",
                     duration_s=None, columns=None, units=None, record_raw=None, quiet_after_s=1.0,
                     gyro=None, accel=None, mag=None, t_s=None, temperature_c=None, speed=None, keys=false,
-                    calibration=None, on_calibration=None, calibration_every_s=10.0))]
+                    calibration=None, on_calibration=None, calibration_every_s=10.0, overwrite=false))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn live<'py>(
     py: Python<'py>,
@@ -153,6 +153,7 @@ pub(crate) fn live<'py>(
     calibration: Option<&str>,
     on_calibration: Option<Bound<'py, PyAny>>,
     calibration_every_s: f64,
+    overwrite: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let value_error = |e: String| PyValueError::new_err(e);
     let source = match (source, gyro, accel) {
@@ -178,6 +179,7 @@ pub(crate) fn live<'py>(
     config.source_options.columns = columns.map(Columns::parse).transpose().map_err(|e| value_error(format!("--columns: {e}")))?;
     config.source_options.units = units.map(Units::parse).transpose().map_err(value_error)?.unwrap_or_default();
     config.source_options.record_raw = record_raw;
+    config.overwrite = overwrite;
     if on_calibration.is_some() {
         if !(calibration_every_s.is_finite() && calibration_every_s > 0.0) {
             return Err(PyValueError::new_err("the calibration saving interval must be a positive number of seconds"));

@@ -1,6 +1,7 @@
 //! `jsonl:PATH` / `jsonl:-`: one JSON object per sample (see [`crate::pose::Pose::write_json`]).
-//! A file is written as the stream arrives, so an existing one is refused by the caller
-//! unless forced; stdout is flushed after each batch so that a pipe sees every line.
+//! A file is written as the stream arrives, opened by [`crate::output_file`]'s rule (an
+//! existing one is replaced only when asked, and only a regular file); stdout is flushed after
+//! each batch so that a pipe sees every line.
 
 use super::{drain, SinkReport};
 use crate::pose::Pose;
@@ -9,14 +10,24 @@ use std::path::PathBuf;
 use std::sync::mpsc::Receiver;
 use std::thread::JoinHandle;
 
-pub(super) fn start(path: Option<PathBuf>, receiver: Receiver<Pose>, name: String) -> Result<JoinHandle<SinkReport>, String> {
-    let mut out: Box<dyn Write + Send> = match &path {
+pub(super) fn start(
+    path: Option<PathBuf>,
+    overwrite: bool,
+    receiver: Receiver<Pose>,
+    name: String,
+) -> Result<JoinHandle<SinkReport>, String> {
+    let out: Box<dyn Write + Send> = match &path {
         None => Box::new(std::io::stdout()),
         Some(path) => Box::new(std::io::BufWriter::new(
-            std::fs::File::create(path).map_err(|e| format!("{name}: {e}"))?,
+            crate::output_file::create(path, overwrite).map_err(|e| format!("--sink {e}"))?,
         )),
     };
-    Ok(std::thread::Builder::new()
+    Ok(spawn(out, receiver, name))
+}
+
+/// The sink's thread, writing to `out` until the queue closes or a write fails.
+pub(super) fn spawn(mut out: Box<dyn Write + Send>, receiver: Receiver<Pose>, name: String) -> JoinHandle<SinkReport> {
+    std::thread::Builder::new()
         .name("otolith-jsonl".into())
         .spawn(move || {
             let mut report = SinkReport { name: name.clone(), ..SinkReport::default() };
@@ -41,5 +52,5 @@ pub(super) fn start(path: Option<PathBuf>, receiver: Receiver<Pose>, name: Strin
             }
             report
         })
-        .expect("spawning a sink thread"))
+        .expect("spawning a sink thread")
 }

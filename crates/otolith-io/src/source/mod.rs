@@ -220,8 +220,14 @@ pub struct RunningSource {
 }
 
 /// Opens `spec` (errors that a user can fix — no such file, port busy — are returned now)
-/// and starts its thread.
-pub fn start(spec: &SourceSpec, options: &SourceOptions, stop: Arc<AtomicBool>) -> Result<RunningSource, String> {
+/// and starts its thread. `overwrite`: `options.record_raw` may replace an existing
+/// regular file ([`crate::output_file`]).
+pub fn start(
+    spec: &SourceSpec,
+    options: &SourceOptions,
+    overwrite: bool,
+    stop: Arc<AtomicBool>,
+) -> Result<RunningSource, String> {
     let (sender, receiver) = sync_channel(QUEUE_CAPACITY);
     let stats = Arc::new(SourceStats::default());
     let name = match spec {
@@ -242,7 +248,7 @@ pub fn start(spec: &SourceSpec, options: &SourceOptions, stop: Arc<AtomicBool>) 
         SourceSpec::Serial(path, baud) => serial::start(path, baud, options, feed)?,
         SourceSpec::Udp(address) => udp::start_text(address, options, feed)?,
         SourceSpec::FreePie(address) => udp::start_freepie(address, feed)?,
-        SourceSpec::Rift => rift_hid::start(options, feed)?,
+        SourceSpec::Rift => rift_hid::start(options, overwrite, feed)?,
     };
     Ok(RunningSource { receiver, stats, thread })
 }

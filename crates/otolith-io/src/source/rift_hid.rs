@@ -51,14 +51,14 @@ fn open(api: &mut HidApi) -> Option<(HidDevice, RiftModel)> {
     })
 }
 
-pub(super) fn start(options: SourceOptions, feed: Feed) -> Result<JoinHandle<()>, String> {
+pub(super) fn start(options: SourceOptions, overwrite: bool, feed: Feed) -> Result<JoinHandle<()>, String> {
     let mut api = HidApi::new().map_err(|e| format!("rift: hidapi: {e}"))?;
     let mut device = Some(open(&mut api).ok_or(
         "rift: no Oculus Rift DK1/DK2 found (plugged in? on Linux hidraw needs a udev rule: see docs/live.md; `otolith devices` lists what is seen)",
     )?);
     let mut record = match &options.record_raw {
         Some(path) => Some(std::io::BufWriter::new(
-            std::fs::File::create(path).map_err(|e| format!("--record-raw {}: {e}", path.display()))?,
+            crate::output_file::create(path, overwrite).map_err(|e| format!("--record-raw {e}"))?,
         )),
         None => None,
     };
