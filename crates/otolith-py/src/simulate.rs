@@ -1,20 +1,45 @@
 //! `simulate`: a seeded session of the head-motion simulator as numpy arrays.
 
-use numpy::ndarray::{Array1, Array2};
+use numpy::ndarray::{Array2, ArrayView1, Axis};
 use numpy::IntoPyArray;
 use otolith_sim::{MagDisturbance, SimConfig};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-fn rows<const N: usize>(n: usize, mut row: impl FnMut(usize) -> [f64; N]) -> Array2<f64> {
-    let mut array = Array2::zeros((n, N));
-    for i in 0..n {
-        for (j, value) in row(i).into_iter().enumerate() {
-            array[(i, j)] = value;
-        }
+/// The per-sample arrays `simulate` returns, each once: its name, its columns (1: a 1-D
+/// array) and one sample's values (the first `columns` of four). The dict and the memory
+/// check (`ARRAY_BYTES_PER_SAMPLE`) are both made from this table.
+type SampleValues = fn(&otolith::Sample, &otolith_sim::Truth) -> [f64; 4];
+const ARRAYS: [(&str, usize, SampleValues); 9] = [
+    ("t_s", 1, |s, _| [s.t_s, 0.0, 0.0, 0.0]),
+    ("gyro", 3, |s, _| vector(&s.gyro)),
+    ("accel", 3, |s, _| vector(&s.accel)),
+    ("mag", 3, |s, _| s.mag.as_ref().map_or([f64::NAN; 4], vector)),
+    ("temperature_c", 1, |s, _| [s.temperature_c.unwrap_or(f64::NAN), 0.0, 0.0, 0.0]),
+    ("truth_quaternions", 4, |_, t| wxyz(&t.world_from_sensor)),
+    ("truth_angular_velocity_sensor", 3, |_, t| vector(&t.angular_velocity_sensor)),
+    ("truth_position", 3, |_, t| vector(&t.head_position)),
+    ("truth_torso_quaternions", 4, |_, t| wxyz(&t.world_from_torso)),
+];
+
+/// Bytes per sample of the numpy arrays of [`ARRAYS`].
+const ARRAY_BYTES_PER_SAMPLE: usize = {
+    let mut columns = 0;
+    let mut i = 0;
+    while i < ARRAYS.len() {
+        columns += ARRAYS[i].1;
+        i += 1;
     }
-    array
+    columns * std::mem::size_of::<f64>()
+};
+
+fn vector(v: &otolith::Vector3<f64>) -> [f64; 4] {
+    [v.x, v.y, v.z, 0.0]
+}
+
+fn wxyz(q: &otolith::UnitQuaternion<f64>) -> [f64; 4] {
+    [q.w, q.i, q.j, q.k]
 }
 
 /// A simulated seated session (see the crate `otolith-sim`).
@@ -56,7 +81,6 @@ pub(crate) fn simulate<'py>(
     let recording = simulate_whole(py, &config, ARRAY_BYTES_PER_SAMPLE)?;
     let samples = &recording.samples;
     let truth = &recording.truth;
-    let n = samples.len();
     let dict = PyDict::new(py);
     dict.set_item("rate_hz", config.rate_hz)?;
     let k = recording.gyro_scale;
@@ -75,28 +99,19 @@ pub(crate) fn simulate<'py>(
             [0, 1, 2].map(|i| [soft_iron_inverse[(i, 0)], soft_iron_inverse[(i, 1)], soft_iron_inverse[(i, 2)]]),
         ),
     )?;
-    dict.set_item("t_s", Array1::from_iter(samples.iter().map(|s| s.t_s)).into_pyarray(py))?;
-    dict.set_item("gyro", rows(n, |i| samples[i].gyro.into()).into_pyarray(py))?;
-    dict.set_item("accel", rows(n, |i| samples[i].accel.into()).into_pyarray(py))?;
-    dict.set_item("mag", rows(n, |i| samples[i].mag.map_or([f64::NAN; 3], Into::into)).into_pyarray(py))?;
-    dict.set_item(
-        "temperature_c",
-        Array1::from_iter(samples.iter().map(|s| s.temperature_c.unwrap_or(f64::NAN))).into_pyarray(py),
-    )?;
-    let wxyz = |q: &otolith::UnitQuaternion<f64>| [q.w, q.i, q.j, q.k];
-    dict.set_item("truth_quaternions", rows(n, |i| wxyz(&truth[i].world_from_sensor)).into_pyarray(py))?;
-    dict.set_item(
-        "truth_angular_velocity_sensor",
-        rows(n, |i| truth[i].angular_velocity_sensor.into()).into_pyarray(py),
-    )?;
-    dict.set_item("truth_position", rows(n, |i| truth[i].head_position.into()).into_pyarray(py))?;
-    dict.set_item("truth_torso_quaternions", rows(n, |i| wxyz(&truth[i].world_from_torso)).into_pyarray(py))?;
+    for (name, columns, values) in ARRAYS {
+        let mut array = Array2::zeros((samples.len(), columns));
+        for (mut row, (sample, truth)) in array.rows_mut().into_iter().zip(samples.iter().zip(truth)) {
+            row.assign(&ArrayView1::from(&values(sample, truth)[..columns]));
+        }
+        if columns == 1 {
+            dict.set_item(name, array.remove_axis(Axis(1)).into_pyarray(py))?;
+        } else {
+            dict.set_item(name, array.into_pyarray(py))?;
+        }
+    }
     Ok(dict)
 }
-
-/// Bytes per sample of the numpy arrays `simulate` returns: t_s and temperature (1 + 1), gyro,
-/// accel, mag, truth angular velocity and position (5 × 3), truth and torso quaternions (2 × 4).
-const ARRAY_BYTES_PER_SAMPLE: usize = (2 + 5 * 3 + 2 * 4) * std::mem::size_of::<f64>();
 
 /// A `MemoryError` now, rather than an abort of the whole process (Rust's reaction to a
 /// failed allocation) half-way through: the session collects every sample and its truth,
