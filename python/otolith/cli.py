@@ -37,15 +37,22 @@ def _seed(text: str) -> int:
     return int(text)
 
 
-def _positive_seconds(text: str) -> float:
-    """A session length: a finite number of seconds > 0 (a session of 0 s has nothing to show)."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (0.0 < value < float("inf")):
-        raise argparse.ArgumentTypeError(f"wants a finite number of seconds > 0, got {text!r}")
-    return value
+def _positive(unit: str):
+    """The argparse type of a session length in ``unit``: a finite number > 0 (a session of
+    0 s has nothing to show). The bindings check the same for callers of the Python API."""
+    def length(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not (0.0 < value < float("inf")):
+            raise argparse.ArgumentTypeError(f"wants a finite number of {unit} > 0, got {text!r}")
+        return value
+
+    return length
+
+
+_positive_seconds = _positive("seconds")
 
 
 def _count(text: str) -> int:
@@ -575,7 +582,7 @@ def build_parser() -> argparse.ArgumentParser:
     predict.set_defaults(run=_command_bench_predict)
     soak = benches.add_parser("soak", help="hours of a simulated 1 kHz 9D session streamed through the tracker "
                                             "in bounded memory: NaN, norm, heading and inclination drift")
-    soak.add_argument("--hours", type=float, default=1.0, help="simulated hours (default 1; 24 = 86.4 M samples)")
+    soak.add_argument("--hours", type=_positive("hours"), default=1.0, help="simulated hours (default 1; 24 = 86.4 M samples)")
     soak.add_argument("--seed", type=_seed, default=1)
     soak.add_argument("--preset", default="default", choices=SIMULATOR_PRESETS)
     soak.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",
@@ -585,7 +592,7 @@ def build_parser() -> argparse.ArgumentParser:
     soak.set_defaults(run=_command_bench_soak)
     speed = benches.add_parser("speed", help="cost of each tracker update over a simulated session: mean, p50, "
                                               "p99, p99.9, max; --stages: per stage")
-    speed.add_argument("--seconds", type=float, default=600.0, help="simulated session length, s (default 600)")
+    speed.add_argument("--seconds", type=_positive_seconds, default=600.0, help="simulated session length, s (default 600)")
     speed.add_argument("--seed", type=_seed, default=1)
     speed.add_argument("--preset", default="fast", choices=SIMULATOR_PRESETS)
     speed.add_argument("--repeats", type=_count, default=3, help="runs of the session; each update counts its fastest (default 3)")

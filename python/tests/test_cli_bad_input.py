@@ -223,6 +223,8 @@ def test_a_missing_output_folder_is_the_outputs_error_not_the_recordings(tmp_pat
     (["simulate", "-o", "OUT", "--duration", "0"], "argument --duration"),
     (["demo", "--duration", "nan"], "argument --duration"),
     (["bench", "speed", "--repeats", "0"], "argument --repeats"),
+    (["bench", "speed", "--seconds", "0"], "argument --seconds"),
+    (["bench", "soak", "--hours", "inf"], "argument --hours"),
     (["bench", "soak", "--seed", "-1"], "argument --seed"),
     (["bench", "sim", "--seeds", "5-1"], "--seeds"),
     (["bench", "sim", "--seeds", "1--3"], "--seeds"),
