@@ -840,6 +840,9 @@ impl Tracker {
                 state.counts.mag_rejected += 1;
             }
         }
+        // The in-use calibrator's next attempt, one part an update ahead of it (no update
+        // makes a whole attempt: issue 11's bound, docs/speed.md).
+        state.mag_calibrator.step();
 
         // 6. Position (sec. VIII).
         if let (Some(position), Some(q)) = (state.position.as_mut(), state.world_from_sensor) {

@@ -4,13 +4,13 @@
 //! only when it passes quality tests and beats the calibration in use.
 
 use super::sphere::fit_four_point_sphere;
-use super::ellipsoid::{fit_ellipsoid_centred, Centring};
-use super::least_squares_sphere::fit_sphere_centred;
+use super::ellipsoid::{ellipsoid_from_normal_equations, ellipsoid_normal_equations, Centring, EllipsoidAccumulator, EllipsoidRows};
+use super::least_squares_sphere::{fit_sphere_centred, SphereRows};
 use super::{at_least, at_most, corrected_rms_residual_ut};
 use super::{AutoMagCalibrationParams, EllipsoidFit, MagCalibration};
 use crate::error::require_positive;
 use crate::Error;
-use nalgebra::Vector3;
+use nalgebra::{SVector, Vector3, Vector4};
 
 /// Largest number of points the [`AutoMagCalibrator`] keeps
 /// ([`AutoMagCalibrationParams::capacity`] may be smaller).
@@ -54,6 +54,14 @@ const LANES: usize = 8;
 ///   one half the kept points are discarded and collection restarts (the calibration in use
 ///   stays until a better one is published). The test is then disarmed until a calibration
 ///   is published or set, so that collection can proceed.
+/// * **Work ahead.** An attempt's fits depend on the kept points alone. Once the next
+///   reading may be an attempt's, [`AutoMagCalibrator::step`] (called between readings)
+///   does them one part a call on the kept points as they are (centring and the
+///   ellipsoid's normal equations; its solve and quality measures; the sphere fallback);
+///   when the attempt comes with the kept points unchanged it only judges and publishes
+///   them. Otherwise (the reading was kept, or the steps did not finish) the attempt makes
+///   what is missing itself. Either way the same numbers: the attempts' outcomes do not
+///   depend on the steps.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AutoMagCalibrator {
     params: AutoMagCalibrationParams,
@@ -88,6 +96,61 @@ pub struct AutoMagCalibrator {
     calibrations_published: u64,
     ignored_readings: u64,
     data_change_restarts: u64,
+    /// The next attempt's parts done ahead on the kept points as they are.
+    work: Work,
+    /// Whether [`AutoMagCalibrator::step`] has a part to do.
+    due: bool,
+    /// A reading was observed since the last step (that update has done its share).
+    fed: bool,
+}
+
+/// An attempt's fits on one kept set, one part after another (see
+/// [`AutoMagCalibrator::step`]), each part's result in place (no copies of the normal
+/// equations or the fits between the parts, no rows cleared per fit).
+#[derive(Debug, Clone, PartialEq)]
+struct Work {
+    /// How far the fits have come.
+    stage: Stage,
+    /// The kept points centred and scaled (from the first part on).
+    centred: Centred,
+    /// The ellipsoid's normal equations (when `normal` is `Ok`), or why there are none.
+    accumulator: EllipsoidAccumulator,
+    normal: Result<(), Error>,
+    /// The ellipsoid, solved, with its quality measures (from the second part on).
+    ellipsoid: Result<EllipsoidFit, Error>,
+    /// The sphere fallback when the ellipsoid failed and the sphere passed (the last part).
+    sphere: Option<EllipsoidFit>,
+    /// Room for the ellipsoid's and the sphere's rows.
+    ellipsoid_rows: EllipsoidRows,
+    sphere_rows: SphereRows,
+}
+
+/// The parts of an attempt's fits done on the kept set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stage {
+    /// Nothing (or the kept set changed since).
+    Nothing,
+    /// Centred, and the ellipsoid's normal equations made.
+    NormalEquations,
+    /// The ellipsoid solved, which fails the quality tests: the sphere fallback is next.
+    Ellipsoid,
+    /// All fits made: the ellipsoid and, when it failed, the sphere fallback.
+    Done,
+}
+
+impl Work {
+    fn new() -> Self {
+        Self {
+            stage: Stage::Nothing,
+            centred: Centred::empty(),
+            accumulator: EllipsoidAccumulator::placeholder(),
+            normal: Ok(()),
+            ellipsoid: Err(Error::Degenerate { reason: "no fit yet" }),
+            sphere: None,
+            ellipsoid_rows: [SVector::zeros(); 64],
+            sphere_rows: [(Vector4::zeros(), 0.0); MAX_CAPACITY],
+        }
+    }
 }
 
 /// Why an attempt's ellipsoid failed, for its sphere fallback.
@@ -102,26 +165,30 @@ enum FailedEllipsoid {
 /// An attempt's kept points centred and scaled once for the ellipsoid and its sphere
 /// fallback (both centre on the centroid and scale by the RMS distance to it: the same
 /// numbers, computed once instead of three times).
+#[derive(Debug, Clone, PartialEq)]
 struct Centred {
     centring: Centring,
     scaled: [Vector3<f64>; MAX_CAPACITY],
 }
 
 impl Centred {
-    /// The centring of `points` (at most [`MAX_CAPACITY`]) and the scaled points; nothing
-    /// when `needed` is false (the four-point sphere) or a point is not finite.
-    fn new(points: &[Vector3<f64>], needed: bool) -> Self {
-        let mut scaled = [Vector3::zeros(); MAX_CAPACITY];
-        if !needed {
-            return Self { centring: Centring { finite: false, centroid: Vector3::zeros(), scale: 0.0 }, scaled };
+    /// No centring yet.
+    fn empty() -> Self {
+        Self {
+            centring: Centring { finite: false, centroid: Vector3::zeros(), scale: 0.0 },
+            scaled: [Vector3::zeros(); MAX_CAPACITY],
         }
-        let centring = Centring::of(points);
-        if centring.finite {
-            for (scaled, point) in scaled.iter_mut().zip(points) {
-                *scaled = centring.scaled(point);
+    }
+
+    /// Becomes the centring of `points` (at most [`MAX_CAPACITY`]) and the scaled points
+    /// (those only when all points are finite).
+    fn set(&mut self, points: &[Vector3<f64>]) {
+        self.centring = Centring::of(points);
+        if self.centring.finite {
+            for (scaled, point) in self.scaled.iter_mut().zip(points) {
+                *scaled = self.centring.scaled(point);
             }
         }
-        Self { centring, scaled }
     }
 }
 
@@ -160,6 +227,9 @@ impl AutoMagCalibrator {
             calibrations_published: 0,
             ignored_readings: 0,
             data_change_restarts: 0,
+            work: Work::new(),
+            due: false,
+            fed: false,
         }
     }
 
@@ -211,15 +281,45 @@ impl AutoMagCalibrator {
             self.changed_since_attempt = true;
         }
         self.readings_since_attempt += 1;
-        if self.readings_since_attempt < self.params.refit_interval
+        let published = if self.readings_since_attempt < self.params.refit_interval
             || !self.changed_since_attempt
             || self.len < self.params.min_points
         {
-            return None;
+            None
+        } else {
+            self.readings_since_attempt = 0;
+            self.changed_since_attempt = false;
+            self.attempt_fit()
+        };
+        // The next reading may be an attempt's (unless the kept set stays unchanged): its
+        // fits can be made ahead.
+        self.fed = true;
+        self.due = self.params.use_ellipsoid
+            && self.changed_since_attempt
+            && self.len >= self.params.min_points
+            && self.readings_since_attempt + 1 >= self.params.refit_interval
+            && self.work.stage != Stage::Done;
+        published
+    }
+
+    /// Does one part of the next attempt's fits ahead, on the kept points as they are (see
+    /// "Work ahead" in the type documentation): to be called once per update of the
+    /// caller, after [`AutoMagCalibrator::observe`] if it had a reading; does nothing in an
+    /// update that observed one (that update has done its share) or when nothing is due.
+    /// Returns whether it did a part. Changes no outcome, only when the work is done.
+    /// Never allocates.
+    #[inline]
+    pub fn step(&mut self) -> bool {
+        if !self.due {
+            return false;
         }
-        self.readings_since_attempt = 0;
-        self.changed_since_attempt = false;
-        self.attempt_fit()
+        if self.fed {
+            self.fed = false;
+            return false;
+        }
+        self.advance_work();
+        self.due = self.work.stage != Stage::Done;
+        true
     }
 
     /// Number of kept points.
@@ -302,6 +402,7 @@ impl AutoMagCalibrator {
             self.len = 0;
             self.coordinates = [[f64::INFINITY; MAX_CAPACITY]; 3];
             self.crowded = None;
+            self.work.stage = Stage::Nothing;
             self.changed_since_attempt = false;
             self.mismatch_fraction = 0.0;
             self.mismatch_armed = false;
@@ -404,6 +505,7 @@ impl AutoMagCalibrator {
     /// `distances[m]` is the squared distance from `point` to kept point `m` for `m ≠ index`.
     fn place(&mut self, index: usize, point: Vector3<f64>, distances: &[f64; MAX_CAPACITY]) {
         self.crowded = None;
+        self.work.stage = Stage::Nothing;
         self.points[index] = point;
         self.set_coordinates(index);
         self.nearest_distance_squared[index] = f64::INFINITY;
@@ -458,6 +560,7 @@ impl AutoMagCalibrator {
         }
         self.len -= 1;
         self.crowded = None;
+        self.work.stage = Stage::Nothing;
         let moved = self.len;
         self.points[index] = self.points[moved];
         self.set_coordinates(index);
@@ -478,89 +581,75 @@ impl AutoMagCalibrator {
         }
     }
 
-    /// Fits the kept points with the configured method (the ellipsoid with `centred`).
-    fn fit(&self, centred: &Centred) -> Result<EllipsoidFit, Error> {
-        let points = self.points();
-        if self.params.use_ellipsoid {
-            return fit_ellipsoid_centred(points, &centred.centring, |i| centred.scaled[i]);
+    /// The next part of the ellipsoid attempt's fits on the kept points (nothing when done).
+    fn advance_work(&mut self) {
+        let Self { params, points, len, work, .. } = self;
+        let points = &points[..*len];
+        match work.stage {
+            Stage::Nothing => {
+                work.centred.set(points);
+                let Centred { centring, scaled } = &work.centred;
+                work.normal = ellipsoid_normal_equations(
+                    &mut work.accumulator,
+                    &mut work.ellipsoid_rows,
+                    points,
+                    centring,
+                    |i| scaled[i],
+                );
+                work.stage = Stage::NormalEquations;
+            }
+            Stage::NormalEquations => {
+                work.ellipsoid = match &work.normal {
+                    Ok(()) => ellipsoid_from_normal_equations(&work.accumulator, points),
+                    Err(error) => Err(error.clone()),
+                };
+                let passes = work
+                    .ellipsoid
+                    .as_ref()
+                    .is_ok_and(|fit| quality_failure(params, fit, params.min_coverage).is_none());
+                work.sphere = None;
+                work.stage = if passes { Stage::Done } else { Stage::Ellipsoid };
+            }
+            Stage::Ellipsoid => {
+                // With the ellipsoid configured, the least-squares sphere (hard iron only)
+                // when it passes the quality tests with `min_sphere_coverage`.
+                if !(params.min_sphere_coverage <= 0.0) {
+                    let Centred { centring, scaled } = &work.centred;
+                    work.sphere = fit_sphere_centred(points, centring, |i| scaled[i], &mut work.sphere_rows)
+                        .ok()
+                        .filter(|sphere| quality_failure(params, sphere, params.min_sphere_coverage).is_none());
+                }
+                work.stage = Stage::Done;
+            }
+            Stage::Done => {}
         }
-        fit_four_point_sphere(points)
-    }
-
-    /// With the ellipsoid configured, the least-squares sphere (hard iron only) when it
-    /// passes the quality tests with `min_sphere_coverage`.
-    fn sphere_fallback(&self, centred: &Centred) -> Option<EllipsoidFit> {
-        if !self.params.use_ellipsoid || self.params.min_sphere_coverage <= 0.0 {
-            return None;
-        }
-        let sphere = fit_sphere_centred(self.points(), &centred.centring, |i| centred.scaled[i]).ok()?;
-        self.quality_failure(&sphere, self.params.min_sphere_coverage).is_none().then_some(sphere)
     }
 
     /// Why `fit` fails the quality tests (with coverage limit `min_coverage`), if it does.
     fn quality_failure(&self, fit: &EllipsoidFit, min_coverage: f64) -> Option<Error> {
-        let p = &self.params;
-        let field = fit.field_strength_ut;
-        if !fit.calibration.is_valid() || !field.is_finite() {
-            return Some(Error::Degenerate { reason: "fit is not finite" });
-        }
-        if field < p.min_field_ut {
-            return Some(Error::PoorFit {
-                reason: "field strength below plausible range (µT)",
-                value: field,
-                limit: p.min_field_ut,
-            });
-        }
-        if field > p.max_field_ut {
-            return Some(Error::PoorFit {
-                reason: "field strength above plausible range (µT)",
-                value: field,
-                limit: p.max_field_ut,
-            });
-        }
-        if !at_most(fit.axis_ratio(), p.max_axis_ratio) {
-            return Some(Error::PoorFit {
-                reason: "ellipsoid axis ratio",
-                value: fit.axis_ratio(),
-                limit: p.max_axis_ratio,
-            });
-        }
-        if !at_most(fit.relative_rms_residual(), p.max_rms_residual_fraction) {
-            return Some(Error::PoorFit {
-                reason: "relative RMS residual",
-                value: fit.relative_rms_residual(),
-                limit: p.max_rms_residual_fraction,
-            });
-        }
-        if !at_least(fit.coverage, min_coverage) {
-            return Some(Error::PoorFit {
-                reason: "direction coverage",
-                value: fit.coverage,
-                limit: min_coverage,
-            });
-        }
-        if !at_most(fit.mean_direction_length, p.max_mean_direction_length) {
-            return Some(Error::PoorFit {
-                reason: "directions one-sided (mean direction length)",
-                value: fit.mean_direction_length,
-                limit: p.max_mean_direction_length,
-            });
-        }
-        if !at_most(fit.relative_offset_uncertainty(), p.max_offset_uncertainty_fraction) {
-            return Some(Error::PoorFit {
-                reason: "relative offset uncertainty",
-                value: fit.relative_offset_uncertainty(),
-                limit: p.max_offset_uncertainty_fraction,
-            });
-        }
-        None
+        quality_failure(&self.params, fit, min_coverage)
     }
 
-    /// One fit attempt with the acceptance and publication rules.
+    /// One fit attempt with the acceptance and publication rules: the fits made ahead by
+    /// [`AutoMagCalibrator::step`] (on these kept points), the missing parts made now.
     fn attempt_fit(&mut self) -> Option<MagCalibration> {
         self.fits_attempted += 1;
-        let centred = Centred::new(self.points(), self.params.use_ellipsoid);
-        let failed = match self.fit(&centred) {
+        if !self.params.use_ellipsoid {
+            return self.conclude(fit_four_point_sphere(self.points()), None);
+        }
+        while self.work.stage != Stage::Done {
+            self.advance_work();
+        }
+        // The work belongs to these points: the next ones start afresh.
+        self.work.stage = Stage::Nothing;
+        let (fit, sphere) = (self.work.ellipsoid.clone(), self.work.sphere);
+        self.conclude(fit, sphere)
+    }
+
+    /// Judges an attempt's `fit` and, when it fails, its `sphere` fallback (made on the
+    /// same points: `None` when there is none or it failed).
+    fn conclude(&mut self, fit: Result<EllipsoidFit, Error>, sphere: Option<EllipsoidFit>) -> Option<MagCalibration> {
+        let failed = match fit {
             Ok(fit) => {
                 self.last_fit = Some(fit);
                 match self.quality_failure(&fit, self.params.min_coverage) {
@@ -570,14 +659,14 @@ impl AutoMagCalibrator {
             }
             Err(error) => FailedEllipsoid::Failed(error),
         };
-        self.fall_back(failed, &centred)
+        self.fall_back(failed, sphere)
     }
 
-    /// After a `failed` ellipsoid: a sphere that passes (with `min_sphere_coverage`) is
+    /// After a `failed` ellipsoid: a `sphere` that passed (with `min_sphere_coverage`) is
     /// judged for publication; without one the attempt is rejected (and, when the
     /// ellipsoid failed the residual test, its worst point discarded).
-    fn fall_back(&mut self, failed: FailedEllipsoid, centred: &Centred) -> Option<MagCalibration> {
-        match (failed, self.sphere_fallback(centred)) {
+    fn fall_back(&mut self, failed: FailedEllipsoid, sphere: Option<EllipsoidFit>) -> Option<MagCalibration> {
+        match (failed, sphere) {
             (FailedEllipsoid::Failed(_), Some(sphere)) => {
                 self.last_fit = Some(sphere);
                 // It passed with `min_sphere_coverage`; should it fail `min_coverage`, its
@@ -644,6 +733,64 @@ impl AutoMagCalibrator {
     }
 }
 
+/// Why `fit` fails the quality tests of `p` (with coverage limit `min_coverage`), if it does.
+fn quality_failure(p: &AutoMagCalibrationParams, fit: &EllipsoidFit, min_coverage: f64) -> Option<Error> {
+    let field = fit.field_strength_ut;
+    if !fit.calibration.is_valid() || !field.is_finite() {
+        return Some(Error::Degenerate { reason: "fit is not finite" });
+    }
+    if field < p.min_field_ut {
+        return Some(Error::PoorFit {
+            reason: "field strength below plausible range (µT)",
+            value: field,
+            limit: p.min_field_ut,
+        });
+    }
+    if field > p.max_field_ut {
+        return Some(Error::PoorFit {
+            reason: "field strength above plausible range (µT)",
+            value: field,
+            limit: p.max_field_ut,
+        });
+    }
+    if !at_most(fit.axis_ratio(), p.max_axis_ratio) {
+        return Some(Error::PoorFit {
+            reason: "ellipsoid axis ratio",
+            value: fit.axis_ratio(),
+            limit: p.max_axis_ratio,
+        });
+    }
+    if !at_most(fit.relative_rms_residual(), p.max_rms_residual_fraction) {
+        return Some(Error::PoorFit {
+            reason: "relative RMS residual",
+            value: fit.relative_rms_residual(),
+            limit: p.max_rms_residual_fraction,
+        });
+    }
+    if !at_least(fit.coverage, min_coverage) {
+        return Some(Error::PoorFit {
+            reason: "direction coverage",
+            value: fit.coverage,
+            limit: min_coverage,
+        });
+    }
+    if !at_most(fit.mean_direction_length, p.max_mean_direction_length) {
+        return Some(Error::PoorFit {
+            reason: "directions one-sided (mean direction length)",
+            value: fit.mean_direction_length,
+            limit: p.max_mean_direction_length,
+        });
+    }
+    if !at_most(fit.relative_offset_uncertainty(), p.max_offset_uncertainty_fraction) {
+        return Some(Error::PoorFit {
+            reason: "relative offset uncertainty",
+            value: fit.relative_offset_uncertainty(),
+            limit: p.max_offset_uncertainty_fraction,
+        });
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -681,4 +828,54 @@ mod tests {
         assert_eq!(calibrator.point_count(), 0);
         assert_eq!(calibrator.current(), None);
     }
+
+    /// The fits made ahead by `step` are the attempt's: the same outcomes as without steps,
+    /// each step one part, and attempts that find all their fits made (none doing them all
+    /// in the update of the reading).
+    #[test]
+    fn steps_make_the_attempts_fits_ahead_one_part_a_step() {
+        let params = AutoMagCalibrationParams { refit_interval: 20, ..Default::default() };
+        let mut plain = AutoMagCalibrator::new(params.clone()).unwrap();
+        let mut stepped = AutoMagCalibrator::new(params).unwrap();
+        let offset = Vector3::new(12.0, -7.0, 20.0);
+        let (mut parts, mut prepared_attempts) = (0, 0);
+        for k in 0..6000 {
+            // A spiral over an ellipsoid (semi-axes 45, 50, 55 µT) about `offset`.
+            let t = k as f64 * 0.013;
+            let z = math::cos(t * 0.31);
+            let r = math::sqrt(1.0 - z * z);
+            let reading = offset + Vector3::new(45.0 * r * math::cos(t * 4.0), 50.0 * r * math::sin(t * 4.0), 55.0 * z);
+            let attempts = stepped.fits_attempted();
+            let prepared = stepped.work.stage == Stage::Done;
+            assert_eq!(plain.observe(&reading), stepped.observe(&reading), "reading {k}");
+            if stepped.fits_attempted() > attempts && prepared && stepped.points().len() == plain.points().len() {
+                prepared_attempts += 1;
+            }
+            for _ in 0..4 {
+                let before = stepped.work.stage;
+                if stepped.step() {
+                    parts += 1;
+                    let next = match before {
+                        Stage::Nothing => Stage::NormalEquations,
+                        Stage::NormalEquations => stepped.work.stage,
+                        Stage::Ellipsoid | Stage::Done => Stage::Done,
+                    };
+                    assert_eq!(stepped.work.stage, next, "one part a step");
+                    assert_ne!(stepped.work.stage, before);
+                }
+            }
+            assert_eq!(plain.points(), stepped.points());
+        }
+        assert_eq!(plain.fits_attempted(), stepped.fits_attempted());
+        assert!(plain.fits_attempted() >= 10, "{} attempts", plain.fits_attempted());
+        assert_eq!(plain.calibrations_published(), stepped.calibrations_published());
+        assert!(plain.calibrations_published() >= 1);
+        assert_eq!(plain.rejected_fits(), stepped.rejected_fits());
+        assert_eq!(plain.last_fit(), stepped.last_fit());
+        assert_eq!(plain.current_fit(), stepped.current_fit());
+        assert_eq!(plain.last_rejection(), stepped.last_rejection());
+        assert!(prepared_attempts >= 3, "{prepared_attempts} attempts found their fits made");
+        assert!(parts >= 2 * prepared_attempts, "{parts} parts");
+    }
+
 }

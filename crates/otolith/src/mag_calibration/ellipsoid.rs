@@ -18,6 +18,10 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 /// Rows [`EllipsoidAccumulator::accumulate_rows`] makes before it sums them.
 const BLOCK_ROWS: usize = 64;
 
+/// Room for the rows of [`EllipsoidAccumulator::accumulate_rows`] (kept by a caller that fits
+/// often, so that it is not cleared for every fit).
+pub(super) type EllipsoidRows = [SVector<f64, 9>; BLOCK_ROWS];
+
 /// Points an ellipsoid fit needs at least: the quadric has nine parameters.
 pub const ELLIPSOID_MIN_POINTS: usize = 9;
 
@@ -149,6 +153,11 @@ impl EllipsoidAccumulator {
         Ok(Self { reference, scale_ut, normal: SMatrix::zeros(), rhs: SVector::zeros(), count: 0 })
     }
 
+    /// An empty accumulator about the origin at unit scale (a placeholder to be replaced).
+    pub(super) fn placeholder() -> Self {
+        Self { reference: Vector3::zeros(), scale_ut: 1.0, normal: SMatrix::zeros(), rhs: SVector::zeros(), count: 0 }
+    }
+
     /// The design row of `point` in scaled coordinates.
     fn row(&self, point: &Vector3<f64>) -> SVector<f64, 9> {
         Self::scaled_row(&((point - self.reference) / self.scale_ut))
@@ -191,8 +200,7 @@ impl EllipsoidAccumulator {
     /// bit), a block of [`BLOCK_ROWS`] rows at a time: the rows made once, then each
     /// column's sums kept in registers over the block (a column of constant length per
     /// macro arm), not loaded and stored once per point as one row at a time does.
-    fn accumulate_rows(&mut self, count: usize, row: impl Fn(usize) -> SVector<f64, 9>) {
-        let mut rows = [SVector::<f64, 9>::zeros(); BLOCK_ROWS];
+    fn accumulate_rows(&mut self, count: usize, row: impl Fn(usize) -> SVector<f64, 9>, rows: &mut EllipsoidRows) {
         for start in (0..count).step_by(BLOCK_ROWS) {
             let block = &mut rows[..(count - start).min(BLOCK_ROWS)];
             for (k, d) in block.iter_mut().enumerate() {
@@ -435,7 +443,7 @@ pub fn fit_ellipsoid(points: &[Vector3<f64>]) -> Result<EllipsoidFit, Error> {
 /// The centring of [`fit_ellipsoid`] and [`super::fit_sphere`] (the same for both): the
 /// points' centroid, µT, and their RMS distance to it, µT, computed once when both fits
 /// are made on the same points (the in-use calibrator's attempt and its sphere fallback).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Centring {
     /// All points finite (the rest is meaningless otherwise).
     pub(super) finite: bool,
@@ -466,6 +474,22 @@ pub(super) fn fit_ellipsoid_centred(
     centring: &Centring,
     scaled: impl Fn(usize) -> Vector3<f64>,
 ) -> Result<EllipsoidFit, Error> {
+    let mut accumulator = EllipsoidAccumulator::placeholder();
+    let mut rows = [SVector::<f64, 9>::zeros(); BLOCK_ROWS];
+    ellipsoid_normal_equations(&mut accumulator, &mut rows, points, centring, scaled)?;
+    ellipsoid_from_normal_equations(&accumulator, points)
+}
+
+/// The first part of [`fit_ellipsoid_centred`]: the normal equations of `points` (with
+/// their `centring` and `scaled(i)`) into `accumulator` (`rows` the room for their rows),
+/// or why there are none.
+pub(super) fn ellipsoid_normal_equations(
+    accumulator: &mut EllipsoidAccumulator,
+    rows: &mut EllipsoidRows,
+    points: &[Vector3<f64>],
+    centring: &Centring,
+    scaled: impl Fn(usize) -> Vector3<f64>,
+) -> Result<(), Error> {
     if points.len() < ELLIPSOID_MIN_POINTS {
         return Err(Error::TooFewPoints { needed: ELLIPSOID_MIN_POINTS, got: points.len() });
     }
@@ -477,10 +501,19 @@ pub(super) fn fit_ellipsoid_centred(
     if !(scale.is_finite() && scale > 1e-12 * magnitude && scale > 0.0) {
         return Err(Error::Degenerate { reason: "magnetometer points coincide" });
     }
-    let mut accumulator = EllipsoidAccumulator::new(centroid, scale)?;
+    *accumulator = EllipsoidAccumulator::new(centroid, scale)?;
     // The points are finite (tested above): `add`'s test and its scaling are not repeated.
-    accumulator.accumulate_rows(points.len(), |i| EllipsoidAccumulator::scaled_row(&scaled(i)));
+    accumulator.accumulate_rows(points.len(), |i| EllipsoidAccumulator::scaled_row(&scaled(i)), rows);
     accumulator.count = points.len();
+    Ok(())
+}
+
+/// The second part of [`fit_ellipsoid_centred`]: the ellipsoid of `accumulator` (the normal
+/// equations of `points`) with its quality measures over `points`.
+pub(super) fn ellipsoid_from_normal_equations(
+    accumulator: &EllipsoidAccumulator,
+    points: &[Vector3<f64>],
+) -> Result<EllipsoidFit, Error> {
     let solution = accumulator.solve()?;
     Ok(EllipsoidFit::evaluate(
         solution.calibration,
@@ -490,7 +523,6 @@ pub(super) fn fit_ellipsoid_centred(
         points,
     ))
 }
-
 
 #[cfg(test)]
 mod tests {

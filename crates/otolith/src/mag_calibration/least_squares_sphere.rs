@@ -31,8 +31,13 @@ const MIN_CONDITION: f64 = 1e-8;
 /// for non-finite points or points (nearly) on a plane, a line or one position.
 pub fn fit_sphere(points: &[Vector3<f64>]) -> Result<EllipsoidFit, Error> {
     let centring = Centring::of(points);
-    fit_sphere_centred(points, &centring, |i| centring.scaled(&points[i]))
+    let mut rows = [(Vector4::zeros(), 0.0); MAX_CAPACITY];
+    fit_sphere_centred(points, &centring, |i| centring.scaled(&points[i]), &mut rows)
 }
+
+/// Room for the rows of [`fit_sphere_centred`] (kept by a caller that fits often, so that it
+/// is not cleared for every fit).
+pub(super) type SphereRows = [(Vector4<f64>, f64); MAX_CAPACITY];
 
 /// [`fit_sphere`] with the points' `centring` (its mean and RMS distance to it, the
 /// ellipsoid's) and `scaled(i)`, point `i` scaled by it; the rows are made once for the
@@ -41,6 +46,7 @@ pub(super) fn fit_sphere_centred(
     points: &[Vector3<f64>],
     centring: &Centring,
     scaled: impl Fn(usize) -> Vector3<f64>,
+    rows: &mut SphereRows,
 ) -> Result<EllipsoidFit, Error> {
     let n = points.len();
     if n < LEAST_SQUARES_SPHERE_MIN_POINTS {
@@ -57,7 +63,6 @@ pub(super) fn fit_sphere_centred(
         let q = scaled(i);
         (Vector4::new(2.0 * q.x, 2.0 * q.y, 2.0 * q.z, 1.0), q.norm_squared())
     };
-    let mut rows = [(Vector4::zeros(), 0.0); MAX_CAPACITY];
     let mut normal = Matrix4::zeros();
     let mut rhs = Vector4::zeros();
     for i in 0..n {
