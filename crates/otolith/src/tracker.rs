@@ -339,6 +339,10 @@ pub struct State {
     pub mag_calibrator: AutoMagCalibrator,
     /// Time since the calibrator was last fed a reading, s.
     pub since_mag_calibration_s: f64,
+    /// The last reading fed to the calibrator, µT, and its delay rotation (`q(t − d) =
+    /// q(t) ⊗ rotation`): a publication its steps conclude after the reading is judged
+    /// with them.
+    pub mag_calibration_feed: (Vector3<f64>, UnitQuaternion<f64>),
     /// The orientation-aided calibrator.
     pub aided_mag_calibrator: AidedMagCalibrator,
     /// Whether the calibration in use came from the orientation-aided calibrator (the
@@ -418,6 +422,7 @@ impl Tracker {
             previous_mag_evidence_s: 0.0,
             mag_calibrator: AutoMagCalibrator::new(params.mag_calibration.clone())?,
             since_mag_calibration_s: f64::INFINITY,
+            mag_calibration_feed: (Vector3::zeros(), UnitQuaternion::identity()),
             aided_mag_calibrator: AidedMagCalibrator::new(params.aided_mag_calibration)?,
             aided_mag_in_use: false,
             fit_reference_heading_rad: f64::INFINITY,
@@ -840,9 +845,13 @@ impl Tracker {
                 state.counts.mag_rejected += 1;
             }
         }
-        // The in-use calibrator's next attempt, one part an update ahead of it (no update
-        // makes a whole attempt: issue 11's bound, docs/speed.md).
-        state.mag_calibrator.step();
+        // The in-use calibrator's attempts, one part an update (no update makes a whole
+        // attempt: issue 11's bound, docs/speed.md); one concluded after its reading is
+        // judged with that reading.
+        if let Some(calibration) = state.mag_calibrator.step() {
+            let (raw, mag_delay) = state.mag_calibration_feed;
+            Self::in_use_calibration_published(params, state, calibration, &raw, &mag_delay);
+        }
 
         // 6. Position (sec. VIII).
         if let (Some(position), Some(q)) = (state.position.as_mut(), state.world_from_sensor) {
@@ -895,25 +904,9 @@ impl Tracker {
             let fed_interval_s = state.since_mag_calibration_s.min(params.yaw.max_mag_interval_s);
             state.since_mag_calibration_s = 0.0;
             Self::weigh_previous_mag_calibration(params, state, &raw, &mag_delay, fed_interval_s);
+            state.mag_calibration_feed = (raw, mag_delay);
             if let Some(calibration) = state.mag_calibrator.observe(&raw) {
-                // Once the orientation-aided fit is in use, magnitude-only fits (which
-                // cannot see the soft iron over a seated user's range) do not replace it;
-                // nor a given calibration, unless the gyro's orientation shows it better;
-                // nor a raw magnetometer the windows confirmed, when they hold it against
-                // the fit (`AidedMagCalibrator::holds_against`).
-                let refines_given = || {
-                    !Self::given_mag_calibration_in_use(params, state)
-                        || state.aided_mag_calibrator.beats(&calibration, &state.mag_calibration) == Some(true)
-                };
-                let holds_raw = || {
-                    params.aided_mag_calibration.holds_confirmed_raw
-                        && state.mag_confirmed
-                        && !state.mag_calibrated
-                        && state.aided_mag_calibrator.holds_against(&state.mag_calibration, &calibration)
-                };
-                if !state.aided_mag_in_use && refines_given() && !holds_raw() {
-                    Self::adopt_mag_calibration(params, state, calibration, false, &raw, &mag_delay);
-                }
+                Self::in_use_calibration_published(params, state, calibration, &raw, &mag_delay);
             }
             if !state.mag_verified {
                 // A raw magnetometer that needs no calibration, shown so by its magnitudes
@@ -1025,6 +1018,35 @@ impl Tracker {
         state.world_from_sensor = Some(corrected);
         state.yaw_applied_rad = math::wrap_angle(state.yaw_applied_rad + state.yaw.last_correction_rad);
         matches!(verdict, YawVerdict::Used | YawVerdict::Anchoring | YawVerdict::NewField)
+    }
+
+    /// A calibration the in-use calibrator published (at the reading `raw`, fed with the
+    /// delay rotation `mag_delay`): put in use unless a better one holds.
+    fn in_use_calibration_published(
+        params: &Params,
+        state: &mut State,
+        calibration: MagCalibration,
+        raw: &Vector3<f64>,
+        mag_delay: &UnitQuaternion<f64>,
+    ) {
+        // Once the orientation-aided fit is in use, magnitude-only fits (which
+        // cannot see the soft iron over a seated user's range) do not replace it;
+        // nor a given calibration, unless the gyro's orientation shows it better;
+        // nor a raw magnetometer the windows confirmed, when they hold it against
+        // the fit (`AidedMagCalibrator::holds_against`).
+        let refines_given = || {
+            !Self::given_mag_calibration_in_use(params, state)
+                || state.aided_mag_calibrator.beats(&calibration, &state.mag_calibration) == Some(true)
+        };
+        let holds_raw = || {
+            params.aided_mag_calibration.holds_confirmed_raw
+                && state.mag_confirmed
+                && !state.mag_calibrated
+                && state.aided_mag_calibrator.holds_against(&state.mag_calibration, &calibration)
+        };
+        if !state.aided_mag_in_use && refines_given() && !holds_raw() {
+            Self::adopt_mag_calibration(params, state, calibration, false, raw, mag_delay);
+        }
     }
 
     /// Whether the calibration in use is the one given (`initial_mag_calibration`, or loaded

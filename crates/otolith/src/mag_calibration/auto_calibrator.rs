@@ -102,6 +102,8 @@ pub struct AutoMagCalibrator {
     due: bool,
     /// A reading was observed since the last step (that update has done its share).
     fed: bool,
+    /// An attempt made at a reading whose fits the steps finish (its publication then).
+    pending: bool,
 }
 
 /// An attempt's fits on one kept set, one part after another (see
@@ -230,6 +232,7 @@ impl AutoMagCalibrator {
             work: Work::new(),
             due: false,
             fed: false,
+            pending: false,
         }
     }
 
@@ -276,6 +279,9 @@ impl AutoMagCalibrator {
             self.ignored_readings += 1;
             return None;
         }
+        // An attempt still pending (the steps had too few updates) is finished first, on
+        // the points it was made at.
+        let concluded = if self.pending { self.finish_pending() } else { None };
         self.track_mismatch(raw_mag);
         if self.keep(raw_mag) {
             self.changed_since_attempt = true;
@@ -294,32 +300,56 @@ impl AutoMagCalibrator {
         // The next reading may be an attempt's (unless the kept set stays unchanged): its
         // fits can be made ahead.
         self.fed = true;
-        self.due = self.params.use_ellipsoid
-            && self.changed_since_attempt
-            && self.len >= self.params.min_points
-            && self.readings_since_attempt + 1 >= self.params.refit_interval
-            && self.work.stage != Stage::Done;
-        published
+        self.due = self.work_due();
+        // Both publish only when the pending attempt was concluded at this reading: the
+        // later is the one in use.
+        published.or(concluded)
     }
 
-    /// Does one part of the next attempt's fits ahead, on the kept points as they are (see
-    /// "Work ahead" in the type documentation): to be called once per update of the
-    /// caller, after [`AutoMagCalibrator::observe`] if it had a reading; does nothing in an
-    /// update that observed one (that update has done its share) or when nothing is due.
-    /// Returns whether it did a part. Changes no outcome, only when the work is done.
-    /// Never allocates.
+    /// Whether the steps have a part to do: an attempt pending, or the next reading may be
+    /// an attempt's (unless the kept set stays unchanged) and its fits are not all made.
+    fn work_due(&self) -> bool {
+        self.pending
+            || (self.params.use_ellipsoid
+                && self.changed_since_attempt
+                && self.len >= self.params.min_points
+                && self.readings_since_attempt + 1 >= self.params.refit_interval
+                && self.work.stage != Stage::Done)
+    }
+
+    /// Finishes the pending attempt's fits and concludes it.
+    fn finish_pending(&mut self) -> Option<MagCalibration> {
+        while self.work.stage != Stage::Done {
+            self.advance_work();
+        }
+        self.pending = false;
+        self.conclude_work()
+    }
+
+    /// Does one part of an attempt's fits (see "Work ahead" in the type documentation): to
+    /// be called once per update of the caller, after [`AutoMagCalibrator::observe`] if it
+    /// had a reading; does nothing in an update that observed one (that update has done
+    /// its share) or when nothing is due. Returns `Some` exactly when it concluded an
+    /// attempt pending since its reading and published a calibration (as `observe` would
+    /// have). Never allocates.
     #[inline]
-    pub fn step(&mut self) -> bool {
+    pub fn step(&mut self) -> Option<MagCalibration> {
         if !self.due {
-            return false;
+            return None;
         }
         if self.fed {
             self.fed = false;
-            return false;
+            return None;
         }
         self.advance_work();
-        self.due = self.work.stage != Stage::Done;
-        true
+        let published = if self.pending && self.work.stage == Stage::Done {
+            self.pending = false;
+            self.conclude_work()
+        } else {
+            None
+        };
+        self.due = self.work_due();
+        published
     }
 
     /// Number of kept points.
@@ -637,9 +667,20 @@ impl AutoMagCalibrator {
         if !self.params.use_ellipsoid {
             return self.conclude(fit_four_point_sphere(self.points()), None);
         }
-        while self.work.stage != Stage::Done {
+        if self.work.stage != Stage::Done {
+            // Not made ahead (this reading was kept, or the steps had too few updates): the
+            // first missing part now, the others by the steps, which conclude the attempt.
             self.advance_work();
+            if self.work.stage != Stage::Done {
+                self.pending = true;
+                return None;
+            }
         }
+        self.conclude_work()
+    }
+
+    /// Concludes an attempt whose fits are all made.
+    fn conclude_work(&mut self) -> Option<MagCalibration> {
         // The work belongs to these points: the next ones start afresh.
         self.work.stage = Stage::Nothing;
         let (fit, sphere) = (self.work.ellipsoid.clone(), self.work.sphere);
@@ -829,53 +870,70 @@ mod tests {
         assert_eq!(calibrator.current(), None);
     }
 
-    /// The fits made ahead by `step` are the attempt's: the same outcomes as without steps,
-    /// each step one part, and attempts that find all their fits made (none doing them all
-    /// in the update of the reading).
+    /// The attempts' outcomes do not depend on the steps (only when a publication comes:
+    /// at the reading, or a few steps later when the attempt's fits were not made ahead);
+    /// each step does one part, and no update makes all of an attempt's parts.
     #[test]
-    fn steps_make_the_attempts_fits_ahead_one_part_a_step() {
+    fn steps_make_the_attempts_fits_one_part_an_update() {
         let params = AutoMagCalibrationParams { refit_interval: 20, ..Default::default() };
-        let mut plain = AutoMagCalibrator::new(params.clone()).unwrap();
+        let mut reference = AutoMagCalibrator::new(params.clone()).unwrap();
         let mut stepped = AutoMagCalibrator::new(params).unwrap();
         let offset = Vector3::new(12.0, -7.0, 20.0);
-        let (mut parts, mut prepared_attempts) = (0, 0);
+        let (mut made_ahead, mut made_after, mut published) = (0, 0, 0);
         for k in 0..6000 {
             // A spiral over an ellipsoid (semi-axes 45, 50, 55 µT) about `offset`.
             let t = k as f64 * 0.013;
             let z = math::cos(t * 0.31);
             let r = math::sqrt(1.0 - z * z);
             let reading = offset + Vector3::new(45.0 * r * math::cos(t * 4.0), 50.0 * r * math::sin(t * 4.0), 55.0 * z);
+            // The reference concludes every attempt at its reading (its steps at once).
+            let mut expected = reference.observe(&reading);
+            while reference.pending {
+                reference.fed = false;
+                expected = expected.or(reference.step());
+            }
+            // Four updates between readings.
             let attempts = stepped.fits_attempted();
             let prepared = stepped.work.stage == Stage::Done;
-            assert_eq!(plain.observe(&reading), stepped.observe(&reading), "reading {k}");
-            if stepped.fits_attempted() > attempts && prepared && stepped.points().len() == plain.points().len() {
-                prepared_attempts += 1;
-            }
-            for _ in 0..4 {
-                let before = stepped.work.stage;
-                if stepped.step() {
-                    parts += 1;
-                    let next = match before {
-                        Stage::Nothing => Stage::NormalEquations,
-                        Stage::NormalEquations => stepped.work.stage,
-                        Stage::Ellipsoid | Stage::Done => Stage::Done,
-                    };
-                    assert_eq!(stepped.work.stage, next, "one part a step");
-                    assert_ne!(stepped.work.stage, before);
+            let mut got = stepped.observe(&reading);
+            if stepped.fits_attempted() > attempts {
+                if stepped.pending {
+                    // One part at the reading, the others in the steps.
+                    assert_eq!(stepped.work.stage, Stage::NormalEquations, "reading {k}");
+                    made_after += 1;
+                } else {
+                    assert!(prepared, "reading {k}: an attempt not made ahead is pending");
+                    made_ahead += 1;
                 }
             }
-            assert_eq!(plain.points(), stepped.points());
+            for _ in 0..4 {
+                let (before, pending) = (stepped.work.stage, stepped.pending);
+                let concluded = stepped.step();
+                got = got.or(concluded);
+                let after = stepped.work.stage;
+                let one_part = match (before, after) {
+                    (Stage::Nothing, Stage::NormalEquations) => true,
+                    (Stage::NormalEquations, Stage::Ellipsoid | Stage::Done) => true,
+                    (Stage::Ellipsoid, Stage::Done) => true,
+                    // Concluded with its last part.
+                    (Stage::NormalEquations | Stage::Ellipsoid, Stage::Nothing) => pending && !stepped.pending,
+                    (same, again) => same == again,
+                };
+                assert!(one_part, "reading {k}: {before:?} -> {after:?}");
+            }
+            assert!(!stepped.pending, "reading {k}: concluded within four updates");
+            assert_eq!(expected, got, "reading {k}");
+            published += usize::from(got.is_some());
+            assert_eq!(reference.points(), stepped.points());
         }
-        assert_eq!(plain.fits_attempted(), stepped.fits_attempted());
-        assert!(plain.fits_attempted() >= 10, "{} attempts", plain.fits_attempted());
-        assert_eq!(plain.calibrations_published(), stepped.calibrations_published());
-        assert!(plain.calibrations_published() >= 1);
-        assert_eq!(plain.rejected_fits(), stepped.rejected_fits());
-        assert_eq!(plain.last_fit(), stepped.last_fit());
-        assert_eq!(plain.current_fit(), stepped.current_fit());
-        assert_eq!(plain.last_rejection(), stepped.last_rejection());
-        assert!(prepared_attempts >= 3, "{prepared_attempts} attempts found their fits made");
-        assert!(parts >= 2 * prepared_attempts, "{parts} parts");
+        assert_eq!(reference.fits_attempted(), stepped.fits_attempted());
+        assert_eq!(reference.calibrations_published(), stepped.calibrations_published());
+        assert_eq!(reference.rejected_fits(), stepped.rejected_fits());
+        assert_eq!(reference.last_fit(), stepped.last_fit());
+        assert_eq!(reference.current_fit(), stepped.current_fit());
+        assert_eq!(reference.last_rejection(), stepped.last_rejection());
+        assert!(made_ahead >= 3 && made_after >= 3, "{made_ahead} made ahead, {made_after} after");
+        assert!(published >= 1);
     }
 
 }
