@@ -60,8 +60,11 @@ const LANES: usize = 8;
 ///   ellipsoid's normal equations; its solve and quality measures; the sphere fallback);
 ///   when the attempt comes with the kept points unchanged it only judges and publishes
 ///   them. Otherwise (the reading was kept, or the steps did not finish) the attempt makes
-///   what is missing itself. Either way the same numbers: the attempts' outcomes do not
-///   depend on the steps.
+///   the first missing part at its reading and the steps the others, the last of them
+///   concluding it: its publication is then returned by `step`, a few calls after the
+///   reading (a reading that comes first finishes the attempt). Either way the same
+///   numbers: the attempts' outcomes do not depend on the steps, only when a publication
+///   made after its reading comes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AutoMagCalibrator {
     params: AutoMagCalibrationParams,
