@@ -34,7 +34,9 @@
 //! turns the heading in one step: when the reference was made with a trusted calibration
 //! (given, orientation-aided, or the raw readings shown consistent) it is kept and the
 //! heading moves to what the new calibration says at the rate bound of yaw correction;
-//! otherwise it is made anew — for an orientation-aided fit from the world field at the
+//! so is, when the new calibration's heading innovation against it is within
+//! `yaw.max_kept_innovation_rad`, a confirmed reference or (for a magnitude-only fit) the
+//! one the raw magnetometer made at the start; otherwise it is made anew — for an orientation-aided fit from the world field at the
 //! start of the fit's first window (the gyro's drift since then is undone), else from the
 //! estimate of the moment — so the heading the user has is held. A reference an
 //! orientation-aided fit made is made again from the first-window field of the better fit
@@ -1090,10 +1092,15 @@ impl Tracker {
     /// (the heading moves to what the new calibration says at the rate bound); one made
     /// with a raw magnetometer or a magnitude-only fit is made anew from the estimate of the
     /// moment, so the heading the user has is held (moving it to the new calibration's north
-    /// would turn the view by up to the raw magnetometer's tens of degrees). A confirmed
-    /// reference (one that corrected the heading with a verified calibration) is also kept
-    /// when the new calibration's heading innovation against it, with this reading `raw`, is
-    /// within `yaw.max_kept_innovation_rad`: re-made, it would keep the gyro's drift.
+    /// would turn the view by up to the raw magnetometer's tens of degrees). Any reference
+    /// is also kept when the new calibration's heading innovation against it, with this
+    /// reading `raw`, is within `yaw.max_kept_innovation_rad`: re-made, it would keep the
+    /// gyro's drift. That holds for a reference that corrected the heading with a verified
+    /// calibration (confirmed) and, for a magnitude-only fit, for one the raw magnetometer
+    /// made at the start and never verified (an orientation-aided fit makes a better one
+    /// from its first window): requiring confirmation made the heading depend on whether the raw
+    /// magnetometer's verification happened to come before the first fit (BROAD trial 36,
+    /// 2.3° or 5.1° with one sample dropped from the start; docs/method.md).
     /// Returns whether the reference heading was kept.
     fn adopt_mag_calibration(
         params: &Params,
@@ -1111,7 +1118,9 @@ impl Tracker {
             }
             _ => None,
         };
-        let consistent = state.yaw.reference_confirmed
+        // An unconfirmed reference (the raw magnetometer's, at the start) too, unless the
+        // fit is orientation-aided: that one makes a better reference from its first window.
+        let consistent = (state.yaw.reference_confirmed || !aided)
             && innovation.is_some_and(|innovation| innovation <= params.yaw.max_kept_innovation_rad);
         // Trusted: given, orientation-aided, or the identity shown consistent with the gyro.
         let trusted = state.aided_mag_in_use
@@ -1301,6 +1310,43 @@ mod tests {
             assert_eq!(got, expected);
             assert_eq!(batch.state(), one_by_one.state());
         }
+    }
+
+    /// A reference made with the raw magnetometer, never verified (so never confirmed), is
+    /// kept by the first calibration when the new calibration's heading innovation against
+    /// it is within `yaw.max_kept_innovation_rad` (the heading then returns to it at the rate
+    /// bound, undoing the gyro's drift since the start), and made anew beyond (a raw
+    /// magnetometer tens of degrees off: the view is held). BROAD trial 36: whether the raw
+    /// magnetometer's verification came 2 s before the first fit or not decided it, and the
+    /// error went from 2.3° to 5.1° when one sample was dropped from the start.
+    #[test]
+    fn a_raw_reference_is_kept_by_a_calibration_that_agrees_with_it() {
+        const RATE_HZ: f64 = 100.0;
+        const DRIFT_RAD: f64 = 0.05;
+        let raw = Vector3::new(0.0, 20.0, -40.0);
+        let mut tracker = Tracker::new(Params::default()).unwrap();
+        for i in 0..(3.0 * RATE_HZ) as usize {
+            let sample = Sample::new(i as f64 / RATE_HZ, Vector3::zeros(), UP * STANDARD_GRAVITY);
+            tracker.update(&sample.with_mag(raw));
+        }
+        let start = tracker.state().clone();
+        assert!(start.yaw.reference.is_some() && !start.mag_verified && !start.yaw.reference_confirmed);
+        let reference_heading = start.yaw.reference.unwrap().heading_rad;
+        let adopt = |offset: Vector3<f64>| {
+            let mut state = start.clone();
+            // The gyro drifted about up while the raw magnetometer was not used.
+            state.world_from_sensor = Some(rotation_about_up(DRIFT_RAD) * state.world_from_sensor.unwrap());
+            let calibration = MagCalibration::from_offset(offset);
+            let kept = Tracker::adopt_mag_calibration(
+                tracker.params(), &mut state, calibration, false, &raw, &UnitQuaternion::identity(),
+            );
+            (kept, state.yaw.reference.map(|r| r.heading_rad))
+        };
+        // A 0.5 µT hard iron: the innovation is the drift, 3°.
+        assert_eq!(adopt(Vector3::new(0.5, 0.0, 0.0)), (true, Some(reference_heading)));
+        // An 8 µT one across a 20 µT horizontal field: 22° off the reference.
+        let (kept, heading) = adopt(Vector3::new(-8.0, 0.0, 0.0));
+        assert!(!kept && heading.is_none());
     }
 
     #[test]

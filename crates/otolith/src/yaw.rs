@@ -109,10 +109,10 @@ pub struct YawParams {
     /// The longest interval between magnetometer readings credited to one correction, s.
     /// Default 0.1.
     pub max_mag_interval_s: f64,
-    /// A new magnetometer calibration keeps a confirmed reference heading (one that
-    /// corrected the heading with a verified calibration) when its heading innovation
-    /// against it is at most this, rad: the heading then returns to the reference at the
-    /// rate bound, undoing the gyro's drift, instead of keeping it. Default 0.2 (11°).
+    /// A new magnetometer calibration keeps the reference heading (a confirmed one; for a
+    /// magnitude-only fit, one the raw magnetometer made at the start too) when its heading innovation against it is at
+    /// most this, rad: the heading then returns to the reference at the rate bound, undoing
+    /// the gyro's drift, instead of keeping it. Default 0.2 (11°).
     pub max_kept_innovation_rad: f64,
     /// Once the reference is anchored, yaw is corrected once per this interval of readings,
     /// from their mean world-frame field, s; 0 corrects at every reading. Default 0.02

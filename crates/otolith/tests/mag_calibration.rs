@@ -625,3 +625,51 @@ fn auto_calibration_keeps_a_good_saved_calibration() {
     assert_eq!(calibrator.current(), None);
     assert_eq!(calibrator.point_count(), 0);
 }
+
+/// A passing magnet's readings, far from every other point, are what the greedy max–min
+/// collection keeps first. A fit the residual test rejects discards every point it names as
+/// an outlier, not only the worst one, so the residual test fails a few times, not once an
+/// outlier, and how many of them the feed happened to catch no longer sets when the first
+/// calibration is published.
+#[test]
+fn auto_calibration_discards_a_magnets_readings_in_few_attempts() {
+    const OUTLIERS: usize = 8;
+    /// Residual failures before the first publication (measured 2; 9 when each failure
+    /// discarded only the worst point).
+    const MAX_RESIDUAL_FAILURES: usize = 3;
+    let mut rng = Rng::new(21);
+    let magnetometer = Magnetometer::new(Vector3::new(3.0, -2.0, 1.0), Matrix3::identity(), NOISE_UT);
+    let field = world_field(44.0, 65.0);
+    let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+    // The magnet's field adds 30 µT along the earth's: 74 µT readings in eight directions.
+    for k in 0..OUTLIERS {
+        let direction = Vector3::new(
+            if k & 1 == 0 { 1.0 } else { -1.0 },
+            if k & 2 == 0 { 1.0 } else { -1.0 },
+            if k & 4 == 0 { 1.0 } else { -1.0 },
+        )
+        .normalize();
+        assert_eq!(calibrator.observe(&magnetometer.read_noise_free(&(74.0 * direction))), None);
+    }
+    let mut tumble = Tumble::new(2.0);
+    let mut residual_failures = 0;
+    let mut published = false;
+    for _ in 0..40_000 {
+        let q = tumble.step(&mut rng);
+        let rejected = calibrator.rejected_fits();
+        published = calibrator.observe(&magnetometer.read(&(q.inverse() * field), &mut rng)).is_some();
+        if calibrator.rejected_fits() != rejected
+            && matches!(calibrator.last_rejection(), Some(Error::PoorFit { reason: "relative RMS residual", .. }))
+        {
+            residual_failures += 1;
+        }
+        if published {
+            break;
+        }
+    }
+    println!("auto (a magnet's {OUTLIERS} readings kept first): {residual_failures} residual failures before the first publication");
+    assert!(published);
+    assert!(residual_failures <= MAX_RESIDUAL_FAILURES, "{residual_failures} residual failures");
+    let (offset_error, _) = fit_errors(&calibrator.current().unwrap(), &magnetometer.truth(), 44.0);
+    assert!(offset_error <= AUTO_OFFSET_TOLERANCE);
+}

@@ -628,15 +628,43 @@ impl AutoMagCalibrator {
         Some(fit.calibration)
     }
 
-    /// Discards the kept point with the largest residual under `fit`.
+    /// Discards the kept point with the largest residual under `fit`, and every kept point
+    /// whose corrected magnitude is farther from the median corrected magnitude `M` than
+    /// three times the largest RMS residual a fit may have (`3 · max_rms_residual_fraction ·
+    /// M`): an outlier no acceptable fit explains. The median, not the fit's `F`, because the
+    /// outliers bend the fit that the residual test rejected. The greedy max–min collection
+    /// favours outliers (a passing magnet's readings are far from every other point), so
+    /// removing one an attempt would let the time the first fit passes depend on how many of
+    /// them the feed happened to catch.
     fn discard_worst(&mut self, fit: &EllipsoidFit) {
+        let mut magnitudes = [0.0; MAX_CAPACITY];
+        for (magnitude, p) in magnitudes.iter_mut().zip(self.points()) {
+            *magnitude = fit.calibration.correct(p).norm();
+        }
         let mut worst = 0;
         let mut worst_residual = -1.0;
-        for (m, p) in self.points().iter().enumerate() {
-            let residual = (fit.calibration.correct(p).norm() - fit.field_strength_ut).abs();
+        for (m, magnitude) in magnitudes[..self.len].iter().enumerate() {
+            let residual = (magnitude - fit.field_strength_ut).abs();
             if residual > worst_residual {
                 worst_residual = residual;
                 worst = m;
+            }
+        }
+        let mut sorted = magnitudes;
+        let sorted = &mut sorted[..self.len];
+        sorted.sort_unstable_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        let limit = 3.0 * self.params.max_rms_residual_fraction * median;
+        // Backwards, so that removal (which moves the last point into the freed slot) moves
+        // only points already judged; the worst last, by its index.
+        let mut m = self.len;
+        while m > 0 {
+            m -= 1;
+            if m != worst && (magnitudes[m] - median).abs() > limit {
+                self.remove_point(m);
+                if worst == self.len {
+                    worst = m;
+                }
             }
         }
         self.remove_point(worst);
