@@ -39,6 +39,12 @@ per filter, ``geomean_ratio_to_vqf`` and ``worst_ratio_to_vqf`` summarise it ove
 trials. Scores with default parameters are in-sample: the defaults were chosen on these
 trials. :mod:`otolith.broad_cv` adds the cross-validated figures (``--cv``).
 
+``--start-offsets`` (:func:`add_start_offsets`) runs every filter again with the first k
+samples of each trial dropped (the reference and ``movement`` with them): samples that
+should not matter. A filter whose decisions depend on when things happen (a calibration fed
+at fixed intervals from the start, a fit published when it passes a gate) moves much more
+than one that does not; its in-sample and cross-validated figures are then partly one draw.
+
 ``heading_wander_deg`` is the heading drift of :mod:`otolith.heading_drift` (the heading
 error minus its median over 5–15 s, RMS over the movement samples after 5 s), which removes
 any constant heading offset, so a 6D filter has one too; ``heading_drift`` compares
@@ -488,6 +494,91 @@ def format_tables(result: dict) -> str:
     if result.get("empty_groups"):
         lines.append("groups without any trial run: " + ", ".join(result["empty_groups"]))
     return "\n".join(lines).rstrip() + "\n"
+
+
+def add_start_offsets(result: dict, offsets: Iterable[int], progress: Union[bool, TextIO] = True,
+                      otolith_runner: Optional[Runner] = None) -> dict:
+    """Adds ``result["start_offsets"]``: every filter of ``result`` run again on each of its
+    trials with the first k samples dropped (the reference and ``movement`` with them), for
+    k in ``offsets`` (0: the bench's own run, not repeated). Layout::
+
+        {"offsets": [k, ...],
+         "scores": {filter: {trial: {str(k): score_deg or None}}},
+         "summary": {filter: {"mean_spread_deg", "max_spread_deg", "max_spread_trial",
+                              "mean_score_deg": {str(k): mean over the trials}}}}
+
+    A trial's spread is its largest score minus its smallest over the offsets."""
+    offsets = list(dict.fromkeys(int(k) for k in offsets))
+    if not offsets or min(offsets) < 0:
+        raise ValueError(f"start offsets must be integers >= 0, got {offsets}")
+    filters = list(result["speed_us_per_sample"])
+    if any(f in OTOLITH_FILTERS for f in filters) and otolith_runner is None:
+        otolith_runner = default_otolith_runner()
+    runners = {f: (otolith_runner, f == "otolith_9d") if f in OTOLITH_FILTERS
+               else (peers.PEERS[f].run, peers.PEERS[f].uses_mag) for f in filters}
+    data_dir = Path(result["meta"]["data_dir"])
+    index = broad.load_index(data_dir)
+    out = _Progress(progress)
+    scores: dict = {f: {} for f in filters}
+    for number, name in enumerate(result["trials"], start=1):
+        out.status(f"[{number}/{len(result['trials'])}] {name}: start offsets")
+        trial = broad.load_trial(broad.trial_path(data_dir, name), groups=index.trials[name].groups)
+        for f, (runner, uses_mag) in runners.items():
+            row = {}
+            for k in offsets:
+                if k == 0:
+                    row["0"] = result["trials"][name].get(f, {}).get("score_deg")
+                    continue
+                if k >= trial.n_samples:
+                    row[str(k)] = None
+                    continue
+                try:
+                    quat = np.asarray(runner(trial.gyro[k:], trial.accel[k:], trial.mag[k:] if uses_mag else None,
+                                             trial.rate_hz), dtype=float)
+                    errors = broad_errors(quat, trial.quat_ref[k:], trial.movement[k:])
+                    row[str(k)] = _score(f, {n: _finite_or_none(v) for n, v in errors.as_dict().items()})
+                except Exception as exc:  # recorded like the bench's failures; the run goes on
+                    result.setdefault("failures", []).append(
+                        {"trial": name, "filter": f, "error": f"start offset {k}: {type(exc).__name__}: {exc}"})
+                    row[str(k)] = None
+            scores[f][name] = row
+    out.close()
+    summary = {}
+    for f in filters:
+        spreads = {t: max(v) - min(v) for t, row in scores[f].items()
+                   if len(v := [x for x in row.values() if x is not None]) == len(offsets)}
+        worst = max(spreads, key=spreads.get) if spreads else None
+        summary[f] = {
+            "mean_spread_deg": float(np.mean(list(spreads.values()))) if spreads else None,
+            "max_spread_deg": spreads[worst] if worst else None,
+            "max_spread_trial": worst,
+            "mean_score_deg": {str(k): (float(np.mean(v)) if (v := [row[str(k)] for row in scores[f].values()
+                                                                  if row[str(k)] is not None]) else None)
+                               for k in offsets},
+        }
+    result["start_offsets"] = {"offsets": offsets, "scores": scores, "summary": summary}
+    return result
+
+
+def format_start_offsets(result: dict) -> str:
+    """The start-offset table of :func:`add_start_offsets`: per trial each filter's smallest
+    and largest score over the offsets, then per filter the spread and the mean per offset."""
+    block = result["start_offsets"]
+    filters, offsets = list(block["scores"]), block["offsets"]
+    lines = [f"start offsets (first k samples dropped, k = {', '.join(map(str, offsets))}): score min–max, °",
+             "trial".ljust(44) + "".join(f.rjust(16) for f in filters)]
+    for trial in result["trials"]:
+        cells = []
+        for f in filters:
+            values = [v for v in block["scores"][f].get(trial, {}).values() if v is not None]
+            cells.append(f"{min(values):.2f}–{max(values):.2f}".rjust(16) if values else "-".rjust(16))
+        lines.append(trial[:44].ljust(44) + "".join(cells))
+    for f in filters:
+        s = block["summary"][f]
+        means = ", ".join(f"k={k} {_fmt(v, 3)}" for k, v in s["mean_score_deg"].items())
+        lines.append(f"{f}: mean spread {_fmt(s['mean_spread_deg'], 3)}°, largest {_fmt(s['max_spread_deg'])}° "
+                     f"({s['max_spread_trial']}); mean score {means}")
+    return "\n".join(lines)
 
 
 def add_cross_validation(result: dict, progress: Union[bool, TextIO] = True, workers: Optional[int] = None) -> dict:

@@ -55,6 +55,14 @@ def _count(text: str) -> int:
     return int(text)
 
 
+def _offsets(text: str) -> list[int]:
+    """Start offsets: comma-separated whole numbers >= 0 (samples dropped from each trial's start)."""
+    parts = [part.strip() for part in text.split(",")]
+    if not parts or any(not (p.isascii() and p.isdigit()) for p in parts):
+        raise argparse.ArgumentTypeError(f"wants comma-separated whole numbers >= 0, got {text!r}")
+    return [int(p) for p in parts]
+
+
 def _parse_param(text: str) -> tuple[list[str], str]:
     """``tilt.time_constant_s=1.5`` → (["tilt", "time_constant_s"], "1.5"); the value is typed by :func:`_params`."""
     if "=" not in text:
@@ -373,7 +381,12 @@ def _command_bench_broad(args: argparse.Namespace) -> int:
                                          progress=not args.quiet, speed_repeats=args.speed_repeats)
     if args.cv:
         bench_broad.add_cross_validation(result, progress=not args.quiet)
+    if args.start_offsets:
+        bench_broad.add_start_offsets(result, args.start_offsets, progress=not args.quiet)
     print(bench_broad.format_tables(result))
+    if args.start_offsets:
+        print()
+        print(bench_broad.format_start_offsets(result))
     if args.json:
         bench_broad.write_json(result, args.json, overwrite=args.force)
         print(f"json: {args.json}")
@@ -539,6 +552,9 @@ def build_parser() -> argparse.ArgumentParser:
     broad.add_argument("--cv", action="store_true",
                        help="also score every trial with defaults chosen without it (leave one trial out "
                             "over a small parameter grid; see otolith.broad_cv)")
+    broad.add_argument("--start-offsets", type=_offsets, metavar="K,K,...",
+                       help="also run every filter with the first K samples of each trial dropped "
+                            "(e.g. 0,1,7,100,500) and print each trial's score spread over them")
     broad.add_argument("--ratio-plot", help="write the per-trial ratio-to-VQF plot PNG (with --cv: also cross-validated)")
     broad.add_argument("--speed-repeats", type=_count, default=1, metavar="N",
                        help="time each filter on each trial as the fastest of N runs (default 1): "

@@ -227,3 +227,26 @@ def test_speed_repeats_time_the_fastest_run_and_score_the_first(synthetic_broad)
     with pytest.raises(ValueError, match="speed_repeats"):
         run_broad_bench(synthetic_broad, ["otolith_9d"], progress=False, otolith_runner=counting_runner,
                         speed_repeats=0)
+
+
+def test_start_offsets_score_each_trial_without_its_first_samples(synthetic_broad):
+    # An estimate that turns 1° about up for every sample dropped: the spread is known exactly.
+    def drifting_runner(gyro, accel, mag, rate_hz):
+        dropped = N - gyro.shape[0]
+        return np.tile(from_axis_angle([0, 0, 1], np.radians(20.0 + dropped)), (gyro.shape[0], 1))
+
+    result = run_broad_bench(synthetic_broad, ["otolith_9d"], progress=False, otolith_runner=drifting_runner)
+    bench_broad.add_start_offsets(result, [0, 1, 7], progress=False, otolith_runner=drifting_runner)
+    block = result["start_offsets"]
+    assert block["offsets"] == [0, 1, 7]
+    yaw = block["scores"]["otolith_9d"][YAW_TRIAL]  # reference 20° about up: the error is the drop
+    assert yaw["0"] == pytest.approx(0.0, abs=1e-6)
+    assert yaw["1"] == pytest.approx(1.0, abs=EXACT_DEG) and yaw["7"] == pytest.approx(7.0, abs=EXACT_DEG)
+    summary = block["summary"]["otolith_9d"]
+    assert summary["max_spread_deg"] == pytest.approx(7.0, abs=1e-6)
+    assert set(summary["mean_score_deg"]) == {"0", "1", "7"}
+    text = bench_broad.format_start_offsets(result)
+    assert YAW_TRIAL in text and "mean spread" in text
+    json.dumps(result, allow_nan=False)
+    with pytest.raises(ValueError):
+        bench_broad.add_start_offsets(result, [-1], progress=False, otolith_runner=drifting_runner)
