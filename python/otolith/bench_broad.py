@@ -505,9 +505,12 @@ def add_start_offsets(result: dict, offsets: Iterable[int], progress: Union[bool
         {"offsets": [k, ...],
          "scores": {filter: {trial: {str(k): score_deg or None}}},
          "summary": {filter: {"mean_spread_deg", "max_spread_deg", "max_spread_trial",
-                              "mean_score_deg": {str(k): mean over the trials}}}}
+                              "mean_score_deg": {str(k): mean over the trials}}},
+         "cross_validated": {str(k): {filter: cross-validated summary}}}   # with result["cv"]
 
-    A trial's spread is its largest score minus its smallest over the offsets."""
+    A trial's spread is its largest score minus its smallest over the offsets. With
+    ``result["cv"]`` (:func:`add_cross_validation`) the cross-validation is run again at each
+    offset, on the same samples as VQF's scores of that offset."""
     offsets = list(dict.fromkeys(int(k) for k in offsets))
     if not offsets or min(offsets) < 0:
         raise ValueError(f"start offsets must be integers >= 0, got {offsets}")
@@ -533,9 +536,10 @@ def add_start_offsets(result: dict, offsets: Iterable[int], progress: Union[bool
                     row[str(k)] = None
                     continue
                 try:
-                    quat = np.asarray(runner(trial.gyro[k:], trial.accel[k:], trial.mag[k:] if uses_mag else None,
-                                             trial.rate_hz), dtype=float)
-                    errors = broad_errors(quat, trial.quat_ref[k:], trial.movement[k:])
+                    later = trial.without_start(k)
+                    quat = np.asarray(runner(later.gyro, later.accel, later.mag if uses_mag else None,
+                                             later.rate_hz), dtype=float)
+                    errors = broad_errors(quat, later.quat_ref, later.movement)
                     row[str(k)] = _score(f, {n: _finite_or_none(v) for n, v in errors.as_dict().items()})
                 except Exception as exc:  # recorded like the bench's failures; the run goes on
                     result.setdefault("failures", []).append(
@@ -557,6 +561,23 @@ def add_start_offsets(result: dict, offsets: Iterable[int], progress: Union[bool
                                for k in offsets},
         }
     result["start_offsets"] = {"offsets": offsets, "scores": scores, "summary": summary}
+    if "cv" in result:
+        # The cross-validation again at every offset, VQF's scores of the same samples.
+        from .broad_cv import cross_validate
+
+        cv_filters = [f for f in OTOLITH_FILTERS if f in result["cv"]["filters"]]
+        by_offset = {"0": {f: result["cv"]["filters"][f]["cross_validated"] for f in cv_filters}}
+        for k in offsets:
+            if k == 0:
+                continue
+            reference = {peer: {t: row[str(k)] for t, row in scores.get(peer, {}).items()}
+                         for peer in ("vqf_9d", "vqf_6d")}
+            out.status(f"cross-validation, first {k} samples dropped")
+            cv = cross_validate(data_dir, list(result["trials"]), reference, filters=cv_filters, progress=False,
+                                start_offset=k)
+            by_offset[str(k)] = {f: cv["filters"][f]["cross_validated"] for f in cv_filters}
+        out.close()
+        result["start_offsets"]["cross_validated"] = by_offset
     return result
 
 
@@ -578,6 +599,16 @@ def format_start_offsets(result: dict) -> str:
         means = ", ".join(f"k={k} {_fmt(v, 3)}" for k, v in s["mean_score_deg"].items())
         lines.append(f"{f}: mean spread {_fmt(s['mean_spread_deg'], 3)}°, largest {_fmt(s['max_spread_deg'])}° "
                      f"({s['max_spread_trial']}); mean score {means}")
+    by_offset = block.get("cross_validated")
+    if by_offset:
+        lines.append("cross-validated at each offset: mean° / geomean ratio to VQF / worst ratio (trial)")
+        for f in next(iter(by_offset.values())):
+            rows = [(k, s[f]) for k, s in by_offset.items()]
+            cells = [f"k={k} {_fmt(s['mean_score_deg'], 3)} / {_fmt(s['geomean_ratio_to_vqf'], 3)} / "
+                     f"{_fmt(s['worst_ratio_to_vqf'], 3)} ({(s['worst_trial'] or '-')[:2]})" for k, s in rows]
+            means = [np.mean([s[key] for _, s in rows]) for key in ("mean_score_deg", "geomean_ratio_to_vqf",
+                                                                     "worst_ratio_to_vqf")]
+            lines.append(f"  {f}: " + "; ".join(cells) + f"; mean over k {means[0]:.3f} / {means[1]:.3f} / {means[2]:.3f}")
     return "\n".join(lines)
 
 

@@ -30,6 +30,7 @@ or ``../shared/broad``), never copy them into the repository.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from dataclasses import dataclass
@@ -97,6 +98,16 @@ class Trial:
     @property
     def dt(self) -> float:
         return 1.0 / self.rate_hz
+
+    def without_start(self, samples: int) -> "Trial":
+        """The trial with its first ``samples`` samples dropped (the reference and ``movement``
+        with them): samples that should not matter, for a score's sensitivity to the start."""
+        if samples == 0:
+            return self
+        cut = slice(samples, None)
+        return dataclasses.replace(self, gyro=self.gyro[cut], accel=self.accel[cut], mag=self.mag[cut],
+                                   quat_ref=self.quat_ref[cut], pos_ref=self.pos_ref[cut],
+                                   movement=self.movement[cut])
 
 
 @dataclass(frozen=True)

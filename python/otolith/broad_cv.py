@@ -299,13 +299,13 @@ class Runs:
     """
 
     def __init__(self, data_dir, trials: Sequence[str], stages: Sequence[Stage] = CV_STAGES,
-                 progress: Union[bool, TextIO] = True, workers: Optional[int] = None):
+                 progress: Union[bool, TextIO] = True, workers: Optional[int] = None, start_offset: int = 0):
         self.trials = list(trials)
         self.stream = sys.stderr if progress is True else (progress or None)
         self.workers = workers or _workers()
         index = broad.load_index(data_dir)
         self.loaded = [broad.load_trial(broad.trial_path(data_dir, name), groups=index.trials[name].groups)
-                       for name in self.trials]
+                       .without_start(start_offset) for name in self.trials]
         self.knobs = {f: [k for s in stages if f in s.filters for k in s.grid] for f in CV_FILTERS}
         self.done: dict = {}
 
@@ -382,12 +382,15 @@ def cross_validate(
     progress: Union[bool, TextIO] = True,
     workers: Optional[int] = None,
     runs: Optional[Runs] = None,
+    start_offset: int = 0,
 ) -> dict:
     """The cross-validation result (JSON-ready); see the module docstring.
 
     ``reference_scores`` is ``{peer: {trial: score}}`` (``vqf_9d``, ``vqf_6d``) for the
     ratios; ``stages`` defaults to :data:`CV_STAGES`, keeping those chosen on ``filters``
-    (and only those filters in them); ``runs`` (a :class:`Runs`) reuses runs already made.
+    (and only those filters in them); ``runs`` (a :class:`Runs`) reuses runs already made;
+    ``start_offset`` drops each trial's first samples (:meth:`otolith.broad.Trial.without_start`;
+    the reference scores must then be of the same samples).
     Layout::
 
         {"stages": [{"name", "filters", "search", "grid"}],
@@ -417,7 +420,7 @@ def cross_validate(
     for stage in stages:
         defaults.update(default_point(stage.grid))
     if runs is None:
-        runs = Runs(data_dir, trials, stages, progress=progress, workers=workers)
+        runs = Runs(data_dir, trials, stages, progress=progress, workers=workers, start_offset=start_offset)
     everything = np.ones(len(trials), dtype=bool)
     picked = select(stages, runs, everything, defaults)
     held_out = []

@@ -561,7 +561,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "over a small parameter grid; see otolith.broad_cv)")
     broad.add_argument("--start-offsets", type=_offsets, metavar="K,K,...",
                        help="also run every filter with the first K samples of each trial dropped "
-                            "(e.g. 0,1,7,100,500) and print each trial's score spread over them")
+                            "(e.g. 0,1,7,100,500) and print each trial's score spread over them; "
+                            "with --cv, the cross-validation again at each offset")
     broad.add_argument("--ratio-plot", help="write the per-trial ratio-to-VQF plot PNG (with --cv: also cross-validated)")
     broad.add_argument("--speed-repeats", type=_count, default=1, metavar="N",
                        help="time each filter on each trial as the fastest of N runs (default 1): "

@@ -165,6 +165,29 @@ def test_three_broad_trials_two_candidates(broad_dir, monkeypatch, tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_the_cross_validation_at_each_start_offset_runs_on_the_same_samples(broad_dir, monkeypatch):
+    if peers.status()["vqf_6d"] != "installed":
+        pytest.skip("peer vqf_6d not installed (pip install vqf)")
+    from otolith.broad import list_trials
+
+    chosen = list_trials(broad_dir)[0][:3]
+    stages = (Stage("yaw", {"yaw.time_constant_s": (20.0, 40.0)}, filters=("otolith_9d",), search="coordinate"),)
+    monkeypatch.setattr(broad_cv, "CV_STAGES", stages)
+    result = bench_broad.run_broad_bench(broad_dir, ["otolith_9d", "vqf_9d"], trials=chosen, progress=False)
+    bench_broad.add_cross_validation(result, progress=False)
+    bench_broad.add_start_offsets(result, [0, 50], progress=False)
+    by_offset = result["start_offsets"]["cross_validated"]
+    assert by_offset["0"]["otolith_9d"] == result["cv"]["filters"]["otolith_9d"]["cross_validated"]
+    dropped = by_offset["50"]["otolith_9d"]
+    # Its VQF is VQF on the same samples, and so is otolith with the defaults: the offset's
+    # cross-validated figures are those of the trials without their first 50 samples.
+    reference = [result["start_offsets"]["scores"]["vqf_9d"][t]["50"] for t in chosen]
+    assert dropped["mean_reference_deg"] == pytest.approx(np.mean(reference), abs=EXACT)
+    assert dropped["mean_score_deg"] != result["cv"]["filters"]["otolith_9d"]["cross_validated"]["mean_score_deg"]
+    assert "cross-validated at each offset" in bench_broad.format_start_offsets(result)
+    json.dumps(result, allow_nan=False)
+
+
 def test_cli_cv_on_synthetic_trials(tmp_path):
     from test_bench_broad import write_synthetic_broad
 
