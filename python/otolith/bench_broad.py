@@ -523,9 +523,11 @@ def add_start_offsets(result: dict, offsets: Iterable[int], progress: Union[bool
     index = broad.load_index(data_dir)
     out = _Progress(progress)
     scores: dict = {f: {} for f in filters}
+    lengths = {}
     for number, name in enumerate(result["trials"], start=1):
         out.status(f"[{number}/{len(result['trials'])}] {name}: start offsets")
         trial = broad.load_trial(broad.trial_path(data_dir, name), groups=index.trials[name].groups)
+        lengths[name] = trial.n_samples
         for f, (runner, uses_mag) in runners.items():
             row = {}
             for k in offsets:
@@ -566,9 +568,13 @@ def add_start_offsets(result: dict, offsets: Iterable[int], progress: Union[bool
         from .broad_cv import cross_validate
 
         cv_filters = [f for f in OTOLITH_FILTERS if f in result["cv"]["filters"]]
-        by_offset = {"0": {f: result["cv"]["filters"][f]["cross_validated"] for f in cv_filters}}
+        shortest = min(lengths.values())
+        by_offset = {}
         for k in offsets:
             if k == 0:
+                by_offset["0"] = {f: result["cv"]["filters"][f]["cross_validated"] for f in cv_filters}
+                continue
+            if k >= shortest:  # a trial with no samples left: no cross-validation at this offset
                 continue
             reference = {peer: {t: row[str(k)] for t, row in scores.get(peer, {}).items()}
                          for peer in ("vqf_9d", "vqf_6d")}
@@ -606,9 +612,10 @@ def format_start_offsets(result: dict) -> str:
             rows = [(k, s[f]) for k, s in by_offset.items()]
             cells = [f"k={k} {_fmt(s['mean_score_deg'], 3)} / {_fmt(s['geomean_ratio_to_vqf'], 3)} / "
                      f"{_fmt(s['worst_ratio_to_vqf'], 3)} ({(s['worst_trial'] or '-')[:2]})" for k, s in rows]
-            means = [np.mean([s[key] for _, s in rows]) for key in ("mean_score_deg", "geomean_ratio_to_vqf",
-                                                                     "worst_ratio_to_vqf")]
-            lines.append(f"  {f}: " + "; ".join(cells) + f"; mean over k {means[0]:.3f} / {means[1]:.3f} / {means[2]:.3f}")
+            # Over the offsets where the figure exists (None: no VQF to divide by, a failed run).
+            means = [_fmt(float(np.mean(v)) if (v := [s[key] for _, s in rows if s[key] is not None]) else None, 3)
+                     for key in ("mean_score_deg", "geomean_ratio_to_vqf", "worst_ratio_to_vqf")]
+            lines.append(f"  {f}: " + "; ".join(cells) + f"; mean over k {' / '.join(means)}")
     return "\n".join(lines)
 
 

@@ -390,12 +390,13 @@ def _command_bench_broad(args: argparse.Namespace) -> int:
         bench_broad.add_cross_validation(result, progress=not args.quiet)
     if args.start_offsets:
         bench_broad.add_start_offsets(result, args.start_offsets, progress=not args.quiet)
+    if args.json:  # first: a run of minutes is kept whatever the printing does
+        bench_broad.write_json(result, args.json, overwrite=args.force)
     print(bench_broad.format_tables(result))
     if args.start_offsets:
         print()
         print(bench_broad.format_start_offsets(result))
     if args.json:
-        bench_broad.write_json(result, args.json, overwrite=args.force)
         print(f"json: {args.json}")
     if args.plot:
         bench_broad.write_bar_plot(result, args.plot, overwrite=args.force)

@@ -250,3 +250,15 @@ def test_start_offsets_score_each_trial_without_its_first_samples(synthetic_broa
     json.dumps(result, allow_nan=False)
     with pytest.raises(ValueError):
         bench_broad.add_start_offsets(result, [-1], progress=False, otolith_runner=drifting_runner)
+
+
+def test_start_offset_cross_validation_without_vqf_prints_dashes_not_a_traceback():
+    # Without VQF every ratio is None, and a failed run leaves a mean of None.
+    missing = {"mean_score_deg": None, "geomean_ratio_to_vqf": None, "worst_ratio_to_vqf": None, "worst_trial": None}
+    result = {"trials": {"t1": {}}, "start_offsets": {
+        "offsets": [0, 5], "scores": {"otolith_9d": {"t1": {"0": 1.0, "5": 1.2}}},
+        "summary": {"otolith_9d": {"mean_spread_deg": 0.2, "max_spread_deg": 0.2, "max_spread_trial": "t1",
+                                   "mean_score_deg": {"0": 1.0, "5": 1.2}}},
+        "cross_validated": {"0": {"otolith_9d": {**missing, "mean_score_deg": 1.0}}, "5": {"otolith_9d": missing}}}}
+    text = bench_broad.format_start_offsets(result)
+    assert "k=5 - / - / - (-)" in text and "mean over k 1.000 / - / -" in text

@@ -261,8 +261,10 @@ pub fn run_with(config: &LiveConfig, control: Arc<Control>, mut tracker: Tracker
     // emptied) and no page announced for nothing.
     let source_stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let running = source::start(&config.source, &config.source_options, config.overwrite, source_stop.clone())?;
-    // The files last, so that a network sink that cannot start (a port in use) leaves no
-    // file created or emptied; the sinks keep the user's order in the summary.
+    // The file sinks last, so that a network sink that cannot start (a port in use) leaves
+    // no sink's file created or emptied (`--record-raw` is the source's, opened with it; a
+    // second file sink that fails leaves the first one's file); the sinks keep the user's
+    // order in the summary.
     let mut sinks: Vec<Option<Sink>> = config.sinks.iter().map(|_| None).collect();
     let (files, others): (Vec<usize>, Vec<usize>) = (0..config.sinks.len()).partition(|&i| config.sinks[i].is_file());
     for i in others.into_iter().chain(files) {

@@ -3,63 +3,78 @@
 //! (`overwrite`, the CLI's `--force`), and then only if it is a regular file — never a folder,
 //! a device, a FIFO, a socket or a symbolic link's target.
 //!
-//! The rule is applied by the open itself, so nothing can change between a check and the
-//! open: a new file is created with `O_EXCL` (which also refuses a symbolic link, even a
+//! On Unix the rule is applied by the open itself, so nothing can change between a check and
+//! the open: a new file is created with `O_EXCL` (which also refuses a symbolic link, even a
 //! dangling one); a replaced file is opened without following a link (`O_NOFOLLOW`), without
-//! waiting for a FIFO's reader (`O_NONBLOCK`, which a regular file ignores) and without
-//! truncation, its type read from the open file, and only then emptied.
+//! waiting for a FIFO's reader (`O_NONBLOCK`, which a regular file ignores), without becoming
+//! a controlling terminal (`O_NOCTTY`) and without truncation, its type read from the open
+//! file, and only then emptied. The path's type is also looked at before the open, so that a
+//! device or FIFO is not even opened in the usual case (an open can have effects: a tty's
+//! lines, a watchdog), and to word a refusal; the open decides. Elsewhere the link test
+//! comes before the open.
 
 use std::fs::{File, OpenOptions};
 use std::io::ErrorKind;
 use std::path::Path;
 
-/// Opens `path` for writing by the module's rule. The error is one line naming the path
-/// (the caller puts the option before it).
-pub fn create(path: &Path, overwrite: bool) -> Result<File, String> {
-    let name = path.display();
+/// Opens `path` for writing by the module's rule. The error is one line naming `what` (the
+/// option that gave the path, `--sink`) and the path.
+pub fn create(path: &Path, overwrite: bool, what: &str) -> Result<File, String> {
+    let name = format!("{what} {}", path.display());
     if path.as_os_str().is_empty() {
-        return Err("the output file name is empty".into());
+        return Err(format!("{what}: the output file name is empty"));
     }
-    let refuse =
-        |kind: &str| format!("{name}: is a {kind}, not a regular file; refusing to replace it");
-    let explain = |error: std::io::Error| -> String {
-        #[cfg(unix)]
-        match error.raw_os_error() {
-            Some(libc::ELOOP) => return refuse("symbolic link"),
-            Some(libc::ENXIO) => return refuse("FIFO (named pipe)"),
-            _ => {}
+    // What is at the path now, in the words of a refusal (None: nothing, or a regular file).
+    let refusal = || -> Option<String> {
+        let file_type = std::fs::symlink_metadata(path).ok()?.file_type();
+        if file_type.is_file() {
+            None
+        } else if file_type.is_dir() {
+            Some(format!(
+                "{name}: is a directory (a folder), expected a file name"
+            ))
+        } else {
+            Some(format!(
+                "{name}: is a {}, not a regular file; refusing to replace it",
+                kind_of(&file_type)
+            ))
         }
+    };
+    let explain = |error: std::io::Error| -> String {
         match error.kind() {
-            ErrorKind::AlreadyExists => {
-                format!("{name}: file exists; not replacing it (use --force to overwrite)")
-            }
-            ErrorKind::IsADirectory => {
-                format!("{name}: is a directory (a folder), expected a file name")
-            }
             ErrorKind::NotFound => {
                 let folder = path
                     .parent()
                     .filter(|p| !p.as_os_str().is_empty())
                     .unwrap_or(Path::new("."));
-                format!("{name}: folder {} does not exist", folder.display())
+                return format!("{name}: folder {} does not exist", folder.display());
             }
-            _ => format!("{name}: {error}"),
+            // `O_EXCL`'s refusal, `O_NOFOLLOW`'s (ELOOP), a socket's or a FIFO without a
+            // reader (ENXIO), a folder: said by what is there.
+            _ => {
+                if let Some(refusal) = refusal() {
+                    return refusal;
+                }
+            }
         }
+        if error.kind() == ErrorKind::AlreadyExists {
+            return format!("{name}: file exists; not replacing it (use --force to overwrite)");
+        }
+        format!("{name}: {error}")
     };
     let mut options = OpenOptions::new();
     options.write(true);
     if !overwrite {
         return options.create_new(true).open(path).map_err(explain);
     }
+    if let Some(refusal) = refusal() {
+        return Err(refusal);
+    }
     options.create(true);
     #[cfg(unix)]
     {
         use std::os::unix::fs::OpenOptionsExt;
-        options.custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK);
-    }
-    #[cfg(not(unix))]
-    if std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink()) {
-        return Err(refuse("symbolic link"));
+        options.custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK | libc::O_NOCTTY);
     }
     let file = options.open(path).map_err(explain)?;
     let file_type = file.metadata().map_err(explain)?.file_type();
@@ -67,7 +82,10 @@ pub fn create(path: &Path, overwrite: bool) -> Result<File, String> {
         return Err(if file_type.is_dir() {
             format!("{name}: is a directory (a folder), expected a file name")
         } else {
-            refuse(kind_of(&file_type))
+            format!(
+                "{name}: is a {}, not a regular file; refusing to replace it",
+                kind_of(&file_type)
+            )
         });
     }
     file.set_len(0).map_err(explain)?;
@@ -76,6 +94,9 @@ pub fn create(path: &Path, overwrite: bool) -> Result<File, String> {
 
 /// What a file that is not regular is, in the words of the messages.
 fn kind_of(file_type: &std::fs::FileType) -> &'static str {
+    if file_type.is_symlink() {
+        return "symbolic link";
+    }
     #[cfg(unix)]
     {
         use std::os::unix::fs::FileTypeExt;
@@ -107,8 +128,11 @@ mod tests {
     fn a_new_file_is_created_and_an_existing_one_replaced_only_when_asked() {
         let dir = folder("regular");
         let path = dir.join("out.jsonl");
-        create(&path, false).unwrap().write_all(b"first\n").unwrap();
-        let error = create(&path, false).unwrap_err();
+        create(&path, false, "--sink")
+            .unwrap()
+            .write_all(b"first\n")
+            .unwrap();
+        let error = create(&path, false, "--sink").unwrap_err();
         assert!(
             error.ends_with("file exists; not replacing it (use --force to overwrite)"),
             "{error}"
@@ -118,7 +142,10 @@ mod tests {
             b"first\n",
             "a refused open leaves the file alone"
         );
-        create(&path, true).unwrap().write_all(b"2\n").unwrap();
+        create(&path, true, "--sink")
+            .unwrap()
+            .write_all(b"2\n")
+            .unwrap();
         assert_eq!(
             std::fs::read(&path).unwrap(),
             b"2\n",
@@ -140,40 +167,33 @@ mod tests {
             .status()
             .unwrap()
             .success());
-        for replace in [false, true] {
-            let error = create(&link, replace).unwrap_err();
-            assert!(
-                error.contains(if replace {
-                    "is a symbolic link"
-                } else {
-                    "file exists"
-                }),
-                "{error}"
-            );
-            let error = create(&fifo, replace).unwrap_err();
-            assert!(
-                error.contains(if replace {
-                    "is a FIFO (named pipe)"
-                } else {
-                    "file exists"
-                }),
-                "{error}"
-            );
-            let error = create(&dir, replace).unwrap_err();
-            assert!(
-                error.contains("is a directory (a folder)") || error.contains("file exists"),
-                "{error}"
-            );
+        let device = std::path::Path::new("/dev/null");
+        for overwrite in [false, true] {
+            for (path, says) in [
+                (&link, "is a symbolic link, not a regular file"),
+                (&fifo, "is a FIFO (named pipe), not a regular file"),
+                (&dir, "is a directory (a folder), expected a file name"),
+                (&device.to_path_buf(), "is a device, not a regular file"),
+            ] {
+                let error = create(path, overwrite, "--sink").unwrap_err();
+                assert!(
+                    error.starts_with(&format!("--sink {}: ", path.display()))
+                        && error.contains(says),
+                    "{error}"
+                );
+            }
         }
-        let error = create(std::path::Path::new("/dev/null"), true).unwrap_err();
-        assert!(error.contains("is a device, not a regular file"), "{error}");
         assert_eq!(
             std::fs::read(&target).unwrap(),
             b"keep",
             "a link's target is never written"
         );
-        let error = create(&dir.join("no-such-folder").join("out"), false).unwrap_err();
+        let error = create(&dir.join("no-such-folder").join("out"), false, "--sink").unwrap_err();
         assert!(error.contains("does not exist"), "{error}");
+        assert_eq!(
+            create(std::path::Path::new(""), true, "--sink").unwrap_err(),
+            "--sink: the output file name is empty"
+        );
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

@@ -849,7 +849,10 @@ impl Tracker {
         }
         // The in-use calibrator's attempts, one part an update (no update makes a whole
         // attempt: issue 11's bound, docs/speed.md); one concluded after its reading is
-        // judged with that reading.
+        // judged with that reading and its delay rotation, but this update's orientation
+        // (one or two samples later: at most a few tenths of a degree against the 11° of
+        // `yaw.max_kept_innovation_rad`). One that the next reading finishes (readings less
+        // than three updates apart) is judged with that reading.
         if let Some(calibration) = state.mag_calibrator.step() {
             let (raw, mag_delay) = state.mag_calibration_feed;
             Self::in_use_calibration_published(params, state, calibration, &raw, &mag_delay);

@@ -19,7 +19,7 @@ pub(super) fn start(
     let out: Box<dyn Write + Send> = match &path {
         None => Box::new(std::io::stdout()),
         Some(path) => Box::new(std::io::BufWriter::new(
-            crate::output_file::create(path, overwrite).map_err(|e| format!("--sink {e}"))?,
+            crate::output_file::create(path, overwrite, "--sink")?,
         )),
     };
     Ok(spawn(out, receiver, name))

@@ -58,7 +58,7 @@ pub(super) fn start(options: SourceOptions, overwrite: bool, feed: Feed) -> Resu
     )?);
     let mut record = match &options.record_raw {
         Some(path) => Some(std::io::BufWriter::new(
-            crate::output_file::create(path, overwrite).map_err(|e| format!("--record-raw {e}"))?,
+            crate::output_file::create(path, overwrite, "--record-raw")?,
         )),
         None => None,
     };

@@ -37,10 +37,14 @@ const LANES: usize = 8;
 ///   directions not one-sided: a small cap's fit extrapolates, whatever its residual) and
 ///   its relative offset uncertainty at most
 ///   `max_offset_uncertainty_fraction`; otherwise it is **rejected** and counted. When the
-///   residual test fails, the kept point with the largest residual is discarded (so that
-///   outliers, e.g. from a passing magnet, do not block later fits).
+///   residual test fails, the kept point with the largest residual is discarded, and with
+///   it every kept point whose corrected magnitude is farther from the median corrected
+///   magnitude than `3 · max_rms_residual_fraction` of it (so that outliers, e.g. from a
+///   passing magnet, do not block later fits, whatever number of them the feed caught).
 /// * **Publication.** An accepted fit becomes the calibration in use, and
-///   [`AutoMagCalibrator::observe`] returns it, when there is none yet; when the current
+///   [`AutoMagCalibrator::observe`] (or, for an attempt concluded after its reading,
+///   [`AutoMagCalibrator::step`] or [`AutoMagCalibrator::finish`]) returns it, when there is
+///   none yet; when the current
 ///   calibration's relative RMS residual on the kept points exceeds the new fit's by more
 ///   than `min_improvement_fraction` (the data changed, or the old fit extrapolated badly);
 ///   or when the new fit's offset uncertainty is below `uncertainty_improvement_ratio` times
@@ -62,9 +66,12 @@ const LANES: usize = 8;
 ///   them. Otherwise (the reading was kept, or the steps did not finish) the attempt makes
 ///   the first missing part at its reading and the steps the others, the last of them
 ///   concluding it: its publication is then returned by `step`, a few calls after the
-///   reading (a reading that comes first finishes the attempt). Either way the same
-///   numbers: the attempts' outcomes do not depend on the steps, only when a publication
-///   made after its reading comes.
+///   reading (a reading that comes first finishes the attempt; a caller without steps calls
+///   [`AutoMagCalibrator::finish`] after each reading). Either way the same numbers for the
+///   same kept points and calibration in use: the attempts' outcomes do not depend on the
+///   steps, only when a publication made after its reading comes (a calibration set with
+///   [`AutoMagCalibrator::set_current`] in between is the one a pending attempt is judged
+///   against).
 #[derive(Debug, Clone, PartialEq)]
 pub struct AutoMagCalibrator {
     params: AutoMagCalibrationParams,
@@ -276,7 +283,9 @@ impl AutoMagCalibrator {
     }
 
     /// Takes one raw reading, µT. Returns `Some` exactly when a new calibration was just
-    /// accepted and published (see the rules in the type documentation). Never allocates.
+    /// accepted and published (see the rules in the type documentation); an attempt whose
+    /// fits were not made ahead publishes later, through [`AutoMagCalibrator::step`] or
+    /// [`AutoMagCalibrator::finish`]. Never allocates.
     pub fn observe(&mut self, raw_mag: &Vector3<f64>) -> Option<MagCalibration> {
         if !raw_mag.iter().all(|v| v.is_finite()) {
             self.ignored_readings += 1;
@@ -327,6 +336,18 @@ impl AutoMagCalibrator {
         }
         self.pending = false;
         self.conclude_work()
+    }
+
+    /// Concludes an attempt still pending since its reading at once (all its parts now):
+    /// for a caller that does not call [`AutoMagCalibrator::step`] between readings. Returns
+    /// `Some` exactly when that published a calibration. Nothing pending: `None`.
+    pub fn finish(&mut self) -> Option<MagCalibration> {
+        if !self.pending {
+            return None;
+        }
+        let published = self.finish_pending();
+        self.due = self.work_due();
+        published
     }
 
     /// Does one part of an attempt's fits (see "Work ahead" in the type documentation): to
@@ -708,7 +729,8 @@ impl AutoMagCalibrator {
 
     /// After a `failed` ellipsoid: a `sphere` that passed (with `min_sphere_coverage`) is
     /// judged for publication; without one the attempt is rejected (and, when the
-    /// ellipsoid failed the residual test, its worst point discarded).
+    /// ellipsoid failed the residual test, its worst point and the outliers of the median
+    /// magnitude discarded: [`AutoMagCalibrator::discard_worst`]).
     fn fall_back(&mut self, failed: FailedEllipsoid, sphere: Option<EllipsoidFit>) -> Option<MagCalibration> {
         match (failed, sphere) {
             (FailedEllipsoid::Failed(_), Some(sphere)) => {
@@ -909,20 +931,22 @@ mod tests {
         let params = AutoMagCalibrationParams { refit_interval: 20, ..Default::default() };
         let mut reference = AutoMagCalibrator::new(params.clone()).unwrap();
         let mut stepped = AutoMagCalibrator::new(params).unwrap();
-        let offset = Vector3::new(12.0, -7.0, 20.0);
         let (mut made_ahead, mut made_after, mut published) = (0, 0, 0);
-        for k in 0..6000 {
-            // A spiral over an ellipsoid (semi-axes 45, 50, 55 µT) about `offset`.
+        for k in 0..12000 {
+            // A spiral over an ellipsoid (semi-axes 45, 50, 55 µT) about an offset that moves
+            // half-way (the data-change restart), with a magnet's reading now and then (the
+            // residual test's discards).
+            let offset = if k < 6000 { Vector3::new(12.0, -7.0, 20.0) } else { Vector3::new(-25.0, 14.0, 3.0) };
+            let magnet = if k % 97 == 0 { Vector3::new(70.0, -40.0, 0.0) } else { Vector3::zeros() };
             let t = k as f64 * 0.013;
             let z = math::cos(t * 0.31);
             let r = math::sqrt(1.0 - z * z);
-            let reading = offset + Vector3::new(45.0 * r * math::cos(t * 4.0), 50.0 * r * math::sin(t * 4.0), 55.0 * z);
-            // The reference concludes every attempt at its reading (its steps at once).
+            let reading =
+                offset + magnet + Vector3::new(45.0 * r * math::cos(t * 4.0), 50.0 * r * math::sin(t * 4.0), 55.0 * z);
+            // The reference concludes every attempt at its reading.
             let mut expected = reference.observe(&reading);
-            while reference.pending {
-                reference.fed = false;
-                expected = expected.or(reference.step());
-            }
+            expected = expected.or(reference.finish());
+            assert!(!reference.pending);
             // Four updates between readings.
             let attempts = stepped.fits_attempted();
             let prepared = stepped.work.stage == Stage::Done;
@@ -963,8 +987,11 @@ mod tests {
         assert_eq!(reference.last_fit(), stepped.last_fit());
         assert_eq!(reference.current_fit(), stepped.current_fit());
         assert_eq!(reference.last_rejection(), stepped.last_rejection());
+        assert_eq!(reference.data_change_restarts(), stepped.data_change_restarts());
         assert!(made_ahead >= 3 && made_after >= 3, "{made_ahead} made ahead, {made_after} after");
-        assert!(published >= 1);
+        assert!(published >= 2, "{published} published");
+        assert!(stepped.rejected_fits() >= 1 && stepped.data_change_restarts() >= 1,
+                "{} rejected, {} restarts", stepped.rejected_fits(), stepped.data_change_restarts());
     }
 
 }
