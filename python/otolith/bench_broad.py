@@ -98,6 +98,12 @@ _METRICS = ("total_deg", "heading_deg", "inclination_deg")
 Runner = Callable[[np.ndarray, np.ndarray, Optional[np.ndarray], float], np.ndarray]
 
 
+def _runner(key: str, otolith_runner: Optional[Runner]) -> tuple:
+    """Filter ``key``'s runner (``otolith_runner`` for otolith's) and whether it is given the
+    magnetometer."""
+    return (otolith_runner if key in OTOLITH_FILTERS else peers.PEERS[key].run), is_9d(key)
+
+
 def is_9d(key: str) -> bool:
     """Whether filter ``key`` uses the magnetometer (scored by total error) or not (by inclination)."""
     if key in peers.PEERS:
@@ -277,10 +283,7 @@ def run_broad_bench(
     for f in filters:
         if f in unavailable:
             continue
-        if f in OTOLITH_FILTERS:
-            runners[f] = (otolith_runner, f == "otolith_9d")
-        else:
-            runners[f] = (peers.PEERS[f].run, peers.PEERS[f].uses_mag)
+        runners[f] = _runner(f, otolith_runner)
 
     if missing:
         out.note(f"BROAD: {len(missing)} trial(s) listed in trials.json have no data file in {data_dir}: "
@@ -517,8 +520,7 @@ def add_start_offsets(result: dict, offsets: Iterable[int], progress: Union[bool
     filters = list(result["speed_us_per_sample"])
     if any(f in OTOLITH_FILTERS for f in filters) and otolith_runner is None:
         otolith_runner = default_otolith_runner()
-    runners = {f: (otolith_runner, f == "otolith_9d") if f in OTOLITH_FILTERS
-               else (peers.PEERS[f].run, peers.PEERS[f].uses_mag) for f in filters}
+    runners = {f: _runner(f, otolith_runner) for f in filters}
     data_dir = Path(result["meta"]["data_dir"])
     index = broad.load_index(data_dir)
     out = _Progress(progress)
