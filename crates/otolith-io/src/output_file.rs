@@ -25,37 +25,19 @@ pub fn create(path: &Path, overwrite: bool, what: &str) -> Result<File, String> 
         return Err(format!("{what}: the output file name is empty"));
     }
     // What is at the path now, in the words of a refusal (None: nothing, or a regular file).
-    let refusal = || -> Option<String> {
-        let file_type = std::fs::symlink_metadata(path).ok()?.file_type();
-        if file_type.is_file() {
-            None
-        } else if file_type.is_dir() {
-            Some(format!(
-                "{name}: is a directory (a folder), expected a file name"
-            ))
-        } else {
-            Some(format!(
-                "{name}: is a {}, not a regular file; refusing to replace it",
-                kind_of(&file_type)
-            ))
-        }
-    };
+    let refusal_now = || refusal(&name, &std::fs::symlink_metadata(path).ok()?.file_type());
     let explain = |error: std::io::Error| -> String {
-        match error.kind() {
-            ErrorKind::NotFound => {
-                let folder = path
-                    .parent()
-                    .filter(|p| !p.as_os_str().is_empty())
-                    .unwrap_or(Path::new("."));
-                return format!("{name}: folder {} does not exist", folder.display());
-            }
-            // `O_EXCL`'s refusal, `O_NOFOLLOW`'s (ELOOP), a socket's or a FIFO without a
-            // reader (ENXIO), a folder: said by what is there.
-            _ => {
-                if let Some(refusal) = refusal() {
-                    return refusal;
-                }
-            }
+        if error.kind() == ErrorKind::NotFound {
+            let folder = path
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(Path::new("."));
+            return format!("{name}: folder {} does not exist", folder.display());
+        }
+        // `O_EXCL`'s refusal, `O_NOFOLLOW`'s (ELOOP), a socket's or a FIFO without a reader
+        // (ENXIO), a folder: said by what is there.
+        if let Some(refusal) = refusal_now() {
+            return refusal;
         }
         if error.kind() == ErrorKind::AlreadyExists {
             return format!("{name}: file exists; not replacing it (use --force to overwrite)");
@@ -67,7 +49,7 @@ pub fn create(path: &Path, overwrite: bool, what: &str) -> Result<File, String> 
     if !overwrite {
         return options.create_new(true).open(path).map_err(explain);
     }
-    if let Some(refusal) = refusal() {
+    if let Some(refusal) = refusal_now() {
         return Err(refusal);
     }
     options.create(true);
@@ -77,19 +59,28 @@ pub fn create(path: &Path, overwrite: bool, what: &str) -> Result<File, String> 
         options.custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK | libc::O_NOCTTY);
     }
     let file = options.open(path).map_err(explain)?;
-    let file_type = file.metadata().map_err(explain)?.file_type();
-    if !file_type.is_file() {
-        return Err(if file_type.is_dir() {
-            format!("{name}: is a directory (a folder), expected a file name")
-        } else {
-            format!(
-                "{name}: is a {}, not a regular file; refusing to replace it",
-                kind_of(&file_type)
-            )
-        });
+    if let Some(refusal) = refusal(&name, &file.metadata().map_err(explain)?.file_type()) {
+        return Err(refusal);
     }
     file.set_len(0).map_err(explain)?;
     Ok(file)
+}
+
+/// The refusal of `name` (the option and the path) when what is there, of `file_type`, is
+/// not a regular file; `None` for a regular file.
+fn refusal(name: &str, file_type: &std::fs::FileType) -> Option<String> {
+    if file_type.is_file() {
+        None
+    } else if file_type.is_dir() {
+        Some(format!(
+            "{name}: is a directory (a folder), expected a file name"
+        ))
+    } else {
+        Some(format!(
+            "{name}: is a {}, not a regular file; refusing to replace it",
+            kind_of(file_type)
+        ))
+    }
 }
 
 /// What a file that is not regular is, in the words of the messages.
