@@ -4,13 +4,15 @@
 //! only when it passes quality tests and beats the calibration in use.
 
 use super::sphere::fit_four_point_sphere;
-use super::ellipsoid::{ellipsoid_from_normal_equations, ellipsoid_normal_equations, Centring, EllipsoidAccumulator, EllipsoidRows};
-use super::least_squares_sphere::{fit_sphere_centred, SphereRows};
+use super::ellipsoid::{
+    ellipsoid_from_normal_equations, ellipsoid_normal_equations, ellipsoid_rows, Centring, EllipsoidAccumulator, EllipsoidRows,
+};
+use super::least_squares_sphere::{fit_sphere_centred, sphere_rows, SphereRows};
 use super::{at_least, at_most, corrected_rms_residual_ut};
 use super::{AutoMagCalibrationParams, EllipsoidFit, MagCalibration};
 use crate::error::require_positive;
 use crate::Error;
-use nalgebra::{SVector, Vector3, Vector4};
+use nalgebra::Vector3;
 
 /// Largest number of points the [`AutoMagCalibrator`] keeps
 /// ([`AutoMagCalibrationParams::capacity`] may be smaller).
@@ -159,8 +161,8 @@ impl Work {
             normal: Ok(()),
             ellipsoid: Err(Error::Degenerate { reason: "no fit yet" }),
             sphere: None,
-            ellipsoid_rows: [SVector::zeros(); 64],
-            sphere_rows: [(Vector4::zeros(), 0.0); MAX_CAPACITY],
+            ellipsoid_rows: ellipsoid_rows(),
+            sphere_rows: sphere_rows(),
         }
     }
 }

@@ -22,6 +22,11 @@ const BLOCK_ROWS: usize = 64;
 /// often, so that it is not cleared for every fit).
 pub(super) type EllipsoidRows = [SVector<f64, 9>; BLOCK_ROWS];
 
+/// Room for the rows, empty.
+pub(super) fn ellipsoid_rows() -> EllipsoidRows {
+    [SVector::zeros(); BLOCK_ROWS]
+}
+
 /// Points an ellipsoid fit needs at least: the quadric has nine parameters.
 pub const ELLIPSOID_MIN_POINTS: usize = 9;
 
@@ -475,7 +480,7 @@ pub(super) fn fit_ellipsoid_centred(
     scaled: impl Fn(usize) -> Vector3<f64>,
 ) -> Result<EllipsoidFit, Error> {
     let mut accumulator = EllipsoidAccumulator::placeholder();
-    let mut rows = [SVector::<f64, 9>::zeros(); BLOCK_ROWS];
+    let mut rows = ellipsoid_rows();
     ellipsoid_normal_equations(&mut accumulator, &mut rows, points, centring, scaled)?;
     ellipsoid_from_normal_equations(&accumulator, points)
 }

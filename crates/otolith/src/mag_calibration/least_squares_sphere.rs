@@ -31,13 +31,18 @@ const MIN_CONDITION: f64 = 1e-8;
 /// for non-finite points or points (nearly) on a plane, a line or one position.
 pub fn fit_sphere(points: &[Vector3<f64>]) -> Result<EllipsoidFit, Error> {
     let centring = Centring::of(points);
-    let mut rows = [(Vector4::zeros(), 0.0); MAX_CAPACITY];
+    let mut rows = sphere_rows();
     fit_sphere_centred(points, &centring, |i| centring.scaled(&points[i]), &mut rows)
 }
 
 /// Room for the rows of [`fit_sphere_centred`] (kept by a caller that fits often, so that it
 /// is not cleared for every fit).
 pub(super) type SphereRows = [(Vector4<f64>, f64); MAX_CAPACITY];
+
+/// Room for the rows, empty.
+pub(super) fn sphere_rows() -> SphereRows {
+    [(Vector4::zeros(), 0.0); MAX_CAPACITY]
+}
 
 /// [`fit_sphere`] with the points' `centring` (its mean and RMS distance to it, the
 /// ellipsoid's) and `scaled(i)`, point `i` scaled by it; the rows are made once for the
