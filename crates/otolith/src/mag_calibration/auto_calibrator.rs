@@ -368,12 +368,7 @@ impl AutoMagCalibrator {
             return None;
         }
         self.advance_work();
-        let published = if self.pending && self.work.stage == Stage::Done {
-            self.pending = false;
-            self.conclude_work()
-        } else {
-            None
-        };
+        let published = if self.pending && self.work.stage == Stage::Done { self.finish_pending() } else { None };
         self.due = self.work_due();
         published
     }
