@@ -504,9 +504,27 @@ def format_cv_table(cv: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def ratio_ranges_over_offsets(result: dict, filter_name: str) -> Optional[dict]:
+    """Per trial, the smallest and largest cross-validated ratio to VQF of ``filter_name``
+    over the start offsets of ``result["start_offsets"]`` (``otolith bench broad --cv
+    --start-offsets``): ``{trial: (low, high)}``, a trial without a ratio at some offset left
+    out; None without a cross-validation at the offsets."""
+    by_offset = result.get("start_offsets", {}).get("cross_validated")
+    if not by_offset or not all(filter_name in s for s in by_offset.values()):
+        return None
+    ranges = {}
+    for trial in result["trials"]:
+        ratios = [s[filter_name]["ratio_to_vqf"].get(trial) for s in by_offset.values()]
+        if all(r is not None for r in ratios):
+            ranges[trial] = (min(ratios), max(ratios))
+    return ranges
+
+
 def write_ratio_plot(result: dict, png_path, overwrite: bool = False) -> Path:
     """Per-trial ratio to VQF (log scale) of the otolith filters: in-sample and, with a
-    cross-validation in ``result["cv"]``, cross-validated. Agg, no display."""
+    cross-validation in ``result["cv"]``, cross-validated; with the cross-validation at
+    several start offsets (:func:`ratio_ranges_over_offsets`), its range over them as a bar.
+    Agg, no display."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.ticker import FuncFormatter
@@ -526,6 +544,14 @@ def write_ratio_plot(result: dict, png_path, overwrite: bool = False) -> Path:
         if cv and f in cv["filters"]:
             series.append(("cross-validated", [cv["trials"][t][f]["ratio_to_vqf"] if t in cv["trials"] else None
                                                for t in trials], "x"))
+        ranges = ratio_ranges_over_offsets(result, f)
+        if ranges:
+            # One run per trial is one draw: the bar is what the start's timing alone moves.
+            offsets = ", ".join(result["start_offsets"]["cross_validated"])
+            shown = [i for i, t in enumerate(trials) if t in ranges]
+            axes.vlines(x[shown], [ranges[trials[i]][0] for i in shown], [ranges[trials[i]][1] for i in shown],
+                        color="tab:orange", alpha=0.45, linewidth=5,
+                        label=f"cross-validated, range over start offsets k = {offsets}")
         for label, values, marker in series:
             y = np.array([np.nan if v is None else v for v in values], dtype=float)
             axes.plot(x, y, marker, label=label, markersize=6)
@@ -548,6 +574,8 @@ def write_ratio_plot(result: dict, png_path, overwrite: bool = False) -> Path:
                              rotation=0 if row < len(filters) else 60, ha="center" if row < len(filters) else "right",
                              fontsize="small")
         axes.grid(axis="y", which="both", alpha=0.3)
-        axes.legend(fontsize="small")
+        low, high = axes.get_ylim()
+        axes.set_ylim(low, high * (high / low) ** 0.4)  # room above the points for the legend's row
+        axes.legend(fontsize="small", ncol=3, loc="upper center")
     figure.tight_layout()
     return atomic_write(png_path, lambda handle: figure.savefig(handle, format="png"), overwrite=overwrite, binary=True)

@@ -165,7 +165,7 @@ def test_three_broad_trials_two_candidates(broad_dir, monkeypatch, tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_the_cross_validation_at_each_start_offset_runs_on_the_same_samples(broad_dir, monkeypatch):
+def test_the_cross_validation_at_each_start_offset_runs_on_the_same_samples(broad_dir, monkeypatch, tmp_path):
     if peers.status()["vqf_6d"] != "installed":
         pytest.skip("peer vqf_6d not installed (pip install vqf)")
     from otolith.broad import list_trials
@@ -186,6 +186,14 @@ def test_the_cross_validation_at_each_start_offset_runs_on_the_same_samples(broa
     assert dropped["mean_score_deg"] != result["cv"]["filters"]["otolith_9d"]["cross_validated"]["mean_score_deg"]
     assert "cross-validated at each offset" in bench_broad.format_start_offsets(result)
     json.dumps(result, allow_nan=False)
+    # The ratio plot's bar per trial spans the offsets' cross-validated ratios.
+    ranges = broad_cv.ratio_ranges_over_offsets(result, "otolith_9d")
+    for t in chosen:
+        ratios = [by_offset[k]["otolith_9d"]["ratio_to_vqf"][t] for k in ("0", "50")]
+        assert ranges[t] == (min(ratios), max(ratios))
+    assert broad_cv.ratio_ranges_over_offsets(result, "otolith_6d") is None  # not cross-validated here
+    png = broad_cv.write_ratio_plot(result, tmp_path / "ratios.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_cli_cv_on_synthetic_trials(tmp_path):
