@@ -1108,9 +1108,12 @@ impl Tracker {
         // The orientation-aided calibrator's open window spans the change: it is no
         // judgement of either calibration (it would unverify a raw magnetometer).
         state.aided_mag_calibrator.drop_window();
-        // Later magnitude-only fits are judged against the calibration put back.
+        // Later magnitude-only fits are judged against the calibration put back, and made of
+        // readings taken after the swap: the kept points are of the hard iron that went (a
+        // fit of them published the magnet again 0.7 s after it was put back, BROAD 35 with
+        // one sample dropped from the start; docs/method.md).
         if let Some(reference) = state.yaw.reference {
-            let _ = state.mag_calibrator.set_current(previous, reference.shape.magnitude_ut);
+            let _ = state.mag_calibrator.restart_with(previous, reference.shape.magnitude_ut);
         }
     }
 
@@ -1156,8 +1159,13 @@ impl Tracker {
             || (state.mag_verified && !state.mag_calibrated);
         // The calibration replaced stays at hand when it was known good (see
         // `weigh_previous_mag_calibration`): verified, or it corrected the heading while
-        // verified (a raw magnetometer that a window with a magnet attached unverified).
-        let known_good = state.mag_verified || state.yaw.reference_confirmed;
+        // verified (a raw magnetometer that a window with a magnet attached unverified), or
+        // the new fit keeps the reference it made (the field the evidence is weighed
+        // against is then its own). Without the last, whether the raw magnetometer came
+        // back once a magnet fitted while attached was taken off hung on whether its
+        // verification happened to come before the fit (BROAD 35: 1.15° or 2.00° by the
+        // start's timing; docs/method.md).
+        let known_good = state.mag_verified || state.yaw.reference_confirmed || consistent;
         // A given calibration (the user's) stays the one at hand once refined in use: the
         // refinements replace one another, and a refinement that learned a magnet attached
         // to the head for a while is then put back to what the user gave.

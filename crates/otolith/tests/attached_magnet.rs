@@ -108,3 +108,71 @@ fn a_calibration_that_explains_the_readings_is_not_swapped_for_the_previous_one(
         assert_ne!(tracker.state().mag_calibration, with_magnet, "swapped at {} s", sample.t_s);
     }
 }
+
+/// A raw magnetometer that needs no calibration (BROAD's), its readings corrected by the
+/// simulated device's true calibration, on BROAD's combined motion (30 s still, then
+/// motion), with the magnet attached from `on_s` (while still) to `off_s`: the raw readings
+/// are not verified before the magnet goes on (BROAD 35 with its first 100 samples dropped;
+/// with 7 dropped they were, 0.03 s before). Returns the heading error RMSE over the last
+/// 30 s (degrees), the calibrations published, and the final state.
+fn raw_right_magnet_on_and_off(seed: u64, on_s: f64, off_s: f64) -> (f64, u64, otolith::State) {
+    let config = SimConfig::combined().reseeded(seed);
+    let duration_s = config.duration_s;
+    let mut recording = simulate(&config);
+    let truth = true_calibration(&recording);
+    for sample in &mut recording.samples {
+        if let Some(mag) = sample.mag.as_mut() {
+            *mag = truth.correct(mag);
+            if (on_s..off_s).contains(&sample.t_s) {
+                *mag += MAGNET_UT;
+            }
+        }
+    }
+    let params = Params { gyro_scale: Some(recording.gyro_scale), accel_offset_mps2: recording.accel_offset, ..Params::default() };
+    let mut tracker = Tracker::new(params).unwrap();
+    let mut squared = 0.0;
+    let mut counted = 0usize;
+    let mut calibrations = 0;
+    let mut in_use = MagCalibration::identity();
+    for (sample, truth) in recording.samples.iter().zip(&recording.truth) {
+        let output = tracker.update(sample);
+        let state = tracker.state();
+        if state.counts.mag_calibrations != calibrations || state.mag_calibration != in_use {
+            calibrations = state.counts.mag_calibrations;
+            in_use = state.mag_calibration;
+            println!("{:7.2} s: {calibrations} published, in use {:?} µT", sample.t_s, in_use.offset);
+        }
+        if sample.t_s >= duration_s - 30.0 {
+            squared += signed_heading_error(&output.world_from_sensor, &truth.world_from_sensor).powi(2);
+            counted += 1;
+        }
+    }
+    let state = tracker.state().clone();
+    ((squared / counted as f64).sqrt().to_degrees(), state.counts.mag_calibrations, state)
+}
+
+/// After the magnet is off, the calibration in use must be the raw magnetometer again (or a
+/// fit within this of it, µT): the magnet's 7.9 µT must not stay, nor be fitted again.
+const RAW_BACK_TOLERANCE_UT: f64 = 2.0;
+
+/// Seeds of the session; on seed 3 the magnet is fitted before the raw readings are verified
+/// (55.8 s), and without keeping the raw magnetometer for that case its fit stayed until a
+/// new fit at 162 s (heading RMSE over the last 30 s 0.65°; kept and put back: 0.08°).
+const RAW_SEEDS: std::ops::RangeInclusive<u64> = 1..=6;
+
+#[test]
+fn the_raw_magnetometer_is_put_back_after_the_magnet_whether_or_not_it_was_verified_before_it() {
+    let mut fitted = 0;
+    for seed in RAW_SEEDS {
+        let (heading_rmse_deg, published, state) = raw_right_magnet_on_and_off(seed, 25.0, 110.0);
+        let offset = state.mag_calibration.offset;
+        println!(
+            "seed {seed}: {published} published, in use at the end {offset:?} µT, \
+             heading RMSE over the last 30 s {heading_rmse_deg:.3}°"
+        );
+        fitted += usize::from(published >= 1);
+        assert!(offset.norm() < RAW_BACK_TOLERANCE_UT, "seed {seed}: in use at the end {offset:?} µT");
+        assert!(heading_rmse_deg < HEADING_BOUND_DEG, "seed {seed}: heading RMSE {heading_rmse_deg:.3}°");
+    }
+    assert!(fitted >= 3, "the magnet fitted while on in {fitted} sessions");
+}

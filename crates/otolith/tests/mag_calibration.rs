@@ -673,3 +673,48 @@ fn auto_calibration_discards_a_magnets_readings_in_few_attempts() {
     let (offset_error, _) = fit_errors(&calibrator.current().unwrap(), &magnetometer.truth(), 44.0);
     assert!(offset_error <= AUTO_OFFSET_TOLERANCE);
 }
+
+/// A magnet attached to the device (BROAD trial 35's, µT) while the in-use calibrator fitted
+/// it; then taken off, and the calibration before it put back (as the tracker does,
+/// `Params::mag_calibration_revert_s`).
+const ATTACHED_MAGNET_UT: Vector3<f64> = Vector3::new(0.7, 0.3, -7.9);
+/// A publication after the magnet is off counts as the magnet's again when its hard iron
+/// is within this fraction of the magnet's field from it.
+const MAGNET_AGAIN_FRACTION: f64 = 0.5;
+
+/// Publications within `readings` after the magnet came off and the identity was put back
+/// by `put_back` (the kept points are the magnet's).
+fn after_the_magnet_is_taken_off(put_back: fn(&mut AutoMagCalibrator), readings: usize) -> Vec<MagCalibration> {
+    let mut rng = Rng::new(35);
+    let field = world_field(45.0, 69.0);
+    let with_magnet = Magnetometer::new(ATTACHED_MAGNET_UT, Matrix3::identity(), NOISE_UT);
+    let without = Magnetometer::new(Vector3::zeros(), Matrix3::identity(), NOISE_UT);
+    let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+    let published = run_tumble(&mut calibrator, &with_magnet, &field, 20_000, &mut rng);
+    let fitted = published.last().expect("the magnet is fitted while it is on").offset;
+    assert!((fitted - ATTACHED_MAGNET_UT).norm() < MAGNET_AGAIN_FRACTION * ATTACHED_MAGNET_UT.norm());
+    put_back(&mut calibrator);
+    run_tumble(&mut calibrator, &without, &field, readings, &mut rng)
+}
+
+#[test]
+fn a_calibration_put_back_after_a_magnet_is_not_replaced_by_a_fit_of_the_magnet_again() {
+    // Ten seconds of readings at 220 Hz after the identity is put back.
+    const READINGS: usize = 2200;
+    let again = |published: &[MagCalibration]| {
+        published.iter().filter(|c| (c.offset - ATTACHED_MAGNET_UT).norm() < MAGNET_AGAIN_FRACTION * ATTACHED_MAGNET_UT.norm()).count()
+    };
+    let restarted = after_the_magnet_is_taken_off(|c| c.restart_with(MagCalibration::identity(), 45.0).unwrap(), READINGS);
+    let kept_points = after_the_magnet_is_taken_off(|c| c.set_current(MagCalibration::identity(), 45.0).unwrap(), READINGS);
+    println!(
+        "after the magnet: restarted {} published ({} the magnet's), points kept {} published ({} the magnet's)",
+        restarted.len(),
+        again(&restarted),
+        kept_points.len(),
+        again(&kept_points)
+    );
+    // The kept points are the magnet's: a fit of them publishes it again.
+    assert!(again(&kept_points) >= 1, "{kept_points:?}");
+    assert_eq!(again(&restarted), 0, "{restarted:?}");
+    assert!(restarted.iter().all(|c| c.offset.norm() < MAGNET_AGAIN_FRACTION * ATTACHED_MAGNET_UT.norm()), "{restarted:?}");
+}

@@ -284,6 +284,22 @@ impl AutoMagCalibrator {
         Ok(())
     }
 
+    /// As [`AutoMagCalibrator::set_current`], and the kept points are discarded: they were
+    /// collected under a hard iron that has gone (a magnet taken off the head), and a fit
+    /// of them would publish it again. Collection starts again from the next reading.
+    ///
+    /// # Errors
+    /// As [`AutoMagCalibrator::set_current`].
+    pub fn restart_with(
+        &mut self,
+        calibration: MagCalibration,
+        field_strength_ut: f64,
+    ) -> Result<(), Error> {
+        self.set_current(calibration, field_strength_ut)?;
+        self.discard_points();
+        Ok(())
+    }
+
     /// Takes one raw reading, µT. Returns `Some` exactly when a new calibration was just
     /// accepted and published (see the rules in the type documentation); an attempt whose
     /// fits were not made ahead publishes later, through [`AutoMagCalibrator::step`] or
@@ -450,15 +466,20 @@ impl AutoMagCalibrator {
         let indicator = if disagrees { 1.0 } else { 0.0 };
         self.mismatch_fraction += gain * (indicator - self.mismatch_fraction);
         if self.mismatch_fraction > 0.5 {
-            self.len = 0;
-            self.coordinates = [[f64::INFINITY; MAX_CAPACITY]; 3];
-            self.crowded = None;
-            self.work.stage = Stage::Nothing;
-            self.changed_since_attempt = false;
+            self.discard_points();
             self.mismatch_fraction = 0.0;
             self.mismatch_armed = false;
             self.data_change_restarts += 1;
         }
+    }
+
+    /// Discards the kept points (and an attempt at them): collection starts again.
+    fn discard_points(&mut self) {
+        self.len = 0;
+        self.coordinates = [[f64::INFINITY; MAX_CAPACITY]; 3];
+        self.crowded = None;
+        self.work.stage = Stage::Nothing;
+        self.changed_since_attempt = false;
     }
 
     /// Applies the collection rule; true when the kept set changed.
