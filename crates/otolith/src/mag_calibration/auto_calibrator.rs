@@ -747,8 +747,8 @@ impl AutoMagCalibrator {
 
     /// After a `failed` ellipsoid: a `sphere` that passed (with `min_sphere_coverage`) is
     /// judged for publication; without one the attempt is rejected (and, when the
-    /// ellipsoid failed the residual test, its worst point and the outliers of the median
-    /// magnitude discarded: [`AutoMagCalibrator::discard_worst`]).
+    /// ellipsoid is valid, the outliers of the median magnitude discarded, and its worst
+    /// point when it failed the residual test: [`AutoMagCalibrator::discard_outliers`]).
     fn fall_back(&mut self, failed: FailedEllipsoid, sphere: Option<EllipsoidFit>) -> Option<MagCalibration> {
         match (failed, sphere) {
             (FailedEllipsoid::Failed(_), Some(sphere)) => {
@@ -764,10 +764,9 @@ impl AutoMagCalibrator {
                 None
             }
             (FailedEllipsoid::Rejected { fit, failure }, None) => {
-                let residual_failed = fit.calibration.is_valid()
-                    && !at_most(fit.relative_rms_residual(), self.params.max_rms_residual_fraction);
-                if residual_failed {
-                    self.discard_worst(&fit);
+                if fit.calibration.is_valid() {
+                    let residual_failed = !at_most(fit.relative_rms_residual(), self.params.max_rms_residual_fraction);
+                    self.discard_outliers(&fit, residual_failed);
                 }
                 self.rejected_fits += 1;
                 self.last_rejection = Some(failure);
@@ -801,15 +800,20 @@ impl AutoMagCalibrator {
         Some(fit.calibration)
     }
 
-    /// Discards the kept point with the largest residual under `fit`, and every kept point
-    /// whose corrected magnitude is farther from the median corrected magnitude `M` than
-    /// three times the largest RMS residual a fit may have (`3 · max_rms_residual_fraction ·
-    /// M`): an outlier no acceptable fit explains. The median, not the fit's `F`, because the
-    /// outliers bend the fit that the residual test rejected. The greedy max–min collection
+    /// Discards every kept point whose corrected magnitude under the rejected `fit` is
+    /// farther from the median corrected magnitude `M` than three times the largest RMS
+    /// residual a fit may have (`3 · max_rms_residual_fraction · M`): an outlier no
+    /// acceptable fit explains; and, `with_worst` (the fit failed the residual test), the
+    /// kept point with the largest residual under `fit`. The median, not the fit's `F`,
+    /// because the outliers bend the fit that was rejected. The greedy max–min collection
     /// favours outliers (a passing magnet's readings are far from every other point), so
     /// removing one an attempt would let the time the first fit passes depend on how many of
-    /// them the feed happened to catch.
-    fn discard_worst(&mut self, fit: &EllipsoidFit) {
+    /// them the feed happened to catch. Outliers are discarded whatever test the fit failed:
+    /// a fit that passed the residual test but not the offset uncertainty's (the readings
+    /// from before a magnet was attached, kept among those with it) was otherwise made
+    /// again on the same points at every attempt (BROAD 33: a fit of the magnet published
+    /// at 58 s, or none until it was off, by the start's timing; docs/method.md).
+    fn discard_outliers(&mut self, fit: &EllipsoidFit, with_worst: bool) {
         let mut magnitudes = [0.0; MAX_CAPACITY];
         for (magnitude, p) in magnitudes.iter_mut().zip(self.points()) {
             *magnitude = fit.calibration.correct(p).norm();
@@ -833,15 +837,18 @@ impl AutoMagCalibrator {
         let mut m = self.len;
         while m > 0 {
             m -= 1;
-            if m != worst && (magnitudes[m] - median).abs() > limit {
+            if !(with_worst && m == worst) && (magnitudes[m] - median).abs() > limit {
                 self.remove_point(m);
+                self.changed_since_attempt = true;
                 if worst == self.len {
                     worst = m;
                 }
             }
         }
-        self.remove_point(worst);
-        self.changed_since_attempt = true;
+        if with_worst {
+            self.remove_point(worst);
+            self.changed_since_attempt = true;
+        }
     }
 }
 
