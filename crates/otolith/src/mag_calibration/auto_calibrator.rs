@@ -948,6 +948,54 @@ mod tests {
         assert_eq!(calibrator.current(), None);
     }
 
+    /// BROAD trial 33's hard iron at 2 cm (µT) and the field's strength there.
+    const MAGNET_UT: Vector3<f64> = Vector3::new(-2.9, -0.3, 27.5);
+    const FIELD_UT: f64 = 45.0;
+    /// A kept point off the magnet's sphere by more than this (µT) is one from before it.
+    const ON_SPHERE_TOLERANCE_UT: f64 = 1.0;
+
+    /// A fit rejected on a test other than the residual's (here its offset uncertainty:
+    /// BROAD 33, the readings from before a magnet was attached kept among those with it,
+    /// 18 attempts at the same points) still discards the readings no fit of the magnet
+    /// explains, and only those.
+    #[test]
+    fn a_fit_rejected_on_its_uncertainty_discards_the_outliers_of_the_median() {
+        let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+        // Before the magnet: the field straight through the sensor's z, 42 µT down, which a
+        // 27.5 µT hard iron along z puts 25 µT off the magnet's sphere.
+        let before = [Vector3::new(16.0, 0.0, -41.6), Vector3::new(0.0, 16.0, -41.6), Vector3::new(-16.0, 0.0, -41.6)];
+        for reading in before {
+            let _ = calibrator.observe(&reading);
+        }
+        // With it: a seated range of directions on the magnet's sphere.
+        for k in 0..400 {
+            let t = k as f64 * 0.05;
+            let (pitch, yaw) = (0.6 * math::sin(0.7 * t), 1.75 * math::sin(0.23 * t));
+            let direction = Vector3::new(math::cos(pitch) * math::cos(yaw), math::cos(pitch) * math::sin(yaw), math::sin(pitch));
+            let _ = calibrator.observe(&(MAGNET_UT + FIELD_UT * direction));
+        }
+        let off_sphere = |c: &AutoMagCalibrator| {
+            c.points().iter().filter(|p| ((*p - MAGNET_UT).norm() - FIELD_UT).abs() > ON_SPHERE_TOLERANCE_UT).count()
+        };
+        let (outliers, kept) = (off_sphere(&calibrator), calibrator.point_count());
+        assert!(outliers >= 1, "the readings from before the magnet are kept: {outliers}");
+        let fit = EllipsoidFit {
+            calibration: MagCalibration::from_offset(MAGNET_UT),
+            field_strength_ut: FIELD_UT,
+            rms_residual_ut: 0.5 * calibrator.params.max_rms_residual_fraction * FIELD_UT,
+            coverage: 0.5,
+            mean_direction_length: 0.5,
+            radii_ut: Vector3::repeat(FIELD_UT),
+            offset_uncertainty_ut: 2.0,
+            point_count: kept,
+        };
+        let failure = quality_failure(&calibrator.params, &fit, calibrator.params.min_coverage).expect("rejected");
+        assert!(failure.to_string().contains("uncertainty"), "{failure}");
+        assert_eq!(calibrator.fall_back(FailedEllipsoid::Rejected { fit, failure }, None), None);
+        assert_eq!(off_sphere(&calibrator), 0);
+        assert_eq!(calibrator.point_count(), kept - outliers, "only the outliers are discarded");
+    }
+
     /// The attempts' outcomes do not depend on the steps (only when a publication comes:
     /// at the reading, or a few steps later when the attempt's fits were not made ahead);
     /// each step does one part, and no update makes all of an attempt's parts.
