@@ -44,13 +44,16 @@
 //! fit").
 //!
 //! The calibration an accepted one replaced is kept when it was known good (verified, or
-//! it corrected the heading while verified). On each reading fed to the calibrator both are
+//! it corrected the heading while verified, or the new one keeps the reference it made).
+//! On each reading fed to the calibrator both are
 //! tested against the reference field (its magnitude and dip): the time `Δt` of a reading
 //! that only the previous one explains adds to the evidence `E`, one that only the current
 //! one explains takes from it, `E ← max(0, E ± Δt)`; at `E ≥ mag_calibration_revert_s` (s)
 //! the two swap. A magnet attached to the head is a hard iron that moves with it: the
 //! in-use fit may learn it, and once it is taken off again the calibration before it is
-//! right again and is put back within seconds, the reference kept.
+//! right again and is put back within seconds, the reference kept; the in-use calibrator's
+//! kept points (the magnet's) are then discarded, so that its next fit is of readings
+//! taken after the swap.
 //!
 //! `update` never fails and never returns NaN: bad sensors are skipped and counted.
 
