@@ -38,11 +38,13 @@ const LANES: usize = 8;
 ///   `min_coverage`, its mean direction length at most `max_mean_direction_length` (the
 ///   directions not one-sided: a small cap's fit extrapolates, whatever its residual) and
 ///   its relative offset uncertainty at most
-///   `max_offset_uncertainty_fraction`; otherwise it is **rejected** and counted. When the
-///   residual test fails, the kept point with the largest residual is discarded, and with
-///   it every kept point whose corrected magnitude is farther from the median corrected
-///   magnitude than `3 · max_rms_residual_fraction` of it (so that outliers, e.g. from a
-///   passing magnet, do not block later fits, whatever number of them the feed caught).
+///   `max_offset_uncertainty_fraction`; otherwise it is **rejected** and counted. A
+///   rejected ellipsoid (without a sphere that passed) discards every kept point whose
+///   corrected magnitude under it is farther from the median corrected magnitude than
+///   `3 · max_rms_residual_fraction` of it, whatever test it failed, and when the residual
+///   test failed also the kept point with the largest residual (so that outliers, e.g.
+///   from a passing magnet or from before one was attached, do not block later fits,
+///   whatever number of them the feed caught).
 /// * **Publication.** An accepted fit becomes the calibration in use, and
 ///   [`AutoMagCalibrator::observe`] (or, for an attempt concluded after its reading,
 ///   [`AutoMagCalibrator::step`] or [`AutoMagCalibrator::finish`]) returns it, when there is
