@@ -38,11 +38,13 @@ const LANES: usize = 8;
 ///   `min_coverage`, its mean direction length at most `max_mean_direction_length` (the
 ///   directions not one-sided: a small cap's fit extrapolates, whatever its residual) and
 ///   its relative offset uncertainty at most
-///   `max_offset_uncertainty_fraction`; otherwise it is **rejected** and counted. When the
-///   residual test fails, the kept point with the largest residual is discarded, and with
-///   it every kept point whose corrected magnitude is farther from the median corrected
-///   magnitude than `3 · max_rms_residual_fraction` of it (so that outliers, e.g. from a
-///   passing magnet, do not block later fits, whatever number of them the feed caught).
+///   `max_offset_uncertainty_fraction`; otherwise it is **rejected** and counted. A
+///   rejected ellipsoid (without a sphere that passed) discards every kept point whose
+///   corrected magnitude under it is farther from the median corrected magnitude than
+///   `3 · max_rms_residual_fraction` of it, whatever test it failed, and when the residual
+///   test failed also the kept point with the largest residual (so that outliers, e.g.
+///   from a passing magnet or from before one was attached, do not block later fits,
+///   whatever number of them the feed caught).
 /// * **Publication.** An accepted fit becomes the calibration in use, and
 ///   [`AutoMagCalibrator::observe`] (or, for an attempt concluded after its reading,
 ///   [`AutoMagCalibrator::step`] or [`AutoMagCalibrator::finish`]) returns it, when there is
@@ -284,6 +286,22 @@ impl AutoMagCalibrator {
         Ok(())
     }
 
+    /// As [`AutoMagCalibrator::set_current`], and the kept points are discarded: they were
+    /// collected under a hard iron that has gone (a magnet taken off the head), and a fit
+    /// of them would publish it again. Collection starts again from the next reading.
+    ///
+    /// # Errors
+    /// As [`AutoMagCalibrator::set_current`].
+    pub fn restart_with(
+        &mut self,
+        calibration: MagCalibration,
+        field_strength_ut: f64,
+    ) -> Result<(), Error> {
+        self.set_current(calibration, field_strength_ut)?;
+        self.discard_points();
+        Ok(())
+    }
+
     /// Takes one raw reading, µT. Returns `Some` exactly when a new calibration was just
     /// accepted and published (see the rules in the type documentation); an attempt whose
     /// fits were not made ahead publishes later, through [`AutoMagCalibrator::step`] or
@@ -450,15 +468,20 @@ impl AutoMagCalibrator {
         let indicator = if disagrees { 1.0 } else { 0.0 };
         self.mismatch_fraction += gain * (indicator - self.mismatch_fraction);
         if self.mismatch_fraction > 0.5 {
-            self.len = 0;
-            self.coordinates = [[f64::INFINITY; MAX_CAPACITY]; 3];
-            self.crowded = None;
-            self.work.stage = Stage::Nothing;
-            self.changed_since_attempt = false;
+            self.discard_points();
             self.mismatch_fraction = 0.0;
             self.mismatch_armed = false;
             self.data_change_restarts += 1;
         }
+    }
+
+    /// Discards the kept points (and an attempt at them): collection starts again.
+    fn discard_points(&mut self) {
+        self.len = 0;
+        self.coordinates = [[f64::INFINITY; MAX_CAPACITY]; 3];
+        self.crowded = None;
+        self.work.stage = Stage::Nothing;
+        self.changed_since_attempt = false;
     }
 
     /// Applies the collection rule; true when the kept set changed.
@@ -726,8 +749,8 @@ impl AutoMagCalibrator {
 
     /// After a `failed` ellipsoid: a `sphere` that passed (with `min_sphere_coverage`) is
     /// judged for publication; without one the attempt is rejected (and, when the
-    /// ellipsoid failed the residual test, its worst point and the outliers of the median
-    /// magnitude discarded: [`AutoMagCalibrator::discard_worst`]).
+    /// ellipsoid is valid, the outliers of the median magnitude discarded, and its worst
+    /// point when it failed the residual test: [`AutoMagCalibrator::discard_outliers`]).
     fn fall_back(&mut self, failed: FailedEllipsoid, sphere: Option<EllipsoidFit>) -> Option<MagCalibration> {
         match (failed, sphere) {
             (FailedEllipsoid::Failed(_), Some(sphere)) => {
@@ -743,10 +766,9 @@ impl AutoMagCalibrator {
                 None
             }
             (FailedEllipsoid::Rejected { fit, failure }, None) => {
-                let residual_failed = fit.calibration.is_valid()
-                    && !at_most(fit.relative_rms_residual(), self.params.max_rms_residual_fraction);
-                if residual_failed {
-                    self.discard_worst(&fit);
+                if fit.calibration.is_valid() {
+                    let residual_failed = !at_most(fit.relative_rms_residual(), self.params.max_rms_residual_fraction);
+                    self.discard_outliers(&fit, residual_failed);
                 }
                 self.rejected_fits += 1;
                 self.last_rejection = Some(failure);
@@ -780,15 +802,20 @@ impl AutoMagCalibrator {
         Some(fit.calibration)
     }
 
-    /// Discards the kept point with the largest residual under `fit`, and every kept point
-    /// whose corrected magnitude is farther from the median corrected magnitude `M` than
-    /// three times the largest RMS residual a fit may have (`3 · max_rms_residual_fraction ·
-    /// M`): an outlier no acceptable fit explains. The median, not the fit's `F`, because the
-    /// outliers bend the fit that the residual test rejected. The greedy max–min collection
+    /// Discards every kept point whose corrected magnitude under the rejected `fit` is
+    /// farther from the median corrected magnitude `M` than three times the largest RMS
+    /// residual a fit may have (`3 · max_rms_residual_fraction · M`): an outlier no
+    /// acceptable fit explains; and, `with_worst` (the fit failed the residual test), the
+    /// kept point with the largest residual under `fit`. The median, not the fit's `F`,
+    /// because the outliers bend the fit that was rejected. The greedy max–min collection
     /// favours outliers (a passing magnet's readings are far from every other point), so
     /// removing one an attempt would let the time the first fit passes depend on how many of
-    /// them the feed happened to catch.
-    fn discard_worst(&mut self, fit: &EllipsoidFit) {
+    /// them the feed happened to catch. Outliers are discarded whatever test the fit failed:
+    /// a fit that passed the residual test but not the offset uncertainty's (the readings
+    /// from before a magnet was attached, kept among those with it) was otherwise made
+    /// again on the same points at every attempt (BROAD 33: a fit of the magnet published
+    /// at 58 s, or none until it was off, by the start's timing; docs/method.md).
+    fn discard_outliers(&mut self, fit: &EllipsoidFit, with_worst: bool) {
         let mut magnitudes = [0.0; MAX_CAPACITY];
         for (magnitude, p) in magnitudes.iter_mut().zip(self.points()) {
             *magnitude = fit.calibration.correct(p).norm();
@@ -812,15 +839,18 @@ impl AutoMagCalibrator {
         let mut m = self.len;
         while m > 0 {
             m -= 1;
-            if m != worst && (magnitudes[m] - median).abs() > limit {
+            if !(with_worst && m == worst) && (magnitudes[m] - median).abs() > limit {
                 self.remove_point(m);
+                self.changed_since_attempt = true;
                 if worst == self.len {
                     worst = m;
                 }
             }
         }
-        self.remove_point(worst);
-        self.changed_since_attempt = true;
+        if with_worst {
+            self.remove_point(worst);
+            self.changed_since_attempt = true;
+        }
     }
 }
 
@@ -918,6 +948,54 @@ mod tests {
         calibrator.reset();
         assert_eq!(calibrator.point_count(), 0);
         assert_eq!(calibrator.current(), None);
+    }
+
+    /// BROAD trial 33's hard iron at 2 cm (µT) and the field's strength there.
+    const MAGNET_UT: Vector3<f64> = Vector3::new(-2.9, -0.3, 27.5);
+    const FIELD_UT: f64 = 45.0;
+    /// A kept point off the magnet's sphere by more than this (µT) is one from before it.
+    const ON_SPHERE_TOLERANCE_UT: f64 = 1.0;
+
+    /// A fit rejected on a test other than the residual's (here its offset uncertainty:
+    /// BROAD 33, the readings from before a magnet was attached kept among those with it,
+    /// 18 attempts at the same points) still discards the readings no fit of the magnet
+    /// explains, and only those.
+    #[test]
+    fn a_fit_rejected_on_its_uncertainty_discards_the_outliers_of_the_median() {
+        let mut calibrator = AutoMagCalibrator::new(AutoMagCalibrationParams::default()).unwrap();
+        // Before the magnet: the field straight through the sensor's z, 42 µT down, which a
+        // 27.5 µT hard iron along z puts 25 µT off the magnet's sphere.
+        let before = [Vector3::new(16.0, 0.0, -41.6), Vector3::new(0.0, 16.0, -41.6), Vector3::new(-16.0, 0.0, -41.6)];
+        for reading in before {
+            let _ = calibrator.observe(&reading);
+        }
+        // With it: a seated range of directions on the magnet's sphere.
+        for k in 0..400 {
+            let t = k as f64 * 0.05;
+            let (pitch, yaw) = (0.6 * math::sin(0.7 * t), 1.75 * math::sin(0.23 * t));
+            let direction = Vector3::new(math::cos(pitch) * math::cos(yaw), math::cos(pitch) * math::sin(yaw), math::sin(pitch));
+            let _ = calibrator.observe(&(MAGNET_UT + FIELD_UT * direction));
+        }
+        let off_sphere = |c: &AutoMagCalibrator| {
+            c.points().iter().filter(|p| ((*p - MAGNET_UT).norm() - FIELD_UT).abs() > ON_SPHERE_TOLERANCE_UT).count()
+        };
+        let (outliers, kept) = (off_sphere(&calibrator), calibrator.point_count());
+        assert!(outliers >= 1, "the readings from before the magnet are kept: {outliers}");
+        let fit = EllipsoidFit {
+            calibration: MagCalibration::from_offset(MAGNET_UT),
+            field_strength_ut: FIELD_UT,
+            rms_residual_ut: 0.5 * calibrator.params.max_rms_residual_fraction * FIELD_UT,
+            coverage: 0.5,
+            mean_direction_length: 0.5,
+            radii_ut: Vector3::repeat(FIELD_UT),
+            offset_uncertainty_ut: 2.0,
+            point_count: kept,
+        };
+        let failure = quality_failure(&calibrator.params, &fit, calibrator.params.min_coverage).expect("rejected");
+        assert!(failure.to_string().contains("uncertainty"), "{failure}");
+        assert_eq!(calibrator.fall_back(FailedEllipsoid::Rejected { fit, failure }, None), None);
+        assert_eq!(off_sphere(&calibrator), 0);
+        assert_eq!(calibrator.point_count(), kept - outliers, "only the outliers are discarded");
     }
 
     /// The attempts' outcomes do not depend on the steps (only when a publication comes:
