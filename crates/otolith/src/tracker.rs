@@ -44,7 +44,9 @@
 //! fit").
 //!
 //! The calibration an accepted one replaced is kept when it was known good (verified, or
-//! it corrected the heading while verified, or the new one keeps the reference it made).
+//! it corrected the heading while verified, or the new one keeps the reference it made),
+//! unless the new one is a refit of the collection whose fit it replaced: that refit knows
+//! no other field, and the one kept stays the one from before that collection.
 //! On each reading fed to the calibrator both are
 //! tested against the reference field (its magnitude and dip): the time `Δt` of a reading
 //! that only the previous one explains adds to the evidence `E`, one that only the current
@@ -337,6 +339,10 @@ pub struct State {
     /// (verified, or it corrected the heading while verified), and whether it came from a
     /// fit or the parameters.
     pub previous_mag_calibration: Option<(MagCalibration, bool)>,
+    /// The in-use calibrator's [`AutoMagCalibrator::restarts`] when it published the
+    /// calibration in use; `None` when that is not its fit. A later fit with the same count
+    /// refines one collection: it does not displace `previous_mag_calibration`.
+    pub mag_fit_collection: Option<u64>,
     /// Reading time (s, fed to the calibrator) in which the previous calibration fitted
     /// the reference field and the current one did not, less the converse, at least 0.
     pub previous_mag_evidence_s: f64,
@@ -424,6 +430,7 @@ impl Tracker {
             mag_calibration,
             mag_calibrated: params.initial_mag_calibration.is_some(),
             previous_mag_calibration: None,
+            mag_fit_collection: None,
             previous_mag_evidence_s: 0.0,
             mag_calibrator: AutoMagCalibrator::new(params.mag_calibration.clone())?,
             since_mag_calibration_s: f64::INFINITY,
@@ -508,6 +515,7 @@ impl Tracker {
             state.mag_calibration = mag;
             state.mag_calibrated = true;
             state.previous_mag_calibration = None;
+            state.mag_fit_collection = None;
             // A given calibration: in-use fits replace it only by the refinement margin.
             state.aided_mag_in_use = false;
             // Never a step: the reference field is made anew with the heading of the moment
@@ -1103,6 +1111,7 @@ impl Tracker {
         }
         state.previous_mag_calibration = Some((state.mag_calibration, state.mag_calibrated));
         state.previous_mag_evidence_s = 0.0;
+        state.mag_fit_collection = None;
         state.mag_calibration = previous;
         state.mag_calibrated = previous_calibrated;
         // The open correction interval's readings were corrected with the other one.
@@ -1174,9 +1183,15 @@ impl Tracker {
         // to the head for a while is then put back to what the user gave.
         let given_is_previous = state.aided_mag_in_use
             && state.previous_mag_calibration.is_some_and(|(previous, _)| Some(previous) == params.initial_mag_calibration);
-        if !given_is_previous {
+        // A refit of the collection whose fit is in use knows what that fit knew, and no other
+        // field: the calibration at hand stays the one from before that collection (with the
+        // fit of a magnet attached replaced by a better fit of it, the raw magnetometer it
+        // replaced was no longer at hand once the magnet came off: BROAD 35, docs/method.md).
+        let refit = !aided && state.mag_fit_collection == Some(state.mag_calibrator.restarts());
+        if !given_is_previous && !refit {
             state.previous_mag_calibration = known_good.then_some((state.mag_calibration, state.mag_calibrated));
         }
+        state.mag_fit_collection = (!aided).then_some(state.mag_calibrator.restarts());
         state.previous_mag_evidence_s = 0.0;
         state.mag_calibration = calibration;
         state.mag_calibrated = true;

@@ -8,7 +8,7 @@
 //! calibration known good before the magnet), so the test isolates what happens after it.
 
 use nalgebra::Vector3;
-use otolith::mag_calibration::MagCalibration;
+use otolith::mag_calibration::{AutoMagCalibrationParams, MagCalibration};
 use otolith::{Params, Tracker};
 use otolith_sim::heading_wander::signed_heading_error;
 use otolith_sim::{simulate, SimConfig};
@@ -114,8 +114,14 @@ fn a_calibration_that_explains_the_readings_is_not_swapped_for_the_previous_one(
 /// motion), with the magnet attached from `on_s` (while still) to `off_s`: the raw readings
 /// are not verified before the magnet goes on (BROAD 35 with its first 100 samples dropped;
 /// with 7 dropped they were, 0.03 s before). Returns the heading error RMSE over the last
-/// 30 s (degrees), the calibrations published, and the final state.
-fn raw_right_magnet_on_and_off(seed: u64, on_s: f64, off_s: f64) -> (f64, u64, otolith::State) {
+/// 30 s (degrees), the calibrations published, and the final state. `mag_calibration`: the
+/// in-use calibrator's parameters.
+fn raw_right_magnet_on_and_off(
+    seed: u64,
+    on_s: f64,
+    off_s: f64,
+    mag_calibration: AutoMagCalibrationParams,
+) -> (f64, u64, otolith::State) {
     let config = SimConfig::combined().reseeded(seed);
     let duration_s = config.duration_s;
     let mut recording = simulate(&config);
@@ -128,7 +134,12 @@ fn raw_right_magnet_on_and_off(seed: u64, on_s: f64, off_s: f64) -> (f64, u64, o
             }
         }
     }
-    let params = Params { gyro_scale: Some(recording.gyro_scale), accel_offset_mps2: recording.accel_offset, ..Params::default() };
+    let params = Params {
+        gyro_scale: Some(recording.gyro_scale),
+        accel_offset_mps2: recording.accel_offset,
+        mag_calibration,
+        ..Params::default()
+    };
     let mut tracker = Tracker::new(params).unwrap();
     let mut squared = 0.0;
     let mut counted = 0usize;
@@ -164,7 +175,7 @@ const RAW_SEEDS: std::ops::RangeInclusive<u64> = 1..=6;
 fn the_raw_magnetometer_is_put_back_after_the_magnet_whether_or_not_it_was_verified_before_it() {
     let mut fitted = 0;
     for seed in RAW_SEEDS {
-        let (heading_rmse_deg, published, state) = raw_right_magnet_on_and_off(seed, 25.0, 110.0);
+        let (heading_rmse_deg, published, state) = raw_right_magnet_on_and_off(seed, 25.0, 110.0, AutoMagCalibrationParams::default());
         let offset = state.mag_calibration.offset;
         println!(
             "seed {seed}: {published} published, in use at the end {offset:?} µT, \
@@ -175,4 +186,24 @@ fn the_raw_magnetometer_is_put_back_after_the_magnet_whether_or_not_it_was_verif
         assert!(heading_rmse_deg < HEADING_BOUND_DEG, "seed {seed}: heading RMSE {heading_rmse_deg:.3}°");
     }
     assert!(fitted >= 3, "the magnet fitted while on in {fitted} sessions");
+}
+
+/// The same sessions with the magnet's fit refined while it is on: every fit of the same
+/// collection that is better determined and no worse on the kept points is published
+/// (`uncertainty_improvement_ratio` 1). A refit of the magnet must not become the
+/// calibration at hand for the revert in place of the raw magnetometer (without that rule,
+/// BROAD 35 with one sample dropped kept the magnet's refit: 0.99° → 1.49°).
+#[test]
+fn the_raw_magnetometer_is_put_back_after_the_magnets_fit_was_refined() {
+    let refining = AutoMagCalibrationParams { uncertainty_improvement_ratio: 1.0, ..AutoMagCalibrationParams::default() };
+    let mut refined = 0;
+    for seed in RAW_SEEDS {
+        let (heading_rmse_deg, published, state) = raw_right_magnet_on_and_off(seed, 25.0, 110.0, refining.clone());
+        let offset = state.mag_calibration.offset;
+        println!("seed {seed}: {published} published, in use at the end {offset:?} µT, heading RMSE {heading_rmse_deg:.3}°");
+        refined += usize::from(published >= 2);
+        assert!(offset.norm() < RAW_BACK_TOLERANCE_UT, "seed {seed}: in use at the end {offset:?} µT");
+        assert!(heading_rmse_deg < HEADING_BOUND_DEG, "seed {seed}: heading RMSE {heading_rmse_deg:.3}°");
+    }
+    assert!(refined >= 3, "the magnet's fit refined in {refined} sessions");
 }

@@ -110,6 +110,8 @@ pub struct AutoMagCalibrator {
     calibrations_published: u64,
     ignored_readings: u64,
     data_change_restarts: u64,
+    /// Times the kept points were discarded (a data change, or [`AutoMagCalibrator::restart_with`]).
+    restarts: u64,
     /// The next attempt's parts done ahead on the kept points as they are.
     work: Work,
     /// Whether [`AutoMagCalibrator::step`] has a part to do.
@@ -243,6 +245,7 @@ impl AutoMagCalibrator {
             calibrations_published: 0,
             ignored_readings: 0,
             data_change_restarts: 0,
+            restarts: 0,
             work: Work::new(),
             due: false,
             fed: false,
@@ -427,6 +430,12 @@ impl AutoMagCalibrator {
         self.data_change_restarts
     }
 
+    /// Times collection started again (a data change, or [`AutoMagCalibrator::restart_with`]):
+    /// two publications with the same count are fits of one collection.
+    pub fn restarts(&self) -> u64 {
+        self.restarts
+    }
+
     /// The most recent numerically successful fit, accepted or not (for progress displays).
     pub fn last_fit(&self) -> Option<&EllipsoidFit> {
         self.last_fit.as_ref()
@@ -477,6 +486,7 @@ impl AutoMagCalibrator {
 
     /// Discards the kept points (and an attempt at them): collection starts again.
     fn discard_points(&mut self) {
+        self.restarts += 1;
         self.len = 0;
         self.coordinates = [[f64::INFINITY; MAX_CAPACITY]; 3];
         self.crowded = None;
