@@ -171,20 +171,30 @@ const RAW_BACK_TOLERANCE_UT: f64 = 2.0;
 /// new fit at 162 s (heading RMSE over the last 30 s 0.65°; kept and put back: 0.08°).
 const RAW_SEEDS: std::ops::RangeInclusive<u64> = 1..=6;
 
+/// Runs the session of every seed in [`RAW_SEEDS`] with the in-use calibrator's
+/// `mag_calibration` parameters, the magnet on from 25 s to 110 s, and checks that the raw
+/// magnetometer is back in use at the end with the heading within the bound. Returns the
+/// calibrations published in each session.
+fn publications_with_the_raw_magnetometer_put_back(mag_calibration: &AutoMagCalibrationParams) -> Vec<u64> {
+    RAW_SEEDS
+        .map(|seed| {
+            let (heading_rmse_deg, published, state) = raw_right_magnet_on_and_off(seed, 25.0, 110.0, mag_calibration.clone());
+            let offset = state.mag_calibration.offset;
+            println!(
+                "seed {seed}: {published} published, in use at the end {offset:?} µT, \
+                 heading RMSE over the last 30 s {heading_rmse_deg:.3}°"
+            );
+            assert!(offset.norm() < RAW_BACK_TOLERANCE_UT, "seed {seed}: in use at the end {offset:?} µT");
+            assert!(heading_rmse_deg < HEADING_BOUND_DEG, "seed {seed}: heading RMSE {heading_rmse_deg:.3}°");
+            published
+        })
+        .collect()
+}
+
 #[test]
 fn the_raw_magnetometer_is_put_back_after_the_magnet_whether_or_not_it_was_verified_before_it() {
-    let mut fitted = 0;
-    for seed in RAW_SEEDS {
-        let (heading_rmse_deg, published, state) = raw_right_magnet_on_and_off(seed, 25.0, 110.0, AutoMagCalibrationParams::default());
-        let offset = state.mag_calibration.offset;
-        println!(
-            "seed {seed}: {published} published, in use at the end {offset:?} µT, \
-             heading RMSE over the last 30 s {heading_rmse_deg:.3}°"
-        );
-        fitted += usize::from(published >= 1);
-        assert!(offset.norm() < RAW_BACK_TOLERANCE_UT, "seed {seed}: in use at the end {offset:?} µT");
-        assert!(heading_rmse_deg < HEADING_BOUND_DEG, "seed {seed}: heading RMSE {heading_rmse_deg:.3}°");
-    }
+    let published = publications_with_the_raw_magnetometer_put_back(&AutoMagCalibrationParams::default());
+    let fitted = published.iter().filter(|&&n| n >= 1).count();
     assert!(fitted >= 3, "the magnet fitted while on in {fitted} sessions");
 }
 
@@ -196,14 +206,7 @@ fn the_raw_magnetometer_is_put_back_after_the_magnet_whether_or_not_it_was_verif
 #[test]
 fn the_raw_magnetometer_is_put_back_after_the_magnets_fit_was_refined() {
     let refining = AutoMagCalibrationParams { uncertainty_improvement_ratio: 1.0, ..AutoMagCalibrationParams::default() };
-    let mut refined = 0;
-    for seed in RAW_SEEDS {
-        let (heading_rmse_deg, published, state) = raw_right_magnet_on_and_off(seed, 25.0, 110.0, refining.clone());
-        let offset = state.mag_calibration.offset;
-        println!("seed {seed}: {published} published, in use at the end {offset:?} µT, heading RMSE {heading_rmse_deg:.3}°");
-        refined += usize::from(published >= 2);
-        assert!(offset.norm() < RAW_BACK_TOLERANCE_UT, "seed {seed}: in use at the end {offset:?} µT");
-        assert!(heading_rmse_deg < HEADING_BOUND_DEG, "seed {seed}: heading RMSE {heading_rmse_deg:.3}°");
-    }
+    let published = publications_with_the_raw_magnetometer_put_back(&refining);
+    let refined = published.iter().filter(|&&n| n >= 2).count();
     assert!(refined >= 3, "the magnet's fit refined in {refined} sessions");
 }
