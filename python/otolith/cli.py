@@ -564,7 +564,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="also run every filter with the first K samples of each trial dropped "
                             "(e.g. 0,1,7,100,500) and print each trial's score spread over them; "
                             "with --cv, the cross-validation again at each offset")
-    broad.add_argument("--ratio-plot", help="write the per-trial ratio-to-VQF plot PNG (with --cv: also cross-validated)")
+    broad.add_argument("--ratio-plot", help="write the per-trial ratio-to-VQF plot PNG (with --cv: also cross-validated; "
+                                            "with --cv and --start-offsets: each trial's range over the offsets)")
     broad.add_argument("--speed-repeats", type=_count, default=1, metavar="N",
                        help="time each filter on each trial as the fastest of N runs (default 1): "
                             "the speed table then holds on a busy machine")
